@@ -1,0 +1,1 @@
+"""Calibration: magnetic hard/soft iron, accelerometer precision calibration and gyro offset."""
