@@ -19,6 +19,11 @@ class TransportClosed(TransportError):
 
 
 @dataclass(frozen=True, slots=True)
+class EndOfStream(TransportClosed):
+    """A finite source (a replay) has delivered everything: nothing to reconnect to."""
+
+
+@dataclass(frozen=True, slots=True)
 class TransportInfo:
     """One entry of `studio ports`: a URL that `open_transport` accepts, and what it is."""
 

@@ -1,0 +1,71 @@
+"""`studio record DEVICE -o FILE`: record a board's raw stream (no UI), surviving unplug and replug."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+
+from studio.cli import fail
+
+NAME = "record"
+HELP = "Record the raw byte stream of a device to a studio recording (replays exactly; crash-safe)."
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("device", help="device URL (see `studio ports`)")
+    p.add_argument("-o", "--output", required=True, help="recording file to write (.sfr)")
+    p.add_argument("--duration", type=float, default=None, help="seconds to record (default: until Ctrl-C)")
+    p.add_argument("--dialect", default="auto", choices=("auto", "native", "nxp", "motioncal", "hid"))
+    p.add_argument("--note", default="", help="a note stored in the recording header")
+
+
+def recording_header(url: str, dialect: str | None, note: str = "") -> dict:
+    import platform
+
+    import studio
+
+    return {"device": url, "dialect": dialect, "studio_version": studio.__version__,
+            "python": platform.python_version(), "notes": note}
+
+
+def run(args: argparse.Namespace) -> int:
+    from studio.pipeline import Pipeline, RecordingListener
+    from studio.transports import scheme_of
+    from studio.transports.base import TransportError
+
+    try:
+        scheme_of(args.device)
+    except TransportError as exc:
+        return fail(str(exc))
+    dialect = None if args.dialect == "auto" else args.dialect
+    try:
+        recorder = RecordingListener(args.output, recording_header(args.device, dialect, args.note))
+    except OSError as exc:
+        return fail(f"cannot write {args.output}: {exc}")
+    pipeline = Pipeline()
+    pipeline.subscribe(recorder)
+    stop = {"now": False}
+
+    def _stop(_signum, _frame) -> None:
+        stop["now"] = True
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    pipeline.start(args.device, dialect)
+    start = time.monotonic()
+    last_status = ""
+    try:
+        while not stop["now"] and (args.duration is None or time.monotonic() - start < args.duration):
+            time.sleep(0.1)
+            status = pipeline.snapshot().status
+            if status != last_status:
+                print(status, file=sys.stderr, flush=True)
+                last_status = status
+    finally:
+        pipeline.stop()
+    snap = pipeline.snapshot()
+    print(f"recorded {recorder.writer.bytes_recorded} bytes ({snap.samples_total} samples) to {args.output}",
+          file=sys.stderr)
+    return 0

@@ -1,0 +1,33 @@
+"""`studio replay FILE`: the live studio over a recording (replay://FILE), at its own pace or faster."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from studio.cli import fail
+from studio.commands import run as run_command
+
+NAME = "replay"
+HELP = "Replay a recording through the whole studio (decode, calibration, fusion, web view)."
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", help="recording to replay (.sfr)")
+    p.add_argument("--speed", default="1", help="1 = as recorded, 2 = twice as fast, max = as fast as possible")
+    p.add_argument("--loop", action="store_true", help="start over at the end")
+    run_command.add_server_arguments(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    path = Path(args.file)
+    if not path.exists():
+        return fail(f"{path}: no such recording")
+    if args.speed != "max":
+        try:
+            if float(args.speed) <= 0:
+                raise ValueError
+        except ValueError:
+            return fail(f"--speed must be a positive number or 'max', not {args.speed!r}")
+    url = f"replay://{path.resolve()}?speed={args.speed}" + ("&loop=1" if args.loop else "")
+    return run_command.run_studio(args, url)

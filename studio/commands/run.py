@@ -1,0 +1,90 @@
+"""`studio run [DEVICE]`: the live studio in the browser (no DEVICE: the simulated board)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import socket
+import sys
+import webbrowser
+
+from studio.cli import fail
+
+NAME = "run"
+HELP = "Run the live studio on a device (default: the simulated board, sim://) and serve the web view."
+
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("device", nargs="?", default="sim://", help="device URL (default sim://); see `studio ports`")
+    add_server_arguments(p)
+
+
+def add_server_arguments(p: argparse.ArgumentParser) -> None:
+    """The options `run` and `replay` share: dialect, where to serve, the initial fusion view."""
+    p.add_argument("--dialect", default="auto", choices=("auto", "native", "nxp", "motioncal", "hid"),
+                   help="wire protocol (default: auto-detect, or the transport's own)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to serve on (default 127.0.0.1; anything wider is reachable from the network)")
+    p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080; 0 picks a free one)")
+    p.add_argument("--no-browser", action="store_true", help="do not open a browser window")
+    p.add_argument("--algorithm", default="ecompass", help="initial fusion algorithm (default ecompass)")
+    p.add_argument("--frame", default="NED", help="initial frame: NED, Android or Win8 (default NED)")
+    p.add_argument("--duration", type=float, default=None, help=argparse.SUPPRESS)
+
+
+def _lan_address() -> str:
+    """The address other machines would use to reach this one (best effort, no traffic is sent)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("192.0.2.1", 9))  # TEST-NET-1: connect() on UDP only picks a route
+            return s.getsockname()[0]
+        except OSError:
+            return socket.gethostname()
+
+
+def run_studio(args: argparse.Namespace, url: str) -> int:
+    from studio import fusion
+    from studio.pipeline import Pipeline
+    from web.app import PortBusyError, StudioApp
+
+    if not (0 <= args.port <= 65535):
+        return fail(f"port {args.port} is not between 0 and 65535")
+    try:
+        algorithm = fusion.canonical_algorithm(args.algorithm)
+    except ValueError as exc:
+        return fail(str(exc))
+    if args.frame not in fusion.FRAMES:
+        return fail(f"unknown frame {args.frame!r}; choose one of {', '.join(fusion.FRAMES)}")
+    pipeline = Pipeline(algorithm=algorithm, frame=args.frame)
+    try:
+        app = StudioApp(pipeline, host=args.host, port=args.port)
+    except PortBusyError as exc:
+        return fail(str(exc))
+    except OSError as exc:
+        return fail(f"cannot serve on {args.host}:{args.port}: {exc}")
+    pipeline.start(url, None if args.dialect == "auto" else args.dialect)
+    print(f"Studio running at {app.url}", flush=True)
+    if args.host not in LOCAL_HOSTS:
+        lan = f"http://{_lan_address()}:{app.port}/" if args.host in ("0.0.0.0", "::") else app.url
+        print(f"WARNING: serving on {args.host}: anyone on your network can open {lan} and control the board.",
+              file=sys.stderr, flush=True)
+    if not args.no_browser:
+        webbrowser.open(app.url)
+
+    def _stop(_signum, _frame) -> None:
+        app.stop()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    try:
+        app.serve(args.duration)
+    finally:
+        pipeline.stop()
+        app.close()
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return run_studio(args, args.device)

@@ -1,0 +1,447 @@
+"""The pipeline: the one place with threads. A reader thread per device decodes, calibrates and fuses.
+
+    Device.poll() → Sample → calibration.apply → every estimator.update → listeners + snapshot state
+
+The web layer never touches the device: it reads immutable `StudioSnapshot`s (`snapshot()`)
+and posts commands (`post(Command)`), which the reader thread executes between reads.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from firmware_protocol.errors import DecodeError
+from studio import fusion
+from studio.device import Device
+from studio.ring import RingBuffer
+from studio.samples import BoardInfo, Event, Orientation, Sample
+from studio.transports.base import EndOfStream, TransportClosed, TransportError
+
+log = logging.getLogger(__name__)
+
+CHART_COLUMNS = (
+    "t_s", "roll_deg", "pitch_deg", "yaw_deg",
+    "accel_x_g", "accel_y_g", "accel_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps",
+    "mag_x_ut", "mag_y_ut", "mag_z_ut", "accel_norm_g", "mag_norm_ut",
+)
+"""Columns of `StudioSnapshot.chart`, one row per sample of the selected estimator."""
+
+
+@dataclass(frozen=True, slots=True)
+class PipelineParams:
+    """Sizes and rates of the live pipeline."""
+
+    chart_window_s: float = 10.0
+    """Length of the rolling chart window, s (default 10)."""
+    max_rate_hz: float = 1000.0
+    """Highest sample rate the chart buffer is sized for, Hz (default 1000)."""
+    mag_points: int = 2000
+    """Raw magnetometer points kept for the sphere view (default 2000)."""
+    poll_timeout_s: float = 0.05
+    """How long one read waits for bytes, s; bounds command latency (default 0.05)."""
+    reconnect_initial_s: float = 0.25
+    """First reconnect delay after a link is lost, s; doubles up to `reconnect_max_s`."""
+    reconnect_max_s: float = 4.0
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """A request from the page or the CLI, executed on the reader thread."""
+
+    name: str
+    args: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class StudioSnapshot:
+    """What the web layer draws, copied out of the reader thread's state."""
+
+    host_t_s: float
+    status: str
+    device_url: str | None
+    dialect: str | None
+    board: BoardInfo | None
+    algorithm: str
+    frame: str
+    algorithms: tuple[str, ...]
+    samples_total: int
+    rate_hz: float
+    latest_sample: Sample | None
+    orientations: Mapping[str, Orientation]
+    chart: np.ndarray
+    """Rows of CHART_COLUMNS (read-only), oldest first, covering `chart_window_s`."""
+    mag_raw_ut: np.ndarray
+    """Recent raw magnetometer readings, N×3 (read-only)."""
+    link: Mapping[str, Any]
+    events: tuple[Event, ...]
+    """The most recent events (newest last)."""
+    errors_total: int
+    last_error: str | None
+
+
+class Listener:
+    """Receives everything the reader thread sees. Methods run on the reader thread: keep them quick."""
+
+    def on_raw(self, host_t_s: float, chunk: bytes) -> None: ...
+
+    def on_sample(self, sample: Sample, orientations: Mapping[str, Orientation]) -> None: ...
+
+    def on_event(self, item: BoardInfo | Event | DecodeError) -> None: ...
+
+    def stop(self) -> None: ...
+
+
+class Pipeline:
+    """Owns the reader thread for one device at a time."""
+
+    def __init__(self, params: PipelineParams = PipelineParams(), algorithm: str = "ecompass",
+                 frame: str = "NED", opener: Callable[[str, str | None], Device] = Device.open) -> None:
+        self.params = params
+        self._opener = opener
+        self._commands: queue.Queue[Command] = queue.Queue()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._listeners: list[Listener] = []
+        self._device: Device | None = None
+        self._url: str | None = None
+        self._dialect_request: str | None = None
+        self._status = "idle"
+        self._algorithm = fusion.canonical_algorithm(algorithm)
+        self._frame = frame
+        self._estimators: dict[str, Any] = {}
+        self._build_estimators()
+        rows = int(params.chart_window_s * params.max_rate_hz)
+        self._chart = RingBuffer(rows, len(CHART_COLUMNS))
+        self._mag_raw = RingBuffer(params.mag_points, 3)
+        self._board: BoardInfo | None = None
+        self._latest: Sample | None = None
+        self._orientations: dict[str, Orientation] = {}
+        self._events: list[Event] = []
+        self._samples_total = 0
+        self._errors_total = 0
+        self._last_error: str | None = None
+        self._rate = _RateMeter()
+        self._reconnects = 0
+        self.finished = threading.Event()
+        """Set when a finite source (a replay) has ended."""
+
+    # ----------------------------------------------------------------- public API (any thread)
+
+    def start(self, url: str, dialect: str | None = None) -> None:
+        """Starts the reader thread on `url`; opening errors are reported in the status, not raised."""
+        if self._thread is not None:
+            raise RuntimeError("pipeline already started")
+        self._url, self._dialect_request = url, dialect
+        self._thread = threading.Thread(target=self._run, name="studio-reader", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        for listener in list(self._listeners):
+            listener.stop()
+
+    def post(self, command: Command) -> None:
+        """Queues a command for the reader thread (thread-safe, never blocks)."""
+        self._commands.put(command)
+
+    def subscribe(self, listener: Listener) -> None:
+        with self._lock:
+            self._listeners.append(listener)
+
+    def unsubscribe(self, listener: Listener) -> None:
+        with self._lock:
+            if listener in self._listeners:
+                self._listeners.remove(listener)
+
+    def snapshot(self) -> StudioSnapshot:
+        with self._lock:
+            device = self._device
+            return StudioSnapshot(
+                host_t_s=time.monotonic(),
+                status=self._status,
+                device_url=self._url,
+                dialect=device.dialect if device else None,
+                board=self._board,
+                algorithm=self._algorithm,
+                frame=self._frame,
+                algorithms=tuple(self._estimators),
+                samples_total=self._samples_total,
+                rate_hz=self._rate.rate_hz(),
+                latest_sample=self._latest,
+                orientations=dict(self._orientations),
+                chart=self._chart.view(),
+                mag_raw_ut=self._mag_raw.view(),
+                link={**(device.stats() if device else {}), "reconnects": self._reconnects},
+                events=tuple(self._events[-20:]),
+                errors_total=self._errors_total,
+                last_error=self._last_error,
+            )
+
+    # ----------------------------------------------------------------- reader thread
+
+    def _set_status(self, text: str) -> None:
+        with self._lock:
+            self._status = text
+        log.info("%s", text)
+
+    def _build_estimators(self) -> None:
+        self._estimators = {name: fusion.make_estimator(name, self._frame) for name in fusion.ALGORITHMS}
+
+    def _open(self) -> bool:
+        assert self._url is not None
+        try:
+            device = self._opener(self._url, self._dialect_request)
+        except TransportError as exc:
+            self._set_status(f"cannot open {self._url}: {exc}")
+            with self._lock:
+                self._last_error = str(exc)
+            return False
+        device.taps.append(self._tap)
+        with self._lock:
+            self._device = device
+        self._set_status(f"waiting for data on {self._url}")
+        if self._reconnects:
+            self._handle(Event("link", fields={"state": "reconnected", "url": self._url}))
+        return True
+
+    def _close_device(self) -> None:
+        with self._lock:
+            device, self._device = self._device, None
+        if device is not None:
+            try:
+                device.close()
+            except Exception:  # closing a dead link may fail; it is gone either way
+                pass
+
+    def _run(self) -> None:
+        backoff = self.params.reconnect_initial_s
+        while not self._stop.is_set():
+            self._drain_commands()
+            if self._url is None:
+                self._stop.wait(self.params.poll_timeout_s)
+                continue
+            if self._device is None:
+                if not self._open():
+                    self._stop.wait(backoff)
+                    backoff = min(backoff * 2, self.params.reconnect_max_s)
+                    continue
+                backoff = self.params.reconnect_initial_s
+            try:
+                items = self._device.poll(self.params.poll_timeout_s)
+            except EndOfStream as exc:
+                self._close_device()
+                with self._lock:
+                    self._url = None
+                self._set_status(f"finished: {exc}")
+                self.finished.set()
+                continue
+            except TransportClosed as exc:
+                self._close_device()
+                self._link_lost(str(exc))
+                continue
+            except Exception as exc:  # a failing transport must not kill the studio
+                log.exception("read failed")
+                self._close_device()
+                self._link_lost(f"read failed: {exc}")
+                continue
+            for item in items:
+                self._handle(item)
+        self._close_device()
+
+    def _link_lost(self, reason: str) -> None:
+        with self._lock:
+            self._reconnects += 1
+        self._set_status(f"reconnecting to {self._url}… ({reason})")
+        self._handle(Event("link", fields={"state": "lost", "reason": reason, "url": self._url}))
+
+    def _tap(self, host_t_s: float, chunk: bytes) -> None:
+        for listener in self._listeners:
+            listener.on_raw(host_t_s, chunk)
+
+    def _handle(self, item) -> None:
+        if isinstance(item, Sample):
+            self._handle_sample(item)
+            return
+        if isinstance(item, DecodeError):
+            with self._lock:
+                self._errors_total += 1
+                self._last_error = item.detail
+        elif isinstance(item, BoardInfo):
+            with self._lock:
+                self._board = item
+        elif isinstance(item, Event):
+            with self._lock:
+                self._events.append(item)
+                del self._events[:-100]
+        for listener in self._listeners:
+            listener.on_event(item)
+
+    def _handle_sample(self, sample: Sample) -> None:
+        orientations: dict[str, Orientation] = {}
+        for name, estimator in self._estimators.items():
+            result = estimator.update(sample)
+            if result is not None:
+                orientations[name] = result
+        selected = orientations.get(self._algorithm)
+        row = _chart_row(sample, selected)
+        with self._lock:
+            if self._samples_total == 0:
+                self._status = f"streaming from {self._url}"
+            self._samples_total += 1
+            self._latest = sample
+            self._orientations.update(orientations)
+            self._chart.append(row)
+            if sample.mag_ut is not None:
+                self._mag_raw.append(sample.mag_ut)
+            self._rate.tick(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), sample.t_s)
+        for listener in self._listeners:
+            listener.on_sample(sample, orientations)
+
+    def _drain_commands(self) -> None:
+        while True:
+            try:
+                command = self._commands.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                self._execute(command)
+            except (ValueError, TransportError) as exc:
+                with self._lock:
+                    self._last_error = f"{command.name}: {exc}"
+                log.warning("command %s rejected: %s", command.name, exc)
+
+    def _execute(self, command: Command) -> None:
+        if command.name == "select_algorithm":
+            name = fusion.canonical_algorithm(str(command.args["name"]))
+            with self._lock:
+                self._algorithm = name
+                self._chart.clear()
+        elif command.name == "select_frame":
+            frame = str(command.args["frame"])
+            if frame not in fusion.FRAMES:
+                raise ValueError(f"unknown frame {frame!r}")
+            with self._lock:
+                self._frame = frame
+                self._build_estimators()
+                self._orientations.clear()
+                self._chart.clear()
+        elif command.name == "connect":
+            self._close_device()
+            with self._lock:
+                self._url = str(command.args["url"])
+                self._dialect_request = command.args.get("dialect")
+                self._board = None
+                self._samples_total = 0
+                self._chart.clear()
+                self._mag_raw.clear()
+                for estimator in self._estimators.values():
+                    estimator.reset()
+        elif command.name == "disconnect":
+            self._close_device()
+            with self._lock:
+                self._url = None
+            self._set_status("disconnected")
+        elif command.name == "write":
+            if self._device is None:
+                raise ValueError("no device connected")
+            self._device.write(bytes(command.args["data"]))
+        else:
+            raise ValueError(f"unknown command {command.name!r}")
+
+
+def _chart_row(sample: Sample, orientation: Orientation | None) -> list[float]:
+    nan3 = (math.nan, math.nan, math.nan)
+    a = sample.accel_g or nan3
+    g = sample.gyro_dps or nan3
+    m = sample.mag_ut or nan3
+    rpy = (orientation.roll_deg, orientation.pitch_deg, orientation.yaw_deg) if orientation else nan3
+    t = sample.t_s if sample.t_s is not None else (sample.host_t_s or math.nan)
+    return [t, *rpy, *a, *g, *m, math.sqrt(sum(c * c for c in a)), math.sqrt(sum(c * c for c in m))]
+
+
+class _RateMeter:
+    """Sample rate over the last ~2 s of board time (host time when the board has none)."""
+
+    def __init__(self, window_s: float = 2.0) -> None:
+        self.window_s = window_s
+        self._times: list[float] = []
+
+    def tick(self, host_t_s: float, board_t_s: float | None) -> None:
+        t = board_t_s if board_t_s is not None else host_t_s
+        self._times.append(t)
+        cutoff = t - self.window_s
+        if self._times[0] < cutoff:
+            keep = next(i for i, v in enumerate(self._times) if v >= cutoff)
+            del self._times[:keep]
+
+    def rate_hz(self) -> float:
+        if len(self._times) < 2:
+            return 0.0
+        span = self._times[-1] - self._times[0]
+        return (len(self._times) - 1) / span if span > 0 else 0.0
+
+
+class RecordingListener(Listener):
+    """Records the raw stream at the transport tap without ever blocking the reader thread.
+
+    Chunks go into a queue; a writer thread appends them to the file and flushes at least every
+    `flush_s` seconds, so a killed process leaves a file that replays up to its last flush.
+    """
+
+    def __init__(self, path, header: Mapping[str, Any], flush_s: float = 0.5) -> None:
+        from studio.recording import RecordingWriter
+
+        self.writer = RecordingWriter(path, dict(header))
+        self.flush_s = flush_s
+        self._queue: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._write_loop, name="studio-recorder", daemon=True)
+        self._thread.start()
+
+    @property
+    def path(self):
+        return self.writer.path
+
+    def on_raw(self, host_t_s: float, chunk: bytes) -> None:
+        self._queue.put(("data", host_t_s, chunk))
+
+    def mark(self, info: Mapping[str, Any]) -> None:
+        """A timestamped marker (a user's note, a link gap) in the recording."""
+        self._queue.put(("mark", time.monotonic(), dict(info)))
+
+    def on_event(self, item) -> None:
+        if isinstance(item, Event) and item.kind == "link":
+            self.mark({"link": dict(item.fields)})
+
+    def _write_loop(self) -> None:
+        last_flush = time.monotonic()
+        while True:
+            try:
+                kind, host_t_s, payload = self._queue.get(timeout=self.flush_s)
+            except queue.Empty:
+                kind = None
+            if kind == "stop":
+                break
+            if kind == "data":
+                self.writer.write_data(host_t_s, payload)
+            elif kind == "mark":
+                self.writer.write_mark(host_t_s, payload)
+            if time.monotonic() - last_flush >= self.flush_s:
+                self.writer.flush()
+                last_flush = time.monotonic()
+        self.writer.close()
+
+    def stop(self) -> None:
+        if self._thread.is_alive():
+            self._queue.put(("stop", 0.0, b""))
+            self._thread.join(10)

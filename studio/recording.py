@@ -1,0 +1,163 @@
+"""Session recordings: the raw byte stream with host timestamps, in independently checked records.
+
+File layout (all integers little-endian):
+
+    magic   b"SFSREC1\\n"                      8 bytes
+    record  b"SR" | type u8 | length u32 | host_t_s f64 | payload | crc32 u32
+    ...
+
+The first record is the header (type H: JSON with device URL, dialect, software versions,
+calibration, notes). Then data records (type D: raw bytes exactly as read), marks (type M:
+JSON, e.g. {"gap": "link lost"} or a user's marker) and a closing record (type E) on a clean stop.
+Each record carries a CRC-32 over everything before it, so damage costs only that record: a
+reader resynchronises on the next b"SR". A file killed mid-write replays up to its last flush.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, BinaryIO, Iterator
+
+MAGIC = b"SFSREC1\n"
+RECORD_MARK = b"SR"
+_HEAD = struct.Struct("<2sBId")
+_CRC = struct.Struct("<I")
+MAX_RECORD_BYTES = 1 << 20
+"""No single read is larger than this; a longer length field means a damaged record."""
+
+HEADER, DATA, MARK, END = b"H"[0], b"D"[0], b"M"[0], b"E"[0]
+RAW_CHUNK_BYTES = 65536
+
+
+@dataclass(frozen=True, slots=True)
+class Record:
+    kind: int
+    """HEADER, DATA, MARK or END."""
+    host_t_s: float
+    """Host monotonic seconds since the recording started."""
+    payload: bytes
+    offset: int
+    """Byte offset of the record in the file."""
+
+    def json(self) -> dict[str, Any]:
+        return json.loads(self.payload.decode("utf-8"))
+
+
+@dataclass(frozen=True, slots=True)
+class ReadReport:
+    """How a recording read went: records read, bytes skipped as damage, and where reading stopped."""
+
+    records: int
+    damaged_bytes: int
+    damaged_at: tuple[int, ...]
+    end_offset: int
+    clean_end: bool
+    """True when the recording was closed properly (an END record was found last)."""
+
+
+def encode_record(kind: int, host_t_s: float, payload: bytes) -> bytes:
+    head = _HEAD.pack(RECORD_MARK, kind, len(payload), host_t_s)
+    return head + payload + _CRC.pack(zlib.crc32(payload, zlib.crc32(head)))
+
+
+class RecordingWriter:
+    """Writes one recording. Not thread-safe: the pipeline's writer thread owns it."""
+
+    def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
+        self.path = Path(path)
+        self._f: BinaryIO = open(self.path, "wb")
+        self._t0 = time.monotonic()
+        self.bytes_recorded = 0
+        self.chunks = 0
+        self._f.write(MAGIC)
+        header = {"format": "sensor-fusion-studio recording", "version": 1,
+                  "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **header}
+        self._f.write(encode_record(HEADER, 0.0, json.dumps(header, default=str).encode("utf-8")))
+        self.flush()
+
+    def relative(self, host_t_s: float | None) -> float:
+        return (host_t_s if host_t_s is not None else time.monotonic()) - self._t0
+
+    def write_data(self, host_t_s: float | None, chunk: bytes) -> None:
+        for i in range(0, len(chunk), MAX_RECORD_BYTES):
+            self._f.write(encode_record(DATA, self.relative(host_t_s), chunk[i:i + MAX_RECORD_BYTES]))
+        self.bytes_recorded += len(chunk)
+        self.chunks += 1
+
+    def write_mark(self, host_t_s: float | None, info: dict[str, Any]) -> None:
+        self._f.write(encode_record(MARK, self.relative(host_t_s), json.dumps(info, default=str).encode("utf-8")))
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        if self._f.closed:
+            return
+        self._f.write(encode_record(END, self.relative(None), b"{}"))
+        self._f.flush()
+        self._f.close()
+
+
+def is_recording(path: str | Path) -> bool:
+    with open(path, "rb") as f:
+        return f.read(len(MAGIC)) == MAGIC
+
+
+def iter_records(path: str | Path, report: list | None = None) -> Iterator[Record]:
+    """Every intact record of a recording; damaged stretches are skipped (appended to `report` at the end)."""
+    data = Path(path).read_bytes()
+    if not data.startswith(MAGIC):
+        raise ValueError(f"{path} is not a studio recording (no {MAGIC!r} at the start)")
+    pos, n = len(MAGIC), 0
+    damaged: list[int] = []
+    damaged_bytes = 0
+    clean_end = False
+    end = len(data)
+    while pos < end:
+        if pos + _HEAD.size + _CRC.size > end:
+            damaged.append(pos)
+            damaged_bytes += end - pos
+            break
+        mark, kind, length, host_t_s = _HEAD.unpack_from(data, pos)
+        stop = pos + _HEAD.size + length
+        ok = (mark == RECORD_MARK and length <= MAX_RECORD_BYTES and stop + _CRC.size <= end
+              and _CRC.unpack_from(data, stop)[0] == zlib.crc32(data[pos + _HEAD.size:stop],
+                                                                 zlib.crc32(data[pos:pos + _HEAD.size])))
+        if not ok:
+            nxt = data.find(RECORD_MARK, pos + 1)
+            nxt = end if nxt < 0 else nxt
+            damaged.append(pos)
+            damaged_bytes += nxt - pos
+            pos = nxt
+            continue
+        yield Record(kind, host_t_s, data[pos + _HEAD.size:stop], pos)
+        n += 1
+        clean_end = kind == END
+        pos = stop + _CRC.size
+    if report is not None:
+        report.append(ReadReport(n, damaged_bytes, tuple(damaged), pos, clean_end))
+
+
+def read_header(path: str | Path) -> dict[str, Any]:
+    for record in iter_records(path):
+        if record.kind == HEADER:
+            return record.json()
+        break
+    return {}
+
+
+def iter_file_chunks(path: Path, report: list | None = None) -> Iterator[tuple[float | None, bytes]]:
+    """(host time, raw chunk) pairs of a recording, or of a plain raw-byte file (host time None)."""
+    if is_recording(path):
+        for record in iter_records(path, report):
+            if record.kind == DATA:
+                yield record.host_t_s, record.payload
+        return
+    with open(path, "rb") as f:
+        while chunk := f.read(RAW_CHUNK_BYTES):
+            yield None, chunk

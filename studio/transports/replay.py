@@ -1,0 +1,97 @@
+"""replay:// — a recording's byte stream, with its original pacing or as fast as it is read.
+
+URL: replay://PATH?speed=1 (real time; 2 = twice as fast) or speed=max. A relative PATH is
+relative to the working directory (replay://session.sfr, replay:///abs/path.sfr). The end of the
+recording closes the transport (TransportClosed), as an unplugged board would; `loop=1` starts
+over instead.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from studio.recording import DATA, HEADER, iter_records, read_header
+from studio.transports import split_url
+from studio.transports.base import EndOfStream, TransportClosed, TransportError, TransportInfo
+
+
+class ReplayTransport:
+    """Plays the data records of a recording; `header` is the recording's header."""
+
+    def __init__(self, url: str) -> None:
+        location, query = split_url(url)
+        self.path = Path(location)
+        if not self.path.exists():
+            raise TransportError(f"replay://: {self.path} does not exist")
+        speed = query.get("speed", "1")
+        try:
+            self.speed: float | None = None if speed == "max" else float(speed)
+        except ValueError:
+            raise TransportError(f"replay://: speed must be a number or 'max', not {speed!r}") from None
+        if self.speed is not None and self.speed <= 0:
+            raise TransportError("replay://: speed must be positive")
+        self.loop = query.get("loop", "0") in ("1", "true", "yes")
+        try:
+            self.header = read_header(self.path)
+            self._records = [r for r in iter_records(self.path) if r.kind in (DATA, HEADER)]
+        except ValueError as exc:
+            raise TransportError(f"replay://: {exc}") from None
+        self._records = [r for r in self._records if r.kind == DATA]
+        self.dialect_hint = self.header.get("dialect")
+        self.info = TransportInfo(url=url, kind="replay", description=f"Replay of {self.path.name}")
+        self._index = 0
+        self._start: float | None = None
+        self._pending = b""
+        self._closed = False
+
+    @property
+    def duration_s(self) -> float:
+        return self._records[-1].host_t_s - self._records[0].host_t_s if self._records else 0.0
+
+    @property
+    def position(self) -> float:
+        """Fraction of the data records played (0..1)."""
+        return self._index / len(self._records) if self._records else 1.0
+
+    def seek(self, fraction: float) -> None:
+        """Continues from `fraction` (0..1) of the recording; pacing restarts from there."""
+        self._index = max(0, min(len(self._records), int(fraction * len(self._records))))
+        self._start = None
+        self._pending = b""
+
+    def _due(self, record) -> bool:
+        if self.speed is None:
+            return True
+        t0 = self._records[0].host_t_s
+        if self._start is None:
+            self._start = time.monotonic() - (record.host_t_s - t0) / self.speed
+        return time.monotonic() - self._start >= (record.host_t_s - t0) / self.speed
+
+    def read(self, max_bytes: int = 4096, timeout_s: float = 0.1) -> bytes:
+        if self._closed:
+            raise TransportClosed("replay closed")
+        deadline = time.monotonic() + timeout_s
+        while not self._pending:
+            if self._index >= len(self._records):
+                if self.loop and self._records:
+                    self.seek(0.0)
+                    continue
+                raise EndOfStream(f"end of recording {self.path.name}")
+            record = self._records[self._index]
+            if self._due(record):
+                self._pending = record.payload
+                self._index += 1
+                break
+            now = time.monotonic()
+            if now >= deadline:
+                return b""
+            time.sleep(min(0.005, deadline - now))
+        out, self._pending = self._pending[:max_bytes], self._pending[max_bytes:]
+        return out
+
+    def write(self, data: bytes) -> None:
+        """A recording cannot take commands; they are dropped (the board is not there)."""
+
+    def close(self) -> None:
+        self._closed = True

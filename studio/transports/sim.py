@@ -1,0 +1,128 @@
+"""sim:// — the simulated board as a transport, speaking any dialect at its own pace.
+
+Query options: profile (see studio.simulator.PROFILES, default tumble), seed (default 0),
+rate (Hz, default 100), dialect (native, nxp or motioncal; default native), speed (1 = real
+time, a number = that many times real time, max = as fast as read() is called).
+"""
+
+from __future__ import annotations
+
+import collections
+import importlib
+import threading
+import time
+
+from studio.simulator.board import PROFILES, BoardParams, SimBoard
+from studio.transports import split_url
+from studio.transports.base import TransportClosed, TransportError, TransportInfo
+
+EMULATORS: dict[str, str] = {
+    "native": "studio.simulator.emulate_native:NativeEmulator",
+    "nxp": "studio.simulator.emulate_nxp:NxpEmulator",
+    "motioncal": "studio.simulator.emulate_motioncal:MotionCalEmulator",
+}
+
+HELLO_PERIOD_S = 1.0
+"""Boards re-announce themselves so that a reader attaching late learns the scales within 1 s."""
+
+
+def make_emulator(dialect: str):
+    try:
+        target = EMULATORS[dialect]
+    except KeyError:
+        raise TransportError(f"sim:// cannot speak {dialect!r}; choose one of {', '.join(EMULATORS)}") from None
+    module_name, _, class_name = target.partition(":")
+    return getattr(importlib.import_module(module_name), class_name)()
+
+
+def _number(query: dict[str, str], key: str, default: float, cast=float):
+    if key not in query:
+        return default
+    try:
+        return cast(query[key])
+    except ValueError:
+        raise TransportError(f"sim://: {key}={query[key]!r} is not a number") from None
+
+
+class SimTransport:
+    """Generates the board's bytes on demand; `board` exposes the simulator (and its truth)."""
+
+    def __init__(self, url: str = "sim://") -> None:
+        _, query = split_url(url)
+        profile = query.get("profile", "tumble")
+        if profile not in PROFILES:
+            raise TransportError(f"sim://: unknown profile {profile!r}; choose one of {', '.join(PROFILES)}")
+        speed_text = query.get("speed", "1")
+        self.speed: float | None = None if speed_text == "max" else _number(query, "speed", 1.0)
+        if self.speed is not None and self.speed <= 0:
+            raise TransportError("sim://: speed must be positive or 'max'")
+        try:
+            params = BoardParams(profile=profile, seed=_number(query, "seed", 0, int),
+                                 rate_hz=_number(query, "rate", 100.0))
+            self.board = SimBoard(params)
+        except ValueError as exc:
+            raise TransportError(f"sim://: {exc}") from None
+        self.dialect = query.get("dialect", "native")
+        self.emulator = make_emulator(self.dialect)
+        self.dialect_hint: str | None = self.dialect
+        self.info = TransportInfo(url=url, kind="sim", description=f"Simulated board ({profile}, {self.dialect})")
+        self._lock = threading.Lock()
+        self._pending = bytearray()
+        self._closed = False
+        self._start_host_s: float | None = None
+        self._sent = 0
+        self._last_hello_board_s = -HELLO_PERIOD_S
+        self.readings_sent = 0
+        self.last_reading = None
+        self.truth_history: collections.deque = collections.deque(maxlen=int(10 * self.board.params.rate_hz))
+        """(host monotonic s, board-to-ENU truth quaternion) of the last 10 s of readings, for checking views."""
+
+    def _hello(self) -> bytes:
+        return self.emulator.hello(self.board.params.name, self.board.params.rate_hz, self.board.sensor_params.scales)
+
+    def _due_samples(self) -> int:
+        if self.speed is None:
+            return 1
+        if self._start_host_s is None:
+            self._start_host_s = time.monotonic()
+        elapsed_board_s = (time.monotonic() - self._start_host_s) * self.speed
+        return int(elapsed_board_s * self.board.params.rate_hz) + 1 - self._sent
+
+    def _generate(self, n: int) -> None:
+        for _ in range(max(0, n)):
+            reading = self.board.step()
+            if reading.t_s - self._last_hello_board_s >= HELLO_PERIOD_S:
+                self._pending += self._hello()
+                self._last_hello_board_s = reading.t_s
+            self._pending += self.emulator.encode(reading)
+            self.last_reading = reading
+            self.truth_history.append((time.monotonic(), reading.truth_quat_wxyz))
+            self._sent += 1
+            self.readings_sent += 1
+
+    def read(self, max_bytes: int = 4096, timeout_s: float = 0.1) -> bytes:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                if self._closed:
+                    raise TransportClosed("sim:// is closed")
+                if not self._pending:
+                    self._generate(self._due_samples())
+                if self._pending:
+                    out = bytes(self._pending[:max_bytes])
+                    del self._pending[:max_bytes]
+                    return out
+            now = time.monotonic()
+            if now >= deadline:
+                return b""
+            time.sleep(min(deadline - now, 0.5 / self.board.params.rate_hz))
+
+    def write(self, data: bytes) -> None:
+        with self._lock:
+            if self._closed:
+                raise TransportClosed("sim:// is closed")
+            self._pending += self.emulator.on_host_bytes(bytes(data))
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True

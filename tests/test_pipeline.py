@@ -1,0 +1,150 @@
+"""The pipeline's reader thread: samples to snapshots, commands, listeners, and lost links."""
+
+import time
+
+import pytest
+
+from firmware_protocol.errors import DecodeError
+from studio.pipeline import Command, Listener, Pipeline, PipelineParams
+from studio.samples import BoardInfo, Sample
+from studio.transports.base import TransportClosed, TransportError, TransportInfo
+
+
+class ScriptedDevice:
+    """A device whose poll() plays a script of item lists; raises TransportClosed at the end."""
+
+    def __init__(self, batches, close_at_end=True):
+        self.batches = list(batches)
+        self.close_at_end = close_at_end
+        self.taps = []
+        self.written = []
+        self.closed = False
+        self.transport = type("T", (), {"info": TransportInfo("test://", "test")})()
+
+    dialect = "test"
+
+    def poll(self, timeout_s=0.05):
+        if self.batches:
+            batch = self.batches.pop(0)
+            for tap in self.taps:
+                tap(time.monotonic(), b"raw")
+            return batch
+        if self.close_at_end:
+            raise TransportClosed("unplugged")
+        time.sleep(timeout_s)
+        return []
+
+    def write(self, data):
+        self.written.append(data)
+
+    def stats(self):
+        return {"bytes": 3, "messages": 1, "errors": 0}
+
+    def close(self):
+        self.closed = True
+
+
+def _samples(n, t0=0.0):
+    return [Sample(t0 + i * 0.01, accel_g=(0.0, 0.0, 1.0), mag_ut=(0.0, 20.0, -40.0), host_t_s=time.monotonic())
+            for i in range(n)]
+
+
+def _wait(predicate, timeout_s=5.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_samples_reach_the_snapshot_with_orientation_and_chart():
+    device = ScriptedDevice([[BoardInfo("test", name="B1", rate_hz=100.0)], _samples(50)], close_at_end=False)
+    pipe = Pipeline(opener=lambda url, dialect: device)
+    pipe.start("test://")
+    try:
+        assert _wait(lambda: pipe.snapshot().samples_total == 50)
+        snap = pipe.snapshot()
+        assert snap.board.name == "B1"
+        assert snap.status.startswith("streaming")
+        o = snap.orientations["ecompass"]
+        assert o.yaw_deg == pytest.approx(0.0, abs=1e-6)
+        assert snap.chart.shape == (50, 15)
+        assert not snap.chart.flags.writeable
+        assert snap.rate_hz == pytest.approx(100.0, rel=0.01)
+        assert snap.mag_raw_ut.shape == (50, 3)
+    finally:
+        pipe.stop()
+
+
+def test_listeners_see_raw_chunks_samples_and_events():
+    seen = {"raw": 0, "samples": 0, "events": []}
+
+    class Recorder(Listener):
+        def on_raw(self, host_t_s, chunk):
+            seen["raw"] += len(chunk)
+
+        def on_sample(self, sample, orientations):
+            seen["samples"] += 1
+
+        def on_event(self, item):
+            seen["events"].append(item)
+
+    err = DecodeError("crc", "bad CRC")
+    device = ScriptedDevice([_samples(5), [err]], close_at_end=False)
+    pipe = Pipeline(opener=lambda url, dialect: device)
+    pipe.subscribe(Recorder())
+    pipe.start("test://")
+    try:
+        assert _wait(lambda: seen["samples"] == 5 and seen["events"])
+        assert seen["raw"] == 6
+        assert pipe.snapshot().errors_total == 1
+        assert pipe.snapshot().last_error == "bad CRC"
+    finally:
+        pipe.stop()
+
+
+def test_commands_change_algorithm_and_frame_and_bad_ones_are_rejected():
+    device = ScriptedDevice([_samples(5)], close_at_end=False)
+    pipe = Pipeline(opener=lambda url, dialect: device)
+    pipe.start("test://")
+    try:
+        pipe.post(Command("select_frame", {"frame": "nonsense"}))
+        assert _wait(lambda: (pipe.snapshot().last_error or "").startswith("select_frame"))
+        pipe.post(Command("write", {"data": b"RST "}))
+        assert _wait(lambda: device.written == [b"RST "])
+        pipe.post(Command("no_such_command"))
+        assert _wait(lambda: "unknown command" in (pipe.snapshot().last_error or ""))
+    finally:
+        pipe.stop()
+
+
+def test_a_lost_link_is_reopened_and_streaming_resumes():
+    devices = [ScriptedDevice([_samples(10)]), ScriptedDevice([_samples(10, t0=5.0)], close_at_end=False)]
+    opened = []
+
+    def opener(url, dialect):
+        opened.append(url)
+        if len(opened) == 2:
+            raise TransportError("port busy")  # the first retry fails, the next succeeds
+        return devices.pop(0)
+
+    pipe = Pipeline(PipelineParams(reconnect_initial_s=0.01), opener=opener)
+    pipe.start("test://")
+    try:
+        assert _wait(lambda: pipe.snapshot().samples_total == 20)
+        assert len(opened) == 3
+    finally:
+        pipe.stop()
+
+
+def test_a_device_that_cannot_open_reports_why_in_the_status():
+    def opener(url, dialect):
+        raise TransportError("permission denied: add yourself to the dialout group")
+
+    pipe = Pipeline(PipelineParams(reconnect_initial_s=0.01, reconnect_max_s=0.02), opener=opener)
+    pipe.start("serial:///dev/ttyNOPE")
+    try:
+        assert _wait(lambda: "permission denied" in pipe.snapshot().status)
+    finally:
+        pipe.stop()
