@@ -202,7 +202,7 @@ class Pipeline:
         assert self._url is not None
         try:
             device = self._opener(self._url, self._dialect_request)
-        except TransportError as exc:
+        except (TransportError, ValueError, ImportError) as exc:  # a bad URL or dialect is not fatal: say why
             self._set_status(f"cannot open {self._url}: {exc}")
             with self._lock:
                 self._last_error = str(exc)

@@ -38,6 +38,12 @@ class StudioApp:
         self.periods_s = {"pose": 1.0 / pose_hz, "chart": 1.0 / chart_hz, "panel": 1.0 / panel_hz}
         self._stop = threading.Event()
 
+        @self.server.on_client_connect
+        def _(client: viser.ClientHandle) -> None:
+            # A view from the south-east, above the desk: the board fills the view, north points away.
+            client.camera.position = (0.9, -1.5, 1.1)
+            client.camera.look_at = (0.0, 0.0, 0.0)
+
     @property
     def url(self) -> str:
         return f"http://{self.host}:{self.port}/"

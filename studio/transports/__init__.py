@@ -23,7 +23,8 @@ SCHEMES: dict[str, str] = {
     "replay": "studio.transports.replay:ReplayTransport",
 }
 
-_BARE_SERIAL = re.compile(r"^(/dev/|COM\d+$|\\\\\.\\)", re.IGNORECASE)
+_BARE_SERIAL = re.compile(r"^(/|COM\d+$|\\\\\.\\)", re.IGNORECASE)
+"""An absolute path (/dev/ttyACM0, /dev/serial/by-id/...), COM3, or \\.\COM12 is a serial port."""
 
 
 def scheme_of(url: str) -> str:

@@ -18,7 +18,6 @@ class TransportClosed(TransportError):
     """The link went away (cable unplugged, port closed, end of a replay)."""
 
 
-@dataclass(frozen=True, slots=True)
 class EndOfStream(TransportClosed):
     """A finite source (a replay) has delivered everything: nothing to reconnect to."""
 
