@@ -24,7 +24,7 @@ SCHEMES: dict[str, str] = {
 }
 
 _BARE_SERIAL = re.compile(r"^(/|COM\d+$|\\\\\.\\)", re.IGNORECASE)
-"""An absolute path (/dev/ttyACM0, /dev/serial/by-id/...), COM3, or \\.\COM12 is a serial port."""
+r"""An absolute path (/dev/ttyACM0, /dev/serial/by-id/...), COM3, or \\.\COM12 is a serial port."""
 
 
 def scheme_of(url: str) -> str:

@@ -1,0 +1,155 @@
+"""Per-board calibration files: one JSON file per board id, one section per calibration kind, with history.
+
+File layout (`<store>/<board_key>.json`, UTF-8):
+
+    {
+      "format": "sensor-fusion-studio calibration",
+      "version": 1,
+      "board": "<board key>",
+      "sections": {
+        "magnetic": {"current": {...}, "history": [{...}, ...]},
+        "accel":    {"current": {...}, "history": [...]}
+      }
+    }
+
+Each stored object is the section owner's `to_json()` plus `saved_utc`. The magnetic one states its
+convention ("mag_cal = invW · (mag_raw − V)"), units, model, quality figures, date and point count; the
+accelerometer calibration (studio/calibration/accel.py) uses its own section through the same
+`load_section`/`save_section` calls. History keeps the previous `history_limit` entries, newest last.
+
+The store directory is a parameter; the default is $STUDIO_CAL_DIR, else
+~/.config/sensor-fusion-studio/calibrations/ (XDG_CONFIG_HOME respected). Writes go to a temporary file
+that is renamed over the old one, so a crash never leaves half a file. Unreadable files are reported as
+errors (values), not exceptions, by `load_*`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from studio.calibration.magnetic import UNITS, MagCalibration
+
+FORMAT = "sensor-fusion-studio calibration"
+VERSION = 1
+MAGNETIC = "magnetic"
+HISTORY_LIMIT = 20
+
+
+def default_store_dir() -> Path:
+    """$STUDIO_CAL_DIR, else $XDG_CONFIG_HOME (or ~/.config)/sensor-fusion-studio/calibrations."""
+    env = os.environ.get("STUDIO_CAL_DIR")
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "sensor-fusion-studio" / "calibrations"
+
+
+def _safe_key(board_key: str) -> str:
+    key = "".join(c if c.isalnum() or c in "-_." else "_" for c in str(board_key)).strip(".")
+    return key or "board"
+
+
+def board_file(board_key: str, store_dir: str | Path | None = None) -> Path:
+    return Path(store_dir if store_dir is not None else default_store_dir()) / f"{_safe_key(board_key)}.json"
+
+
+def _read(path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    if not path.exists():
+        return None, None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return None, f"{path}: unreadable calibration file ({exc.__class__.__name__}: {exc})"
+    if not isinstance(doc, dict) or not isinstance(doc.get("sections", {}), dict):
+        return None, f"{path}: not a calibration file"
+    return doc, None
+
+
+def load_section(board_key: str, section: str, store_dir: str | Path | None = None
+                 ) -> tuple[dict[str, Any] | None, str | None]:
+    """(the section's current object, error): (None, None) when nothing is stored for it."""
+    doc, err = _read(board_file(board_key, store_dir))
+    if doc is None:
+        return None, err
+    sec = doc.get("sections", {}).get(section)
+    if not isinstance(sec, dict) or not isinstance(sec.get("current"), dict):
+        return None, None
+    return dict(sec["current"]), None
+
+
+def load_history(board_key: str, section: str, store_dir: str | Path | None = None) -> list[dict[str, Any]]:
+    """Earlier objects of a section, oldest first (empty when none or unreadable)."""
+    doc, _ = _read(board_file(board_key, store_dir))
+    if doc is None:
+        return []
+    sec = doc.get("sections", {}).get(section)
+    hist = sec.get("history", []) if isinstance(sec, dict) else []
+    return [dict(h) for h in hist if isinstance(h, dict)]
+
+
+def save_section(board_key: str, section: str, value: dict[str, Any], store_dir: str | Path | None = None,
+                 history_limit: int = HISTORY_LIMIT) -> Path:
+    """Stores `value` as the section's current object; the previous one moves to the history.
+
+    Other sections are kept as they are. An unreadable existing file is moved aside to `*.bad` rather
+    than overwritten silently. Raises OSError only when the directory cannot be written.
+    """
+    path = board_file(board_key, store_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc, err = _read(path)
+    if err is not None:
+        os.replace(path, path.with_suffix(".json.bad"))
+        doc = None
+    doc = doc or {}
+    doc.update({"format": FORMAT, "version": VERSION, "board": str(board_key)})
+    sections = doc.setdefault("sections", {})
+    sec = sections.get(section) if isinstance(sections.get(section), dict) else {}
+    history = [h for h in sec.get("history", []) if isinstance(h, dict)]
+    if isinstance(sec.get("current"), dict):
+        history.append(sec["current"])
+    entry = dict(value)
+    entry["saved_utc"] = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    sections[section] = {"current": entry, "history": history[-history_limit:] if history_limit > 0 else []}
+    fd, tmp = tempfile.mkstemp(prefix=".cal-", suffix=".json", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=2, ensure_ascii=False)
+            f.write("\n")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def save_magnetic(board_key: str, cal: MagCalibration, store_dir: str | Path | None = None) -> Path:
+    """Saves an accepted magnetic calibration (call on accept)."""
+    value = cal.to_json()
+    value["units"] = dict(UNITS)
+    return save_section(board_key, MAGNETIC, value, store_dir)
+
+
+def load_magnetic(board_key: str, store_dir: str | Path | None = None) -> tuple[MagCalibration | None, str | None]:
+    """(the stored magnetic calibration, error) for a board (call at connect)."""
+    obj, err = load_section(board_key, MAGNETIC, store_dir)
+    if obj is None:
+        return None, err
+    try:
+        return MagCalibration.from_json(obj), None
+    except ValueError as exc:
+        return None, f"{board_file(board_key, store_dir)}: {exc}"
+
+
+def magnetic_history(board_key: str, store_dir: str | Path | None = None) -> list[MagCalibration]:
+    out = []
+    for obj in load_history(board_key, MAGNETIC, store_dir):
+        try:
+            out.append(MagCalibration.from_json(obj))
+        except ValueError:
+            continue
+    return out
