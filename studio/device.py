@@ -19,14 +19,23 @@ RawTap = Callable[[float, bytes], None]
 """Called with (host monotonic time in s, chunk) for every chunk read: the recorder's tap."""
 
 
-def decoder_for(dialect: str | None, transport: Transport | None = None, **options: Any) -> Decoder:
+SAMPLE_OPTIONS: dict[str, Any] = {"board_axes": True, "blank_unused": True, "uni_samples": True}
+"""Decoder options for feeding calibration and fusion: NXP values turned back into board axes (the
+firmware sends its frame's device axes), unused sensors sent as zeros made None, and MotionCal `Uni:`
+lines used when a stream has no `Raw:` lines. `studio decode` leaves them off to show the wire as is."""
+
+
+def decoder_for(dialect: str | None, transport: Transport | None = None, for_samples: bool = True,
+                **options: Any) -> Decoder:
     """The decoder for an explicit dialect, the transport's known dialect, or auto-detection."""
     name = dialect if dialect not in (None, "auto") else (transport.dialect_hint if transport else None)
+    if for_samples:
+        options = {**SAMPLE_OPTIONS, **options}
     if name in (None, "auto"):
         from studio.dialects.auto import AutoDecoder
 
         return AutoDecoder(**options)
-    return make_decoder(name, **options)
+    return make_decoder(name, ignore_unknown=True, **options)
 
 
 class Device:
@@ -81,6 +90,8 @@ def decode_bytes_stream(chunks: Iterator[tuple[float | None, bytes]], dialect: s
     decoder = decoder_for(dialect)
     for host_t_s, chunk in chunks:
         yield from decoder.feed(chunk, host_t_s)
+    if hasattr(decoder, "flush"):
+        yield from decoder.flush()
 
 
 def decode_file(path: str | Path, dialect: str | None = None) -> list[DecodedItem]:

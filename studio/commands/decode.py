@@ -32,11 +32,13 @@ def _items_from_file(path: Path, dialect: str) -> tuple[Iterator, object]:
 
     if dialect == "auto" and is_recording(path):
         dialect = read_header(path).get("dialect") or "auto"
-    decoder = decoder_for(dialect)
+    decoder = decoder_for(dialect, for_samples=False)
 
     def gen():
         for host_t_s, chunk in iter_file_chunks(path):
             yield from decoder.feed(chunk, host_t_s)
+        if hasattr(decoder, "flush"):
+            yield from decoder.flush()  # a stream shorter than the detection window is decided here
 
     return gen(), decoder
 
@@ -58,7 +60,11 @@ def _items_from_device(url: str, dialect: str, duration_s: float) -> tuple[Itera
     from studio.device import Device
     from studio.transports.base import TransportClosed
 
-    device = Device.open(url, None if dialect == "auto" else dialect)
+    from studio.device import decoder_for
+    from studio.transports import open_transport
+
+    transport = open_transport(url)
+    device = Device(transport, decoder_for(None if dialect == "auto" else dialect, transport, for_samples=False))
 
     def gen():
         deadline = time.monotonic() + duration_s
