@@ -22,7 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", default="jsonl", choices=("jsonl", "csv"), help="output format (default jsonl)")
     p.add_argument("--limit", type=int, default=None, help="stop after N decoded messages")
     p.add_argument("--duration", type=float, default=10.0, help="seconds to read from a live device (default 10)")
-    p.add_argument("--hid-descriptor", metavar="DESC", help="HID report descriptor file (binary or hex) for --dialect hid")
+    p.add_argument("--hid-descriptor", metavar="DESC",
+                   help="HID report descriptor file (binary or hex): SOURCE is then hex text, one input report per "
+                        "line (report ID first when the descriptor uses IDs). Recordings of hid:// carry their own.")
     p.add_argument("-o", "--output", help="write here instead of stdout")
 
 
@@ -89,9 +91,9 @@ def run(args: argparse.Namespace) -> int:
 
     source = Path(args.source)
     try:
-        if args.dialect == "hid":
-            if not args.hid_descriptor:
-                return fail("--dialect hid needs --hid-descriptor DESC (the report descriptor, binary or hex)")
+        if args.hid_descriptor:
+            if args.dialect not in ("hid", "auto"):
+                return fail("--hid-descriptor goes with --dialect hid")
             items, decoder = _items_from_hid(source, args.hid_descriptor)
         elif source.exists():
             items, decoder = _items_from_file(source, args.dialect)

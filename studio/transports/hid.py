@@ -178,12 +178,19 @@ def list_hid_devices(enumerate_fn: Callable[..., list[dict[str, Any]]] | None = 
     return out
 
 
+def _node_access(path: str) -> bool | None:
+    """Whether this user may read and write a /dev node (None: not a device node we can check)."""
+    if not path.startswith("/dev/") or not os.path.exists(path):
+        return None
+    return os.access(path, os.R_OK | os.W_OK)
+
+
 def _explain_open_failure(spec: HidUrl, entry: dict[str, Any] | None, exc: Exception) -> str:
     ident = f"{spec.vid:04x}:{spec.pid:04x}" + (f"/{spec.serial}" if spec.serial else "")
     path = entry.get("path") if entry else None
     if isinstance(path, (bytes, bytearray)):
         path = path.decode("utf-8", "replace")
-    if path and str(path).startswith("/dev/") and os.path.exists(path) and not os.access(path, os.R_OK | os.W_OK):
+    if path and _node_access(str(path)) is False:
         return f"permission denied on {path} (HID {ident}): " + UDEV_HINT % (spec.vid, spec.pid)
     text = str(exc) or type(exc).__name__
     hint = ("another program may hold it open exclusively (the NXP Toolbox, a browser WebHID tab, "
@@ -208,6 +215,7 @@ class HidTransport:
         """Things that did not stop the open (a sensor that refused a feature report...)."""
         self.stats: dict[str, int] = {"reports": 0, "framing_errors": 0, "bytes": 0}
         self._closed = False
+        self._failure: TransportClosed | None = None
         self._pending = bytearray()
         spec = self.spec
         entry = self._choose_entry(enumerate_fn)
@@ -384,16 +392,20 @@ class HidTransport:
 
     # ------------------------------------------------------------------ the byte pipe
     def read(self, max_bytes: int = 4096, timeout_s: float = 0.1) -> bytes:
-        if self._closed:
+        if self._closed and self._failure is None:
             raise TransportClosed(f"{self.url} is closed")
+        if self._failure is not None and not self._pending:
+            raise self._failure
         timeout_ms = max(1, int(round(timeout_s * 1000))) if timeout_s > 0 else 0
         first = True
-        while len(self._pending) < max_bytes:
+        while len(self._pending) < max_bytes and self._failure is None:
             report = self._read_report(timeout_ms if first and not self._pending else 0)
             first = False
             if not report:
                 break
             self._pending += self._unwrap(report)
+        if self._failure is not None and not self._pending:
+            raise self._failure
         out = bytes(self._pending[:max_bytes])
         del self._pending[:max_bytes]
         self.stats["bytes"] += len(out)
@@ -403,8 +415,10 @@ class HidTransport:
         try:
             data = self._dev.read(self._read_len, timeout_ms) if timeout_ms > 0 else self._dev.read(self._read_len)
         except (OSError, IOError, ValueError) as exc:
+            # hidapi raises OSError("read error") on unplug; bytes already read this call are still returned
             self._close_device()
-            raise TransportClosed(f"HID device {self.spec.vid:04x}:{self.spec.pid:04x} went away ({exc})") from None
+            self._failure = TransportClosed(f"HID device {self.spec.vid:04x}:{self.spec.pid:04x} went away ({exc})")
+            return b""
         if data is None:
             return b""
         return bytes(data)
