@@ -211,8 +211,8 @@ class Pipeline:
         with self._lock:
             self._device = device
         self._set_status(f"waiting for data on {self._url}")
-        if self._reconnects:
-            self._handle(Event("link", fields={"state": "reconnected", "url": self._url}))
+        state = "reconnected" if self._reconnects else "open"
+        self._handle(Event("link", fields={"state": state, "url": self._url, "dialect": device.dialect}))
         return True
 
     def _close_device(self) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from studio.recording import DATA, HEADER, iter_records, read_header
+from studio.recording import DATA, MARK, iter_records, read_header
 from studio.transports import split_url
 from studio.transports.base import EndOfStream, TransportClosed, TransportError, TransportInfo
 
@@ -34,11 +34,11 @@ class ReplayTransport:
         self.loop = query.get("loop", "0") in ("1", "true", "yes")
         try:
             self.header = read_header(self.path)
-            self._records = [r for r in iter_records(self.path) if r.kind in (DATA, HEADER)]
+            records = [r for r in iter_records(self.path) if r.kind in (DATA, MARK)]
         except ValueError as exc:
             raise TransportError(f"replay://: {exc}") from None
-        self._records = [r for r in self._records if r.kind == DATA]
-        self.dialect_hint = self.header.get("dialect")
+        self._records = [r for r in records if r.kind == DATA]
+        self.dialect_hint = self.header.get("dialect") or _dialect_from_marks(records)
         self.info = TransportInfo(url=url, kind="replay", description=f"Replay of {self.path.name}")
         self._index = 0
         self._start: float | None = None
@@ -95,3 +95,13 @@ class ReplayTransport:
 
     def close(self) -> None:
         self._closed = True
+
+
+def _dialect_from_marks(records) -> str | None:
+    """The dialect the recording session's device layer used, from its link marks (None: auto-detect)."""
+    for record in records:
+        if record.kind == MARK:
+            dialect = record.json().get("link", {}).get("dialect")
+            if dialect and dialect != "auto":
+                return dialect
+    return None

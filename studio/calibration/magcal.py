@@ -1,0 +1,481 @@
+"""The live magnetic calibrator: a buffer that keeps coverage, fits that grow with the data, NXP acceptance.
+
+What it corrects. A magnetometer on a board reads m = W·b + V + noise: `b` the earth field rotated into
+the board (≈25–65 µT), `V` the hard iron of magnets, speakers and magnetised steel on the board (up to
+≈1000 µT in a phone), `W` the soft iron of nearby ferrous metal and the sensor's own gains and cross-axis
+terms. Turning the board moves `m` over an ellipsoid; fitting it gives mag_cal = invW·(m − V) on a sphere
+of radius B.
+
+State machine (every transition goes through `_enter`):
+
+    COLLECTING ──(enough points for the 4-element model)──► FITTING ──(a fit passes acceptance)──► VALID
+         ▲                                                                                          │
+         └────────────────────────────── reset() ◄──────────────────────────────────────────────────┘
+
+- COLLECTING: fewer active points than the 4-element model needs; no calibration yet.
+- FITTING: fits are being tried, none has been accepted.
+- VALID: a calibration is in use (its model is 4, 7 or 10). Refits continue as data arrives; a rejected
+  refit leaves the last good calibration in place. A calibration loaded from the store starts here.
+
+Per step (at most one fit attempt, never on the `add` path):
+1. The fit error of the calibration in use ages (e-folding time `fit_error_aging_s`), so that one lucky
+   fit cannot lock out later ones (NXP ages it, MotionCal ×1.02 per run).
+2. The model is the highest one that both the point count (`min_points_*`) and the coverage allow:
+   the cloud's principal spreads (`min_spread_ratio_*`: turning about one axis leaves one spread near the
+   noise) and the MotionCal gap figure (`max_gaps_pct_*`). Each step down is given a reason.
+3. The fit is robust (gross outliers then residual outliers are left out). When it is of a higher order
+   than the model below it, that lower model is fitted to the same points too: the higher one is used
+   only if its fit error is at least `min_improvement_pct` lower ("clearly better") — more parameters
+   always fit a little better, which is not evidence of soft iron.
+4. Acceptance (NXP V7): `min_field_ut` ≤ B ≤ `max_field_ut` and fit ≤ `max_fit_error_pct`; then, with a
+   calibration in use, the trial must have a fit error ≤ the aged one, or be of a higher order with fit ≤
+   `higher_model_fit_pct`.
+5. On acceptance the buffer is re-binned around the new calibration. Outliers are left out of the fit but
+   kept in the buffer, so that a changed environment can take over once it is the majority.
+
+Cost: `add` is O(1) (a few µs). `step` is O(N) for N ≤ `buffer.max_points`; the benchmark measures it
+(about 2–6 ms for 800 points).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from datetime import datetime, timezone
+from enum import Enum
+from typing import Sequence
+
+import numpy as np
+
+from studio.calibration.buffer import BufferParams, BufferStats, MagBuffer
+from studio.calibration.magnetic import (
+    MODELS,
+    MagCalibration,
+    MagFit,
+    MagFitRejection,
+    SolverParams,
+    fit_robust,
+    principal_spread,
+)
+from studio.calibration.quality import EMPTY_QUALITY, REGION_CENTRES, Quality, quality_of, suggest_direction
+
+
+class MagCalState(str, Enum):
+    COLLECTING = "collecting"
+    FITTING = "fitting"
+    VALID = "valid"
+
+
+@dataclass(frozen=True, slots=True)
+class MagCalParams:
+    """Everything the calibrator decides by. Defaults follow NXP V7 where NXP has a value.
+
+    min_points_4/7/10: active points before each model is tried (counts; NXP V7 110/220/330). Lower ones give
+        a first calibration sooner and noisier; higher ones delay each model until the cloud is denser.
+    min_spread_ratio_4/7/10: the thinnest principal spread (std-dev) of the raw cloud over B (default 0.1,
+        0.2, 0.25; a full sphere gives 0.58, a hemisphere 0.29, a 60° cap 0.14, turning about one axis ≈
+        noise/B). Checked before the fit and again against the B the trial found, since an arc also fits a
+        smaller sphere exactly. Raising them demands more varied rotation; lowering them lets planar data
+        through to fits that cannot locate V along the plane's normal.
+    max_gaps_pct_7/10: MotionCal gap figure above which the model is not tried (%, default 80, 50). The
+        10-element model on a small patch of the sphere fits noise: lowering these protects accuracy at the
+        cost of a longer tumble.
+    min_field_ut, max_field_ut: accepted range of the fitted B (µT, NXP V7 10 and 90). The earth field is
+        25–65 µT; a B outside the range means a scale error or a magnet moving with the board.
+    max_fit_error_pct: no fit above this is accepted (%, NXP V7 15).
+    higher_model_fit_pct: a higher-order trial replaces the model in use when its fit error is at most this
+        (%, NXP V7 3.5), even if it is above the aged fit error in use.
+    min_improvement_pct: a higher model must lower the fit error on the same points by at least this share
+        of the lower model's (%, default 10). Raise it to prefer the simpler model more strongly.
+    fit_error_aging_s: e-folding time of the fit error in use (s of sample time, default 60). Shorter lets
+        newer data replace a calibration sooner; longer protects a good calibration from noisier refits.
+    refit_min_changes: buffer changes (stored/merged/retired points) needed before `step` fits again
+        (count, default 20). Lower refits more often for the same information.
+    max_point_age_s: points not refreshed for this long are retired (s of sample time, default 300). This is
+        how a changed environment (a new case, a magnet moved) takes over the buffer; shorter follows changes
+        sooner, but a board left still loses its coverage sooner (the calibration in use stays).
+    rate_hz: assumed sample rate when samples carry no time, for aging (Hz, default 100).
+    models: the models allowed (default all three); `(10,)` forces one model, as `--model 10` does.
+    """
+
+    buffer: BufferParams = field(default_factory=BufferParams)
+    solver: SolverParams = field(default_factory=SolverParams)
+    min_points_4: int = 110
+    min_points_7: int = 220
+    min_points_10: int = 330
+    min_spread_ratio_4: float = 0.1
+    min_spread_ratio_7: float = 0.2
+    min_spread_ratio_10: float = 0.25
+    max_gaps_pct_7: float = 80.0
+    max_gaps_pct_10: float = 50.0
+    min_field_ut: float = 10.0
+    max_field_ut: float = 90.0
+    max_fit_error_pct: float = 15.0
+    higher_model_fit_pct: float = 3.5
+    min_improvement_pct: float = 10.0
+    fit_error_aging_s: float = 60.0
+    refit_min_changes: int = 20
+    max_point_age_s: float = 300.0
+    rate_hz: float = 100.0
+    models: tuple[int, ...] = MODELS
+
+    def min_points(self, model: int) -> int:
+        return {4: self.min_points_4, 7: self.min_points_7, 10: self.min_points_10}[model]
+
+    def min_spread_ratio(self, model: int) -> float:
+        return {4: self.min_spread_ratio_4, 7: self.min_spread_ratio_7, 10: self.min_spread_ratio_10}[model]
+
+    def max_gaps_pct(self, model: int) -> float:
+        return {4: 100.0, 7: self.max_gaps_pct_7, 10: self.max_gaps_pct_10}[model]
+
+
+@dataclass(frozen=True, slots=True)
+class MagCalProgress:
+    """What the page shows while calibrating: state, figures, coverage and plain-language reasons."""
+
+    state: MagCalState
+    model: int | None
+    """Model of the calibration in use (None before the first)."""
+    fit_error_pct: float | None
+    aged_fit_error_pct: float | None
+    gaps_pct: float
+    variance_pct: float
+    wobble_pct: float
+    field_ut: float | None
+    inclination_deg: float | None
+    points: int
+    max_points: int
+    reasons: tuple[str, ...]
+    """Why the last fit was rejected or a lower model chosen, and what to do about it."""
+    region_counts: tuple[int, ...]
+    """Calibrated points per MotionCal region (100), under the calibration in use (or the provisional one)."""
+    suggested_direction: tuple[float, float, float] | None
+    """Unit vector (board axes): turn the board so the field points here next. None: every region is filled."""
+    fits_tried: int
+    fits_accepted: int
+    last_step_ms: float
+    buffer: BufferStats
+    region_centres: tuple[tuple[float, float, float], ...] = REGION_CENTRES
+
+    @property
+    def region_filled(self) -> tuple[bool, ...]:
+        return tuple(c > 0 for c in self.region_counts)
+
+    @property
+    def coverage_pct(self) -> float:
+        """100 − gaps: the number the coverage bar shows."""
+        return max(0.0, 100.0 - self.gaps_pct)
+
+
+def _utc_now() -> str:
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def inclination_deg(calibrated_ut: np.ndarray, accel_g: np.ndarray) -> float | None:
+    """Median dip angle of the field below the horizontal, from calibrated mag and specific-force accel.
+
+    With a specific force (+1 g up at rest), sin δ = −(a·B)/(|a||B|): the field dips below the horizontal
+    in the northern hemisphere (δ > 0). Only readings with |a| within 0.1 g of 1 g count (near rest).
+    """
+    b = np.asarray(calibrated_ut, dtype=float).reshape(-1, 3)
+    a = np.asarray(accel_g, dtype=float).reshape(-1, 3)
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    if not ok.any():
+        return None
+    a, b = a[ok], b[ok]
+    na = np.linalg.norm(a, axis=1)
+    nb = np.linalg.norm(b, axis=1)
+    rest = (np.abs(na - 1.0) < 0.1) & (nb > 0.0)
+    if not rest.any():
+        return None
+    s = -np.einsum("ij,ij->i", a[rest], b[rest]) / (na[rest] * nb[rest])
+    return float(np.degrees(np.arcsin(np.clip(np.median(s), -1.0, 1.0))))
+
+
+class MagCalibrator:
+    """Live magnetic calibration: `add` readings from the reader thread, `step` when there is time."""
+
+    def __init__(self, params: MagCalParams = MagCalParams(), initial: MagCalibration | None = None) -> None:
+        self.params = params
+        self._buffer = MagBuffer(params.buffer)
+        self._initial = initial if initial is not None and initial.is_calibrated else None
+        self.reset()
+
+    # --- the live path ---------------------------------------------------------------------------------
+    def add(self, mag_ut: Sequence[float] | None, accel_g: Sequence[float] | None = None,
+            t_s: float | None = None) -> bool:
+        """Offers one raw reading (µT, board axes) with the accel (g) of the same instant when known.
+
+        O(1): binning and a look at one bin. Returns True when the buffer kept it. Never raises on bad
+        values (NaN, None, spikes are counted in `progress.buffer`).
+        """
+        if isinstance(t_s, (int, float)) and math.isfinite(t_s):
+            self._clock_s = float(t_s)
+        else:
+            self._clock_s += 1.0 / max(self.params.rate_hz, 1e-9)
+        if mag_ut is None:
+            return False
+        return self._buffer.add(mag_ut, accel_g, self._clock_s)
+
+    def add_sample(self, sample) -> bool:
+        """`add` for a `studio.samples.Sample`."""
+        return self.add(sample.mag_ut, sample.accel_g, sample.t_s)
+
+    # --- the bounded work --------------------------------------------------------------------------------
+    def step(self, force: bool = False) -> MagCalProgress:
+        """Does at most one fit attempt (one model, plus the model below it for comparison); O(N).
+
+        Without `force`, nothing is fitted until `refit_min_changes` buffer changes have happened since the
+        last attempt, so calling it often is cheap.
+        """
+        t0 = time.perf_counter()
+        self._age()
+        n = len(self._buffer)
+        due = force or self._buffer.changes - self._changes_at_fit >= self.params.refit_min_changes
+        if due:
+            self._changes_at_fit = self._buffer.changes
+            if n < min(self.params.min_points(m) for m in self.params.models):
+                if self._state is not MagCalState.VALID:
+                    self._enter(MagCalState.COLLECTING)
+                self._provisional_centre()
+                self._reasons = self._collecting_reasons(n)
+                self._refresh_quality()
+            else:
+                if self._state is MagCalState.COLLECTING:
+                    self._enter(MagCalState.FITTING)
+                self._attempt()
+        self._last_step_ms = (time.perf_counter() - t0) * 1e3
+        return self.progress
+
+    # --- results -----------------------------------------------------------------------------------------
+    @property
+    def state(self) -> MagCalState:
+        return self._state
+
+    @property
+    def calibration(self) -> MagCalibration | None:
+        """The last accepted calibration (or the loaded one), None before any."""
+        return self._cal
+
+    @property
+    def last_trial(self) -> MagFit | None:
+        """The most recent finite fit, accepted or not (for display and the CLI's rejected output)."""
+        return self._last_trial
+
+    def points(self) -> np.ndarray:
+        """Raw active points, N×3 µT, oldest first (for the sphere display)."""
+        return self._buffer.points()
+
+    @property
+    def progress(self) -> MagCalProgress:
+        q = self._quality
+        cal = self._cal
+        return MagCalProgress(
+            state=self._state,
+            model=cal.model if cal else None,
+            fit_error_pct=cal.fit_error_pct if cal else None,
+            aged_fit_error_pct=self._aged_fit if cal else None,
+            gaps_pct=q.gaps_pct,
+            variance_pct=q.variance_pct,
+            wobble_pct=q.wobble_pct,
+            field_ut=cal.field_ut if cal else None,
+            inclination_deg=cal.inclination_deg if cal else None,
+            points=len(self._buffer),
+            max_points=self.params.buffer.max_points,
+            reasons=tuple(self._reasons),
+            region_counts=q.region_counts,
+            suggested_direction=suggest_direction(q.region_counts),
+            fits_tried=self._fits_tried,
+            fits_accepted=self._fits_accepted,
+            last_step_ms=self._last_step_ms,
+            buffer=self._buffer.stats,
+        )
+
+    def reset(self) -> None:
+        """Back to COLLECTING with an empty buffer (a loaded calibration, if any, is kept in use)."""
+        self._buffer.clear()
+        self._buffer.recentre((0.0, 0.0, 0.0))
+        self._cal: MagCalibration | None = self._initial
+        self._aged_fit = self._initial.fit_error_pct if self._initial else math.inf
+        self._state = MagCalState.COLLECTING
+        if self._initial is not None:
+            self._state = MagCalState.VALID
+            self._buffer.recentre(self._initial.hard_iron_ut, self._initial.soft_iron_inv)
+        self._reasons: list[str] = []
+        self._quality: Quality = EMPTY_QUALITY
+        self._last_trial: MagFit | None = None
+        self._changes_at_fit = 0
+        self._fits_tried = 0
+        self._fits_accepted = 0
+        self._last_step_ms = 0.0
+        self._clock_s = 0.0
+        """Sample time (s): the samples' t_s, or counted at rate_hz when they carry none."""
+        self._aged_at = 0.0
+
+    # --- internals -----------------------------------------------------------------------------------
+    def _enter(self, state: MagCalState) -> None:
+        """The one place the state changes."""
+        if state is self._state:
+            return
+        if state is MagCalState.VALID and self._cal is None:
+            raise AssertionError("VALID needs a calibration")
+        self._state = state
+
+    def _age(self) -> None:
+        """Grows the fit error in use by exp(Δt/τ) for the sample time since the last call; expires old points."""
+        dt = self._clock_s - self._aged_at
+        self._aged_at = self._clock_s
+        if self._cal is not None and dt > 0.0 and math.isfinite(self._aged_fit):
+            self._aged_fit *= math.exp(dt / max(self.params.fit_error_aging_s, 1e-9))
+        self._buffer.expire(self._clock_s - self.params.max_point_age_s)
+
+    def _collecting_reasons(self, n: int) -> list[str]:
+        need = min(self.params.min_points(m) for m in self.params.models)
+        if n <= 1:
+            return [f"{n} distinct reading(s) so far: turn the board slowly through every orientation"]
+        return [f"collecting: {n} of {need} points needed for a first fit; keep turning the board"]
+
+    def _provisional_centre(self) -> None:
+        """Before any fit, bins are centred on the cloud's mean: crude, but far better than the origin."""
+        if self._cal is not None:
+            return
+        pts = self._buffer.points()
+        if len(pts) >= 2:
+            self._buffer.recentre(np.median(pts, axis=0))
+
+    def _refresh_quality(self, cal: MagCalibration | MagFit | None = None) -> None:
+        cal = cal or self._cal
+        pts = self._buffer.points()
+        if len(pts) == 0:
+            self._quality = EMPTY_QUALITY
+            return
+        if cal is None:
+            centred = pts - np.asarray(self._buffer.centre_ut)
+        else:
+            centred = cal.apply_array(pts)
+        self._quality = quality_of(centred)
+
+    def _spread_reason(self, model: int, spread: tuple[float, float, float], field_ut: float) -> str | None:
+        """Why the cloud is too flat for `model`, judged by its thinnest principal spread against B."""
+        p = self.params
+        ratio = spread[2] / field_ut if field_ut > 0.0 else 0.0
+        if ratio >= p.min_spread_ratio(model):
+            return None
+        if ratio < p.min_spread_ratio_4:
+            return ("only one axis was rotated: the readings lie close to one plane (spread "
+                    f"{spread[2]:.1f} µT across it, field ≈{field_ut:.0f} µT); turn the board about another axis too")
+        return (f"coverage too narrow for the {model}-element model (thinnest spread {ratio:.2f}·B, needs "
+                f"{p.min_spread_ratio(model):.2f}·B): tumble the board through more orientations")
+
+    def _choose_model(self, pts: np.ndarray, quality: Quality) -> tuple[int | None, list[str]]:
+        """The highest allowed model the points can support, with a reason for every step down."""
+        p = self.params
+        reasons: list[str] = []
+        spread = principal_spread(pts)
+        # Before a fit the field is unknown; a full sphere has spread B/√3 on every axis, so √3·σ_max is
+        # an upper bound for B on any cloud (a flat cloud is then judged against too large a B: strict).
+        b_ref = self._cal.field_ut if self._cal else math.sqrt(3.0) * spread[0]
+        for model in sorted(p.models, reverse=True):
+            if len(pts) < p.min_points(model):
+                reasons.append(f"{len(pts)} points: the {model}-element model needs {p.min_points(model)}")
+                continue
+            why = self._spread_reason(model, spread, b_ref)
+            if why:
+                if why not in reasons:
+                    reasons.append(why)
+                continue
+            if quality.gaps_pct > p.max_gaps_pct(model):
+                reasons.append(f"gaps {quality.gaps_pct:.0f} %: the {model}-element model needs at most "
+                               f"{p.max_gaps_pct(model):.0f} %; point the board's missing directions at the "
+                               "field (see the coverage map)")
+                continue
+            return model, reasons
+        return None, reasons
+
+    def _fit(self, pts: np.ndarray, model: int) -> tuple[MagFit | MagFitRejection, np.ndarray]:
+        self._fits_tried += 1
+        return fit_robust(pts, model, self.params.solver)
+
+    def _attempt(self) -> None:
+        p = self.params
+        slots, pts, acc = self._buffer.snapshot()
+        self._refresh_quality()
+        model, reasons = self._choose_model(pts, self._quality)
+        if model is None:
+            self._reasons = reasons or ["no model is allowed"]
+            if self._cal is None:
+                self._provisional_centre()
+            return
+        trial, inliers = self._fit(pts, model)
+        lower_models = [m for m in p.models if m < model and len(pts) >= p.min_points(m)]
+        current_model = self._cal.model if self._cal else 0
+        if lower_models and (model > current_model or isinstance(trial, MagFitRejection)):
+            lower = current_model if current_model in lower_models else max(lower_models)
+            low_fit, low_inliers = self._fit(pts, lower)
+            if isinstance(trial, MagFitRejection):
+                reasons.append(f"{model}-element fit failed: {'; '.join(trial.reasons)}")
+                trial, inliers = low_fit, low_inliers
+            elif isinstance(low_fit, MagFit):
+                gain = 1.0 - trial.fit_error_pct / max(low_fit.fit_error_pct, 1e-12)
+                if gain * 100.0 < p.min_improvement_pct:
+                    reasons.append(f"the {model}-element fit is not clearly better than the {lower}-element one "
+                                   f"({trial.fit_error_pct:.2f} % against {low_fit.fit_error_pct:.2f} %): "
+                                   f"using {lower} elements")
+                    trial, inliers = low_fit, low_inliers
+        if isinstance(trial, MagFitRejection):
+            self._reasons = reasons + [f"{trial.model}-element fit failed: {'; '.join(trial.reasons)}"]
+            if self._cal is None:
+                self._provisional_centre()
+            return
+        why = self._spread_reason(trial.model, principal_spread(pts[inliers]), trial.field_ut)
+        if why:
+            # an arc or a plane fits a smaller sphere exactly: judged again against the B it produced
+            self._reasons = reasons + [why] if why not in reasons else reasons
+            return
+        self._last_trial = trial
+        if self._cal is None:
+            # a provisional centre from the trial makes the bins (and the coverage map) meaningful early
+            self._buffer.recentre(trial.hard_iron_ut, trial.soft_iron_inv)
+        cal_pts = trial.apply_array(pts[inliers])
+        quality = quality_of(cal_pts)
+        verdict = self._judge(trial, quality)
+        if verdict:
+            self._reasons = reasons + verdict
+            return
+        incl = inclination_deg(cal_pts, acc[inliers])
+        self._cal = MagCalibration(
+            model=trial.model, hard_iron_ut=trial.hard_iron_ut, soft_iron_inv=trial.soft_iron_inv,
+            field_ut=trial.field_ut, fit_error_pct=trial.fit_error_pct, gaps_pct=quality.gaps_pct,
+            variance_pct=quality.variance_pct, wobble_pct=quality.wobble_pct, inclination_deg=incl,
+            points_used=trial.points_used, created_utc=_utc_now())
+        self._aged_fit = trial.fit_error_pct
+        self._fits_accepted += 1
+        self._enter(MagCalState.VALID)
+        # Outliers stay in the buffer (each fit leaves them out): a changed environment first looks like a
+        # few outliers and must be able to grow into the majority, or the calibrator could never follow it.
+        self._changes_at_fit = self._buffer.changes
+        self._buffer.recentre(trial.hard_iron_ut, trial.soft_iron_inv)
+        self._refresh_quality()
+        self._reasons = reasons
+
+    def _judge(self, trial: MagFit, quality: Quality) -> list[str]:
+        """NXP V7 acceptance: an empty list means accept, else the reasons it was rejected."""
+        p = self.params
+        out: list[str] = []
+        if not (p.min_field_ut <= trial.field_ut <= p.max_field_ut):
+            out.append(f"fitted field {trial.field_ut:.1f} µT is outside {p.min_field_ut:.0f}–{p.max_field_ut:.0f}"
+                       " µT: check the magnetometer scale, or a magnet is moving relative to the sensor")
+        if trial.fit_error_pct > p.max_fit_error_pct:
+            out.append(f"fit error {trial.fit_error_pct:.1f} % is above {p.max_fit_error_pct:.0f} %: the field "
+                       f"varies {quality.variance_pct:.0f} % across the sphere; move away from steel, magnets "
+                       "or the laptop, and keep the board's surroundings fixed while turning it")
+        if out or self._cal is None:
+            return out
+        cur = self._cal
+        if trial.fit_error_pct <= self._aged_fit:
+            return []
+        if trial.model > cur.model and trial.fit_error_pct <= p.higher_model_fit_pct:
+            return []
+        return [f"the new {trial.model}-element fit ({trial.fit_error_pct:.2f} %) is not better than the "
+                f"{cur.model}-element calibration in use ({self._aged_fit:.2f} % aged): keeping it"]
