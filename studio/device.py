@@ -64,6 +64,18 @@ class Device:
     def dialect(self) -> str:
         return getattr(self.decoder, "dialect", "auto")
 
+    @property
+    def inner_decoder(self) -> Decoder:
+        """The dialect's own decoder (the auto-detector's delegate once it has decided)."""
+        return getattr(self.decoder, "delegate", None) or self.decoder
+
+    def dialect_name(self) -> str:
+        """The dialect actually spoken: the auto-detected one once detection has decided."""
+        chosen = getattr(self.decoder, "chosen", None)
+        if chosen is not None and getattr(chosen, "dialect", None):
+            return chosen.dialect
+        return self.dialect
+
     def poll(self, timeout_s: float = 0.05, max_bytes: int = 65536) -> list[DecodedItem]:
         """Decodes whatever arrives within `timeout_s`; raises TransportClosed when the link is gone."""
         chunk = self.transport.read(max_bytes, timeout_s)

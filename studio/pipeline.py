@@ -20,6 +20,7 @@ import numpy as np
 
 from firmware_protocol.errors import DecodeError
 from studio import fusion
+from studio.calibration.session import CalibrationSession, CalibrationView
 from studio.device import Device
 from studio.ring import RingBuffer
 from studio.samples import BoardInfo, Event, Orientation, Sample
@@ -50,6 +51,8 @@ class PipelineParams:
     reconnect_initial_s: float = 0.25
     """First reconnect delay after a link is lost, s; doubles up to `reconnect_max_s`."""
     reconnect_max_s: float = 4.0
+    calibration_dir: str | None = None
+    """Where per-board calibrations are stored (None: $STUDIO_CAL_DIR or the user's config folder)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +88,9 @@ class StudioSnapshot:
     """The most recent events (newest last)."""
     errors_total: int
     last_error: str | None
+    calibration: CalibrationView
+    mag_points_ut: np.ndarray
+    """The live calibrator's active raw points, N×3 (what the fit uses)."""
 
 
 class Listener:
@@ -130,6 +136,7 @@ class Pipeline:
         self._errors_total = 0
         self._last_error: str | None = None
         self._rate = _RateMeter()
+        self._cal = CalibrationSession(params.calibration_dir)
         self._reconnects = 0
         self.finished = threading.Event()
         """Set when a finite source (a replay) has ended."""
@@ -186,6 +193,8 @@ class Pipeline:
                 events=tuple(self._events[-20:]),
                 errors_total=self._errors_total,
                 last_error=self._last_error,
+                calibration=self._cal.view(),
+                mag_points_ut=self._cal.calibrator.points(),
             )
 
     # ----------------------------------------------------------------- reader thread
@@ -280,14 +289,18 @@ class Pipeline:
         elif isinstance(item, BoardInfo):
             with self._lock:
                 self._board = item
+                self._cal.on_board(item)
         elif isinstance(item, Event):
             with self._lock:
                 self._events.append(item)
                 del self._events[:-100]
+                self._cal.on_event(item)
         for listener in self._listeners:
             listener.on_event(item)
 
-    def _handle_sample(self, sample: Sample) -> None:
+    def _handle_sample(self, raw: Sample) -> None:
+        with self._lock:
+            sample = self._cal.apply(raw)
         orientations: dict[str, Orientation] = {}
         for name, estimator in self._estimators.items():
             result = estimator.update(sample)
@@ -302,8 +315,8 @@ class Pipeline:
             self._latest = sample
             self._orientations.update(orientations)
             self._chart.append(row)
-            if sample.mag_ut is not None:
-                self._mag_raw.append(sample.mag_ut)
+            if raw.mag_ut is not None:
+                self._mag_raw.append(raw.mag_ut)
             self._rate.tick(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), sample.t_s)
         for listener in self._listeners:
             listener.on_sample(sample, orientations)
@@ -345,6 +358,7 @@ class Pipeline:
                 self._samples_total = 0
                 self._chart.clear()
                 self._mag_raw.clear()
+                self._cal = CalibrationSession(self.params.calibration_dir)
                 for estimator in self._estimators.values():
                     estimator.reset()
         elif command.name == "disconnect":
@@ -352,6 +366,15 @@ class Pipeline:
             with self._lock:
                 self._url = None
             self._set_status("disconnected")
+        elif command.name in ("mag_start", "mag_stop", "mag_reset", "mag_accept"):
+            with self._lock:
+                getattr(self._cal, command.name[4:])()
+        elif command.name == "mag_send":
+            if self._device is None:
+                raise ValueError("no device connected")
+            with self._lock:
+                data = self._cal.send_bytes(self._device.dialect_name(), self._device.inner_decoder)
+            self._device.write(data)
         elif command.name == "write":
             if self._device is None:
                 raise ValueError("no device connected")

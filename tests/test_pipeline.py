@@ -148,3 +148,47 @@ def test_a_device_that_cannot_open_reports_why_in_the_status():
         assert _wait(lambda: "permission denied" in pipe.snapshot().status)
     finally:
         pipe.stop()
+
+
+def test_live_magnetic_calibration_runs_on_the_reader_thread_and_is_applied(tmp_path):
+    from studio.device import Device
+
+    pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
+    pipe.start("sim://?profile=tumble&seed=8&speed=20")
+    try:
+        assert _wait(lambda: pipe.snapshot().board is not None, 10)
+        pipe.post(Command("mag_start"))
+        assert _wait(lambda: (pipe.snapshot().calibration.progress.model or 0) >= 10, 60), pipe.snapshot().calibration
+        snap = pipe.snapshot()
+        truth = (22.0, -31.0, 45.0)  # the tumble profile's hard iron
+        assert max(abs(a - b) for a, b in zip(snap.calibration.magnetic.hard_iron_ut, truth)) < 1.0
+        assert snap.mag_points_ut.shape[1] == 3 and len(snap.mag_points_ut) > 100
+        pipe.post(Command("mag_accept"))
+        assert _wait(lambda: pipe.snapshot().calibration.locked)
+        assert list(tmp_path.glob("*.json")), "accept saves the calibration for this board"
+        pipe.post(Command("mag_send"))
+        assert _wait(lambda: pipe.snapshot().calibration.send.state == "confirmed", 10), pipe.snapshot().calibration.send
+    finally:
+        pipe.stop()
+
+
+def test_a_stored_calibration_is_loaded_when_the_board_connects(tmp_path):
+    from studio.calibration.magnetic import MagCalibration
+    from studio.calibration.store import save_magnetic
+    from studio.device import Device
+
+    probe = Pipeline(opener=lambda url, d: Device.open(url, d))
+    probe.start("sim://?seed=1&speed=5")
+    assert _wait(lambda: probe.snapshot().board is not None, 10)
+    key = probe.snapshot().board.key
+    probe.stop()
+    save_magnetic(key, MagCalibration(model=4, hard_iron_ut=(1.0, 2.0, 3.0),
+                                      soft_iron_inv=((1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)), field_ut=48.0,
+                                      fit_error_pct=2.0), str(tmp_path))
+    pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
+    pipe.start("sim://?seed=1&speed=5")
+    try:
+        assert _wait(lambda: pipe.snapshot().calibration.magnetic is not None, 10)
+        assert pipe.snapshot().calibration.magnetic.hard_iron_ut == (1.0, 2.0, 3.0)
+    finally:
+        pipe.stop()

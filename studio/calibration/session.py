@@ -1,0 +1,224 @@
+"""The calibration state of one connected board: what is applied to its samples, what is being fitted, what is stored.
+
+`CalibrationSession.apply(sample)` returns the sample with the board's calibrations applied
+(magnetometer `invW·(raw − V)`, accelerometer `R0ᵀ·invW·(raw − V)`, gyro `raw − offset`). The live
+magnetic calibrator is fed every raw sample while a calibration runs, and `step()` is called at a
+bounded rate (every `step_every` magnetometer samples) so a fit never stalls the reader thread.
+Calibrations are loaded from the per-board store when the board says who it is, and saved on accept.
+Sending a calibration to the board is dialect-specific: native CalWrite, the MotionCal 68-byte
+packet, or NXP's save command; the board's echo confirms it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from studio.calibration import store
+from studio.calibration.accel import AccelCalibration, load_accel
+from studio.calibration.gyro import GyroOffset, load_gyro
+from studio.calibration.magcal import MagCalibrator, MagCalParams, MagCalProgress, MagCalState
+from studio.calibration.magnetic import MagCalibration
+from studio.samples import BoardInfo, Event, Sample
+
+SEND_TIMEOUT_S = 5.0
+"""How long to wait for the board's echo of a sent calibration before saying it did not answer."""
+
+
+@dataclass(frozen=True, slots=True)
+class SendStatus:
+    """Where a send-to-board stands: idle, sent, confirmed, failed or unsupported."""
+
+    state: str
+    message: str
+    t_host_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class CalibrationView:
+    """The calibration part of a snapshot."""
+
+    running: bool
+    """True while the live magnetic calibration is collecting and fitting."""
+    locked: bool
+    """True after Accept: the accepted calibration stays in use and is not refitted."""
+    progress: MagCalProgress
+    magnetic: MagCalibration | None
+    accel: AccelCalibration | None
+    gyro: GyroOffset | None
+    board_key: str | None
+    send: SendStatus
+    saved_to: str | None
+    notes: tuple[str, ...]
+
+
+class CalibrationSession:
+    """Owned by the reader thread; the pipeline calls it for every sample and every command."""
+
+    def __init__(self, store_dir: str | Path | None = None, params: MagCalParams = MagCalParams(),
+                 step_every: int = 25) -> None:
+        self.store_dir = store_dir
+        self.params = params
+        self.step_every = step_every
+        self.calibrator = MagCalibrator(params)
+        self.running = False
+        self.locked = False
+        self.accel: AccelCalibration | None = None
+        self.gyro: GyroOffset | None = None
+        self.board_key: str | None = None
+        self.send = SendStatus("idle", "")
+        self.saved_to: str | None = None
+        self.notes: list[str] = []
+        self._progress = self.calibrator.progress
+        self._since_step = 0
+        self._expect_echo: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ samples
+
+    @property
+    def magnetic(self) -> MagCalibration | None:
+        return self.calibrator.calibration
+
+    def apply(self, sample: Sample) -> Sample:
+        """Feeds the live calibrator with the raw sample and returns the calibrated one."""
+        if sample.mag_ut is not None and self.running and not self.locked:
+            self.calibrator.add(sample.mag_ut, sample.accel_g, sample.t_s)
+            self._since_step += 1
+            if self._since_step >= self.step_every:
+                self._since_step = 0
+                self._progress = self.calibrator.step()
+        changes: dict[str, Any] = {}
+        mag = self.magnetic
+        if sample.mag_ut is not None and mag is not None and mag.is_calibrated:
+            changes["mag_ut"] = mag.apply(sample.mag_ut)
+        if sample.accel_g is not None and self.accel is not None:
+            changes["accel_g"] = self.accel.apply(sample.accel_g)
+        if sample.gyro_dps is not None and self.gyro is not None:
+            changes["gyro_dps"] = self.gyro.apply(sample.gyro_dps)
+        return dataclasses.replace(sample, **changes) if changes else sample
+
+    def view(self) -> CalibrationView:
+        self._check_send_timeout()
+        return CalibrationView(self.running, self.locked, self._progress, self.magnetic, self.accel, self.gyro,
+                               self.board_key, self.send, self.saved_to, tuple(self.notes[-5:]))
+
+    # ------------------------------------------------------------------ board identity and store
+
+    def on_board(self, board: BoardInfo) -> None:
+        """Loads the board's stored calibrations the first time it says who it is."""
+        if board.key == self.board_key:
+            return
+        self.board_key = board.key
+        mag, err = store.load_magnetic(board.key, self.store_dir)
+        if err:
+            self.notes.append(f"stored magnetic calibration unreadable: {err}")
+        if mag is not None:
+            self.calibrator = MagCalibrator(self.params, initial=mag)
+            self._progress = self.calibrator.progress
+            self.notes.append(f"loaded the stored magnetic calibration of {board.key} ({mag.created_utc})")
+        self.accel, err = load_accel(board.key, self.store_dir)
+        if err:
+            self.notes.append(f"stored accelerometer calibration unreadable: {err}")
+        self.gyro, err = load_gyro(board.key, self.store_dir)
+        if err:
+            self.notes.append(f"stored gyro offset unreadable: {err}")
+
+    # ------------------------------------------------------------------ commands
+
+    def start(self) -> None:
+        """Starts (or restarts) the live magnetic calibration from an empty buffer."""
+        self.calibrator.reset()
+        self.running, self.locked = True, False
+        self._since_step = 0
+        self._progress = self.calibrator.step(force=True)
+
+    def stop(self) -> None:
+        self.running = False
+
+    def reset(self) -> None:
+        """Forgets the live fit and any loaded calibration: raw magnetometer data again."""
+        self.calibrator = MagCalibrator(self.params)
+        self._progress = self.calibrator.progress
+        self.running = self.locked = False
+        self.send = SendStatus("idle", "")
+
+    def accept(self) -> Path | None:
+        """Keeps the current calibration in use (no more refits) and saves it for this board."""
+        mag = self.magnetic
+        if mag is None or not mag.is_calibrated:
+            raise ValueError("there is no valid magnetic calibration to accept yet")
+        self.locked, self.running = True, False
+        path = store.save_magnetic(self.board_key or "unknown-board", mag, self.store_dir)
+        self.saved_to = str(path)
+        self.notes.append(f"saved to {path}")
+        return path
+
+    def send_bytes(self, dialect: str, decoder: Any) -> bytes:
+        """The bytes that send the current magnetic calibration to a board of `dialect`; arms the echo check."""
+        mag = self.magnetic
+        if mag is None or not mag.is_calibrated:
+            raise ValueError("there is no valid magnetic calibration to send")
+        now = time.monotonic()
+        if dialect == "native":
+            from studio.dialects.native import encode_cal_write
+
+            self._expect_echo = {"dialect": "native", "cal": mag}
+            self.send = SendStatus("sent", "sent to the board, waiting for its echo…", now)
+            return encode_cal_write("mag", mag.hard_iron_ut, mag.soft_iron_inv, mag.field_ut)
+        if dialect == "motioncal":
+            from firmware_protocol import motioncal as mc
+
+            accel_offset = self.accel.offset_g if self.accel is not None else (0.0, 0.0, 0.0)
+            gyro_offset = self.gyro.offset_dps if self.gyro is not None else (0.0, 0.0, 0.0)
+            packet = mc.round_like_echo(mc.make_calibration_packet(
+                mag.hard_iron_ut, mag.soft_iron_inv, mag.field_ut, accel_offset, gyro_offset))
+            if hasattr(decoder, "expect"):
+                decoder.expect(packet)
+            self._expect_echo = {"dialect": "motioncal"}
+            self.send = SendStatus("sent", "sent the 68-byte packet, waiting for Cal1/Cal2…", now)
+            return mc.encode_calibration_packet(packet)
+        if dialect == "nxp":
+            from firmware_protocol import nxp
+
+            # NXP boards calibrate themselves; the studio can only ask them to store what they have.
+            self.send = SendStatus("confirmed", "asked the NXP board to save its own magnetic calibration (SVMC)", now)
+            return nxp.command_bytes("SVMC")
+        self.send = SendStatus("unsupported", f"a {dialect} board cannot receive a calibration", now)
+        raise ValueError(self.send.message)
+
+    def on_event(self, event: Event) -> None:
+        """Watches the board's echoes of a sent calibration."""
+        if self._expect_echo is None:
+            return
+        if self._expect_echo["dialect"] == "native" and event.kind == "cal_echo":
+            from studio.dialects.native import cal_echo_matches
+
+            mag: MagCalibration = self._expect_echo["cal"]
+            if cal_echo_matches(event, mag.hard_iron_ut, mag.soft_iron_inv, mag.field_ut):
+                self.send = SendStatus("confirmed", "the board echoed the calibration: stored ✓", time.monotonic())
+            else:
+                self.send = SendStatus("failed", "the board's echo differs from what was sent", time.monotonic())
+            self._expect_echo = None
+        elif self._expect_echo["dialect"] == "motioncal" and event.kind == "cal_confirmed":
+            self.send = SendStatus("confirmed", "Cal1/Cal2 echo matches: stored on the board ✓", time.monotonic())
+            self._expect_echo = None
+
+    def _check_send_timeout(self) -> None:
+        if self.send.state == "sent" and time.monotonic() - self.send.t_host_s > SEND_TIMEOUT_S:
+            self.send = SendStatus("failed", f"no echo from the board within {SEND_TIMEOUT_S:.0f} s", time.monotonic())
+            self._expect_echo = None
+
+
+def state_label(view: CalibrationView) -> str:
+    """One line for the panel: what the magnetic calibration is doing."""
+    p = view.progress
+    if view.locked:
+        return f"accepted ({p.model}-element), in use"
+    if not view.running:
+        return "in use (stored)" if view.magnetic is not None and view.magnetic.is_calibrated else "not calibrated"
+    if p.state is MagCalState.VALID:
+        return f"calibrating: {p.model}-element fit in use, refining"
+    return f"calibrating: collecting ({p.points} points)"
