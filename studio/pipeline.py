@@ -11,9 +11,11 @@ from __future__ import annotations
 import logging
 import math
 import queue
+import re
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -32,8 +34,11 @@ CHART_COLUMNS = (
     "t_s", "roll_deg", "pitch_deg", "yaw_deg",
     "accel_x_g", "accel_y_g", "accel_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps",
     "mag_x_ut", "mag_y_ut", "mag_z_ut", "accel_norm_g", "mag_norm_ut",
+    "raw_accel_x_g", "raw_accel_y_g", "raw_accel_z_g", "raw_gyro_x_dps", "raw_gyro_y_dps", "raw_gyro_z_dps",
+    "raw_mag_x_ut", "raw_mag_y_ut", "raw_mag_z_ut", "raw_accel_norm_g", "raw_mag_norm_ut", "compass_deg",
 )
-"""Columns of `StudioSnapshot.chart`, one row per sample of the selected estimator."""
+"""Columns of `StudioSnapshot.chart`, one row per sample: calibrated values, the selected estimator's
+angles, then the raw values."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,6 +58,8 @@ class PipelineParams:
     reconnect_max_s: float = 4.0
     calibration_dir: str | None = None
     """Where per-board calibrations are stored (None: $STUDIO_CAL_DIR or the user's config folder)."""
+    recordings_dir: str = "recordings"
+    """Where recordings started from the page go; the page names the file, never the folder."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,8 +96,18 @@ class StudioSnapshot:
     errors_total: int
     last_error: str | None
     calibration: CalibrationView
+    recording: str | None
+    """The file being recorded to, or None."""
     mag_points_ut: np.ndarray
     """The live calibrator's active raw points, N×3 (what the fit uses)."""
+
+
+CALIBRATION_COMMANDS = {
+    "mag_start": "start", "mag_stop": "stop", "mag_reset": "reset", "mag_accept": "accept",
+    "accel_start": "accel_start", "accel_skip": "accel_skip", "accel_cancel": "accel_cancel",
+    "accel_accept": "accel_accept", "gyro_start": "gyro_start", "gyro_accept": "gyro_accept",
+}
+"""Pipeline commands that go straight to the CalibrationSession method named."""
 
 
 class Listener:
@@ -137,6 +154,7 @@ class Pipeline:
         self._last_error: str | None = None
         self._rate = _RateMeter()
         self._cal = CalibrationSession(params.calibration_dir)
+        self._recorder: RecordingListener | None = None
         self._reconnects = 0
         self.finished = threading.Event()
         """Set when a finite source (a replay) has ended."""
@@ -155,6 +173,7 @@ class Pipeline:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
+        self._recorder = None
         for listener in list(self._listeners):
             listener.stop()
 
@@ -194,6 +213,7 @@ class Pipeline:
                 errors_total=self._errors_total,
                 last_error=self._last_error,
                 calibration=self._cal.view(),
+                recording=str(self._recorder.path) if self._recorder else None,
                 mag_points_ut=self._cal.calibrator.points(),
             )
 
@@ -268,6 +288,32 @@ class Pipeline:
                 self._handle(item)
         self._close_device()
 
+    def _start_recording(self, name: str, note: str) -> None:
+        if self._recorder is not None:
+            raise ValueError(f"already recording to {self._recorder.path}")
+        path = recording_path(self.params.recordings_dir, name)
+        if path.exists():
+            raise ValueError(f"{path} exists; choose another name")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        import studio
+
+        header = {"device": self._url, "dialect": self._device.dialect_name() if self._device else None,
+                  "studio_version": studio.__version__, "notes": note,
+                  "board": self._board.to_json() if self._board else None,
+                  "calibration": _calibration_json(self._cal.view())}
+        recorder = RecordingListener(path, header)
+        with self._lock:
+            self._recorder = recorder
+            self._listeners.append(recorder)
+
+    def _stop_recording(self) -> None:
+        with self._lock:
+            recorder, self._recorder = self._recorder, None
+            if recorder in self._listeners:
+                self._listeners.remove(recorder)
+        if recorder is not None:
+            recorder.stop()
+
     def _link_lost(self, reason: str) -> None:
         with self._lock:
             self._reconnects += 1
@@ -307,7 +353,7 @@ class Pipeline:
             if result is not None:
                 orientations[name] = result
         selected = orientations.get(self._algorithm)
-        row = _chart_row(sample, selected)
+        row = _chart_row(sample, raw, selected)
         with self._lock:
             if self._samples_total == 0:
                 self._status = f"streaming from {self._url}"
@@ -366,15 +412,23 @@ class Pipeline:
             with self._lock:
                 self._url = None
             self._set_status("disconnected")
-        elif command.name in ("mag_start", "mag_stop", "mag_reset", "mag_accept"):
+        elif command.name in CALIBRATION_COMMANDS:
             with self._lock:
-                getattr(self._cal, command.name[4:])()
+                getattr(self._cal, CALIBRATION_COMMANDS[command.name])()
         elif command.name == "mag_send":
             if self._device is None:
                 raise ValueError("no device connected")
             with self._lock:
                 data = self._cal.send_bytes(self._device.dialect_name(), self._device.inner_decoder)
             self._device.write(data)
+        elif command.name == "record_start":
+            self._start_recording(str(command.args.get("name", "")), str(command.args.get("note", "")))
+        elif command.name == "record_stop":
+            self._stop_recording()
+        elif command.name == "record_mark":
+            if self._recorder is None:
+                raise ValueError("not recording")
+            self._recorder.mark({"marker": str(command.args.get("text", ""))[:500]})
         elif command.name == "write":
             if self._device is None:
                 raise ValueError("no device connected")
@@ -383,14 +437,42 @@ class Pipeline:
             raise ValueError(f"unknown command {command.name!r}")
 
 
-def _chart_row(sample: Sample, orientation: Orientation | None) -> list[float]:
+RECORDING_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,79}$")
+
+
+def recording_path(folder: str, name: str) -> Path:
+    """`folder/name.sfr` for a plain file name from the page; ValueError for anything path-like."""
+    name = name.strip() or time.strftime("session-%Y%m%d-%H%M%S")
+    if not RECORDING_NAME.match(name) or ".." in name:
+        raise ValueError(f"recording name {name!r}: use letters, digits, '.', '_' or '-' (no folders)")
+    if not name.endswith(".sfr"):
+        name += ".sfr"
+    return Path(folder) / name
+
+
+def _vectors(sample: Sample) -> list[float]:
     nan3 = (math.nan, math.nan, math.nan)
-    a = sample.accel_g or nan3
-    g = sample.gyro_dps or nan3
-    m = sample.mag_ut or nan3
-    rpy = (orientation.roll_deg, orientation.pitch_deg, orientation.yaw_deg) if orientation else nan3
+    a, g, m = sample.accel_g or nan3, sample.gyro_dps or nan3, sample.mag_ut or nan3
+    return [*a, *g, *m, math.sqrt(sum(c * c for c in a)), math.sqrt(sum(c * c for c in m))]
+
+
+def _chart_row(sample: Sample, raw: Sample, orientation: Orientation | None) -> list[float]:
+    if orientation is not None:
+        rpy = (orientation.roll_deg, orientation.pitch_deg, orientation.yaw_deg)
+        compass = orientation.compass_deg
+    else:
+        rpy, compass = (math.nan, math.nan, math.nan), math.nan
     t = sample.t_s if sample.t_s is not None else (sample.host_t_s or math.nan)
-    return [t, *rpy, *a, *g, *m, math.sqrt(sum(c * c for c in a)), math.sqrt(sum(c * c for c in m))]
+    return [t, *rpy, *_vectors(sample), *_vectors(raw), compass]
+
+
+def _calibration_json(view: CalibrationView) -> dict[str, Any]:
+    """The calibrations in use, for a recording's header (each states its convention)."""
+    return {
+        "magnetic": view.magnetic.to_json() if view.magnetic is not None else None,
+        "accel": view.accel.to_json() if view.accel is not None else None,
+        "gyro": view.gyro.to_json() if view.gyro is not None else None,
+    }
 
 
 class _RateMeter:

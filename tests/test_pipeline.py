@@ -5,7 +5,7 @@ import time
 import pytest
 
 from firmware_protocol.errors import DecodeError
-from studio.pipeline import Command, Listener, Pipeline, PipelineParams
+from studio.pipeline import CHART_COLUMNS, Command, Listener, Pipeline, PipelineParams
 from studio.samples import BoardInfo, Sample
 from studio.transports.base import TransportClosed, TransportError, TransportInfo
 
@@ -69,7 +69,7 @@ def test_samples_reach_the_snapshot_with_orientation_and_chart():
         assert snap.status.startswith("streaming")
         o = snap.orientations["ecompass"]
         assert o.yaw_deg == pytest.approx(0.0, abs=1e-6)
-        assert snap.chart.shape == (50, 15)
+        assert snap.chart.shape == (50, len(CHART_COLUMNS))
         assert not snap.chart.flags.writeable
         assert snap.rate_hz == pytest.approx(100.0, rel=0.01)
         assert snap.mag_raw_ut.shape == (50, 3)
@@ -192,3 +192,33 @@ def test_a_stored_calibration_is_loaded_when_the_board_connects(tmp_path):
         assert pipe.snapshot().calibration.magnetic.hard_iron_ut == (1.0, 2.0, 3.0)
     finally:
         pipe.stop()
+
+
+def test_recording_from_the_page_takes_a_plain_name_only(tmp_path):
+    from studio.device import Device
+    from studio.pipeline import recording_path
+    from studio.recording import DATA, HEADER, MARK, iter_records
+
+    for bad in ("../etc/passwd", "/tmp/x", "a/b", "..", ".hidden", "x" * 100):
+        with pytest.raises(ValueError):
+            recording_path(str(tmp_path), bad)
+    pipe = Pipeline(PipelineParams(recordings_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
+    pipe.start("sim://?seed=3")
+    try:
+        assert _wait(lambda: pipe.snapshot().samples_total > 5)
+        pipe.post(Command("record_start", {"name": "../escape"}))
+        assert _wait(lambda: "no folders" in (pipe.snapshot().last_error or ""))
+        pipe.post(Command("record_start", {"name": "bench-1", "note": "first try"}))
+        assert _wait(lambda: pipe.snapshot().recording is not None)
+        time.sleep(0.5)
+        pipe.post(Command("record_mark", {"text": "tapped the board"}))
+        time.sleep(0.3)
+        pipe.post(Command("record_stop"))
+        assert _wait(lambda: pipe.snapshot().recording is None)
+    finally:
+        pipe.stop()
+    records = list(iter_records(tmp_path / "bench-1.sfr"))
+    assert records[0].kind == HEADER and records[0].json()["notes"] == "first try"
+    assert "calibration" in records[0].json()
+    assert sum(len(r.payload) for r in records if r.kind == DATA) > 100
+    assert any(r.json().get("marker") == "tapped the board" for r in records if r.kind == MARK)

@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from studio.calibration import store
-from studio.calibration.accel import AccelCalibration, load_accel
-from studio.calibration.gyro import GyroOffset, load_gyro
+from studio.calibration.accel import AccelCalibration, load_accel, save_accel
+from studio.calibration.guided import GuidedCapture, GuidedState, Phase
+from studio.calibration.gyro import GyroOffset, GyroOffsetEstimator, load_gyro, save_gyro
 from studio.calibration.magcal import MagCalibrator, MagCalParams, MagCalProgress, MagCalState
 from studio.calibration.magnetic import MagCalibration
 from studio.samples import BoardInfo, Event, Sample
@@ -53,6 +54,14 @@ class CalibrationView:
     send: SendStatus
     saved_to: str | None
     notes: tuple[str, ...]
+    guided: GuidedState | None
+    """The 12-position accelerometer capture, while one runs."""
+    gyro_measuring: bool
+    gyro_progress: float
+    """Fraction of the still averaging done (0-1) while measuring the gyro offset."""
+    gyro_measured: GyroOffset | None
+    """The latest measurement, not yet accepted."""
+    gyro_reason: str
 
 
 class CalibrationSession:
@@ -75,6 +84,10 @@ class CalibrationSession:
         self._progress = self.calibrator.progress
         self._since_step = 0
         self._expect_echo: dict[str, Any] | None = None
+        self.guided: GuidedCapture | None = None
+        self._guided_state: GuidedState | None = None
+        self.gyro_estimator: GyroOffsetEstimator | None = None
+        self.gyro_measured: GyroOffset | None = None
 
     # ------------------------------------------------------------------ samples
 
@@ -90,6 +103,12 @@ class CalibrationSession:
             if self._since_step >= self.step_every:
                 self._since_step = 0
                 self._progress = self.calibrator.step()
+        if self.guided is not None and self._guided_state is not None and self._guided_state.phase is not Phase.DONE:
+            self._guided_state = self.guided.add(sample)  # raw: the fit must see the uncalibrated part
+        if self.gyro_estimator is not None:
+            measured = self.gyro_estimator.add(sample)
+            if measured is not None:
+                self.gyro_measured = measured
         changes: dict[str, Any] = {}
         mag = self.magnetic
         if sample.mag_ut is not None and mag is not None and mag.is_calibrated:
@@ -102,8 +121,11 @@ class CalibrationSession:
 
     def view(self) -> CalibrationView:
         self._check_send_timeout()
+        est = self.gyro_estimator
         return CalibrationView(self.running, self.locked, self._progress, self.magnetic, self.accel, self.gyro,
-                               self.board_key, self.send, self.saved_to, tuple(self.notes[-5:]))
+                               self.board_key, self.send, self.saved_to, tuple(self.notes[-5:]),
+                               self._guided_state, est is not None, est.progress if est else 0.0,
+                               self.gyro_measured, est.reason if est else "")
 
     # ------------------------------------------------------------------ board identity and store
 
@@ -154,6 +176,45 @@ class CalibrationSession:
         path = store.save_magnetic(self.board_key or "unknown-board", mag, self.store_dir)
         self.saved_to = str(path)
         self.notes.append(f"saved to {path}")
+        return path
+
+    def accel_start(self) -> None:
+        """Starts the guided 12-position capture (the accelerometer calibration in use stays until accepted)."""
+        self.guided = GuidedCapture()
+        self._guided_state = self.guided.state
+
+    def accel_skip(self) -> None:
+        if self.guided is not None:
+            self._guided_state = self.guided.skip()
+
+    def accel_cancel(self) -> None:
+        self.guided, self._guided_state = None, None
+
+    def accel_accept(self) -> Path:
+        """Applies and saves the fit over the captured poses; ValueError when it was rejected."""
+        if self.guided is None:
+            raise ValueError("no accelerometer capture is running")
+        fit = self.guided.result()
+        if not fit.accepted or fit.calibration is None:
+            raise ValueError("the accelerometer fit was rejected: " + "; ".join(fit.reasons))
+        self.accel = fit.calibration
+        path = save_accel(self.board_key or "unknown-board", fit.calibration, fit, self.store_dir)
+        self.notes.append(f"accelerometer calibration ({fit.model}-element, {fit.residual_mg:.2f} mg) saved to {path}")
+        self.guided, self._guided_state = None, None
+        return path
+
+    def gyro_start(self) -> None:
+        """Measures the gyro offset while the board lies still (the offset in use stays until accepted)."""
+        self.gyro_estimator = GyroOffsetEstimator()
+        self.gyro_measured = None
+
+    def gyro_accept(self) -> Path:
+        if self.gyro_measured is None:
+            raise ValueError("no gyro offset measured yet: keep the board still")
+        self.gyro = self.gyro_measured
+        path = save_gyro(self.board_key or "unknown-board", self.gyro, self.store_dir)
+        self.notes.append(f"gyro offset saved to {path}")
+        self.gyro_estimator, self.gyro_measured = None, None
         return path
 
     def send_bytes(self, dialect: str, decoder: Any) -> bytes:

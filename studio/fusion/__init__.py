@@ -1,33 +1,66 @@
 """Orientation estimators (the NXP algorithm set) and their presentation in NED, Android and Win8 frames.
 
-`make_estimator(name, frame)` returns an object with `update(sample) -> Orientation | None`
-(None until it has what it needs) and `reset()`. Names are the studio's (tilt, compass2d, gyro,
-ecompass, kalman6, kalman9, altitude); NXP codes (Q3, Q3M, Q3G, Q6MA, Q6AG, Q9, 1DOF_P_BASIC) are
-aliases.
+`make_estimator(name, frame)` returns an object with `name`, `frame`, `update(sample) -> Orientation |
+None` (None until it has what it needs), `update_batch(t_s, accel_g, gyro_dps, mag_ut, pressure_pa,
+temperature_c) -> BatchResult` (offline, same math) and `reset()`. Names are the studio's (altitude,
+tilt, compass2d, gyro, ecompass, kalman6, kalman9); NXP codes (1DOF_P_BASIC, Q3, Q3M, Q3G, Q6MA,
+Q6AG, Q9 and the V7 names such as 9DOF_GBY_KALMAN) are aliases. See docs/fusion.md.
 """
 
 from __future__ import annotations
 
+from studio.fusion.altitude import Altitude
+from studio.fusion.compass2d import Compass2d
 from studio.fusion.ecompass import ECompass
+from studio.fusion.estimator import BatchResult
+from studio.fusion.frames import FRAMES, check_frame
+from studio.fusion.gyro import GyroIntegrator
+from studio.fusion.kalman import Kalman6, Kalman9, KalmanParams
+from studio.fusion.tilt import Tilt
 
-ALGORITHMS: dict[str, type] = {"ecompass": ECompass}
-ALIASES: dict[str, str] = {"Q6MA": "ecompass"}
-FRAMES = ("NED",)
+ALGORITHMS: dict[str, type] = {
+    "altitude": Altitude,
+    "tilt": Tilt,
+    "compass2d": Compass2d,
+    "gyro": GyroIntegrator,
+    "ecompass": ECompass,
+    "kalman6": Kalman6,
+    "kalman9": Kalman9,
+}
+ALIASES: dict[str, str] = {
+    "1DOF_P_BASIC": "altitude", "Q1P": "altitude",
+    "Q3": "tilt", "3DOF_G_BASIC": "tilt",
+    "Q3M": "compass2d", "3DOF_B_BASIC": "compass2d",
+    "Q3G": "gyro", "3DOF_Y_BASIC": "gyro",
+    "Q6MA": "ecompass", "6DOF_GB_BASIC": "ecompass",
+    "Q6AG": "kalman6", "6DOF_GY_KALMAN": "kalman6",
+    "Q9": "kalman9", "9DOF_GBY_KALMAN": "kalman9",
+}
+NXP_CODES: dict[str, str] = {"altitude": "1DOF_P_BASIC", "tilt": "Q3", "compass2d": "Q3M", "gyro": "Q3G",
+                             "ecompass": "Q6MA", "kalman6": "Q6AG", "kalman9": "Q9"}
+
+__all__ = ["ALGORITHMS", "ALIASES", "FRAMES", "NXP_CODES", "BatchResult", "KalmanParams", "canonical_algorithm",
+           "canonical_frame", "make_estimator"]
 
 
 def canonical_algorithm(name: str) -> str:
     """The studio name for `name` (studio name or NXP alias, case-insensitive); ValueError if unknown."""
-    lowered = {k.lower(): k for k in ALGORITHMS}
-    if name.lower() in lowered:
-        return lowered[name.lower()]
+    low = str(name).lower()
+    for k in ALGORITHMS:
+        if k == low:
+            return k
     for alias, target in ALIASES.items():
-        if alias.lower() == name.lower():
+        if alias.lower() == low:
             return target
-    raise ValueError(f"unknown algorithm {name!r}; choose one of {', '.join(ALGORITHMS)}")
+    raise ValueError(f"unknown algorithm {name!r}; choose one of {', '.join(ALGORITHMS)} "
+                     f"(or an NXP code: {', '.join(NXP_CODES.values())})")
 
 
-def make_estimator(name: str, frame: str = "NED"):
-    """A fresh estimator `name` presenting its output in `frame`."""
-    if frame not in FRAMES:
-        raise ValueError(f"unknown frame {frame!r}; choose one of {', '.join(FRAMES)}")
-    return ALGORITHMS[canonical_algorithm(name)](frame=frame)
+def canonical_frame(frame: str) -> str:
+    """The canonical spelling of a frame name (NED, Android, Win8; case-insensitive); ValueError if unknown."""
+    return check_frame(frame)
+
+
+def make_estimator(name: str, frame: str = "NED", **params):
+    """A fresh estimator `name` presenting its output in `frame` (keyword params go to its constructor)."""
+    return ALGORITHMS[canonical_algorithm(name)](frame=check_frame(frame), **params)

@@ -1,0 +1,128 @@
+"""Fusion throughput: `studio fuse --algorithm kalman9` end to end and its batch core, imufusion's Python loop
+on the same samples, and the cost of running every algorithm live at 200 Hz (% of one core).
+
+Usage: python benchmarks/fusion_throughput.py [--samples 200000] [--repeat 3]
+Input is a synthetic 200 Hz tumbling stream (accel, gyro, mag every sample) written as studio CSV.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from studio.cli import main as studio_main  # noqa: E402
+from studio.fusion import ALGORITHMS, make_estimator  # noqa: E402
+from studio.samples import Sample  # noqa: E402
+from studio.sources import write_csv_samples  # noqa: E402
+
+
+def stream(n: int, rate_hz: float = 200.0, seed: int = 0):
+    """A physically consistent tumbling stream (board → ENU truth integrated from the gyro rate)."""
+    from studio.fusion.rotations import nxp_matrix_from_quat_np, quat_from_rotvec, quat_mul
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate_hz
+    w = np.column_stack([40 * np.sin(0.5 * t), 30 * np.sin(0.31 * t + 1), 60 * np.sin(0.17 * t + 2)])
+    q = np.empty((n, 4))
+    cur = (1.0, 0.0, 0.0, 0.0)
+    k = np.radians(1.0 / rate_hz)
+    for i, (x, y, z) in enumerate(w.tolist()):
+        cur = quat_mul(cur, quat_from_rotvec(x * k, y * k, z * k))
+        q[i] = cur
+    m = nxp_matrix_from_quat_np(q)
+    acc = np.einsum("nij,j->ni", m, [0.0, 0.0, 1.0]) + rng.normal(0, .003, (n, 3))
+    mag = np.einsum("nij,j->ni", m, [0.0, 20.0, -40.0]) + rng.normal(0, .3, (n, 3))
+    gyr = w + [0.5, -0.3, 0.2] + rng.normal(0, .1, (n, 3))
+    return t, acc, gyr, mag
+
+
+def median_time(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=200_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--broad", help="also time the batch core on this BROAD .mat trial")
+    args = ap.parse_args(argv)
+    n = args.samples
+    t, acc, gyr, mag = stream(n)
+
+    core = median_time(lambda: make_estimator("kalman9", "NED").update_batch(t, acc, gyr, mag), args.repeat)
+    print(f"kalman9 update_batch (core, arrays in memory, 200 Hz): {n / core:10,.0f} samples/s")
+    if args.broad:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from broad import load_trial
+
+        tr = load_trial(Path(args.broad))
+        tb = np.arange(len(tr["acc"])) / tr["fs"]
+        a_b, g_b, m_b = tr["acc"] / 9.80665, np.degrees(tr["gyr"]), tr["mag"]
+        el = median_time(lambda: make_estimator("kalman9", "NED").update_batch(tb, a_b, g_b, m_b), args.repeat)
+        print(f"kalman9 update_batch on {Path(args.broad).name} ({tr['fs']:.0f} Hz): {len(tb) / el:10,.0f} samples/s")
+
+    with tempfile.TemporaryDirectory() as d:
+        src = os.path.join(d, "in.csv")
+        with open(src, "w", newline="") as f:
+            write_csv_samples((Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]),
+                                      mag_ut=tuple(mag[i])) for i in range(n)), f)
+        out = os.path.join(d, "out.csv")
+        e2e = median_time(lambda: studio_main(["fuse", src, "--algorithm", "kalman9", "-o", out]), args.repeat)
+        print(f"studio fuse --algorithm kalman9 (CSV in, CSV out): {n / e2e:10,.0f} samples/s")
+        from studio.sources import load_samples
+
+        ld = median_time(lambda: load_samples(src), 1)
+        print(f"  of which load_samples (studio.sources) alone:     {n / ld:10,.0f} samples/s")
+
+    try:
+        import imufusion
+
+        def imu_loop():
+            ahrs = imufusion.Ahrs()
+            ahrs.set_sample_period(1 / 200.0)
+            for i in range(n):
+                ahrs.update(gyr[i], acc[i], mag[i])
+                ahrs.get_quaternion()
+
+        imu = median_time(imu_loop, args.repeat)
+        print(f"imufusion Ahrs Python loop (same samples):         {n / imu:10,.0f} samples/s")
+    except ImportError:
+        print("imufusion not installed: no reference")
+
+    # live cost: every algorithm's update() per sample, as the pipeline calls it
+    m = min(n, 20_000)
+    samples = [Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]), mag_ut=tuple(mag[i]),
+                      pressure_pa=100000.0, temperature_c=20.0) for i in range(m)]
+    total_us = 0.0
+    print(f"\nlive update() cost per sample ({m} samples):")
+    for name in ALGORITHMS:
+        est = make_estimator(name, "NED")
+
+        def loop():
+            est.reset()
+            for s in samples:
+                est.update(s)
+
+        us = median_time(loop, args.repeat) / m * 1e6
+        total_us += us
+        print(f"  {name:<10} {us:7.1f} µs")
+    print(f"  all        {total_us:7.1f} µs per sample -> at 200 Hz: {total_us * 200 / 1e4:.1f} % of one core")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,520 @@
+"""6-DOF (Q6AG) and 9-DOF (Q9) indirect Kalman filters: gyro-propagated orientation, filterpy error-state update.
+
+Structure (NXP V7, §3.6 of the reference): the gyro integrates the a-priori orientation sample by sample;
+at the fusion rate (default 40 Hz, like FUSION_HZ) the accelerometer and magnetometer readings
+averaged over the fusion period measure the *error* of that orientation, filterpy's `KalmanFilter`
+estimates the error state, and the estimate is fed back (orientation and gyro offset), so the error
+state is zero again before the next period.
+
+Internally the filter works in board axes and ENU (the Android/Win8 device axes and global frame);
+the output is converted to the requested frame at the end, since the physics does not depend on it.
+
+Error state x (6): δθ (3, rad, the orientation error in the global frame: q_true = exp(δθ) ⊗ q) and
+δb (3, rad/s, the gyro offset error in board axes). F = [[I, −R·T], [0, I]], Q = diag(σ_θ²T, σ_b²T).
+Measurements (each used only when accepted):
+  * tilt (2 rows, H = [I₂ 0]): the rotation taking the measured up direction R·a/|a| to +z;
+  * heading (1 row, 9-DOF only, H = [0 0 1 0]): the angle of the horizontal part of R·m from north.
+    The magnetometer corrects heading only, so a magnetic disturbance never tilts the estimate;
+  * gyro offset at rest (3 rows, H = [0 I]): the mean gyro reading when the board is still.
+
+Disturbances (beyond V7, whose only defence is noise inflation, which is kept):
+  * linear acceleration: the accelerometer variance grows with (|a| − 1 g)² (V7); a reading with
+    ||a| − 1 g| above `accel_reject_g` or a tilt innovation above `accel_gate_deg` is rejected and the
+    filter coasts on the gyro; after `accel_recovery_s` of continuous rejection it accepts again;
+  * magnetic disturbance: the field's magnitude and dip in the global frame are compared to a
+    tracked reference (this is the inclination tracking); outside `mag_norm_tol` / `mag_dip_tol_deg`
+    the heading update is skipped (coast on the gyro). A new field that stays steady for
+    `mag_new_field_s` becomes the reference (recovery); after `mag_max_coast_s` the heading is
+    corrected again with inflated noise even if the field never settled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from studio.fusion import frames
+from studio.fusion.estimator import ClockParams, Estimator, finite_or_none
+from studio.fusion.rotations import (IDENTITY, Quat, quat_from_nxp_matrix, quat_from_rotvec, quat_mul,
+                                     quat_normalise, quat_to_matrix)
+from studio.fusion.constructions import tilt_matrix
+from studio.samples import Orientation, Sample
+
+_RAD = math.pi / 180.0
+_DEG = 180.0 / math.pi
+
+
+@dataclass(frozen=True)
+class KalmanParams:
+    """Tuning of the indirect Kalman filters; one set for every board and trial (units in the names).
+
+    fusion_hz: rate of the Kalman update, default 40 Hz (NXP FUSION_HZ). The gyro is integrated at
+      every sample regardless. Raising it costs CPU for little accuracy; below the sample rate each
+      sample is its own fusion period.
+    gyro_noise_dps_rthz: orientation process noise σ_θ (°/s/√Hz, gyro noise plus model error), 0.12.
+      Raising it trusts the accelerometer and magnetometer more (faster, noisier).
+    gyro_offset_rw_dps_rts: gyro offset random walk σ_b (°/s/√s), 0.002. Raising it tracks a drifting
+      offset faster but lets motion leak into the offset.
+    accel_lpf_s: time constant of the low-pass applied to the specific force rotated into the global
+      frame (VQF's idea: linear acceleration averages out there, gravity does not), default 3 s; 0 uses
+      each period's reading directly. Raising it rejects long accelerations better but lets gyro
+      drift build up for longer before the tilt sees it.
+    accel_noise_g: accelerometer (tilt) noise floor in g (≈ rad), 0.015. Raising it slows the tilt
+      correction (less sensitive to linear acceleration, more gyro drift).
+    accel_inflation: V7's linear-acceleration inflation, variance += k·(|a| − 1 g)², default 3.
+    accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
+    accel_gate_deg: reject when the tilt innovation exceeds this, default 10°.
+    accel_recovery_s: continuous rejection after which the accelerometer is used again, default 2 s.
+    mag_noise_deg: heading noise floor (°), 12. Raising it slows the heading correction.
+    mag_inflation: V7-style inflation, variance (rad²) += k·((|B| − B_ref)/B_ref)², default 20.
+    mag_norm_tol: relative deviation of |B| from the reference beyond which the field is disturbed, 0.1.
+    mag_dip_tol_deg: deviation of the dip angle beyond which the field is disturbed, default 8°.
+    mag_ref_tau_s: time constant of the reference (field, inclination) tracking, default 20 s.
+    mag_new_field_s: steady time after which a new field becomes the reference, default 20 s.
+    mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
+    mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
+    rest_gyro_dps, rest_accel_g: motion thresholds of the rest detector (deviation of each fusion
+      period's mean from its 0.5 s low-pass), defaults 2 °/s and 0.04 g.
+    rest_time_s: stillness needed before the gyro offset is measured directly, default 1.5 s.
+    rest_offset_noise_dps: noise of that offset measurement, default 0.05 °/s.
+    gyro_offset_max_dps: clamp on the offset estimate, default 7 °/s (NXP).
+    init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.5 °/s.
+    """
+
+    fusion_hz: float = 40.0
+    gyro_noise_dps_rthz: float = 0.12
+    gyro_offset_rw_dps_rts: float = 0.002
+    accel_lpf_s: float = 3.0
+    accel_noise_g: float = 0.015
+    accel_inflation: float = 3.0
+    accel_reject_g: float = 0.15
+    accel_gate_deg: float = 10.0
+    accel_recovery_s: float = 2.0
+    mag_noise_deg: float = 12.0
+    mag_inflation: float = 20.0
+    mag_norm_tol: float = 0.1
+    mag_dip_tol_deg: float = 8.0
+    mag_ref_tau_s: float = 20.0
+    mag_new_field_s: float = 20.0
+    mag_max_coast_s: float = 60.0
+    mag_coast_inflation: float = 3.0
+    rest_gyro_dps: float = 2.0
+    rest_accel_g: float = 0.04
+    rest_time_s: float = 1.5
+    rest_offset_noise_dps: float = 0.05
+    gyro_offset_max_dps: float = 7.0
+    init_tilt_deg: float = 5.0
+    init_heading_deg: float = 10.0
+    init_offset_dps: float = 0.5
+
+
+@dataclass
+class Block:
+    """One fusion period's aggregates (board axes), as both the live and the batch paths build them."""
+
+    t_s: float
+    tau_s: float
+    acc_sum: tuple[float, float, float]
+    acc_n: int
+    mag_sum: tuple[float, float, float]
+    mag_n: int
+    gyr_sum: tuple[float, float, float]
+    gyr_n: int
+    gyro_seen: bool
+
+
+class KalmanCore:
+    """The filter state and the once-per-fusion-period predict/update/feedback (frame-free: board, ENU)."""
+
+    def __init__(self, use_mag: bool, params: KalmanParams) -> None:
+        self.use_mag = use_mag
+        self.p = params
+        self.kf = KalmanFilter(dim_x=6, dim_z=6)
+        self._eye6 = np.eye(6)
+        self.reset()
+
+    def reset(self) -> None:
+        self.initialised = False
+        self.q: Quat = IDENTITY
+        self.b = (0.0, 0.0, 0.0)  # gyro offset, rad/s, board axes
+        self.kf.x = np.zeros((6, 1))
+        self.kf.P = np.eye(6)
+        self.accel_rejected = False
+        self.accel_rejected_s = 0.0
+        self.mag_rejected = False
+        self.mag_disturbed_s = 0.0
+        self.mag_recovering = False
+        self.field_ut = 0.0
+        self.dip_rad = 0.0
+        self._cand: tuple[float, float] | None = None
+        self._cand_s = 0.0
+        self.at_rest = False
+        self._rest_s = 0.0
+        self._lp_gyr: tuple[float, float, float] | None = None
+        self._lp_acc: tuple[float, float, float] | None = None
+        self._acc_glob: tuple[float, float, float] | None = None
+        self.tilt_err_rad = 0.0
+        self.heading_err_rad = 0.0
+        self.updates = 0
+
+    # -------------------------------------------------------------- initialisation
+    def _init(self, acc, mag) -> bool:
+        p = self.p
+        if mag is None:
+            r = tilt_matrix("Android", acc)  # board axes = Android device axes; yaw 0 (NXP Q6AG start)
+            self.q = quat_from_nxp_matrix(r)
+        else:
+            up = _unit(acc)
+            east = _cross(mag, up)
+            ne = math.sqrt(_dot(east, east))
+            if ne < 1e-9:
+                return False
+            east = (east[0] / ne, east[1] / ne, east[2] / ne)
+            north = _cross(up, east)
+            # rows of the board → ENU matrix are the global axes in board coordinates (NXP R, ENU)
+            self.q = quat_from_nxp_matrix(tuple(zip(east, north, up)))
+            h = _rot(quat_to_matrix(self.q), mag)
+            self.field_ut = math.sqrt(_dot(mag, mag))
+            self.dip_rad = -math.asin(max(-1.0, min(1.0, h[2] / self.field_ut)))
+        s_t, s_h, s_b = p.init_tilt_deg * _RAD, p.init_heading_deg * _RAD, p.init_offset_dps * _RAD
+        self.kf.P = np.diag([s_t * s_t, s_t * s_t, s_h * s_h, s_b * s_b, s_b * s_b, s_b * s_b])
+        self.initialised = True
+        return True
+
+    # -------------------------------------------------------------- one fusion period
+    def close_block(self, blk: Block) -> None:
+        """Kalman predict over the period, measurement updates, feedback. self.q is already propagated."""
+        acc = _mean(blk.acc_sum, blk.acc_n)
+        mag = _mean(blk.mag_sum, blk.mag_n) if self.use_mag else None
+        if not self.initialised:
+            if blk.gyro_seen and acc is not None and (mag is not None or not self.use_mag):
+                self._init(acc, mag)
+            return
+        p = self.p
+        T = blk.tau_s
+        m = quat_to_matrix(self.q)
+        kf = self.kf
+        # predict: the gyro offset error rotates into an orientation error
+        F = self._eye6.copy()
+        F[0:3, 3:6] = -T * np.array(m)
+        sq = (p.gyro_noise_dps_rthz * _RAD) ** 2 * T
+        sb = (p.gyro_offset_rw_dps_rts * _RAD) ** 2 * T
+        kf.predict(F=F, Q=np.diag([sq, sq, sq, sb, sb, sb]))
+
+        rows: list[tuple[tuple[int, ...], tuple[float, ...], tuple[float, ...]]] = []
+        self._rest(blk, acc, T)
+        if self.at_rest and blk.gyr_n:
+            g = _mean(blk.gyr_sum, blk.gyr_n)
+            z = tuple(g[i] * _RAD - self.b[i] for i in range(3))
+            v = (p.rest_offset_noise_dps * _RAD) ** 2
+            rows.append(((3, 4, 5), z, (v, v, v)))
+        if acc is not None:
+            r = self._accel_rows(acc, m, T)
+            if r is not None:
+                rows.append(r)
+        if mag is not None:
+            r = self._mag_rows(mag, m, T)
+            if r is not None:
+                rows.append(r)
+        if rows:
+            idx = [i for r in rows for i in r[0]]
+            z = np.array([v for r in rows for v in r[1]]).reshape(-1, 1)
+            rvar = [v for r in rows for v in r[2]]
+            H = np.zeros((len(idx), 6))
+            H[np.arange(len(idx)), idx] = 1.0
+            kf.update(z, R=np.diag(rvar), H=H)
+            self.updates += 1
+        self._feedback()
+
+    def _accel_rows(self, acc, m, T):
+        p = self.p
+        ag = _rot(m, acc)
+        if p.accel_lpf_s > 0.0:
+            lp = self._acc_glob
+            if lp is None:
+                lp = ag
+            else:
+                a = min(1.0, T / p.accel_lpf_s)
+                lp = (lp[0] + a * (ag[0] - lp[0]), lp[1] + a * (ag[1] - lp[1]), lp[2] + a * (ag[2] - lp[2]))
+            self._acc_glob = ag = lp
+        n = math.sqrt(_dot(ag, ag))
+        if n < 1e-6:
+            return None
+        u = (ag[0] / n, ag[1] / n, ag[2] / n)
+        s = math.hypot(u[0], u[1])
+        ang = math.atan2(s, u[2])
+        self.tilt_err_rad = ang
+        dev = abs(n - 1.0)
+        # the low-passed vector, not the raw reading, is gated: gating the raw norm as well cost
+        # 0.3° total RMSE on BROAD (fast motion rejects almost every reading)
+        reject = dev > p.accel_reject_g or ang > p.accel_gate_deg * _RAD
+        if reject and self.accel_rejected_s + T <= p.accel_recovery_s:
+            self.accel_rejected = True
+            self.accel_rejected_s += T
+            return None
+        self.accel_rejected = False
+        self.accel_rejected_s = 0.0
+        k = ang / s if s > 1e-12 else 1.0
+        v = p.accel_noise_g ** 2 + p.accel_inflation * dev * dev
+        return ((0, 1), (u[1] * k, -u[0] * k), (v, v))
+
+    def _mag_rows(self, mag, m, T):
+        p = self.p
+        norm = math.sqrt(_dot(mag, mag))
+        if norm < 1e-6:
+            return None
+        h = _rot(m, mag)
+        dip = -math.asin(max(-1.0, min(1.0, h[2] / norm)))
+        ok = (abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut
+              and abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD)
+        forced = False
+        if ok:
+            self.mag_disturbed_s = 0.0
+            self._cand = None
+            a = min(1.0, T / p.mag_ref_tau_s)
+            self.field_ut += a * (norm - self.field_ut)
+            self.dip_rad += a * (dip - self.dip_rad)
+        else:
+            self.mag_disturbed_s += T
+            c = self._cand
+            if c is not None and abs(norm - c[0]) < p.mag_norm_tol * c[0] and abs(dip - c[1]) < p.mag_dip_tol_deg * _RAD:
+                self._cand_s += T
+                a = min(1.0, T / 2.0)
+                self._cand = (c[0] + a * (norm - c[0]), c[1] + a * (dip - c[1]))
+            else:
+                self._cand = (norm, dip)
+                self._cand_s = 0.0
+            if self._cand_s >= p.mag_new_field_s:
+                # a new field that stayed steady: adopt it as the reference and correct again
+                self.field_ut, self.dip_rad = self._cand
+                self._cand = None
+                self.mag_disturbed_s = 0.0
+                ok = True
+            elif self.mag_disturbed_s >= p.mag_max_coast_s:
+                forced = True
+        self.mag_rejected = not (ok or forced)
+        if self.mag_rejected:
+            return None
+        hh = math.hypot(h[0], h[1])
+        if hh < 0.05 * norm:
+            return None
+        z = math.atan2(h[0], h[1])
+        self.heading_err_rad = z
+        rel = (norm - self.field_ut) / self.field_ut
+        v = (p.mag_noise_deg * _RAD) ** 2 + p.mag_inflation * rel * rel
+        if forced:
+            v *= p.mag_coast_inflation ** 2
+        return ((2,), (z,), (v,))
+
+    def _rest(self, blk: Block, acc, T) -> None:
+        p = self.p
+        if not blk.gyr_n or acc is None:
+            self.at_rest = False
+            self._rest_s = 0.0
+            return
+        g = _mean(blk.gyr_sum, blk.gyr_n)
+        if self._lp_gyr is None:
+            self._lp_gyr, self._lp_acc = g, acc
+        a = min(1.0, T / 0.5)
+        lg, la = self._lp_gyr, self._lp_acc
+        self._lp_gyr = lg = tuple(lg[i] + a * (g[i] - lg[i]) for i in range(3))
+        self._lp_acc = la = tuple(la[i] + a * (acc[i] - la[i]) for i in range(3))
+        dg = sum((g[i] - lg[i]) ** 2 for i in range(3))
+        da = sum((acc[i] - la[i]) ** 2 for i in range(3))
+        still = (dg < p.rest_gyro_dps ** 2 and da < p.rest_accel_g ** 2
+                 and _dot(g, g) < p.gyro_offset_max_dps ** 2)
+        self._rest_s = self._rest_s + T if still else 0.0
+        self.at_rest = self._rest_s >= p.rest_time_s
+
+    def _feedback(self) -> None:
+        x = self.kf.x
+        dq = quat_from_rotvec(float(x[0, 0]), float(x[1, 0]), float(x[2, 0]))
+        self.q = quat_normalise(quat_mul(dq, self.q))
+        if self._acc_glob is not None:
+            # the low-passed global vector was expressed with the old estimate: move it with the correction
+            self._acc_glob = _rot(quat_to_matrix(dq), self._acc_glob)
+        lim = self.p.gyro_offset_max_dps * _RAD
+        self.b = tuple(max(-lim, min(lim, self.b[i] + float(x[3 + i, 0]))) for i in range(3))
+        self.last_error = (float(x[0, 0]), float(x[1, 0]), float(x[2, 0]),
+                           float(x[3, 0]), float(x[4, 0]), float(x[5, 0]))
+        self.kf.x = np.zeros((6, 1))
+
+    def state(self) -> dict[str, Any]:
+        """The inspectable state (JSON-ready, board axes): see docs/fusion.md."""
+        P = self.kf.P
+        err = getattr(self, "last_error", (0.0,) * 6)
+        out = {
+            "accel_rejected": self.accel_rejected,
+            "accel_rejected_s": self.accel_rejected_s,
+            "at_rest": self.at_rest,
+            "tilt_innovation_deg": self.tilt_err_rad * _DEG,
+            "error_deg": [e * _DEG for e in err[:3]],
+            "offset_error_dps": [e * _DEG for e in err[3:]],
+            "sigma_deg": [math.sqrt(max(0.0, P[i, i])) * _DEG for i in range(3)],
+        }
+        if self.use_mag:
+            out.update({
+                "mag_rejected": self.mag_rejected,
+                "mag_disturbed_s": self.mag_disturbed_s,
+                "heading_innovation_deg": self.heading_err_rad * _DEG,
+                "field_ut": self.field_ut,
+                "inclination_deg": self.dip_rad * _DEG,
+            })
+        return out
+
+
+class KalmanEstimator(Estimator):
+    """Live (per-sample) driver of KalmanCore; `update_batch` runs the same math vectorised."""
+
+    has_gyro_offset = True
+    use_mag = True
+
+    def __init__(self, frame: str = "NED", params: KalmanParams | None = None,
+                 clock: ClockParams | None = None) -> None:
+        self.params = params or KalmanParams()
+        self.core = KalmanCore(self.use_mag, self.params)
+        super().__init__(frame, clock)
+        self._reset_live()
+
+    def reset(self) -> None:
+        super().reset()
+        self.core.reset()
+        self._reset_live()
+
+    def _reset_live(self) -> None:
+        self._t0: float | None = None
+        self._k_prev = 0
+        self._rate = None  # held gyro rate, rad/s
+        self._gyro_seen = False
+        self._new_block()
+        self._extras: dict[str, Any] = {}
+
+    def _new_block(self) -> None:
+        self._D: Quat = IDENTITY
+        self._tau = 0.0
+        self._acc = [0.0, 0.0, 0.0]
+        self._acc_n = 0
+        self._mag = [0.0, 0.0, 0.0]
+        self._mag_n = 0
+        self._gyr = [0.0, 0.0, 0.0]
+        self._gyr_n = 0
+
+    @property
+    def gyro_offset_dps(self) -> tuple[float, float, float]:
+        b = self.core.b
+        return frames.device_vec(self.frame, (b[0] * _DEG, b[1] * _DEG, b[2] * _DEG))
+
+    def _state_extras(self) -> dict[str, Any]:
+        """core.state() with vectors in the frame's axes (device axes, or its global axes for errors)."""
+        ex = self.core.state()
+        ex["gyro_offset_dps"] = self.gyro_offset_dps
+        if self.frame == "NED":
+            for key in ("error_deg", "offset_error_dps", "sigma_deg"):
+                ex[key] = list(frames.device_vec("NED", tuple(ex[key])))
+        return ex
+
+    def _propagated(self) -> Quat:
+        b, tau = self.core.b, self._tau
+        corr = quat_from_rotvec(-b[0] * tau, -b[1] * tau, -b[2] * tau)
+        return quat_normalise(quat_mul(quat_mul(self.core.q, self._D), corr))
+
+    def update(self, sample: Sample) -> Orientation | None:
+        acc, bad_a = finite_or_none(sample.accel_g)
+        gyr, bad_g = finite_or_none(sample.gyro_dps)
+        mag, bad_m = finite_or_none(sample.mag_ut) if self.use_mag else (None, False)
+        self.dropped["accel"] += bad_a
+        self.dropped["gyro"] += bad_g
+        self.dropped["mag"] += bad_m
+        step = self.clock.step(sample.t_s)
+        if step is None:
+            self.dropped["time"] += 1
+            return None
+        t, dt = step
+        if self._t0 is None:
+            self._t0 = t
+        if gyr is not None:
+            self._rate = (gyr[0] * _RAD, gyr[1] * _RAD, gyr[2] * _RAD)
+            self._gyro_seen = True
+            self._gyr[0] += gyr[0]; self._gyr[1] += gyr[1]; self._gyr[2] += gyr[2]
+            self._gyr_n += 1
+        if self._rate is not None and dt > 0.0:
+            w = self._rate
+            self._D = quat_mul(self._D, quat_from_rotvec(w[0] * dt, w[1] * dt, w[2] * dt))
+        self._tau += dt
+        if acc is not None:
+            self._acc[0] += acc[0]; self._acc[1] += acc[1]; self._acc[2] += acc[2]
+            self._acc_n += 1
+        if mag is not None:
+            self._mag[0] += mag[0]; self._mag[1] += mag[1]; self._mag[2] += mag[2]
+            self._mag_n += 1
+        k = math.floor((t - self._t0) * self.params.fusion_hz)
+        core = self.core
+        if k != self._k_prev:
+            self._k_prev = k
+            if core.initialised:
+                core.q = self._propagated()
+            core.close_block(Block(t, self._tau, tuple(self._acc), self._acc_n, tuple(self._mag), self._mag_n,
+                                   tuple(self._gyr), self._gyr_n, self._gyro_seen))
+            self._new_block()
+            if core.initialised:
+                self._extras = self._state_extras()
+            q = core.q
+        elif core.initialised:
+            q = self._propagated()
+        else:
+            return None
+        if not core.initialised:
+            return None
+        ex = dict(self._extras)
+        ex["dropped"] = self.skipped
+        return self._orientation(t, frames.frame_quat_from_enu(self.frame, q), ex)
+
+    def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
+                     temperature_c=None):
+        from studio.fusion.kalman_batch import run_batch
+
+        return run_batch(self, t_s, accel_g, gyro_dps, mag_ut if self.use_mag else None)
+
+
+class Kalman6(KalmanEstimator):
+    """Accelerometer + gyro (NXP Q6AG): tilt is absolute, heading drifts with the gyro."""
+
+    name = "kalman6"
+    use_mag = False
+
+
+class Kalman9(KalmanEstimator):
+    """Accelerometer + magnetometer + gyro (NXP Q9)."""
+
+    name = "kalman9"
+    use_mag = True
+
+
+def _mean(s, n):
+    return (s[0] / n, s[1] / n, s[2] / n) if n else None
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _unit(a):
+    n = math.sqrt(_dot(a, a))
+    return (a[0] / n, a[1] / n, a[2] / n)
+
+
+def _rot(m, v):
+    return (m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2])
+
+
+__all__ = ["Block", "Kalman6", "Kalman9", "KalmanCore", "KalmanEstimator", "KalmanParams"]

@@ -1,0 +1,177 @@
+"""The Kalman filters' offline path: the same math as the live `update`, with the per-sample work vectorised.
+
+Per sample, the live path multiplies gyro increments into the fusion period's delta D and adds the
+readings to the period's sums; only the once-per-period Kalman step is sequential. Here the
+increments are built with numpy, D is a segmented prefix product (Hillis–Steele scan, log₂ of the
+period length in numpy passes), the sums are `np.add.reduceat`, and only `KalmanCore.close_block`
+runs in a Python loop, once per fusion period. Outputs between closes are
+q_start ⊗ D ⊗ exp(−b·τ), computed for all rows at once. Results equal the live path to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from studio.fusion import frames
+from studio.fusion.estimator import BatchResult, steps_np
+from studio.fusion.kalman import Block
+from studio.fusion.rotations import (quat_from_rotvec_np, quat_mul, quat_mul_np, quat_normalise,
+                                     quat_normalise_np, quat_from_rotvec)
+
+_RAD = math.pi / 180.0
+_DEG = 180.0 / math.pi
+
+
+def _segmented_prefix_product(q: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Inclusive prefix quaternion product within runs of equal `seg` (earlier factors on the left)."""
+    out = q.copy()
+    n = len(q)
+    s = 1
+    while s < n:
+        same = seg[s:] == seg[:-s]
+        if not same.any():
+            break
+        idx = np.nonzero(same)[0] + s
+        out[idx] = quat_mul_np(out[idx - s], out[idx])
+        s *= 2
+    return out
+
+
+def _as3(a, n):
+    if a is None:
+        return np.full((n, 3), np.nan)
+    return np.asarray(a, dtype=float).reshape(n, 3)
+
+
+def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
+    """Runs estimator `est` (a fresh or continuing KalmanEstimator) over arrays; NaN rows are no reading."""
+    t_all = np.asarray(t_s, dtype=float)
+    n_all = len(t_all)
+    quat_out = np.full((n_all, 4), np.nan)
+    off_out = np.full((n_all, 3), np.nan)
+    if n_all == 0:
+        return BatchResult(t_all, quat_out, np.full((0, 4), np.nan), off_out)
+    if est.clock.t_s is not None or est.core.initialised:
+        # continuing a live run: fall back to the exact per-sample path
+        from studio.fusion.estimator import Estimator
+
+        return Estimator.update_batch(est, t_all, accel_g, gyro_dps, mag_ut)
+    acc_all, gyr_all, mag_all = _as3(accel_g, n_all), _as3(gyro_dps, n_all), _as3(mag_ut, n_all)
+    valid = np.isfinite(t_all)
+    est.dropped["time"] += int(n_all - valid.sum())
+    rows = np.nonzero(valid)[0]
+    t = t_all[rows]
+    acc, gyr, mag = acc_all[rows], gyr_all[rows], mag_all[rows]
+    n = len(t)
+    if n == 0:
+        return BatchResult(t_all, quat_out, np.full((n_all, 4), np.nan), off_out)
+
+    def ok_rows(a, key):
+        fin = np.isfinite(a).all(axis=1)
+        est.dropped[key] += int((~fin & ~np.isnan(a).all(axis=1)).sum())
+        return fin
+
+    acc_ok, gyr_ok = ok_rows(acc, "accel"), ok_rows(gyr, "gyro")
+    mag_ok = ok_rows(mag, "mag") if est.use_mag else np.zeros(n, bool)
+    est.clock.backwards += int((np.diff(t) < 0).sum())
+    est.clock.gaps += int((np.diff(t) > est.clock.params.max_dt_s).sum())
+    est.clock.t_s = float(t[-1])
+    dt = steps_np(t, est.clock.params)
+
+    # held gyro rate (rad/s) and the increments; identity before the first reading
+    last = np.maximum.accumulate(np.where(gyr_ok, np.arange(n), -1))
+    seen = last >= 0
+    rate = np.where(seen[:, None], gyr[np.maximum(last, 0)], 0.0) * _RAD
+    inc = quat_from_rotvec_np(rate * dt[:, None])
+
+    # fusion periods: a sample crossing a 1/fusion_hz grid line closes the period it belongs to
+    k = np.floor((t - t[0]) * est.params.fusion_hz)
+    close = np.zeros(n, bool)
+    close[1:] = k[1:] != k[:-1]
+    seg = np.cumsum(close) - close  # period index of each row (closes belong to their own period)
+    D = _segmented_prefix_product(inc, seg)
+    cum = np.cumsum(dt)
+    seg_start = np.r_[0, np.nonzero(close)[0] + 1]
+    start_of_row = seg_start[seg]
+    tau = cum - cum[start_of_row] + dt[start_of_row]
+
+    close_idx = np.nonzero(close)[0]
+    nclose = len(close_idx)
+    end = int(close_idx[-1]) + 1 if nclose else 0
+
+    def sums(a, m):
+        if not nclose:
+            return np.zeros((0, 3)), np.zeros(0, int)
+        v = np.where(m[:end, None], a[:end], 0.0)
+        return (np.add.reduceat(v, seg_start[:nclose], axis=0),
+                np.add.reduceat(m[:end].astype(int), seg_start[:nclose]))
+
+    acc_s, acc_n = sums(acc, acc_ok)
+    mag_s, mag_n = sums(mag, mag_ok)
+    gyr_s, gyr_n = sums(gyr, gyr_ok)
+
+    core = est.core
+    nseg = len(seg_start)
+    q_start = np.full((nseg, 4), np.nan)  # state each period starts from
+    b_start = np.zeros((nseg, 3))
+    q_close = np.full((len(close_idx), 4), np.nan)
+    # plain Python values: the loop below is the only sequential part, keep numpy scalars out of it
+    t_c, tau_c, seen_c = t[close_idx].tolist(), tau[close_idx].tolist(), seen[close_idx].tolist()
+    D_c = D[close_idx].tolist()
+    acc_l, mag_l, gyr_l = acc_s.tolist(), mag_s.tolist(), gyr_s.tolist()
+    acc_nl, mag_nl, gyr_nl = acc_n.tolist(), mag_n.tolist(), gyr_n.tolist()
+    for j in range(len(close_idx)):
+        if core.initialised:
+            b = core.b
+            ta = tau_c[j]
+            corr = quat_from_rotvec(-b[0] * ta, -b[1] * ta, -b[2] * ta)
+            core.q = quat_normalise(quat_mul(quat_mul(core.q, tuple(D_c[j])), corr))
+        core.close_block(Block(t_c[j], tau_c[j], tuple(acc_l[j]), acc_nl[j],
+                               tuple(mag_l[j]), mag_nl[j], tuple(gyr_l[j]), gyr_nl[j], seen_c[j]))
+        if core.initialised:
+            q_close[j] = core.q
+            q_start[j + 1] = core.q
+            b_start[j + 1] = core.b
+
+    qs = q_start[seg]
+    bs = b_start[seg]
+    corr = quat_from_rotvec_np(-bs * tau[:, None])
+    q = quat_normalise_np(quat_mul_np(quat_mul_np(qs, D), corr))
+    q[np.isnan(qs[:, 0])] = np.nan
+    q[close_idx] = q_close
+    off = np.where(np.isnan(q[:, :1]), np.nan, bs * _DEG)
+    off[close_idx] = b_start[np.minimum(np.arange(len(close_idx)) + 1, nseg - 1)] * _DEG
+    off[close_idx[np.isnan(q_close[:, 0])]] = np.nan
+    if est.frame == "NED":
+        q = q[:, [0, 2, 1, 3]] * np.array([1.0, 1.0, 1.0, -1.0])
+        off = off[:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
+    quat_out[rows] = q
+    off_out[rows] = off
+    ang = np.full((n_all, 4), np.nan)
+    good = ~np.isnan(quat_out[:, 0])
+    ang[good] = frames.angles_from_quat_np(est.frame, quat_out[good])
+    # leave the live state consistent so update() can continue where the batch ended
+    _restore_live(est, t, dt, close_idx, D, tau, seen, rate, acc, acc_ok, mag, mag_ok, gyr, gyr_ok, k)
+    return BatchResult(t_all, quat_out, ang, off_out)
+
+
+def _restore_live(est, t, dt, close_idx, D, tau, seen, rate, acc, acc_ok, mag, mag_ok, gyr, gyr_ok, k):
+    n = len(t)
+    est._t0 = float(t[0])
+    est._k_prev = int(k[-1])
+    est._gyro_seen = bool(seen[-1])
+    est._rate = tuple(rate[-1]) if seen[-1] else None
+    start = int(close_idx[-1]) + 1 if len(close_idx) else 0
+    est._new_block()
+    if start < n:
+        est._D = tuple(D[-1])
+        est._tau = float(tau[-1])
+        for dst, a, m in ((est._acc, acc, acc_ok), (est._mag, mag, mag_ok), (est._gyr, gyr, gyr_ok)):
+            s = a[start:][m[start:]].sum(axis=0) if m[start:].any() else np.zeros(3)
+            dst[:] = [float(s[0]), float(s[1]), float(s[2])]
+        est._acc_n, est._mag_n, est._gyr_n = (int(acc_ok[start:].sum()), int(mag_ok[start:].sum()),
+                                              int(gyr_ok[start:].sum()))
+    if est.core.initialised:
+        est._extras = est._state_extras()

@@ -1,0 +1,66 @@
+"""NXP's orientation low-pass (Q3, Q3M, Q6MA) and the scalar exponential low-pass (altitude)."""
+
+from __future__ import annotations
+
+import math
+
+from studio.fusion.rotations import Quat, quat_conj, quat_mul, quat_normalise, rotvec_from_quat
+
+
+def lpf_coefficient(dt_s: float, tau_s: float) -> float:
+    """NXP's flpf = dt/tau, clamped to 1 when tau <= dt (no filtering)."""
+    if tau_s <= dt_s or tau_s <= 0.0:
+        return 1.0
+    return max(0.0, dt_s / tau_s)
+
+
+class OrientationLowPass:
+    """V7 fLPFOrientationQuaternion: small rotations are smoothed, large ones pass faster.
+
+    Δq = conj(q_lp) ⊗ q_new (w >= 0); its vector part is scaled by flpf + (1 − flpf)·|vector|, w is
+    recomputed, and q_lp ← q_lp ⊗ Δq. `omega_dps` is NXP's virtual gyro: rotation vector(Δq)/dt.
+    """
+
+    def __init__(self, tau_s: float) -> None:
+        self.tau_s = tau_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.q: Quat | None = None
+        self.omega_dps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def update(self, q_new: Quat, dt_s: float) -> Quat:
+        if self.q is None:
+            self.q = q_new
+            return q_new
+        f = lpf_coefficient(dt_s, self.tau_s)
+        dq = quat_normalise(quat_mul(quat_conj(self.q), q_new))
+        vec = math.sqrt(dq[1] * dq[1] + dq[2] * dq[2] + dq[3] * dq[3])
+        k = f + (1.0 - f) * vec
+        x, y, z = dq[1] * k, dq[2] * k, dq[3] * k
+        s = x * x + y * y + z * z
+        dq = (math.sqrt(1.0 - s) if s <= 1.0 else 0.0, x, y, z)
+        if dt_s > 0.0:
+            rv = rotvec_from_quat(dq)
+            c = math.degrees(1.0) / dt_s
+            self.omega_dps = (rv[0] * c, rv[1] * c, rv[2] * c)
+        self.q = quat_normalise(quat_mul(self.q, dq))
+        return self.q
+
+
+class ScalarLowPass:
+    """Exponential low-pass y ← y + flpf·(x − y), started at the first value."""
+
+    def __init__(self, tau_s: float) -> None:
+        self.tau_s = tau_s
+        self.value: float | None = None
+
+    def reset(self) -> None:
+        self.value = None
+
+    def update(self, x: float, dt_s: float) -> float:
+        if self.value is None:
+            self.value = x
+        else:
+            self.value += lpf_coefficient(dt_s, self.tau_s) * (x - self.value)
+        return self.value

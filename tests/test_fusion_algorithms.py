@@ -1,0 +1,315 @@
+"""Fusion algorithms on synthetic motion with known truth: tracking, gyro offset, disturbance rejection,
+NaN/inf screening, variable rates and missing sensors, and the batch path equal to the live one."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from studio.fusion import ALGORITHMS, FRAMES, canonical_algorithm, make_estimator
+from studio.fusion.altitude import pressure_altitude_m
+from studio.fusion.frames import enu_quat_from_frame
+from studio.fusion.rotations import quat_from_rotvec_np, quat_mul_np, nxp_matrix_from_quat_np
+from studio.samples import Sample
+
+EARTH_UT = np.array([0.0, 20.0, -40.0])  # ENU: north and down components
+
+
+def synth(duration_s=60.0, rate_hz=100.0, seed=0, bias_dps=(0.8, -0.5, 0.3), rest_s=5.0, jitter=0.0,
+          omega=None):
+    """Truth (board → ENU quaternions) and board-axis sensor readings for a smooth tumbling motion."""
+    rng = np.random.default_rng(seed)
+    n = int(duration_s * rate_hz)
+    dt = np.full(n, 1.0 / rate_hz) * (1 + jitter * rng.uniform(-1, 1, n))
+    dt[0] = 0.0
+    t = np.cumsum(dt)
+    if omega is None:
+        w = np.column_stack([40 * np.sin(0.5 * t), 30 * np.sin(0.31 * t + 1), 60 * np.sin(0.17 * t + 2)])
+    else:
+        w = omega(t)
+    w[t < rest_s] = 0.0
+    q = np.empty((n, 4))
+    q[0] = (1, 0, 0, 0)
+    inc = quat_from_rotvec_np(np.radians(w) * dt[:, None])
+    for i in range(1, n):
+        q[i] = quat_mul_np(q[i - 1], inc[i])
+    m = nxp_matrix_from_quat_np(q)  # ENU → board
+    acc = np.einsum("nij,j->ni", m, [0.0, 0.0, 1.0]) + rng.normal(0, 0.003, (n, 3))
+    mag = np.einsum("nij,j->ni", m, EARTH_UT) + rng.normal(0, 0.3, (n, 3))
+    gyr = w + np.asarray(bias_dps) + rng.normal(0, 0.1, (n, 3))
+    return {"t": t, "q": q, "acc": acc, "gyr": gyr, "mag": mag, "m": m}
+
+
+def angle_err_deg(q_est, q_true):
+    d = np.abs(np.sum(q_est * q_true, axis=1))
+    return np.degrees(2 * np.arccos(np.clip(d, 0, 1)))
+
+
+def run_live(alg, d, frame="Android", **kw):
+    est = make_estimator(alg, frame, **kw)
+    out = np.full((len(d["t"]), 4), np.nan)
+    last = None
+    for i in range(len(d["t"])):
+        o = est.update(Sample(t_s=float(d["t"][i]), accel_g=tuple(d["acc"][i]), gyro_dps=tuple(d["gyr"][i]),
+                              mag_ut=tuple(d["mag"][i])))
+        if o is not None:
+            out[i] = enu_quat_from_frame(frame, o.quat_wxyz)
+            last = o
+    return est, out, last
+
+
+def test_aliases_and_names():
+    assert canonical_algorithm("Q9") == "kalman9"
+    assert canonical_algorithm("q6ag") == "kalman6"
+    assert canonical_algorithm("Q6MA") == "ecompass"
+    assert canonical_algorithm("Q3") == "tilt" and canonical_algorithm("Q3M") == "compass2d"
+    assert canonical_algorithm("Q3G") == "gyro" and canonical_algorithm("1DOF_P_BASIC") == "altitude"
+    assert canonical_algorithm("9DOF_GBY_KALMAN") == "kalman9"
+    with pytest.raises(ValueError):
+        canonical_algorithm("madgwick")
+    with pytest.raises(ValueError):
+        make_estimator("kalman9", "ENU")
+    for name in ALGORITHMS:
+        est = make_estimator(name, "win8")
+        assert est.name == name and est.frame == "Win8"
+
+
+def test_kalman9_tracks_tumbling_motion_and_learns_gyro_offset():
+    d = synth(90.0)
+    est = make_estimator("kalman9", "Android")
+    res = est.update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    err = angle_err_deg(res.quat_wxyz, d["q"])
+    assert np.isnan(err[0])  # nothing before the first fusion period closes
+    assert np.nanmax(err[d["t"] > 10]) < 3.0
+    assert np.sqrt(np.nanmean(err[d["t"] > 10] ** 2)) < 1.2
+    assert np.allclose(res.gyro_offset_dps[-1], (0.8, -0.5, 0.3), atol=0.1)
+    # a gyro-only integrator drifts with the uncorrected offset
+    g = make_estimator("gyro", "Android").update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    assert angle_err_deg(g.quat_wxyz, d["q"])[-1] > 20
+
+
+def test_kalman6_tilt_is_absolute_heading_relative():
+    d = synth(60.0)
+    res = make_estimator("kalman6", "Android").update_batch(d["t"], d["acc"], d["gyr"], None)
+    q = res.quat_wxyz
+    # inclination error: angle between estimated and true "up" in board axes
+    up_est = nxp_matrix_from_quat_np(np.nan_to_num(q, nan=0.0) + [[1e-12, 0, 0, 0]])[:, :, 2]
+    up_true = d["m"][:, :, 2]
+    inc = np.degrees(np.arccos(np.clip(np.sum(up_est * up_true, axis=1), -1, 1)))
+    assert np.max(inc[d["t"] > 10]) < 2.5
+    assert res.gyro_offset_dps is not None
+
+
+@pytest.mark.parametrize("alg", ["kalman9", "kalman6"])
+@pytest.mark.parametrize("frame", FRAMES)
+def test_batch_equals_live(alg, frame):
+    d = synth(12.0, seed=3, jitter=0.3, rest_s=2.0)
+    d["mag"][::3] = np.nan  # magnetometer at a third of the rate
+    d["gyr"][5::7] = np.nan  # some samples without gyro
+    est_live, live, last = run_live(alg, d, frame)
+    est = make_estimator(alg, frame)
+    res = est.update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    batch = np.array([enu_quat_from_frame(frame, tuple(r)) for r in res.quat_wxyz])
+    assert np.array_equal(np.isnan(live[:, 0]), np.isnan(batch[:, 0]))
+    ok = ~np.isnan(live[:, 0])
+    assert ok.sum() > 0.9 * len(ok)
+    assert np.abs(live[ok] - batch[ok]).max() < 1e-9
+    assert np.allclose(res.gyro_offset_dps[-1], last.extras["gyro_offset_dps"], atol=1e-9)
+    assert res.angles_deg[-1] == pytest.approx((last.roll_deg, last.pitch_deg, last.yaw_deg, last.compass_deg),
+                                               abs=1e-6)
+    # after a batch, live updates continue from the same state
+    s = Sample(t_s=float(d["t"][-1] + 0.01), accel_g=tuple(d["acc"][-1]), gyro_dps=tuple(d["gyr"][-2]),
+               mag_ut=tuple(d["mag"][-2]))
+    a, b = est_live.update(s), est.update(s)
+    assert np.allclose(a.quat_wxyz, b.quat_wxyz, atol=1e-9)
+
+
+def _linear_burst(d, start_s, dur_s, g):
+    m = (d["t"] > start_s) & (d["t"] < start_s + dur_s)
+    d["acc"][m] += np.einsum("nij,j->ni", d["m"][m], [g, 0.0, 0.0])  # along ENU east, in board axes
+    return m
+
+
+def test_linear_acceleration_does_not_tilt_the_kalman_filter():
+    d = synth(40.0, seed=1)
+    m = _linear_burst(d, 20.0, 1.5, 0.6)
+    res = make_estimator("kalman9", "Android").update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    err = angle_err_deg(res.quat_wxyz, d["q"])
+    tilt = make_estimator("tilt", "Android", ).update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    # 0.6 g for 1.5 s (a hard shove); the BROAD-tuned filter leans by about 3° at most
+    assert np.nanmax(err[m]) < 4.0
+    assert np.sqrt(np.nanmean(err[m] ** 2)) < 2.5
+    # the plain accelerometer tilt swings by tens of degrees (atan 0.6 = 31°, low-passed)
+    up_t = nxp_matrix_from_quat_np(tilt.quat_wxyz)[:, :, 2]
+    inc = np.degrees(np.arccos(np.clip(np.sum(up_t * d["m"][:, :, 2], axis=1), -1, 1)))
+    assert inc[m].max() > 10.0
+
+
+def test_magnetic_disturbance_is_detected_coasted_and_recovered():
+    d = synth(70.0, seed=2)
+    dist = (d["t"] > 30) & (d["t"] < 40)
+    d["mag"][dist] += [35.0, -20.0, 10.0]  # a magnet near the board (body-fixed offset)
+    est, q, last = run_live("kalman9", d)
+    err = angle_err_deg(q, d["q"])
+    assert np.nanmax(err[dist]) < 3.0
+    assert np.nanmax(err[d["t"] > 45]) < 3.0
+    # the flag was raised during the disturbance and is down at the end
+    flags = []
+    est2 = make_estimator("kalman9", "Android")
+    for i in np.nonzero(d["t"] > 29)[0][::10]:
+        pass
+    for i in range(len(d["t"])):
+        o = est2.update(Sample(t_s=float(d["t"][i]), accel_g=tuple(d["acc"][i]), gyro_dps=tuple(d["gyr"][i]),
+                               mag_ut=tuple(d["mag"][i])))
+        if o is not None and 31 < d["t"][i] < 39:
+            flags.append(o.extras["mag_rejected"])
+    assert np.mean(flags) > 0.9
+    assert last.extras["mag_rejected"] is False
+    assert last.extras["field_ut"] == pytest.approx(math.hypot(20, 40), rel=0.03)
+    assert last.extras["inclination_deg"] == pytest.approx(math.degrees(math.atan2(40, 20)), abs=1.5)
+    # the eCompass, which has no gyro to coast on, is pulled off
+    e = make_estimator("ecompass", "Android").update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    assert np.nanmax(angle_err_deg(e.quat_wxyz, d["q"])[dist]) > 10
+
+
+def test_a_new_steady_field_becomes_the_reference():
+    d = synth(80.0, seed=4)
+    later = d["t"] > 30
+    # the board moved to a place with a different earth-like field (same direction, 30 % stronger)
+    d["mag"][later] *= 1.3
+    est, q, last = run_live("kalman9", d, params=None) if False else run_live("kalman9", d)
+    assert last.extras["mag_rejected"] is False
+    assert last.extras["field_ut"] == pytest.approx(1.3 * math.hypot(20, 40), rel=0.05)
+    assert np.nanmax(angle_err_deg(q, d["q"])[d["t"] > 60]) < 3.0
+
+
+def test_non_finite_inputs_are_skipped_and_counted():
+    d = synth(20.0, seed=5)
+    bad = {3: "acc", 10: "gyr", 17: "mag"}
+    for alg in ALGORITHMS:
+        est = make_estimator(alg, "NED")
+        outs = []
+        for i in range(len(d["t"])):
+            acc, gyr, mag = tuple(d["acc"][i]), tuple(d["gyr"][i]), tuple(d["mag"][i])
+            t = float(d["t"][i])
+            k = i % 40
+            if k == 3:
+                acc = (math.nan, 0.0, 1.0)
+            elif k == 10:
+                gyr = (math.inf, 0.0, 0.0)
+            elif k == 17:
+                mag = (0.0, -math.inf, math.nan)
+            elif k == 25:
+                t = math.nan
+            p = math.nan if k == 30 else 101325.0 - float(d["t"][i])
+            o = est.update(Sample(t_s=t, accel_g=acc, gyro_dps=gyr, mag_ut=mag, pressure_pa=p, temperature_c=20.0))
+            if o is not None:
+                outs.append(o)
+        assert outs, alg
+        for o in outs:
+            assert all(math.isfinite(c) for c in o.quat_wxyz), alg
+            assert all(math.isfinite(v) for v in (o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg)), alg
+        assert est.dropped["time"] > 0, alg
+        assert est.skipped >= est.dropped["time"] + 1, alg
+    assert bad
+
+
+def test_variable_rates_and_separate_sensors():
+    d = synth(60.0, seed=6, jitter=0.5)
+    n = len(d["t"])
+    est = make_estimator("kalman9", "Android")
+    out = np.full((n, 4), np.nan)
+    for i in range(n):
+        # mag at a quarter of the rate in its own samples, accel on even rows, gyro on every row
+        if i % 4 == 1:
+            s = Sample(t_s=float(d["t"][i]), mag_ut=tuple(d["mag"][i]), gyro_dps=tuple(d["gyr"][i]))
+        elif i % 2 == 0:
+            s = Sample(t_s=float(d["t"][i]), accel_g=tuple(d["acc"][i]), gyro_dps=tuple(d["gyr"][i]))
+        else:
+            s = Sample(t_s=float(d["t"][i]), gyro_dps=tuple(d["gyr"][i]))
+        o = est.update(s)
+        if o is not None:
+            out[i] = o.quat_wxyz
+    err = angle_err_deg(out, d["q"])
+    assert np.nanmax(err[d["t"] > 10]) < 3.0
+
+
+def test_gaps_are_clamped_not_integrated_on_a_stale_rate():
+    est = make_estimator("gyro", "Android")
+    est.update(Sample(t_s=0.0, gyro_dps=(0.0, 0.0, 90.0)))
+    o = est.update(Sample(t_s=100.0, gyro_dps=(0.0, 0.0, 90.0)))  # a 100 s hole
+    assert est.clock.gaps == 1
+    assert 360 - o.yaw_deg == pytest.approx(90 * 0.2, abs=1e-6)  # clamped to max_dt_s = 0.2 s
+
+
+def test_gyro_integrator_turns_by_rate_times_time():
+    est = make_estimator("gyro", "NED")
+    o = None
+    for i in range(101):
+        o = est.update(Sample(t_s=i * 0.01, gyro_dps=(0.0, 0.0, 90.0)))  # about board z (up): anticlockwise
+    assert o.yaw_deg == pytest.approx(270.0, abs=1e-6)  # NED yaw is clockwise about down
+
+
+def _step_response(alg, tau, step_deg, steps):
+    est = make_estimator(alg, "NED")
+    ang = math.radians(step_deg)
+    if alg == "tilt":
+        a0, a1, m0, m1 = (0, 0, 1), (0, math.sin(ang), math.cos(ang)), None, None
+    else:
+        a0 = a1 = (0, 0, 1)
+        m0, m1 = (0, 20, -40), (20 * math.sin(ang), 20 * math.cos(ang), -40)
+    est.update(Sample(t_s=0.0, accel_g=a0, mag_ut=m0))
+    o = None
+    for i in range(1, steps + 1):
+        o = est.update(Sample(t_s=i * 0.01, accel_g=a1, mag_ut=m1))
+    moved = max(abs(o.roll_deg), abs(o.pitch_deg)) if alg == "tilt" else (360 - o.yaw_deg) % 360 if o.yaw_deg > 180 else o.yaw_deg
+    return abs(moved) / step_deg
+
+
+@pytest.mark.parametrize("alg,tau", [("tilt", 1.0), ("ecompass", 7.0), ("compass2d", 7.0)])
+def test_orientation_low_pass_time_constant(alg, tau):
+    # a tiny step is smoothed exponentially with NXP's time constant
+    assert _step_response(alg, tau, 0.02, int(tau * 100)) == pytest.approx(1 - math.exp(-1), rel=0.05)
+    # a large rotation passes much faster than tau (the |vector| term of NXP's coefficient)
+    assert _step_response(alg, tau, 60.0, int(tau * 10)) > 0.8
+
+
+def test_tilt_forces_yaw_and_compass_to_zero():
+    est = make_estimator("tilt", "Android")
+    o = est.update(Sample(t_s=0.0, accel_g=(0.3, 0.2, 0.9)))
+    assert o.yaw_deg == 0.0 and o.compass_deg == 0.0
+    assert abs(o.roll_deg) > 1 and abs(o.pitch_deg) > 1
+
+
+def test_altitude_formula_and_low_pass():
+    assert pressure_altitude_m(101325.0) == pytest.approx(0.0, abs=1e-9)
+    assert pressure_altitude_m(89874.6) == pytest.approx(1000.0, abs=1.0)  # ISA table value
+    est = make_estimator("altitude")
+    o = est.update(Sample(t_s=0.0, pressure_pa=101325.0, temperature_c=20.0))
+    assert o.quat_wxyz == (1.0, 0.0, 0.0, 0.0) and o.extras["altitude_m"] == pytest.approx(0.0, abs=1e-9)
+    for i in range(1, 151):
+        o = est.update(Sample(t_s=i * 0.01, pressure_pa=89874.6, temperature_c=10.0))
+    assert o.extras["altitude_m"] == pytest.approx(1000 * (1 - (1 - 0.01 / 1.5) ** 150), rel=0.01)
+    assert 10.0 < o.extras["temperature_c"] < 20.0
+
+
+def test_kalman_extras_are_inspectable():
+    d = synth(10.0, rest_s=10.0)
+    _, _, last = run_live("kalman9", d, "NED")
+    ex = last.extras
+    for key in ("gyro_offset_dps", "accel_rejected", "mag_rejected", "at_rest", "error_deg", "sigma_deg",
+                "field_ut", "inclination_deg", "mag_disturbed_s", "dropped"):
+        assert key in ex
+    assert ex["at_rest"] is True
+    # NED device axes: x = board y, y = board x, z = -board z
+    assert ex["gyro_offset_dps"] == pytest.approx((-0.5, 0.8, -0.3), abs=0.1)
+
+
+def test_reset_starts_over():
+    d = synth(5.0)
+    est, _, _ = run_live("kalman9", d)
+    est.reset()
+    assert est.update(Sample(t_s=0.0, accel_g=(0, 0, 1), gyro_dps=(0, 0, 0), mag_ut=(0, 20, -40))) is None
+    assert est.skipped == 0
