@@ -20,13 +20,20 @@ def open_studio(page, url: str, timeout_ms: int = 30000) -> None:
     page.wait_for_function(f"() => ({BOARD_QUAT_JS})('/board') !== null", timeout=timeout_ms)
 
 
-def dismiss_notifications(page) -> None:
-    """Closes viser's notices (e.g. the software-WebGL one) so screenshots show the studio."""
-    for button in page.locator(".mantine-Notification-closeButton, .mantine-Notifications-root button").all():
+def dismiss_notifications(page, wait_ms: int = 5000) -> int:
+    """Closes viser's notices (the software-WebGL one appears a moment after connecting); returns how many."""
+    try:
+        page.wait_for_selector(".mantine-Notification-closeButton", timeout=wait_ms)
+    except Exception:
+        return 0
+    closed = 0
+    for button in page.locator(".mantine-Notification-closeButton").all():
         try:
             button.click(timeout=1000)
+            closed += 1
         except Exception:
             pass
+    return closed
 
 
 def board_quat(page) -> list[float] | None:
@@ -35,3 +42,11 @@ def board_quat(page) -> list[float] | None:
 
 def uplot_lengths(page) -> list[int]:
     return page.evaluate(UPLOT_LENGTHS_JS)
+
+LABEL_TEXT_JS = """(name) => { const n = window.__viserSceneTree.getState()[name];
+  return n && n.message && n.message.props ? n.message.props.text : null; }"""
+
+
+def wait_for_label(page, name: str, text: str, timeout_ms: int = 20000) -> None:
+    """Waits until the scene label `name` says `text` (labels are drawn in WebGL, not DOM text)."""
+    page.wait_for_function(f"([n, t]) => ({LABEL_TEXT_JS})(n) === t", arg=[name, text], timeout=timeout_ms)

@@ -1,6 +1,8 @@
-"""Rolling uPlot charts of the pipeline's chart window (yaw/pitch/roll first)."""
+"""Rolling uPlot charts of the pipeline's chart window: angles, the three sensors with |g| and |B|, link rate."""
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 import viser
@@ -12,6 +14,14 @@ MAX_POINTS = 500
 """Points per series sent to the browser; the window is thinned to this (uPlot data is float64)."""
 
 _COL = {name: i for i, name in enumerate(CHART_COLUMNS)}
+_XYZ = ("#e03131", "#2f9e44", "#1971c2")
+
+ANGLE_RANGES = {
+    # (yaw/compass range, pitch range, roll range), per DESIGN's frames
+    "NED": ((0.0, 360.0), (-90.0, 90.0), (-180.0, 180.0)),
+    "Android": ((0.0, 360.0), (-180.0, 180.0), (-90.0, 90.0)),
+    "Win8": ((0.0, 360.0), (-180.0, 180.0), (-90.0, 90.0)),
+}
 
 
 def thin(rows: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -22,35 +32,83 @@ def thin(rows: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
     return rows[len(rows) - 1 - np.arange(0, len(rows), step)[::-1]]
 
 
-class AnglesChart:
-    """Yaw, pitch and roll in degrees against board time."""
+def _series(labels: tuple[str, ...], colours: tuple[str, ...]) -> tuple:
+    return (viser.uplot.Series(label="t [s]"),) + tuple(
+        viser.uplot.Series(label=label, stroke=colour, width=1.5) for label, colour in zip(labels, colours))
 
-    def __init__(self, server: viser.ViserServer) -> None:
-        empty = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
-        self.handle = server.gui.add_uplot(
-            data=empty,
-            series=(
-                viser.uplot.Series(label="t [s]"),
-                viser.uplot.Series(label="yaw", stroke="#e03131", width=1.5),
-                viser.uplot.Series(label="pitch", stroke="#2f9e44", width=1.5),
-                viser.uplot.Series(label="roll", stroke="#1971c2", width=1.5),
-            ),
-            scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(range=(-180.0, 360.0))},
-            legend=viser.uplot.Legend(show=True),
-            aspect=1.6,
-            title="Yaw / pitch / roll [deg]",
-        )
+
+class _Chart:
+    columns: tuple[str, ...] = ()
+
+    def __init__(self, gui, title: str, labels: tuple[str, ...], colours: tuple[str, ...],
+                 y_range: tuple[float, float] | None = None) -> None:
+        empty = tuple(np.zeros(2) for _ in range(len(labels) + 1))
+        scales = {"x": viser.uplot.Scale(time=False, auto=True)}
+        scales["y"] = viser.uplot.Scale(range=y_range) if y_range else viser.uplot.Scale(auto=True)
+        self.handle = gui.add_uplot(data=empty, series=_series(labels, colours), scales=scales,
+                                    legend=viser.uplot.Legend(show=True), aspect=2.0, title=title)
         self.points = 0
 
-    def update(self, chart: np.ndarray) -> None:
-        rows = chart[~np.isnan(chart[:, _COL["yaw_deg"]])] if len(chart) else chart
+    def update(self, chart: np.ndarray, columns: tuple[str, ...] | None = None) -> None:
+        columns = columns or self.columns
+        if len(chart) == 0:
+            return
+        rows = chart[~np.isnan(chart[:, _COL[columns[0]]])]
         if len(rows) < 2:
             return
         rows = thin(rows)
         self.points = len(rows)
-        self.handle.data = (
-            rows[:, _COL["t_s"]],
-            rows[:, _COL["yaw_deg"]],
-            rows[:, _COL["pitch_deg"]],
-            rows[:, _COL["roll_deg"]],
-        )
+        self.handle.data = (rows[:, _COL["t_s"]],) + tuple(rows[:, _COL[c]] for c in columns)
+
+
+class AnglesChart(_Chart):
+    """Yaw (or the Win8 compass), pitch and roll in degrees, in the frame's conventions."""
+
+    columns = ("yaw_deg", "pitch_deg", "roll_deg")
+
+    def __init__(self, gui) -> None:
+        super().__init__(gui, "Yaw / pitch / roll [deg]", ("yaw", "pitch", "roll"), _XYZ, (-180.0, 360.0))
+
+
+class SensorChart(_Chart):
+    """One sensor's x, y, z and magnitude, calibrated or raw."""
+
+    SENSORS = {
+        "accel": ("Accelerometer [g]", "accel_{}_g", "accel_norm_g", "|g|"),
+        "gyro": ("Gyroscope [°/s]", "gyro_{}_dps", None, None),
+        "mag": ("Magnetometer [µT]", "mag_{}_ut", "mag_norm_ut", "|B|"),
+    }
+
+    def __init__(self, gui, sensor: str) -> None:
+        title, pattern, norm, norm_label = self.SENSORS[sensor]
+        labels = ("x", "y", "z") + ((norm_label,) if norm else ())
+        colours = _XYZ + (("#333333",) if norm else ())
+        super().__init__(gui, title, labels, colours)
+        self.base = tuple(pattern.format(a) for a in "xyz") + ((norm,) if norm else ())
+        self.raw = False
+
+    def update(self, chart: np.ndarray, columns=None) -> None:
+        cols = tuple(("raw_" + c) if self.raw else c for c in self.base)
+        super().update(chart, cols)
+
+
+class RateChart:
+    """The measured sample rate and error count over the last minute of refreshes."""
+
+    def __init__(self, gui, history: int = 240) -> None:
+        self.t = deque(maxlen=history)
+        self.rate = deque(maxlen=history)
+        self.errors = deque(maxlen=history)
+        self.handle = gui.add_uplot(
+            data=(np.zeros(2), np.zeros(2), np.zeros(2)),
+            series=_series(("rate [Hz]", "errors"), ("#1971c2", "#e03131")),
+            scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
+            legend=viser.uplot.Legend(show=True), aspect=2.5, title="Link")
+
+    def update(self, host_t_s: float, rate_hz: float, errors: int) -> None:
+        self.t.append(host_t_s)
+        self.rate.append(rate_hz)
+        self.errors.append(float(errors))
+        if len(self.t) >= 2:
+            t0 = self.t[0]
+            self.handle.data = (np.array(self.t) - t0, np.array(self.rate), np.array(self.errors))

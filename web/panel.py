@@ -1,44 +1,241 @@
-"""The control panel: device and link status, algorithm and frame selection."""
+"""The control panel of one browser tab: device, fusion, calibrations, recording and view settings.
+
+Callbacks only post commands to the pipeline (device state is shared by every tab) or change this
+tab's own view state (heading offset, ghosts, raw/calibrated charts, the board model).
+"""
 
 from __future__ import annotations
+
+import html
+import math
+from typing import Callable
 
 import viser
 
 from studio import fusion
+from studio.calibration.session import CalibrationView, state_label
 from studio.pipeline import Command, Pipeline, StudioSnapshot
+
+PASS_LIMITS = {"gaps_pct": 15.0, "variance_pct": 4.5, "wobble_pct": 4.0, "fit_error_pct": 5.0}
+"""MotionCal's "ready to send" limits, used for the pass/fail colours."""
+
+
+def _figure(name: str, value: float | None, unit: str, limit: float | None) -> str:
+    if value is None or not math.isfinite(value):
+        return f"<tr><td>{name}</td><td style='color:#868e96'>–</td></tr>"
+    colour = "#2b8a3e" if limit is None or value < limit else "#c92a2a"
+    mark = "" if limit is None else (" ✓" if value < limit else " ✗")
+    return f"<tr><td>{name}</td><td style='color:{colour};font-weight:600'>{value:.1f} {unit}{mark}</td></tr>"
+
+
+def quality_html(view: CalibrationView) -> str:
+    """The live quality figures with MotionCal's pass/fail limits, and the reasons in plain language."""
+    p = view.progress
+    rows = [
+        _figure("Fit error", p.fit_error_pct, "%", PASS_LIMITS["fit_error_pct"]),
+        _figure("Gaps", p.gaps_pct, "%", PASS_LIMITS["gaps_pct"]),
+        _figure("Variance", p.variance_pct, "%", PASS_LIMITS["variance_pct"]),
+        _figure("Wobble", p.wobble_pct, "%", PASS_LIMITS["wobble_pct"]),
+        _figure("Field B", p.field_ut, "µT", None),
+        _figure("Inclination", p.inclination_deg, "°", None),
+    ]
+    model = f"{p.model}-element" if p.model else "none yet"
+    reasons = "".join(f"<li>{html.escape(r)}</li>" for r in p.reasons)
+    cal = view.magnetic
+    hard = "" if cal is None else (f"<div style='font-size:12px'>V = ({', '.join(f'{v:.1f}' for v in cal.hard_iron_ut)}) µT"
+                                   f" · {p.points} points</div>")
+    return (f"<div style='font-size:13px'><b>{html.escape(state_label(view))}</b> · model {model}"
+            f"<table style='width:100%'>{''.join(rows)}</table>{hard}"
+            + (f"<ul style='margin:4px 0 0 16px;padding:0;color:#a61e4d'>{reasons}</ul>" if reasons else "")
+            + "</div>")
 
 
 class Panel:
-    """GUI handles and their callbacks; callbacks only post commands to the pipeline."""
+    """GUI handles and their callbacks for one tab."""
 
-    def __init__(self, server: viser.ViserServer, pipeline: Pipeline) -> None:
-        gui = server.gui
+    def __init__(self, gui, pipeline: Pipeline, view: "TabState", list_ports: Callable[[], list[str]]) -> None:
+        self.pipeline = pipeline
+        self.view = view
+        self._list_ports = list_ports
         self.status = gui.add_markdown("**Status:** starting…")
-        with gui.add_folder("Device", expand_by_default=True):
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Device", icon=viser.Icon.CPU):
+            self.ports = gui.add_dropdown("Port", options=tuple(list_ports()) or ("sim://",))
+            refresh = gui.add_button("Refresh ports", icon=viser.Icon.REFRESH)
+            connect = gui.add_button("Connect", icon=viser.Icon.PLUG, color="teal")
+            disconnect = gui.add_button("Disconnect", icon=viser.Icon.PLUG_OFF)
             self.device = gui.add_text("Device", initial_value="", disabled=True)
             self.dialect = gui.add_text("Dialect", initial_value="", disabled=True)
+            self.board = gui.add_text("Board", initial_value="", disabled=True)
             self.rate = gui.add_number("Rate [Hz]", initial_value=0.0, disabled=True, step=0.1)
-            self.samples = gui.add_number("Samples", initial_value=0, disabled=True, step=1)
-        with gui.add_folder("Fusion", expand_by_default=True):
+            self.link = gui.add_markdown("")
+        with tabs.add_tab("Fusion", icon=viser.Icon.COMPASS):
             snap = pipeline.snapshot()
             self.algorithm = gui.add_dropdown("Algorithm", options=tuple(fusion.ALGORITHMS), initial_value=snap.algorithm)
             self.frame = gui.add_dropdown("Frame", options=fusion.FRAMES, initial_value=snap.frame)
-            self.angles = gui.add_text("Roll/Pitch/Yaw", initial_value="", disabled=True)
+            self.angles = gui.add_markdown("")
+            with gui.add_folder("Compare with", expand_by_default=False):
+                self.compare = {name: gui.add_checkbox(name, initial_value=False) for name in fusion.ALGORITHMS
+                                if name != "altitude"}
+            align = gui.add_button("Align with display", icon=viser.Icon.ARROW_UP)
+            unalign = gui.add_button("Reset alignment")
+            self.extras = gui.add_markdown("")
+        with tabs.add_tab("Mag cal", icon=viser.Icon.MAGNET):
+            start = gui.add_button("Start / restart", icon=viser.Icon.PLAYER_PLAY, color="teal")
+            reset = gui.add_button("Reset (raw data)", icon=viser.Icon.TRASH)
+            self.coverage = gui.add_progress_bar(0.0, animated=False, color="teal")
+            self.quality = gui.add_html("")
+            accept = gui.add_button("Accept and save", icon=viser.Icon.CHECK, color="green")
+            send = gui.add_button("Send to board", icon=viser.Icon.UPLOAD)
+            self.send_status = gui.add_markdown("")
+        with tabs.add_tab("Accel/gyro", icon=viser.Icon.CUBE):
+            accel_start = gui.add_button("Start 12-position capture", icon=viser.Icon.PLAYER_PLAY)
+            accel_skip = gui.add_button("Skip this pose")
+            accel_accept = gui.add_button("Accept accelerometer fit", icon=viser.Icon.CHECK)
+            self.accel_progress = gui.add_progress_bar(0.0)
+            self.accel_text = gui.add_markdown("")
+            gyro_start = gui.add_button("Measure gyro offset (keep still)", icon=viser.Icon.PLAYER_PLAY)
+            gyro_accept = gui.add_button("Accept gyro offset", icon=viser.Icon.CHECK)
+            self.gyro_text = gui.add_markdown("")
+        with tabs.add_tab("Record", icon=viser.Icon.PLAYER_RECORD):
+            self.record_name = gui.add_text("File name", initial_value="")
+            self.record_note = gui.add_text("Notes", initial_value="")
+            record_start = gui.add_button("Start recording", icon=viser.Icon.PLAYER_RECORD, color="red")
+            record_stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP)
+            self.marker = gui.add_text("Marker", initial_value="")
+            add_marker = gui.add_button("Add marker")
+            self.record_status = gui.add_markdown("")
+        with tabs.add_tab("View", icon=viser.Icon.EYE):
+            self.raw_charts = gui.add_checkbox("Raw sensor charts", initial_value=False)
+            self.show_sphere = gui.add_checkbox("Magnetometer sphere", initial_value=True)
+            upload = gui.add_upload_button("Load board model (.glb .obj .stl)", icon=viser.Icon.UPLOAD)
+            default_model = gui.add_button("Default board model")
+
+        post = pipeline.post
+
+        @refresh.on_click
+        def _(_e) -> None:
+            self.ports.options = tuple(self._list_ports()) or ("sim://",)
+
+        @connect.on_click
+        def _(_e) -> None:
+            post(Command("connect", {"url": self.ports.value}))
+
+        @disconnect.on_click
+        def _(_e) -> None:
+            post(Command("disconnect"))
 
         @self.algorithm.on_update
-        def _(_event) -> None:
-            pipeline.post(Command("select_algorithm", {"name": self.algorithm.value}))
+        def _(_e) -> None:
+            if self.algorithm.value != self.view.algorithm_seen:
+                post(Command("select_algorithm", {"name": self.algorithm.value}))
 
         @self.frame.on_update
-        def _(_event) -> None:
-            pipeline.post(Command("select_frame", {"frame": self.frame.value}))
+        def _(_e) -> None:
+            if self.frame.value != self.view.frame_seen:
+                post(Command("select_frame", {"frame": self.frame.value}))
+
+        for name, box in self.compare.items():
+            box.on_update(lambda _e: self.view.set_ghosts([n for n, b in self.compare.items() if b.value]))
+
+        align.on_click(lambda _e: self.view.align())
+        unalign.on_click(lambda _e: self.view.unalign())
+        start.on_click(lambda _e: post(Command("mag_start")))
+        reset.on_click(lambda _e: post(Command("mag_reset")))
+        accept.on_click(lambda _e: post(Command("mag_accept")))
+        send.on_click(lambda _e: post(Command("mag_send")))
+        accel_start.on_click(lambda _e: post(Command("accel_start")))
+        accel_skip.on_click(lambda _e: post(Command("accel_skip")))
+        accel_accept.on_click(lambda _e: post(Command("accel_accept")))
+        gyro_start.on_click(lambda _e: post(Command("gyro_start")))
+        gyro_accept.on_click(lambda _e: post(Command("gyro_accept")))
+        record_start.on_click(lambda _e: post(Command("record_start", {"name": self.record_name.value,
+                                                                        "note": self.record_note.value})))
+        record_stop.on_click(lambda _e: post(Command("record_stop")))
+        add_marker.on_click(lambda _e: post(Command("record_mark", {"text": self.marker.value})))
+        self.raw_charts.on_update(lambda _e: self.view.set_raw_charts(self.raw_charts.value))
+        self.show_sphere.on_update(lambda _e: self.view.set_sphere_visible(self.show_sphere.value))
+        default_model.on_click(lambda _e: self.view.load_model(None, None))
+
+        @upload.on_upload
+        def _(event) -> None:
+            f = upload.value
+            self.view.load_model(f.name, f.content, event.client)
 
     def update(self, snap: StudioSnapshot) -> None:
-        self.status.content = f"**Status:** {snap.status}"
+        status = snap.status
+        if snap.last_error:
+            status += f" · last error: {snap.last_error}"
+        self.status.content = f"**Status:** {status}"
         self.device.value = snap.device_url or ""
         self.dialect.value = snap.dialect or ""
+        if snap.board is not None:
+            b = snap.board
+            self.board.value = " ".join(x for x in (b.name, b.firmware, b.frame or "") if x)
         self.rate.value = round(snap.rate_hz, 1)
-        self.samples.value = snap.samples_total
+        link = snap.link
+        self.link.content = (f"messages {link.get('messages', 0)} · bytes {link.get('bytes', 0)} · "
+                             f"errors {link.get('errors', 0)} · reconnects {link.get('reconnects', 0)}"
+                             + (f" · seq gaps {link['seq_gaps']}" if "seq_gaps" in link else ""))
+        self.view.algorithm_seen, self.view.frame_seen = snap.algorithm, snap.frame
+        if self.algorithm.value != snap.algorithm:
+            self.algorithm.value = snap.algorithm
+        if self.frame.value != snap.frame:
+            self.frame.value = snap.frame
         o = snap.orientations.get(snap.algorithm)
         if o is not None:
-            self.angles.value = f"{o.roll_deg:7.1f} {o.pitch_deg:7.1f} {o.yaw_deg:7.1f}"
+            self.angles.content = (f"roll **{o.roll_deg:.1f}°** · pitch **{o.pitch_deg:.1f}°** · "
+                                   f"yaw **{o.yaw_deg:.1f}°** · compass **{o.compass_deg:.1f}°**")
+            extras = []
+            if "gyro_offset_dps" in o.extras:
+                extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"]) + " °/s")
+            for flag in ("accel_rejected", "mag_rejected", "at_rest"):
+                if o.extras.get(flag):
+                    extras.append(flag.replace("_", " "))
+            go = o.extras.get("android_get_orientation_deg")
+            if go:
+                extras.append("getOrientation: " + ", ".join(f"{k} {v:.1f}°" for k, v in go.items()))
+            self.extras.content = " · ".join(extras)
+        cal = snap.calibration
+        self.coverage.value = float(cal.progress.coverage_pct)
+        self.quality.content = quality_html(cal)
+        self.send_status.content = f"Send: {cal.send.message}" if cal.send.state != "idle" else ""
+        self._update_accel(cal)
+        self.record_status.content = f"recording to `{snap.recording}`" if snap.recording else "not recording"
+
+    def _update_accel(self, cal: CalibrationView) -> None:
+        g = cal.guided
+        if g is None:
+            self.accel_text.content = "in use: " + (f"{cal.accel.model}-element" if cal.accel else "none")
+            self.accel_progress.value = 0.0
+        else:
+            done = sum(g.captured)
+            fit = f" · fit {g.fit.model}-element, {g.fit.residual_mg:.2f} mg" if g.fit and g.fit.accepted else ""
+            self.accel_text.content = f"**{done}/12 poses** · {g.phase.value}: {g.message}{fit}"
+            self.accel_progress.value = 100.0 * g.progress
+        if cal.gyro_measuring:
+            measured = cal.gyro_measured
+            text = (f"measured {', '.join(f'{v:.3f}' for v in measured.offset_dps)} °/s" if measured
+                    else f"{cal.gyro_reason} ({100 * cal.gyro_progress:.0f} %)")
+        else:
+            text = "in use: " + (", ".join(f"{v:.3f}" for v in cal.gyro.offset_dps) + " °/s" if cal.gyro else "none")
+        self.gyro_text.content = f"Gyro offset: {text}"
+
+
+class TabState:
+    """The view state a panel changes for its own tab (implemented by web.app.TabView)."""
+
+    algorithm_seen: str = ""
+    frame_seen: str = ""
+
+    def set_ghosts(self, names: list[str]) -> None: ...
+
+    def align(self) -> None: ...
+
+    def unalign(self) -> None: ...
+
+    def set_raw_charts(self, raw: bool) -> None: ...
+
+    def set_sphere_visible(self, visible: bool) -> None: ...
+
+    def load_model(self, filename: str | None, data: bytes | None, client=None) -> None: ...

@@ -1,16 +1,33 @@
-"""The 3D pose view: a PCB-like board model under `/board`, a world grid with compass marks."""
+"""The 3D pose view of one browser tab: the board under `/board`, its axes per frame, ghosts, and the world.
+
+The scene is ENU with +z up: north is +y. The board node's `wxyz` is the displayed board-to-ENU
+pose (after this tab's heading offset, "align with display"). Ghost boards show other algorithms
+when comparing.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import viser
 
 from studio import quaternion as quat
 from studio.samples import Orientation, Quat
+from web.models import MeshPart, board_parts
 
 # NED device axes from board axes (x = board y, y = board x, z = −board z); the same permutation
 # takes NED global axes to ENU, and it is its own inverse.
 _NED_SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+DEVICE_AXES: dict[str, dict[str, tuple[float, float, float]]] = {
+    "NED": {"x": (0.0, 1.0, 0.0), "y": (1.0, 0.0, 0.0), "z": (0.0, 0.0, -1.0)},
+    "Android": {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)},
+    "Win8": {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)},
+}
+"""Each frame's device axes, as directions in board axes (DESIGN.md)."""
+
+GHOST_COLOURS = [(230, 120, 40), (150, 80, 220), (40, 170, 200), (200, 60, 110), (120, 160, 40), (90, 90, 90)]
 
 
 def board_to_enu(orientation: Orientation) -> Quat:
@@ -21,26 +38,101 @@ def board_to_enu(orientation: Orientation) -> Quat:
     return quat.normalise(orientation.quat_wxyz)  # Android and Win8: device axes = board axes, global = ENU
 
 
-class PoseView:
-    """Owns `/board` and the world decorations; `show(q)` sets the displayed board-to-ENU pose."""
+def yaw_only(q: Quat) -> Quat:
+    """The rotation about +z (up) contained in `q`: its heading."""
+    r = quat.to_matrix(q)
+    heading = math.atan2(r[1, 0], r[0, 0])
+    return quat.from_axis_angle((0.0, 0.0, 1.0), math.degrees(heading))
 
-    def __init__(self, server: viser.ViserServer, scale: float = 1.0) -> None:
-        scene = server.scene
-        scene.set_up_direction("+z")
-        scene.add_grid("/world/grid", width=3.0, height=3.0, cell_size=0.25, position=(0.0, 0.0, -0.4))
-        for text, pos in (("N", (0, 1.4, -0.4)), ("E", (1.4, 0, -0.4)), ("S", (0, -1.4, -0.4)), ("W", (-1.4, 0, -0.4))):
-            scene.add_label(f"/world/compass/{text}", text=text, position=pos)
-        self.board = scene.add_frame("/board", axes_length=0.45 * scale, axes_radius=0.012 * scale)
-        scene.add_box("/board/pcb", color=(24, 110, 48), dimensions=(0.5 * scale, 0.8 * scale, 0.04 * scale))
-        scene.add_box("/board/chip", color=(25, 25, 25), dimensions=(0.14 * scale, 0.14 * scale, 0.03 * scale),
-                      position=(0.0, 0.12 * scale, 0.035 * scale))
-        scene.add_box("/board/connector", color=(180, 180, 185), dimensions=(0.16 * scale, 0.08 * scale, 0.05 * scale),
-                      position=(0.0, -0.38 * scale, 0.045 * scale))
-        scene.add_label("/board/label_y", text="+y (board)", position=(0.0, 0.5 * scale, 0.05 * scale))
+
+def add_parts(scene, prefix: str, parts: list[MeshPart], opacity: float | None = None) -> list:
+    return [scene.add_mesh_simple(f"{prefix}/{p.name}", vertices=p.vertices, faces=p.faces, color=p.color,
+                                  opacity=opacity, flat_shading=True, side="double") for p in parts]
+
+
+class PoseView:
+    """Owns one tab's `/board`, axis labels, ghosts and world decorations."""
+
+    def __init__(self, scene) -> None:
+        self.scene = scene
+        scene.add_grid("/world/grid", width=3.0, height=3.0, cell_size=0.25, position=(0.0, 0.0, -0.5))
+        for text, pos in (("N", (0, 1.45, -0.5)), ("E", (1.45, 0, -0.5)), ("S", (0, -1.45, -0.5)),
+                          ("W", (-1.45, 0, -0.5))):
+            scene.add_label(f"/world/compass/{text}", text=text, position=pos, anchor="center-center",
+                            font_screen_scale=1.6)
+        self.board = scene.add_frame("/board", axes_length=0.0001, axes_radius=0.0001, show_axes=False)
+        self._model = add_parts(scene, "/board/model", board_parts())
+        self._glb = None
+        self._axes: list = []
+        self.frame_shown: str | None = None
         self.heading_offset: Quat = quat.IDENTITY
         self.shown: Quat = quat.IDENTITY
+        self.last_board_to_enu: Quat = quat.IDENTITY
+        self.ghosts: dict[str, viser.FrameHandle] = {}
+        self.show_axes("NED")
+
+    def show_axes(self, frame: str) -> None:
+        """Arrows and labels for the device axes of `frame` (x red, y green, z blue)."""
+        if frame == self.frame_shown:
+            return
+        for handle in self._axes:
+            handle.remove()
+        axes = DEVICE_AXES[frame]
+        tips = np.array([axes[a] for a in "xyz"]) * 0.55
+        points = np.stack([np.zeros((3, 3)), tips], axis=1)
+        colours = np.array([[[220, 40, 40]] * 2, [[40, 170, 60]] * 2, [[40, 80, 230]] * 2], dtype=np.uint8)
+        self._axes = [self.scene.add_line_segments("/board/axes", points=points, colors=colours,
+                                                   thickness=4.0, thickness_units="screen")]
+        for name, tip in zip("xyz", tips):
+            self._axes.append(self.scene.add_label(f"/board/axis_{name}", text=f"{name} ({frame})",
+                                                   position=tuple(tip * 1.1), anchor="center-center"))
+        self.frame_shown = frame
 
     def show(self, board_to_enu_q: Quat) -> None:
+        self.last_board_to_enu = board_to_enu_q
         q = quat.normalise(quat.multiply(self.heading_offset, board_to_enu_q))
         self.shown = q
         self.board.wxyz = np.array(q)
+
+    def align_with_display(self) -> None:
+        """Turns the view so the board's current heading points at the screen's north (away from the viewer)."""
+        self.heading_offset = quat.conjugate(yaw_only(self.last_board_to_enu))
+
+    def clear_alignment(self) -> None:
+        self.heading_offset = quat.IDENTITY
+
+    def set_model(self, model: list[MeshPart] | bytes | None) -> None:
+        """Replaces the board model: parts (OBJ/STL), GLB bytes, or None for the bundled PCB."""
+        for handle in self._model:
+            handle.remove()
+        if self._glb is not None:
+            self._glb.remove()
+            self._glb = None
+        self._model = []
+        if model is None:
+            self._model = add_parts(self.scene, "/board/model", board_parts())
+        elif isinstance(model, bytes):
+            self._glb = self.scene.add_glb("/board/model_glb", glb_data=model)
+        else:
+            self._model = add_parts(self.scene, "/board/model", model)
+
+    def set_ghosts(self, names: list[str]) -> None:
+        """One translucent board per name (the other algorithms being compared)."""
+        for name in list(self.ghosts):
+            if name not in names:
+                self.ghosts.pop(name).remove()
+        for i, name in enumerate(names):
+            if name in self.ghosts:
+                continue
+            colour = GHOST_COLOURS[i % len(GHOST_COLOURS)]
+            frame = self.scene.add_frame(f"/ghosts/{name}", show_axes=False)
+            pcb = [p for p in board_parts() if p.name == "pcb"]
+            add_parts(self.scene, f"/ghosts/{name}/model", [MeshPart(p.name, p.vertices, p.faces, colour) for p in pcb],
+                      opacity=0.35)
+            self.scene.add_label(f"/ghosts/{name}/label", text=name, position=(0.0, 0.45, 0.05))
+            self.ghosts[name] = frame
+
+    def show_ghost(self, name: str, board_to_enu_q: Quat) -> None:
+        handle = self.ghosts.get(name)
+        if handle is not None:
+            handle.wxyz = np.array(quat.normalise(quat.multiply(self.heading_offset, board_to_enu_q)))

@@ -6,6 +6,7 @@ import argparse
 import signal
 import socket
 import sys
+import threading
 import webbrowser
 
 from studio.cli import fail
@@ -29,6 +30,8 @@ def add_server_arguments(p: argparse.ArgumentParser) -> None:
                    help="address to serve on (default 127.0.0.1; anything wider is reachable from the network)")
     p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080; 0 picks a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open a browser window")
+    p.add_argument("--demo", action="store_true",
+                   help="kiosk view for customers: large pose and yaw/pitch/roll, no controls, auto-reconnect")
     p.add_argument("--algorithm", default="ecompass", help="initial fusion algorithm (default ecompass)")
     p.add_argument("--frame", default="NED", help="initial frame: NED, Android or Win8 (default NED)")
     p.add_argument("--duration", type=float, default=None, help=argparse.SUPPRESS)
@@ -57,29 +60,27 @@ def run_studio(args: argparse.Namespace, url: str) -> int:
         return fail(str(exc))
     if args.frame not in fusion.FRAMES:
         return fail(f"unknown frame {args.frame!r}; choose one of {', '.join(fusion.FRAMES)}")
+    stop = threading.Event()
+    # Installed before anything starts, so a Ctrl-C or SIGTERM at any moment ends the studio cleanly.
+    signal.signal(signal.SIGTERM, lambda _signum, _frame: stop.set())
+    signal.signal(signal.SIGINT, lambda _signum, _frame: stop.set())
     pipeline = Pipeline(algorithm=algorithm, frame=args.frame)
     try:
-        app = StudioApp(pipeline, host=args.host, port=args.port)
+        app = StudioApp(pipeline, host=args.host, port=args.port, demo=args.demo)
     except PortBusyError as exc:
         return fail(str(exc))
     except OSError as exc:
         return fail(f"cannot serve on {args.host}:{args.port}: {exc}")
     pipeline.start(url, None if args.dialect == "auto" else args.dialect)
-    print(f"Studio running at {app.url}", flush=True)
     if args.host not in LOCAL_HOSTS:
         lan = f"http://{_lan_address()}:{app.port}/" if args.host in ("0.0.0.0", "::") else app.url
         print(f"WARNING: serving on {args.host}: anyone on your network can open {lan} and control the board.",
               file=sys.stderr, flush=True)
+    print(f"Studio running at {app.url}", flush=True)
     if not args.no_browser:
         webbrowser.open(app.url)
-
-    def _stop(_signum, _frame) -> None:
-        app.stop()
-
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
     try:
-        app.serve(args.duration)
+        app.serve(args.duration, stop=stop)
     finally:
         pipeline.stop()
         app.close()

@@ -1,0 +1,186 @@
+"""The studio in headless Chromium: offline page, panel controls, calibration sphere, tabs, demo mode."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from studio.device import Device
+from studio.pipeline import Pipeline, PipelineParams
+from tests.browser import board_quat, dismiss_notifications, open_studio, uplot_lengths, wait_for_label
+
+pytestmark = pytest.mark.browser
+
+NODE_COUNT_JS = """(name) => { const o = window.__viserMutable.nodeRefFromName[name]; if (!o) return -1;
+  let n = 0; o.traverse(c => { if (c.geometry && c.geometry.attributes && c.geometry.attributes.position)
+  n = Math.max(n, c.geometry.attributes.position.count); }); return n; }"""
+
+
+class Studio:
+    """An in-process studio on the simulator, served on `port`."""
+
+    def __init__(self, port: int, url: str, tmp_path, demo: bool = False) -> None:
+        from web.app import StudioApp
+
+        params = PipelineParams(calibration_dir=str(tmp_path / "cal"), recordings_dir=str(tmp_path / "rec"))
+        self.pipeline = Pipeline(params, opener=lambda u, d: Device.open(u, d))
+        self.app = StudioApp(self.pipeline, port=port, demo=demo, list_ports=lambda: ["sim://", url])
+        self.pipeline.start(url)
+        self.thread = threading.Thread(target=self.app.serve, daemon=True)
+        self.thread.start()
+
+    def wait(self, predicate, timeout_s: float = 30.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            time.sleep(0.05)
+        return False
+
+    def close(self) -> None:
+        self.app.stop()
+        self.thread.join(5)
+        self.pipeline.stop()
+        self.app.close()
+
+
+@pytest.fixture
+def studio(port, tmp_path):
+    made: list[Studio] = []
+
+    def make(url="sim://?seed=11", demo=False):
+        made.append(Studio(port, url, tmp_path, demo))
+        return made[-1]
+
+    yield make
+    for s in made:
+        s.close()
+
+
+def _select(page, handle, option: str) -> None:
+    page.locator(f"[id='{handle._impl.uuid}']").click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def test_the_page_loads_with_no_network_beyond_the_studio(studio, page, artifacts):
+    s = studio()
+    outside: list[str] = []
+
+    def route(r):
+        url = r.request.url
+        if url.startswith(("http://127.0.0.1", "ws://127.0.0.1", "blob:", "data:")):
+            r.continue_()
+        else:
+            outside.append(url)
+            r.abort()
+
+    page.route("**/*", route)
+    open_studio(page, s.app.url)
+    page.wait_for_timeout(1500)
+    assert outside == []
+    assert board_quat(page) is not None
+
+
+def test_selecting_frame_and_algorithm_in_the_panel_changes_the_page(studio, page):
+    s = studio()
+    open_studio(page, s.app.url)
+    assert s.wait(lambda: len(s.app.tabs) == 1)
+    tab = s.app.tabs[0]
+    page.get_by_role("tab", name="Fusion").click()
+    wait_for_label(page, "/board/axis_x", "x (NED)")
+    _select(page, tab.panel.frame, "Android")
+    wait_for_label(page, "/board/axis_x", "x (Android)")
+    assert s.wait(lambda: s.pipeline.snapshot().frame == "Android")
+    _select(page, tab.panel.algorithm, "tilt")
+    assert s.wait(lambda: s.pipeline.snapshot().algorithm == "tilt")
+    # tilt has no heading: the page's readout and the board's heading go to zero yaw
+    page.wait_for_function("() => document.body.innerText.includes('yaw 0.0°')", timeout=20000)
+
+
+def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, page, artifacts):
+    s = studio("sim://?seed=12&speed=8")
+    open_studio(page, s.app.url)
+    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/raw') > 1", timeout=20000)
+    first = page.evaluate(NODE_COUNT_JS, "/mag/raw")
+    page.get_by_role("tab", name="Mag cal").click()
+    page.get_by_role("button", name="Start / restart").click()
+    page.wait_for_function(f"(n) => ({NODE_COUNT_JS})('/mag/raw') > n + 50", arg=first, timeout=30000)
+    assert s.wait(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
+    page.get_by_role("button", name="Accept and save").click()
+    assert s.wait(lambda: s.pipeline.snapshot().calibration.locked, 20)
+    page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/mag/fit']", timeout=20000)
+    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/calibrated') > 50", timeout=20000)
+    assert "Fit error" in page.inner_text("body")
+    dismiss_notifications(page)
+    page.screenshot(path=str(artifacts / "magcal.png"))
+
+
+def test_charts_hold_data_and_a_screenshot_is_saved(studio, page, artifacts):
+    s = studio()
+    open_studio(page, s.app.url)
+    page.wait_for_function(
+        "() => window.__viserTestpoints && Object.values(window.__viserTestpoints.uplots || {}).filter("
+        "u => u.chart && u.chart.data[0].length > 50).length >= 4", timeout=30000)
+    assert sorted(uplot_lengths(page))[-1] > 50
+    assert dismiss_notifications(page) >= 0
+    page.wait_for_timeout(300)
+    path = artifacts / "studio.png"
+    page.screenshot(path=str(path))
+    assert path.stat().st_size > 10000
+
+
+def test_several_tabs_have_their_own_view_and_a_closing_tab_costs_nothing(studio, browser_context):
+    s = studio()
+    pages = [browser_context.new_page() for _ in range(3)]
+    try:
+        for p in pages:
+            open_studio(p, s.app.url)
+        assert s.wait(lambda: len(s.app.tabs) == 3)
+        tabs = list(s.app.tabs)
+        tabs[0].set_ghosts(["gyro"])  # one tab compares algorithms, the others do not
+        pages[0].wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/ghosts/gyro']", timeout=20000)
+        assert pages[1].evaluate("() => !!window.__viserMutable.nodeRefFromName['/ghosts/gyro']") is False
+        pages[2].close()
+        assert s.wait(lambda: len(s.app.tabs) == 2, 20)
+        before = s.pipeline.snapshot().samples_total
+        q1 = board_quat(pages[0])
+        pages[0].wait_for_timeout(1000)
+        assert s.pipeline.snapshot().samples_total > before + 50
+        assert board_quat(pages[0]) != q1
+    finally:
+        for p in pages[:2]:
+            p.close()
+
+
+def test_demo_mode_shows_large_angles_and_no_controls(studio, page, artifacts):
+    s = studio(demo=True)
+    open_studio(page, s.app.url)
+    page.wait_for_function("() => document.body.innerText.includes('yaw') && document.body.innerText.includes('°')",
+                           timeout=20000)
+    body = page.inner_text("body")
+    assert "Algorithm" not in body and "Start / restart" not in body
+    q1 = board_quat(page)
+    page.wait_for_timeout(1000)
+    assert board_quat(page) != q1
+    dismiss_notifications(page)
+    page.screenshot(path=str(artifacts / "demo.png"))
+
+
+def test_serving_the_lan_is_explicit_and_warns(port):
+    proc = subprocess.Popen([sys.executable, "-m", "studio", "run", "--no-browser", "--host", "0.0.0.0",
+                             "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = ""
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not line.startswith("Studio running"):
+            line = proc.stdout.readline()
+        assert line.startswith("Studio running at http://0.0.0.0:")
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=20)
+    assert "WARNING" in err and f":{port}/" in err and "network" in err
