@@ -1,0 +1,277 @@
+"""Noise figures of a still sensor, axis by axis: mean, std, PSD noise density, Allan figures, temperature drift.
+
+Noise density is read from the one-sided Welch PSD (Hann window, linear detrend per segment) as the
+root of the mean PSD over a white-noise band, by default 10–80 % of Nyquist: above the bias-walk and
+flicker rise at low frequency and below the roll-off of a sensor's own anti-alias filter. White noise
+of std σ sampled at fs has a one-sided density σ/√(fs/2); that is what the simulator injects and what
+datasheets quote.
+
+Everything here is a pure function of numpy arrays (the web view calls it on a ring buffer). Units
+stay the sensor's own (g, °/s, µT, Pa); `SensorNoise.to_json` scales to the `studio noise --json`
+contract (µg/√Hz, mdps/√Hz, nT/√Hz, °/√h, °/h).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from studio.analysis.allan import AllanFigures, AllanParams, allan_deviation, allan_figures
+
+SENSOR_UNITS: dict[str, str] = {"accel": "g", "gyro": "dps", "mag": "ut", "pressure": "pa"}
+"""The unit each sensor's values arrive in (studio Sample units)."""
+
+AXES = ("x", "y", "z")
+G_MPS2 = 9.80665
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseParams:
+    """How the noise of a still recording is measured."""
+
+    segment_s: float = 10.0
+    """Welch segment length, s (default 10; capped at the record length). Raising gives finer frequency
+    resolution (the white band starts lower) but fewer averaged segments, so a noisier PSD."""
+    band_lo_frac: float = 0.1
+    """Lower edge of the white-noise band as a fraction of Nyquist (default 0.1). Lowering lets bias
+    walk and flicker (which rise towards DC) inflate the density."""
+    band_hi_frac: float = 0.8
+    """Upper edge of the band as a fraction of Nyquist (default 0.8). Raising lets a sensor's anti-alias
+    roll-off pull the density down."""
+    min_temperature_span_c: float = 0.5
+    """Temperature drift is fitted only when the temperature spans at least this much, °C (default 0.5).
+    Lowering fits slopes to quantisation steps of the temperature sensor."""
+    allan: AllanParams = field(default_factory=AllanParams)
+
+
+@dataclass(frozen=True, slots=True)
+class AxisNoise:
+    """The noise figures of one axis of one sensor, in the sensor's own unit (`unit`)."""
+
+    unit: str
+    samples: int
+    """Finite samples used."""
+    rejected: int
+    """Non-finite samples dropped (the rest is treated as one contiguous record)."""
+    rate_hz: float
+    mean: float
+    std: float
+    noise_density: float
+    """unit/√Hz from the one-sided PSD (NaN when the record is too short)."""
+    psd_freqs_hz: np.ndarray
+    psd: np.ndarray
+    """One-sided PSD, unit²/Hz."""
+    taus_s: np.ndarray
+    adev: np.ndarray
+    """Overlapping Allan deviation at `taus_s`, unit."""
+    allan: AllanFigures
+    temp_slope_per_c: float | None
+    """Linear-regression slope against temperature, unit/°C (None: no temperature or too small a span)."""
+
+
+def estimate_rate_hz(t_s) -> float | None:
+    """1 / median positive sample period of `t_s` (s), or None when it cannot be told."""
+    t = np.asarray(t_s, dtype=float)
+    t = t[np.isfinite(t)]
+    if len(t) < 2:
+        return None
+    d = np.diff(np.sort(t))
+    d = d[d > 0]
+    return float(1.0 / np.median(d)) if len(d) else None
+
+
+def psd_welch(values, rate_hz: float, segment_s: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided Welch PSD (unit²/Hz) of a 1-D record: Hann window, 50 % overlap, linear detrend."""
+    from scipy.signal import welch  # scipy is heavy to import; only the analysis needs it
+
+    x = np.asarray(values, dtype=float)
+    if len(x) < 16 or not rate_hz > 0:
+        return np.zeros(0), np.zeros(0)
+    nperseg = int(min(len(x), max(16, round(segment_s * rate_hz))))
+    freqs, pxx = welch(x, fs=rate_hz, window="hann", nperseg=nperseg, detrend="linear", scaling="density")
+    return freqs, pxx
+
+
+def density_from_psd(freqs_hz, psd, rate_hz: float, params: NoiseParams = NoiseParams()) -> float:
+    """√(mean PSD) over the white band `band_lo_frac`…`band_hi_frac` of Nyquist (all bins but DC if it is empty)."""
+    f = np.asarray(freqs_hz, dtype=float)
+    p = np.asarray(psd, dtype=float)
+    if len(f) < 2:
+        return math.nan
+    nyquist = rate_hz / 2.0
+    band = (f >= params.band_lo_frac * nyquist) & (f <= params.band_hi_frac * nyquist) & (f > 0)
+    if not band.any():
+        band = f > 0
+    return float(math.sqrt(np.mean(p[band])))
+
+
+def noise_density(values, rate_hz: float, params: NoiseParams = NoiseParams()) -> float:
+    """White-noise density of a 1-D record, unit/√Hz (one-sided)."""
+    freqs, pxx = psd_welch(values, rate_hz, params.segment_s)
+    return density_from_psd(freqs, pxx, rate_hz, params)
+
+
+def temperature_slope(values, temperature_c, min_span_c: float = 0.5) -> float | None:
+    """Least-squares slope of values against temperature, unit/°C (None below `min_span_c` of span)."""
+    y = np.asarray(values, dtype=float)
+    tc = np.asarray(temperature_c, dtype=float)
+    ok = np.isfinite(y) & np.isfinite(tc)
+    if ok.sum() < 3 or float(np.ptp(tc[ok])) < min_span_c:
+        return None
+    slope, _ = np.polyfit(tc[ok], y[ok], 1)
+    return float(slope)
+
+
+def noise_figures(t_s, values, unit: str, temperature_c=None, rate_hz: float | None = None,
+                  params: NoiseParams = NoiseParams()) -> AxisNoise:
+    """All noise figures of one axis. `rate_hz` defaults to the median sample period of `t_s`.
+
+    Raises ValueError when the rate cannot be told (no `t_s` and no `rate_hz`) or fewer than 3 finite
+    samples remain.
+    """
+    y = np.asarray(values, dtype=float).reshape(-1)
+    if rate_hz is None:
+        rate_hz = estimate_rate_hz(t_s) if t_s is not None else None
+        if rate_hz is None:
+            raise ValueError("cannot tell the sample rate: no usable timestamps (give the rate explicitly)")
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ValueError(f"sample rate {rate_hz} Hz is not a positive number")
+    ok = np.isfinite(y)
+    temps = None if temperature_c is None else np.asarray(temperature_c, dtype=float).reshape(-1)
+    yk = y[ok]
+    if len(yk) < 3:
+        raise ValueError(f"only {len(yk)} finite samples: too few for noise figures")
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd values give inf/NaN figures, never a crash
+        freqs, pxx = psd_welch(yk, rate_hz, params.segment_s)
+        taus, adev = allan_deviation(yk, rate_hz, params=params.allan)
+        mean, std = float(np.mean(yk)), float(np.std(yk, ddof=1))
+    slope = None
+    if temps is not None and len(temps) == len(y):
+        slope = temperature_slope(yk, temps[ok], params.min_temperature_span_c)
+    return AxisNoise(
+        unit=unit,
+        samples=int(len(yk)),
+        rejected=int(len(y) - len(yk)),
+        rate_hz=float(rate_hz),
+        mean=mean,
+        std=std,
+        noise_density=density_from_psd(freqs, pxx, rate_hz, params),
+        psd_freqs_hz=freqs,
+        psd=pxx,
+        taus_s=taus,
+        adev=adev,
+        allan=allan_figures(taus, adev, params.allan),
+        temp_slope_per_c=slope,
+    )
+
+
+# (json key, AxisNoise → value in the sensor's unit, scale to the contract unit)
+def _fields(sensor: str) -> tuple[tuple[str, Any, float], ...]:
+    mean = lambda a: a.mean  # noqa: E731
+    std = lambda a: a.std  # noqa: E731
+    nd = lambda a: a.noise_density  # noqa: E731
+    rw = lambda a: a.allan.random_walk  # noqa: E731
+    bi = lambda a: a.allan.bias_instability  # noqa: E731
+    rrw = lambda a: a.allan.rate_random_walk  # noqa: E731
+    ts = lambda a: a.temp_slope_per_c  # noqa: E731
+    if sensor == "accel":
+        return (("mean_g", mean, 1.0), ("std_g", std, 1.0), ("noise_density_ug_rthz", nd, 1e6),
+                ("bias_instability_ug", bi, 1e6), ("vrw_mps_rthr", rw, G_MPS2 * 60.0),
+                ("temp_slope_mg_per_c", ts, 1e3))
+    if sensor == "gyro":
+        return (("mean_dps", mean, 1.0), ("std_dps", std, 1.0), ("noise_density_mdps_rthz", nd, 1e3),
+                ("arw_deg_rthr", rw, 60.0), ("bias_instability_dph", bi, 3600.0),
+                ("rrw_dph_rthr", rrw, 3600.0 * 60.0), ("temp_slope_dps_per_c", ts, 1.0))
+    if sensor == "mag":
+        return (("mean_ut", mean, 1.0), ("std_ut", std, 1.0), ("noise_density_nt_rthz", nd, 1e3),
+                ("bias_instability_nt", bi, 1e3), ("temp_slope_ut_per_c", ts, 1.0))
+    if sensor == "pressure":
+        return (("mean_pa", mean, 1.0), ("std_pa", std, 1.0), ("noise_density_pa_rthz", nd, 1.0),
+                ("bias_instability_pa", bi, 1.0), ("temp_slope_pa_per_c", ts, 1.0))
+    raise ValueError(f"unknown sensor {sensor!r}; expected one of {', '.join(SENSOR_UNITS)}")
+
+
+def sensor_fields(sensor: str) -> tuple[str, ...]:
+    """The figure keys `SensorNoise.to_json` gives for a sensor (what `--datasheet` keys may name)."""
+    return tuple(name for name, _, _ in _fields(sensor))
+
+
+def _num(v: float | None, scale: float) -> float | None:
+    if v is None or not math.isfinite(v):
+        return None
+    return float(v) * scale
+
+
+@dataclass(frozen=True, slots=True)
+class SensorNoise:
+    """The noise figures of every axis of one sensor (three for vectors, one for pressure)."""
+
+    sensor: str
+    axes: tuple[AxisNoise, ...]
+
+    @property
+    def rate_hz(self) -> float:
+        return self.axes[0].rate_hz
+
+    @property
+    def samples(self) -> int:
+        return self.axes[0].samples
+
+    def notes(self) -> list[str]:
+        """Plain-language caveats on the figures (too short a record, no white region...), axes merged."""
+        names = AXES if len(self.axes) == 3 else ("",)
+        at_edge = [n for n, a in zip(names, self.axes) if a.allan.bias_instability_at_edge]
+        no_white = [n for n, a in zip(names, self.axes) if a.allan.random_walk is None]
+        out: list[str] = []
+
+        def label(axes: list[str]) -> str:
+            return f"{self.sensor} {', '.join(axes)}".strip()
+
+        if at_edge:
+            longest = max(float(a.taus_s[-1]) for a in self.axes if len(a.taus_s))
+            out.append(f"{label(at_edge)}: the Allan deviation was still falling at the longest τ ({longest:.3g} s); "
+                       "bias instability is an upper bound (record longer)")
+        if no_white:
+            out.append(f"{label(no_white)}: no −1/2-slope (white-noise) region in the Allan curve; "
+                       "no random walk figure")
+        for name, a in zip(names, self.axes):
+            if a.rejected:
+                out.append(f"{label([name])}: {a.rejected} non-finite samples dropped")
+        return out
+
+    def to_json(self, curves: bool = False) -> dict[str, Any]:
+        """The sensor's `studio noise --json` object: the contract keys first, then extras.
+
+        Vector sensors give 3-lists, pressure gives plain numbers. `curves` adds the Allan and PSD curves.
+        """
+        vector = len(self.axes) != 1
+        out: dict[str, Any] = {}
+        for name, get, scale in _fields(self.sensor):
+            vals = [_num(get(a), scale) for a in self.axes]
+            out[name] = vals if vector else vals[0]
+        out["rate_hz"] = self.rate_hz
+        out["samples"] = self.samples
+        out["notes"] = self.notes()
+        if curves:
+            unit = SENSOR_UNITS[self.sensor]
+            out["allan"] = {"taus_s": [float(v) for v in self.axes[0].taus_s],
+                            f"adev_{unit}": [[float(v) for v in a.adev] for a in self.axes]}
+            out["psd"] = {"freqs_hz": [float(v) for v in self.axes[0].psd_freqs_hz],
+                          f"psd_{unit}2_per_hz": [[float(v) for v in a.psd] for a in self.axes]}
+        return out
+
+
+def sensor_noise(sensor: str, t_s, values, temperature_c=None, rate_hz: float | None = None,
+                 params: NoiseParams = NoiseParams()) -> SensorNoise:
+    """Noise figures of a sensor: `values` is N×3 (accel, gyro, mag) or N (pressure) in its studio unit."""
+    unit = SENSOR_UNITS.get(sensor)
+    if unit is None:
+        raise ValueError(f"unknown sensor {sensor!r}; expected one of {', '.join(SENSOR_UNITS)}")
+    v = np.asarray(values, dtype=float)
+    cols = [v] if v.ndim == 1 else [v[:, i] for i in range(v.shape[1])]
+    if rate_hz is None and t_s is not None:
+        rate_hz = estimate_rate_hz(t_s)
+    return SensorNoise(sensor, tuple(noise_figures(t_s, c, unit, temperature_c, rate_hz, params) for c in cols))
