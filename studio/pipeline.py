@@ -153,6 +153,7 @@ class Pipeline:
         self._errors_total = 0
         self._last_error: str | None = None
         self._rate = _RateMeter()
+        self._throughput = _ThroughputMeter()
         self._cal = CalibrationSession(params.calibration_dir)
         self._recorder: RecordingListener | None = None
         self._reconnects = 0
@@ -208,7 +209,8 @@ class Pipeline:
                 orientations=dict(self._orientations),
                 chart=self._chart.view(),
                 mag_raw_ut=self._mag_raw.view(),
-                link={**(device.stats() if device else {}), "reconnects": self._reconnects},
+                link={**(device.stats() if device else {}), "reconnects": self._reconnects,
+                      **self._throughput.rates(), **self._rate.jitter()},
                 events=tuple(self._events[-20:]),
                 errors_total=self._errors_total,
                 last_error=self._last_error,
@@ -286,6 +288,10 @@ class Pipeline:
                 continue
             for item in items:
                 self._handle(item)
+            if self._device is not None:
+                stats = self._device.stats()
+                with self._lock:
+                    self._throughput.tick(time.monotonic(), stats.get("bytes", 0), stats.get("messages", 0))
         self._close_device()
 
     def _start_recording(self, name: str, note: str) -> None:
@@ -495,6 +501,35 @@ class _RateMeter:
             return 0.0
         span = self._times[-1] - self._times[0]
         return (len(self._times) - 1) / span if span > 0 else 0.0
+
+    def jitter(self) -> dict[str, float]:
+        """Std and max of the sample period over the window, in ms (board time when the board has it)."""
+        if len(self._times) < 3:
+            return {"period_std_ms": 0.0, "period_max_ms": 0.0}
+        periods = np.diff(np.asarray(self._times))
+        return {"period_std_ms": float(periods.std() * 1e3), "period_max_ms": float(periods.max() * 1e3)}
+
+
+class _ThroughputMeter:
+    """Bytes and messages per second over the last ~2 s, from the decoder's running counters."""
+
+    def __init__(self, window_s: float = 2.0) -> None:
+        self.window_s = window_s
+        self._points: list[tuple[float, float, float]] = []
+
+    def tick(self, host_t_s: float, total_bytes: float, total_messages: float) -> None:
+        if self._points and host_t_s - self._points[-1][0] < 0.25:
+            return
+        self._points.append((host_t_s, total_bytes, total_messages))
+        while len(self._points) > 2 and host_t_s - self._points[0][0] > self.window_s:
+            self._points.pop(0)
+
+    def rates(self) -> dict[str, float]:
+        if len(self._points) < 2:
+            return {"bytes_per_s": 0.0, "messages_per_s": 0.0}
+        (t0, b0, m0), (t1, b1, m1) = self._points[0], self._points[-1]
+        span = max(t1 - t0, 1e-9)
+        return {"bytes_per_s": (b1 - b0) / span, "messages_per_s": (m1 - m0) / span}
 
 
 class RecordingListener(Listener):

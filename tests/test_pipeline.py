@@ -222,3 +222,19 @@ def test_recording_from_the_page_takes_a_plain_name_only(tmp_path):
     assert "calibration" in records[0].json()
     assert sum(len(r.payload) for r in records if r.kind == DATA) > 100
     assert any(r.json().get("marker") == "tapped the board" for r in records if r.kind == MARK)
+
+
+def test_link_statistics_report_throughput_jitter_and_reconnects():
+    from studio.device import Device
+
+    pipe = Pipeline(opener=lambda url, d: Device.open(url, d))
+    pipe.start("sim://?seed=3&rate=200")
+    try:
+        assert _wait(lambda: pipe.snapshot().link.get("messages_per_s", 0) > 100, 10)
+        link = pipe.snapshot().link
+        assert 150 < link["messages_per_s"] < 700  # RawImu + Pressure + Temperature per sample, merged or not
+        assert link["bytes_per_s"] > 2000
+        assert 0.0 < link["period_std_ms"] < 1.0  # 20 µs jitter at 200 Hz
+        assert link["reconnects"] == 0 and link["errors"] == 0
+    finally:
+        pipe.stop()

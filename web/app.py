@@ -133,7 +133,7 @@ def demo_readout(snap: StudioSnapshot) -> str:
 
 class StudioApp:
     def __init__(self, pipeline: Pipeline, host: str = "127.0.0.1", port: int = 8080, demo: bool = False,
-                 pose_hz: float = 30.0, chart_hz: float = 15.0, panel_hz: float = 4.0,
+                 pose_hz: float = 60.0, chart_hz: float = 10.0, panel_hz: float = 4.0,
                  list_ports: Callable[[], list[str]] = _default_ports) -> None:
         self.pipeline = pipeline
         self.demo = demo
@@ -184,6 +184,7 @@ class StudioApp:
             try:
                 if "pose" in parts:
                     tab.refresh_pose(snap)
+                    tab.client.flush()  # send the pose now rather than at viser's next 1/60 s window
                 if "chart" in parts:
                     tab.refresh_charts(snap)
                 if "panel" in parts:

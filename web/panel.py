@@ -174,8 +174,9 @@ class Panel:
             self.board.value = " ".join(x for x in (b.name, b.firmware, b.frame or "") if x)
         self.rate.value = round(snap.rate_hz, 1)
         link = snap.link
-        self.link.content = (f"messages {link.get('messages', 0)} · bytes {link.get('bytes', 0)} · "
-                             f"errors {link.get('errors', 0)} · reconnects {link.get('reconnects', 0)}"
+        self.link.content = (f"{link.get('bytes_per_s', 0) / 1e3:.1f} kB/s · {link.get('messages_per_s', 0):.0f} msg/s · "
+                             f"errors {link.get('errors', 0)} · reconnects {link.get('reconnects', 0)} · "
+                             f"period jitter {link.get('period_std_ms', 0):.2f} ms (max {link.get('period_max_ms', 0):.1f})"
                              + (f" · seq gaps {link['seq_gaps']}" if "seq_gaps" in link else ""))
         self.view.algorithm_seen, self.view.frame_seen = snap.algorithm, snap.frame
         if self.algorithm.value != snap.algorithm:

@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from studio.fusion import frames
 from studio.fusion.estimator import ClockParams, Estimator, finite_or_none
@@ -133,6 +132,8 @@ class KalmanCore:
     def __init__(self, use_mag: bool, params: KalmanParams) -> None:
         self.use_mag = use_mag
         self.p = params
+        from filterpy.kalman import KalmanFilter  # filterpy loads scipy (≈0.7 s): only when a filter is made
+
         self.kf = KalmanFilter(dim_x=6, dim_z=6)
         self._eye6 = np.eye(6)
         self.reset()
