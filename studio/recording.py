@@ -44,6 +44,11 @@ class Record:
     offset: int
     """Byte offset of the record in the file."""
 
+    @property
+    def end(self) -> int:
+        """Byte offset just past this record: where the next one starts."""
+        return self.offset + _HEAD.size + len(self.payload) + _CRC.size
+
     def json(self) -> dict[str, Any]:
         return json.loads(self.payload.decode("utf-8"))
 

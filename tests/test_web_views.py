@@ -103,13 +103,16 @@ def test_selecting_frame_and_algorithm_in_the_panel_changes_the_page(studio, pag
 
 
 def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, page, artifacts):
-    s = studio("sim://?seed=12&speed=8")
+    s = studio("sim://?seed=12&speed=4")
     open_studio(page, s.app.url)
-    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/raw') > 1", timeout=20000)
-    first = page.evaluate(NODE_COUNT_JS, "/mag/raw")
+    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/raw') > 1", timeout=20000)  # before any calibration
     page.get_by_role("tab", name="Mag cal").click()
     page.get_by_role("button", name="Start / restart").click()
-    page.wait_for_function(f"(n) => ({NODE_COUNT_JS})('/mag/raw') > n + 50", arg=first, timeout=30000)
+    assert s.wait(lambda: s.pipeline.snapshot().calibration.running, 10)
+    page.wait_for_function(f"() => {{ const n = ({NODE_COUNT_JS})('/mag/raw'); return n > 1 && n < 400; }}",
+                           timeout=20000)  # the collected cloud starts small...
+    early = page.evaluate(NODE_COUNT_JS, "/mag/raw")
+    page.wait_for_function(f"(n) => ({NODE_COUNT_JS})('/mag/raw') > n + 100", arg=early, timeout=40000)  # ...and grows
     assert s.wait(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
     page.get_by_role("button", name="Accept and save").click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.locked, 20)

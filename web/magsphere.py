@@ -1,6 +1,7 @@
 """The magnetic calibration sphere: raw and calibrated points, the fitted ellipsoid, coverage and guidance.
 
-Scene nodes (DESIGN.md): `/mag/raw` (recent raw readings, from the first samples on),
+Scene nodes (DESIGN.md): `/mag/raw` (recent raw readings from the first samples on; while a
+calibration runs, the raw points it has collected),
 `/mag/calibrated` (the calibrator's points after calibration), `/mag/fit` (the fitted ellipsoid
 wireframe), plus `/mag/coverage` (the 100 MotionCal regions, red while empty) and `/mag/next`
 (an arrow to the region to fill next). Everything is drawn centred on the hard iron and scaled
@@ -75,7 +76,10 @@ class MagSphereView:
 
     def update(self, snap: StudioSnapshot) -> None:
         centre, k = self._centre_and_scale(snap)
-        raw = snap.mag_raw_ut
+        # While calibrating, the raw cloud is what the calibrator collected (it grows as the board is
+        # tumbled); before, it is the recent raw stream.
+        collecting = snap.calibration.running and len(snap.mag_points_ut) > 0
+        raw = snap.mag_points_ut if collecting else snap.mag_raw_ut
         if len(raw):
             step = max(1, len(raw) // MAX_RAW_POINTS)
             self.raw.points = ((raw[::step] - centre) * k).astype(np.float32)

@@ -30,6 +30,7 @@ def add_server_arguments(p: argparse.ArgumentParser) -> None:
                    help="address to serve on (default 127.0.0.1; anything wider is reachable from the network)")
     p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080; 0 picks a free one)")
     p.add_argument("--no-browser", action="store_true", help="do not open a browser window")
+    p.add_argument("--rerun", metavar="FILE.rrd", help="also write the live session to a rerun recording")
     p.add_argument("--demo", action="store_true",
                    help="kiosk view for customers: large pose and yaw/pitch/roll, no controls, auto-reconnect")
     p.add_argument("--algorithm", default="ecompass", help="initial fusion algorithm (default ecompass)")
@@ -65,6 +66,13 @@ def run_studio(args: argparse.Namespace, url: str) -> int:
     signal.signal(signal.SIGTERM, lambda _signum, _frame: stop.set())
     signal.signal(signal.SIGINT, lambda _signum, _frame: stop.set())
     pipeline = Pipeline(algorithm=algorithm, frame=args.frame)
+    if args.rerun:
+        from studio.export.rerun_live import RerunLiveListener
+
+        try:
+            pipeline.subscribe(RerunLiveListener(args.rerun))
+        except OSError as exc:
+            return fail(f"cannot write {args.rerun}: {exc}")
     try:
         app = StudioApp(pipeline, host=args.host, port=args.port, demo=args.demo)
     except PortBusyError as exc:

@@ -1,0 +1,91 @@
+"""`studio export --to csv`: the studio CSV sample columns (calibrated), then raw_ columns, then the fuse columns.
+
+Layout (one row per decoded sample, DESIGN.md's contract):
+- `t_s, accel_x_g … mag_z_ut, pressure_pa, temperature_c`: the studio CSV sample format, with the
+  recording's calibration applied (equal to the raw values when the recording carries none);
+- `raw_accel_x_g … raw_mag_z_ut`: the same nine sensor values as decoded. Pressure and temperature have
+  no calibration, so they have no raw_ twin;
+- with one `--algorithm`: the `studio fuse` columns after its `t_s` (already the first column):
+  `qw, qx, qy, qz, roll_deg, pitch_deg, yaw_deg, compass_deg`, plus `gyro_offset_{x,y,z}_dps` for the
+  Kalman filters and `altitude_m` for altitude (its filtered temperature is `altitude_temperature_c`, so
+  as not to clash with the sample column);
+- with several algorithms: the same columns, each prefixed with the algorithm name (`kalman9_qw`, ...).
+
+Empty cells mean "no reading" (or no orientation yet), as in the sample format. Numbers are written
+with Python's shortest round-trip repr, so a reader gets back exactly the decoded float.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence, TextIO
+
+import numpy as np
+
+from studio.export.progress import SILENT, Progress
+from studio.export.session import VECTORS, Session, fuse
+from studio.sources import SAMPLE_COLUMNS
+
+VECTOR_COLUMNS = SAMPLE_COLUMNS[1:10]
+"""accel_x_g … mag_z_ut, in the order of the sample format."""
+RAW_COLUMNS = tuple(f"raw_{c}" for c in VECTOR_COLUMNS)
+ROWS_PER_WRITE = 20000
+
+
+def fuse_columns(session: Session, algorithm: str, frame: str, prefix: str) -> tuple[list[str], np.ndarray]:
+    """(names, (N, k) table) of one algorithm's `studio fuse` columns without t_s, names prefixed."""
+    from studio.commands.fuse import result_table
+
+    res, est = fuse(session, algorithm, frame)
+    header, table = result_table(session.t_s, res, est)
+    names, cols = [], []
+    for i, name in enumerate(header):
+        if name == "t_s":
+            continue
+        clash = not prefix and name in SAMPLE_COLUMNS
+        names.append(f"{prefix}{name}" if not clash else f"{algorithm}_{name}")
+        cols.append(table[:, i])
+    return names, np.column_stack(cols) if cols else np.zeros((len(session), 0))
+
+
+def csv_table(session: Session, algorithms: Sequence[str] = (), frame: str = "NED",
+              progress: Progress = SILENT) -> tuple[list[str], np.ndarray]:
+    """The export's header and its (N, k) float table (NaN = empty cell)."""
+    n = len(session)
+    names = list(SAMPLE_COLUMNS) + list(RAW_COLUMNS)
+    cols = [session.t_s[:, None]]
+    cols += [session.cal[k] for k in VECTORS]
+    cols += [session.raw["pressure_pa"][:, None], session.raw["temperature_c"][:, None]]
+    cols += [session.raw[k] for k in VECTORS]
+    many = len(algorithms) > 1
+    if algorithms:
+        task = progress.task("fusing", len(algorithms))
+        for alg in algorithms:
+            fnames, ftable = fuse_columns(session, alg, frame, f"{alg}_" if many else "")
+            names += fnames
+            cols.append(ftable)
+            task.advance(1)
+        task.done()
+    table = np.hstack(cols) if n else np.zeros((0, len(names)))
+    return names, table
+
+
+def write_rows(out: TextIO, table: np.ndarray, progress_task=None, line_end: str = "\n") -> None:
+    """Writes float rows as CSV: shortest round-trip numbers, NaN as an empty cell, no -0."""
+    for start in range(0, len(table), ROWS_PER_WRITE):
+        block = (table[start:start + ROWS_PER_WRITE] + 0.0).tolist()
+        text = line_end.join(",".join(map(repr, row)) for row in block)
+        # "nan" never occurs inside a number's repr, so this only empties the no-reading cells
+        out.write(text.replace("nan", "") + line_end)
+        if progress_task is not None:
+            progress_task.advance(len(block))
+
+
+def export_csv(session: Session, out: TextIO, algorithms: Sequence[str] = (), frame: str = "NED",
+               progress: Progress = SILENT) -> int:
+    """Writes the studio CSV export of `session` to the text stream `out`; returns the row count."""
+    names, table = csv_table(session, algorithms, frame, progress)
+    out.write(",".join(names) + "\n")
+    task = progress.task("writing CSV", len(table))
+    write_rows(out, table, task)
+    task.done()
+    return len(table)
