@@ -36,6 +36,7 @@ CHART_COLUMNS = (
     "mag_x_ut", "mag_y_ut", "mag_z_ut", "accel_norm_g", "mag_norm_ut",
     "raw_accel_x_g", "raw_accel_y_g", "raw_accel_z_g", "raw_gyro_x_dps", "raw_gyro_y_dps", "raw_gyro_z_dps",
     "raw_mag_x_ut", "raw_mag_y_ut", "raw_mag_z_ut", "raw_accel_norm_g", "raw_mag_norm_ut", "compass_deg",
+    "host_t_s",
 )
 """Columns of `StudioSnapshot.chart`, one row per sample: calibrated values, the selected estimator's
 angles, then the raw values."""
@@ -58,6 +59,10 @@ class PipelineParams:
     reconnect_max_s: float = 4.0
     calibration_dir: str | None = None
     """Where per-board calibrations are stored (None: $STUDIO_CAL_DIR or the user's config folder)."""
+    evaluation_window_s: float = 300.0
+    """Raw history kept for noise and timing analysis, s (default 300: enough for Allan deviation to ~30 s)."""
+    evaluation_rate_hz: float = 200.0
+    """Highest sample rate the evaluation history is sized for, Hz; a faster board keeps a shorter window."""
     recordings_dir: str = "recordings"
     """Where recordings started from the page go; the page names the file, never the folder."""
 
@@ -128,7 +133,7 @@ class Pipeline:
     def __init__(self, params: PipelineParams = PipelineParams(), algorithm: str = "ecompass",
                  frame: str = "NED", opener: Callable[[str, str | None], Device] = Device.open) -> None:
         self.params = params
-        self._opener = opener
+        self.opener = opener
         self._commands: queue.Queue[Command] = queue.Queue()
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -145,6 +150,7 @@ class Pipeline:
         rows = int(params.chart_window_s * params.max_rate_hz)
         self._chart = RingBuffer(rows, len(CHART_COLUMNS))
         self._mag_raw = RingBuffer(params.mag_points, 3)
+        self._history = RingBuffer(max(1, int(params.evaluation_window_s * params.evaluation_rate_hz)), 14)
         self._board: BoardInfo | None = None
         self._latest: Sample | None = None
         self._orientations: dict[str, Orientation] = {}
@@ -191,6 +197,14 @@ class Pipeline:
             if listener in self._listeners:
                 self._listeners.remove(listener)
 
+    def history(self, last: int | None = None):
+        """The raw evaluation history (the newest `last` samples, or all) as `SessionArrays` (a copy)."""
+        from studio.analysis.session import SessionArrays
+
+        with self._lock:
+            h = self._history.view() if last is None else self._history.tail(last)
+        return SessionArrays(h[:, 0], h[:, 1], h[:, 2], h[:, 3:6], h[:, 6:9], h[:, 9:12], h[:, 12], h[:, 13])
+
     def snapshot(self) -> StudioSnapshot:
         with self._lock:
             device = self._device
@@ -232,7 +246,7 @@ class Pipeline:
     def _open(self) -> bool:
         assert self._url is not None
         try:
-            device = self._opener(self._url, self._dialect_request)
+            device = self.opener(self._url, self._dialect_request)
         except (TransportError, ValueError, ImportError) as exc:  # a bad URL or dialect is not fatal: say why
             self._set_status(f"cannot open {self._url}: {exc}")
             with self._lock:
@@ -358,6 +372,8 @@ class Pipeline:
             result = estimator.update(sample)
             if result is not None:
                 orientations[name] = result
+        if raw.quat_wxyz is not None:
+            orientations[BOARD_FUSION] = _board_orientation(raw, self._board)
         selected = orientations.get(self._algorithm)
         row = _chart_row(sample, raw, selected)
         with self._lock:
@@ -367,6 +383,7 @@ class Pipeline:
             self._latest = sample
             self._orientations.update(orientations)
             self._chart.append(row)
+            self._history.append(_history_row(raw))
             if raw.mag_ut is not None:
                 self._mag_raw.append(raw.mag_ut)
             self._rate.tick(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), sample.t_s)
@@ -388,7 +405,8 @@ class Pipeline:
 
     def _execute(self, command: Command) -> None:
         if command.name == "select_algorithm":
-            name = fusion.canonical_algorithm(str(command.args["name"]))
+            requested = str(command.args["name"])
+            name = BOARD_FUSION if requested == BOARD_FUSION else fusion.canonical_algorithm(requested)
             with self._lock:
                 self._algorithm = name
                 self._chart.clear()
@@ -410,6 +428,7 @@ class Pipeline:
                 self._samples_total = 0
                 self._chart.clear()
                 self._mag_raw.clear()
+                self._history.clear()
                 self._cal = CalibrationSession(self.params.calibration_dir)
                 for estimator in self._estimators.values():
                     estimator.reset()
@@ -456,6 +475,14 @@ def recording_path(folder: str, name: str) -> Path:
     return Path(folder) / name
 
 
+def _history_row(raw: Sample) -> list[float]:
+    nan3 = (math.nan, math.nan, math.nan)
+    return [math.nan if raw.t_s is None else raw.t_s, math.nan if raw.seq is None else float(raw.seq),
+            math.nan if raw.host_t_s is None else raw.host_t_s, *(raw.accel_g or nan3), *(raw.gyro_dps or nan3),
+            *(raw.mag_ut or nan3), math.nan if raw.pressure_pa is None else raw.pressure_pa,
+            math.nan if raw.temperature_c is None else raw.temperature_c]
+
+
 def _vectors(sample: Sample) -> list[float]:
     nan3 = (math.nan, math.nan, math.nan)
     a, g, m = sample.accel_g or nan3, sample.gyro_dps or nan3, sample.mag_ut or nan3
@@ -469,7 +496,24 @@ def _chart_row(sample: Sample, raw: Sample, orientation: Orientation | None) -> 
     else:
         rpy, compass = (math.nan, math.nan, math.nan), math.nan
     t = sample.t_s if sample.t_s is not None else (sample.host_t_s or math.nan)
-    return [t, *rpy, *_vectors(sample), *_vectors(raw), compass]
+    host = sample.host_t_s if sample.host_t_s is not None else math.nan
+    return [t, *rpy, *_vectors(sample), *_vectors(raw), compass, host]
+
+
+BOARD_FUSION = "board"
+"""The name under which a board's own on-board fusion (Sample.quat_wxyz) appears among the orientations."""
+
+
+def _board_orientation(sample: Sample, board: BoardInfo | None) -> Orientation:
+    """The board's own quaternion as an Orientation in the frame the board states (NED when it says none)."""
+    from studio.fusion.frames import angles_from_quat, check_frame
+
+    try:
+        frame = check_frame(board.frame) if board is not None and board.frame else "NED"
+    except ValueError:
+        frame = "NED"
+    roll, pitch, yaw, compass = angles_from_quat(frame, sample.quat_wxyz)
+    return Orientation(sample.t_s, BOARD_FUSION, frame, sample.quat_wxyz, roll, pitch, yaw, compass)
 
 
 def _calibration_json(view: CalibrationView) -> dict[str, Any]:

@@ -31,6 +31,14 @@ class RingBuffer:
         self._next = 0
         self._count = 0
 
+    def tail(self, n: int) -> np.ndarray:
+        """The newest `n` rows (fewer when fewer are held), oldest first (a copy)."""
+        n = max(0, min(n, self._count))
+        idx = (self._next - n + np.arange(n)) % self.capacity
+        out = self._data[idx]
+        out.setflags(write=False)
+        return out
+
     def view(self) -> np.ndarray:
         if self._count < self.capacity:
             out = self._data[: self._count].copy()

@@ -238,3 +238,31 @@ def test_link_statistics_report_throughput_jitter_and_reconnects():
         assert link["reconnects"] == 0 and link["errors"] == 0
     finally:
         pipe.stop()
+
+
+def test_a_boards_own_fusion_is_shown_beside_the_studios():
+    q = (0.9238795, 0.0, 0.0, 0.3826834)  # 45° about z, as the board computed it
+    samples = [Sample(i * 0.01, accel_g=(0.0, 0.0, 1.0), mag_ut=(0.0, 20.0, -40.0), quat_wxyz=q) for i in range(5)]
+    device = ScriptedDevice([[BoardInfo("test", frame="Android")], samples], close_at_end=False)
+    pipe = Pipeline(opener=lambda url, dialect: device)
+    pipe.start("test://")
+    try:
+        assert _wait(lambda: "board" in pipe.snapshot().orientations)
+        board = pipe.snapshot().orientations["board"]
+        assert board.frame == "Android" and board.quat_wxyz == q
+        assert board.yaw_deg == pytest.approx(315.0, abs=0.01)  # Android yaw turns the other way (NXP §3.8)
+        pipe.post(Command("select_algorithm", {"name": "board"}))
+        assert _wait(lambda: pipe.snapshot().algorithm == "board")
+    finally:
+        pipe.stop()
+
+
+def test_ring_buffer_tail_and_view_agree_across_the_wrap():
+    from studio.ring import RingBuffer
+
+    ring = RingBuffer(5, 1)
+    for i in range(8):
+        ring.append([i])
+    assert ring.view()[:, 0].tolist() == [3, 4, 5, 6, 7]
+    assert ring.tail(2)[:, 0].tolist() == [6, 7]
+    assert ring.tail(99)[:, 0].tolist() == [3, 4, 5, 6, 7]

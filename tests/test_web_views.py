@@ -187,3 +187,52 @@ def test_serving_the_lan_is_explicit_and_warns(port):
         proc.terminate()
         _, err = proc.communicate(timeout=20)
     assert "WARNING" in err and f":{port}/" in err and "network" in err
+
+
+def test_two_boards_side_by_side_then_aligned_and_overlaid(port, tmp_path, page):
+    from studio import quaternion as quat
+    from studio.transports.sim import mount_quat
+    from web.app import StudioApp
+
+    def pipe():
+        return Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda u, d: Device.open(u, d),
+                        algorithm="kalman9")
+
+    a, b = pipe(), pipe()
+    app = StudioApp(a, port=port, extra_pipelines=(b,))
+    a.start("sim://?profile=clean&seed=5")
+    b.start("sim://?profile=clean&seed=5&mount=40,0,10&noise_seed=9")
+    serve = threading.Thread(target=app.serve, daemon=True)
+    serve.start()
+    try:
+        open_studio(page, app.url)
+        page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/boards/1']", timeout=20000)
+        page.wait_for_timeout(6000)  # ten seconds of tumbling fill the chart windows
+        lines = app.boards.align()
+        assert "mounted" in lines[0], lines
+        assert quat.angle_between_deg(app.boards.mounts[1].quat_wxyz, mount_quat(40, 0, 10)) < 2.0
+        app.boards.overlaid = True
+        page.wait_for_timeout(1500)
+        qa = board_quat(page)
+        qb = page.evaluate("() => { const q = window.__viserMutable.nodeRefFromName['/boards/1'].quaternion;"
+                           " return [q.w, q.x, q.y, q.z]; }")
+        assert quat.angle_between_deg(tuple(qa), tuple(qb)) < 6.0  # two live filters, aligned
+        page.wait_for_function("() => document.body.innerText.includes('mount')", timeout=10000)
+    finally:
+        app.stop()
+        serve.join(5)
+        a.stop()
+        app.close()
+
+
+def test_the_evaluate_folder_analyses_a_still_board_and_shows_timing(studio, page):
+    s = studio("sim://?profile=still&seed=2&speed=20")
+    open_studio(page, s.app.url)
+    assert s.wait(lambda: s.pipeline.snapshot().samples_total > 6000, 60)  # a minute of board time
+    page.get_by_text("Evaluate", exact=True).click()
+    page.get_by_role("button", name="Analyse noise (keep the board still)").click()
+    page.wait_for_function("() => document.body.innerText.includes('gyro ARW')", timeout=30000)
+    body = page.inner_text("body")
+    assert "µg/√Hz" in body and "jitter" in body and "gaps" in body
+    tab = s.app.tabs[0]
+    assert len(tab.evaluate.allan.data[0]) > 5  # τ grid of the Allan curve

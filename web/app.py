@@ -17,8 +17,10 @@ import viser
 
 from studio.pipeline import Pipeline, StudioSnapshot
 from web.charts import AnglesChart, RateChart, SensorChart
+from web.evaluate import EvaluateTab
 from web.magsphere import MagSphereView
 from web.models import ModelError, load_user_model
+from web.multiboard import BoardsModel, BoardsTab
 from web.panel import Panel, TabState
 from web.pose import PoseView, board_to_enu
 
@@ -43,12 +45,14 @@ class TabView(TabState):
         self.app = app
         self.pose = PoseView(client.scene)
         self.ghost_names: list[str] = []
+        self.boards_tab: BoardsTab | None = None
         if app.demo:
             self.readout = client.gui.add_html("")
             self.panel = None
             self.angles = None
             self.sensors = []
             self.rate_chart = None
+            self.evaluate = None
         else:
             self.readout = None
             self.panel = Panel(client.gui, pipeline, self, app.list_ports)
@@ -56,6 +60,7 @@ class TabView(TabState):
                 self.angles = AnglesChart(client.gui)
                 self.sensors = [SensorChart(client.gui, s) for s in ("accel", "gyro", "mag")]
                 self.rate_chart = RateChart(client.gui)
+            self.evaluate = EvaluateTab(client.gui, pipeline)
         if app.demo:  # the board fills the view; north points away from the viewer
             client.camera.position = (0.0, -1.3, 0.8)
             client.camera.look_at = (0.0, 0.0, 0.0)
@@ -91,7 +96,27 @@ class TabView(TabState):
         except (ModelError, UnicodeDecodeError) as exc:
             self.client.add_notification("Cannot load that model", str(exc), color="red", auto_close_seconds=8.0)
 
+    def add_board(self, url: str) -> None:
+        self.app.add_board(url)
+
+    def _boards(self) -> BoardsTab | None:
+        if self.boards_tab is None and self.app.boards.extra and not self.app.demo:
+            self.boards_tab = BoardsTab(self.client, self.app.boards, self._notify)
+        return self.boards_tab
+
+    def _notify(self, title: str, body: str) -> None:
+        self.client.add_notification(title, body, auto_close_seconds=8.0)
+
     # --- refresh ------------------------------------------------------------------------------------
+    def refresh_boards(self, snaps: list[StudioSnapshot], primary: StudioSnapshot, parts: set[str]) -> None:
+        boards = self._boards()
+        if boards is None:
+            return
+        if "pose" in parts:
+            boards.refresh_pose(snaps, self.pose.heading_offset)
+        if "panel" in parts:
+            boards.refresh_panel(primary, snaps)
+
     def refresh_pose(self, snap: StudioSnapshot) -> None:
         o = snap.orientations.get(snap.algorithm)
         self.pose.show_axes(snap.frame)
@@ -113,6 +138,7 @@ class TabView(TabState):
         if self.panel is not None:
             self.panel.update(snap)
             self.rate_chart.update(snap.host_t_s, snap.rate_hz, snap.errors_total)
+            self.evaluate.refresh()
         if self.readout is not None:
             self.readout.content = demo_readout(snap)
 
@@ -133,9 +159,13 @@ def demo_readout(snap: StudioSnapshot) -> str:
 
 class StudioApp:
     def __init__(self, pipeline: Pipeline, host: str = "127.0.0.1", port: int = 8080, demo: bool = False,
+                 extra_pipelines: tuple[Pipeline, ...] = (),
                  pose_hz: float = 60.0, chart_hz: float = 10.0, panel_hz: float = 4.0,
                  list_ports: Callable[[], list[str]] = _default_ports) -> None:
         self.pipeline = pipeline
+        self.boards = BoardsModel(pipeline)
+        for extra in extra_pipelines:
+            self.boards.add(extra)
         self.demo = demo
         self.list_ports = list_ports
         self.server = viser.ViserServer(host=host, port=port, label="Sensor Fusion Studio", verbose=False)
@@ -176,12 +206,25 @@ class StudioApp:
         with self._tabs_lock:
             return list(self._tabs.values())
 
+    def add_board(self, url: str) -> Pipeline:
+        """Connects one more board (its own pipeline), shown beside the primary one."""
+        pipe = Pipeline(self.pipeline.params, algorithm=self.pipeline.snapshot().algorithm,
+                        frame=self.pipeline.snapshot().frame, opener=self.pipeline.opener)
+        pipe.start(url)
+        self.boards.add(pipe)
+        return pipe
+
     def refresh(self, parts: set[str]) -> None:
         snap = self.pipeline.snapshot()
+        extra = [p.snapshot() for p in self.boards.extra]
         if "panel" in parts and not self.demo:
             self.sphere.update(snap)
+        if "pose" in parts and extra:
+            self.boards.update(snap, extra)
         for tab in self.tabs:
             try:
+                if extra:
+                    tab.refresh_boards(extra, snap, parts)
                 if "pose" in parts:
                     tab.refresh_pose(snap)
                     tab.client.flush()  # send the pose now rather than at viser's next 1/60 s window
@@ -213,4 +256,6 @@ class StudioApp:
 
     def close(self) -> None:
         self._stop.set()
+        for pipe in self.boards.extra:
+            pipe.stop()
         self.server.stop()

@@ -14,7 +14,7 @@ import viser
 
 from studio import fusion
 from studio.calibration.session import CalibrationView, state_label
-from studio.pipeline import Command, Pipeline, StudioSnapshot
+from studio.pipeline import BOARD_FUSION, Command, Pipeline, StudioSnapshot
 
 PASS_LIMITS = {"gaps_pct": 15.0, "variance_pct": 4.5, "wobble_pct": 4.0, "fit_error_pct": 5.0}
 """MotionCal's "ready to send" limits, used for the pass/fail colours."""
@@ -64,6 +64,8 @@ class Panel:
             refresh = gui.add_button("Refresh ports", icon=viser.Icon.REFRESH)
             connect = gui.add_button("Connect", icon=viser.Icon.PLUG, color="teal")
             disconnect = gui.add_button("Disconnect", icon=viser.Icon.PLUG_OFF)
+            add_board = gui.add_button("Add as another board", icon=viser.Icon.PLUS,
+                                       hint="connect this port too, shown beside the first board for comparison")
             self.device = gui.add_text("Device", initial_value="", disabled=True)
             self.dialect = gui.add_text("Dialect", initial_value="", disabled=True)
             self.board = gui.add_text("Board", initial_value="", disabled=True)
@@ -71,12 +73,14 @@ class Panel:
             self.link = gui.add_markdown("")
         with tabs.add_tab("Fusion", icon=viser.Icon.COMPASS):
             snap = pipeline.snapshot()
-            self.algorithm = gui.add_dropdown("Algorithm", options=tuple(fusion.ALGORITHMS), initial_value=snap.algorithm)
+            self.algorithm = gui.add_dropdown("Algorithm", options=tuple(fusion.ALGORITHMS) + (BOARD_FUSION,),
+                                              initial_value=snap.algorithm,
+                                              hint=f"'{BOARD_FUSION}' is the board's own on-board fusion, when it sends one")
             self.frame = gui.add_dropdown("Frame", options=fusion.FRAMES, initial_value=snap.frame)
             self.angles = gui.add_markdown("")
             with gui.add_folder("Compare with", expand_by_default=False):
-                self.compare = {name: gui.add_checkbox(name, initial_value=False) for name in fusion.ALGORITHMS
-                                if name != "altitude"}
+                self.compare = {name: gui.add_checkbox(name, initial_value=False)
+                                for name in (*fusion.ALGORITHMS, BOARD_FUSION) if name != "altitude"}
             align = gui.add_button("Align with display", icon=viser.Icon.ARROW_UP)
             unalign = gui.add_button("Reset alignment")
             self.extras = gui.add_markdown("")
@@ -117,13 +121,24 @@ class Panel:
         def _(_e) -> None:
             self.ports.options = tuple(self._list_ports()) or ("sim://",)
 
+        def listed_port() -> str | None:
+            # The page may only pick a port the studio listed itself; anything else is refused.
+            url = self.ports.value
+            return url if url in self.ports.options else None
+
         @connect.on_click
         def _(_e) -> None:
-            post(Command("connect", {"url": self.ports.value}))
+            if listed_port():
+                post(Command("connect", {"url": listed_port()}))
 
         @disconnect.on_click
         def _(_e) -> None:
             post(Command("disconnect"))
+
+        @add_board.on_click
+        def _(_e) -> None:
+            if listed_port():
+                self.view.add_board(listed_port())
 
         @self.algorithm.on_update
         def _(_e) -> None:
@@ -240,3 +255,5 @@ class TabState:
     def set_sphere_visible(self, visible: bool) -> None: ...
 
     def load_model(self, filename: str | None, data: bytes | None, client=None) -> None: ...
+
+    def add_board(self, url: str) -> None: ...

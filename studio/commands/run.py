@@ -18,7 +18,8 @@ LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("device", nargs="?", default="sim://", help="device URL (default sim://); see `studio ports`")
+    p.add_argument("device", nargs="*", default=["sim://"],
+                   help="device URL(s) (default sim://); several devices are shown side by side; see `studio ports`")
     add_server_arguments(p)
 
 
@@ -48,7 +49,7 @@ def _lan_address() -> str:
             return socket.gethostname()
 
 
-def run_studio(args: argparse.Namespace, url: str) -> int:
+def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] = ()) -> int:
     from studio import fusion
     from studio.pipeline import Pipeline
     from web.app import PortBusyError, StudioApp
@@ -66,6 +67,7 @@ def run_studio(args: argparse.Namespace, url: str) -> int:
     signal.signal(signal.SIGTERM, lambda _signum, _frame: stop.set())
     signal.signal(signal.SIGINT, lambda _signum, _frame: stop.set())
     pipeline = Pipeline(algorithm=algorithm, frame=args.frame)
+    extra = tuple(Pipeline(algorithm=algorithm, frame=args.frame) for _ in extra_urls)
     if args.rerun:
         from studio.export.rerun_live import RerunLiveListener
 
@@ -74,12 +76,14 @@ def run_studio(args: argparse.Namespace, url: str) -> int:
         except OSError as exc:
             return fail(f"cannot write {args.rerun}: {exc}")
     try:
-        app = StudioApp(pipeline, host=args.host, port=args.port, demo=args.demo)
+        app = StudioApp(pipeline, host=args.host, port=args.port, demo=args.demo, extra_pipelines=extra)
     except PortBusyError as exc:
         return fail(str(exc))
     except OSError as exc:
         return fail(f"cannot serve on {args.host}:{args.port}: {exc}")
     pipeline.start(url, None if args.dialect == "auto" else args.dialect)
+    for pipe, extra_url in zip(extra, extra_urls):
+        pipe.start(extra_url, None if args.dialect == "auto" else args.dialect)
     if args.host not in LOCAL_HOSTS:
         lan = f"http://{_lan_address()}:{app.port}/" if args.host in ("0.0.0.0", "::") else app.url
         print(f"WARNING: serving on {args.host}: anyone on your network can open {lan} and control the board.",
@@ -96,4 +100,5 @@ def run_studio(args: argparse.Namespace, url: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_studio(args, args.device)
+    devices = args.device or ["sim://"]
+    return run_studio(args, devices[0], tuple(devices[1:]))

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from studio import quaternion as quat
 from studio.simulator.motion import MotionState, Spin, Still, Tumble, TumbleParams
 from studio.simulator.reading import SimReading
 from studio.simulator.sensors import SensorModel, SensorModelParams
@@ -29,6 +30,11 @@ class BoardParams:
     """Std of the board's sample-time jitter, µs (default 20; 0 gives a perfect clock)."""
     name: str = "SimBoard"
     sensors: SensorModelParams = field(default_factory=SensorModelParams)
+    mount_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    """How this board sits on the moving rig: its pose is the rig's ⊗ mount (identity: the rig's own axes).
+    Two boards with one `seed` and different mounts see the same motion, as on one rigid mount."""
+    noise_seed: int | None = None
+    """Seed of the sensor noise (None: `seed`); give each board on a shared rig its own."""
 
 
 _PHONE_SOFT_IRON = ((1.12, 0.06, -0.08), (0.06, 0.88, 0.04), (-0.08, 0.04, 1.05))
@@ -62,7 +68,7 @@ class SimBoard:
             raise ValueError(f"simulator rate {params.rate_hz} Hz is outside 0.1..10000 Hz")
         self.params = params
         self.sensor_params = _profile_sensors(params.profile, params.sensors)
-        self._rng = np.random.default_rng(params.seed)
+        self._rng = np.random.default_rng(params.seed if params.noise_seed is None else params.noise_seed)
         self.sensors = SensorModel(self.sensor_params, params.rate_hz, self._rng)
         if params.profile == "still":
             self.motion = Still()
@@ -77,8 +83,16 @@ class SimBoard:
     def period_s(self) -> float:
         return 1.0 / self.params.rate_hz
 
+    def _mounted(self, state: MotionState) -> MotionState:
+        m = self.params.mount_wxyz
+        if m == (1.0, 0.0, 0.0, 0.0):
+            return state
+        omega = quat.rotate(quat.conjugate(m), state.gyro_dps)  # rig axes → this board's axes
+        return MotionState(state.t_s, quat.normalise(quat.multiply(state.quat_wxyz, m)), omega,
+                           state.lin_accel_enu_g)
+
     def step(self) -> SimReading:
-        self.truth = self.motion.step(self.period_s)
+        self.truth = self._mounted(self.motion.step(self.period_s))
         jitter = self._rng.normal(0.0, self.params.jitter_us) if self.params.jitter_us > 0 else 0.0
         t_us = int(round(self.truth.t_s * 1e6 + jitter))
         reading = self.sensors.read(self.truth, self._seq, t_us)

@@ -2,7 +2,9 @@
 
 Query options: profile (see studio.simulator.PROFILES, default tumble), seed (default 0),
 rate (Hz, default 100), dialect (native, nxp or motioncal; default native), speed (1 = real
-time, a number = that many times real time, max = as fast as read() is called).
+time, a number = that many times real time, max = as fast as read() is called), and for a second
+board on the same rig: mount=YAW,PITCH,ROLL (degrees: this board turned about its z, then y, then
+x axis relative to the rig) and noise_seed=N (its own sensor noise).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import importlib
 import threading
 import time
 
+from studio import quaternion as quat
 from studio.simulator.board import PROFILES, BoardParams, SimBoard
 from studio.transports import split_url
 from studio.transports.base import TransportClosed, TransportError, TransportInfo
@@ -35,6 +38,12 @@ def make_emulator(dialect: str):
     return getattr(importlib.import_module(module_name), class_name)()
 
 
+def mount_quat(yaw_deg: float, pitch_deg: float, roll_deg: float) -> tuple[float, float, float, float]:
+    """The mounting rotation: about z by yaw, then the new y by pitch, then the new x by roll (degrees)."""
+    q = quat.multiply(quat.from_axis_angle((0, 0, 1), yaw_deg), quat.from_axis_angle((0, 1, 0), pitch_deg))
+    return quat.normalise(quat.multiply(q, quat.from_axis_angle((1, 0, 0), roll_deg)))
+
+
 def _number(query: dict[str, str], key: str, default: float, cast=float):
     if key not in query:
         return default
@@ -56,9 +65,18 @@ class SimTransport:
         self.speed: float | None = None if speed_text == "max" else _number(query, "speed", 1.0)
         if self.speed is not None and self.speed <= 0:
             raise TransportError("sim://: speed must be positive or 'max'")
+        mount = (1.0, 0.0, 0.0, 0.0)
+        if "mount" in query:
+            try:
+                yaw, pitch, roll = (float(v) for v in query["mount"].split(","))
+            except ValueError:
+                raise TransportError("sim://: mount must be YAW,PITCH,ROLL in degrees, e.g. mount=30,0,5") from None
+            mount = mount_quat(yaw, pitch, roll)
         try:
             params = BoardParams(profile=profile, seed=_number(query, "seed", 0, int),
-                                 rate_hz=_number(query, "rate", 100.0))
+                                 rate_hz=_number(query, "rate", 100.0), mount_wxyz=mount,
+                                 noise_seed=_number(query, "noise_seed", None, int),
+                                 name=query.get("name", "SimBoard"))
             self.board = SimBoard(params)
         except ValueError as exc:
             raise TransportError(f"sim://: {exc}") from None

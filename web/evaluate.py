@@ -1,0 +1,107 @@
+"""Board evaluation in the page: noise figures and Allan deviation of the still board, and live timing health.
+
+The analysis runs on the pipeline's raw history (`Pipeline.history()`, the last few minutes) when
+the user asks for it; the timing histogram refreshes with the panel from the same history.
+"""
+
+from __future__ import annotations
+
+import html
+import time
+
+import numpy as np
+import viser.uplot
+
+from studio.analysis.datasheets import part_figures
+from studio.analysis.session import evaluate
+from studio.analysis.timing import timing_health
+from studio.pipeline import Pipeline
+from web.charts import _series
+
+_XYZ = ("#e03131", "#2f9e44", "#1971c2")
+TIMING_SAMPLES = 3000
+"""Samples the live timing figures cover (15-30 s at 100-200 Hz)."""
+TIMING_REFRESH_S = 1.0
+DEFAULT_PARTS = ("fxos8700", "fxas21002")
+"""The bundled datasheets the page compares with (the NXP reference board's parts)."""
+
+
+def figures_html(ev) -> str:
+    """A compact table of the figures that judge a board, with the datasheet checks' pass/fail."""
+    rows = []
+    fmt = {"accel": ("noise_density_ug_rthz", "µg/√Hz"), "gyro": ("noise_density_mdps_rthz", "mdps/√Hz"),
+           "mag": ("noise_density_nt_rthz", "nT/√Hz")}
+    figures = ev.figures_json()
+    for sensor, (key, unit) in fmt.items():
+        if sensor in figures:
+            values = ", ".join("–" if v is None else f"{v:.1f}" for v in figures[sensor][key])
+            rows.append(f"<tr><td>{sensor} noise</td><td>{values} {unit}</td></tr>")
+    if "gyro" in figures:
+        arw = ", ".join("–" if v is None else f"{v:.3f}" for v in figures["gyro"]["arw_deg_rthr"])
+        bi = ", ".join("–" if v is None else f"{v:.1f}" for v in figures["gyro"]["bias_instability_dph"])
+        rows.append(f"<tr><td>gyro ARW</td><td>{arw} °/√h</td></tr><tr><td>gyro bias inst.</td><td>{bi} °/h</td></tr>")
+    def describe(c) -> str:
+        measured = ", ".join("–" if m is None else f"{m:.3g}" for m in c.measured)
+        verdict = {True: "pass", False: "FAIL", None: "not measured"}[c.passed]
+        return f"{c.key}: {measured} vs {c.limit:.3g} ({c.source}) {verdict}"
+
+    checks = "".join(
+        f"<li style='color:{'#2b8a3e' if c.passed else '#c92a2a'}'>{html.escape(describe(c))}</li>"
+        for c in ev.checks if c.passed is not None)
+    notes = "".join(f"<li>{html.escape(n)}</li>" for n in ev.notes)
+    return (f"<table style='font-size:12px;width:100%'>{''.join(rows)}</table>"
+            + (f"<ul style='margin:2px 0 0 14px;padding:0;font-size:12px'>{checks}</ul>" if checks else "")
+            + (f"<ul style='margin:2px 0 0 14px;padding:0;font-size:11px;color:#868e96'>{notes}</ul>" if notes else ""))
+
+
+class EvaluateTab:
+    """The Evaluate folder of one browser tab."""
+
+    def __init__(self, gui, pipeline: Pipeline) -> None:
+        self.pipeline = pipeline
+        with gui.add_folder("Evaluate", expand_by_default=False):
+            run = gui.add_button("Analyse noise (keep the board still)")
+            self.figures = gui.add_html("<i>Collects up to 5 minutes of raw data; press to analyse it.</i>")
+            self.allan = gui.add_uplot(
+                data=(np.array([0.1, 1.0]), np.ones(2), np.ones(2), np.ones(2)),
+                series=_series(("gyro x", "gyro y", "gyro z"), _XYZ),
+                scales={"x": viser.uplot.Scale(time=False, distr=3), "y": viser.uplot.Scale(distr=3)},
+                legend=viser.uplot.Legend(show=True), aspect=1.6, title="Gyro Allan deviation [°/s] vs τ [s]")
+            self.timing = gui.add_markdown("")
+            self.histogram = gui.add_uplot(
+                data=(np.zeros(2), np.zeros(2)), series=_series(("periods",), ("#1971c2",)),
+                scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
+                legend=viser.uplot.Legend(show=False), aspect=2.5, title="Sample periods [ms]")
+        run.on_click(lambda _e: self.analyse())
+        self._last_refresh_s = 0.0
+
+    def analyse(self) -> None:
+        arrays = self.pipeline.history()
+        if len(arrays) < 100:
+            self.figures.content = "<i>not enough data yet: let the board stream for a while</i>"
+            return
+        figures, _notes, _errors = part_figures(DEFAULT_PARTS)
+        ev = evaluate(arrays, datasheet=figures)
+        self.figures.content = figures_html(ev)
+        gyro = ev.sensors.get("gyro")
+        if gyro is not None and len(gyro.axes[0].taus_s) >= 2:
+            taus = gyro.axes[0].taus_s
+            self.allan.data = (taus, *(np.asarray(a.adev[: len(taus)]) for a in gyro.axes))
+
+    def refresh(self) -> None:
+        now = time.monotonic()
+        if now - self._last_refresh_s < TIMING_REFRESH_S:
+            return
+        self._last_refresh_s = now
+        arrays = self.pipeline.history(last=TIMING_SAMPLES)
+        if np.isfinite(arrays.t_s).sum() < 10:
+            return
+        th = timing_health(arrays.t_s, arrays.seq, arrays.host_t_s)
+        std = th.period_std_s * 1e3 if th.period_std_s is not None else float("nan")
+        drift = "–" if th.drift_ppm is None else f"{th.drift_ppm:+.0f} ppm"
+        self.timing.content = (f"rate **{(th.rate_hz or 0):.2f} Hz** · jitter {std:.3f} ms · max "
+                               f"{(th.period_max_s or 0) * 1e3:.1f} ms · gaps {th.gaps} · dropped "
+                               f"{th.dropped_seq if th.dropped_seq is not None else '–'} · clock drift {drift}")
+        edges, counts = np.asarray(th.histogram.edges_s), np.asarray(th.histogram.counts, dtype=float)
+        if len(counts) >= 2:
+            self.histogram.data = ((edges[:-1] + edges[1:]) / 2 * 1e3, counts)
