@@ -101,6 +101,8 @@ class StudioSnapshot:
     errors_total: int
     last_error: str | None
     calibration: CalibrationView
+    replay: Mapping[str, Any] | None
+    """position_s, duration_s, fraction, speed (None: max), paused — when the source is a recording."""
     recording: str | None
     """The file being recorded to, or None."""
     mag_points_ut: np.ndarray
@@ -230,6 +232,7 @@ class Pipeline:
                 last_error=self._last_error,
                 calibration=self._cal.view(),
                 recording=str(self._recorder.path) if self._recorder else None,
+                replay=_replay_state(device.transport) if device is not None else None,
                 mag_points_ut=self._cal.calibrator.points(),
             )
 
@@ -307,6 +310,32 @@ class Pipeline:
                 with self._lock:
                     self._throughput.tick(time.monotonic(), stats.get("bytes", 0), stats.get("messages", 0))
         self._close_device()
+
+    def _replay_command(self, command: Command) -> None:
+        transport = self._device.transport if self._device is not None else None
+        if transport is None or not hasattr(transport, "seek"):
+            raise ValueError("the source is not a recording")
+        if command.name == "replay_pause":
+            transport.pause(True)
+        elif command.name == "replay_play":
+            transport.pause(False)
+        elif command.name == "replay_speed":
+            speed = command.args.get("speed")
+            transport.set_speed(None if speed in (None, "max") else float(speed))
+        else:
+            fraction = float(command.args["fraction"])
+            if not 0.0 <= fraction <= 1.0:
+                raise ValueError("seek position must be between 0 and 1")
+            transport.seek(fraction)
+            # Decoding, calibration and fusion run again from the raw bytes at the new position.
+            from studio.device import decoder_for
+
+            self._device.decoder = decoder_for(self._dialect_request, transport)
+            with self._lock:
+                for estimator in self._estimators.values():
+                    estimator.reset()
+                self._chart.clear()
+                self._orientations.clear()
 
     def _start_recording(self, name: str, note: str) -> None:
         if self._recorder is not None:
@@ -446,6 +475,8 @@ class Pipeline:
             with self._lock:
                 data = self._cal.send_bytes(self._device.dialect_name(), self._device.inner_decoder)
             self._device.write(data)
+        elif command.name in ("replay_pause", "replay_play", "replay_speed", "replay_seek"):
+            self._replay_command(command)
         elif command.name == "record_start":
             self._start_recording(str(command.args.get("name", "")), str(command.args.get("note", "")))
         elif command.name == "record_stop":
@@ -514,6 +545,13 @@ def _board_orientation(sample: Sample, board: BoardInfo | None) -> Orientation:
         frame = "NED"
     roll, pitch, yaw, compass = angles_from_quat(frame, sample.quat_wxyz)
     return Orientation(sample.t_s, BOARD_FUSION, frame, sample.quat_wxyz, roll, pitch, yaw, compass)
+
+
+def _replay_state(transport) -> dict[str, Any] | None:
+    if not hasattr(transport, "seek"):
+        return None
+    return {"position_s": transport.position_s, "duration_s": transport.duration_s, "fraction": transport.position,
+            "speed": transport.speed, "paused": transport.paused}
 
 
 def _calibration_json(view: CalibrationView) -> dict[str, Any]:

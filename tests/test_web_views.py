@@ -228,7 +228,7 @@ def test_two_boards_side_by_side_then_aligned_and_overlaid(port, tmp_path, page)
 def test_the_evaluate_folder_analyses_a_still_board_and_shows_timing(studio, page):
     s = studio("sim://?profile=still&seed=2&speed=20")
     open_studio(page, s.app.url)
-    assert s.wait(lambda: s.pipeline.snapshot().samples_total > 6000, 60)  # a minute of board time
+    assert s.wait(lambda: s.pipeline.snapshot().samples_total > 6000 and len(s.app.tabs) == 1, 60)
     page.get_by_text("Evaluate", exact=True).click()
     page.get_by_role("button", name="Analyse noise (keep the board still)").click()
     page.wait_for_function("() => document.body.innerText.includes('gyro ARW')", timeout=30000)
@@ -236,3 +236,22 @@ def test_the_evaluate_folder_analyses_a_still_board_and_shows_timing(studio, pag
     assert "µg/√Hz" in body and "jitter" in body and "gaps" in body
     tab = s.app.tabs[0]
     assert len(tab.evaluate.allan.data[0]) > 5  # τ grid of the Allan curve
+
+
+def test_replay_tab_pauses_and_changes_speed(studio, page, tmp_path):
+    from tests.test_replay import _record
+
+    path = tmp_path / "r.sfr"
+    _record(path, 20.0)
+    s = studio(f"replay://{path}?speed=1&hold=1")
+    open_studio(page, s.app.url)
+    assert s.wait(lambda: s.pipeline.snapshot().replay is not None and len(s.app.tabs) == 1)
+    tab = s.app.tabs[0]
+    page.get_by_role("tab", name="Replay").click()
+    page.get_by_role("button", name="Pause").click()
+    assert s.wait(lambda: s.pipeline.snapshot().replay["paused"], 10)
+    page.wait_for_function("() => document.body.innerText.includes('paused')", timeout=10000)
+    _select(page, tab.panel.replay_speed, "max")
+    page.get_by_role("button", name="Play").click()
+    assert s.wait(lambda: s.pipeline.snapshot().replay["speed"] is None, 10)
+    assert s.wait(lambda: s.pipeline.snapshot().replay["fraction"] > 0.99, 20)

@@ -16,6 +16,8 @@ from studio import fusion
 from studio.calibration.session import CalibrationView, state_label
 from studio.pipeline import BOARD_FUSION, Command, Pipeline, StudioSnapshot
 
+REPLAY_SPEEDS = ("0.25", "0.5", "1", "2", "5", "10", "max")
+
 PASS_LIMITS = {"gaps_pct": 15.0, "variance_pct": 4.5, "wobble_pct": 4.0, "fit_error_pct": 5.0}
 """MotionCal's "ready to send" limits, used for the pass/fail colours."""
 
@@ -109,6 +111,12 @@ class Panel:
             self.marker = gui.add_text("Marker", initial_value="")
             add_marker = gui.add_button("Add marker")
             self.record_status = gui.add_markdown("")
+        with tabs.add_tab("Replay", icon=viser.Icon.PLAYER_PLAY):
+            self.replay_info = gui.add_markdown("not replaying a recording (see `studio replay FILE`)")
+            self.replay_toggle = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE, disabled=True)
+            self.replay_speed = gui.add_dropdown("Speed", options=REPLAY_SPEEDS, initial_value="1", disabled=True)
+            self.replay_position = gui.add_slider("Position", min=0.0, max=1.0, step=0.001, initial_value=0.0,
+                                                  disabled=True)
         with tabs.add_tab("View", icon=viser.Icon.EYE):
             self.raw_charts = gui.add_checkbox("Raw sensor charts", initial_value=False)
             self.show_sphere = gui.add_checkbox("Magnetometer sphere", initial_value=True)
@@ -168,6 +176,24 @@ class Panel:
                                                                         "note": self.record_note.value})))
         record_stop.on_click(lambda _e: post(Command("record_stop")))
         add_marker.on_click(lambda _e: post(Command("record_mark", {"text": self.marker.value})))
+        self._replay_shown_position = 0.0
+        self._replay_paused = False
+
+        @self.replay_toggle.on_click
+        def _(_e) -> None:
+            post(Command("replay_play" if self._replay_paused else "replay_pause"))
+
+        @self.replay_speed.on_update
+        def _(_e) -> None:
+            if self.replay_speed.value in REPLAY_SPEEDS:
+                post(Command("replay_speed", {"speed": self.replay_speed.value}))
+
+        @self.replay_position.on_update
+        def _(_e) -> None:
+            # Our own refreshes also land here: only a move by the user (away from what we showed) seeks.
+            if abs(self.replay_position.value - self._replay_shown_position) > 0.002:
+                post(Command("replay_seek", {"fraction": float(self.replay_position.value)}))
+
         self.raw_charts.on_update(lambda _e: self.view.set_raw_charts(self.raw_charts.value))
         self.show_sphere.on_update(lambda _e: self.view.set_sphere_visible(self.show_sphere.value))
         default_model.on_click(lambda _e: self.view.load_model(None, None))
@@ -218,6 +244,20 @@ class Panel:
         self.send_status.content = f"Send: {cal.send.message}" if cal.send.state != "idle" else ""
         self._update_accel(cal)
         self.record_status.content = f"recording to `{snap.recording}`" if snap.recording else "not recording"
+        self._update_replay(snap)
+
+    def _update_replay(self, snap: StudioSnapshot) -> None:
+        r = snap.replay
+        for handle in (self.replay_toggle, self.replay_speed, self.replay_position):
+            handle.disabled = r is None
+        if r is None:
+            return
+        self._replay_paused = bool(r["paused"])
+        self.replay_toggle.label = "Play" if r["paused"] else "Pause"
+        self.replay_info.content = (f"{r['position_s']:.1f} / {r['duration_s']:.1f} s"
+                                    + (" · paused" if r["paused"] else ""))
+        self._replay_shown_position = round(float(r["fraction"]), 3)
+        self.replay_position.value = self._replay_shown_position
 
     def _update_accel(self, cal: CalibrationView) -> None:
         g = cal.guided

@@ -29,5 +29,6 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError
         except ValueError:
             return fail(f"--speed must be a positive number or 'max', not {args.speed!r}")
-    url = f"replay://{path.resolve()}?speed={args.speed}" + ("&loop=1" if args.loop else "")
+    # hold=1: at the end the replay pauses, so the page's timeline can seek back.
+    url = f"replay://{path.resolve()}?speed={args.speed}" + ("&loop=1" if args.loop else "&hold=1")
     return run_command.run_studio(args, url)

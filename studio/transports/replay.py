@@ -32,6 +32,8 @@ class ReplayTransport:
         if self.speed is not None and self.speed <= 0:
             raise TransportError("replay://: speed must be positive")
         self.loop = query.get("loop", "0") in ("1", "true", "yes")
+        self.hold = query.get("hold", "0") in ("1", "true", "yes")
+        """At the end, pause there (so the page can seek back) instead of ending the stream."""
         try:
             self.header = read_header(self.path)
             records = [r for r in iter_records(self.path) if r.kind in (DATA, MARK)]
@@ -44,6 +46,7 @@ class ReplayTransport:
         self._start: float | None = None
         self._pending = b""
         self._closed = False
+        self.paused = False
 
     @property
     def duration_s(self) -> float:
@@ -53,6 +56,24 @@ class ReplayTransport:
     def position(self) -> float:
         """Fraction of the data records played (0..1)."""
         return self._index / len(self._records) if self._records else 1.0
+
+    def set_speed(self, speed: float | None) -> None:
+        """Changes the pace from the current position on (None: as fast as possible)."""
+        if speed is not None and speed <= 0:
+            raise ValueError("speed must be positive")
+        self.speed = speed
+        self._start = None
+
+    def pause(self, paused: bool) -> None:
+        self.paused = paused
+        self._start = None  # resuming continues from here, not from where the clock would be
+
+    @property
+    def position_s(self) -> float:
+        if not self._records:
+            return 0.0
+        i = min(self._index, len(self._records) - 1)
+        return self._records[i].host_t_s - self._records[0].host_t_s
 
     def seek(self, fraction: float) -> None:
         """Continues from `fraction` (0..1) of the recording; pacing restarts from there."""
@@ -72,11 +93,17 @@ class ReplayTransport:
         if self._closed:
             raise TransportClosed("replay closed")
         deadline = time.monotonic() + timeout_s
+        if self.paused:
+            time.sleep(timeout_s)
+            return b""
         while not self._pending:
             if self._index >= len(self._records):
                 if self.loop and self._records:
                     self.seek(0.0)
                     continue
+                if self.hold:
+                    self.paused = True
+                    return b""
                 raise EndOfStream(f"end of recording {self.path.name}")
             record = self._records[self._index]
             if self._due(record):
