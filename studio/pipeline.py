@@ -165,6 +165,8 @@ class Pipeline:
         self._cal = CalibrationSession(params.calibration_dir)
         self._recorder: RecordingListener | None = None
         self._reconnects = 0
+        self._identity: tuple[int, int | None, str | None] | None = None
+        """USB VID/PID/serial of the board once opened, to find it again after a replug."""
         self.finished = threading.Event()
         """Set when a finite source (a replay) has ended."""
 
@@ -249,19 +251,37 @@ class Pipeline:
     def _open(self) -> bool:
         assert self._url is not None
         try:
-            device = self.opener(self._url, self._dialect_request)
+            device = self._open_same_board()
         except (TransportError, ValueError, ImportError) as exc:  # a bad URL or dialect is not fatal: say why
             self._set_status(f"cannot open {self._url}: {exc}")
             with self._lock:
                 self._last_error = str(exc)
             return False
         device.taps.append(self._tap)
+        info = device.transport.info
+        if info.vid is not None:
+            self._identity = (info.vid, info.pid, info.serial_number)
         with self._lock:
             self._device = device
         self._set_status(f"waiting for data on {self._url}")
         state = "reconnected" if self._reconnects else "open"
         self._handle(Event("link", fields={"state": state, "url": self._url, "dialect": device.dialect}))
         return True
+
+    def _open_same_board(self) -> Device:
+        """Opens the URL; when it is gone, the same USB board (VID/PID/serial) wherever it reappeared."""
+        try:
+            return self.opener(self._url, self._dialect_request)
+        except TransportError:
+            if self._identity is None:
+                raise
+            from studio.transports.serial import same_board_url
+
+            moved = same_board_url(self._url, *self._identity)
+            if moved is None or moved == self._url:
+                raise
+            log.info("board %04x:%04x reappeared at %s", self._identity[0], self._identity[1], moved)
+            return self.opener(moved, self._dialect_request)
 
     def _close_device(self) -> None:
         with self._lock:

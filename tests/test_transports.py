@@ -243,3 +243,39 @@ def test_a_killed_recorder_leaves_a_readable_file(tmp_path):
     data = b"".join(r.payload for r in iter_records(out, report) if r.kind == DATA)
     assert len(data) == 2000
     assert report[0].clean_end is False
+
+
+def test_a_replugged_usb_board_is_found_again_at_a_new_path(tmp_path, monkeypatch):
+    """The board left /dev/ttyACM0 and came back as another node: its VID/PID/serial lead to it."""
+    import studio.transports.serial as serial_mod
+    from studio.device import Device
+    from studio.pipeline import Pipeline, PipelineParams
+    from studio.transports.base import TransportInfo
+    from tests.test_pipeline import _wait
+
+    first = PtyBoard(tmp_path / "ttyACM0")
+    identity = TransportInfo(url="", kind="serial", vid=0x1FC9, pid=0x0094, serial_number="ABC123")
+
+    class FakePort:
+        def __init__(self, device):
+            self.device, self.vid, self.pid, self.serial_number = device, 0x1FC9, 0x0094, "ABC123"
+            self.manufacturer, self.product, self.description = "NXP", "FRDM-K64F", "OpenSDA"
+
+    current = {"path": str(first.link)}
+    monkeypatch.setattr(serial_mod.serial.tools.list_ports, "comports", lambda: [FakePort(current["path"])])
+    pipe = Pipeline(PipelineParams(reconnect_initial_s=0.05, reconnect_max_s=0.1),
+                    opener=lambda u, d: Device.open(u, "native"))
+    pipe.start(f"serial://{first.link}?baud=115200")
+    try:
+        assert _wait(lambda: "waiting for data" in pipe.snapshot().status, 10)
+        first.unplug()
+        second = PtyBoard(tmp_path / "ttyACM1")
+        current["path"] = str(second.link)
+        assert _wait(lambda: pipe.snapshot().link.get("reconnects", 0) >= 1, 10)
+        assert _wait(lambda: "waiting for data" in pipe.snapshot().status, 10), pipe.snapshot().status
+        second.send(b"\x00")
+        assert serial_mod.same_board_url(f"serial://{first.link}?baud=115200", identity.vid, identity.pid,
+                                         identity.serial_number) == f"serial://{second.link}?baud=115200"
+    finally:
+        pipe.stop()
+        first.close()

@@ -78,7 +78,10 @@ class SerialTransport:
             self._port = serial.Serial(self.path, timeout=0, exclusive=True, **self.options)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise TransportError(explain_open_error(self.path, exc)) from None
-        self.info = TransportInfo(url=url, kind="serial", description=f"{self.path} @ {self.options['baudrate']} baud")
+        usb = _usb_identity(self.path)
+        self.info = TransportInfo(url=url, kind="serial", description=f"{self.path} @ {self.options['baudrate']} baud",
+                                  vid=usb.vid if usb else None, pid=usb.pid if usb else None,
+                                  serial_number=usb.serial_number if usb else None)
 
     def read(self, max_bytes: int = 4096, timeout_s: float = 0.1) -> bytes:
         deadline = time.monotonic() + timeout_s
@@ -111,6 +114,31 @@ class SerialTransport:
             self._port.close()
         except (serial.SerialException, OSError):
             pass
+
+
+def _usb_identity(path: str):
+    """The pyserial port info of `path` (following symlinks such as /dev/serial/by-id/...), or None."""
+    real = os.path.realpath(path)
+    for p in serial.tools.list_ports.comports():
+        if os.path.realpath(p.device) == real or p.device == path:
+            return p if p.vid is not None else None
+    return None
+
+
+def same_board_url(url: str, vid: int | None, pid: int | None, serial_number: str | None,
+                   ports: list[TransportInfo] | None = None) -> str | None:
+    """The URL of the port where the USB board (vid, pid, serial) is now, with `url`'s options; None if absent.
+
+    A replugged USB-CDC board may come back as /dev/ttyACM1 instead of /dev/ttyACM0: matching its
+    identity lets a session resume on it.
+    """
+    if vid is None or pid is None:
+        return None
+    for info in ports if ports is not None else list_serial_ports():
+        if (info.vid, info.pid) == (vid, pid) and (serial_number is None or info.serial_number == serial_number):
+            query = url.split("?", 1)[1] if "?" in url else ""
+            return info.url + (f"?{query}" if query else "")
+    return None
 
 
 def list_serial_ports() -> list[TransportInfo]:
