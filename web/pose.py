@@ -13,12 +13,9 @@ import numpy as np
 import viser
 
 from studio import quaternion as quat
+from studio.fusion.frames import enu_quat_from_frame
 from studio.samples import Orientation, Quat
 from web.models import MeshPart, board_parts
-
-# NED device axes from board axes (x = board y, y = board x, z = −board z); the same permutation
-# takes NED global axes to ENU, and it is its own inverse.
-_NED_SWAP = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 DEVICE_AXES: dict[str, dict[str, tuple[float, float, float]]] = {
     "NED": {"x": (0.0, 1.0, 0.0), "y": (1.0, 0.0, 0.0), "z": (0.0, 0.0, -1.0)},
@@ -32,10 +29,7 @@ GHOST_COLOURS = [(230, 120, 40), (150, 80, 220), (40, 170, 200), (200, 60, 110),
 
 def board_to_enu(orientation: Orientation) -> Quat:
     """The board-to-ENU rotation that the scene shows, from an estimator's output in any frame."""
-    if orientation.frame == "NED":
-        r = _NED_SWAP @ quat.to_matrix(orientation.quat_wxyz) @ _NED_SWAP
-        return quat.from_matrix(r)
-    return quat.normalise(orientation.quat_wxyz)  # Android and Win8: device axes = board axes, global = ENU
+    return quat.normalise(enu_quat_from_frame(orientation.frame, orientation.quat_wxyz))
 
 
 def yaw_only(q: Quat) -> Quat:

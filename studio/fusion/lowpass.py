@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-from studio.fusion.rotations import Quat, quat_conj, quat_mul, quat_normalise, rotvec_from_quat
+from studio.fusion.estimator import finite_or_none
+from studio.fusion.rotations import Quat, quat_conj, quat_from_nxp_matrix, quat_mul, quat_normalise, rotvec_from_quat
 
 
 def lpf_coefficient(dt_s: float, tau_s: float) -> float:
@@ -64,3 +65,40 @@ class ScalarLowPass:
         else:
             self.value += lpf_coefficient(dt_s, self.tau_s) * (x - self.value)
         return self.value
+
+
+class LowPassedEstimator:
+    """Mixin for the one-sensor basic algorithms (tilt, compass2d): a matrix from one reading, then the NXP low-pass.
+
+    Subclasses set `sensor` (the Sample attribute read) and implement `matrix(v_device)`; `filtered(sample)`
+    returns (t_s, low-passed quaternion) or None, counting dropped readings like every estimator.
+    """
+
+    sensor = "accel_g"
+
+    def _setup_lowpass(self, tau_s: float) -> None:
+        self.lpf = OrientationLowPass(tau_s)
+
+    def reset(self) -> None:
+        super().reset()  # type: ignore[misc]
+        self.lpf.reset()
+
+    def device_vector(self, v):
+        raise NotImplementedError
+
+    def matrix(self, v_device):
+        raise NotImplementedError
+
+    def filtered(self, sample):
+        v, bad = finite_or_none(getattr(sample, self.sensor))
+        key = self.sensor.split("_")[0]
+        if bad:
+            self.dropped[key] += 1
+        if v is None:
+            return None
+        step = self.clock.step(sample.t_s)
+        if step is None:
+            self.dropped["time"] += 1
+            return None
+        t, dt = step
+        return t, self.lpf.update(quat_from_nxp_matrix(self.matrix(self.device_vector(v))), dt)

@@ -6,6 +6,8 @@ vectors the way q does (M·v = q ⊗ v ⊗ q*). NXP's orientation matrix R (glob
 
 from __future__ import annotations
 
+from studio import quaternion
+
 import math
 
 import numpy as np
@@ -17,19 +19,8 @@ _ONE_OVER_48 = 1.0 / 48.0
 _ONE_OVER_3840 = 1.0 / 3840.0
 
 
-def quat_mul(a: Quat, b: Quat) -> Quat:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-def quat_conj(q: Quat) -> Quat:
-    return (q[0], -q[1], -q[2], -q[3])
+quat_mul = quaternion.multiply
+quat_conj = quaternion.conjugate
 
 
 def quat_normalise(q: Quat) -> Quat:
