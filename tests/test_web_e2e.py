@@ -89,11 +89,11 @@ def test_board_in_the_page_follows_the_simulator_truth(page, port):
         sim = devices[0].transport
         errors = []
         for _ in range(8):
-            shown = board_quat(page)
+            shown = page.evaluate("() => Array.from(window.__viserMutable.nodePoseData['/board'].wxyz)")
             now = time.monotonic()
-            # The page lags the board by the render and websocket pipeline: compare against the truth
-            # of the last 0.6 s and take the closest.
-            recent = [q for t, q in list(sim.truth_history) if now - 0.6 <= t <= now]
+            # The page lags the board by the websocket and its worker's pacing (seconds when software
+            # WebGL loads the machine): the pose it received must lie on the truth of the last 3 s.
+            recent = [q for t, q in list(sim.truth_history) if now - 3.0 <= t <= now]
             errors.append(min(quat.angle_between_deg(tuple(shown), q) for q in recent))
             page.wait_for_timeout(400)
         assert np.median(errors) < 5.0, errors

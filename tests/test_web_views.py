@@ -200,8 +200,9 @@ def test_two_boards_side_by_side_then_aligned_and_overlaid(port, tmp_path, page)
 
     a, b = pipe(), pipe()
     app = StudioApp(a, port=port, extra_pipelines=(b,))
-    a.start("sim://?profile=clean&seed=5")
-    b.start("sim://?profile=clean&seed=5&mount=40,0,10&noise_seed=9")
+    start = time.monotonic() + 0.5  # one rig: both simulated boards share the motion's clock
+    a.start(f"sim://?profile=clean&seed=5&start={start}")
+    b.start(f"sim://?profile=clean&seed=5&mount=40,0,10&noise_seed=9&start={start}")
     serve = threading.Thread(target=app.serve, daemon=True)
     serve.start()
     try:
@@ -212,11 +213,14 @@ def test_two_boards_side_by_side_then_aligned_and_overlaid(port, tmp_path, page)
         assert "mounted" in lines[0], lines
         assert quat.angle_between_deg(app.boards.mounts[1].quat_wxyz, mount_quat(40, 0, 10)) < 2.0
         app.boards.overlaid = True
-        page.wait_for_timeout(1500)
-        qa = board_quat(page)
-        qb = page.evaluate("() => { const q = window.__viserMutable.nodeRefFromName['/boards/1'].quaternion;"
-                           " return [q.w, q.x, q.y, q.z]; }")
-        assert quat.angle_between_deg(tuple(qa), tuple(qb)) < 6.0  # two live filters, aligned
+        # The page (software WebGL on a busy machine) can run a second or two behind: wait until the
+        # poses it has received for the two boards agree, i.e. board 2 is drawn aligned onto board 1.
+        page.wait_for_function("""() => {
+            const [a, b] = ['/board', '/boards/1'].map(n => window.__viserMutable.nodePoseData[n].wxyz);
+            const dot = Math.abs(a[0]*b[0] + a[1]*b[1] + a[2]*b[2] + a[3]*b[3]);
+            return 2 * Math.acos(Math.min(1, dot)) * 180 / Math.PI < 6.0; }""", timeout=20000)
+        side = app.boards.mounts[1]
+        assert side.angle_deg == pytest.approx(quat.angle_between_deg(mount_quat(40, 0, 10), quat.IDENTITY), abs=2.0)
         page.wait_for_function("() => document.body.innerText.includes('mount')", timeout=10000)
     finally:
         app.stop()

@@ -175,7 +175,7 @@ class StudioApp:
             raise PortBusyError(f"port {port} on {host} is already in use; choose another with --port")
         self.host, self.port = host, actual
         self.server.gui.configure_theme(control_width="large" if demo else "medium", show_share_button=False,
-                                        dark_mode=demo, control_layout="fixed" if demo else "floating")
+                                        dark_mode=demo)
         self.server.scene.set_up_direction("+z")
         self.sphere = MagSphereView(self.server)
         if demo:

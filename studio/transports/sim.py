@@ -4,7 +4,9 @@ Query options: profile (see studio.simulator.PROFILES, default tumble), seed (de
 rate (Hz, default 100), dialect (native, nxp or motioncal; default native), speed (1 = real
 time, a number = that many times real time, max = as fast as read() is called), and for a second
 board on the same rig: mount=YAW,PITCH,ROLL (degrees: this board turned about its z, then y, then
-x axis relative to the rig) and noise_seed=N (its own sensor noise).
+x axis relative to the rig) and noise_seed=N (its own sensor noise). start=T (host monotonic
+seconds) pins the simulator's clock, so boards opened at different moments in one process still
+move as one rig.
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ class SimTransport:
         self._lock = threading.Lock()
         self._pending = bytearray()
         self._closed = False
-        self._start_host_s: float | None = None
+        self._start_host_s: float | None = _number(query, "start", None) if "start" in query else None
         self._sent = 0
         self._last_hello_board_s = -HELLO_PERIOD_S
         self.readings_sent = 0
