@@ -1,15 +1,19 @@
 """Fusion throughput: `studio fuse --algorithm kalman9` end to end and its batch core, imufusion's Python loop
 on the same samples, and the cost of running every algorithm live at 200 Hz (% of one core).
 
-Usage: python benchmarks/fusion_throughput.py [--samples 200000] [--repeat 3]
+Usage: python benchmarks/fusion_throughput.py [--samples 200000] [--repeat 3] [--no-subprocess]
 Input is a synthetic 200 Hz tumbling stream (accel, gyro, mag every sample) written as studio CSV.
+`studio fuse` is timed CSV in, CSV out, in process (studio.cli.main, imports already done) and as a
+subprocess (`python -m studio fuse`, interpreter start and imports included); figures are medians.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -46,12 +50,21 @@ def stream(n: int, rate_hz: float = 200.0, seed: int = 0):
 
 
 def median_time(fn, repeat):
-    times = []
+    return median_times(fn, repeat)[0]
+
+
+def median_times(fn, repeat):
+    """(wall, CPU) medians in seconds; CPU counts this process and its finished children (the machine is
+    shared, so wall time alone overstates the cost when other work competes for the cores)."""
+    walls, cpus = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        r0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+        c0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        walls.append(time.perf_counter() - t0)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpus.append(time.process_time() - c0 + (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime))
+    return statistics.median(walls), statistics.median(cpus)
 
 
 def main(argv=None) -> int:
@@ -59,6 +72,7 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=200_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--broad", help="also time the batch core on this BROAD .mat trial")
+    ap.add_argument("--no-subprocess", action="store_true", help="skip timing `python -m studio fuse`")
     args = ap.parse_args(argv)
     n = args.samples
     t, acc, gyr, mag = stream(n)
@@ -81,12 +95,37 @@ def main(argv=None) -> int:
             write_csv_samples((Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]),
                                       mag_ut=tuple(mag[i])) for i in range(n)), f)
         out = os.path.join(d, "out.csv")
-        e2e = median_time(lambda: studio_main(["fuse", src, "--algorithm", "kalman9", "-o", out]), args.repeat)
-        print(f"studio fuse --algorithm kalman9 (CSV in, CSV out): {n / e2e:10,.0f} samples/s")
-        from studio.sources import load_samples
+        argv = ["fuse", src, "--algorithm", "kalman9", "-o", out]
+        e2e, e2e_cpu = median_times(lambda: studio_main(argv), args.repeat)
+        print(f"studio fuse --algorithm kalman9, CSV in/out, in process: {n / e2e:10,.0f} samples/s"
+              f"  (CPU time: {n / e2e_cpu:,.0f}/s)")
+        if not args.no_subprocess:
+            root = str(Path(__file__).resolve().parents[1])
+            env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+            sub, sub_cpu = median_times(lambda: subprocess.run([sys.executable, "-m", "studio", *argv],
+                                                               check=True, cwd=root, env=env), args.repeat)
+            print(f"  the same as a subprocess (start-up and imports in): {n / sub:10,.0f} samples/s"
+                  f"  (CPU time: {n / sub_cpu:,.0f}/s)")
+        from studio.commands.fuse import fusion_arrays, result_table, write_table
+        from studio.sources import load_sample_arrays, load_samples
 
+        arrays = load_sample_arrays(src)
+        inputs = fusion_arrays(arrays)
+        est = make_estimator("kalman9", "NED")
+        header, table = result_table(inputs[0], est.update_batch(*inputs[1:]), est)
+
+        def write():
+            with open(out, "w", newline="") as f:
+                write_table(f, header, table)
+
+        for label, fn in (("load_sample_arrays (columnar reader)", lambda: load_sample_arrays(src)),
+                          ("fusion_arrays", lambda: fusion_arrays(arrays)),
+                          ("update_batch", lambda: make_estimator("kalman9", "NED").update_batch(*inputs[1:])),
+                          ("write_table (CSV out)", write)):
+            el = median_time(fn, args.repeat)
+            print(f"  of which {label + ':':<38} {el:6.3f} s = {n / el:10,.0f} samples/s")
         ld = median_time(lambda: load_samples(src), 1)
-        print(f"  of which load_samples (studio.sources) alone:     {n / ld:10,.0f} samples/s")
+        print(f"  (per-row reader load_samples, for comparison:      {n / ld:10,.0f} samples/s)")
 
     try:
         import imufusion
@@ -98,8 +137,10 @@ def main(argv=None) -> int:
                 ahrs.update(gyr[i], acc[i], mag[i])
                 ahrs.get_quaternion()
 
-        imu = median_time(imu_loop, args.repeat)
-        print(f"imufusion Ahrs Python loop (same samples):         {n / imu:10,.0f} samples/s")
+        imu, imu_cpu = median_times(imu_loop, args.repeat)
+        print(f"imufusion Ahrs Python loop (same samples):             {n / imu:10,.0f} samples/s"
+              f"  (CPU time: {n / imu_cpu:,.0f}/s)")
+        print(f"studio fuse end to end / imufusion Python loop:        {imu / e2e:10.2f} x")
     except ImportError:
         print("imufusion not installed: no reference")
 

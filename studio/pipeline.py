@@ -110,7 +110,7 @@ class StudioSnapshot:
 
 
 CALIBRATION_COMMANDS = {
-    "mag_start": "start", "mag_stop": "stop", "mag_reset": "reset", "mag_accept": "accept",
+    "mag_start": "start", "mag_stop": "stop", "mag_reset": "reset", "mag_accept": "accept", "mag_save": "save",
     "accel_start": "accel_start", "accel_skip": "accel_skip", "accel_cancel": "accel_cancel",
     "accel_accept": "accel_accept", "gyro_start": "gyro_start", "gyro_accept": "gyro_accept",
 }
@@ -489,6 +489,12 @@ class Pipeline:
         elif command.name in CALIBRATION_COMMANDS:
             with self._lock:
                 getattr(self._cal, CALIBRATION_COMMANDS[command.name])()
+        elif command.name == "accel_board_capture":
+            if self._device is None or self._device.dialect_name() != "nxp":
+                raise ValueError("capturing on the board needs an NXP Sensor Fusion board")
+            with self._lock:
+                data = self._cal.board_capture_command()
+            self._device.write(data)
         elif command.name == "mag_send":
             if self._device is None:
                 raise ValueError("no device connected")

@@ -1,16 +1,21 @@
 """Reading sample streams from files: the studio CSV sample format, and (through the device layer) recordings.
 
-`load_samples(path)` is what the offline commands (magcal, accelcal, fuse, noise) call.
-The CSV format is DESIGN.md's: a header naming columns, any subset in any order, empty or `nan`
-cells meaning "no reading".
+`load_samples(path)` is what the offline commands (magcal, accelcal, noise) call; `load_sample_arrays(path)`
+gives the same samples as numpy columns (`SampleArrays`), reading a plain CSV without a Python object
+per row (what `studio fuse` calls). The CSV format is DESIGN.md's: a header naming columns, any subset
+in any order, empty or `nan` cells meaning "no reading".
 """
 
 from __future__ import annotations
 
 import csv
 import math
+from dataclasses import dataclass
+from itertools import repeat
 from pathlib import Path
 from typing import Iterable, Iterator
+
+import numpy as np
 
 from studio.samples import Sample
 
@@ -32,14 +37,29 @@ class SourceError(Exception):
     """A file could not be read as samples; the message says why, in one line."""
 
 
-def _cell(row: dict[str, str], name: str) -> float | None:
-    text = (row.get(name) or "").strip()
+def _cell_value(text: str) -> float | None:
+    """One CSV cell: None for "no reading" (empty or `nan`), NaN when unparseable, else its value."""
+    text = text.strip()
     if not text or text.lower() == "nan":
         return None
     try:
         return float(text)
     except ValueError:
         return math.nan  # counted as a bad reading by consumers, never silently dropped
+
+
+def _cell(row: dict[str, str], name: str) -> float | None:
+    return _cell_value(row.get(name) or "")
+
+
+def _checked_header(fieldnames) -> list[str]:
+    """The stripped header names; SourceError when none is a studio column."""
+    header = [h.strip() for h in (fieldnames or [])]
+    if not set(header) & set(SAMPLE_COLUMNS):
+        raise SourceError(
+            f"no studio CSV columns in header {header[:6]}; expected some of {', '.join(SAMPLE_COLUMNS)}"
+        )
+    return header
 
 
 def _vector(row: dict[str, str], names: tuple[str, str, str]) -> tuple[float, float, float] | None:
@@ -52,12 +72,7 @@ def _vector(row: dict[str, str], names: tuple[str, str, str]) -> tuple[float, fl
 def iter_csv_samples(lines: Iterable[str]) -> Iterator[Sample]:
     """Samples from studio-CSV text lines; raises SourceError when no known column is present."""
     reader = csv.DictReader(lines)
-    header = [h.strip() for h in (reader.fieldnames or [])]
-    if not set(header) & set(SAMPLE_COLUMNS):
-        raise SourceError(
-            f"no studio CSV columns in header {header[:6]}; expected some of {', '.join(SAMPLE_COLUMNS)}"
-        )
-    reader.fieldnames = header
+    reader.fieldnames = _checked_header(reader.fieldnames)
     for row in reader:
         yield Sample(
             t_s=_cell(row, "t_s"),
@@ -92,6 +107,184 @@ def load_samples(path: str | Path) -> list[Sample]:
     from studio.device import decode_file  # recordings need the device layer
 
     return [item for item in decode_file(path) if isinstance(item, Sample)]
+
+
+FIELDS = ("t_s", "accel_g", "gyro_dps", "mag_ut", "pressure_pa", "temperature_c")
+"""`Sample`'s reading fields, in order: the keys of `SampleArrays.present`."""
+
+
+@dataclass(frozen=True)
+class SampleArrays:
+    """A sample stream as columns, row i being sample i: what `load_samples` gives, without a Sample per row.
+
+    t_s, pressure_pa, temperature_c are (N,), accel_g, gyro_dps, mag_ut (N, 3), all float, NaN where a
+    reading is missing. `present[field]` (N,) bool says which readings exist: a present reading can still
+    be NaN (an unparseable cell, which consumers count as bad rather than take for "no reading"), as a
+    `Sample` field holding NaN instead of None.
+    """
+
+    t_s: np.ndarray
+    accel_g: np.ndarray
+    gyro_dps: np.ndarray
+    mag_ut: np.ndarray
+    pressure_pa: np.ndarray
+    temperature_c: np.ndarray
+    present: dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @classmethod
+    def from_samples(cls, samples: Iterable[Sample]) -> SampleArrays:
+        """The columns of a sample sequence (a recording's, say)."""
+        samples = list(samples)
+        n = len(samples)
+        cols = {}
+        for name in FIELDS:
+            vals = [getattr(s, name) for s in samples]
+            present = np.fromiter((v is not None for v in vals), bool, n)
+            if name in _VECTORS:
+                arr = np.full((n, 3), np.nan)
+                rows = np.flatnonzero(present)
+                if len(rows):
+                    arr[rows] = [vals[i] for i in rows.tolist()]
+            else:
+                arr = np.fromiter((math.nan if v is None else v for v in vals), float, n)
+            cols[name] = (arr, present)
+        return cls(**{k: v[0] for k, v in cols.items()}, present={k: v[1] for k, v in cols.items()})
+
+    def samples(self) -> list[Sample]:
+        """The rows as `Sample`s (None for readings not present)."""
+        per_field = []
+        for name in FIELDS:
+            arr, present = getattr(self, name), self.present[name].tolist()
+            if name in _VECTORS:
+                vals = [tuple(r) for r in arr.tolist()]
+            else:
+                vals = arr.tolist()
+            per_field.append([v if p else None for v, p in zip(vals, present)])
+        return [Sample(t_s=t, accel_g=a, gyro_dps=g, mag_ut=m, pressure_pa=p, temperature_c=c)
+                for t, a, g, m, p, c in zip(*per_field)]
+
+
+def _parse_column(cells: list) -> tuple[np.ndarray, np.ndarray]:
+    """(values, present) of one column's cells (str, or ASCII bytes), meaning what `_cell_value` says."""
+    n = len(cells)
+    values = None
+    try:
+        # numpy converts each str/bytes cell with Python's float(): _cell_value's number, in C
+        values = np.array(cells, dtype=float)
+    except ValueError:
+        empty = cells[0][:0]
+        n_empty = cells.count(empty)
+        if n_empty == n:
+            return np.full(n, np.nan), np.zeros(n, bool)
+        if n_empty:
+            nan_cell = b"nan" if isinstance(empty, bytes) else "nan"
+            try:
+                values = np.array([c or nan_cell for c in cells], dtype=float)
+            except ValueError:
+                pass
+    if values is None or values.shape != (n,):
+        out = [_cell_value(_text(c)) for c in cells]
+        return (np.array([math.nan if v is None else v for v in out], dtype=float).reshape(n),
+                np.array([v is not None for v in out], dtype=bool).reshape(n))
+    present = np.ones(n, bool)
+    # NaN is either "no reading" (empty, `nan`) or a present reading such as `-nan`: ask _cell_value
+    for i in np.flatnonzero(np.isnan(values)).tolist():
+        present[i] = _cell_value(_text(cells[i])) is not None
+    return values, present
+
+
+def _text(cell) -> str:
+    return cell.decode("ascii") if isinstance(cell, bytes) else cell
+
+
+def _plain_columns(data: bytes) -> tuple[list[str], list[bytes]] | None:
+    """(header, cells row-major) of a CSV the csv module would split on every comma and newline alone.
+
+    None when the csv module must read it: non-ASCII, quotes, NUL, lone CR, rows of unequal length, or an
+    empty first line.
+    """
+    if not data.isascii() or b'"' in data or b"\0" in data:
+        return None
+    newline = b"\n"
+    if b"\r" in data:
+        crlf = data.count(b"\r\n")
+        if data.count(b"\r") != crlf:
+            return None
+        if crlf == data.count(b"\n"):
+            newline = b"\r\n"  # csv.writer's line ends: split on them as they are
+        else:
+            data = data.replace(b"\r\n", b"\n")
+    lines = data.split(newline)
+    if lines[-1] == b"":
+        lines.pop()
+    if not lines or not lines[0] or max(map(len, lines)) > csv.field_size_limit():
+        return None  # (a line longer than the csv module's field limit: let it raise its error)
+    header = lines[0].decode("ascii").split(",")
+    body = lines[1:]
+    if b"" in body:
+        body = [line for line in body if line]  # csv.DictReader skips blank rows
+    k = len(header)
+    if set(map(bytes.count, body, repeat(b",", len(body)))) - {k - 1}:
+        return None
+    return header, b",".join(body).split(b",") if body else []
+
+
+def _csv_columns(path: Path) -> tuple[list[str], int, dict[str, list]]:
+    """(header, row count, cells of each known column) of a studio CSV, as csv.DictReader reads it."""
+    with open(path, "rb") as f:
+        data = f.read()
+    plain = _plain_columns(data)
+    if plain is not None:
+        header, cells = plain
+        header = _checked_header(header)
+        k = len(header)
+        nrows = len(cells) // k
+        # a repeated name: the last one wins, as in csv.DictReader's row dict
+        index = {name: j for j, name in enumerate(header)}
+        return header, nrows, {name: cells[j::k] for name, j in index.items() if name in SAMPLE_COLUMNS}
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.reader(f)
+        header = _checked_header(next(reader, None))
+        rows = [r for r in reader if r]
+    index = {name: j for j, name in enumerate(header)}
+    columns = {name: [r[j] if j < len(r) else "" for r in rows]
+               for name, j in index.items() if name in SAMPLE_COLUMNS}
+    return header, len(rows), columns
+
+
+def load_csv_arrays(path: str | Path) -> SampleArrays:
+    """The samples of a studio CSV as columns, equal to `iter_csv_samples` on the same file."""
+    _, n, columns = _csv_columns(Path(path))
+    parsed = {}
+    for name in SAMPLE_COLUMNS:
+        if name in columns:
+            parsed[name] = _parse_column(columns[name])
+        else:
+            parsed[name] = (np.full(n, np.nan), np.zeros(n, bool))
+    fields, present = {}, {}
+    for name in FIELDS:
+        if name in _VECTORS:
+            parts = [parsed[c] for c in _VECTORS[name]]
+            ok = parts[0][1] & parts[1][1] & parts[2][1]  # a vector is missing when any cell is
+            arr = np.column_stack([p[0] for p in parts])
+            arr[~ok] = np.nan
+        else:
+            arr, ok = parsed[name]
+        fields[name], present[name] = arr, ok
+    return SampleArrays(**fields, present=present)
+
+
+def load_sample_arrays(path: str | Path) -> SampleArrays:
+    """`load_samples(path)` as columns: a studio CSV is read column-wise, a recording decoded as usual."""
+    path = Path(path)
+    if not path.exists():
+        raise SourceError(f"{path}: no such file")
+    if looks_like_csv(path):
+        return load_csv_arrays(path)
+    return SampleArrays.from_samples(load_samples(path))
 
 
 def write_csv_samples(samples: Iterable[Sample], out, columns: tuple[str, ...] = SAMPLE_COLUMNS) -> int:

@@ -134,3 +134,197 @@ def test_no_time_column_uses_the_nominal_rate(tmp_path):
     assert rows[1][0] == ""  # the input had no time
     # 100 steps of 10 ms at 90 °/s anticlockwise about up: the heading (Android yaw) is 270°
     assert float(rows[-1][7]) == pytest.approx(270.0, abs=1e-6)
+
+
+# ---------------------------------------------------------------- the fast paths equal the per-row ones
+def oracle_samples_to_arrays(samples, nominal_dt_s=0.01):
+    """The per-sample conversion `studio fuse` used before the columnar reader (kept as the reference)."""
+    n = len(samples)
+    t_in = np.full(n, np.nan)
+    t = np.full(n, np.nan)
+    vecs = {k: np.full((n, 3), np.nan) for k in ("accel_g", "gyro_dps", "mag_ut")}
+    pres = np.full(n, np.nan)
+    temp = np.full(n, np.nan)
+    prev = None
+    for i, s in enumerate(samples):
+        if s.t_s is None:
+            cur = 0.0 if prev is None else prev + nominal_dt_s
+        else:
+            cur = s.t_s
+            t_in[i] = s.t_s
+        t[i] = cur
+        if math.isfinite(cur):
+            prev = cur
+        for k, arr in vecs.items():
+            v = getattr(s, k)
+            if v is not None:
+                arr[i] = v if all(math.isfinite(c) for c in v) else (math.inf, math.inf, math.inf)
+        if s.pressure_pa is not None:
+            pres[i] = s.pressure_pa if math.isfinite(s.pressure_pa) else math.inf
+        if s.temperature_c is not None:
+            temp[i] = s.temperature_c
+    return t_in, t, vecs["accel_g"], vecs["gyro_dps"], vecs["mag_ut"], pres, temp
+
+
+def oracle_write_table(out, header, table):
+    """The row-by-row writer `studio fuse` used before (kept as the reference)."""
+    out.write(",".join(header) + "\n")
+    table = table + 0.0
+    fmt = ",".join(["%.10g"] * table.shape[1])
+    for start in range(0, len(table), 65536):
+        rows = table[start:start + 65536].tolist()
+        text = "\n".join(fmt % tuple(r) for r in rows)
+        out.write(text.replace("nan", "").replace("inf", "") + "\n")
+
+
+def oracle_fuse_text(path, alg, frame):
+    from studio.commands.fuse import result_table
+    from studio.sources import load_samples
+
+    est = make_estimator(alg, frame)
+    t_in, t, acc, gyr, mag, pres, temp = oracle_samples_to_arrays(load_samples(path))
+    res = est.update_batch(t, acc, gyr, mag, pres, temp)
+    header, table = result_table(t_in, res, est)
+    buf = io.StringIO()
+    oracle_write_table(buf, header, table)
+    return buf.getvalue(), est.skipped
+
+
+def test_table_text_equals_the_row_by_row_writer():
+    from studio.commands.fuse import write_table
+
+    rng = np.random.default_rng(3)
+    table = rng.normal(0, 1, (70_000, 4)) * 10.0 ** rng.integers(-20, 20, (70_000, 4))  # two chunks
+    table[rng.random(table.shape) < 0.1] = np.nan
+    table[5] = [math.inf, -math.inf, -0.0, 0.0]
+    table[6] = [1e-300, 1e300, 123456789.5, -1.0000000005]
+    table[7] = [5e-324, -1.7976931348623157e308, 0.1, 1234567890123.0]
+    header = ("a", "b", "c", "d")
+    new, old = io.StringIO(), io.StringIO()
+    write_table(new, header, table)
+    oracle_write_table(old, header, table)
+    assert new.getvalue() == old.getvalue()
+    assert new.getvalue().splitlines()[6] == ",-,0,0"
+    empty = io.StringIO()
+    write_table(empty, header, np.zeros((0, 4)))
+    assert empty.getvalue() == "a,b,c,d\n"
+
+
+def awkward_csv(path, n=1500, seed=2):
+    """A studio CSV with everything the reader must get right: missing cells (hiding whole vectors),
+    nan and unparseable cells, rows without time, a gap, time going backwards, columns shuffled."""
+    d = synth(n / 100.0, rate_hz=100.0, seed=seed, rest_s=2.0)
+    rng = np.random.default_rng(seed)
+    names = ["mag_z_ut", "t_s", "accel_x_g", "accel_y_g", "accel_z_g", "gyro_x_dps", "gyro_y_dps",
+             "gyro_z_dps", "mag_x_ut", "mag_y_ut", "temperature_c", "board", "pressure_pa"]
+    lines = [",".join(names)]
+    for i in range(n):
+        t = float(d["t"][i]) + (3.0 if i > 900 else 0.0)  # a 3 s gap
+        if i == 700:
+            t -= 0.5  # backwards
+        v = {"t_s": t, "board": "x"}
+        for k, (c, arr) in enumerate((("accel", "acc"), ("gyro", "gyr"), ("mag", "mag"))):
+            for j, ax in enumerate("xyz"):
+                unit = ("g", "dps", "ut")[k]
+                v[f"{c}_{ax}_{unit}"] = float(d[arr][i][j])
+        v["pressure_pa"] = 100000.0 - i
+        v["temperature_c"] = 21.5
+        cells = [repr(v[c]) if isinstance(v[c], float) else v[c] for c in names]
+        for j in range(len(names)):
+            r = rng.random()
+            if r < 0.03:
+                cells[j] = ""
+            elif r < 0.05:
+                cells[j] = "nan"
+            elif r < 0.06:
+                cells[j] = rng.choice(["bogus", "inf", "-nan", "1e999"])
+        if i % 97 == 0:
+            cells[1] = ""  # no time: the nominal step from the previous one
+        lines.append(",".join(cells))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("alg,frame", [("kalman9", "NED"), ("kalman6", "Android"), ("tilt", "Win8"),
+                                       ("altitude", "NED"), ("ecompass", "NED")])
+def test_fuse_output_is_byte_for_byte_the_per_row_pipeline(tmp_path, capsys, alg, frame):
+    path = awkward_csv(tmp_path / "in.csv")
+    out = tmp_path / "out.csv"
+    assert main(["fuse", str(path), "-a", alg, "-f", frame, "-o", str(out)]) == 0
+    want, skipped = oracle_fuse_text(path, alg, frame)
+    assert out.read_text() == want
+    assert skipped > 0 and f"{skipped} non-finite readings dropped" in capsys.readouterr().err
+    # the same text on stdout
+    assert main(["fuse", str(path), "-a", alg, "-f", frame]) == 0
+    assert capsys.readouterr().out == want
+
+
+def test_fusion_arrays_equal_the_per_sample_conversion(tmp_path):
+    from studio.commands.fuse import fusion_arrays, samples_to_arrays
+    from studio.sources import load_sample_arrays, load_samples
+
+    path = awkward_csv(tmp_path / "in.csv", n=600, seed=5)
+    # rows without time at the very start, and after a non-finite time
+    lines = path.read_text().splitlines()
+    for i in (1, 2, 40):
+        cells = lines[i].split(",")
+        cells[1] = ""
+        lines[i] = ",".join(cells)
+    cells = lines[39].split(",")
+    cells[1] = "bogus"
+    lines[39] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    want = oracle_samples_to_arrays(load_samples(path))
+    for got in (fusion_arrays(load_sample_arrays(path)), samples_to_arrays(load_samples(path))):
+        for g, w in zip(got, want):
+            assert np.array_equal(g, w, equal_nan=True)
+    assert want[1][0] == 0.0 and want[1][1] == 0.01 and np.isnan(want[1][38])
+
+
+def test_fuse_reads_a_recording(tmp_path):
+    from tests.test_noise_cli import write_recording
+
+    path = tmp_path / "r.sfr"
+    write_recording(path, 4.0)
+    out = tmp_path / "out.csv"
+    assert main(["fuse", str(path), "-a", "kalman9", "-o", str(out)]) == 0
+    want, _ = oracle_fuse_text(path, "kalman9", "NED")
+    assert out.read_text() == want
+    rows = read(out)
+    assert rows[0] == BASE + OFFS and len(rows) > 300 and rows[-1][1] != ""
+
+
+def test_batch_kalman_is_bit_identical_to_filterpy(monkeypatch):
+    """The batch loop's stand-in for filterpy's KalmanFilter must give the very same bits, and hand its state back."""
+    from studio.fusion import kalman_batch
+
+    class Filterpy:  # the filterpy object itself, behind the stand-in's interface
+        def __init__(self, kf):
+            self._kf = kf
+
+        def __getattr__(self, name):
+            return getattr(self._kf, name)
+
+        def __setattr__(self, name, value):
+            if name == "_kf":
+                object.__setattr__(self, name, value)
+            else:
+                setattr(self._kf, name, value)
+
+        def finish(self):
+            pass
+
+    d = synth(30.0, rate_hz=200.0, seed=4, rest_s=3.0)
+    lean = make_estimator("kalman9", "NED")
+    r_lean = lean.update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    monkeypatch.setattr(kalman_batch, "_LeanFilter", Filterpy)
+    ref = make_estimator("kalman9", "NED")
+    r_ref = ref.update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    for a, b in ((r_lean.quat_wxyz, r_ref.quat_wxyz), (r_lean.angles_deg, r_ref.angles_deg),
+                 (r_lean.gyro_offset_dps, r_ref.gyro_offset_dps), (lean.core.kf.P, ref.core.kf.P),
+                 (lean.core.kf.x, ref.core.kf.x), (lean.core.kf.x_post, ref.core.kf.x_post),
+                 (lean.core.kf.P_prior, ref.core.kf.P_prior), (lean.core.kf.K, ref.core.kf.K)):
+        assert np.array_equal(a, b, equal_nan=True)
+    assert lean.core.q == ref.core.q and lean.core.b == ref.core.b
+    assert lean.core.kf is not ref.core.kf and type(lean.core.kf).__name__ == "KalmanFilter"
+    assert np.isfinite(r_lean.quat_wxyz[-1]).all()

@@ -165,7 +165,10 @@ def test_live_magnetic_calibration_runs_on_the_reader_thread_and_is_applied(tmp_
         assert snap.mag_points_ut.shape[1] == 3 and len(snap.mag_points_ut) > 100
         pipe.post(Command("mag_accept"))
         assert _wait(lambda: pipe.snapshot().calibration.locked)
-        assert list(tmp_path.glob("*.json")), "accept saves the calibration for this board"
+        assert not list(tmp_path.glob("*.json")), "accepting keeps it in use; saving is a separate step"
+        pipe.post(Command("mag_save"))
+        assert _wait(lambda: pipe.snapshot().calibration.saved_to is not None)
+        assert list(tmp_path.glob("*.json")), "save stores the calibration for this board"
         pipe.post(Command("mag_send"))
         assert _wait(lambda: pipe.snapshot().calibration.send.state == "confirmed", 10), pipe.snapshot().calibration.send
     finally:
@@ -266,3 +269,23 @@ def test_ring_buffer_tail_and_view_agree_across_the_wrap():
     assert ring.view()[:, 0].tolist() == [3, 4, 5, 6, 7]
     assert ring.tail(2)[:, 0].tolist() == [6, 7]
     assert ring.tail(99)[:, 0].tolist() == [3, 4, 5, 6, 7]
+
+
+def test_an_nxp_board_captures_accelerometer_poses_itself_and_reports_type_8(tmp_path):
+    from studio.device import Device
+
+    pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
+    pipe.start("sim://?seed=4&dialect=nxp&profile=still")
+    try:
+        assert _wait(lambda: pipe.snapshot().board is not None and pipe.snapshot().dialect is not None, 10)
+        pipe.post(Command("accel_board_capture"))
+        assert _wait(lambda: "start the 12-position capture" in (pipe.snapshot().last_error or ""))
+        pipe.post(Command("accel_start"))
+        pipe.post(Command("accel_board_capture"))  # PA00: the board lies flat, face up
+        assert _wait(lambda: (pipe.snapshot().calibration.board_accel_cal or {}).get("measured"), 15), \
+            pipe.snapshot().calibration.board_accel_cal
+        cal = pipe.snapshot().calibration
+        assert cal.board_accel_cal["location"] == 0
+        assert cal.guided.captured[0], "the board's averaged reading is the capture of pose 0"
+    finally:
+        pipe.stop()

@@ -279,3 +279,37 @@ def test_a_replugged_usb_board_is_found_again_at_a_new_path(tmp_path, monkeypatc
     finally:
         pipe.stop()
         first.close()
+
+
+class TestRawHidTransport(TransportContract):
+    """A vendor-defined raw HID board carrying a byte stream, at the hidapi boundary (fake hid.device)."""
+
+    def make(self, tmp_path):
+        from studio.transports.hid import HidTransport
+        from tests.test_hid_transport import RAW_ENTRY, RAW_PID, RAW_VID, VENDOR_DESC, FakeHidDevice, enumerator
+
+        class BlockingFake(FakeHidDevice):
+            """hid_read_timeout blocks for up to timeout_ms when no report is queued, as hidapi does."""
+
+            def read(self, max_length, timeout_ms=0):
+                if not self.reports and timeout_ms > 0 and not self.closed:
+                    time.sleep(timeout_ms / 1000)
+                return super().read(max_length, timeout_ms)
+
+        self.fake = BlockingFake(VENDOR_DESC)
+        transport = HidTransport(f"hid://{RAW_VID:04x}:{RAW_PID:04x}", device_factory=lambda: self.fake,
+                                 enumerate_fn=enumerator(RAW_ENTRY))
+
+        def feed(data: bytes) -> None:
+            for i in range(0, len(data), 63):  # byte 0 of each report counts the valid bytes after it
+                part = data[i:i + 63]
+                self.fake.reports.append(bytes([len(part)]) + part + bytes(63 - len(part)))
+
+        def drain() -> bytes:
+            out = b""
+            for report in self.fake.writes:
+                body = report[1:]  # hidapi's leading report-ID byte (0: no IDs)
+                out += body[1:1 + body[0]]
+            return out
+
+        return transport, feed, drain

@@ -114,8 +114,10 @@ def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, pag
     early = page.evaluate(NODE_COUNT_JS, "/mag/raw")
     page.wait_for_function(f"(n) => ({NODE_COUNT_JS})('/mag/raw') > n + 100", arg=early, timeout=40000)  # ...and grows
     assert s.wait(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
-    page.get_by_role("button", name="Accept and save").click()
+    page.get_by_role("button", name="Accept", exact=True).click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.locked, 20)
+    page.get_by_role("button", name="Save for this board").click()
+    assert s.wait(lambda: s.pipeline.snapshot().calibration.saved_to is not None, 20)
     page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/mag/fit']", timeout=20000)
     page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/calibrated') > 50", timeout=20000)
     assert "Fit error" in page.inner_text("body")

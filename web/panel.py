@@ -91,13 +91,18 @@ class Panel:
             reset = gui.add_button("Reset (raw data)", icon=viser.Icon.TRASH)
             self.coverage = gui.add_progress_bar(0.0, animated=False, color="teal")
             self.quality = gui.add_html("")
-            accept = gui.add_button("Accept and save", icon=viser.Icon.CHECK, color="green")
+            accept = gui.add_button("Accept", icon=viser.Icon.CHECK, color="green",
+                                    hint="keep this calibration in use and stop refitting")
+            save = gui.add_button("Save for this board", icon=viser.Icon.DEVICE_FLOPPY,
+                                  hint="store it; it is loaded again whenever this board connects")
             send = gui.add_button("Send to board", icon=viser.Icon.UPLOAD)
             self.send_status = gui.add_markdown("")
         with tabs.add_tab("Accel/gyro", icon=viser.Icon.CUBE):
             accel_start = gui.add_button("Start 12-position capture", icon=viser.Icon.PLAYER_PLAY)
             accel_skip = gui.add_button("Skip this pose")
             accel_accept = gui.add_button("Accept accelerometer fit", icon=viser.Icon.CHECK)
+            board_capture = gui.add_button("NXP board: capture this pose on the board (PAnn)",
+                                           hint="the board averages 2 s itself and reports its result (type 8)")
             self.accel_progress = gui.add_progress_bar(0.0)
             self.accel_text = gui.add_markdown("")
             gyro_start = gui.add_button("Measure gyro offset (keep still)", icon=viser.Icon.PLAYER_PLAY)
@@ -166,10 +171,12 @@ class Panel:
         start.on_click(lambda _e: post(Command("mag_start")))
         reset.on_click(lambda _e: post(Command("mag_reset")))
         accept.on_click(lambda _e: post(Command("mag_accept")))
+        save.on_click(lambda _e: post(Command("mag_save")))
         send.on_click(lambda _e: post(Command("mag_send")))
         accel_start.on_click(lambda _e: post(Command("accel_start")))
         accel_skip.on_click(lambda _e: post(Command("accel_skip")))
         accel_accept.on_click(lambda _e: post(Command("accel_accept")))
+        board_capture.on_click(lambda _e: post(Command("accel_board_capture")))
         gyro_start.on_click(lambda _e: post(Command("gyro_start")))
         gyro_accept.on_click(lambda _e: post(Command("gyro_accept")))
         record_start.on_click(lambda _e: post(Command("record_start", {"name": self.record_name.value,
@@ -242,7 +249,8 @@ class Panel:
         self.coverage.value = float(cal.progress.coverage_pct)
         self.quality.content = quality_html(cal)
         self.send_status.content = f"Send: {cal.send.message}" if cal.send.state != "idle" else ""
-        self._update_accel(cal)
+        kalman = next((o for o in snap.orientations.values() if "gyro_offset_dps" in o.extras), None)
+        self._update_accel(cal, kalman.extras["gyro_offset_dps"] if kalman is not None else None)
         self.record_status.content = f"recording to `{snap.recording}`" if snap.recording else "not recording"
         self._update_replay(snap)
 
@@ -259,7 +267,7 @@ class Panel:
         self._replay_shown_position = round(float(r["fraction"]), 3)
         self.replay_position.value = self._replay_shown_position
 
-    def _update_accel(self, cal: CalibrationView) -> None:
+    def _update_accel(self, cal: CalibrationView, kalman_offset_dps=None) -> None:
         g = cal.guided
         if g is None:
             self.accel_text.content = "in use: " + (f"{cal.accel.model}-element" if cal.accel else "none")
@@ -269,12 +277,19 @@ class Panel:
             fit = f" · fit {g.fit.model}-element, {g.fit.residual_mg:.2f} mg" if g.fit and g.fit.accepted else ""
             self.accel_text.content = f"**{done}/12 poses** · {g.phase.value}: {g.message}{fit}"
             self.accel_progress.value = 100.0 * g.progress
+        board = cal.board_accel_cal
+        if board is not None:
+            offset = ", ".join(f"{1000 * v:.1f}" for v in board.get("offset_g", ()))
+            where = f"pose {board['location']}" if board.get("measured") else "at reset"
+            self.accel_text.content += f"  \nNXP board's own result ({where}): offset {offset} mg"
         if cal.gyro_measuring:
             measured = cal.gyro_measured
             text = (f"measured {', '.join(f'{v:.3f}' for v in measured.offset_dps)} °/s" if measured
                     else f"{cal.gyro_reason} ({100 * cal.gyro_progress:.0f} %)")
         else:
             text = "in use: " + (", ".join(f"{v:.3f}" for v in cal.gyro.offset_dps) + " °/s" if cal.gyro else "none")
+        if kalman_offset_dps is not None:
+            text += " · Kalman run-time estimate " + ", ".join(f"{v:.3f}" for v in kalman_offset_dps) + " °/s"
         self.gyro_text.content = f"Gyro offset: {text}"
 
 

@@ -56,6 +56,8 @@ class CalibrationView:
     notes: tuple[str, ...]
     guided: GuidedState | None
     """The 12-position accelerometer capture, while one runs."""
+    board_accel_cal: dict[str, Any] | None
+    """An NXP board's own precision-accelerometer calibration (its last type-8 packet), when it sent one."""
     gyro_measuring: bool
     gyro_progress: float
     """Fraction of the still averaging done (0-1) while measuring the gyro offset."""
@@ -88,6 +90,9 @@ class CalibrationSession:
         self._guided_state: GuidedState | None = None
         self.gyro_estimator: GyroOffsetEstimator | None = None
         self.gyro_measured: GyroOffset | None = None
+        self.board_frame: str | None = None
+        self.board_accel_cal: dict[str, Any] | None = None
+        """The NXP board's own precision-accelerometer result (its last type-8 packet)."""
 
     # ------------------------------------------------------------------ samples
 
@@ -124,13 +129,14 @@ class CalibrationSession:
         est = self.gyro_estimator
         return CalibrationView(self.running, self.locked, self._progress, self.magnetic, self.accel, self.gyro,
                                self.board_key, self.send, self.saved_to, tuple(self.notes[-5:]),
-                               self._guided_state, est is not None, est.progress if est else 0.0,
+                               self._guided_state, self.board_accel_cal, est is not None, est.progress if est else 0.0,
                                self.gyro_measured, est.reason if est else "")
 
     # ------------------------------------------------------------------ board identity and store
 
     def on_board(self, board: BoardInfo) -> None:
         """Loads the board's stored calibrations the first time it says who it is."""
+        self.board_frame = board.frame
         if board.key == self.board_key:
             return
         self.board_key = board.key
@@ -167,12 +173,18 @@ class CalibrationSession:
         self.running = self.locked = False
         self.send = SendStatus("idle", "")
 
-    def accept(self) -> Path | None:
-        """Keeps the current calibration in use (no more refits) and saves it for this board."""
+    def accept(self) -> None:
+        """Keeps the current calibration in use: no more refits until the next start."""
         mag = self.magnetic
         if mag is None or not mag.is_calibrated:
             raise ValueError("there is no valid magnetic calibration to accept yet")
         self.locked, self.running = True, False
+
+    def save(self) -> Path:
+        """Stores the calibration in use for this board (loaded again when it next connects)."""
+        mag = self.magnetic
+        if mag is None or not mag.is_calibrated:
+            raise ValueError("there is no valid magnetic calibration to save")
         path = store.save_magnetic(self.board_key or "unknown-board", mag, self.store_dir)
         self.saved_to = str(path)
         self.notes.append(f"saved to {path}")
@@ -250,8 +262,20 @@ class CalibrationSession:
         self.send = SendStatus("unsupported", f"a {dialect} board cannot receive a calibration", now)
         raise ValueError(self.send.message)
 
+    def board_capture_command(self) -> bytes:
+        """NXP's PAnn: the board averages its accelerometer for the current guided pose and reports a type 8."""
+        from firmware_protocol import nxp
+
+        step = self._guided_state.step if self._guided_state is not None else None
+        if step is None:
+            raise ValueError("start the 12-position capture first: it says which pose to store")
+        return nxp.command_bytes(f"PA{step:02d}")
+
     def on_event(self, event: Event) -> None:
-        """Watches the board's echoes of a sent calibration."""
+        """Watches the board's echoes of a sent calibration and an NXP board's accelerometer results."""
+        if event.kind == "accel_cal":
+            self._on_board_accel_cal(event)
+            return
         if self._expect_echo is None:
             return
         if self._expect_echo["dialect"] == "native" and event.kind == "cal_echo":
@@ -266,6 +290,17 @@ class CalibrationSession:
         elif self._expect_echo["dialect"] == "motioncal" and event.kind == "cal_confirmed":
             self.send = SendStatus("confirmed", "Cal1/Cal2 echo matches: stored on the board ✓", time.monotonic())
             self._expect_echo = None
+
+    def _on_board_accel_cal(self, event: Event) -> None:
+        self.board_accel_cal = dict(event.fields)
+        stored = event.fields.get("stored_g")
+        if self.guided is None or not event.fields.get("measured") or stored is None:
+            return
+        from firmware_protocol import nxp
+
+        # The board reports in its frame's device axes; the capture works in board axes.
+        accel, _, _ = nxp.board_from_device(self.board_frame or "NED", stored, (0, 0, 0), (0, 0, 0))
+        self._guided_state = self.guided.record_external(int(event.fields["location"]), accel)
 
     def _check_send_timeout(self) -> None:
         if self.send.state == "sent" and time.monotonic() - self.send.t_host_s > SEND_TIMEOUT_S:

@@ -26,37 +26,63 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def samples_to_arrays(samples, nominal_dt_s: float = 0.01):
-    """(t_as_given, t_for_fusion, accel, gyro, mag, pressure, temperature) arrays from samples.
+    """`fusion_arrays` of a list of samples."""
+    from studio.sources import SampleArrays
+
+    return fusion_arrays(SampleArrays.from_samples(samples), nominal_dt_s)
+
+
+def fusion_arrays(arrays, nominal_dt_s: float = 0.01):
+    """(t_as_given, t_for_fusion, accel, gyro, mag, pressure, temperature) arrays from `SampleArrays`.
 
     Missing readings are NaN rows; a present but non-finite vector becomes an all-inf row so the
     estimator drops and counts it rather than taking it for "no reading". A sample without time gets
     the previous time plus `nominal_dt_s`, as the live clock does.
     """
-    n = len(samples)
-    t_in = np.full(n, np.nan)
-    t = np.full(n, np.nan)
-    vecs = {k: np.full((n, 3), np.nan) for k in ("accel_g", "gyro_dps", "mag_ut")}
-    pres = np.full(n, np.nan)
-    temp = np.full(n, np.nan)
-    prev = None
-    for i, s in enumerate(samples):
-        if s.t_s is None:
-            cur = 0.0 if prev is None else prev + nominal_dt_s
+    present = arrays.present
+    t_in = arrays.t_s.copy()
+    t_in[~present["t_s"]] = np.nan
+    t = _fusion_times(t_in, present["t_s"], nominal_dt_s)
+    vecs = []
+    for name in ("accel_g", "gyro_dps", "mag_ut"):
+        v = getattr(arrays, name).copy()
+        ok = present[name]
+        v[~ok] = np.nan
+        v[ok & ~np.isfinite(v).all(axis=1)] = np.inf
+        vecs.append(v)
+    pres = arrays.pressure_pa.copy()
+    ok = present["pressure_pa"]
+    pres[~ok] = np.nan
+    pres[ok & ~np.isfinite(pres)] = np.inf
+    temp = arrays.temperature_c.copy()
+    temp[~present["temperature_c"]] = np.nan
+    return (t_in, t, *vecs, pres, temp)
+
+
+def _fusion_times(t_in: np.ndarray, has_t: np.ndarray, nominal_dt_s: float) -> np.ndarray:
+    """Given times, and for rows without one the last finite time plus `nominal_dt_s` (0 at the start)."""
+    t = t_in.copy()
+    missing = np.flatnonzero(~has_t)
+    if not len(missing):
+        return t
+    # the previous time is the last finite row before, given or itself made up: step by step, since
+    # repeated additions round differently from a multiplication
+    idx = np.arange(len(t))
+    last_given = np.maximum.accumulate(np.where(has_t & np.isfinite(t_in), idx, -1)).tolist()
+    given = t_in.tolist()
+    made_i, made_t = -1, 0.0
+    for i in missing.tolist():
+        j = last_given[i]
+        if made_i > j:
+            cur = made_t + nominal_dt_s
+        elif j >= 0:
+            cur = given[j] + nominal_dt_s
         else:
-            cur = s.t_s
-            t_in[i] = s.t_s
+            cur = 0.0
         t[i] = cur
         if math.isfinite(cur):
-            prev = cur
-        for k, arr in vecs.items():
-            v = getattr(s, k)
-            if v is not None:
-                arr[i] = v if all(math.isfinite(c) for c in v) else (math.inf, math.inf, math.inf)
-        if s.pressure_pa is not None:
-            pres[i] = s.pressure_pa if math.isfinite(s.pressure_pa) else math.inf
-        if s.temperature_c is not None:
-            temp[i] = s.temperature_c
-    return t_in, t, vecs["accel_g"], vecs["gyro_dps"], vecs["mag_ut"], pres, temp
+            made_i, made_t = i, cur
+    return t
 
 
 def result_table(t_in, res, est) -> tuple[tuple[str, ...], np.ndarray]:
@@ -73,21 +99,23 @@ def result_table(t_in, res, est) -> tuple[tuple[str, ...], np.ndarray]:
 
 
 def write_table(out, header, table: np.ndarray) -> None:
+    """Writes the header and `table` as CSV: `%.10g` cells, NaN (and the digits of ±inf) as empty cells."""
     out.write(",".join(header) + "\n")
     table = table + 0.0  # -0.0 prints as 0
-    fmt = ",".join(["%.10g"] * table.shape[1])
+    row_fmt = ",".join(["%.10g"] * table.shape[1]) + "\n"
     chunk = 65536
     for start in range(0, len(table), chunk):
-        rows = table[start:start + chunk].tolist()
-        text = "\n".join(fmt % tuple(r) for r in rows)
+        block = table[start:start + chunk]
+        # one % over the whole block: the per-row tuples and joins cost as much as the formatting
+        text = (row_fmt * len(block)) % tuple(block.ravel().tolist())
         # NaN means "no value": an empty cell, as in the studio CSV format
-        out.write(text.replace("nan", "").replace("inf", "") + "\n")
+        out.write(text.replace("nan", "").replace("inf", ""))
 
 
 def run(args) -> int:
     from studio.cli import fail
     from studio.fusion import canonical_algorithm, canonical_frame, make_estimator
-    from studio.sources import SourceError, load_samples
+    from studio.sources import SourceError, load_sample_arrays
 
     try:
         algorithm = canonical_algorithm(args.algorithm)
@@ -95,15 +123,15 @@ def run(args) -> int:
     except ValueError as e:
         return fail(str(e))
     try:
-        samples = load_samples(args.input)
+        arrays = load_sample_arrays(args.input)
     except (SourceError, OSError, ValueError) as e:
         return fail(f"cannot read {args.input}: {e}")
     except Exception as e:  # a decoder failure must still give one line, not a traceback
         return fail(f"cannot read {args.input}: {type(e).__name__}: {e}")
-    if not samples:
+    if not len(arrays):
         return fail(f"{args.input}: no samples")
     est = make_estimator(algorithm, frame)
-    t_in, t, acc, gyr, mag, pres, temp = samples_to_arrays(samples)
+    t_in, t, acc, gyr, mag, pres, temp = fusion_arrays(arrays)
     res = est.update_batch(t, acc, gyr, mag, pres, temp)
     header, table = result_table(t_in, res, est)
     if args.output:

@@ -39,6 +39,49 @@ def _segmented_prefix_product(q: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return out
 
 
+class _LeanFilter:
+    """filterpy `KalmanFilter.predict`/`update`, operation for operation (so results are bit-identical),
+    without the per-call copies, deepcopy and bookkeeping that cost more than the 6×6 math in a batch loop.
+
+    It stands in for `KalmanCore.kf` during `run_batch` only; `finish` hands x, P and the last
+    prior/posterior back to the filterpy object so the live path continues from the same state.
+    """
+
+    def __init__(self, kf) -> None:
+        self._kf = kf
+        self.x, self.P = kf.x, kf.P
+        self._I, self._alpha_sq, self.inv = kf._I, kf._alpha_sq, kf.inv
+        self._prior = self._post = None
+
+    def predict(self, F, Q) -> None:
+        self.x = np.dot(F, self.x)
+        self.P = self._alpha_sq * np.dot(np.dot(F, self.P), F.T) + Q
+        self._prior = (self.x, self.P)
+
+    def update(self, z, R, H) -> None:
+        dot = np.dot
+        y = z - dot(H, self.x)
+        PHT = dot(self.P, H.T)
+        S = dot(H, PHT) + R
+        SI = self.inv(S)
+        K = dot(PHT, SI)
+        self.x = self.x + dot(K, y)
+        I_KH = self._I - dot(K, H)
+        self.P = dot(dot(I_KH, self.P), I_KH.T) + dot(dot(K, R), K.T)
+        self._post = (z, y, S, SI, K, self.x, self.P)
+
+    def finish(self) -> None:
+        kf = self._kf
+        kf.x, kf.P = self.x, self.P
+        if self._prior is not None:
+            kf.x_prior, kf.P_prior = self._prior[0].copy(), self._prior[1].copy()
+        if self._post is not None:
+            z, kf.y, kf.S, kf.SI, kf.K, x, P = self._post
+            kf.z = z.copy()
+            kf.x_post, kf.P_post = x.copy(), P.copy()
+            kf._log_likelihood = kf._likelihood = kf._mahalanobis = None
+
+
 def _as3(a, n):
     if a is None:
         return np.full((n, 3), np.nan)
@@ -117,23 +160,39 @@ def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
     q_start = np.full((nseg, 4), np.nan)  # state each period starts from
     b_start = np.zeros((nseg, 3))
     q_close = np.full((len(close_idx), 4), np.nan)
-    # plain Python values: the loop below is the only sequential part, keep numpy scalars out of it
-    t_c, tau_c, seen_c = t[close_idx].tolist(), tau[close_idx].tolist(), seen[close_idx].tolist()
-    D_c = D[close_idx].tolist()
-    acc_l, mag_l, gyr_l = acc_s.tolist(), mag_s.tolist(), gyr_s.tolist()
-    acc_nl, mag_nl, gyr_nl = acc_n.tolist(), mag_n.tolist(), gyr_n.tolist()
-    for j in range(len(close_idx)):
-        if core.initialised:
-            b = core.b
-            ta = tau_c[j]
-            corr = quat_from_rotvec(-b[0] * ta, -b[1] * ta, -b[2] * ta)
-            core.q = quat_normalise(quat_mul(quat_mul(core.q, tuple(D_c[j])), corr))
-        core.close_block(Block(t_c[j], tau_c[j], tuple(acc_l[j]), acc_nl[j],
-                               tuple(mag_l[j]), mag_nl[j], tuple(gyr_l[j]), gyr_nl[j], seen_c[j]))
-        if core.initialised:
-            q_close[j] = core.q
-            q_start[j + 1] = core.q
-            b_start[j + 1] = core.b
+    # the periods' inputs as plain Python values, built in C loops: the sequential loop below is the
+    # only per-period Python, so keep numpy scalars and per-item conversions out of it
+    tau_c = tau[close_idx].tolist()
+    blocks = list(map(Block, t[close_idx].tolist(), tau_c, map(tuple, acc_s.tolist()), acc_n.tolist(),
+                      map(tuple, mag_s.tolist()), mag_n.tolist(), map(tuple, gyr_s.tolist()), gyr_n.tolist(),
+                      seen[close_idx].tolist()))
+    D_c = list(map(tuple, D[close_idx].tolist()))
+    q_close_l: list = [None] * nclose
+    b_close_l: list = [None] * nclose
+    filterpy_kf = core.kf
+    lean = core.kf = _LeanFilter(filterpy_kf)
+    close_block = core.close_block
+    try:
+        for j in range(nclose):
+            if core.initialised:
+                b = core.b
+                ta = tau_c[j]
+                corr = quat_from_rotvec(-b[0] * ta, -b[1] * ta, -b[2] * ta)
+                core.q = quat_normalise(quat_mul(quat_mul(core.q, D_c[j]), corr))
+            close_block(blocks[j])
+            if core.initialised:
+                q_close_l[j] = core.q
+                b_close_l[j] = core.b
+    finally:
+        core.kf = filterpy_kf
+        lean.finish()
+    # rows written per close in one pass (per-row numpy assignment cost more than the filter math)
+    done = [j for j in range(nclose) if q_close_l[j] is not None]
+    if done:
+        q_close[done] = [q_close_l[j] for j in done]
+        nxt = [j + 1 for j in done]
+        q_start[nxt] = q_close[done]
+        b_start[nxt] = [b_close_l[j] for j in done]
 
     qs = q_start[seg]
     bs = b_start[seg]
