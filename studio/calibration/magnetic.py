@@ -123,7 +123,9 @@ def _normalise(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Centred, unit-rms-radius copy of the points, with the centre and scale to undo it."""
     centre = points.mean(axis=0)
     u = points - centre
-    scale = float(np.sqrt(np.mean(np.sum(u * u, axis=1))))
+    peak = float(np.max(np.abs(u))) if u.size else 0.0
+    # rms radius via the peak, so that points near the float range do not overflow when squared
+    scale = peak * float(np.sqrt(np.mean(np.sum((u / peak) ** 2, axis=1)))) if 0.0 < peak < math.inf else 0.0
     if not math.isfinite(scale) or scale <= 0.0:
         scale = 1.0
     return u / scale, centre, scale
