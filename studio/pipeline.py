@@ -132,7 +132,7 @@ class Listener:
 class Pipeline:
     """Owns the reader thread for one device at a time."""
 
-    def __init__(self, params: PipelineParams = PipelineParams(), algorithm: str = "ecompass",
+    def __init__(self, params: PipelineParams = PipelineParams(), algorithm: str = "kalman9",
                  frame: str = "NED", opener: Callable[[str, str | None], Device] = Device.open) -> None:
         self.params = params
         self.opener = opener

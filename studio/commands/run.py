@@ -34,7 +34,7 @@ def add_server_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rerun", metavar="FILE.rrd", help="also write the live session to a rerun recording")
     p.add_argument("--demo", action="store_true",
                    help="kiosk view for customers: large pose and yaw/pitch/roll, no controls, auto-reconnect")
-    p.add_argument("--algorithm", default="ecompass", help="initial fusion algorithm (default ecompass)")
+    p.add_argument("--algorithm", default="kalman9", help="initial fusion algorithm (default kalman9; any of `studio fuse --help`)")
     p.add_argument("--frame", default="NED", help="initial frame: NED, Android or Win8 (default NED)")
     p.add_argument("--duration", type=float, default=None, help=argparse.SUPPRESS)
 
