@@ -313,3 +313,47 @@ def test_reset_starts_over():
     est.reset()
     assert est.update(Sample(t_s=0.0, accel_g=(0, 0, 1), gyro_dps=(0, 0, 0), mag_ut=(0, 20, -40))) is None
     assert est.skipped == 0
+
+
+def test_kalman_reused_step_matrices_are_right_every_period():
+    """F, Q, H and R are kept between periods and rewritten in place: each call must still see the
+    matrices of its own period (unit rows for H, diagonal R and Q), whatever mix of measurements came
+    before, and the batch path must agree with the live one over such a mix."""
+    d = synth(30.0, seed=5, rest_s=4.0)
+    _linear_burst(d, 10.0, 1.5, 0.5)  # tilt rows rejected for a while
+    far = (d["t"] > 15.0) & (d["t"] < 18.0)
+    d["mag"][far] *= 1.6  # heading rows rejected for a while
+    est = make_estimator("kalman9", "Android")
+    kf = est.core.kf
+    seen = []
+    predict, update = kf.predict, kf.update
+
+    def rec_predict(F, Q):
+        top = F[0:3, 3:6].copy()
+        rest = F.copy()
+        rest[0:3, 3:6] = 0.0
+        assert np.array_equal(rest, np.eye(6)) and np.all(top != 0.0)
+        assert np.array_equal(Q, np.diag(np.diag(Q))) and np.all(np.diag(Q) > 0.0)
+        predict(F=F, Q=Q)
+
+    def rec_update(z, R, H):
+        idx = tuple(int(i) for i in np.argmax(H, axis=1))
+        assert np.array_equal(H, np.eye(6)[list(idx)])
+        assert np.array_equal(R, np.diag(np.diag(R))) and np.all(np.diag(R) > 0.0)
+        assert z.shape == (len(idx), 1)
+        seen.append(idx)
+        update(z, R=R, H=H)
+
+    kf.predict, kf.update = rec_predict, rec_update
+    out = np.full((len(d["t"]), 4), np.nan)
+    for i in range(len(d["t"])):
+        o = est.update(Sample(t_s=float(d["t"][i]), accel_g=tuple(d["acc"][i]), gyro_dps=tuple(d["gyr"][i]),
+                              mag_ut=tuple(d["mag"][i])))
+        if o is not None:
+            out[i] = o.quat_wxyz
+    # rest + tilt + heading, tilt + heading, and periods with rows rejected all occurred
+    assert {(3, 4, 5, 0, 1, 2), (0, 1, 2)} <= set(seen) and len(set(seen)) >= 3
+    res = make_estimator("kalman9", "Android").update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+    ok = ~np.isnan(out[:, 0])
+    assert np.array_equal(ok, ~np.isnan(res.quat_wxyz[:, 0]))
+    assert np.abs(res.quat_wxyz[ok] - out[ok]).max() < 1e-12

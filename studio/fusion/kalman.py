@@ -135,7 +135,15 @@ class KalmanCore:
         from filterpy.kalman import KalmanFilter  # filterpy loads scipy (≈0.7 s): only when a filter is made
 
         self.kf = KalmanFilter(dim_x=6, dim_z=6)
-        self._eye6 = np.eye(6)
+        # Matrices the once-per-period step would otherwise rebuild (np.diag, np.zeros and fancy
+        # assignment cost as much as the 6×6 products). filterpy keeps none of F, Q, H, R, so reusing
+        # them is safe; the values passed are exactly those the step built before.
+        self._F = np.eye(6)  # only the upper right block (−M·T) changes, rewritten every period
+        sq = (params.gyro_noise_dps_rthz * _RAD) ** 2
+        sb = (params.gyro_offset_rw_dps_rts * _RAD) ** 2
+        self._q_rate = np.diag([sq, sq, sq, sb, sb, sb])  # Q = q_rate·T: the zeros stay exact zeros
+        # H and an R buffer by the selected state indices (a handful of combinations)
+        self._HR: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -199,35 +207,43 @@ class KalmanCore:
         T = blk.tau_s
         m = quat_to_matrix(self.q)
         kf = self.kf
-        # predict: the gyro offset error rotates into an orientation error
-        F = self._eye6.copy()
-        F[0:3, 3:6] = -T * np.array(m)
-        sq = (p.gyro_noise_dps_rthz * _RAD) ** 2 * T
-        sb = (p.gyro_offset_rw_dps_rts * _RAD) ** 2 * T
-        kf.predict(F=F, Q=np.diag([sq, sq, sq, sb, sb, sb]))
+        # predict: the gyro offset error rotates into an orientation error, F = [[I, −M·T], [0, I]]
+        F = self._F
+        nt = -T
+        m0, m1, m2 = m
+        F[0:3, 3:6] = ((nt * m0[0], nt * m0[1], nt * m0[2]), (nt * m1[0], nt * m1[1], nt * m1[2]),
+                       (nt * m2[0], nt * m2[1], nt * m2[2]))
+        kf.predict(F=F, Q=self._q_rate * T)
 
-        rows: list[tuple[tuple[int, ...], tuple[float, ...], tuple[float, ...]]] = []
+        # the accepted measurements, stacked: each selects state components (H rows are unit rows)
+        idx: list[int] = []
+        z: list[float] = []
+        rvar: list[float] = []
         self._rest(blk, acc, T)
         if self.at_rest and blk.gyr_n:
             g = _mean(blk.gyr_sum, blk.gyr_n)
-            z = tuple(g[i] * _RAD - self.b[i] for i in range(3))
+            b = self.b
             v = (p.rest_offset_noise_dps * _RAD) ** 2
-            rows.append(((3, 4, 5), z, (v, v, v)))
-        if acc is not None:
-            r = self._accel_rows(acc, m, T)
+            idx += (3, 4, 5)
+            z += (g[0] * _RAD - b[0], g[1] * _RAD - b[1], g[2] * _RAD - b[2])
+            rvar += (v, v, v)
+        for r in (self._accel_rows(acc, m, T) if acc is not None else None,
+                  self._mag_rows(mag, m, T) if mag is not None else None):
             if r is not None:
-                rows.append(r)
-        if mag is not None:
-            r = self._mag_rows(mag, m, T)
-            if r is not None:
-                rows.append(r)
-        if rows:
-            idx = [i for r in rows for i in r[0]]
-            z = np.array([v for r in rows for v in r[1]]).reshape(-1, 1)
-            rvar = [v for r in rows for v in r[2]]
-            H = np.zeros((len(idx), 6))
-            H[np.arange(len(idx)), idx] = 1.0
-            kf.update(z, R=np.diag(rvar), H=H)
+                idx += r[0]
+                z += r[1]
+                rvar += r[2]
+        if idx:
+            key = tuple(idx)
+            hr = self._HR.get(key)
+            if hr is None:
+                k = len(idx)
+                H = np.zeros((k, 6))
+                H[np.arange(k), idx] = 1.0
+                hr = self._HR[key] = (H, np.zeros((k, k)))
+            H, R = hr
+            R.flat[::len(idx) + 1] = rvar  # R = diag(rvar); the off-diagonal zeros are never written
+            kf.update(np.array(z).reshape(-1, 1), R=R, H=H)
             self.updates += 1
         self._feedback()
 
@@ -322,26 +338,29 @@ class KalmanCore:
             self._lp_gyr, self._lp_acc = g, acc
         a = min(1.0, T / 0.5)
         lg, la = self._lp_gyr, self._lp_acc
-        self._lp_gyr = lg = tuple(lg[i] + a * (g[i] - lg[i]) for i in range(3))
-        self._lp_acc = la = tuple(la[i] + a * (acc[i] - la[i]) for i in range(3))
-        dg = sum((g[i] - lg[i]) ** 2 for i in range(3))
-        da = sum((acc[i] - la[i]) ** 2 for i in range(3))
+        # written out per axis: generator expressions over range(3) cost more than the arithmetic
+        self._lp_gyr = lg = (lg[0] + a * (g[0] - lg[0]), lg[1] + a * (g[1] - lg[1]), lg[2] + a * (g[2] - lg[2]))
+        self._lp_acc = la = (la[0] + a * (acc[0] - la[0]), la[1] + a * (acc[1] - la[1]),
+                             la[2] + a * (acc[2] - la[2]))
+        dg = (g[0] - lg[0]) ** 2 + (g[1] - lg[1]) ** 2 + (g[2] - lg[2]) ** 2
+        da = (acc[0] - la[0]) ** 2 + (acc[1] - la[1]) ** 2 + (acc[2] - la[2]) ** 2
         still = (dg < p.rest_gyro_dps ** 2 and da < p.rest_accel_g ** 2
                  and _dot(g, g) < p.gyro_offset_max_dps ** 2)
         self._rest_s = self._rest_s + T if still else 0.0
         self.at_rest = self._rest_s >= p.rest_time_s
 
     def _feedback(self) -> None:
-        x = self.kf.x
-        dq = quat_from_rotvec(float(x[0, 0]), float(x[1, 0]), float(x[2, 0]))
+        e = self.kf.x.ravel().tolist()  # one conversion instead of six element reads
+        dq = quat_from_rotvec(e[0], e[1], e[2])
         self.q = quat_normalise(quat_mul(dq, self.q))
         if self._acc_glob is not None:
             # the low-passed global vector was expressed with the old estimate: move it with the correction
             self._acc_glob = _rot(quat_to_matrix(dq), self._acc_glob)
         lim = self.p.gyro_offset_max_dps * _RAD
-        self.b = tuple(max(-lim, min(lim, self.b[i] + float(x[3 + i, 0]))) for i in range(3))
-        self.last_error = (float(x[0, 0]), float(x[1, 0]), float(x[2, 0]),
-                           float(x[3, 0]), float(x[4, 0]), float(x[5, 0]))
+        b = self.b
+        self.b = (max(-lim, min(lim, b[0] + e[3])), max(-lim, min(lim, b[1] + e[4])),
+                  max(-lim, min(lim, b[2] + e[5])))
+        self.last_error = tuple(e)
         self.kf.x = np.zeros((6, 1))
 
     def state(self) -> dict[str, Any]:

@@ -55,7 +55,9 @@ class _LeanFilter:
 
     def predict(self, F, Q) -> None:
         self.x = np.dot(F, self.x)
-        self.P = self._alpha_sq * np.dot(np.dot(F, self.P), F.T) + Q
+        FPFT = np.dot(np.dot(F, self.P), F.T)
+        # the fading factor is 1 unless set: skipping the multiplication by 1.0 changes no bit
+        self.P = (FPFT if self._alpha_sq == 1.0 else self._alpha_sq * FPFT) + Q
         self._prior = (self.x, self.P)
 
     def update(self, z, R, H) -> None:
