@@ -301,3 +301,12 @@ def write_csv_samples(samples: Iterable[Sample], out, columns: tuple[str, ...] =
         writer.writerow(["" if values.get(c) is None else repr(float(values[c])) for c in columns])
         n += 1
     return n
+
+
+def load_samples_or_reason(path: str | Path) -> tuple[list[Sample], None] | tuple[None, str]:
+    """(samples, None), or (None, a one-line reason naming the file): the offline commands' exit-2 message."""
+    try:
+        return load_samples(path), None
+    except Exception as exc:  # any unreadable input is one line for people, never a traceback
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return None, (text if str(path) in text else f"{path}: {text}")

@@ -58,13 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from studio.cli import fail
-    from studio.sources import load_samples
+    from studio.sources import load_samples_or_reason
 
-    try:
-        samples = load_samples(args.input)
-    except Exception as exc:  # any unreadable input is a one-line error, never a traceback
-        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return fail(text if str(args.input) in text else f"{args.input}: {text}")
+    samples, reason = load_samples_or_reason(args.input)
+    if samples is None:
+        return fail(reason)
     with_accel = sum(1 for s in samples if s.accel_g is not None)
     if with_accel == 0:
         return fail(f"{args.input}: no accelerometer readings ({len(samples)} samples)")

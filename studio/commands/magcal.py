@@ -91,13 +91,11 @@ def result_json(cal: MagCalibrator, model: str = "auto") -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from studio.cli import fail
-    from studio.sources import load_samples
+    from studio.sources import load_samples_or_reason
 
-    try:
-        samples = load_samples(args.input)
-    except Exception as exc:  # any unreadable input is a one-line error, never a traceback
-        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return fail(text if str(args.input) in text else f"{args.input}: {text}")
+    samples, reason = load_samples_or_reason(args.input)
+    if samples is None:
+        return fail(reason)
     n_mag = sum(1 for s in samples if s.mag_ut is not None)
     if n_mag == 0:
         return fail(f"{args.input}: no magnetometer readings ({len(samples)} samples)")

@@ -60,7 +60,7 @@ def evaluate_input(args: argparse.Namespace):
     """Loads INPUT and evaluates it; returns (evaluation, arrays, notes) or a one-line error string."""
     from studio.analysis.datasheets import parse_datasheet_items, part_figures
     from studio.analysis.session import SessionArrays, evaluate
-    from studio.sources import load_samples
+    from studio.sources import load_samples_or_reason
 
     names = [n for item in args.part for n in item.split(",")]
     figures, notes, errors = part_figures(names)
@@ -72,11 +72,9 @@ def evaluate_input(args: argparse.Namespace):
         return f"--rate {args.rate}: must be a positive number of Hz"
     if not (args.tolerance_pct >= 0 and math.isfinite(args.tolerance_pct)):
         return f"--tolerance-pct {args.tolerance_pct}: must be a number ≥ 0"
-    try:
-        samples = load_samples(args.input)
-    except Exception as exc:  # any unreadable input is a one-line error, never a traceback
-        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return text if str(args.input) in text else f"{args.input}: {text}"
+    samples, reason = load_samples_or_reason(args.input)
+    if samples is None:
+        return reason
     if not samples:
         return f"{args.input}: no samples"
     arrays = SessionArrays.from_samples(samples).skip(args.skip_s)
