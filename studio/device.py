@@ -98,7 +98,7 @@ class Device:
 
 
 def decode_bytes_stream(chunks: Iterator[tuple[float | None, bytes]], dialect: str | None) -> Iterator[DecodedItem]:
-    """Decodes (host time, chunk) pairs with one decoder; the last item's decoder is `.decoder` of the generator."""
+    """Decodes (host time, chunk) pairs with one decoder, flushing it at the end of the stream."""
     decoder = decoder_for(dialect)
     for host_t_s, chunk in chunks:
         yield from decoder.feed(chunk, host_t_s)

@@ -40,6 +40,8 @@ CHART_COLUMNS = (
 )
 """Columns of `StudioSnapshot.chart`, one row per sample: calibrated values, the selected estimator's
 angles, then the raw values."""
+CHART_INDEX: dict[str, int] = {name: i for i, name in enumerate(CHART_COLUMNS)}
+"""Column number of each CHART_COLUMNS name."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -221,7 +221,10 @@ class StudioApp:
             self.sphere.update(snap)
         if "pose" in parts and extra:
             self.boards.update(snap, extra)
+        connected = set(self.server.get_clients())
         for tab in self.tabs:
+            if tab.client.client_id not in connected:
+                continue  # closed since the last refresh: its disconnect handler drops it next
             try:
                 if extra:
                     tab.refresh_boards(extra, snap, parts)

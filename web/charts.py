@@ -8,12 +8,11 @@ import numpy as np
 import viser
 import viser.uplot
 
-from studio.pipeline import CHART_COLUMNS
+from studio.pipeline import CHART_INDEX as _COL
 
 MAX_POINTS = 500
 """Points per series sent to the browser; the window is thinned to this (uPlot data is float64)."""
 
-_COL = {name: i for i, name in enumerate(CHART_COLUMNS)}
 _XYZ = ("#e03131", "#2f9e44", "#1971c2")
 
 ANGLE_RANGES = {

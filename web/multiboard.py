@@ -18,12 +18,12 @@ import viser.uplot
 from studio import quaternion as quat
 from studio.compare import MountingEstimate, MountingParams, aligned, estimate_mounting, wrap_deg
 from studio.fusion.frames import angles_from_quat, frame_quat_from_enu
-from studio.pipeline import CHART_COLUMNS, Pipeline, StudioSnapshot
+from studio.pipeline import CHART_INDEX as _COL
+from studio.pipeline import Pipeline, StudioSnapshot
 from web.charts import _series
 from web.models import MeshPart, board_parts
 from web.pose import GHOST_COLOURS, add_parts, board_to_enu
 
-_COL = {name: i for i, name in enumerate(CHART_COLUMNS)}
 SIDE_BY_SIDE_STEP = (0.0, -1.0, 0.0)
 """Where board i stands relative to the previous one when side by side, scene units."""
 

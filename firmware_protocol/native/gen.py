@@ -218,7 +218,7 @@ def render_packets_h() -> str:
         "",
         "#include \"sfp.h\"",
         "",
-        f"/** @brief The table revision this firmware is built from (Hello.protocol_version). */",
+        "/** @brief The table revision this firmware is built from (Hello.protocol_version). */",
         f"#define SFP_PROTOCOL_VERSION ({PROTOCOL_VERSION}u)",
         "",
         "/** @brief schema_hash(SFP_PROTOCOL_VERSION): CRC-32 of the packet layouts (Hello.schema_hash). */",
@@ -369,7 +369,7 @@ def render_tables_md() -> str:
         ]
         offset = 0
         for f in p.fields:
-            ctype = f"char[]" if f.is_tail else (f"{f.ctype}[{f.count}]" if f.count > 1 or f.ctype == "char" else f.ctype)
+            ctype = "char[]" if f.is_tail else (f"{f.ctype}[{f.count}]" if f.count > 1 or f.ctype == "char" else f.ctype)
             default = "required" if f.default is None else f"`{_default_text(f)}`"
             if f.is_tail:
                 default = "rest of payload"
