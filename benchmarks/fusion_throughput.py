@@ -106,7 +106,8 @@ def main(argv=None) -> int:
                                                                check=True, cwd=root, env=env), args.repeat)
             print(f"  the same as a subprocess (start-up and imports in): {n / sub:10,.0f} samples/s"
                   f"  (CPU time: {n / sub_cpu:,.0f}/s)")
-        from studio.commands.fuse import fusion_arrays, result_table, write_table
+        from studio.commands.fuse import fusion_arrays, result_table
+        from studio.export.number_csv import write_table
         from studio.sources import load_sample_arrays, load_samples
 
         arrays = load_sample_arrays(src)
@@ -115,7 +116,7 @@ def main(argv=None) -> int:
         header, table = result_table(inputs[0], est.update_batch(*inputs[1:]), est)
 
         def write():
-            with open(out, "w", newline="") as f:
+            with open(out, "wb") as f:
                 write_table(f, header, table)
 
         for label, fn in (("load_sample_arrays (columnar reader)", lambda: load_sample_arrays(src)),

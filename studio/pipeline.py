@@ -111,6 +111,9 @@ class StudioSnapshot:
     """The live calibrator's active raw points, N×3 (what the fit uses)."""
 
 
+RELOCK_HARD_IRON_UT = 0.8
+"""A hard-iron change (µT) beyond which the fusion re-locks to the field (MotionCal resets its filter there)."""
+
 CALIBRATION_COMMANDS = {
     "mag_start": "start", "mag_stop": "stop", "mag_reset": "reset", "mag_accept": "accept", "mag_save": "save",
     "accel_start": "accel_start", "accel_skip": "accel_skip", "accel_cancel": "accel_cancel",
@@ -249,6 +252,26 @@ class Pipeline:
 
     def _build_estimators(self) -> None:
         self._estimators = {name: fusion.make_estimator(name, self._frame) for name in fusion.ALGORITHMS}
+        self._fusion_hard_iron_ut: tuple[float, float, float] | None = None
+        """Hard iron of the magnetic calibration the estimators last locked to (None: raw readings)."""
+
+    def _reset_estimators(self) -> None:
+        for estimator in self._estimators.values():
+            estimator.reset()
+        self._fusion_hard_iron_ut = None
+
+    def _magnetic_calibration_moved(self) -> bool:
+        """True when the magnetic calibration in use appears, goes, or moves its hard iron by more than
+        MotionCal's 0.8 µT: the moments the fusion must re-lock to the field it now sees."""
+        mag = self._cal.magnetic
+        v = mag.hard_iron_ut if mag is not None and mag.is_calibrated else None
+        last = self._fusion_hard_iron_ut
+        if v is None and last is None:
+            return False
+        if v is not None and last is not None and math.dist(v, last) <= RELOCK_HARD_IRON_UT:
+            return False
+        self._fusion_hard_iron_ut = v
+        return True
 
     def _open(self) -> bool:
         assert self._url is not None
@@ -354,8 +377,7 @@ class Pipeline:
 
             self._device.decoder = decoder_for(self._dialect_request, transport)
             with self._lock:
-                for estimator in self._estimators.values():
-                    estimator.reset()
+                self._reset_estimators()
                 self._chart.clear()
                 self._orientations.clear()
 
@@ -418,8 +440,11 @@ class Pipeline:
     def _handle_sample(self, raw: Sample) -> None:
         with self._lock:
             sample = self._cal.apply(raw)
+            relock = self._magnetic_calibration_moved()
         orientations: dict[str, Orientation] = {}
         for name, estimator in self._estimators.items():
+            if relock:
+                estimator.magnetic_calibration_changed()
             result = estimator.update(sample)
             if result is not None:
                 orientations[name] = result
@@ -481,8 +506,7 @@ class Pipeline:
                 self._mag_raw.clear()
                 self._history.clear()
                 self._cal = CalibrationSession(self.params.calibration_dir)
-                for estimator in self._estimators.values():
-                    estimator.reset()
+                self._reset_estimators()
         elif command.name == "disconnect":
             self._close_device()
             with self._lock:

@@ -232,10 +232,8 @@ def _plain_columns(data: bytes) -> tuple[list[str], list[bytes]] | None:
     return header, b",".join(body).split(b",") if body else []
 
 
-def _csv_columns(path: Path) -> tuple[list[str], int, dict[str, list]]:
+def _csv_columns(path: Path, data: bytes) -> tuple[list[str], int, dict[str, list]]:
     """(header, row count, cells of each known column) of a studio CSV, as csv.DictReader reads it."""
-    with open(path, "rb") as f:
-        data = f.read()
     plain = _plain_columns(data)
     if plain is not None:
         header, cells = plain
@@ -255,14 +253,65 @@ def _csv_columns(path: Path) -> tuple[list[str], int, dict[str, list]]:
     return header, len(rows), columns
 
 
+def _arrow_columns(data: bytes) -> tuple[int, dict[str, tuple[np.ndarray, np.ndarray]]] | None:
+    """(row count, (values, present) of each known column) read by pyarrow's C++ CSV parser, or None.
+
+    The fast path for what studio CSVs are: ASCII numbers and empty cells. pyarrow's number grammar is
+    a subset of Python's float() with the same values, so wherever it parses every studio cell the
+    result is the csv module's. Anything else returns None for the csv module to read: quotes, NUL, lone
+    CR, lines over the csv module's field limit, rows of unequal length, unparseable cells, and NaN
+    cells (whose text, `nan` or `-nan`, decides between "no reading" and a bad reading).
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    if not data.isascii() or b'"' in data or b"\0" in data:
+        return None
+    first = data.split(b"\n", 1)[0].rstrip(b"\r")
+    text = np.frombuffer(data, np.uint8)
+    newlines = np.flatnonzero(text == ord("\n"))
+    crlf = int(np.count_nonzero(text[newlines[newlines > 0] - 1] == ord("\r")))
+    if not first or data.count(b"\r") != crlf:
+        return None
+    longest = int(np.diff(np.r_[-1, newlines, len(data)]).max()) - 1
+    if longest > csv.field_size_limit():
+        return None
+    header = _checked_header(first.decode("ascii").split(","))
+    index = {name: j for j, name in enumerate(header) if name in SAMPLE_COLUMNS}  # the last repeat wins
+    positional = [f"c{j}" for j in range(len(header))]
+    keep = [positional[j] for j in index.values()]
+    try:
+        table = pacsv.read_csv(
+            pa.BufferReader(data),
+            read_options=pacsv.ReadOptions(column_names=positional, skip_rows=1),
+            convert_options=pacsv.ConvertOptions(column_types={c: pa.float64() for c in keep},
+                                                 include_columns=keep, null_values=[""]))
+    except pa.ArrowInvalid:
+        return None
+    parsed = {}
+    for name, j in index.items():
+        col = table.column(positional[j])
+        values = np.array(col.to_numpy(zero_copy_only=False), dtype=float)  # null cells become NaN
+        nan = np.isnan(values)
+        if int(nan.sum()) != col.null_count:
+            return None
+        parsed[name] = (values, ~nan)
+    return table.num_rows, parsed
+
+
 def load_csv_arrays(path: str | Path) -> SampleArrays:
     """The samples of a studio CSV as columns, equal to `iter_csv_samples` on the same file."""
-    _, n, columns = _csv_columns(Path(path))
-    parsed = {}
+    path = Path(path)
+    with open(path, "rb") as f:
+        data = f.read()
+    fast = _arrow_columns(data)
+    if fast is not None:
+        n, parsed = fast
+    else:
+        _, n, columns = _csv_columns(path, data)
+        parsed = {name: _parse_column(cells) for name, cells in columns.items()}
     for name in SAMPLE_COLUMNS:
-        if name in columns:
-            parsed[name] = _parse_column(columns[name])
-        else:
+        if name not in parsed:
             parsed[name] = (np.full(n, np.nan), np.zeros(n, bool))
     fields, present = {}, {}
     for name in FIELDS:

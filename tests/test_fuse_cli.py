@@ -167,14 +167,25 @@ def oracle_samples_to_arrays(samples, nominal_dt_s=0.01):
 
 
 def oracle_write_table(out, header, table):
-    """The row-by-row writer `studio fuse` used before (kept as the reference)."""
+    """A row-by-row writer of the same numbers (Python's shortest round-trip repr), kept as the reference."""
     out.write(",".join(header) + "\n")
-    table = table + 0.0
-    fmt = ",".join(["%.10g"] * table.shape[1])
-    for start in range(0, len(table), 65536):
-        rows = table[start:start + 65536].tolist()
-        text = "\n".join(fmt % tuple(r) for r in rows)
-        out.write(text.replace("nan", "").replace("inf", "") + "\n")
+    for row in (table + 0.0).tolist():
+        out.write(",".join(repr(v) if math.isfinite(v) else "" for v in row) + "\n")
+
+
+def same_csv(got: str, want: str) -> bool:
+    """The same header and, cell by cell, the same text or the same float (the writers spell numbers apart)."""
+    g, w = got.splitlines(), want.splitlines()
+    if len(g) != len(w) or g[:1] != w[:1]:
+        return False
+    for gl, wl in zip(g[1:], w[1:]):
+        gc, wc = gl.split(","), wl.split(",")
+        if len(gc) != len(wc):
+            return False
+        for x, y in zip(gc, wc):
+            if x != y and (x == "" or y == "" or float(x) != float(y)):
+                return False
+    return True
 
 
 def oracle_fuse_text(path, alg, frame):
@@ -190,21 +201,30 @@ def oracle_fuse_text(path, alg, frame):
     return buf.getvalue(), est.skipped
 
 
-def test_table_text_equals_the_row_by_row_writer():
-    from studio.commands.fuse import write_table
+def test_table_text_reads_back_as_exactly_the_table():
+    from studio.export.number_csv import write_table
 
     rng = np.random.default_rng(3)
-    table = rng.normal(0, 1, (70_000, 4)) * 10.0 ** rng.integers(-20, 20, (70_000, 4))  # two chunks
+    table = rng.normal(0, 1, (70_000, 4)) * 10.0 ** rng.integers(-300, 300, (70_000, 4))  # two chunks
     table[rng.random(table.shape) < 0.1] = np.nan
     table[5] = [math.inf, -math.inf, -0.0, 0.0]
     table[6] = [1e-300, 1e300, 123456789.5, -1.0000000005]
     table[7] = [5e-324, -1.7976931348623157e308, 0.1, 1234567890123.0]
+    table[8] = [0.30000000000000004, 1e16, 1e-5, 2.0 ** 53 + 2]
     header = ("a", "b", "c", "d")
     new, old = io.StringIO(), io.StringIO()
     write_table(new, header, table)
     oracle_write_table(old, header, table)
-    assert new.getvalue() == old.getvalue()
-    assert new.getvalue().splitlines()[6] == ",-,0,0"
+    assert same_csv(new.getvalue(), old.getvalue())
+    lines = new.getvalue().splitlines()
+    assert lines[0] == "a,b,c,d" and len(lines) == 70_001
+    assert lines[6] == ",,0,0"  # no value, no -0
+    back = np.array([[float(c) if c else np.nan for c in line.split(",")] for line in lines[1:]])
+    want = np.where(np.isfinite(table), table, np.nan)
+    assert np.array_equal(back, want, equal_nan=True)  # every number round-trips exactly
+    binary = io.BytesIO()
+    write_table(binary, header, table)
+    assert binary.getvalue().decode("ascii") == new.getvalue()
     empty = io.StringIO()
     write_table(empty, header, np.zeros((0, 4)))
     assert empty.getvalue() == "a,b,c,d\n"
@@ -247,16 +267,16 @@ def awkward_csv(path, n=1500, seed=2):
 
 @pytest.mark.parametrize("alg,frame", [("kalman9", "NED"), ("kalman6", "Android"), ("tilt", "Win8"),
                                        ("altitude", "NED"), ("ecompass", "NED")])
-def test_fuse_output_is_byte_for_byte_the_per_row_pipeline(tmp_path, capsys, alg, frame):
+def test_fuse_output_is_number_for_number_the_per_row_pipeline(tmp_path, capsys, alg, frame):
     path = awkward_csv(tmp_path / "in.csv")
     out = tmp_path / "out.csv"
     assert main(["fuse", str(path), "-a", alg, "-f", frame, "-o", str(out)]) == 0
     want, skipped = oracle_fuse_text(path, alg, frame)
-    assert out.read_text() == want
+    assert same_csv(out.read_text(), want)
     assert skipped > 0 and f"{skipped} non-finite readings dropped" in capsys.readouterr().err
     # the same text on stdout
     assert main(["fuse", str(path), "-a", alg, "-f", frame]) == 0
-    assert capsys.readouterr().out == want
+    assert capsys.readouterr().out == out.read_text()
 
 
 def test_fusion_arrays_equal_the_per_sample_conversion(tmp_path):
@@ -289,7 +309,7 @@ def test_fuse_reads_a_recording(tmp_path):
     out = tmp_path / "out.csv"
     assert main(["fuse", str(path), "-a", "kalman9", "-o", str(out)]) == 0
     want, _ = oracle_fuse_text(path, "kalman9", "NED")
-    assert out.read_text() == want
+    assert same_csv(out.read_text(), want)
     rows = read(out)
     assert rows[0] == BASE + OFFS and len(rows) > 300 and rows[-1][1] != ""
 
@@ -328,3 +348,50 @@ def test_batch_kalman_is_bit_identical_to_filterpy(monkeypatch):
     assert lean.core.q == ref.core.q and lean.core.b == ref.core.b
     assert lean.core.kf is not ref.core.kf and type(lean.core.kf).__name__ == "KalmanFilter"
     assert np.isfinite(r_lean.quat_wxyz[-1]).all()
+
+
+def test_a_failed_write_leaves_no_half_written_file(sample_csv, tmp_path, monkeypatch, capsys):
+    from studio.export import number_csv
+
+    path, _ = sample_csv
+    out = tmp_path / "out.csv"
+
+    def failing(out_stream, table, progress_task=None):
+        out_stream.write(b"0,1,0,0,0\n")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(number_csv, "write_rows", failing)
+    assert main(["fuse", str(path), "-a", "kalman9", "-o", str(out)]) == 2
+    assert "No space left on device" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_failed_write_to_a_device_or_symlink_keeps_it(tmp_path):
+    from studio.commands._output import OutputFile
+
+    target = tmp_path / "target.csv"
+    target.write_text("kept")
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    with pytest.raises(OSError):
+        with OutputFile(link) as f:
+            f.write("partial")
+            raise OSError("disk full")
+    assert link.is_symlink() and target.exists()
+    with pytest.raises(OSError):
+        with OutputFile("/dev/null", binary=True) as f:
+            raise OSError("disk full")
+    assert __import__("os").path.exists("/dev/null")
+
+
+@pytest.mark.parametrize("was_enabled", [True, False])
+def test_the_batch_run_leaves_the_garbage_collector_as_it_found_it(was_enabled):
+    import gc
+
+    d = synth(5.0, rate_hz=200.0, seed=1)
+    (gc.enable if was_enabled else gc.disable)()
+    try:
+        make_estimator("kalman9", "NED").update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+        assert gc.isenabled() == was_enabled
+    finally:
+        gc.enable()

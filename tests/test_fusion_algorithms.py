@@ -357,3 +357,59 @@ def test_kalman_reused_step_matrices_are_right_every_period():
     ok = ~np.isnan(out[:, 0])
     assert np.array_equal(ok, ~np.isnan(res.quat_wxyz[:, 0]))
     assert np.abs(res.quat_wxyz[ok] - out[ok]).max() < 1e-12
+
+
+@pytest.mark.parametrize("alg", ["kalman9", "kalman6"])
+def test_batch_slices_change_no_bit(alg, monkeypatch):
+    """The batch path's elementwise maths runs in row slices; their edges (and a stuck clock that makes
+    one fusion period longer than a slice) must not change a single output bit."""
+    from studio.fusion import kalman_batch
+
+    d = synth(30.0, rate_hz=200.0, seed=6, rest_s=2.0)
+    d["t"][3000:5600] = d["t"][3000]  # the board clock stuck for 13 s: one period of 2600 rows
+    d["mag"][::4] = np.nan
+
+    def run(chunk_rows):
+        monkeypatch.setattr(kalman_batch, "_CHUNK_ROWS", chunk_rows)
+        return make_estimator(alg, "NED").update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
+
+    whole, sliced = run(10 ** 9), run(997)
+    for a, b in ((whole.quat_wxyz, sliced.quat_wxyz), (whole.angles_deg, sliced.angles_deg),
+                 (whole.gyro_offset_dps, sliced.gyro_offset_dps)):
+        assert np.array_equal(a, b, equal_nan=True)
+    assert np.isfinite(whole.quat_wxyz[-1]).all()
+
+
+def test_kalman9_relocks_to_the_field_when_a_magnetic_calibration_arrives():
+    # still board, uncalibrated readings (a large hard iron) for 10 s, then calibrated ones
+    d = synth(25.0, rate_hz=100.0, seed=2, rest_s=25.0)
+    raw = d["mag"] + np.array([22.0, -31.0, 45.0])
+    switch = int(np.searchsorted(d["t"], 10.0))
+
+    def run(tell):
+        est = make_estimator("kalman9", "Android")
+        out = np.full((len(d["t"]), 4), np.nan)
+        for i in range(len(d["t"])):
+            if tell and i == switch:
+                est.magnetic_calibration_changed()
+            mag = d["mag"][i] if i >= switch else raw[i]
+            o = est.update(Sample(t_s=float(d["t"][i]), accel_g=tuple(d["acc"][i]), gyro_dps=tuple(d["gyr"][i]),
+                                  mag_ut=tuple(mag)))
+            if o is not None:
+                out[i] = enu_quat_from_frame("Android", o.quat_wxyz)
+        return est, angle_err_deg(out, d["q"])
+
+    told, err_told = run(True)
+    untold, err_untold = run(False)
+    before = slice(switch - 100, switch)
+    after = (d["t"] > 10.5) & (d["t"] < 20.0)
+    assert err_told[before].min() > 20  # the hard iron turned the heading
+    assert err_told[after].max() < 3.0  # locked to the eCompass of the calibrated field at once
+    assert err_untold[after].min() > 20  # without it, the new field looks like a disturbance: coasting
+    state = told.update(Sample(t_s=25.01, accel_g=tuple(d["acc"][-1]), gyro_dps=tuple(d["gyr"][-1]),
+                               mag_ut=tuple(d["mag"][-1]))).extras
+    assert state["orientation_locks"] == 1 and not state["mag_rejected"]
+    assert np.allclose(state["gyro_offset_dps"], (0.8, -0.5, 0.3), atol=0.2)  # kept across the lock
+    # the filters without magnetic memory accept the call and carry on
+    for name in ALGORITHMS:
+        make_estimator(name, "NED").magnetic_calibration_changed()

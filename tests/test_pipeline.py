@@ -289,3 +289,35 @@ def test_an_nxp_board_captures_accelerometer_poses_itself_and_reports_type_8(tmp
         assert cal.guided.captured[0], "the board's averaged reading is the capture of pose 0"
     finally:
         pipe.stop()
+
+
+def test_the_fusion_relocks_when_a_magnetic_calibration_comes_into_use(tmp_path):
+    """A calibration loaded mid-stream (the board said who it is late) re-locks kalman9 to the new field."""
+    from studio.calibration.magnetic import MagCalibration
+    from studio.calibration.store import save_magnetic
+
+    board = BoardInfo(dialect="test", name="late-board", board_id=7)
+    hard_iron = (22.0, -31.0, 45.0)
+    save_magnetic(board.key, MagCalibration(model=4, hard_iron_ut=hard_iron,
+                                            soft_iron_inv=((1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)), field_ut=44.7,
+                                            fit_error_pct=1.0), str(tmp_path))
+
+    def samples(n, t0):
+        # still board; raw readings carry the hard iron, which the calibration removes
+        return [Sample(t0 + i * 0.01, accel_g=(0.0, 0.0, 1.0), gyro_dps=(0.0, 0.0, 0.0),
+                       mag_ut=(hard_iron[0], 20.0 + hard_iron[1], -40.0 + hard_iron[2]), host_t_s=time.monotonic())
+                for i in range(n)]
+
+    batches = [samples(100, i) for i in range(3)] + [[board]] + [samples(100, 3 + i) for i in range(2)]
+    pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)),
+                    opener=lambda url, d: ScriptedDevice(batches, close_at_end=False))
+    pipe.start("test://")
+    try:
+        assert _wait(lambda: pipe.snapshot().samples_total >= 500, 10)
+        snap = pipe.snapshot()
+        assert snap.calibration.magnetic.hard_iron_ut == hard_iron
+        k9 = snap.orientations["kalman9"]
+        assert k9.extras["orientation_locks"] == 1 and not k9.extras["mag_rejected"]
+        assert k9.compass_deg == pytest.approx(0.0, abs=2.0) or k9.compass_deg == pytest.approx(360.0, abs=2.0)
+    finally:
+        pipe.stop()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import tempfile
 from pathlib import Path
 
@@ -58,6 +59,13 @@ def assert_same_reading(path: Path) -> None:
         assert same(g, w), (i, g, w)
 
 
+def assert_same_bytes_reading(data: bytes) -> None:
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "in.csv"
+        path.write_bytes(data)
+        assert_same_reading(path)
+
+
 CELLS = st.one_of(
     st.sampled_from(["", "nan", "NaN", " nan ", "-nan", "+nan", "inf", "-inf", "Infinity", "1.5", "-0.0", "0",
                      "1e400", "-1e-400", "1_0", "bogus", " 2 ", "\t3", "0x10", "1e", ".5", "5.", "+.5e-3",
@@ -88,19 +96,13 @@ def csv_files(draw) -> bytes:
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(csv_files())
 def test_columnar_reader_equals_the_per_row_reader(data):
-    with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "in.csv"
-        path.write_bytes(data)
-        assert_same_reading(path)
+    assert_same_bytes_reading(data)
 
 
 @settings(max_examples=100, deadline=None)
 @given(st.binary(max_size=200))
 def test_garbage_after_a_header_reads_the_same_or_fails_the_same(tail):
-    with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "in.csv"
-        path.write_bytes(b"t_s,accel_x_g,accel_y_g,accel_z_g\n" + tail)
-        assert_same_reading(path)
+    assert_same_bytes_reading(b"t_s,accel_x_g,accel_y_g,accel_z_g\n" + tail)
 
 
 def random_samples(n: int, seed: int) -> list[Sample]:
@@ -186,3 +188,60 @@ def test_long_cells_are_left_to_the_csv_module(tmp_path):
     path.write_text("t_s\n" + "1" * 200_000 + "\n")
     assert per_row(path) is csv.Error
     assert columnar(path) is csv.Error
+
+
+NUMBER_CELLS = st.one_of(
+    st.sampled_from(["", "", "0", "-0.0", "1e400", "-1e-400", "inf", "-Infinity", ".5", "5.", "+.5e-3", " 2 ",
+                     "\t3", "00012", "1E5", "nan", "-nan", "1_0", "1e", "-", "."]),
+    st.floats(allow_nan=False, allow_infinity=True).map(repr),
+    st.floats(width=32, allow_nan=False).map(lambda v: f"{v:.6g}"),
+)
+
+
+PLAIN_NUMBER = re.compile(r"[ \t]*([+-]?((\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|inf|infinity|Infinity))[ \t]*")
+
+
+@st.composite
+def number_csv_files(draw) -> bytes:
+    """Studio CSVs of numbers and empty cells, with now and then a cell pyarrow must leave to the csv module."""
+    header = draw(st.lists(st.sampled_from(list(SAMPLE_COLUMNS) + ["board", " t_s"]), min_size=1, max_size=8))
+    rows = draw(st.lists(st.lists(NUMBER_CELLS, min_size=len(header), max_size=len(header)), max_size=15))
+    newline = draw(st.sampled_from(["\n", "\r\n"]))
+    return newline.join([",".join(header)] + [",".join(r) for r in rows]).encode() + newline.encode()
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(number_csv_files())
+def test_the_pyarrow_fast_path_means_what_the_csv_module_means(data):
+    from studio.sources import _arrow_columns
+
+    assert_same_bytes_reading(data)
+    lines = data.decode().splitlines()
+    if not {n.strip() for n in lines[0].split(",")} & set(SAMPLE_COLUMNS):
+        return  # both readers refuse the header (checked above)
+    cells = [c for line in lines[1:] for c in line.split(",")]
+    if all(c == "" or PLAIN_NUMBER.fullmatch(c) for c in cells):
+        assert _arrow_columns(data) is not None  # plain numbers and empty cells: pyarrow reads them itself
+
+
+def test_a_studio_csv_is_read_by_pyarrow(tmp_path):
+    from studio.sources import _arrow_columns
+
+    def finite(v):
+        return v if v is None or not any(map(math.isnan, v)) else None
+
+    samples = [Sample(t_s=s.t_s, accel_g=finite(s.accel_g), gyro_dps=finite(s.gyro_dps), mag_ut=finite(s.mag_ut),
+                      pressure_pa=s.pressure_pa,
+                      temperature_c=None if math.isnan(s.temperature_c) else s.temperature_c)
+               for s in random_samples(2000, seed=2)]
+    path = tmp_path / "w.csv"
+    with open(path, "w", newline="") as f:
+        write_csv_samples(samples, f)
+    fast = _arrow_columns(path.read_bytes())
+    assert fast is not None and fast[0] == len(samples)
+    assert all(same(a, b) for a, b in zip(load_csv_arrays(path).samples(), samples))
+    # a NaN cell leaves the file to the csv module, which tells "nan" (no reading) from "-nan" (bad)
+    path.write_bytes(path.read_bytes() + b"-nan" + b"," * (len(SAMPLE_COLUMNS) - 1)
+                     + b"\r\n")
+    assert _arrow_columns(path.read_bytes()) is None
+    assert math.isnan(load_csv_arrays(path).t_s[-1]) and load_csv_arrays(path).present["t_s"][-1]

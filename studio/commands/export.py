@@ -111,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write(fmt: str, session, out_path: str, algorithms: list[str], frame: str, progress) -> int:
+    from studio.commands._output import OutputFile
+
     if fmt == "rrd":
         from studio.export.rerun_export import export_rrd
 
@@ -124,21 +126,5 @@ def _write(fmt: str, session, out_path: str, algorithms: list[str], frame: str, 
             return export_nxp_csv(s, f, algs[0], fr, progress)
     if out_path == "-":
         return writer(session, sys.stdout, algorithms, frame, progress)
-    with _OutputFile(out_path) as f:
+    with OutputFile(out_path) as f:
         return writer(session, f, algorithms, frame, progress)
-
-
-class _OutputFile:
-    """OUT opened for text; removed again when writing fails, so no half-written export is left behind."""
-
-    def __init__(self, path: str) -> None:
-        self.path = Path(path)
-
-    def __enter__(self):
-        self._f = open(self.path, "w", newline="", encoding="utf-8")
-        return self._f
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self._f.close()
-        if exc_type is not None:
-            self.path.unlink(missing_ok=True)

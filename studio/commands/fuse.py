@@ -98,22 +98,10 @@ def result_table(t_in, res, est) -> tuple[tuple[str, ...], np.ndarray]:
     return tuple(header), np.hstack(cols)
 
 
-def write_table(out, header, table: np.ndarray) -> None:
-    """Writes the header and `table` as CSV: `%.10g` cells, NaN (and the digits of ±inf) as empty cells."""
-    out.write(",".join(header) + "\n")
-    table = table + 0.0  # -0.0 prints as 0
-    row_fmt = ",".join(["%.10g"] * table.shape[1]) + "\n"
-    chunk = 65536
-    for start in range(0, len(table), chunk):
-        block = table[start:start + chunk]
-        # one % over the whole block: the per-row tuples and joins cost as much as the formatting
-        text = (row_fmt * len(block)) % tuple(block.ravel().tolist())
-        # NaN means "no value": an empty cell, as in the studio CSV format
-        out.write(text.replace("nan", "").replace("inf", ""))
-
-
 def run(args) -> int:
     from studio.cli import fail
+    from studio.commands._output import OutputFile
+    from studio.export.number_csv import write_table
     from studio.fusion import canonical_algorithm, canonical_frame, make_estimator
     from studio.sources import SourceError, load_sample_arrays
 
@@ -136,7 +124,7 @@ def run(args) -> int:
     header, table = result_table(t_in, res, est)
     if args.output:
         try:
-            with open(args.output, "w", newline="") as f:
+            with OutputFile(args.output, binary=True) as f:
                 write_table(f, header, table)
         except OSError as e:
             return fail(f"cannot write {args.output}: {e}")

@@ -12,7 +12,7 @@ Layout (one row per decoded sample, DESIGN.md's contract):
 - with several algorithms: the same columns, each prefixed with the algorithm name (`kalman9_qw`, ...).
 
 Empty cells mean "no reading" (or no orientation yet), as in the sample format. Numbers are written
-with Python's shortest round-trip repr, so a reader gets back exactly the decoded float.
+shortest round-trip (studio.export.number_csv), so a reader gets back exactly the decoded float.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from typing import Sequence, TextIO
 
 import numpy as np
 
+from studio.export.number_csv import write_rows
 from studio.export.progress import SILENT, Progress
 from studio.export.session import VECTORS, Session, fuse
 from studio.sources import SAMPLE_COLUMNS
@@ -28,7 +29,6 @@ from studio.sources import SAMPLE_COLUMNS
 VECTOR_COLUMNS = SAMPLE_COLUMNS[1:10]
 """accel_x_g … mag_z_ut, in the order of the sample format."""
 RAW_COLUMNS = tuple(f"raw_{c}" for c in VECTOR_COLUMNS)
-ROWS_PER_WRITE = 20000
 
 
 def fuse_columns(session: Session, algorithm: str, frame: str, prefix: str) -> tuple[list[str], np.ndarray]:
@@ -67,17 +67,6 @@ def csv_table(session: Session, algorithms: Sequence[str] = (), frame: str = "NE
         task.done()
     table = np.hstack(cols) if n else np.zeros((0, len(names)))
     return names, table
-
-
-def write_rows(out: TextIO, table: np.ndarray, progress_task=None, line_end: str = "\n") -> None:
-    """Writes float rows as CSV: shortest round-trip numbers, NaN as an empty cell, no -0."""
-    for start in range(0, len(table), ROWS_PER_WRITE):
-        block = (table[start:start + ROWS_PER_WRITE] + 0.0).tolist()
-        text = line_end.join(",".join(map(repr, row)) for row in block)
-        # "nan" never occurs inside a number's repr, so this only empties the no-reading cells
-        out.write(text.replace("nan", "") + line_end)
-        if progress_task is not None:
-            progress_task.advance(len(block))
 
 
 def export_csv(session: Session, out: TextIO, algorithms: Sequence[str] = (), frame: str = "NED",

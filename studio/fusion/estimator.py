@@ -117,6 +117,10 @@ class Estimator:
     def reset(self) -> None:
         self._reset_counts()
 
+    def magnetic_calibration_changed(self) -> None:
+        """Told when the magnetic calibration applied to the samples changes; filters with magnetic
+        memory re-lock to the new field (the Kalman 9-DOF filter), the others need nothing."""
+
     def update(self, sample: Sample) -> Orientation | None:  # pragma: no cover - abstract
         raise NotImplementedError
 

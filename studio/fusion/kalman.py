@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -45,6 +45,9 @@ from studio.samples import Orientation, Sample
 
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
+ZERO_STATE = np.zeros((6, 1))
+"""The error state after every feedback (read-only, shared: filterpy and the batch filter never write x in place)."""
+ZERO_STATE.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -111,18 +114,19 @@ class KalmanParams:
     init_offset_dps: float = 0.5
 
 
-@dataclass
-class Block:
-    """One fusion period's aggregates (board axes), as both the live and the batch paths build them."""
+class Block(NamedTuple):
+    """One fusion period's readings (board axes), as both the live and the batch paths build them.
+
+    t_s: time of the sample that closes the period (s); tau_s: the period's length (s); accel_g,
+    mag_ut, gyro_dps: the mean readings over the period, None when it had none; gyro_seen: whether any
+    gyro reading has arrived yet (the integration starts with the first one).
+    """
 
     t_s: float
     tau_s: float
-    acc_sum: tuple[float, float, float]
-    acc_n: int
-    mag_sum: tuple[float, float, float]
-    mag_n: int
-    gyr_sum: tuple[float, float, float]
-    gyr_n: int
+    accel_g: tuple[float, float, float] | None
+    mag_ut: tuple[float, float, float] | None
+    gyro_dps: tuple[float, float, float] | None
     gyro_seen: bool
 
 
@@ -150,7 +154,7 @@ class KalmanCore:
         self.initialised = False
         self.q: Quat = IDENTITY
         self.b = (0.0, 0.0, 0.0)  # gyro offset, rad/s, board axes
-        self.kf.x = np.zeros((6, 1))
+        self.kf.x = ZERO_STATE
         self.kf.P = np.eye(6)
         self.accel_rejected = False
         self.accel_rejected_s = 0.0
@@ -169,6 +173,8 @@ class KalmanCore:
         self.tilt_err_rad = 0.0
         self.heading_err_rad = 0.0
         self.updates = 0
+        self.lock_pending = False
+        self.locks = 0
 
     # -------------------------------------------------------------- initialisation
     def _init(self, acc, mag) -> bool:
@@ -194,14 +200,42 @@ class KalmanCore:
         self.initialised = True
         return True
 
+    def lock_to_ecompass(self) -> None:
+        """Sets the orientation and the field reference from the next period's eCompass solution.
+
+        NXP's Q9 does this once, when the first valid magnetic calibration exists: the a-priori and the
+        posterior orientation are forced to the 6-DOF eCompass. Without it, the field reference tracked
+        on uncalibrated readings makes the new, calibrated field look like a disturbance, and the
+        heading would coast on the gyro until the new field had been steady for `mag_new_field_s`.
+        The gyro offset estimate and its covariance are kept.
+        """
+        if self.use_mag and self.initialised:
+            self.lock_pending = True
+
+    def _lock(self, acc, mag) -> None:
+        b, P_offset = self.b, self.kf.P[3:, 3:].copy()
+        if not self._init(acc, mag):
+            return
+        self.kf.P[3:, 3:] = P_offset
+        self.b = b
+        self._acc_glob = None
+        self._cand, self._cand_s, self.mag_disturbed_s = None, 0.0, 0.0
+        self.mag_rejected = self.mag_recovering = False
+        self.accel_rejected, self.accel_rejected_s = False, 0.0
+        self.lock_pending = False
+        self.locks += 1
+
     # -------------------------------------------------------------- one fusion period
     def close_block(self, blk: Block) -> None:
         """Kalman predict over the period, measurement updates, feedback. self.q is already propagated."""
-        acc = _mean(blk.acc_sum, blk.acc_n)
-        mag = _mean(blk.mag_sum, blk.mag_n) if self.use_mag else None
+        acc = blk.accel_g
+        mag = blk.mag_ut if self.use_mag else None
         if not self.initialised:
             if blk.gyro_seen and acc is not None and (mag is not None or not self.use_mag):
                 self._init(acc, mag)
+            return
+        if self.lock_pending and acc is not None and mag is not None:
+            self._lock(acc, mag)
             return
         p = self.p
         T = blk.tau_s
@@ -220,8 +254,8 @@ class KalmanCore:
         z: list[float] = []
         rvar: list[float] = []
         self._rest(blk, acc, T)
-        if self.at_rest and blk.gyr_n:
-            g = _mean(blk.gyr_sum, blk.gyr_n)
+        g = blk.gyro_dps
+        if self.at_rest and g is not None:
             b = self.b
             v = (p.rest_offset_noise_dps * _RAD) ** 2
             idx += (3, 4, 5)
@@ -329,11 +363,11 @@ class KalmanCore:
 
     def _rest(self, blk: Block, acc, T) -> None:
         p = self.p
-        if not blk.gyr_n or acc is None:
+        g = blk.gyro_dps
+        if g is None or acc is None:
             self.at_rest = False
             self._rest_s = 0.0
             return
-        g = _mean(blk.gyr_sum, blk.gyr_n)
         if self._lp_gyr is None:
             self._lp_gyr, self._lp_acc = g, acc
         a = min(1.0, T / 0.5)
@@ -361,7 +395,7 @@ class KalmanCore:
         self.b = (max(-lim, min(lim, b[0] + e[3])), max(-lim, min(lim, b[1] + e[4])),
                   max(-lim, min(lim, b[2] + e[5])))
         self.last_error = tuple(e)
-        self.kf.x = np.zeros((6, 1))
+        self.kf.x = ZERO_STATE
 
     def state(self) -> dict[str, Any]:
         """The inspectable state (JSON-ready, board axes): see docs/fusion.md."""
@@ -378,6 +412,7 @@ class KalmanCore:
         }
         if self.use_mag:
             out.update({
+                "orientation_locks": self.locks,
                 "mag_rejected": self.mag_rejected,
                 "mag_disturbed_s": self.mag_disturbed_s,
                 "heading_innovation_deg": self.heading_err_rad * _DEG,
@@ -442,6 +477,13 @@ class KalmanEstimator(Estimator):
         corr = quat_from_rotvec(-b[0] * tau, -b[1] * tau, -b[2] * tau)
         return quat_normalise(quat_mul(quat_mul(self.core.q, self._D), corr))
 
+    def magnetic_calibration_changed(self) -> None:
+        """The next fusion period re-locks the orientation to the eCompass (`KalmanCore.lock_to_ecompass`)."""
+        # this period's readings so far had the old calibration: the lock must see only the new one
+        self._mag = [0.0, 0.0, 0.0]
+        self._mag_n = 0
+        self.core.lock_to_ecompass()
+
     def update(self, sample: Sample) -> Orientation | None:
         acc, bad_a = finite_or_none(sample.accel_g)
         gyr, bad_g = finite_or_none(sample.gyro_dps)
@@ -477,8 +519,8 @@ class KalmanEstimator(Estimator):
             self._k_prev = k
             if core.initialised:
                 core.q = self._propagated()
-            core.close_block(Block(t, self._tau, tuple(self._acc), self._acc_n, tuple(self._mag), self._mag_n,
-                                   tuple(self._gyr), self._gyr_n, self._gyro_seen))
+            core.close_block(Block(t, self._tau, _mean(self._acc, self._acc_n), _mean(self._mag, self._mag_n),
+                                   _mean(self._gyr, self._gyr_n), self._gyro_seen))
             self._new_block()
             if core.initialised:
                 self._extras = self._state_extras()

@@ -10,13 +10,15 @@ q_start ⊗ D ⊗ exp(−b·τ), computed for all rows at once. Results equal th
 
 from __future__ import annotations
 
+import functools
+import gc
 import math
 
 import numpy as np
 
 from studio.fusion import frames
 from studio.fusion.estimator import BatchResult, steps_np
-from studio.fusion.kalman import Block
+from studio.fusion.kalman import ZERO_STATE, Block
 from studio.fusion.rotations import (quat_from_rotvec_np, quat_mul, quat_mul_np, quat_normalise,
                                      quat_normalise_np, quat_from_rotvec)
 
@@ -39,9 +41,23 @@ def _segmented_prefix_product(q: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return out
 
 
+def _find_gufunc_inv():
+    """numpy's inverse kernel itself, which `np.linalg.inv` wraps in checks costing twice the 3×3 inversion."""
+    try:
+        from numpy.linalg import _umath_linalg
+    except ImportError:  # a numpy that moved it: np.linalg.inv, same bits, only slower
+        return None
+    return functools.partial(_umath_linalg.inv, signature="d->d")
+
+
+_gufunc_inv = _find_gufunc_inv()
+
+
 class _LeanFilter:
     """filterpy `KalmanFilter.predict`/`update`, operation for operation (so results are bit-identical),
     without the per-call copies, deepcopy and bookkeeping that cost more than the 6×6 math in a batch loop.
+    The products with the zero state the feedback leaves (`ZERO_STATE`) are skipped: F·0 is exactly 0 and
+    z − H·0 exactly z, so no bit changes.
 
     It stands in for `KalmanCore.kf` during `run_batch` only; `finish` hands x, P and the last
     prior/posterior back to the filterpy object so the live path continues from the same state.
@@ -50,11 +66,13 @@ class _LeanFilter:
     def __init__(self, kf) -> None:
         self._kf = kf
         self.x, self.P = kf.x, kf.P
-        self._I, self._alpha_sq, self.inv = kf._I, kf._alpha_sq, kf.inv
+        self._I, self._alpha_sq = kf._I, kf._alpha_sq
+        self.inv = _gufunc_inv if kf.inv is np.linalg.inv and _gufunc_inv is not None else kf.inv
         self._prior = self._post = None
 
     def predict(self, F, Q) -> None:
-        self.x = np.dot(F, self.x)
+        if self.x is not ZERO_STATE:
+            self.x = np.dot(F, self.x)
         FPFT = np.dot(np.dot(F, self.P), F.T)
         # the fading factor is 1 unless set: skipping the multiplication by 1.0 changes no bit
         self.P = (FPFT if self._alpha_sq == 1.0 else self._alpha_sq * FPFT) + Q
@@ -62,7 +80,7 @@ class _LeanFilter:
 
     def update(self, z, R, H) -> None:
         dot = np.dot
-        y = z - dot(H, self.x)
+        y = z if self.x is ZERO_STATE else z - dot(H, self.x)
         PHT = dot(self.P, H.T)
         S = dot(H, PHT) + R
         SI = self.inv(S)
@@ -84,6 +102,14 @@ class _LeanFilter:
             kf._log_likelihood = kf._likelihood = kf._mahalanobis = None
 
 
+_CHUNK_ROWS = 65536
+"""Rows per slice of the elementwise output maths: its dozens of passes run in cache, not from memory."""
+
+
+def _chunks(n: int):
+    return (slice(a, a + _CHUNK_ROWS) for a in range(0, n, _CHUNK_ROWS))
+
+
 def _as3(a, n):
     if a is None:
         return np.full((n, 3), np.nan)
@@ -92,6 +118,18 @@ def _as3(a, n):
 
 def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
     """Runs estimator `est` (a fresh or continuing KalmanEstimator) over arrays; NaN rows are no reading."""
+    # The per-period loop allocates millions of small acyclic objects (float tuples, 6×6 arrays), and
+    # the cyclic collector's passes over them found nothing while costing 5–10 % of the run: pause it.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        return _run_batch(est, t_s, accel_g, gyro_dps, mag_ut)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
     t_all = np.asarray(t_s, dtype=float)
     n_all = len(t_all)
     quat_out = np.full((n_all, 4), np.nan)
@@ -129,16 +167,21 @@ def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
     last = np.maximum.accumulate(np.where(gyr_ok, np.arange(n), -1))
     seen = last >= 0
     rate = np.where(seen[:, None], gyr[np.maximum(last, 0)], 0.0) * _RAD
-    inc = quat_from_rotvec_np(rate * dt[:, None])
 
     # fusion periods: a sample crossing a 1/fusion_hz grid line closes the period it belongs to
     k = np.floor((t - t[0]) * est.params.fusion_hz)
     close = np.zeros(n, bool)
     close[1:] = k[1:] != k[:-1]
     seg = np.cumsum(close) - close  # period index of each row (closes belong to their own period)
-    D = _segmented_prefix_product(inc, seg)
-    cum = np.cumsum(dt)
     seg_start = np.r_[0, np.nonzero(close)[0] + 1]
+    D = np.empty((n, 4))
+    # in cache-sized slices that each begin a period, so that no product runs across a slice's edge
+    starts = np.r_[seg_start, n]
+    edges = np.unique(np.r_[0, starts[np.searchsorted(seg_start, np.arange(_CHUNK_ROWS, n, _CHUNK_ROWS))], n])
+    for a, b in zip(edges[:-1].tolist(), edges[1:].tolist()):
+        inc = quat_from_rotvec_np(rate[a:b] * dt[a:b, None])
+        D[a:b] = _segmented_prefix_product(inc, seg[a:b])
+    cum = np.cumsum(dt)
     start_of_row = seg_start[seg]
     tau = cum - cum[start_of_row] + dt[start_of_row]
 
@@ -146,16 +189,18 @@ def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
     nclose = len(close_idx)
     end = int(close_idx[-1]) + 1 if nclose else 0
 
-    def sums(a, m):
+    def means(a, m):
+        """Each closed period's mean reading as a tuple, None when it had none (what Block holds)."""
         if not nclose:
-            return np.zeros((0, 3)), np.zeros(0, int)
+            return []
         v = np.where(m[:end, None], a[:end], 0.0)
-        return (np.add.reduceat(v, seg_start[:nclose], axis=0),
-                np.add.reduceat(m[:end].astype(int), seg_start[:nclose]))
-
-    acc_s, acc_n = sums(acc, acc_ok)
-    mag_s, mag_n = sums(mag, mag_ok)
-    gyr_s, gyr_n = sums(gyr, gyr_ok)
+        s = np.add.reduceat(v, seg_start[:nclose], axis=0)
+        c = np.add.reduceat(m[:end].astype(int), seg_start[:nclose])
+        # s / c is Python's s[i] / c (one IEEE division each)
+        out = list(map(tuple, (s / np.maximum(c, 1)[:, None]).tolist()))
+        for j in np.flatnonzero(c == 0).tolist():
+            out[j] = None
+        return out
 
     core = est.core
     nseg = len(seg_start)
@@ -165,9 +210,8 @@ def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
     # the periods' inputs as plain Python values, built in C loops: the sequential loop below is the
     # only per-period Python, so keep numpy scalars and per-item conversions out of it
     tau_c = tau[close_idx].tolist()
-    blocks = list(map(Block, t[close_idx].tolist(), tau_c, map(tuple, acc_s.tolist()), acc_n.tolist(),
-                      map(tuple, mag_s.tolist()), mag_n.tolist(), map(tuple, gyr_s.tolist()), gyr_n.tolist(),
-                      seen[close_idx].tolist()))
+    blocks = list(map(Block._make, zip(t[close_idx].tolist(), tau_c, means(acc, acc_ok), means(mag, mag_ok),
+                                       means(gyr, gyr_ok), seen[close_idx].tolist())))
     D_c = list(map(tuple, D[close_idx].tolist()))
     q_close_l: list = [None] * nclose
     b_close_l: list = [None] * nclose
@@ -198,8 +242,10 @@ def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
 
     qs = q_start[seg]
     bs = b_start[seg]
-    corr = quat_from_rotvec_np(-bs * tau[:, None])
-    q = quat_normalise_np(quat_mul_np(quat_mul_np(qs, D), corr))
+    q = np.empty((n, 4))
+    for sl in _chunks(n):
+        corr = quat_from_rotvec_np(-bs[sl] * tau[sl, None])
+        q[sl] = quat_normalise_np(quat_mul_np(quat_mul_np(qs[sl], D[sl]), corr))
     q[np.isnan(qs[:, 0])] = np.nan
     q[close_idx] = q_close
     off = np.where(np.isnan(q[:, :1]), np.nan, bs * _DEG)
@@ -211,8 +257,9 @@ def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
     quat_out[rows] = q
     off_out[rows] = off
     ang = np.full((n_all, 4), np.nan)
-    good = ~np.isnan(quat_out[:, 0])
-    ang[good] = frames.angles_from_quat_np(est.frame, quat_out[good])
+    for sl in _chunks(n_all):
+        good = ~np.isnan(quat_out[sl, 0])
+        ang[sl][good] = frames.angles_from_quat_np(est.frame, quat_out[sl][good])
     # leave the live state consistent so update() can continue where the batch ended
     _restore_live(est, t, dt, close_idx, D, tau, seen, rate, acc, acc_ok, mag, mag_ok, gyr, gyr_ok, k)
     return BatchResult(t_all, quat_out, ang, off_out)
