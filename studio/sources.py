@@ -200,28 +200,41 @@ def _text(cell) -> str:
     return cell.decode("ascii") if isinstance(cell, bytes) else cell
 
 
-def _plain_columns(data: bytes) -> tuple[list[str], list[bytes]] | None:
-    """(header, cells row-major) of a CSV the csv module would split on every comma and newline alone.
+def _first_line(data: bytes) -> bytes:
+    """The first line without its line end (no copy of the rest, which split() would make)."""
+    end = data.find(b"\n")
+    return (data if end < 0 else data[:end]).rstrip(b"\r")
 
-    None when the csv module must read it: non-ASCII, quotes, NUL, lone CR, rows of unequal length, or an
-    empty first line.
-    """
+
+def _is_plain(data: bytes) -> bool:
+    """True for text the csv module would split on every comma and newline alone: ASCII without quotes
+    or NUL, CR only in CRLF line ends, a first line, and no line longer than the csv module's field limit
+    (a longer one is left to the csv module, to raise its error)."""
     if not data.isascii() or b'"' in data or b"\0" in data:
-        return None
+        return False
+    text = np.frombuffer(data, np.uint8)
+    newlines = np.flatnonzero(text == ord("\n"))
+    cr_before = np.zeros(len(newlines), bool)
+    after_first = newlines > 0
+    cr_before[after_first] = text[newlines[after_first] - 1] == ord("\r")
+    if np.count_nonzero(text == ord("\r")) != np.count_nonzero(cr_before) or not _first_line(data):
+        return False
+    lengths = np.diff(np.r_[-1, newlines, len(data)]) - 1  # without the line ends
+    lengths[:len(newlines)] -= cr_before
+    return int(lengths.max()) <= csv.field_size_limit()
+
+
+def _plain_columns(data: bytes) -> tuple[list[str], list[bytes]] | None:
+    """(header, cells row-major) of a CSV that `_is_plain`; None when its rows are of unequal length."""
     newline = b"\n"
     if b"\r" in data:
-        crlf = data.count(b"\r\n")
-        if data.count(b"\r") != crlf:
-            return None
-        if crlf == data.count(b"\n"):
+        if data.count(b"\r") == data.count(b"\n"):
             newline = b"\r\n"  # csv.writer's line ends: split on them as they are
         else:
             data = data.replace(b"\r\n", b"\n")
     lines = data.split(newline)
     if lines[-1] == b"":
         lines.pop()
-    if not lines or not lines[0] or max(map(len, lines)) > csv.field_size_limit():
-        return None  # (a line longer than the csv module's field limit: let it raise its error)
     header = lines[0].decode("ascii").split(",")
     body = lines[1:]
     if b"" in body:
@@ -232,9 +245,9 @@ def _plain_columns(data: bytes) -> tuple[list[str], list[bytes]] | None:
     return header, b",".join(body).split(b",") if body else []
 
 
-def _csv_columns(path: Path, data: bytes) -> tuple[list[str], int, dict[str, list]]:
+def _csv_columns(path: Path, data: bytes, is_plain: bool) -> tuple[list[str], int, dict[str, list]]:
     """(header, row count, cells of each known column) of a studio CSV, as csv.DictReader reads it."""
-    plain = _plain_columns(data)
+    plain = _plain_columns(data) if is_plain else None
     if plain is not None:
         header, cells = plain
         header = _checked_header(header)
@@ -254,29 +267,19 @@ def _csv_columns(path: Path, data: bytes) -> tuple[list[str], int, dict[str, lis
 
 
 def _arrow_columns(data: bytes) -> tuple[int, dict[str, tuple[np.ndarray, np.ndarray]]] | None:
-    """(row count, (values, present) of each known column) read by pyarrow's C++ CSV parser, or None.
+    """(row count, (values, present) of each known column) of a CSV that `_is_plain`, read by pyarrow's
+    C++ CSV parser, or None.
 
-    The fast path for what studio CSVs are: ASCII numbers and empty cells. pyarrow's number grammar is
-    a subset of Python's float() with the same values, so wherever it parses every studio cell the
-    result is the csv module's. Anything else returns None for the csv module to read: quotes, NUL, lone
-    CR, lines over the csv module's field limit, rows of unequal length, unparseable cells, and NaN
-    cells (whose text, `nan` or `-nan`, decides between "no reading" and a bad reading).
+    The fast path for what studio CSVs are: numbers and empty cells. pyarrow's number grammar is a
+    subset of Python's float() with the same values, so wherever it parses every studio cell the result
+    is the csv module's. Otherwise it returns None for the other readers: rows of unequal length,
+    unparseable cells, and NaN cells (whose text, `nan` or `-nan`, decides between "no reading" and a
+    bad reading).
     """
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    if not data.isascii() or b'"' in data or b"\0" in data:
-        return None
-    first = data.split(b"\n", 1)[0].rstrip(b"\r")
-    text = np.frombuffer(data, np.uint8)
-    newlines = np.flatnonzero(text == ord("\n"))
-    crlf = int(np.count_nonzero(text[newlines[newlines > 0] - 1] == ord("\r")))
-    if not first or data.count(b"\r") != crlf:
-        return None
-    longest = int(np.diff(np.r_[-1, newlines, len(data)]).max()) - 1
-    if longest > csv.field_size_limit():
-        return None
-    header = _checked_header(first.decode("ascii").split(","))
+    header = _checked_header(_first_line(data).decode("ascii").split(","))
     index = {name: j for j, name in enumerate(header) if name in SAMPLE_COLUMNS}  # the last repeat wins
     positional = [f"c{j}" for j in range(len(header))]
     keep = [positional[j] for j in index.values()]
@@ -304,11 +307,12 @@ def load_csv_arrays(path: str | Path) -> SampleArrays:
     path = Path(path)
     with open(path, "rb") as f:
         data = f.read()
-    fast = _arrow_columns(data)
+    is_plain = _is_plain(data)
+    fast = _arrow_columns(data) if is_plain else None
     if fast is not None:
         n, parsed = fast
     else:
-        _, n, columns = _csv_columns(path, data)
+        _, n, columns = _csv_columns(path, data, is_plain)
         parsed = {name: _parse_column(cells) for name, cells in columns.items()}
     for name in SAMPLE_COLUMNS:
         if name not in parsed:

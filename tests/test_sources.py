@@ -245,3 +245,12 @@ def test_a_studio_csv_is_read_by_pyarrow(tmp_path):
                      + b"\r\n")
     assert _arrow_columns(path.read_bytes()) is None
     assert math.isnan(load_csv_arrays(path).t_s[-1]) and load_csv_arrays(path).present["t_s"][-1]
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n"])
+@pytest.mark.parametrize("extra", [-1, 0, 1])
+def test_a_cell_at_the_csv_field_limit_reads_as_the_csv_module_reads_it(tmp_path, newline, extra):
+    path = tmp_path / "edge.csv"
+    path.write_text("t_s" + newline + "1" * (csv.field_size_limit() + extra) + newline, newline="")
+    assert_same_reading(path)
+    assert (per_row(path) is csv.Error) == (extra > 0)

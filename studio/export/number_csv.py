@@ -29,15 +29,17 @@ def rows_text(table: np.ndarray) -> bytes:
         if j and np.array_equal(c, columns[j - 1], equal_nan=True):
             cells.append(cells[-1])  # a repeated column (compass = yaw in NED and Android): formatted once
         else:
-            cells.append(_column_text(pa, c))
+            cells.append(_column_text(c))
     sink = pa.BufferOutputStream()
     pacsv.write_csv(pa.Table.from_arrays(cells, names=[f"c{j}" for j in range(k)]), sink,
                     pacsv.WriteOptions(include_header=False, quoting_style="none"))
     return sink.getvalue().to_pybytes()
 
 
-def _column_text(pa, c: np.ndarray):
+def _column_text(c: np.ndarray):
     """One column's cells as a pyarrow string array; NaN and ±inf are null (an empty cell)."""
+    import pyarrow as pa
+
     start = np.empty(len(c), bool)
     start[0] = True
     np.not_equal(c[1:], c[:-1], out=start[1:])

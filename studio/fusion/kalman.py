@@ -160,7 +160,6 @@ class KalmanCore:
         self.accel_rejected_s = 0.0
         self.mag_rejected = False
         self.mag_disturbed_s = 0.0
-        self.mag_recovering = False
         self.field_ut = 0.0
         self.dip_rad = 0.0
         self._cand: tuple[float, float] | None = None
@@ -220,7 +219,7 @@ class KalmanCore:
         self.b = b
         self._acc_glob = None
         self._cand, self._cand_s, self.mag_disturbed_s = None, 0.0, 0.0
-        self.mag_rejected = self.mag_recovering = False
+        self.mag_rejected = False
         self.accel_rejected, self.accel_rejected_s = False, 0.0
         self.lock_pending = False
         self.locks += 1
