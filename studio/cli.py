@@ -1,11 +1,18 @@
-"""The `studio` console script: one subcommand per module in `studio.commands`."""
+"""The `studio` console script: one subcommand per module in `studio.commands`.
+
+A command module has NAME, HELP, `add_arguments(parser)` and `run(args) -> exit code`, and may name the
+options that are output files in OUTPUTS (argparse dests): those are checked before the command runs, so
+an unwritable path is a one-line error (exit 2) before any input is read.
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
+import traceback
 from types import ModuleType
 
 import studio
@@ -31,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     for module in _command_modules():
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        p.set_defaults(_run=module.run, _outputs=tuple(getattr(module, "OUTPUTS", ())))
     return parser
 
 
@@ -41,17 +48,38 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(args, "_run"):
         parser.print_help()
         return 2
+    from studio.commands._output import output_problem
+
     try:
+        for dest in args._outputs:
+            problem = output_problem(getattr(args, dest, None))
+            if problem:
+                return fail(problem)
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
         return 0
+    except Exception as exc:  # the last resort: a bug is still one line for people, never a traceback
+        return _unexpected(args.command, exc)
+
+
+def _unexpected(command: str, exc: Exception) -> int:
+    """Reports an exception no command handled: one line (exit 1), the traceback too with STUDIO_DEBUG=1."""
+    if os.environ.get("STUDIO_DEBUG") == "1":
+        traceback.print_exception(exc, file=sys.stderr)
+        hint = ""
+    else:
+        hint = " (set STUDIO_DEBUG=1 for the traceback)"
+    text = str(exc)
+    return fail(f"{command} failed unexpectedly: {type(exc).__name__}" + (f": {text}" if text else "") + hint,
+                code=1)
 
 
 def fail(message: str, code: int = 2) -> int:
     """Prints a one-line error for people and returns the exit code (the commands' usual error path)."""
-    print(f"studio: error: {message}", file=sys.stderr)
+    line = " ".join(part.strip() for part in str(message).splitlines())  # a quoted exception may hold line breaks
+    print(f"studio: error: {line}", file=sys.stderr)
     return code
 
 

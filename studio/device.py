@@ -2,18 +2,27 @@
 
 `Device.poll()` reads what the transport has and returns decoded values (Sample, BoardInfo,
 Event, DecodeError). It has no threads and no timing policy: the pipeline calls it in a loop.
+A decoder that raises (a bug, not bad bytes: those are values already) costs only the chunk it was
+fed: the device returns a DecodeError for it, starts a fresh decoder and keeps the transport open.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+from firmware_protocol.errors import DecodeError
 from studio.dialects import make_decoder
 from studio.dialects.base import Decoder, DecodedItem
 from studio.transports import open_transport
 from studio.transports.base import Transport
+
+log = logging.getLogger(__name__)
+
+DECODER_FAULT = "decoder_fault"
+"""The DecodeError code of a chunk the decoder raised on (the decoder was restarted after it)."""
 
 RawTap = Callable[[float, bytes], None]
 """Called with (host monotonic time in s, chunk) for every chunk read: the recorder's tap."""
@@ -39,19 +48,29 @@ def decoder_for(dialect: str | None, transport: Transport | None = None, for_sam
 
 
 class Device:
-    """One board: reads chunks, taps them to listeners, decodes them."""
+    """One board: reads chunks, taps them to listeners, decodes them.
 
-    def __init__(self, transport: Transport, decoder: Decoder) -> None:
+    decoder_factory: makes a fresh decoder for this link, used after the decoder raised (and by
+      `reset_decoder`). Without one, a failed decoder's `reset()` is called when it has one.
+    """
+
+    def __init__(self, transport: Transport, decoder: Decoder,
+                 decoder_factory: Callable[[], Decoder] | None = None) -> None:
         self.transport = transport
         self.decoder = decoder
+        self.decoder_factory = decoder_factory
         self.taps: list[RawTap] = []
         self.bytes_read = 0
+        self.decoder_faults = 0
+        """Chunks the decoder raised on (each one also counted in stats()["errors"])."""
+        self._retired = {"bytes": 0, "messages": 0, "errors": 0}
+        """Counters of the decoders replaced so far, so stats() never goes backwards."""
 
     @classmethod
     def open(cls, url: str, dialect: str | None = None) -> "Device":
         transport = open_transport(url)
         try:
-            return cls(transport, decoder_for(dialect, transport))
+            return cls(transport, decoder_for(dialect, transport), lambda: decoder_for(dialect, transport))
         except Exception:
             transport.close()
             raise
@@ -85,13 +104,51 @@ class Device:
         self.bytes_read += len(chunk)
         for tap in self.taps:
             tap(host_t_s, chunk)
-        return self.decoder.feed(chunk, host_t_s)
+        try:
+            return self.decoder.feed(chunk, host_t_s)
+        except Exception as exc:  # a decoder bug: lose this chunk, not the link
+            return [self._decoder_failed(exc, len(chunk))]
+
+    def _decoder_failed(self, exc: Exception, chunk_bytes: int) -> DecodeError:
+        self.decoder_faults += 1
+        # The first traceback is what a bug report needs; the same bug on every chunk must not flood the log.
+        if self.decoder_faults == 1:
+            log.exception("the %s decoder failed; restarting it", self.dialect)
+        elif self.decoder_faults & (self.decoder_faults - 1) == 0:
+            log.warning("the %s decoder has failed %d times (%s: %s)", self.dialect, self.decoder_faults,
+                        type(exc).__name__, exc)
+        dialect = self.dialect
+        self.reset_decoder()
+        self._retired["errors"] += 1
+        return DecodeError(DECODER_FAULT, f"the {dialect} decoder failed on {chunk_bytes} bytes "
+                                          f"({type(exc).__name__}: {exc}) and was restarted",
+                           self.bytes_read - chunk_bytes)
+
+    def reset_decoder(self) -> None:
+        """Starts decoding afresh from the next bytes: a new decoder from the factory (or `reset()`)."""
+        if self.decoder_factory is None:
+            if hasattr(self.decoder, "reset"):
+                self.decoder.reset()
+            return
+        try:
+            old = self.decoder.stats()
+        except Exception:  # a broken decoder may not even count: its counters are lost
+            old = {}
+        for key in self._retired:
+            value = old.get(key, 0)
+            self._retired[key] += value if isinstance(value, int) else 0
+        self.decoder = self.decoder_factory()
 
     def write(self, data: bytes) -> None:
         self.transport.write(data)
 
     def stats(self) -> dict[str, Any]:
-        return dict(self.decoder.stats())
+        """The decoder's counters, plus those of the decoders it replaced, and `decoder_faults`."""
+        stats = dict(self.decoder.stats())
+        for key, retired in self._retired.items():
+            stats[key] = stats.get(key, 0) + retired
+        stats["decoder_faults"] = self.decoder_faults
+        return stats
 
     def close(self) -> None:
         self.transport.close()

@@ -4,29 +4,38 @@
 
 The web layer never touches the device: it reads immutable `StudioSnapshot`s (`snapshot()`)
 and posts commands (`post(Command)`), which the reader thread executes between reads.
+
+Nothing a command, a listener or a decoder does can end the reader thread: a failure becomes a
+`Notice` in the snapshot (and `last_error`) and streaming goes on. Should the thread end anyway, the
+snapshot says so (`reader_alive`, and the status). Stopping is two steps, so that many pipelines stop
+in parallel against one deadline: `request_stop()` never blocks, `join(deadline)` waits at most until
+then (`stop_all` does both for a set of pipelines).
 """
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
+import os
 import queue
 import re
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, BinaryIO, Callable, Iterable, Mapping
 
 import numpy as np
 
 from firmware_protocol.errors import DecodeError
 from studio import fusion
 from studio.calibration.session import CalibrationSession, CalibrationView
-from studio.device import Device
+from studio.device import DECODER_FAULT, Device
 from studio.ring import RingBuffer
 from studio.samples import BoardInfo, Event, Orientation, Sample
 from studio.transports.base import EndOfStream, TransportClosed, TransportError
+from studio.wording import reason, size_text
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +51,34 @@ CHART_COLUMNS = (
 angles, then the raw values."""
 CHART_INDEX: dict[str, int] = {name: i for i, name in enumerate(CHART_COLUMNS)}
 """Column number of each CHART_COLUMNS name."""
+
+
+NOTE_MAX_CHARS = 2000
+"""Longest note a recording started from the page may carry, characters (a longer one is refused)."""
+MARKER_MAX_CHARS = 200
+"""Longest marker text, characters (a longer one is refused, not cut)."""
+NOTICES_KEPT = 20
+"""Notices a snapshot carries (the newest)."""
+RECORD_STOP_WAIT_S = 2.0
+"""How long `record_stop` waits on the reader thread for the file to be closed, s; a slower disk finishes
+in the background (and the pipeline's join waits for it)."""
+
+EXPECTED_ERRORS = (ValueError, TransportError, OSError)
+"""Command failures that are the user's situation, not a bug: logged as a warning, without a traceback."""
+
+
+@dataclass(frozen=True, slots=True)
+class Notice:
+    """Something the page should tell the user once: a command that failed, a file written, a fault."""
+
+    id: int
+    """Strictly increasing per pipeline, from 1: a page shows each notice newer than the last it showed."""
+    level: str
+    """"error", "warning" or "info"."""
+    text: str
+    """A plain sentence for people."""
+    host_t_s: float
+    """When it happened, host monotonic s."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +146,10 @@ class StudioSnapshot:
     """The file being recorded to, or None."""
     mag_points_ut: np.ndarray
     """The live calibrator's active raw points, N×3 (what the fit uses)."""
+    notices: tuple[Notice, ...] = ()
+    """The most recent notices (at most NOTICES_KEPT), oldest first."""
+    reader_alive: bool = True
+    """False once the reader thread has ended (stopped, or failed: the status then says why)."""
 
 
 RELOCK_HARD_IRON_UT = 0.8
@@ -121,9 +162,46 @@ CALIBRATION_COMMANDS = {
 }
 """Pipeline commands that go straight to the CalibrationSession method named."""
 
+SAVED_NOTICES = {
+    "mag_save": "Calibration saved to {path}",
+    "accel_accept": "Accelerometer calibration saved to {path}",
+    "gyro_accept": "Gyro offset saved to {path}",
+}
+"""Calibration commands that write a file, and the notice saying where."""
+
+COMMAND_TITLES = {
+    "select_algorithm": "switch the fusion algorithm", "select_frame": "switch the frame",
+    "connect": "connect", "disconnect": "disconnect",
+    "mag_start": "start the magnetic calibration", "mag_stop": "stop the magnetic calibration",
+    "mag_reset": "reset the magnetic calibration", "mag_accept": "accept the magnetic calibration",
+    "mag_save": "save the calibration", "mag_send": "send the calibration to the board",
+    "accel_start": "start the accelerometer capture", "accel_skip": "skip the pose",
+    "accel_cancel": "cancel the accelerometer capture", "accel_accept": "save the accelerometer calibration",
+    "accel_board_capture": "capture the pose on the board",
+    "gyro_start": "start the gyro offset measurement", "gyro_accept": "save the gyro offset",
+    "replay_pause": "pause the replay", "replay_play": "play the replay", "replay_speed": "change the replay speed",
+    "replay_seek": "move in the replay",
+    "record_start": "start the recording", "record_stop": "stop the recording", "record_mark": "add the marker",
+    "write": "write to the board",
+}
+"""What each command does, in words that fit "Could not …"."""
+
+
+def command_title(name: str) -> str:
+    """The command in human terms, as in "Could not <title>"."""
+    return COMMAND_TITLES.get(name, f"run the command {name!r}")
+
 
 class Listener:
-    """Receives everything the reader thread sees. Methods run on the reader thread: keep them quick."""
+    """Receives everything the reader thread sees. Methods run on the reader thread: keep them quick.
+
+    A listener that raises is unsubscribed (and asked to stop); the page is told. Stopping is
+    `request_stop()` (never blocks; called once the reader has delivered its last item) then
+    `join(deadline)`; a listener that only has `stop()` is stopped in `join`.
+    """
+
+    label = ""
+    """What it is, for people ("The recording"); empty: its class name is used."""
 
     def on_raw(self, host_t_s: float, chunk: bytes) -> None: ...
 
@@ -131,21 +209,42 @@ class Listener:
 
     def on_event(self, item: BoardInfo | Event | DecodeError) -> None: ...
 
+    def request_stop(self) -> None:
+        """Begins finishing (flushing, closing) without blocking."""
+
+    def join(self, deadline_monotonic_s: float) -> bool:
+        """Finishes by the deadline if it can; True when done. The default calls `stop()`."""
+        self.stop()
+        return True
+
     def stop(self) -> None: ...
+
+
+def listener_label(listener: Any) -> str:
+    return getattr(listener, "label", "") or f"The listener {type(listener).__name__}"
 
 
 class Pipeline:
     """Owns the reader thread for one device at a time."""
 
     def __init__(self, params: PipelineParams = PipelineParams(), algorithm: str = "kalman9",
-                 frame: str = "NED", opener: Callable[[str, str | None], Device] = Device.open) -> None:
+                 frame: str = "NED", opener: Callable[[str, str | None], Device] = Device.open,
+                 recording_opener: Callable[[Path], BinaryIO] = lambda path: open(path, "xb")) -> None:
         self.params = params
         self.opener = opener
+        self.recording_opener = recording_opener
+        """Opens a recording file for writing; the default refuses to overwrite an existing file."""
         self._commands: queue.Queue[Command] = queue.Queue()
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._listeners: list[Listener] = []
+        self._listeners: tuple[Listener, ...] = ()
+        """Replaced, never changed in place: the reader iterates it while other threads (un)subscribe."""
+        self._retired: list[Listener] = []
+        """Listeners taken off (failed, or a recording still closing) that `join` must still finish."""
+        self._notices: list[Notice] = []
+        self._notice_id = 0
+        self._decoder_fault_noticed = False
         self._device: Device | None = None
         self._url: str | None = None
         self._dialect_request: str | None = None
@@ -185,13 +284,41 @@ class Pipeline:
         self._thread = threading.Thread(target=self._run, name="studio-reader", daemon=True)
         self._thread.start()
 
-    def stop(self, timeout_s: float = 5.0) -> None:
+    def request_stop(self) -> None:
+        """Asks the reader thread, the listeners and the recorder to finish; never blocks.
+
+        The reader asks the listeners itself once it has delivered its last item, so every listener
+        sees the same stream up to its end; when no reader runs, they are asked here.
+        """
         self._stop.set()
+        if not self._reader_running():
+            self._request_listeners_stop()
+
+    def join(self, deadline_monotonic_s: float) -> bool:
+        """Waits at most until the monotonic deadline for the reader and every listener; True when all ended.
+
+        A reader still stuck at the deadline (a read or a command that hangs) does not keep the files
+        open: the listeners are asked to finish anyway.
+        """
         if self._thread is not None:
-            self._thread.join(timeout_s)
-        self._recorder = None
-        for listener in list(self._listeners):
-            listener.stop()
+            self._thread.join(max(0.0, deadline_monotonic_s - time.monotonic()))
+        done = not self._reader_running()
+        if not done:
+            self._request_listeners_stop()
+        with self._lock:
+            listeners = list(self._listeners) + self._retired
+        for listener in listeners:
+            done = self._join_listener(listener, deadline_monotonic_s) and done
+        if done:
+            with self._lock:
+                self._recorder = None
+                self._retired.clear()
+        return done
+
+    def stop(self, timeout_s: float = 3.0) -> bool:
+        """`request_stop()` then `join()` within `timeout_s`; True when everything ended in time."""
+        self.request_stop()
+        return self.join(time.monotonic() + timeout_s)
 
     def post(self, command: Command) -> None:
         """Queues a command for the reader thread (thread-safe, never blocks)."""
@@ -199,12 +326,11 @@ class Pipeline:
 
     def subscribe(self, listener: Listener) -> None:
         with self._lock:
-            self._listeners.append(listener)
+            self._listeners = (*self._listeners, listener)
 
     def unsubscribe(self, listener: Listener) -> None:
         with self._lock:
-            if listener in self._listeners:
-                self._listeners.remove(listener)
+            self._listeners = tuple(item for item in self._listeners if item is not listener)
 
     def history(self, last: int | None = None):
         """The raw evaluation history (the newest `last` samples, or all) as `SessionArrays` (a copy)."""
@@ -241,7 +367,44 @@ class Pipeline:
                 recording=str(self._recorder.path) if self._recorder else None,
                 replay=_replay_state(device.transport) if device is not None else None,
                 mag_points_ut=self._cal.calibrator.points(),
+                notices=tuple(self._notices),
+                reader_alive=self._thread is None or self._thread.is_alive(),
             )
+
+    # ----------------------------------------------------------------- notices and stopping (any thread)
+
+    def _notify(self, level: str, text: str) -> None:
+        with self._lock:
+            self._notice_id += 1
+            self._notices.append(Notice(self._notice_id, level, text, time.monotonic()))
+            del self._notices[:-NOTICES_KEPT]
+
+    def _reader_running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def _request_listeners_stop(self) -> None:
+        with self._lock:
+            listeners = list(self._listeners) + self._retired
+        for listener in listeners:
+            request = getattr(listener, "request_stop", None)
+            if request is None:
+                continue
+            try:
+                request()
+            except Exception:  # one listener failing to stop must not keep the others open
+                log.exception("%s could not be asked to stop", listener_label(listener))
+
+    @staticmethod
+    def _join_listener(listener: Any, deadline_monotonic_s: float) -> bool:
+        try:
+            join = getattr(listener, "join", None)
+            if join is not None:
+                return bool(join(deadline_monotonic_s))
+            listener.stop()  # a listener without the two-step protocol
+            return True
+        except Exception:
+            log.exception("%s failed while stopping", listener_label(listener))
+            return True
 
     # ----------------------------------------------------------------- reader thread
 
@@ -277,7 +440,9 @@ class Pipeline:
         assert self._url is not None
         try:
             device = self._open_same_board()
-        except (TransportError, ValueError, ImportError) as exc:  # a bad URL or dialect is not fatal: say why
+        except Exception as exc:  # a bad URL or dialect, or an opener bug, is not fatal: say why and retry
+            if not isinstance(exc, (TransportError, ValueError, ImportError, OSError)):
+                log.exception("opening %s failed", self._url)
             self._set_status(f"cannot open {self._url}: {exc}")
             with self._lock:
                 self._last_error = str(exc)
@@ -288,6 +453,7 @@ class Pipeline:
             self._identity = (info.vid, info.pid, info.serial_number)
         with self._lock:
             self._device = device
+        self._decoder_fault_noticed = False
         self._set_status(f"waiting for data on {self._url}")
         state = "reconnected" if self._reconnects else "open"
         self._handle(Event("link", fields={"state": state, "url": self._url, "dialect": device.dialect}))
@@ -318,6 +484,19 @@ class Pipeline:
                 pass
 
     def _run(self) -> None:
+        try:
+            self._read_loop()
+        except BaseException as exc:  # noqa: BLE001 - whatever ends the thread, the page must say so
+            log.exception("the reader thread failed")
+            text = reason(exc, ())
+            self._set_status(f"stopped: the reader failed: {text}")
+            self._notify("error", f"The studio stopped reading {self._url or 'the board'}: {text}. "
+                                  "Restart the studio to read again.")
+        finally:
+            self._close_device()
+            self._request_listeners_stop()  # after the last item delivered: every listener ends at the same point
+
+    def _read_loop(self) -> None:
         backoff = self.params.reconnect_initial_s
         while not self._stop.is_set():
             self._drain_commands()
@@ -354,7 +533,6 @@ class Pipeline:
                 stats = self._device.stats()
                 with self._lock:
                     self._throughput.tick(time.monotonic(), stats.get("bytes", 0), stats.get("messages", 0))
-        self._close_device()
 
     def _replay_command(self, command: Command) -> None:
         transport = self._device.transport if self._device is not None else None
@@ -384,28 +562,59 @@ class Pipeline:
     def _start_recording(self, name: str, note: str) -> None:
         if self._recorder is not None:
             raise ValueError(f"already recording to {self._recorder.path}")
+        if len(note) > NOTE_MAX_CHARS:
+            raise ValueError(f"the note has {len(note)} characters; the limit is {NOTE_MAX_CHARS}")
         path = recording_path(self.params.recordings_dir, name)
         if path.exists():
             raise ValueError(f"{path} exists; choose another name")
-        path.parent.mkdir(parents=True, exist_ok=True)
+        folder = path.parent
+        if folder.exists() and not folder.is_dir():
+            # mkdir would say "File exists", which reads as if the folder were there
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(folder))
+        folder.mkdir(parents=True, exist_ok=True)
         import studio
 
         header = {"device": self._url, "dialect": self._device.dialect_name() if self._device else None,
                   "studio_version": studio.__version__, "notes": note,
                   "board": self._board.to_json() if self._board else None,
                   "calibration": _calibration_json(self._cal.view())}
-        recorder = RecordingListener(path, header)
+        recorder = RecordingListener(path, header, opener=self.recording_opener, on_failure=self._recording_failed)
         with self._lock:
             self._recorder = recorder
-            self._listeners.append(recorder)
+            self._listeners = (*self._listeners, recorder)
+        self._notify("info", f"Recording started to {path}")
 
     def _stop_recording(self) -> None:
         with self._lock:
-            recorder, self._recorder = self._recorder, None
-            if recorder in self._listeners:
-                self._listeners.remove(recorder)
-        if recorder is not None:
-            recorder.stop()
+            recorder = self._recorder
+            self._listeners = tuple(item for item in self._listeners if item is not recorder)
+        if recorder is None:
+            return
+        recorder.request_stop()
+        closed = recorder.join(time.monotonic() + RECORD_STOP_WAIT_S)
+        with self._lock:
+            self._recorder = None
+            if not closed:
+                self._retired.append(recorder)
+        if recorder.error is not None:
+            return  # the failure has its own notice
+        if closed:
+            self._notify("info", f"Recording stopped: {recorder.path}, {recorder.file_bytes()} bytes")
+        else:
+            self._notify("warning", f"Recording stopped: {recorder.path} is still being written to the disk")
+
+    def _recording_failed(self, recorder: "RecordingListener", exc: BaseException) -> None:
+        """Called on the recorder's thread once a write failed and the file is closed."""
+        with self._lock:
+            self._listeners = tuple(item for item in self._listeners if item is not recorder)
+            was_current = self._recorder is recorder
+            if was_current:
+                self._recorder = None
+        size = recorder.file_bytes()
+        kept = f"{size_text(size)} recorded so far are kept in {recorder.path}" if size else \
+            f"nothing could be kept in {recorder.path}"
+        # a disk's own error ("the disk is full") says it all; anything else is a bug: name it
+        self._notify("error", f"Recording stopped: {reason(exc, (), name_class=not isinstance(exc, OSError))}; {kept}")
 
     def _link_lost(self, reason: str) -> None:
         with self._lock:
@@ -414,8 +623,30 @@ class Pipeline:
         self._handle(Event("link", fields={"state": "lost", "reason": reason, "url": self._url}))
 
     def _tap(self, host_t_s: float, chunk: bytes) -> None:
+        self._deliver("on_raw", host_t_s, chunk)
+
+    def _deliver(self, method: str, *args: Any) -> None:
         for listener in self._listeners:
-            listener.on_raw(host_t_s, chunk)
+            try:
+                getattr(listener, method)(*args)
+            except Exception as exc:  # one broken listener must not take the reader (or the others) down
+                self._listener_failed(listener, exc)
+
+    def _listener_failed(self, listener: Any, exc: Exception) -> None:
+        log.exception("%s failed and was unsubscribed", listener_label(listener))
+        with self._lock:
+            self._listeners = tuple(item for item in self._listeners if item is not listener)
+            self._retired.append(listener)
+            if self._recorder is listener:
+                self._recorder = None
+        request = getattr(listener, "request_stop", None)
+        if request is not None:
+            try:
+                request()
+            except Exception:
+                log.exception("%s could not be asked to stop", listener_label(listener))
+        self._notify("error", f"{listener_label(listener)} failed and was stopped: {reason(exc, ())}. "
+                              "Streaming goes on without it.")
 
     def _handle(self, item) -> None:
         if isinstance(item, Sample):
@@ -425,6 +656,11 @@ class Pipeline:
             with self._lock:
                 self._errors_total += 1
                 self._last_error = item.detail
+            if item.code == DECODER_FAULT and not self._decoder_fault_noticed:
+                # once per connection: a bug that fails on every chunk would push every other notice out
+                self._decoder_fault_noticed = True
+                self._notify("warning", f"Decoding hit a bug: {item.detail}. Decoding goes on from the next "
+                                        "bytes; further failures are counted in the errors.")
         elif isinstance(item, BoardInfo):
             with self._lock:
                 self._board = item
@@ -434,8 +670,7 @@ class Pipeline:
                 self._events.append(item)
                 del self._events[:-100]
                 self._cal.on_event(item)
-        for listener in self._listeners:
-            listener.on_event(item)
+        self._deliver("on_event", item)
 
     def _handle_sample(self, raw: Sample) -> None:
         with self._lock:
@@ -463,8 +698,7 @@ class Pipeline:
             if raw.mag_ut is not None:
                 self._mag_raw.append(raw.mag_ut)
             self._rate.tick(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), sample.t_s)
-        for listener in self._listeners:
-            listener.on_sample(sample, orientations)
+        self._deliver("on_sample", sample, orientations)
 
     def _drain_commands(self) -> None:
         while True:
@@ -474,10 +708,17 @@ class Pipeline:
                 return
             try:
                 self._execute(command)
-            except (ValueError, TransportError) as exc:
-                with self._lock:
-                    self._last_error = f"{command.name}: {exc}"
-                log.warning("command %s rejected: %s", command.name, exc)
+            except Exception as exc:  # no command may end the reader: say why it failed, stream on
+                self._command_failed(command, exc)
+
+    def _command_failed(self, command: Command, exc: Exception) -> None:
+        if isinstance(exc, EXPECTED_ERRORS):
+            log.warning("command %s rejected: %s", command.name, exc)
+        else:
+            log.exception("command %s failed", command.name)
+        with self._lock:
+            self._last_error = f"{command.name}: {exc}"
+        self._notify("error", f"Could not {command_title(command.name)}: {reason(exc, (ValueError, TransportError))}")
 
     def _execute(self, command: Command) -> None:
         if command.name == "select_algorithm":
@@ -514,7 +755,9 @@ class Pipeline:
             self._set_status("disconnected")
         elif command.name in CALIBRATION_COMMANDS:
             with self._lock:
-                getattr(self._cal, CALIBRATION_COMMANDS[command.name])()
+                result = getattr(self._cal, CALIBRATION_COMMANDS[command.name])()
+            if command.name in SAVED_NOTICES and result is not None:
+                self._notify("info", SAVED_NOTICES[command.name].format(path=result))
         elif command.name == "accel_board_capture":
             if self._device is None or self._device.dialect_name() != "nxp":
                 raise ValueError("capturing on the board needs an NXP Sensor Fusion board")
@@ -536,13 +779,30 @@ class Pipeline:
         elif command.name == "record_mark":
             if self._recorder is None:
                 raise ValueError("not recording")
-            self._recorder.mark({"marker": str(command.args.get("text", ""))[:500]})
+            text = str(command.args.get("text", ""))
+            if len(text) > MARKER_MAX_CHARS:
+                raise ValueError(f"the marker has {len(text)} characters; the limit is {MARKER_MAX_CHARS}")
+            at_s = self._recorder.mark({"marker": text})
+            self._notify("info", f"Marker added at {at_s:.1f} s")
         elif command.name == "write":
             if self._device is None:
                 raise ValueError("no device connected")
             self._device.write(bytes(command.args["data"]))
         else:
             raise ValueError(f"unknown command {command.name!r}")
+
+
+def stop_all(pipelines: Iterable[Pipeline], timeout_s: float = 3.0) -> bool:
+    """Stops every pipeline in parallel: all are asked first, then all are joined against one deadline.
+
+    Returns True when every reader and listener ended within `timeout_s`.
+    """
+    pipelines = list(pipelines)
+    deadline = time.monotonic() + timeout_s
+    for pipeline in pipelines:
+        pipeline.request_stop()
+    results = [pipeline.join(deadline) for pipeline in pipelines]  # a list: every one is joined
+    return all(results)
 
 
 RECORDING_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,79}$")
@@ -671,14 +931,25 @@ class RecordingListener(Listener):
 
     Chunks go into a queue; a writer thread appends them to the file and flushes at least every
     `flush_s` seconds, so a killed process leaves a file that replays up to its last flush.
+    A write that fails (disk full, I/O error, a removed disk) ends the recording: the file is closed
+    with what it took, `error` says why and `on_failure(listener, exc)` is called on the writer thread.
+    opener: opens the file (default: RecordingWriter's); OSError from it is raised here.
     """
 
-    def __init__(self, path, header: Mapping[str, Any], flush_s: float = 0.5) -> None:
+    label = "The recording"
+
+    def __init__(self, path, header: Mapping[str, Any], flush_s: float = 0.5,
+                 opener: Callable[[Path], BinaryIO] | None = None,
+                 on_failure: Callable[["RecordingListener", BaseException], None] | None = None) -> None:
         from studio.recording import RecordingWriter
 
-        self.writer = RecordingWriter(path, dict(header))
+        self.writer = RecordingWriter(path, dict(header), opener=opener)
         self.flush_s = flush_s
-        self._queue: queue.Queue = queue.Queue()
+        self.on_failure = on_failure
+        self.error: BaseException | None = None
+        """The write failure that ended the recording, or None."""
+        self._accepting = True
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._write_loop, name="studio-recorder", daemon=True)
         self._thread.start()
 
@@ -686,18 +957,47 @@ class RecordingListener(Listener):
     def path(self):
         return self.writer.path
 
-    def on_raw(self, host_t_s: float, chunk: bytes) -> None:
-        self._queue.put(("data", host_t_s, chunk))
+    def file_bytes(self) -> int:
+        """The size of the file on disk (what the writer handed over, when the path cannot be read)."""
+        try:
+            return self.path.stat().st_size
+        except OSError:
+            return self.writer.bytes_written
 
-    def mark(self, info: Mapping[str, Any]) -> None:
-        """A timestamped marker (a user's note, a link gap) in the recording."""
-        self._queue.put(("mark", time.monotonic(), dict(info)))
+    def on_raw(self, host_t_s: float, chunk: bytes) -> None:
+        if self._accepting:  # after a stop or a failure nobody would take it off the queue
+            self._queue.put(("data", host_t_s, chunk))
+
+    def mark(self, info: Mapping[str, Any]) -> float:
+        """A timestamped marker (a user's note) in the recording; returns its time, s from the start.
+
+        ValueError once the recording has stopped."""
+        if not self._accepting:
+            raise ValueError("the recording has stopped")
+        host_t_s = time.monotonic()
+        self._queue.put(("mark", host_t_s, dict(info)))
+        return self.writer.relative(host_t_s)
 
     def on_event(self, item) -> None:
-        if isinstance(item, Event) and item.kind == "link":
-            self.mark({"link": dict(item.fields)})
+        if isinstance(item, Event) and item.kind == "link" and self._accepting:
+            self._queue.put(("mark", time.monotonic(), {"link": dict(item.fields)}))
 
     def _write_loop(self) -> None:
+        try:
+            self._write_until_stopped()
+            self.writer.close()
+        except Exception as exc:  # OSError mostly: the recording ends, the studio goes on
+            self._accepting = False
+            self.error = exc
+            self.writer.abort()
+            log.warning("recording to %s stopped: %s", self.path, exc)
+            if self.on_failure is not None:
+                try:
+                    self.on_failure(self, exc)
+                except Exception:
+                    log.exception("reporting the recording failure failed")
+
+    def _write_until_stopped(self) -> None:
         last_flush = time.monotonic()
         while True:
             try:
@@ -705,7 +1005,7 @@ class RecordingListener(Listener):
             except queue.Empty:
                 kind = None
             if kind == "stop":
-                break
+                return
             if kind == "data":
                 self.writer.write_data(host_t_s, payload)
             elif kind == "mark":
@@ -713,9 +1013,17 @@ class RecordingListener(Listener):
             if time.monotonic() - last_flush >= self.flush_s:
                 self.writer.flush()
                 last_flush = time.monotonic()
-        self.writer.close()
 
-    def stop(self) -> None:
-        if self._thread.is_alive():
+    def request_stop(self) -> None:
+        """Ends the recording after what is queued (closing flushes); never blocks."""
+        if self._accepting:
+            self._accepting = False
             self._queue.put(("stop", 0.0, b""))
-            self._thread.join(10)
+
+    def join(self, deadline_monotonic_s: float) -> bool:
+        self.request_stop()
+        self._thread.join(max(0.0, deadline_monotonic_s - time.monotonic()))
+        return not self._thread.is_alive()
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        self.join(time.monotonic() + timeout_s)

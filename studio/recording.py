@@ -21,7 +21,7 @@ import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO, Iterator
+from typing import Any, BinaryIO, Callable, Iterator
 
 MAGIC = b"SFSREC1\n"
 RECORD_MARK = b"SR"
@@ -64,6 +64,11 @@ class ReadReport:
     clean_end: bool
     """True when the recording was closed properly (an END record was found last)."""
 
+    @property
+    def damaged_records(self) -> int:
+        """Damaged stretches skipped: each is one or more records lost, or bytes that belong to no record."""
+        return len(self.damaged_at)
+
 
 def encode_record(kind: int, host_t_s: float, payload: bytes) -> bytes:
     head = _HEAD.pack(RECORD_MARK, kind, len(payload), host_t_s)
@@ -71,41 +76,79 @@ def encode_record(kind: int, host_t_s: float, payload: bytes) -> bytes:
 
 
 class RecordingWriter:
-    """Writes one recording. Not thread-safe: the pipeline's writer thread owns it."""
+    """Writes one recording. Not thread-safe: the pipeline's writer thread owns it.
 
-    def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
+    opener: opens the file for writing (default: `open(path, "wb")`). The pipeline passes one that
+      refuses to overwrite; tests pass one that fails like a full disk.
+    Every write raises OSError as the file does; after one, `abort()` closes what was written so far,
+    which replays up to the last complete record.
+    """
+
+    def __init__(self, path: str | Path, header: dict[str, Any],
+                 opener: Callable[[Path], BinaryIO] | None = None) -> None:
         self.path = Path(path)
-        self._f: BinaryIO = open(self.path, "wb")
+        self._f: BinaryIO = opener(self.path) if opener is not None else open(self.path, "wb")
         self._t0 = time.monotonic()
         self.bytes_recorded = 0
+        """Raw stream bytes handed to the file (payloads only)."""
+        self.bytes_written = 0
+        """Everything handed to the file, framing included."""
         self.chunks = 0
-        self._f.write(MAGIC)
         header = {"format": "sensor-fusion-studio recording", "version": 1,
                   "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **header}
-        self._f.write(encode_record(HEADER, 0.0, json.dumps(header, default=str).encode("utf-8")))
-        self.flush()
+        try:
+            self._write(MAGIC)
+            self._write(encode_record(HEADER, 0.0, json.dumps(header, default=str).encode("utf-8")))
+            self.flush()
+        except BaseException:
+            self.abort()
+            raise
+
+    def _write(self, data: bytes) -> None:
+        self._f.write(data)
+        self.bytes_written += len(data)
 
     def relative(self, host_t_s: float | None) -> float:
         return (host_t_s if host_t_s is not None else time.monotonic()) - self._t0
 
     def write_data(self, host_t_s: float | None, chunk: bytes) -> None:
         for i in range(0, len(chunk), MAX_RECORD_BYTES):
-            self._f.write(encode_record(DATA, self.relative(host_t_s), chunk[i:i + MAX_RECORD_BYTES]))
+            self._write(encode_record(DATA, self.relative(host_t_s), chunk[i:i + MAX_RECORD_BYTES]))
         self.bytes_recorded += len(chunk)
         self.chunks += 1
 
     def write_mark(self, host_t_s: float | None, info: dict[str, Any]) -> None:
-        self._f.write(encode_record(MARK, self.relative(host_t_s), json.dumps(info, default=str).encode("utf-8")))
+        self._write(encode_record(MARK, self.relative(host_t_s), json.dumps(info, default=str).encode("utf-8")))
 
     def flush(self) -> None:
         self._f.flush()
 
+    @property
+    def closed(self) -> bool:
+        return self._f.closed
+
     def close(self) -> None:
+        """Ends the recording cleanly (an END record); the file is closed even when that write fails."""
         if self._f.closed:
             return
-        self._f.write(encode_record(END, self.relative(None), b"{}"))
-        self._f.flush()
-        self._f.close()
+        try:
+            self._write(encode_record(END, self.relative(None), b"{}"))
+            self._f.flush()
+        finally:
+            self._f.close()
+
+    def abort(self) -> None:
+        """Closes the file after a failed write, without an END record (the recording did not end cleanly).
+
+        Whatever the file could not take is lost; an error while closing is dropped, as the write that
+        failed has already said what went wrong.
+        """
+        if self._f.closed:
+            return
+        try:
+            self._f.close()
+        except OSError:
+            pass
 
 
 def is_recording(path: str | Path) -> bool:
@@ -114,7 +157,11 @@ def is_recording(path: str | Path) -> bool:
 
 
 def iter_records(path: str | Path, report: list | None = None) -> Iterator[Record]:
-    """Every intact record of a recording; damaged stretches are skipped (appended to `report` at the end)."""
+    """Every intact record of a recording; damaged stretches are skipped.
+
+    The `ReadReport` is appended to `report` when the iteration ends, or when it is closed early (then it
+    covers the bytes read so far), so a reader that stops at a limit still knows the damage it went through.
+    """
     data = Path(path).read_bytes()
     if not data.startswith(MAGIC):
         raise ValueError(f"{path} is not a studio recording (no {MAGIC!r} at the start)")
@@ -123,29 +170,32 @@ def iter_records(path: str | Path, report: list | None = None) -> Iterator[Recor
     damaged_bytes = 0
     clean_end = False
     end = len(data)
-    while pos < end:
-        if pos + _HEAD.size + _CRC.size > end:
-            damaged.append(pos)
-            damaged_bytes += end - pos
-            break
-        mark, kind, length, host_t_s = _HEAD.unpack_from(data, pos)
-        stop = pos + _HEAD.size + length
-        ok = (mark == RECORD_MARK and length <= MAX_RECORD_BYTES and stop + _CRC.size <= end
-              and _CRC.unpack_from(data, stop)[0] == zlib.crc32(data[pos + _HEAD.size:stop],
-                                                                 zlib.crc32(data[pos:pos + _HEAD.size])))
-        if not ok:
-            nxt = data.find(RECORD_MARK, pos + 1)
-            nxt = end if nxt < 0 else nxt
-            damaged.append(pos)
-            damaged_bytes += nxt - pos
-            pos = nxt
-            continue
-        yield Record(kind, host_t_s, data[pos + _HEAD.size:stop], pos)
-        n += 1
-        clean_end = kind == END
-        pos = stop + _CRC.size
-    if report is not None:
-        report.append(ReadReport(n, damaged_bytes, tuple(damaged), pos, clean_end))
+    try:
+        while pos < end:
+            if pos + _HEAD.size + _CRC.size > end:
+                damaged.append(pos)
+                damaged_bytes += end - pos
+                break
+            mark, kind, length, host_t_s = _HEAD.unpack_from(data, pos)
+            stop = pos + _HEAD.size + length
+            ok = (mark == RECORD_MARK and length <= MAX_RECORD_BYTES and stop + _CRC.size <= end
+                  and _CRC.unpack_from(data, stop)[0] == zlib.crc32(data[pos + _HEAD.size:stop],
+                                                                     zlib.crc32(data[pos:pos + _HEAD.size])))
+            if not ok:
+                nxt = data.find(RECORD_MARK, pos + 1)
+                nxt = end if nxt < 0 else nxt
+                damaged.append(pos)
+                damaged_bytes += nxt - pos
+                pos = nxt
+                continue
+            record = Record(kind, host_t_s, data[pos + _HEAD.size:stop], pos)
+            n += 1
+            clean_end = kind == END
+            pos = stop + _CRC.size
+            yield record
+    finally:
+        if report is not None:
+            report.append(ReadReport(n, damaged_bytes, tuple(damaged), pos, clean_end))
 
 
 def read_header(path: str | Path) -> dict[str, Any]:
@@ -159,9 +209,13 @@ def read_header(path: str | Path) -> dict[str, Any]:
 def iter_file_chunks(path: Path, report: list | None = None) -> Iterator[tuple[float | None, bytes]]:
     """(host time, raw chunk) pairs of a recording, or of a plain raw-byte file (host time None)."""
     if is_recording(path):
-        for record in iter_records(path, report):
-            if record.kind == DATA:
-                yield record.host_t_s, record.payload
+        records = iter_records(path, report)
+        try:
+            for record in records:
+                if record.kind == DATA:
+                    yield record.host_t_s, record.payload
+        finally:
+            records.close()  # a reader that stops early still gets its report, on any Python
         return
     with open(path, "rb") as f:
         while chunk := f.read(RAW_CHUNK_BYTES):

@@ -356,6 +356,46 @@ def write_csv_samples(samples: Iterable[Sample], out, columns: tuple[str, ...] =
     return n
 
 
+READING_WORDS = {"t_s": "time", "accel_g": "accelerometer", "gyro_dps": "gyroscope", "mag_ut": "magnetometer",
+                 "pressure_pa": "pressure", "temperature_c": "temperature"}
+"""What people call each `SampleArrays` field, for the offline commands' messages."""
+
+
+def usable_rows(arrays: SampleArrays, name: str) -> np.ndarray:
+    """(N,) bool: the rows whose `name` reading is there and a finite number, i.e. one a command can use
+    (an empty, `nan`, text or infinite cell is none)."""
+    values = getattr(arrays, name)
+    finite = np.isfinite(values) if values.ndim == 1 else np.isfinite(values).all(axis=1)
+    return arrays.present[name] & finite
+
+
+def readings_problem(path: str | Path, source: SampleArrays | list[Sample], needed: tuple[str, ...],
+                     any_of: bool = False) -> str | None:
+    """None when `source` has usable readings of every field in `needed` (of at least one, with `any_of`),
+    else the offline commands' one-line exit-2 message naming the file and what is missing.
+
+    Both readers' outputs give the same answer: `source` is `SampleArrays` or the `Sample` list of
+    `load_samples`, which mean the same readings.
+    """
+    arrays = source if isinstance(source, SampleArrays) else SampleArrays.from_samples(source)
+    n = len(arrays)
+    usable = {name: int(np.count_nonzero(usable_rows(arrays, name))) for name in needed}
+    missing = [name for name in needed if not usable[name]]
+    if not missing or (any_of and len(missing) < len(needed)):
+        return None
+    if not any_of:
+        missing = missing[:1]
+    # a reading that is there but not a number is worth saying: the file has the column, not the values
+    bad = int(np.count_nonzero(np.any([arrays.present[name] for name in missing], axis=0))) if n else 0
+    detail = f", {bad} with a value that is not a finite number" if bad else ""
+    return f"{path}: no {word_list([READING_WORDS[name] for name in missing], 'or')} readings ({n} samples{detail})"
+
+
+def word_list(words: list[str], conjunction: str) -> str:
+    """"a", "a or b", "a, b or c": words joined for a sentence."""
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + f" {conjunction} " + words[-1]
+
+
 def load_samples_or_reason(path: str | Path) -> tuple[list[Sample], None] | tuple[None, str]:
     """(samples, None), or (None, a one-line reason naming the file): the offline commands' exit-2 message."""
     try:

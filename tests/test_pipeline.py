@@ -8,6 +8,7 @@ from firmware_protocol.errors import DecodeError
 from studio.pipeline import CHART_COLUMNS, Command, Listener, Pipeline, PipelineParams
 from studio.samples import BoardInfo, Sample
 from studio.transports.base import TransportClosed, TransportError, TransportInfo
+from tests.waiting import wait_until
 
 
 class ScriptedDevice:
@@ -49,13 +50,8 @@ def _samples(n, t0=0.0):
             for i in range(n)]
 
 
-def _wait(predicate, timeout_s=5.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
+def _wait(predicate, timeout_s: float = 5.0) -> bool:
+    return wait_until(predicate, timeout_s)
 
 
 def test_samples_reach_the_snapshot_with_orientation_and_chart():

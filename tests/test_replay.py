@@ -11,6 +11,7 @@ from studio.pipeline import Command, Pipeline
 from studio.recording import RecordingWriter
 from studio.samples import Sample
 from studio.transports.sim import SimTransport
+from tests.waiting import wait_until
 
 
 def _record(path, seconds=6.0, dialect="native"):
@@ -30,13 +31,8 @@ def _record(path, seconds=6.0, dialect="native"):
     return live
 
 
-def _wait(predicate, timeout_s=15.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return False
+def _wait(predicate, timeout_s: float = 15.0) -> bool:
+    return wait_until(predicate, timeout_s)
 
 
 @pytest.mark.parametrize("dialect", ["native", "nxp", "motioncal"])

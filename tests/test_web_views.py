@@ -180,15 +180,20 @@ def test_serving_the_lan_is_explicit_and_warns(port):
     proc = subprocess.Popen([sys.executable, "-m", "studio", "run", "--no-browser", "--host", "0.0.0.0",
                              "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        line = ""
+        lines = []
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not line.startswith("Studio running"):
-            line = proc.stdout.readline()
-        assert line.startswith("Studio running at http://0.0.0.0:")
+        while time.monotonic() < deadline and not (lines and lines[-1].startswith("Studio running")):
+            lines.append(proc.stdout.readline())
+        assert lines[-1].startswith(f"Studio running at http://0.0.0.0:{port}/?token=")
+        control = next(line for line in lines if line.startswith("Control link: "))
+        viewer = next(line for line in lines if line.startswith("Viewer link (read-only): "))
+        assert f":{port}/?token=" in control and f":{port}/?token=" in viewer
+        assert control.split("token=")[1] != viewer.split("token=")[1]
     finally:
         proc.terminate()
         _, err = proc.communicate(timeout=20)
-    assert "WARNING" in err and f":{port}/" in err and "network" in err
+    assert "WARNING" in err and "network" in err and "control link" in err
+    assert proc.returncode == 0
 
 
 def test_two_boards_side_by_side_then_aligned_and_overlaid(port, tmp_path, page):

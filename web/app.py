@@ -16,19 +16,32 @@ from typing import Callable
 import viser
 
 from studio.pipeline import Pipeline, StudioSnapshot
+from studio.wording import reason
+from web.access import VIEWER, AccessPolicy
 from web.charts import AnglesChart, RateChart, SensorChart
 from web.evaluate import EvaluateTab
+from web.gate import Gate
 from web.magsphere import MagSphereView
 from web.models import ModelError, load_user_model
 from web.multiboard import BoardsModel, BoardsTab
-from web.panel import Panel, TabState
+from web.panel import Panel, TabState, ViewerPanel
 from web.pose import PoseView, board_to_enu
+from web.status import notice_colour, status_html
 
 log = logging.getLogger(__name__)
 
 
+MAX_BOARDS = 8
+"""Boards shown at once, the first included: each costs a reader thread and about 9 MB."""
+
+
 class PortBusyError(RuntimeError):
     """The port asked for is taken (viser would silently move to the next one)."""
+
+
+def probe_host(host: str) -> str:
+    """Where this machine reaches a server bound to `host` (a wildcard means loopback)."""
+    return {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}.get(host, host)
 
 
 def _default_ports() -> list[str]:
@@ -40,27 +53,39 @@ def _default_ports() -> list[str]:
 class TabView(TabState):
     """Everything one browser tab shows."""
 
-    def __init__(self, client: viser.ClientHandle, pipeline: Pipeline, app: "StudioApp") -> None:
+    def __init__(self, client: viser.ClientHandle, pipeline: Pipeline, app: "StudioApp",
+                 read_only: bool = False) -> None:
         self.client = client
         self.app = app
+        self.read_only = read_only
+        """A viewer's tab (the LAN viewer link): everything is shown, nothing can be pressed."""
         self.pose = PoseView(client.scene)
         self.ghost_names: list[str] = []
         self.boards_tab: BoardsTab | None = None
+        self.notices_seen = max((n.id for n in pipeline.snapshot().notices), default=0)
+        """The newest pipeline notice this tab has shown (older ones predate the tab)."""
+        self.refresh_error: str | None = None
+        """Why this tab's last refresh failed, shown in its status line until one succeeds."""
+        self.panel = None
+        self.viewer_panel = None
+        self.angles = None
+        self.sensors = []
+        self.rate_chart = None
+        self.evaluate = None
         if app.demo:
             self.readout = client.gui.add_html("")
-            self.panel = None
-            self.angles = None
-            self.sensors = []
-            self.rate_chart = None
-            self.evaluate = None
         else:
             self.readout = None
-            self.panel = Panel(client.gui, pipeline, self, app.list_ports)
+            if read_only:
+                self.viewer_panel = ViewerPanel(client.gui)
+            else:
+                self.panel = Panel(client.gui, pipeline, self, app.list_ports)
             with client.gui.add_folder("Charts", expand_by_default=True):
                 self.angles = AnglesChart(client.gui)
                 self.sensors = [SensorChart(client.gui, s) for s in ("accel", "gyro", "mag")]
                 self.rate_chart = RateChart(client.gui)
-            self.evaluate = EvaluateTab(client.gui, pipeline)
+            if not read_only:
+                self.evaluate = EvaluateTab(client.gui, pipeline)
         if app.demo:  # the board fills the view; north points away from the viewer
             client.camera.position = (0.0, -1.3, 0.8)
             client.camera.look_at = (0.0, 0.0, 0.0)
@@ -91,13 +116,22 @@ class TabView(TabState):
         if filename is None or data is None:
             self.pose.set_model(None)
             return
+        refused = self.app.gate.refused_upload(self.client.client_id, filename)
+        if refused is not None:
+            limit_mb = self.app.gate.max_upload_bytes / 2**20
+            self.client.add_notification("Model not loaded", f"{filename} is {refused / 2**20:.1f} MB; "
+                                         f"the limit is {limit_mb:.0f} MB.", color="red", auto_close_seconds=10.0)
+            return
         try:
             self.pose.set_model(load_user_model(filename, data))
         except (ModelError, UnicodeDecodeError) as exc:
             self.client.add_notification("Cannot load that model", str(exc), color="red", auto_close_seconds=8.0)
 
     def add_board(self, url: str) -> None:
-        self.app.add_board(url)
+        try:
+            self.app.add_board(url)
+        except ValueError as exc:
+            self.client.add_notification("Board not added", str(exc), color="red", auto_close_seconds=8.0)
 
     def _boards(self) -> BoardsTab | None:
         if self.boards_tab is None and self.app.boards.extra and not self.app.demo:
@@ -135,19 +169,35 @@ class TabView(TabState):
             chart.update(snap.chart)
 
     def refresh_panel(self, snap: StudioSnapshot) -> None:
+        status = status_html(snap, self.refresh_error or self.app.display_error)
         if self.panel is not None:
-            self.panel.update(snap)
-            self.rate_chart.update(snap.host_t_s, snap.rate_hz, snap.errors_total)
+            self.panel.update(snap, status)
             self.evaluate.refresh()
+        if self.viewer_panel is not None:
+            self.viewer_panel.update(snap, status)
+        if self.rate_chart is not None:
+            self.rate_chart.update(snap.host_t_s, snap.rate_hz, snap.errors_total)
         if self.readout is not None:
-            self.readout.content = demo_readout(snap)
+            self.readout.content = demo_readout(snap, status)
+        self.show_notices(snap)
+
+    def show_notices(self, snap: StudioSnapshot) -> None:
+        """Each pipeline notice newer than this tab has seen, once, as a notification (plain text)."""
+        for notice in snap.notices:
+            if notice.id <= self.notices_seen:
+                continue
+            self.notices_seen = notice.id
+            if self.read_only and notice.level == "info":
+                continue
+            self.client.add_notification(notice.level.capitalize(), notice.text, color=notice_colour(notice.level),
+                                         auto_close_seconds=None if notice.level == "error" else 8.0)
 
 
-def demo_readout(snap: StudioSnapshot) -> str:
-    """The kiosk view's big yaw/pitch/roll numbers."""
+def demo_readout(snap: StudioSnapshot, status: str) -> str:
+    """The kiosk view's big yaw/pitch/roll numbers (`status`: the status line's HTML, shown until a pose exists)."""
     o = snap.orientations.get(snap.algorithm)
     if o is None:
-        body = f"<div style='font-size:20px;color:#868e96'>{snap.status}</div>"
+        body = f"<div style='font-size:20px'>{status}</div>"
     else:
         cells = "".join(
             f"<div style='text-align:center'><div style='font-size:16px;color:#868e96'>{name}</div>"
@@ -174,6 +224,12 @@ class StudioApp:
             self.server.stop()
             raise PortBusyError(f"port {port} on {host} is already in use; choose another with --port")
         self.host, self.port = host, actual
+        self.policy = AccessPolicy.for_host(host, actual)
+        try:
+            self.gate = Gate(self.server, self.policy, probe_host(host))
+        except Exception:
+            self.server.stop()
+            raise
         self.server.gui.configure_theme(control_width="large" if demo else "medium", show_share_button=False,
                                         dark_mode=demo)
         self.server.scene.set_up_direction("+z")
@@ -185,10 +241,16 @@ class StudioApp:
         self._tabs: dict[int, TabView] = {}
         self._tabs_lock = threading.Lock()
         self.refreshes = 0
+        self.display_error: str | None = None
+        """Set when the refresh loop itself failed; every tab's status line says so in red."""
+        self._logged_errors: set[str] = set()
 
         @self.server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
-            tab = TabView(client, pipeline, self)
+            role = self.gate.role(client.client_id)
+            if role is None:
+                return  # refused by the gate (it closes the connection); never given a panel
+            tab = TabView(client, pipeline, self, read_only=role == VIEWER)
             with self._tabs_lock:
                 self._tabs[client.client_id] = tab
 
@@ -199,7 +261,12 @@ class StudioApp:
 
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.port}/"
+        """The URL to open: on a LAN it carries the control token."""
+        return self.policy.url(self.host)
+
+    def lan_urls(self, address: str) -> tuple[str, str]:
+        """The control and the read-only viewer URLs at `address` (this machine's LAN address)."""
+        return self.policy.url(address), self.policy.url(address, VIEWER)
 
     @property
     def tabs(self) -> list[TabView]:
@@ -207,7 +274,15 @@ class StudioApp:
             return list(self._tabs.values())
 
     def add_board(self, url: str) -> Pipeline:
-        """Connects one more board (its own pipeline), shown beside the primary one."""
+        """Connects one more board (its own pipeline), shown beside the primary one.
+
+        ValueError when MAX_BOARDS are shown already or `url` is one of them.
+        """
+        pipelines = [self.pipeline, *self.boards.extra]
+        if len(pipelines) >= MAX_BOARDS:
+            raise ValueError(f"{MAX_BOARDS} boards are shown already; that is the limit")
+        if url in {p.snapshot().device_url for p in pipelines}:
+            raise ValueError(f"{url} is shown already")
         pipe = Pipeline(self.pipeline.params, algorithm=self.pipeline.snapshot().algorithm,
                         frame=self.pipeline.snapshot().frame, opener=self.pipeline.opener)
         pipe.start(url)
@@ -235,30 +310,69 @@ class StudioApp:
                     tab.refresh_charts(snap)
                 if "panel" in parts:
                     tab.refresh_panel(snap)
-            except Exception:  # a tab closing mid-update must not stop the others
-                log.debug("refresh of a tab failed", exc_info=True)
+                    tab.refresh_error = None
+            except Exception as exc:  # one tab's failure must not stop the others
+                if tab.client.client_id not in set(self.server.get_clients()):
+                    continue  # it closed mid-update: nothing to report
+                tab.refresh_error = f"the display of this tab failed: {reason(exc, expected=())}"
+                self._log_once(tab.refresh_error)
         self.refreshes += 1
+
+    def _log_once(self, message: str) -> None:
+        """Logs a refresh failure with its traceback the first time it happens (it may repeat at 60 Hz)."""
+        if message not in self._logged_errors:
+            self._logged_errors.add(message)
+            log.warning("%s", message, exc_info=True)
 
     def serve(self, duration_s: float | None = None, stop: threading.Event | None = None) -> None:
         """Refreshes until `stop()` or the `stop` event (or for `duration_s`)."""
         start = time.monotonic()
         due = {name: start for name in self.periods_s}
-        while not self._stop.is_set() and not (stop is not None and stop.is_set()):
-            now = time.monotonic()
-            if duration_s is not None and now - start >= duration_s:
-                break
-            parts = {name for name, t in due.items() if now >= t}
-            if parts:
-                self.refresh(parts)
-                for name in parts:
-                    due[name] = now + self.periods_s[name]
-            (stop or self._stop).wait(max(0.0, min(due.values()) - time.monotonic()))
+        try:
+            while not self._stop.is_set() and not (stop is not None and stop.is_set()):
+                now = time.monotonic()
+                if duration_s is not None and now - start >= duration_s:
+                    break
+                parts = {name for name, t in due.items() if now >= t}
+                if parts:
+                    self.refresh(parts)
+                    for name in parts:
+                        due[name] = now + self.periods_s[name]
+                (stop or self._stop).wait(max(0.0, min(due.values()) - time.monotonic()))
+        except Exception as exc:
+            # The page must not keep saying "streaming" over a pose nobody updates any more.
+            self.display_error = f"the studio's display loop stopped: {reason(exc, expected=())}; restart the studio"
+            log.exception("the refresh loop failed")
+            self._tell_every_tab()
+            # Stay up, so the red line stays on screen until the user stops the studio; then report it.
+            (stop or self._stop).wait()
+            raise
+
+    def _tell_every_tab(self) -> None:
+        snap = self.pipeline.snapshot()
+        for tab in self.tabs:
+            try:
+                tab.refresh_panel(snap)
+                tab.client.flush()
+            except Exception:
+                pass  # the loop is already failing; this is a last word, not a second error
 
     def stop(self) -> None:
         self._stop.set()
 
-    def close(self) -> None:
+    @property
+    def pipelines(self) -> list[Pipeline]:
+        return [self.pipeline, *self.boards.extra]
+
+    def close(self, timeout_s: float = 2.5) -> bool:
+        """Stops every board's pipeline and the server against one deadline; True if everything stopped.
+
+        Every pipeline is asked first, then the server stops while they wind down, then each is joined
+        until the deadline: the wait is the slowest one's, not the sum.
+        """
+        deadline = time.monotonic() + timeout_s
         self._stop.set()
-        for pipe in self.boards.extra:
-            pipe.stop()
+        for pipe in self.pipelines:
+            pipe.request_stop()
         self.server.stop()
+        return all([pipe.join(deadline) for pipe in self.pipelines])

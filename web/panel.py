@@ -59,7 +59,7 @@ class Panel:
         self.pipeline = pipeline
         self.view = view
         self._list_ports = list_ports
-        self.status = gui.add_markdown("**Status:** starting…")
+        self.status = gui.add_html("<b>Status:</b> starting…")
         tabs = gui.add_tab_group()
         with tabs.add_tab("Device", icon=viser.Icon.CPU):
             self.ports = gui.add_dropdown("Port", options=tuple(list_ports()) or ("sim://",))
@@ -72,20 +72,20 @@ class Panel:
             self.dialect = gui.add_text("Dialect", initial_value="", disabled=True)
             self.board = gui.add_text("Board", initial_value="", disabled=True)
             self.rate = gui.add_number("Rate [Hz]", initial_value=0.0, disabled=True, step=0.1)
-            self.link = gui.add_markdown("")
+            self.link = gui.add_html("")
         with tabs.add_tab("Fusion", icon=viser.Icon.COMPASS):
             snap = pipeline.snapshot()
             self.algorithm = gui.add_dropdown("Algorithm", options=tuple(fusion.ALGORITHMS) + (BOARD_FUSION,),
                                               initial_value=snap.algorithm,
                                               hint=f"'{BOARD_FUSION}' is the board's own on-board fusion, when it sends one")
             self.frame = gui.add_dropdown("Frame", options=fusion.FRAMES, initial_value=snap.frame)
-            self.angles = gui.add_markdown("")
+            self.angles = gui.add_html("")
             with gui.add_folder("Compare with", expand_by_default=False):
                 self.compare = {name: gui.add_checkbox(name, initial_value=False)
                                 for name in (*fusion.ALGORITHMS, BOARD_FUSION) if name != "altitude"}
             align = gui.add_button("Align with display", icon=viser.Icon.ARROW_UP)
             unalign = gui.add_button("Reset alignment")
-            self.extras = gui.add_markdown("")
+            self.extras = gui.add_html("")
         with tabs.add_tab("Mag cal", icon=viser.Icon.MAGNET):
             start = gui.add_button("Start / restart", icon=viser.Icon.PLAYER_PLAY, color="teal")
             reset = gui.add_button("Reset (raw data)", icon=viser.Icon.TRASH)
@@ -96,7 +96,7 @@ class Panel:
             save = gui.add_button("Save for this board", icon=viser.Icon.DEVICE_FLOPPY,
                                   hint="store it; it is loaded again whenever this board connects")
             send = gui.add_button("Send to board", icon=viser.Icon.UPLOAD)
-            self.send_status = gui.add_markdown("")
+            self.send_status = gui.add_html("")
         with tabs.add_tab("Accel/gyro", icon=viser.Icon.CUBE):
             accel_start = gui.add_button("Start 12-position capture", icon=viser.Icon.PLAYER_PLAY)
             accel_skip = gui.add_button("Skip this pose")
@@ -104,10 +104,10 @@ class Panel:
             board_capture = gui.add_button("NXP board: capture this pose on the board (PAnn)",
                                            hint="the board averages 2 s itself and reports its result (type 8)")
             self.accel_progress = gui.add_progress_bar(0.0)
-            self.accel_text = gui.add_markdown("")
+            self.accel_text = gui.add_html("")
             gyro_start = gui.add_button("Measure gyro offset (keep still)", icon=viser.Icon.PLAYER_PLAY)
             gyro_accept = gui.add_button("Accept gyro offset", icon=viser.Icon.CHECK)
-            self.gyro_text = gui.add_markdown("")
+            self.gyro_text = gui.add_html("")
         with tabs.add_tab("Record", icon=viser.Icon.PLAYER_RECORD):
             self.record_name = gui.add_text("File name", initial_value="")
             self.record_note = gui.add_text("Notes", initial_value="")
@@ -115,9 +115,9 @@ class Panel:
             record_stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP)
             self.marker = gui.add_text("Marker", initial_value="")
             add_marker = gui.add_button("Add marker")
-            self.record_status = gui.add_markdown("")
+            self.record_status = gui.add_html("")
         with tabs.add_tab("Replay", icon=viser.Icon.PLAYER_PLAY):
-            self.replay_info = gui.add_markdown("not replaying a recording (see `studio replay FILE`)")
+            self.replay_info = gui.add_html("not replaying a recording (see <code>studio replay FILE</code>)")
             self.replay_toggle = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE, disabled=True)
             self.replay_speed = gui.add_dropdown("Speed", options=REPLAY_SPEEDS, initial_value="1", disabled=True)
             self.replay_position = gui.add_slider("Position", min=0.0, max=1.0, step=0.001, initial_value=0.0,
@@ -210,11 +210,9 @@ class Panel:
             f = upload.value
             self.view.load_model(f.name, f.content, event.client)
 
-    def update(self, snap: StudioSnapshot) -> None:
-        status = snap.status
-        if snap.last_error:
-            status += f" · last error: {snap.last_error}"
-        self.status.content = f"**Status:** {status}"
+    def update(self, snap: StudioSnapshot, status_html: str) -> None:
+        """Shows `snap`; `status_html` is the tab's status line (web.status), already escaped."""
+        self.status.content = status_html
         self.device.value = snap.device_url or ""
         self.dialect.value = snap.dialect or ""
         if snap.board is not None:
@@ -222,36 +220,20 @@ class Panel:
             self.board.value = " ".join(x for x in (b.name, b.firmware, b.frame or "") if x)
         self.rate.value = round(snap.rate_hz, 1)
         link = snap.link
-        self.link.content = (f"{link.get('bytes_per_s', 0) / 1e3:.1f} kB/s · {link.get('messages_per_s', 0):.0f} msg/s · "
-                             f"errors {link.get('errors', 0)} · reconnects {link.get('reconnects', 0)} · "
-                             f"period jitter {link.get('period_std_ms', 0):.2f} ms (max {link.get('period_max_ms', 0):.1f})"
-                             + (f" · seq gaps {link['seq_gaps']}" if "seq_gaps" in link else ""))
+        self.link.content = link_html(link)
         self.view.algorithm_seen, self.view.frame_seen = snap.algorithm, snap.frame
         if self.algorithm.value != snap.algorithm:
             self.algorithm.value = snap.algorithm
         if self.frame.value != snap.frame:
             self.frame.value = snap.frame
-        o = snap.orientations.get(snap.algorithm)
-        if o is not None:
-            self.angles.content = (f"roll **{o.roll_deg:.1f}°** · pitch **{o.pitch_deg:.1f}°** · "
-                                   f"yaw **{o.yaw_deg:.1f}°** · compass **{o.compass_deg:.1f}°**")
-            extras = []
-            if "gyro_offset_dps" in o.extras:
-                extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"]) + " °/s")
-            for flag in ("accel_rejected", "mag_rejected", "at_rest"):
-                if o.extras.get(flag):
-                    extras.append(flag.replace("_", " "))
-            go = o.extras.get("android_get_orientation_deg")
-            if go:
-                extras.append("getOrientation: " + ", ".join(f"{k} {v:.1f}°" for k, v in go.items()))
-            self.extras.content = " · ".join(extras)
+        self.angles.content, self.extras.content = angles_html(snap)
         cal = snap.calibration
         self.coverage.value = float(cal.progress.coverage_pct)
         self.quality.content = quality_html(cal)
-        self.send_status.content = f"Send: {cal.send.message}" if cal.send.state != "idle" else ""
+        self.send_status.content = f"Send: {_esc(cal.send.message)}" if cal.send.state != "idle" else ""
         kalman = next((o for o in snap.orientations.values() if "gyro_offset_dps" in o.extras), None)
         self._update_accel(cal, kalman.extras["gyro_offset_dps"] if kalman is not None else None)
-        self.record_status.content = f"recording to `{snap.recording}`" if snap.recording else "not recording"
+        self.record_status.content = recording_html(snap)
         self._update_replay(snap)
 
     def _update_replay(self, snap: StudioSnapshot) -> None:
@@ -263,7 +245,7 @@ class Panel:
         self._replay_paused = bool(r["paused"])
         self.replay_toggle.label = "Play" if r["paused"] else "Pause"
         self.replay_info.content = (f"{r['position_s']:.1f} / {r['duration_s']:.1f} s"
-                                    + (" · paused" if r["paused"] else ""))
+                                    + (" · paused" if r["paused"] else ""))  # numbers only: no escaping needed
         self._replay_shown_position = round(float(r["fraction"]), 3)
         self.replay_position.value = self._replay_shown_position
 
@@ -275,22 +257,83 @@ class Panel:
         else:
             done = sum(g.captured)
             fit = f" · fit {g.fit.model}-element, {g.fit.residual_mg:.2f} mg" if g.fit and g.fit.accepted else ""
-            self.accel_text.content = f"**{done}/12 poses** · {g.phase.value}: {g.message}{fit}"
+            self.accel_text.content = f"<b>{done}/12 poses</b> · {_esc(g.phase.value)}: {_esc(g.message)}{fit}"
             self.accel_progress.value = 100.0 * g.progress
         board = cal.board_accel_cal
         if board is not None:
             offset = ", ".join(f"{1000 * v:.1f}" for v in board.get("offset_g", ()))
             where = f"pose {board['location']}" if board.get("measured") else "at reset"
-            self.accel_text.content += f"  \nNXP board's own result ({where}): offset {offset} mg"
+            self.accel_text.content += f"<br>NXP board's own result ({_esc(where)}): offset {_esc(offset)} mg"
         if cal.gyro_measuring:
             measured = cal.gyro_measured
             text = (f"measured {', '.join(f'{v:.3f}' for v in measured.offset_dps)} °/s" if measured
-                    else f"{cal.gyro_reason} ({100 * cal.gyro_progress:.0f} %)")
+                    else f"{_esc(cal.gyro_reason)} ({100 * cal.gyro_progress:.0f} %)")
         else:
             text = "in use: " + (", ".join(f"{v:.3f}" for v in cal.gyro.offset_dps) + " °/s" if cal.gyro else "none")
         if kalman_offset_dps is not None:
             text += " · Kalman run-time estimate " + ", ".join(f"{v:.3f}" for v in kalman_offset_dps) + " °/s"
         self.gyro_text.content = f"Gyro offset: {text}"
+
+
+def _esc(text) -> str:
+    """Board-, page- and exception-originated text as HTML text, never markup."""
+    return html.escape(str(text))
+
+
+def link_html(link) -> str:
+    """Link statistics (numbers only)."""
+    return (f"{link.get('bytes_per_s', 0) / 1e3:.1f} kB/s · {link.get('messages_per_s', 0):.0f} msg/s · "
+            f"errors {int(link.get('errors', 0))} · reconnects {int(link.get('reconnects', 0))} · "
+            f"period jitter {link.get('period_std_ms', 0):.2f} ms (max {link.get('period_max_ms', 0):.1f})"
+            + (f" · seq gaps {int(link['seq_gaps'])}" if "seq_gaps" in link else ""))
+
+
+def angles_html(snap: StudioSnapshot) -> tuple[str, str]:
+    """(angles, extras) of the selected algorithm as HTML; empty strings before it has an orientation."""
+    o = snap.orientations.get(snap.algorithm)
+    if o is None:
+        return "", ""
+    angles = (f"roll <b>{o.roll_deg:.1f}°</b> · pitch <b>{o.pitch_deg:.1f}°</b> · "
+              f"yaw <b>{o.yaw_deg:.1f}°</b> · compass <b>{o.compass_deg:.1f}°</b>")
+    extras = []
+    if "gyro_offset_dps" in o.extras:
+        extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"]) + " °/s")
+    for flag in ("accel_rejected", "mag_rejected", "at_rest"):
+        if o.extras.get(flag):
+            extras.append(flag.replace("_", " "))
+    go = o.extras.get("android_get_orientation_deg")
+    if go:
+        extras.append("getOrientation: " + ", ".join(f"{_esc(k)} {v:.1f}°" for k, v in go.items()))
+    return angles, " · ".join(extras)
+
+
+def recording_html(snap: StudioSnapshot) -> str:
+    return f"recording to <code>{_esc(snap.recording)}</code>" if snap.recording else "not recording"
+
+
+class ViewerPanel:
+    """The read-only panel of a viewer's tab (the LAN viewer link): status, angles, calibration, link; no controls."""
+
+    def __init__(self, gui) -> None:
+        self.status = gui.add_html("<b>Status:</b> starting…")
+        gui.add_html("<i>Read-only view: open the control link to change anything.</i>")
+        self.device = gui.add_html("")
+        self.angles = gui.add_html("")
+        self.quality = gui.add_html("")
+        self.link = gui.add_html("")
+        self.recording = gui.add_html("")
+
+    def update(self, snap: StudioSnapshot, status_html: str) -> None:
+        self.status.content = status_html
+        board = snap.board
+        name = " ".join(x for x in (board.name, board.firmware, board.frame or "") if x) if board else ""
+        self.device.content = (f"<code>{_esc(snap.device_url or '')}</code> · {_esc(snap.dialect or '')} · "
+                               f"{_esc(name)} · {snap.rate_hz:.1f} Hz")
+        angles, extras = angles_html(snap)
+        self.angles.content = angles + (f"<br>{extras}" if extras else "")
+        self.quality.content = quality_html(snap.calibration)
+        self.link.content = link_html(snap.link)
+        self.recording.content = recording_html(snap)
 
 
 class TabState:

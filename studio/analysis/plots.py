@@ -48,6 +48,8 @@ def _draw_allan(ax: Any, ev: BoardEvaluation, sensor: str) -> None:
     noise = ev.sensors[sensor]
     unit = UNIT_LABEL[SENSOR_UNITS[sensor]]
     names = AXES if len(noise.axes) == 3 else ("",)
+    if not any(len(a.taus_s) and np.isfinite(a.adev).any() for a in noise.axes):
+        _say(ax, f"too few {sensor} readings for an Allan deviation")
     for name, colour, a in zip(names, AXIS_COLOURS, noise.axes):
         if len(a.taus_s) == 0:
             continue
@@ -62,13 +64,32 @@ def _draw_allan(ax: Any, ev: BoardEvaluation, sensor: str) -> None:
     ax.set_xlabel("τ (s)")
     ax.set_ylabel(f"σ(τ) ({unit})")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax)
+
+
+def _say(ax: Any, sentence: str) -> None:
+    """A sentence in the middle of a panel that has nothing to draw, so the sheet says why it is empty."""
+    ax.text(0.5, 0.5, sentence, ha="center", va="center", transform=ax.transAxes)
+
+
+def _legend(ax: Any) -> None:
+    """A legend when the panel drew labelled lines (matplotlib warns on an empty one)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
 
 
 def _log_binned(f: np.ndarray, p: np.ndarray, bins: int = 120) -> tuple[np.ndarray, np.ndarray]:
-    """The PSD averaged in log-spaced frequency bins: the plot then shows the level, not the χ² scatter."""
-    edges = np.logspace(np.log10(f[0]), np.log10(f[-1]) + 1e-9, bins + 1)
-    which = np.searchsorted(edges, f, side="right") - 1
+    """The PSD averaged in log-spaced frequency bins: the plot then shows the level, not the χ² scatter.
+
+    Only positive, finite frequencies with finite values are binned (none: two empty arrays).
+    """
+    keep = np.isfinite(f) & (f > 0) & np.isfinite(p)
+    f, p = f[keep], p[keep]
+    if not len(f):
+        return f, p
+    edges = np.logspace(np.log10(f.min()), np.log10(f.max()), bins + 1)
+    # 10**log10(f) can round to either side of f: the lowest and highest frequency belong to the end bins
+    which = np.clip(np.searchsorted(edges, f, side="right") - 1, 0, bins - 1)
     counts = np.bincount(which, minlength=bins)[:bins]
     sums = np.bincount(which, weights=p, minlength=bins)[:bins]
     fsum = np.bincount(which, weights=f, minlength=bins)[:bins]
@@ -80,14 +101,20 @@ def _draw_psd(ax: Any, ev: BoardEvaluation, sensor: str) -> None:
     noise = ev.sensors[sensor]
     label, scale = DENSITY_LABEL[sensor]
     names = AXES if len(noise.axes) == 3 else ("",)
+    drawn = 0
     for name, colour, a in zip(names, AXIS_COLOURS, noise.axes):
         f, p = a.psd_freqs_hz, a.psd
         if len(f) < 2:
             continue
         fb, pb = _log_binned(f[1:], p[1:])
+        if not len(fb):
+            continue
         ax.loglog(fb, np.sqrt(pb) * scale, color=colour, lw=0.9, label=name or sensor)
+        drawn += 1
         if math.isfinite(a.noise_density):
             ax.axhline(a.noise_density * scale, color=colour, ls="--", lw=0.8)
+    if not drawn:
+        _say(ax, f"too few {sensor} readings for a spectrum")
     for c in ev.checks:
         if c.key.startswith(f"{sensor}.noise_density"):
             ax.axhline(c.limit, color="k", lw=1.2, label=f"datasheet {c.limit:g}")
@@ -95,13 +122,15 @@ def _draw_psd(ax: Any, ev: BoardEvaluation, sensor: str) -> None:
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(label)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax)
 
 
 def _draw_series(ax: Any, arrays: SessionArrays, sensor: str) -> None:
     rows = arrays.sensor_rows(sensor)
     t = arrays.t_s[rows]
     v = arrays.sensor_values(sensor)[rows]
+    if not len(v):
+        _say(ax, f"no {sensor} readings")
     if not np.isfinite(t).any():
         t = np.arange(len(v), dtype=float)
     step = max(1, len(t) // 4000)  # a still recording plotted at ~4000 points looks the same and renders fast
@@ -109,21 +138,25 @@ def _draw_series(ax: Any, arrays: SessionArrays, sensor: str) -> None:
     names = AXES if v2.shape[1] == 3 else ("",)
     for i, (name, colour) in enumerate(zip(names, AXIS_COLOURS)):
         col = v2[::step, i]
+        if not np.isfinite(col).any():
+            continue
         ax.plot(t[::step], col - np.nanmean(col), color=colour, lw=0.5, label=name or sensor)
     ax.set_title(f"{sensor}: readings minus their mean", fontsize=9)
     ax.set_xlabel("board time (s)")
     ax.set_ylabel(UNIT_LABEL[SENSOR_UNITS[sensor]])
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax)
 
 
 def _draw_histogram(ax: Any, ev: BoardEvaluation) -> None:
     h = ev.timing.histogram
-    if h.counts:
+    if any(h.counts):
         edges = np.asarray(h.edges_s) * 1e3
         ax.bar(edges[:-1], h.counts, width=np.diff(edges), align="edge", color="#555")
         ax.set_yscale("log")
         ax.set_ylim(bottom=0.7)
+    else:
+        _say(ax, "no sample periods to count (no board timestamps, or too few)")
     outside = f"; {h.below} shorter, {h.above} longer than shown" if h.below or h.above else ""
     ax.set_title(f"sample periods ({ev.timing.gaps} gaps{outside})", fontsize=9)
     ax.set_xlabel("period (ms)")

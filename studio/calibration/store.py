@@ -25,6 +25,7 @@ errors (values), not exceptions, by `load_*`.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
@@ -97,9 +98,13 @@ def save_section(board_key: str, section: str, value: dict[str, Any], store_dir:
     """Stores `value` as the section's current object; the previous one moves to the history.
 
     Other sections are kept as they are. An unreadable existing file is moved aside to `*.bad` rather
-    than overwritten silently. Raises OSError only when the directory cannot be written.
+    than overwritten silently. Raises OSError only when the directory cannot be written
+    (NotADirectoryError when the store path, or a folder above it, is a file).
     """
     path = board_file(board_key, store_dir)
+    if path.parent.exists() and not path.parent.is_dir():
+        # mkdir would say "File exists", which reads as if all were well; say what is wrong
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(path.parent))
     path.parent.mkdir(parents=True, exist_ok=True)
     doc, err = _read(path)
     if err is not None:

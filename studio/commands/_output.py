@@ -1,13 +1,73 @@
-"""An output file of an offline command, removed again when writing fails, so no half-written file is left."""
+"""Output files of the offline commands: checked before any work starts, removed again when writing fails."""
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
+
+STDOUT = "-"
+"""The output name that means standard output (where a command offers it) rather than a file."""
+
+
+def output_problem(path: str | Path | None) -> str | None:
+    """Why `path` cannot be written, in one line for people, or None when it can (or is None or "-").
+
+    Checked before a command reads its input, so a long decode or fit is never lost to a typo:
+    - a folder given as the output, a missing parent folder, a parent that is a file;
+    - an existing file that cannot be opened for writing (it is opened to append, so nothing is changed);
+    - a new file that cannot be created: it is created and removed again, since only the attempt tells a
+      read-only or virtual file system (or root's bypass of permission bits) from a writable one.
+    An existing device, pipe or socket (`/dev/stdout`, `/dev/null`, a FIFO) is asked with `os.access` only:
+    opening a FIFO and closing it again would tell its reader the stream has ended.
+    """
+    if path is None or str(path) == STDOUT:
+        return None
+    if not str(path):
+        return "an empty output file name"
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:  # e.g. a parent that is a file (ENOTDIR), a loop of symlinks
+        return f"cannot write {path}: {exc.strerror or exc}"
+    if st is not None:
+        if stat.S_ISDIR(st.st_mode):
+            return f"cannot write {path}: it is a folder; give a file name"
+        if not stat.S_ISREG(st.st_mode):
+            return None if os.access(p, os.W_OK) else f"cannot write {path}: permission denied"
+        return _attempt(path, p, os.O_WRONLY | os.O_APPEND, remove=False)
+    parent = p.parent
+    try:
+        parent_mode = parent.stat().st_mode
+    except FileNotFoundError:
+        return f"cannot write {path}: no folder {parent}"
+    except OSError as exc:
+        return f"cannot write {path}: {exc.strerror or exc}"
+    if not stat.S_ISDIR(parent_mode):
+        return f"cannot write {path}: {parent} is not a folder"
+    return _attempt(path, p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, remove=True)
+
+
+def _attempt(name: str | Path, p: Path, flags: int, remove: bool) -> str | None:
+    """Opens `p` with `flags` and closes it again (removing it with `remove`); the failure in one line."""
+    try:
+        fd = os.open(p, flags, 0o666)
+    except FileExistsError:
+        return None  # a dangling symlink (writing creates its target), or a file created meanwhile
+    except OSError as exc:
+        return f"cannot write {name}: {exc.strerror or exc}"
+    os.close(fd)
+    if remove:
+        p.unlink(missing_ok=True)
+    return None
 
 
 class OutputFile:
     """`with OutputFile(path) as f:` opens OUT for UTF-8 text (or bytes with `binary=True`); an exception
-    inside the block closes and deletes the file before it propagates.
+    inside the block (or while closing, as a full disk shows at the last flush) deletes the file before
+    it propagates.
 
     Only a regular file is deleted: OUT may be a device or a symlink (`/dev/full`, `/dev/stdout`),
     which must survive a failed write.
@@ -25,6 +85,14 @@ class OutputFile:
         return self._f
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self._f.close()
-        if exc_type is not None and self.path.is_file() and not self.path.is_symlink():
+        try:
+            self._f.close()
+        except BaseException:
+            self._remove()
+            raise
+        if exc_type is not None:
+            self._remove()
+
+    def _remove(self) -> None:
+        if self.path.is_file() and not self.path.is_symlink():
             self.path.unlink(missing_ok=True)

@@ -58,14 +58,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from studio.cli import fail
-    from studio.sources import load_samples_or_reason
+    from studio.sources import load_samples_or_reason, readings_problem
 
     samples, reason = load_samples_or_reason(args.input)
     if samples is None:
         return fail(reason)
-    with_accel = sum(1 for s in samples if s.accel_g is not None)
-    if with_accel == 0:
-        return fail(f"{args.input}: no accelerometer readings ({len(samples)} samples)")
+    problem = readings_problem(args.input, samples, ("accel_g",))
+    if problem:
+        return fail(problem)
 
     pose_params = PoseParams(
         accel_std_max_g=args.still_mg / 1000.0, min_pose_s=args.min_pose_s, rate_hz=args.rate_hz

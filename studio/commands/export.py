@@ -8,6 +8,7 @@ from pathlib import Path
 
 NAME = "export"
 HELP = "convert a recording (or raw byte file) to the studio CSV, the NXP Toolbox CSV or a rerun .rrd"
+OUTPUTS = ("output",)
 FORMATS = ("csv", "nxp-csv", "rrd")
 
 
@@ -96,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
                          "are the raw values")
         try:
             rows = _write(args.to, session, out_path, algorithms, frame, progress)
+        except BrokenPipeError:
+            raise  # the reader of stdout left (`| head`): main() ends quietly
         except OSError as e:
             return fail(f"cannot write {out_path}: {e}")
     for note in notes:

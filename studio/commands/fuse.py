@@ -10,6 +10,7 @@ import numpy as np
 
 NAME = "fuse"
 HELP = "offline fusion: run one algorithm over a CSV or recording and write orientation CSV"
+OUTPUTS = ("output",)
 
 ORIENTATION_COLUMNS = ("t_s", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "compass_deg")
 OFFSET_COLUMNS = ("gyro_offset_x_dps", "gyro_offset_y_dps", "gyro_offset_z_dps")
@@ -22,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algorithm", "-a", required=True,
                         help=f"{', '.join(ALGORITHMS)} (or NXP {', '.join(NXP_CODES.values())})")
     parser.add_argument("--frame", "-f", default="NED", help=f"{', '.join(FRAMES)} (default NED)")
-    parser.add_argument("-o", "--output", metavar="OUT.csv", help="output CSV (default: stdout)")
+    parser.add_argument("-o", "--output", metavar="OUT.csv", help="output CSV (default, or '-': stdout)")
 
 
 def samples_to_arrays(samples, nominal_dt_s: float = 0.01):
@@ -100,10 +101,11 @@ def result_table(t_in, res, est) -> tuple[tuple[str, ...], np.ndarray]:
 
 def run(args) -> int:
     from studio.cli import fail
-    from studio.commands._output import OutputFile
+    from studio.commands._output import STDOUT, OutputFile
     from studio.export.number_csv import write_table
+    from studio.export.session import SENSORS_NEEDED
     from studio.fusion import canonical_algorithm, canonical_frame, make_estimator
-    from studio.sources import SourceError, load_sample_arrays
+    from studio.sources import READING_WORDS, SourceError, load_sample_arrays, readings_problem, word_list
 
     try:
         algorithm = canonical_algorithm(args.algorithm)
@@ -118,11 +120,20 @@ def run(args) -> int:
         return fail(f"cannot read {args.input}: {type(e).__name__}: {e}")
     if not len(arrays):
         return fail(f"{args.input}: no samples")
+    # every row would come out empty: an input without what the algorithm reads is unusable, not a result
+    needed = SENSORS_NEEDED[algorithm]
+    problem = readings_problem(args.input, arrays, needed)
+    if problem:
+        return fail(f"{problem}; {algorithm} reads the {word_list([READING_WORDS[n] for n in needed], 'and')}")
+    if arrays.present["t_s"].any():  # times that are all text drop every row; no time at all is the nominal clock
+        problem = readings_problem(args.input, arrays, ("t_s",))
+        if problem:
+            return fail(problem)
     est = make_estimator(algorithm, frame)
     t_in, t, acc, gyr, mag, pres, temp = fusion_arrays(arrays)
     res = est.update_batch(t, acc, gyr, mag, pres, temp)
     header, table = result_table(t_in, res, est)
-    if args.output:
+    if args.output and args.output != STDOUT:
         try:
             with OutputFile(args.output, binary=True) as f:
                 write_table(f, header, table)

@@ -27,6 +27,7 @@ from studio.calibration.quality import quality_of
 
 NAME = "magcal"
 HELP = "offline magnetic calibration (hard and soft iron, NXP 4/7/10-element models)"
+OUTPUTS = ("motioncal_packet",)
 
 FIT_CALLS = 400
 """About how many refits an offline run does, whatever the file length (live runs refit every N samples)."""
@@ -91,14 +92,16 @@ def result_json(cal: MagCalibrator, model: str = "auto") -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from studio.cli import fail
-    from studio.sources import load_samples_or_reason
+    from studio.commands._output import OutputFile
+    from studio.sources import load_samples_or_reason, readings_problem
 
     samples, reason = load_samples_or_reason(args.input)
     if samples is None:
         return fail(reason)
+    problem = readings_problem(args.input, samples, ("mag_ut",))
+    if problem:
+        return fail(problem)
     n_mag = sum(1 for s in samples if s.mag_ut is not None)
-    if n_mag == 0:
-        return fail(f"{args.input}: no magnetometer readings ({len(samples)} samples)")
     cal = calibrate_samples(samples, args.model)
     out = result_json(cal, args.model)
     if args.json:
@@ -114,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
                 print(packet.hex())
             else:
                 try:
-                    with open(args.motioncal_packet, "wb") as f:
+                    with OutputFile(args.motioncal_packet, binary=True) as f:
                         f.write(packet)
                 except OSError as exc:
                     return fail(f"{args.motioncal_packet}: cannot write the packet ({exc.strerror or exc})")

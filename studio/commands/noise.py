@@ -19,6 +19,8 @@ from typing import Any
 
 NAME = "noise"
 HELP = "noise (PSD density, Allan deviation) and timing health of a still board, against its datasheet"
+OUTPUTS = ("plot",)
+PLOT_SUFFIXES = (".png", ".html", ".htm")
 
 
 def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,7 +62,7 @@ def evaluate_input(args: argparse.Namespace):
     """Loads INPUT and evaluates it; returns (evaluation, arrays, notes) or a one-line error string."""
     from studio.analysis.datasheets import parse_datasheet_items, part_figures
     from studio.analysis.session import SessionArrays, evaluate
-    from studio.sources import load_samples_or_reason
+    from studio.sources import load_samples_or_reason, readings_problem
 
     names = [n for item in args.part for n in item.split(",")]
     figures, notes, errors = part_figures(names)
@@ -77,6 +79,9 @@ def evaluate_input(args: argparse.Namespace):
         return reason
     if not samples:
         return f"{args.input}: no samples"
+    problem = readings_problem(args.input, samples, ("accel_g", "gyro_dps", "mag_ut", "pressure_pa"), any_of=True)
+    if problem:
+        return f"{problem}: nothing to analyse"
     arrays = SessionArrays.from_samples(samples).skip(args.skip_s)
     if len(arrays) == 0:
         return f"{args.input}: no samples left after --skip-s {args.skip_s:g}"
@@ -91,19 +96,29 @@ def write_plot(path: str, ev, arrays, title: str, notes: tuple[str, ...] = ()) -
     """Writes OUT.png (one sheet) or OUT.html (the report); returns an error string or None."""
     from studio.analysis.plots import PlotsUnavailable, summary_png
     from studio.analysis.report import render_html
+    from studio.commands._output import OutputFile
 
-    suffix = Path(path).suffix.lower()
+    problem = plot_path_problem(path)
+    if problem:
+        return problem
     try:
-        if suffix == ".png":
-            Path(path).write_bytes(summary_png(ev, arrays))
-        elif suffix in (".html", ".htm"):
-            Path(path).write_text(render_html(ev, arrays, title, notes=notes), encoding="utf-8")
+        if Path(path).suffix.lower() == ".png":
+            data = summary_png(ev, arrays)
         else:
-            return f"--plot {path}: the file must end in .png or .html"
+            data = render_html(ev, arrays, title, notes=notes).encode("utf-8")
+        with OutputFile(path, binary=True) as f:
+            f.write(data)
     except PlotsUnavailable as exc:
         return str(exc)
     except OSError as exc:
         return f"{path}: {exc.strerror or exc}"
+    return None
+
+
+def plot_path_problem(path: str) -> str | None:
+    """Why --plot PATH is not a plot file name (checked before the input is read), or None."""
+    if Path(path).suffix.lower() not in PLOT_SUFFIXES:
+        return f"--plot {path}: the file must end in .png or .html"
     return None
 
 
@@ -135,6 +150,8 @@ def _print_summary(ev, notes: list[str]) -> None:
 def run(args: argparse.Namespace) -> int:
     from studio.cli import fail
 
+    if args.plot and (problem := plot_path_problem(args.plot)):
+        return fail(problem)
     result = evaluate_input(args)
     if isinstance(result, str):
         return fail(result)

@@ -11,6 +11,7 @@ from studio.cli import fail
 
 NAME = "record"
 HELP = "Record the raw byte stream of a device to a studio recording (replays exactly; crash-safe)."
+OUTPUTS = ("output",)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -57,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     start = time.monotonic()
     last_status = ""
     try:
-        while not stop["now"] and (args.duration is None or time.monotonic() - start < args.duration):
+        while (not stop["now"] and recorder.error is None
+               and (args.duration is None or time.monotonic() - start < args.duration)):
             time.sleep(0.1)
             status = pipeline.snapshot().status
             if status != last_status:
@@ -66,6 +68,12 @@ def run(args: argparse.Namespace) -> int:
     finally:
         pipeline.stop()
     snap = pipeline.snapshot()
+    if recorder.error is not None:
+        # The recording stopped itself (a full disk, a failing write); what was flushed before is kept.
+        from studio.wording import reason, size_text
+
+        return fail(f"recording stopped: {reason(recorder.error)}; {size_text(recorder.writer.bytes_recorded)} "
+                    f"recorded so far are kept in {args.output}", 1)
     print(f"recorded {recorder.writer.bytes_recorded} bytes ({snap.samples_total} samples) to {args.output}",
           file=sys.stderr)
     return 0

@@ -9,6 +9,7 @@ from studio.cli import fail
 from studio.commands import run as run_command
 
 NAME = "replay"
+OUTPUTS = ("rerun",)
 HELP = "Replay a recording through the whole studio (decode, calibration, fusion, web view)."
 
 

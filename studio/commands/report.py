@@ -8,17 +8,20 @@ tables alone). Exit 0 when the page was written, 2 with a one-line error otherwi
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from studio.commands.noise import add_evaluation_arguments, evaluate_input
 
 NAME = "report"
 HELP = "write a self-contained HTML evaluation report (noise, timing, datasheet checks, plots) of a session"
+OUTPUTS = ("output",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="RECORDING", help="recording or studio CSV of the session")
-    parser.add_argument("-o", "--output", required=True, metavar="report.html", help="the page to write")
+    parser.add_argument("-o", "--output", required=True, metavar="report.html",
+                        help="the page to write ('-' = stdout)")
     parser.add_argument("--title", default=None, help="page title (default: from the file name)")
     parser.add_argument("--no-plots", action="store_true", help="tables only (no matplotlib needed)")
     add_evaluation_arguments(parser)
@@ -28,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from studio.analysis.plots import PlotsUnavailable
     from studio.analysis.report import render_html
     from studio.cli import fail
+    from studio.commands._output import STDOUT, OutputFile
 
     result = evaluate_input(args)
     if isinstance(result, str):
@@ -38,8 +42,12 @@ def run(args: argparse.Namespace) -> int:
         page = render_html(ev, arrays, title, plots=not args.no_plots, notes=tuple(notes))
     except PlotsUnavailable as exc:
         return fail(f"{exc}; or use --no-plots")
+    if args.output == STDOUT:
+        sys.stdout.write(page)
+        return 0
     try:
-        Path(args.output).write_text(page, encoding="utf-8")
+        with OutputFile(args.output) as f:
+            f.write(page)
     except OSError as exc:
         return fail(f"{args.output}: {exc.strerror or exc}")
     print(f"wrote {args.output}")

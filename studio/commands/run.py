@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import socket
 import sys
@@ -12,9 +13,14 @@ import webbrowser
 from studio.cli import fail
 
 NAME = "run"
+OUTPUTS = ("rerun",)
 HELP = "Run the live studio on a device (default: the simulated board, sim://) and serve the web view."
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+SHUTDOWN_S = 2.5
+"""How long a Ctrl-C or SIGTERM may take to stop every board, recording and listener, s."""
+FORCED_EXIT_S = 3.0
+"""After this long (s) from the first signal the process exits regardless: shutdown is bounded."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -54,8 +60,15 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
     from studio.pipeline import Pipeline
     from web.app import PortBusyError, StudioApp
 
+    from web.app import MAX_BOARDS
+
     if not (0 <= args.port <= 65535):
         return fail(f"port {args.port} is not between 0 and 65535")
+    urls = (url, *extra_urls)
+    if len(urls) > MAX_BOARDS:
+        return fail(f"{len(urls)} devices given; the studio shows at most {MAX_BOARDS} boards at once")
+    if len(set(urls)) != len(urls):
+        return fail("a device is given twice; each board can be shown once")
     try:
         algorithm = fusion.canonical_algorithm(args.algorithm)
     except ValueError as exc:
@@ -64,8 +77,8 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
         return fail(f"unknown frame {args.frame!r}; choose one of {', '.join(fusion.FRAMES)}")
     stop = threading.Event()
     # Installed before anything starts, so a Ctrl-C or SIGTERM at any moment ends the studio cleanly.
-    signal.signal(signal.SIGTERM, lambda _signum, _frame: stop.set())
-    signal.signal(signal.SIGINT, lambda _signum, _frame: stop.set())
+    signal.signal(signal.SIGTERM, _stop_handler(stop))
+    signal.signal(signal.SIGINT, _stop_handler(stop))
     pipeline = Pipeline(algorithm=algorithm, frame=args.frame)
     extra = tuple(Pipeline(algorithm=algorithm, frame=args.frame) for _ in extra_urls)
     if args.rerun:
@@ -75,9 +88,11 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
             pipeline.subscribe(RerunLiveListener(args.rerun))
         except OSError as exc:
             return fail(f"cannot write {args.rerun}: {exc}")
+    from web.gate import GateError
+
     try:
         app = StudioApp(pipeline, host=args.host, port=args.port, demo=args.demo, extra_pipelines=extra)
-    except PortBusyError as exc:
+    except (PortBusyError, GateError) as exc:
         return fail(str(exc))
     except OSError as exc:
         return fail(f"cannot serve on {args.host}:{args.port}: {exc}")
@@ -85,18 +100,45 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
     for pipe, extra_url in zip(extra, extra_urls):
         pipe.start(extra_url, None if args.dialect == "auto" else args.dialect)
     if args.host not in LOCAL_HOSTS:
-        lan = f"http://{_lan_address()}:{app.port}/" if args.host in ("0.0.0.0", "::") else app.url
-        print(f"WARNING: serving on {args.host}: anyone on your network can open {lan} and control the board.",
+        address = _lan_address() if args.host in ("0.0.0.0", "::") else args.host
+        control, viewer = app.lan_urls(address)
+        print(f"WARNING: serving on {args.host}: anyone on your network who has the control link below can "
+              f"control the board and write recordings. Share the viewer link for a read-only view.",
               file=sys.stderr, flush=True)
+        print(f"Control link: {control}", flush=True)
+        print(f"Viewer link (read-only): {viewer}", flush=True)
     print(f"Studio running at {app.url}", flush=True)
     if not args.no_browser:
         webbrowser.open(app.url)
     try:
         app.serve(args.duration, stop=stop)
     finally:
-        pipeline.stop()
-        app.close()
+        done = _exit_if_stuck(FORCED_EXIT_S)
+        if not app.close(SHUTDOWN_S):
+            print("studio: warning: some boards did not stop in time", file=sys.stderr, flush=True)
+        done.set()
     return 0
+
+
+def _stop_handler(stop: threading.Event):
+    """The first Ctrl-C or SIGTERM stops the studio cleanly; a second one exits at once."""
+    def handle(signum, _frame) -> None:
+        if stop.is_set():
+            os._exit(128 + signum)
+        stop.set()
+    return handle
+
+
+def _exit_if_stuck(after_s: float) -> threading.Event:
+    """Ends the process `after_s` from now unless the returned event is set first: exit is bounded."""
+    done = threading.Event()
+
+    def watchdog() -> None:
+        if not done.wait(after_s):
+            print("studio: error: shutdown took too long; exiting", file=sys.stderr, flush=True)
+            os._exit(1)
+    threading.Thread(target=watchdog, name="studio-shutdown-watchdog", daemon=True).start()
+    return done
 
 
 def run(args: argparse.Namespace) -> int:

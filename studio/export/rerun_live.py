@@ -4,11 +4,13 @@ Samples and orientations are buffered and sent column-wise (`send_columns`) abou
 seconds, which costs next to nothing per sample (one row-wise `log` is ~230 µs). Link events, board
 info and decode errors go to the `log` entity as TextLog right away. The entity layout, timelines and
 blueprint are those of `studio export --to rrd` (studio.export.rerun_export); host_time counts from
-the listener's creation. `stop()` sends what is buffered, flushes and closes the file.
+the listener's creation. Stopping sends what is buffered, flushes and closes the file, on a helper
+thread, so that `join(deadline)` (and `stop()`) return by their bound even if rerun's file sink stalls.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -23,6 +25,7 @@ from studio.pipeline import Listener
 from studio.samples import Orientation, Sample
 
 _NAN3 = (math.nan, math.nan, math.nan)
+log = logging.getLogger(__name__)
 
 
 class RerunLiveListener(Listener):
@@ -36,6 +39,8 @@ class RerunLiveListener(Listener):
 
     Raises OSError when `path` cannot be written.
     """
+
+    label = "The rerun export"
 
     def __init__(self, path: str | Path, flush_s: float = 0.5, mag_points_per_s: float = 20.0,
                  calibration: MagCalibration | None = None, recording_id: str | None = None) -> None:
@@ -56,6 +61,8 @@ class RerunLiveListener(Listener):
         self._calibration = calibration
         self._layout_done = False
         self._closed = False
+        self._closer: threading.Thread | None = None
+        self._closer_lock = threading.Lock()
         self._next_mag_t = -math.inf
         self.samples_sent = 0
         self.events_logged = 0
@@ -182,11 +189,32 @@ class RerunLiveListener(Listener):
             self._rec.log(rx.LOG_ENTITY, rr.TextLog(d[0], level=d[1]))
             self.events_logged += 1
 
-    def stop(self) -> None:
+    def request_stop(self) -> None:
+        """Starts sending what is buffered and closing the file; never blocks."""
+        with self._closer_lock:
+            if self._closer is None:
+                self._closer = threading.Thread(target=self._close, name="studio-rerun-close", daemon=True)
+                self._closer.start()
+
+    def join(self, deadline_monotonic_s: float) -> bool:
+        """Waits at most until the deadline for the file to be closed; True when it is."""
+        self.request_stop()
+        assert self._closer is not None
+        self._closer.join(max(0.0, deadline_monotonic_s - time.monotonic()))
+        return not self._closer.is_alive()
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        self.join(time.monotonic() + timeout_s)
+
+    def _close(self) -> None:
         with self._lock:
             if self._closed:
                 return
-            self._flush()
             self._closed = True
-            self._rec.flush()
-            self._rec.disconnect()
+            try:
+                self._flush()
+                self._rec.flush()
+            except Exception:  # what rerun could not take is lost; the file still gets closed
+                log.exception("sending the last rerun data to %s failed", self.path)
+            finally:
+                self._rec.disconnect()

@@ -196,7 +196,8 @@ class Session:
         parts = [f"{self.path}: read {r.records} intact records, up to byte {self.intact_end} of {self.file_bytes}"]
         if r.damaged_at:
             where = ", ".join(str(o) for o in r.damaged_at[:5]) + (" ..." if len(r.damaged_at) > 5 else "")
-            parts.append(f"skipped {r.damaged_bytes} damaged bytes at byte {where}")
+            parts.append(f"skipped {r.damaged_bytes} damaged bytes at byte {where} ({r.damaged_records} damaged "
+                         f"record{'s' if r.damaged_records != 1 else ''})")
         if not r.clean_end:
             parts.append("no closing record (the recording was cut short)")
         return "; ".join(parts) + f"; exported the {len(self)} samples that were intact"

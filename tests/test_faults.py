@@ -1,0 +1,445 @@
+"""The fault suite: the real studio under attack and failure, judged by what its user sees.
+
+Each test drives a real studio (in process or as `studio run`) in headless Chromium or over a raw
+websocket, and asserts on the page text, the pose still moving, and the files kept.
+"""
+
+from __future__ import annotations
+
+import errno
+import http.client
+import http.server
+import io
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import viser
+import websockets.exceptions
+from websockets.sync.client import connect as ws_connect
+
+from studio import quaternion as quat
+from studio.device import Device
+from studio.pipeline import Pipeline, PipelineParams
+from studio.recording import DATA, END, iter_records
+from tests.browser import board_quat, dismiss_notifications, open_studio
+from tests.conftest import free_port
+from tests.waiting import wait_until
+
+pytestmark = pytest.mark.browser
+
+SUBPROTOCOL = f"viser-v{viser.__version__}"
+MARKUP = ('**bold** <b id="pwn-b">b</b> [link](http://evil.example) www.evil.example '
+          '<div id="pwn" style="position:fixed;inset:0;background:red"><a href="http://evil.example">x</a></div>')
+"""What a hostile or careless page types: markdown, a live link, tags, a full-viewport overlay."""
+
+
+class Studio:
+    """An in-process studio on the simulator; `recording_opener` can make its disk fail."""
+
+    def __init__(self, port: int, tmp_path: Path, host: str = "127.0.0.1", cal_dir: Path | None = None,
+                 recordings_dir: Path | None = None, recording_opener=None) -> None:
+        from web.app import StudioApp
+
+        params = PipelineParams(calibration_dir=str(cal_dir or tmp_path / "cal"),
+                                recordings_dir=str(recordings_dir or tmp_path / "rec"))
+        kwargs = {"recording_opener": recording_opener} if recording_opener is not None else {}
+        self.pipeline = Pipeline(params, opener=lambda u, d: Device.open(u, d), **kwargs)
+        self.app = StudioApp(self.pipeline, host=host, port=port,
+                             list_ports=lambda: ["sim://", *(f"sim://?seed={i}" for i in range(40))])
+        self.pipeline.start("sim://?seed=11")
+        self.thread = threading.Thread(target=self.app.serve, daemon=True)
+        self.thread.start()
+
+    def close(self) -> None:
+        self.app.stop()
+        self.thread.join(5)
+        self.app.close()
+
+
+@pytest.fixture
+def studio(port, tmp_path):
+    made: list[Studio] = []
+
+    def make(**kwargs):
+        made.append(Studio(port, tmp_path, **kwargs))
+        return made[-1]
+
+    yield make
+    for s in made:
+        s.close()
+
+
+def _wait(predicate, timeout_s: float = 20.0) -> bool:
+    return wait_until(predicate, timeout_s)
+
+
+def _pose_moves(page) -> bool:
+    first = board_quat(page)
+    page.wait_for_timeout(800)
+    second = board_quat(page)
+    return first is not None and second is not None and quat.angle_between_deg(tuple(first), tuple(second)) > 0.5
+
+
+def _status_text(page) -> str:
+    return page.evaluate("() => [...document.querySelectorAll('[data-studio-status]')].map(e => e.innerText).join(' | ')")
+
+
+def _no_injected_markup(page) -> None:
+    assert page.evaluate("() => document.querySelector('#pwn, #pwn-b') === null"), "page text became markup"
+    assert page.evaluate("() => [...document.querySelectorAll('a')].every(a => !a.href.includes('evil'))")
+
+
+def _fill(page, handle, text: str) -> None:
+    """Types `text` into the page's input of the viser text `handle`, as a user would, and waits for it."""
+    # viser labels a text input with <label for=UUID>; the input is the first one in the label's row.
+    uuid = handle._impl.uuid
+    field = page.locator(f"xpath=//label[@for='{uuid}']/ancestor::*[.//input][1]//input").first
+    field.fill(text)
+    field.press("Enter")
+    deadline = time.monotonic() + 5
+    while handle.value != text and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert handle.value == text, "the typed text reached the studio"
+
+
+def _panel(s: "Studio"):
+    assert _wait(lambda: len(s.app.tabs) == 1)
+    return s.app.tabs[0].panel
+
+
+# --------------------------------------------------------------------------- who may drive the studio
+
+def test_a_foreign_origin_is_refused_at_the_handshake_and_presses_nothing(studio, port, tmp_path):
+    s = studio()
+    with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
+        ws_connect(f"ws://127.0.0.1:{port}/", origin="http://evil.example", subprotocols=[SUBPROTOCOL],
+                   open_timeout=5)
+    assert refused.value.response.status_code == 403
+    assert b"only answers its own page" in refused.value.response.body
+    # The studio's own origin and a non-browser client (no Origin) are served on loopback.
+    for origin in (f"http://127.0.0.1:{port}", None):
+        with ws_connect(f"ws://127.0.0.1:{port}/", origin=origin, subprotocols=[SUBPROTOCOL], open_timeout=5) as ws:
+            assert ws.recv(timeout=5)  # viser's first message: the state replay
+    assert s.app.gate.refused >= 1
+    assert not (tmp_path / "rec").exists(), "nothing was recorded"
+
+
+def test_a_foreign_web_page_in_chromium_gets_nothing(studio, port, page, tmp_path):
+    """A real page on another origin opens a websocket to the studio, as a malicious site would."""
+    studio()
+    other = free_port()
+
+    class Evil(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            body = (f"<script>window.got=0;window.wsClosed=null;const ws=new WebSocket('ws://127.0.0.1:{port}/',"
+                    f"['{SUBPROTOCOL}']);ws.onmessage=()=>window.got++;ws.onclose=e=>window.wsClosed=e.code;"
+                    f"</script>evil").encode()
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", other), Evil)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        page.goto(f"http://127.0.0.1:{other}/")
+        page.wait_for_function("() => window.wsClosed !== null", timeout=10000)
+        assert page.evaluate("() => window.got") == 0, "no GUI state reached the foreign page"
+        assert page.evaluate("() => window.wsClosed") == 1006  # the handshake failed (HTTP 403)
+    finally:
+        server.shutdown()
+
+
+def test_a_lan_session_needs_its_token_and_the_viewer_presses_nothing(studio, port, page, tmp_path):
+    s = studio(host="0.0.0.0")
+    control, viewer = s.app.lan_urls("127.0.0.1")
+    assert "token=" in control and "token=" in viewer and control != viewer
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+    conn.request("GET", "/")
+    response = conn.getresponse()
+    assert response.status == 403 and b"needs its token" in response.read()
+    assert response.getheader("Content-Type").startswith("text/plain")
+    with pytest.raises(websockets.exceptions.InvalidStatus):
+        ws_connect(f"ws://127.0.0.1:{port}/", subprotocols=[SUBPROTOCOL], open_timeout=5)
+
+    open_studio(page, control)
+    assert "token" not in page.url, "the token leaves the address bar for a cookie"
+    assert page.get_by_role("button", name="Connect", exact=True).count() == 1
+    page.context.clear_cookies()
+
+    open_studio(page, viewer)
+    assert _pose_moves(page)
+    page.wait_for_function("() => document.body.innerText.includes('Read-only view')", timeout=10000)
+    assert page.get_by_role("button", name="Connect", exact=True).count() == 0
+    assert page.get_by_text("Start recording").count() == 0
+    tabs = s.app.tabs
+    assert [t.read_only for t in tabs] == [True]
+    page.context.clear_cookies()
+
+
+# --------------------------------------------------------------------------- nothing typed is markup
+
+def test_markup_typed_in_every_text_field_is_shown_as_text(studio, page, port, tmp_path):
+    s = studio()
+    open_studio(page, f"http://127.0.0.1:{port}/")
+    dismiss_notifications(page)
+    page.get_by_role("tab", name="Record").click()
+    panel = _panel(s)
+    _fill(page, panel.record_name, MARKUP)
+    _fill(page, panel.record_note, MARKUP)
+    page.get_by_role("button", name="Start recording").click()
+    page.wait_for_function("() => document.body.innerText.includes('recording name')", timeout=10000)
+    _fill(page, panel.marker, MARKUP)
+    page.get_by_role("button", name="Add marker").click()
+    page.wait_for_function("() => document.body.innerText.includes('not recording')", timeout=10000)
+    text = page.evaluate("() => document.body.innerText")
+    assert "<b id=\"pwn-b\">" in text or "**bold**" in text, "the typed text is shown literally"
+    _no_injected_markup(page)
+    assert _pose_moves(page)
+    assert not (tmp_path / "rec").exists()
+
+
+def test_board_and_exception_text_is_escaped_in_every_status_field():
+    """Board names, device URLs, reasons and notices reach the page only through these; none may be markup."""
+    from studio.pipeline import Notice
+    from web.panel import ViewerPanel, angles_html, recording_html
+    from web.status import status_html
+
+    class Gui:
+        def add_html(self, content):
+            return type("H", (), {"content": content})()
+
+    pipe = Pipeline()
+    snap = pipe.snapshot()
+    from dataclasses import replace
+
+    from studio.samples import BoardInfo
+
+    hostile = replace(snap, status=MARKUP, device_url=MARKUP, last_error=MARKUP, recording=MARKUP,
+                      board=BoardInfo(dialect=MARKUP, name=MARKUP, firmware=MARKUP),
+                      notices=(Notice(1, "error", MARKUP, time.monotonic()),))
+    panel = ViewerPanel(Gui())
+    panel.update(hostile, status_html(hostile))
+    rendered = [status_html(hostile), recording_html(hostile), *angles_html(hostile),
+                panel.device.content, panel.status.content, panel.recording.content]
+    for html_text in rendered:
+        assert "<div id=" not in html_text and "<b id=" not in html_text and "<a href" not in html_text
+    assert "&lt;div id=&quot;pwn&quot;" in status_html(hostile)
+
+
+# --------------------------------------------------------------------------- failures are visible, streaming goes on
+
+def test_a_failing_calibration_save_is_shown_and_the_pose_keeps_moving(studio, page, port, tmp_path):
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("a regular file")
+    studio(cal_dir=blocker / "cal")
+    open_studio(page, f"http://127.0.0.1:{port}/")
+    dismiss_notifications(page)
+    page.get_by_role("tab", name="Mag cal").click()
+    page.get_by_role("button", name="Save for this board").click()
+    page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not save')", timeout=10000)
+    assert _pose_moves(page), "the reader thread survived the failed save"
+    assert "streaming" in _status_text(page)
+    assert blocker.read_text() == "a regular file"
+
+
+def test_a_failing_recording_start_is_shown_and_the_pose_keeps_moving(studio, page, port, tmp_path):
+    blocker = tmp_path / "recordings"
+    blocker.write_text("a regular file")
+    studio(recordings_dir=blocker)
+    open_studio(page, f"http://127.0.0.1:{port}/")
+    dismiss_notifications(page)
+    page.get_by_role("tab", name="Record").click()
+    page.get_by_role("button", name="Start recording").click()
+    page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not start the recording')",
+                           timeout=10000)
+    assert _pose_moves(page)
+    assert blocker.read_text() == "a regular file"
+
+
+class FullDisk(io.RawIOBase):
+    """A real file that refuses writes with ENOSPC once `capacity` bytes are in it, as a full disk does."""
+
+    def __init__(self, path: Path, capacity: int) -> None:
+        self._f = open(path, "xb")
+        self.capacity = capacity
+        self.written = 0
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, data) -> int:
+        data = bytes(data)
+        if self.written + len(data) > self.capacity:
+            room = self.capacity - self.written
+            if room > 0:
+                self._f.write(data[:room])
+                self.written += room
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self._f.write(data)
+        self.written += len(data)
+        return len(data)
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        super().close()  # flushes first, while the file is still open
+        self._f.close()
+
+
+def test_a_full_disk_stops_the_recording_with_a_message_and_keeps_what_was_recorded(studio, page, port, tmp_path):
+    disks: list[FullDisk] = []
+
+    def opener(path):
+        disks.append(FullDisk(Path(path), capacity=60_000))
+        return disks[-1]
+
+    s = studio(recording_opener=opener)
+    open_studio(page, f"http://127.0.0.1:{port}/")
+    dismiss_notifications(page)
+    page.get_by_role("tab", name="Record").click()
+    _fill(page, _panel(s).record_name, "full-disk")
+    page.get_by_role("button", name="Start recording").click()
+    page.wait_for_function("() => document.body.innerText.toLowerCase().includes('disk is full')", timeout=30000)
+    assert _pose_moves(page)
+    assert s.pipeline.snapshot().recording is None
+    path = tmp_path / "rec" / "full-disk.sfr"
+    assert path.stat().st_size > 10_000
+    report: list = []
+    data = [r for r in iter_records(path, report) if r.kind == DATA]
+    assert len(data) > 10, "what was flushed before the disk filled replays"
+
+
+def test_thirty_add_board_presses_show_eight_boards_and_say_why(studio, page, port):
+    s = studio()
+    open_studio(page, f"http://127.0.0.1:{port}/")
+    dismiss_notifications(page)
+    ports = ["sim://", *(f"sim://?seed={i}" for i in range(40))]
+    for i in range(30):
+        s.app.tabs[0].panel.ports.value = ports[1 + i % 12]  # repeats included: duplicates are refused too
+        page.get_by_role("button", name="Add as another board").click()
+        page.wait_for_timeout(60)
+    assert _wait(lambda: len(s.app.pipelines) == 8)
+    page.wait_for_timeout(1000)
+    assert len(s.app.pipelines) == 8
+    text = page.evaluate("() => document.body.innerText")
+    assert "8 boards are shown already" in text or "shown already" in text
+    assert threading.active_count() < 80
+    assert _pose_moves(page)
+    started = time.monotonic()
+    assert s.app.close(2.5)
+    assert time.monotonic() - started < 3.0
+
+
+# --------------------------------------------------------------------------- bounded shutdown of the real command
+
+def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(tmp_path, port, page):
+    devices = [f"sim://?seed={i}" for i in range(8)]
+    rrd = tmp_path / "live.rrd"
+    proc = subprocess.Popen([sys.executable, "-m", "studio", "run", "--no-browser", "--port", str(port),
+                             "--rerun", str(rrd), *devices], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = ""
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not line.startswith("Studio running"):
+            line = proc.stdout.readline()
+        url = line.split("at ", 1)[1].strip()
+        open_studio(page, url)
+        dismiss_notifications(page)
+        page.get_by_role("tab", name="Record").click()
+        page.get_by_role("button", name="Start recording").click()
+        page.wait_for_function("() => document.body.innerText.includes('recording to')", timeout=15000)
+        page.wait_for_timeout(1500)
+        started = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)
+        took = time.monotonic() - started
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert took < 3.0, f"SIGTERM took {took:.2f} s"
+    assert proc.returncode == 0, proc.stderr.read()
+    [recording] = (tmp_path / "recordings").glob("session-*.sfr")  # the name the studio gives an unnamed one
+    report: list = []
+    records = list(iter_records(recording, report))
+    assert sum(r.kind == DATA for r in records) > 5
+    assert report[0].damaged_bytes == 0 and report[0].clean_end and records[-1].kind == END, "closed cleanly"
+
+
+def test_a_second_interrupt_exits_at_once(monkeypatch):
+    from studio.commands import run as run_command
+
+    exits: list[int] = []
+    monkeypatch.setattr(run_command.os, "_exit", exits.append)
+    stop = threading.Event()
+    handle = run_command._stop_handler(stop)
+    handle(signal.SIGINT, None)
+    assert stop.is_set() and exits == []
+    handle(signal.SIGINT, None)
+    assert exits == [128 + signal.SIGINT]
+
+
+# --------------------------------------------------------------------------- never "streaming" over a frozen pose
+
+def test_a_silent_board_a_dead_reader_and_a_dead_display_are_red_not_streaming():
+    from dataclasses import replace
+
+    from studio.samples import Sample
+    from web.status import status_level
+
+    snap = replace(Pipeline().snapshot(), status="streaming from sim://", device_url="sim://", rate_hz=100.0,
+                   latest_sample=Sample(t_s=1.0, host_t_s=100.0))
+    assert status_level(snap, now_s=100.2) == ("ok", "streaming from sim://")
+    level, text = status_level(snap, now_s=103.0)
+    assert level == "error" and "no data from sim:// for 3 s" in text
+    paused = replace(snap, replay={"paused": True})
+    assert status_level(paused, now_s=200.0)[0] == "idle"
+    dead = replace(snap, reader_alive=False, status="stopped: the reader failed: boom (RuntimeError)")
+    assert status_level(dead, now_s=100.2) == ("error", "stopped: the reader failed: boom (RuntimeError)")
+    assert status_level(snap, "the studio's display loop stopped: x", now_s=100.2)[0] == "error"
+
+
+def test_a_refresh_loop_that_dies_turns_every_tab_red(studio, page, port, monkeypatch):
+    s = studio()
+    open_studio(page, f"http://127.0.0.1:{port}/")
+    assert _wait(lambda: len(s.app.tabs) == 1)
+
+    def broken(parts):
+        raise RuntimeError("a bug in the display")
+
+    monkeypatch.setattr(s.app, "refresh", broken)
+    page.wait_for_function("() => document.body.innerText.includes('display loop stopped')", timeout=10000)
+    assert "a bug in the display" in _status_text(page)
+    assert page.evaluate("() => document.querySelector('[data-studio-status]').dataset.studioStatus") == "error"
+
+
+def test_an_oversized_model_upload_is_refused_before_it_is_buffered(studio, page, port):
+    from web.gate import MAX_UPLOAD_BYTES
+
+    s = studio()
+    open_studio(page, f"http://127.0.0.1:{port}/")
+    dismiss_notifications(page)
+    page.get_by_role("tab", name="View").click()
+    assert _wait(lambda: len(s.app.tabs) == 1)
+    gui = s.app.tabs[0].client.gui
+    model_before = s.app.tabs[0].pose
+    page.locator("input[type=file]").set_input_files(
+        files=[{"name": "huge.obj", "mimeType": "text/plain", "buffer": b"v 0 0 0\n" * (MAX_UPLOAD_BYTES // 8 + 1000)}])
+    page.wait_for_function("() => document.body.innerText.includes('the limit is 20 MB')", timeout=30000)
+    page.wait_for_timeout(1000)  # the page goes on sending its parts: none of them may be kept
+    assert gui._current_file_upload_states == {}, "viser holds no part of the refused file"
+    assert s.app.tabs[0].pose is model_before
+    assert s.app.gate.refused_upload(s.app.tabs[0].client.client_id, "huge.obj") is None, "reported once"
+    # The page still sends its 20 MB (viser has no way to cancel); once through, the pose moves again.
+    assert _wait(lambda: _pose_moves(page), 30.0)
