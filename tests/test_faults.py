@@ -181,8 +181,8 @@ def test_a_lan_session_needs_its_token_and_the_viewer_presses_nothing(studio, po
     page.wait_for_function("() => document.body.innerText.includes('Read-only view')", timeout=10000)
     assert page.get_by_role("button", name="Connect", exact=True).count() == 0
     assert page.get_by_text("Start recording").count() == 0
-    tabs = s.app.tabs
-    assert [t.read_only for t in tabs] == [True]
+    # the control tab this page showed before goes once its websocket closes
+    assert _wait(lambda: [t.read_only for t in s.app.tabs] == [True]), [t.read_only for t in s.app.tabs]
     page.context.clear_cookies()
 
 
