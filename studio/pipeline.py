@@ -31,6 +31,8 @@ import numpy as np
 from firmware_protocol.errors import DecodeError
 from studio import fusion
 from studio.calibration.session import CalibrationSession, CalibrationView
+from studio.calibration.history import BoardHistory, HardIronChange
+from studio.calibration.live_check import LiveCheck, LiveCheckParams, MagCheckView
 from studio.device import DECODER_FAULT, Device
 from studio.ring import RingBuffer
 from studio.samples import BoardInfo, Event, Orientation, Sample
@@ -103,6 +105,8 @@ class PipelineParams:
     evaluation_rate_hz: float = 200.0
     """Highest sample rate the evaluation history is sized for, Hz; a faster board keeps a shorter window."""
     recordings_dir: str = "recordings"
+    live_check: LiveCheckParams = LiveCheckParams()
+    """How often, and on how many readings, the magnetic calibration in use is checked against the data."""
     """Where recordings started from the page go; the page names the file, never the folder."""
 
 
@@ -149,6 +153,12 @@ class StudioSnapshot:
     notices: tuple[Notice, ...] = ()
     """The most recent notices (at most NOTICES_KEPT), oldest first."""
     reader_alive: bool = True
+    mag_check: MagCheckView | None = None
+    """The live validity check of the magnetic calibration in use (None: none in use, or calibrating)."""
+    mag_history: BoardHistory | None = None
+    """This board's saved magnetic calibrations and their drift (None before the board is known)."""
+    mag_change: HardIronChange | None = None
+    """How far V of the calibration in use moved from the last saved one (None: nothing to compare)."""
     """False once the reader thread has ended (stopped, or failed: the status then says why)."""
 
 
@@ -175,6 +185,8 @@ COMMAND_TITLES = {
     "mag_start": "start the magnetic calibration", "mag_stop": "stop the magnetic calibration",
     "mag_reset": "reset the magnetic calibration", "mag_accept": "accept the magnetic calibration",
     "mag_save": "save the calibration", "mag_send": "send the calibration to the board",
+    "mag_expected": "set the expected magnetic field",
+    "mag_use_anyway": "use the calibration anyway",
     "accel_start": "start the accelerometer capture", "accel_skip": "skip the pose",
     "accel_cancel": "cancel the accelerometer capture", "accel_accept": "save the accelerometer calibration",
     "accel_board_capture": "capture the pose on the board",
@@ -267,6 +279,8 @@ class Pipeline:
         self._rate = _RateMeter()
         self._throughput = _ThroughputMeter()
         self._cal = CalibrationSession(params.calibration_dir)
+        self._check = LiveCheck(params.live_check)
+        self._mag_history: BoardHistory | None = None
         self._recorder: RecordingListener | None = None
         self._reconnects = 0
         self._identity: tuple[int, int | None, str | None] | None = None
@@ -367,6 +381,9 @@ class Pipeline:
                 recording=str(self._recorder.path) if self._recorder else None,
                 replay=_replay_state(device.transport) if device is not None else None,
                 mag_points_ut=self._cal.calibrator.points(),
+                mag_check=self._check.view,
+                mag_history=self._mag_history,
+                mag_change=self._mag_change(),
                 notices=tuple(self._notices),
                 reader_alive=self._thread is None or self._thread.is_alive(),
             )
@@ -577,7 +594,8 @@ class Pipeline:
         header = {"device": self._url, "dialect": self._device.dialect_name() if self._device else None,
                   "studio_version": studio.__version__, "notes": note,
                   "board": self._board.to_json() if self._board else None,
-                  "calibration": _calibration_json(self._cal.view())}
+                  "calibration": _calibration_json(self._cal.view()),
+                  "magnetic_check": self._check.view.to_json() if self._check.view is not None else None}
         recorder = RecordingListener(path, header, opener=self.recording_opener, on_failure=self._recording_failed)
         with self._lock:
             self._recorder = recorder
@@ -662,9 +680,12 @@ class Pipeline:
                 self._notify("warning", f"Decoding hit a bug: {item.detail}. Decoding goes on from the next "
                                         "bytes; further failures are counted in the errors.")
         elif isinstance(item, BoardInfo):
+            # the link names boards that do not name themselves (USB serial, VID/PID and port, sim profile)
+            link = getattr(getattr(self._device, "transport", None), "info", None)
             with self._lock:
                 self._board = item
-                self._cal.on_board(item)
+                self._cal.on_board(item, link)
+            self._load_mag_history()
         elif isinstance(item, Event):
             with self._lock:
                 self._events.append(item)
@@ -698,7 +719,46 @@ class Pipeline:
             if raw.mag_ut is not None:
                 self._mag_raw.append(raw.mag_ut)
             self._rate.tick(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), sample.t_s)
+        self._check_calibration(sample.host_t_s if sample.host_t_s is not None else time.monotonic())
         self._deliver("on_sample", sample, orientations)
+
+    def _check_calibration(self, now_s: float) -> None:
+        """Once a second: does the magnetic calibration in use fit the newest raw readings?"""
+        if not self._check.due(now_s):
+            return
+        with self._lock:
+            if self._cal.running:  # while fitting, the calibrator's own figures speak for the data
+                self._check.reset()
+                self._check.due(now_s)
+                return
+            cal = self._cal.magnetic
+            newest = self._history.tail(self.params.live_check.points)
+        self._check.run(cal, newest[:, 9:12], newest[:, 3:6], now_s)
+
+    def _load_mag_history(self) -> None:
+        """Reads this board's saved calibrations (when the board says who it is, and after each save)."""
+        from studio.calibration.history import board_history
+
+        key = self._cal.board_key
+        if key is None:
+            return
+        try:
+            history, error = board_history(key, self._cal.store_dir)
+        except OSError as exc:  # an unreadable store must not stop streaming: say so
+            history, error = None, reason(exc)
+        if error:
+            self._notify("warning", f"Could not read the calibration history of {key}: {error}")
+        with self._lock:
+            self._mag_history = history
+
+    def _mag_change(self):
+        """Called under the lock by snapshot(): V of the calibration in use against the last saved one."""
+        from studio.calibration.history import previous_change
+
+        mag, history = self._cal.magnetic, self._mag_history
+        if mag is None or not mag.is_calibrated or history is None:
+            return None
+        return previous_change(history.calibrations, new=mag)
 
     def _drain_commands(self) -> None:
         while True:
@@ -746,7 +806,10 @@ class Pipeline:
                 self._chart.clear()
                 self._mag_raw.clear()
                 self._history.clear()
-                self._cal = CalibrationSession(self.params.calibration_dir)
+                # the expected earth field belongs to the place, not the board: it stays
+                self._cal = CalibrationSession(self.params.calibration_dir, expected_field=self._cal.expected_field)
+                self._check.reset()
+                self._mag_history = None
                 self._reset_estimators()
         elif command.name == "disconnect":
             self._close_device()
@@ -758,6 +821,18 @@ class Pipeline:
                 result = getattr(self._cal, CALIBRATION_COMMANDS[command.name])()
             if command.name in SAVED_NOTICES and result is not None:
                 self._notify("info", SAVED_NOTICES[command.name].format(path=result))
+                self._load_mag_history()
+            if command.name == "mag_start":
+                self._check.reset()
+        elif command.name == "mag_use_anyway":
+            self._check.use_anyway()
+            self._notify("warning", "The calibration stays in use although it does not fit the readings.")
+        elif command.name == "mag_expected":
+            from studio.calibration.earthfield import expected_field_from_args
+
+            expected = expected_field_from_args(command.args)  # ValueError in plain words
+            with self._lock:
+                self._cal.set_expected_field(expected)
         elif command.name == "accel_board_capture":
             if self._device is None or self._device.dialect_name() != "nxp":
                 raise ValueError("capturing on the board needs an NXP Sensor Fusion board")

@@ -67,6 +67,30 @@ class Sample:
         }
 
 
+KEY_SOURCES = ("board id", "USB serial number", "USB VID/PID and port", "simulator profile and seed",
+               "board name only")
+"""How a board's calibration key was chosen (`BoardIdentity.source`), in words for people."""
+
+
+def _key_part(text: Any) -> str:
+    return "".join(c if c.isalnum() else "_" for c in str(text))
+
+
+def _key(*parts: Any) -> str:
+    """A file-name-safe key: the parts joined with '-', anything but letters and digits turned into '_'."""
+    return "-".join(_key_part(p) for p in parts if p is not None and p != "")
+
+
+@dataclass(frozen=True, slots=True)
+class BoardIdentity:
+    """Who a board is, for storing its calibrations: the key, and how it was chosen."""
+
+    key: str
+    """File-name-safe: letters, digits, '_' and '-'."""
+    source: str
+    """One of KEY_SOURCES."""
+
+
 @dataclass(frozen=True, slots=True)
 class BoardInfo:
     """What a board says about itself (native Hello, NXP debug/flags, HID descriptor)."""
@@ -83,14 +107,53 @@ class BoardInfo:
     """The board's own frame for on-board fusion: NED, Android or Win8 (None: not stated)."""
     sensors: tuple[str, ...] = ()
     extra: Mapping[str, Any] = field(default_factory=dict)
+    board_id_is_unique: bool = True
+    """True when `board_id` tells one unit from another (the native Hello's id, a hash of the MCU's unique
+    id); False when it only names the model (NXP's board byte: every FRDM-K64F sends 5)."""
 
     @property
     def key(self) -> str:
-        """A file-name-safe identity used to store calibrations per board."""
-        parts = [self.dialect, self.name or "board"]
-        if self.board_id is not None:
-            parts.append(str(self.board_id))
-        return "-".join("".join(c if c.isalnum() else "_" for c in p) for p in parts)
+        """What the board alone says about who it is: dialect, name and board id (file-name-safe).
+
+        It tells boards apart only when the board reports a unique id; calibrations are stored under
+        `identity(link).key`, which also uses what the link knows.
+        """
+        return _key(self.dialect, self.name or "board", self.board_id)
+
+    def identity(self, link: Any = None) -> BoardIdentity:
+        """The key calibrations of this board are stored under, from the board and its link.
+
+        link: the transport's `TransportInfo` (or anything with `kind`, `url`, `vid`, `pid`,
+        `serial_number` and `extra`), or None. In order of preference:
+        - a sim:// link: the simulator's profile and seed (and noise seed, when given), e.g.
+          `native-SimBoard-tumble-seed7` ("simulator profile and seed"): every simulated board reports the
+          same ids, so the board id would put every profile and seed under one key;
+        - a board id that tells units apart: `key` ("board id");
+        - the link's USB serial number, e.g. `motioncal-usb-16c0_0483-sn-1234560` ("USB serial number");
+        - its USB VID/PID and port, e.g. `motioncal-usb-1a86_7523-at-dev_ttyUSB0` ("USB VID/PID and port":
+          the same board in another port is another key, and two such boards swapped between ports swap keys);
+        - else `key` ("board name only": every board of that name and dialect shares it).
+        """
+        extra = getattr(link, "extra", None) or {}
+        if getattr(link, "kind", None) == "sim" and "sim_profile" in extra:
+            return BoardIdentity(_key(self.dialect, extra.get("sim_name") or "SimBoard", extra["sim_profile"],
+                                      f"seed{extra.get('sim_seed', 0)}",
+                                      f"noise{extra['sim_noise_seed']}" if extra.get("sim_noise_seed") is not None
+                                      else None), "simulator profile and seed")
+        if self.board_id is not None and self.board_id_is_unique:
+            return BoardIdentity(self.key, "board id")
+        vid, pid = getattr(link, "vid", None), getattr(link, "pid", None)
+        usb = f"{vid:04x}_{pid:04x}" if isinstance(vid, int) and isinstance(pid, int) else None
+        serial = getattr(link, "serial_number", None)
+        if serial is not None and str(serial).strip():
+            return BoardIdentity(_key(self.dialect, "usb", usb, "sn", str(serial).strip()), "USB serial number")
+        if usb is not None:
+            port = extra.get("path") or _location(getattr(link, "url", "") or "")
+            if isinstance(port, (bytes, bytearray)):
+                port = port.decode("utf-8", "replace")
+            return BoardIdentity(_key(self.dialect, "usb", usb, "at", str(port).strip("/") or "port"),
+                                 "USB VID/PID and port")
+        return BoardIdentity(self.key, "board name only")
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -143,6 +206,12 @@ class Orientation:
     compass_deg: float
     extras: Mapping[str, Any] = field(default_factory=dict)
     """Estimator state worth showing: gyro offset, rejection flags, errors (JSON-ready)."""
+
+
+def _location(url: str) -> str:
+    """The port part of a device URL: `serial:///dev/ttyACM0?baud=…` → `/dev/ttyACM0`, `COM3` → `COM3`."""
+    rest = url.split("://", 1)[1] if "://" in url else url
+    return rest.split("?", 1)[0]
 
 
 def _list_or_none(v: tuple[float, ...] | None) -> list[float] | None:

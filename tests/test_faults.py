@@ -23,10 +23,10 @@ import websockets.exceptions
 from websockets.sync.client import connect as ws_connect
 
 from studio import quaternion as quat
-from studio.device import Device
-from studio.pipeline import Pipeline, PipelineParams
+from studio.pipeline import Pipeline
 from studio.recording import DATA, END, iter_records
 from tests.browser import board_quat, dismiss_notifications, open_studio
+from tests.studio_harness import InProcessStudio
 from tests.conftest import free_port
 from tests.waiting import wait_until
 
@@ -38,35 +38,16 @@ MARKUP = ('**bold** <b id="pwn-b">b</b> [link](http://evil.example) www.evil.exa
 """What a hostile or careless page types: markdown, a live link, tags, a full-viewport overlay."""
 
 
-class Studio:
-    """An in-process studio on the simulator; `recording_opener` can make its disk fail."""
-
-    def __init__(self, port: int, tmp_path: Path, host: str = "127.0.0.1", cal_dir: Path | None = None,
-                 recordings_dir: Path | None = None, recording_opener=None) -> None:
-        from web.app import StudioApp
-
-        params = PipelineParams(calibration_dir=str(cal_dir or tmp_path / "cal"),
-                                recordings_dir=str(recordings_dir or tmp_path / "rec"))
-        kwargs = {"recording_opener": recording_opener} if recording_opener is not None else {}
-        self.pipeline = Pipeline(params, opener=lambda u, d: Device.open(u, d), **kwargs)
-        self.app = StudioApp(self.pipeline, host=host, port=port,
-                             list_ports=lambda: ["sim://", *(f"sim://?seed={i}" for i in range(40))])
-        self.pipeline.start("sim://?seed=11")
-        self.thread = threading.Thread(target=self.app.serve, daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        self.app.stop()
-        self.thread.join(5)
-        self.app.close()
+SIM_PORTS = ["sim://", *(f"sim://?seed={i}" for i in range(40))]
+"""What the Device tab lists: many simulated boards, so "Add as another board" has somewhere to go."""
 
 
 @pytest.fixture
 def studio(port, tmp_path):
-    made: list[Studio] = []
+    made: list[InProcessStudio] = []
 
     def make(**kwargs):
-        made.append(Studio(port, tmp_path, **kwargs))
+        made.append(InProcessStudio(port, tmp_path, ports=SIM_PORTS, **kwargs))
         return made[-1]
 
     yield make
@@ -107,7 +88,7 @@ def _fill(page, handle, text: str) -> None:
     assert handle.value == text, "the typed text reached the studio"
 
 
-def _panel(s: "Studio"):
+def _panel(s: InProcessStudio):
     assert _wait(lambda: len(s.app.tabs) == 1)
     return s.app.tabs[0].panel
 
@@ -324,9 +305,8 @@ def test_thirty_add_board_presses_show_eight_boards_and_say_why(studio, page, po
     s = studio()
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    ports = ["sim://", *(f"sim://?seed={i}" for i in range(40))]
     for i in range(30):
-        s.app.tabs[0].panel.ports.value = ports[1 + i % 12]  # repeats included: duplicates are refused too
+        s.app.tabs[0].panel.ports.value = SIM_PORTS[1 + i % 12]  # repeats included: duplicates are refused too
         page.get_by_role("button", name="Add as another board").click()
         page.wait_for_timeout(60)
     assert _wait(lambda: len(s.app.pipelines) == 8)
@@ -373,7 +353,8 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
     [recording] = (tmp_path / "recordings").glob("session-*.sfr")  # the name the studio gives an unnamed one
     report: list = []
     records = list(iter_records(recording, report))
-    assert sum(r.kind == DATA for r in records) > 5
+    # 1.5 s of one board at 100 Hz is some kilobytes, however the reads were chunked under load
+    assert sum(len(r.payload) for r in records if r.kind == DATA) > 2000
     assert report[0].damaged_bytes == 0 and report[0].clean_end and records[-1].kind == END, "closed cleanly"
 
 
@@ -428,6 +409,8 @@ def test_an_oversized_model_upload_is_refused_before_it_is_buffered(studio, page
     from web.gate import MAX_UPLOAD_BYTES
 
     s = studio()
+    assert s.app.gate.max_upload_bytes == MAX_UPLOAD_BYTES == 20 * 2**20
+    s.app.gate.max_upload_bytes = 2**20  # the same path with 1 MiB: the page need not push 20 MB through
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
     page.get_by_role("tab", name="View").click()
@@ -435,8 +418,8 @@ def test_an_oversized_model_upload_is_refused_before_it_is_buffered(studio, page
     gui = s.app.tabs[0].client.gui
     model_before = s.app.tabs[0].pose
     page.locator("input[type=file]").set_input_files(
-        files=[{"name": "huge.obj", "mimeType": "text/plain", "buffer": b"v 0 0 0\n" * (MAX_UPLOAD_BYTES // 8 + 1000)}])
-    page.wait_for_function("() => document.body.innerText.includes('the limit is 20 MB')", timeout=30000)
+        files=[{"name": "huge.obj", "mimeType": "text/plain", "buffer": b"v 0 0 0\n" * (2**20 // 8 + 1000)}])
+    page.wait_for_function("() => document.body.innerText.includes('the limit is 1 MB')", timeout=30000)
     page.wait_for_timeout(1000)  # the page goes on sending its parts: none of them may be kept
     assert gui._current_file_upload_states == {}, "viser holds no part of the refused file"
     assert s.app.tabs[0].pose is model_before

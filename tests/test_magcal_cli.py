@@ -105,3 +105,29 @@ def test_readable_summary(good_csv, capsys):
     assert main(["magcal", str(good_csv)]) == 0
     out = capsys.readouterr().out
     assert "ACCEPTED" in out and "hard iron V" in out and "invW · (mag_raw − V)" in out
+
+
+@pytest.mark.parametrize("live, offline", [
+    ("A new fit (fit error 2.12 %) is not better than the calibration in use (2.11 %).",
+     "A later refit (fit error 2.12 %) was not better than the fit accepted earlier in this file (2.11 %), so that "
+     "fit is the result."),
+    ("the new 10-element fit (2.12 %) is not better than the 7-element calibration in use (2.11 % aged): keeping it",
+     "A later 10-element refit (2.12 %) was not better than the 7-element fit accepted earlier in this file "
+     "(2.11 % aged), so that fit is the result."),
+    ("The board was turned about one axis only.", "The board was turned about one axis only."),
+])
+def test_offline_wording_of_live_reasons(live, offline):
+    from studio.commands.magcal import offline_reason
+
+    assert offline_reason(live) == offline
+
+
+def test_the_offline_summary_never_speaks_of_a_calibration_in_use(tmp_path, capsys):
+    """Seed 1's last refit is not better than the accepted fit: live that reads "keeping the one in use"."""
+    path = write_csv(tmp_path / "t1.csv", tumble_mag(seed=1))
+    assert main(["magcal", str(path)]) == 0
+    text = capsys.readouterr().out
+    code, obj, _ = run_json(capsys, path)
+    for words in [text] + obj["reasons"]:
+        assert "in use" not in words and "keeping" not in words
+    assert any("accepted earlier in this file" in r for r in obj["reasons"])

@@ -176,10 +176,11 @@ def test_a_stored_calibration_is_loaded_when_the_board_connects(tmp_path):
     from studio.calibration.store import save_magnetic
     from studio.device import Device
 
-    probe = Pipeline(opener=lambda url, d: Device.open(url, d))
+    probe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
     probe.start("sim://?seed=1&speed=5")
-    assert _wait(lambda: probe.snapshot().board is not None, 10)
-    key = probe.snapshot().board.key
+    assert _wait(lambda: probe.snapshot().calibration.board_key is not None, 10)
+    key = probe.snapshot().calibration.board_key  # the store's key (the link's sim profile and seed)
+    assert probe.snapshot().calibration.board_key_source == "simulator profile and seed"
     probe.stop()
     save_magnetic(key, MagCalibration(model=4, hard_iron_ut=(1.0, 2.0, 3.0),
                                       soft_iron_inv=((1.0, 0, 0), (0, 1.0, 0), (0, 0, 1.0)), field_ut=48.0,

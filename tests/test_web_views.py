@@ -115,6 +115,9 @@ def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, pag
     page.wait_for_function(f"(n) => ({NODE_COUNT_JS})('/mag/raw') > n + 100", arg=early, timeout=40000)  # ...and grows
     assert s.wait(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
     page.get_by_role("button", name="Accept", exact=True).click()
+    page.wait_for_timeout(500)
+    if page.get_by_role("button", name="Accept anyway").count():  # not "ready" yet: the page asks first
+        page.get_by_role("button", name="Accept anyway").click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.locked, 20)
     page.get_by_role("button", name="Save for this board").click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.saved_to is not None, 20)

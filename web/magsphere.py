@@ -24,6 +24,20 @@ ORIGIN = (-1.5, 0.3, 0.15)
 """Where the sphere sits in the scene: beside the board."""
 MAX_RAW_POINTS = 1500
 FILLED, EMPTY = np.array([40, 180, 80], dtype=np.uint8), np.array([230, 50, 50], dtype=np.uint8)
+RAW_COLOUR = (140, 140, 150)
+"""Raw readings are grey, calibrated ones blue, filled regions green, empty regions red: four distinct colours."""
+CALIBRATED_COLOUR = (40, 110, 230)
+NEXT_COLOUR = (250, 170, 20)
+
+
+def legend_html() -> str:
+    """The sphere's colour key, for the Mag cal tab."""
+    def dot(rgb, text):
+        return (f"<span style='display:inline-block;width:9px;height:9px;border-radius:50%;"
+                f"background:rgb{tuple(int(c) for c in rgb)};margin:0 3px 0 8px'></span>{text}")
+    return ("<div style='font-size:11px'>" + dot(RAW_COLOUR, "raw") + dot(CALIBRATED_COLOUR, "calibrated")
+            + dot(FILLED, "region filled") + dot(EMPTY, "region empty") + dot(NEXT_COLOUR, "turn here next")
+            + "</div>")
 
 
 def ellipsoid_pose(cal: MagCalibration) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
@@ -44,17 +58,17 @@ class MagSphereView:
     def __init__(self, server: viser.ViserServer) -> None:
         scene = server.scene
         self.root = scene.add_frame("/mag", show_axes=False, position=ORIGIN)
-        self.raw = scene.add_point_cloud("/mag/raw", points=np.zeros((1, 3), np.float32), colors=(230, 60, 60),
+        self.raw = scene.add_point_cloud("/mag/raw", points=np.zeros((1, 3), np.float32), colors=RAW_COLOUR,
                                          point_size=0.012, point_shape="circle", precision="float32")
         self.calibrated = scene.add_point_cloud("/mag/calibrated", points=np.zeros((1, 3), np.float32),
-                                                colors=(40, 110, 230), point_size=0.014, point_shape="circle",
+                                                colors=CALIBRATED_COLOUR, point_size=0.014, point_shape="circle",
                                                 precision="float32", visible=False)
         self.fit = None
         self.coverage = scene.add_point_cloud("/mag/coverage", points=np.array(REGION_CENTRES, np.float32) * RADIUS * 1.12,
                                               colors=np.tile(EMPTY, (100, 1)), point_size=0.03,
                                               point_shape="rounded", precision="float32", visible=False)
         self.next_arrow = scene.add_arrows("/mag/next", points=np.zeros((1, 2, 3), np.float32),
-                                           colors=(250, 170, 20), shaft_radius=0.012, head_radius=0.035,
+                                           colors=NEXT_COLOUR, shaft_radius=0.012, head_radius=0.035,
                                            head_length=0.08, visible=False)
         self.label = scene.add_label("/mag/title", text="magnetometer", position=(0.0, 0.0, RADIUS + 0.2),
                                      anchor="center-center")

@@ -13,44 +13,17 @@ from typing import Callable
 import viser
 
 from studio import fusion
-from studio.calibration.session import CalibrationView, state_label
+from studio.calibration import formats
+from studio.calibration.session import CalibrationView
 from studio.pipeline import BOARD_FUSION, Command, Pipeline, StudioSnapshot
+from web.magcal_view import cue_html, history_html, quality_html, warning_html
+from web.magsphere import legend_html
+
+EXPORT_FILES = {"fusion": "mag_calibration_fusion.h", "adafruit": "mag_calibration_adafruit.h",
+                "ardupilot": "mag_calibration.param", "json": "mag_calibration.json"}
+"""The file name the page downloads for each of `studio magcal --export`'s formats."""
 
 REPLAY_SPEEDS = ("0.25", "0.5", "1", "2", "5", "10", "max")
-
-PASS_LIMITS = {"gaps_pct": 15.0, "variance_pct": 4.5, "wobble_pct": 4.0, "fit_error_pct": 5.0}
-"""MotionCal's "ready to send" limits, used for the pass/fail colours."""
-
-
-def _figure(name: str, value: float | None, unit: str, limit: float | None) -> str:
-    if value is None or not math.isfinite(value):
-        return f"<tr><td>{name}</td><td style='color:#868e96'>–</td></tr>"
-    colour = "#2b8a3e" if limit is None or value < limit else "#c92a2a"
-    mark = "" if limit is None else (" ✓" if value < limit else " ✗")
-    return f"<tr><td>{name}</td><td style='color:{colour};font-weight:600'>{value:.1f} {unit}{mark}</td></tr>"
-
-
-def quality_html(view: CalibrationView) -> str:
-    """The live quality figures with MotionCal's pass/fail limits, and the reasons in plain language."""
-    p = view.progress
-    rows = [
-        _figure("Fit error", p.fit_error_pct, "%", PASS_LIMITS["fit_error_pct"]),
-        _figure("Gaps", p.gaps_pct, "%", PASS_LIMITS["gaps_pct"]),
-        _figure("Variance", p.variance_pct, "%", PASS_LIMITS["variance_pct"]),
-        _figure("Wobble", p.wobble_pct, "%", PASS_LIMITS["wobble_pct"]),
-        _figure("Field B", p.field_ut, "µT", None),
-        _figure("Inclination", p.inclination_deg, "°", None),
-    ]
-    model = f"{p.model}-element" if p.model else "none yet"
-    reasons = "".join(f"<li>{html.escape(r)}</li>" for r in p.reasons)
-    cal = view.magnetic
-    hard = "" if cal is None else (f"<div style='font-size:12px'>V = ({', '.join(f'{v:.1f}' for v in cal.hard_iron_ut)}) µT"
-                                   f" · {p.points} points</div>")
-    return (f"<div style='font-size:13px'><b>{html.escape(state_label(view))}</b> · model {model}"
-            f"<table style='width:100%'>{''.join(rows)}</table>{hard}"
-            + (f"<ul style='margin:4px 0 0 16px;padding:0;color:#a61e4d'>{reasons}</ul>" if reasons else "")
-            + "</div>")
-
 
 class Panel:
     """GUI handles and their callbacks for one tab."""
@@ -87,16 +60,36 @@ class Panel:
             unalign = gui.add_button("Reset alignment")
             self.extras = gui.add_html("")
         with tabs.add_tab("Mag cal", icon=viser.Icon.MAGNET):
+            self.mag_cue = gui.add_html("")
+            self.mag_warning = gui.add_html("")
+            self.recalibrate = gui.add_button("Recalibrate", icon=viser.Icon.REFRESH, color="red", visible=False,
+                                              hint="forget this calibration and start a new one")
+            self.use_anyway = gui.add_button("Use it anyway", visible=False,
+                                             hint="keep applying it: you know why the field differs")
             start = gui.add_button("Start / restart", icon=viser.Icon.PLAYER_PLAY, color="teal")
             reset = gui.add_button("Reset (raw data)", icon=viser.Icon.TRASH)
             self.coverage = gui.add_progress_bar(0.0, animated=False, color="teal")
             self.quality = gui.add_html("")
-            accept = gui.add_button("Accept", icon=viser.Icon.CHECK, color="green",
-                                    hint="keep this calibration in use and stop refitting")
+            gui.add_html(legend_html())
+            self.accept = gui.add_button("Accept", icon=viser.Icon.CHECK, color="gray",
+                                         hint="keep this calibration in use and stop refitting")
             save = gui.add_button("Save for this board", icon=viser.Icon.DEVICE_FLOPPY,
                                   hint="store it; it is loaded again whenever this board connects")
             send = gui.add_button("Send to board", icon=viser.Icon.UPLOAD)
             self.send_status = gui.add_html("")
+            self.board_key = gui.add_html("")
+            with gui.add_folder("Expected field", expand_by_default=False):
+                self.expected_ut = gui.add_number("Field [µT]", initial_value=0.0, min=0.0, max=80.0, step=0.1,
+                                                  hint="the local field strength, if known (0: unknown)")
+                self.location = gui.add_text("or lat, lon [°]", initial_value="",
+                                             hint="e.g. 52.5, 13.4: the World Magnetic Model gives the field there")
+                set_expected = gui.add_button("Set expected field")
+                self.expected_text = gui.add_html("")
+            with gui.add_folder("History", expand_by_default=False):
+                self.history = gui.add_html("")
+            with gui.add_folder("Export for your firmware", expand_by_default=False):
+                self.export_format = gui.add_dropdown("Format", options=tuple(EXPORT_FILES), initial_value="fusion")
+                download = gui.add_button("Download", icon=viser.Icon.DOWNLOAD)
         with tabs.add_tab("Accel/gyro", icon=viser.Icon.CUBE):
             accel_start = gui.add_button("Start 12-position capture", icon=viser.Icon.PLAYER_PLAY)
             accel_skip = gui.add_button("Skip this pose")
@@ -170,8 +163,32 @@ class Panel:
         unalign.on_click(lambda _e: self.view.unalign())
         start.on_click(lambda _e: post(Command("mag_start")))
         reset.on_click(lambda _e: post(Command("mag_reset")))
-        accept.on_click(lambda _e: post(Command("mag_accept")))
+        @self.accept.on_click
+        def _(event) -> None:
+            # Accepting before "ready" keeps a calibration the figures do not vouch for: ask first.
+            mag = pipeline.snapshot().calibration.magnetic
+            if self._ready or mag is None or not mag.is_calibrated:
+                post(Command("mag_accept"))  # nothing fitted yet: the refusal says so, no question needed
+            else:
+                self._confirm_accept(event.client)
+
+        @set_expected.on_click
+        def _(_e) -> None:
+            post(Command("mag_expected", expected_field_args(self.location.value, self.expected_ut.value)))
+
+        self.recalibrate.on_click(lambda _e: post(Command("mag_start")))
+        self.use_anyway.on_click(lambda _e: post(Command("mag_use_anyway")))
         save.on_click(lambda _e: post(Command("mag_save")))
+
+        @download.on_click
+        def _(event) -> None:
+            cal = pipeline.snapshot().calibration.magnetic
+            name = self.export_format.value
+            if cal is None or not cal.is_calibrated or name not in EXPORT_FILES:
+                event.client.add_notification("Nothing to export", "There is no calibration in use yet.",
+                                              color="red", auto_close_seconds=6.0)
+                return
+            event.client.send_file_download(EXPORT_FILES[name], formats.export_text(cal, name).encode("utf-8"))
         send.on_click(lambda _e: post(Command("mag_send")))
         accel_start.on_click(lambda _e: post(Command("accel_start")))
         accel_skip.on_click(lambda _e: post(Command("accel_skip")))
@@ -185,6 +202,9 @@ class Panel:
         add_marker.on_click(lambda _e: post(Command("record_mark", {"text": self.marker.value})))
         self._replay_shown_position = 0.0
         self._replay_paused = False
+        self._ready = False
+        self._ready_reasons: tuple[str, ...] = ()
+        self._gui = gui
 
         @self.replay_toggle.on_click
         def _(_e) -> None:
@@ -230,11 +250,50 @@ class Panel:
         cal = snap.calibration
         self.coverage.value = float(cal.progress.coverage_pct)
         self.quality.content = quality_html(cal)
+        self._update_magcal(snap)
         self.send_status.content = f"Send: {_esc(cal.send.message)}" if cal.send.state != "idle" else ""
         kalman = next((o for o in snap.orientations.values() if "gyro_offset_dps" in o.extras), None)
         self._update_accel(cal, kalman.extras["gyro_offset_dps"] if kalman is not None else None)
         self.record_status.content = recording_html(snap)
         self._update_replay(snap)
+
+    def _update_magcal(self, snap: StudioSnapshot) -> None:
+        cal, check = snap.calibration, snap.mag_check
+        self._ready = bool(cal.running and cal.progress.ready)
+        self._ready_reasons = tuple(cal.progress.ready_reasons)
+        self.mag_cue.content = cue_html(cal, check)
+        self.mag_warning.content = warning_html(check)
+        warn = check is not None and check.warn
+        self.recalibrate.visible = self.use_anyway.visible = warn
+        self.accept.color = "green" if self._ready else "gray"
+        key = cal.board_key
+        self.board_key.content = ("" if not key else
+                                  f"<div style='font-size:11px;color:#868e96'>Stored for this board as <code>{_esc(key)}</code>"
+                                  + (f" (from its {_esc(cal.board_key_source)})" if cal.board_key_source else "")
+                                  + "</div>")
+        expected = cal.expected_field
+        self.expected_text.content = ("" if expected is None else
+                                      f"<div style='font-size:11px'>expected {expected.field_ut:.1f} µT"
+                                      + (f", dip {expected.inclination_deg:.1f}°" if expected.inclination_deg is not None else "")
+                                      + f" ({_esc(expected.source)})</div>")
+        h = snap.mag_history
+        self.history.content = history_html([c.to_json() for c in h.calibrations] if h else (),
+                                            h.drift.to_json() if h else None, snap.mag_change)
+
+    def _confirm_accept(self, client) -> None:
+        with client.gui.add_modal("Accept before it is ready?") as modal:
+            missing = "".join(f"<li>{_esc(r)}</li>" for r in self._ready_reasons) or "<li>the fit is still settling</li>"
+            client.gui.add_html(f"<div style='font-size:13px'>The figures do not vouch for this calibration yet:"
+                                f"<ul style='margin:4px 0 0 16px;padding:0'>{missing}</ul></div>")
+            anyway = client.gui.add_button("Accept anyway", color="red")
+            cancel = client.gui.add_button("Keep calibrating")
+
+            @anyway.on_click
+            def _(_e) -> None:
+                self.pipeline.post(Command("mag_accept"))
+                modal.close()
+
+            cancel.on_click(lambda _e: modal.close())
 
     def _update_replay(self, snap: StudioSnapshot) -> None:
         r = snap.replay
@@ -280,6 +339,21 @@ def _esc(text) -> str:
     return html.escape(str(text))
 
 
+def expected_field_args(location: str, field_ut: float) -> dict:
+    """The `mag_expected` command's arguments from the page's two fields: a location wins over a number;
+    both empty clears it. The pipeline validates the values; text that is not two numbers is sent as NaN
+    so that the refusal says what is wrong."""
+    text = location.strip()
+    if text:
+        parts = [p.strip() for p in text.replace(";", ",").split(",")]
+        try:
+            lat, lon = (float(p) for p in parts) if len(parts) == 2 else (math.nan, math.nan)
+        except ValueError:
+            lat, lon = math.nan, math.nan
+        return {"lat_deg": lat, "lon_deg": lon}
+    return {"field_ut": float(field_ut)} if field_ut else {}
+
+
 def link_html(link) -> str:
     """Link statistics (numbers only)."""
     return (f"{link.get('bytes_per_s', 0) / 1e3:.1f} kB/s · {link.get('messages_per_s', 0):.0f} msg/s · "
@@ -298,9 +372,12 @@ def angles_html(snap: StudioSnapshot) -> tuple[str, str]:
     extras = []
     if "gyro_offset_dps" in o.extras:
         extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"]) + " °/s")
-    for flag in ("accel_rejected", "mag_rejected", "at_rest"):
-        if o.extras.get(flag):
-            extras.append(flag.replace("_", " "))
+    if o.extras.get("accel_rejected"):
+        extras.append("accelerometer ignored (the board is accelerating)")
+    if o.extras.get("mag_rejected"):
+        extras.append(f"<span style='color:#c92a2a'>{_esc(o.extras.get('mag_rejected_reason') or 'magnetometer ignored')}</span>")
+    if o.extras.get("at_rest"):
+        extras.append("at rest")
     go = o.extras.get("android_get_orientation_deg")
     if go:
         extras.append("getOrientation: " + ", ".join(f"{_esc(k)} {v:.1f}°" for k, v in go.items()))

@@ -57,6 +57,11 @@ def status_html(snap: StudioSnapshot, display_error: str | None = None, now_s: f
     now_s = time.monotonic() if now_s is None else now_s
     level, text = status_level(snap, display_error, now_s)
     parts = [f"<span style='color:{COLOURS[level]};font-weight:600'>{html.escape(text)}</span>"]
+    check = snap.mag_check
+    if check is not None and check.warn:
+        # seen from every tab: a calibration that does not fit makes every heading wrong
+        parts.append(f"<span style='color:{COLOURS['error']};font-weight:600'>the magnetic calibration in use "
+                     "does not fit this board (see Mag cal)</span>")
     error = next((n for n in reversed(snap.notices) if n.level == "error"), None)
     if error is not None and now_s - error.host_t_s < ERROR_SHOWN_S:
         parts.append(f"<span style='color:{COLOURS['error']}'>{html.escape(error.text)}</span>")

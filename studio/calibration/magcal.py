@@ -33,18 +33,33 @@ Per step (at most one fit attempt, never on the `add` path):
 5. On acceptance the buffer is re-binned around the new calibration. Outliers are left out of the fit but
    kept in the buffer, so that a changed environment can take over once it is the majority.
 
+Ready. A calibration in use is not yet a calibration to accept. `progress.ready` is True only when
+- a calibration is in use (VALID), and
+- every MotionCal figure passes (`READY_LIMITS`: gaps < 15 %, variance < 4.5 %, wobble < 4 %, fit error
+  < 5 %), and
+- its field B is plausible: within `ready_min_field_ut`…`ready_max_field_ut`, and within
+  `expected_field_tolerance_pct` of the expected field when one is given (a number, or the World Magnetic
+  Model at the user's location: studio/calibration/earthfield.py).
+`ready` is derived from the state, not a state of its own: it depends on figures that move with every
+step (a buffer change can lift the gaps over 15 % again), so a READY state would need transitions both
+ways on every step and every reader of VALID would have to learn a second name for "a calibration is in
+use". `ready_reasons` says, in plain sentences, what is still missing. `figure_passes` gives each figure's
+✓/✗; none passes while the figures cannot be trusted: no calibration, an implausible B, or gaps above
+`figures_trusted_max_gaps_pct` (a fit on part of the sphere can have a small fit error and a wrong B).
+
 Cost: `add` is O(1) (a few µs). `step` is O(N) for N ≤ `buffer.max_points`; the benchmark measures it
 (about 2–6 ms for 800 points).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from enum import Enum
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -58,7 +73,19 @@ from studio.calibration.magnetic import (
     fit_robust,
     principal_spread,
 )
-from studio.calibration.quality import EMPTY_QUALITY, REGION_CENTRES, Quality, quality_of, suggest_direction
+from studio.calibration.earthfield import ExpectedField, as_expected_field
+from studio.calibration.quality import (
+    EMPTY_QUALITY,
+    READY_LIMITS,
+    REGION_CENTRES,
+    Quality,
+    quality_of,
+    suggest_direction,
+)
+
+
+FIGURES = (*READY_LIMITS, "field_ut")
+"""The keys of `MagCalProgress.figure_passes`."""
 
 
 class MagCalState(str, Enum):
@@ -97,6 +124,19 @@ class MagCalParams:
         sooner, but a board left still loses its coverage sooner (the calibration in use stays).
     rate_hz: assumed sample rate when samples carry no time, for aging (Hz, default 100).
     models: the models allowed (default all three); `(10,)` forces one model, as `--model 10` does.
+    expected_field: the earth's field where the board is (an `ExpectedField`, or a number of µT, 15–80;
+        default None: not known). Only "ready" uses it: a calibration whose B is off by more than
+        `expected_field_tolerance_pct` is not ready. From a location: `earthfield.expected_field(lat, lon)`.
+    expected_field_tolerance_pct: how far B may be from the expected field and still be ready (%, default
+        10). Soft iron scales B by det(W)^⅓ (a few % on most boards), and the WMM leaves out local
+        anomalies (a few % indoors, near steel). Lower it to demand a closer match; raise it for a board
+        whose soft iron changes the scale a lot.
+    ready_min_field_ut, ready_max_field_ut: the B a ready calibration may have (µT, default 15 and 80, wider
+        than the earth's 22–67 µT). Narrower than the acceptance range above: a calibration outside it
+        stays in use but is never called ready.
+    figures_trusted_max_gaps_pct: above this gap figure no figure passes (%, default 50): on less than half
+        of the sphere a fit can have a small fit error, variance and wobble and still a B and V far off.
+        Lower it to withhold the ✓ longer.
     """
 
     buffer: BufferParams = field(default_factory=BufferParams)
@@ -119,6 +159,16 @@ class MagCalParams:
     max_point_age_s: float = 300.0
     rate_hz: float = 100.0
     models: tuple[int, ...] = MODELS
+    expected_field: ExpectedField | float | None = None
+    expected_field_tolerance_pct: float = 10.0
+    ready_min_field_ut: float = 15.0
+    ready_max_field_ut: float = 80.0
+    figures_trusted_max_gaps_pct: float = 50.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "expected_field", as_expected_field(self.expected_field))
+        if not (math.isfinite(self.expected_field_tolerance_pct) and self.expected_field_tolerance_pct > 0.0):
+            raise ValueError("the expected-field tolerance must be a positive number of %")
 
     def min_points(self, model: int) -> int:
         return {4: self.min_points_4, 7: self.min_points_7, 10: self.min_points_10}[model]
@@ -157,6 +207,20 @@ class MagCalProgress:
     last_step_ms: float
     buffer: BufferStats
     region_centres: tuple[tuple[float, float, float], ...] = REGION_CENTRES
+    ready: bool = False
+    """True when the calibration in use can be accepted: every MotionCal figure passes and B is plausible."""
+    ready_reasons: tuple[str, ...] = ()
+    """What is still missing before `ready`, in plain sentences (empty when ready)."""
+    figure_passes: Mapping[str, bool] = field(default_factory=lambda: dict.fromkeys(FIGURES, False))
+    """✓ (True) or ✗ per figure: the READY_LIMITS keys (gaps_pct, variance_pct, wobble_pct, fit_error_pct) and
+    field_ut (B plausible). All False while `figures_trusted` is False."""
+    figures_trusted: bool = False
+    """False while the figures say little: no calibration in use, B implausible, or gaps above
+    `figures_trusted_max_gaps_pct`. The page may then show the figures without ✓/✗."""
+    expected_field: ExpectedField | None = None
+    """The expected field the calibrator judges B by (None: not given)."""
+    field_error_pct: float | None = None
+    """(B − expected) / expected × 100 for the calibration in use (None without either)."""
 
     @property
     def region_filled(self) -> tuple[bool, ...]:
@@ -290,7 +354,12 @@ class MagCalibrator:
             fits_accepted=self._fits_accepted,
             last_step_ms=self._last_step_ms,
             buffer=self._buffer.stats,
+            **self._readiness(q),
         )
+
+    def set_expected_field(self, value: ExpectedField | float | None) -> None:
+        """Sets (or, with None, clears) the expected field; ValueError for a number outside 15–80 µT."""
+        self.params = dataclasses.replace(self.params, expected_field=as_expected_field(value))
 
     def reset(self) -> None:
         """Back to COLLECTING with an empty buffer (a loaded calibration, if any, is kept in use)."""
@@ -330,11 +399,65 @@ class MagCalibrator:
             self._aged_fit *= math.exp(dt / max(self.params.fit_error_aging_s, 1e-9))
         self._buffer.expire(self._clock_s - self.params.max_point_age_s)
 
+    def _readiness(self, q: Quality) -> dict:
+        """The MagCalProgress fields about "ready": the flag, what is missing, and the per-figure ✓/✗."""
+        p = self.params
+        cal = self._cal
+        expected = p.expected_field
+        figures = {"gaps_pct": q.gaps_pct, "variance_pct": q.variance_pct, "wobble_pct": q.wobble_pct,
+                   "fit_error_pct": cal.fit_error_pct if cal is not None else None}
+        reasons: list[str] = []
+        if cal is None:
+            reasons.append("There is no calibration yet: keep turning the board slowly through every orientation.")
+        limit = READY_LIMITS["gaps_pct"]
+        if not q.gaps_pct < limit:
+            trust = p.figures_trusted_max_gaps_pct
+            reasons.append(f"Gaps are {q.gaps_pct:.0f} %: turn the board to fill the red regions (ready below "
+                           f"{limit:g} %" + (f"; the other figures mean little until the gaps are below {trust:g} %)."
+                                             if cal is not None and q.gaps_pct > trust else ")."))
+        field_error = None
+        field_ok = False
+        if cal is not None:
+            b = cal.field_ut
+            if expected is not None:
+                field_error = (b - expected.field_ut) / expected.field_ut * 100.0
+            if not p.ready_min_field_ut <= b <= p.ready_max_field_ut:
+                reasons.append(f"The calibration's field strength is {b:.1f} µT, outside the {p.ready_min_field_ut:g}–"
+                               f"{p.ready_max_field_ut:g} µT the earth's field can be: check the magnetometer's scale, "
+                               "or whether a magnet moves with the board.")
+            elif field_error is not None and abs(field_error) > p.expected_field_tolerance_pct:
+                reasons.append(f"The calibration's field strength is {b:.1f} µT, but {expected.field_ut:.1f} µT is "
+                               f"expected here ({expected.source}): {abs(field_error):.0f} % off, more than the "
+                               f"{p.expected_field_tolerance_pct:g} % allowed. Keep turning the board through every "
+                               "orientation; if it stays off, check the expected field and the magnetometer's scale.")
+            else:
+                field_ok = True
+        trusted = cal is not None and field_ok and q.gaps_pct <= p.figures_trusted_max_gaps_pct
+        passes = {k: bool(trusted and v is not None and math.isfinite(v) and v < READY_LIMITS[k])
+                  for k, v in figures.items()}
+        passes["field_ut"] = trusted
+        if trusted:
+            advice = {
+                "fit_error_pct": ("Fit error is {v:.1f} %: the readings do not lie on one smooth shape; keep the "
+                                  "board's surroundings fixed and away from metal while turning it (ready below {lim:g} %)."),
+                "variance_pct": ("Variance is {v:.1f} %: the field strength changes across the sphere; keep the board "
+                                 "away from steel, magnets and the laptop while turning it (ready below {lim:g} %)."),
+                "wobble_pct": ("Wobble is {v:.1f} %: the corrected readings are off-centre; keep turning the board "
+                               "through every orientation so the fit can settle (ready below {lim:g} %)."),
+            }
+            for key, text in advice.items():
+                if not passes[key]:
+                    reasons.append(text.format(v=figures[key], lim=READY_LIMITS[key]))
+        return {"ready": cal is not None and all(passes.values()), "ready_reasons": tuple(reasons),
+                "figure_passes": passes, "figures_trusted": trusted, "expected_field": expected,
+                "field_error_pct": field_error}
+
     def _collecting_reasons(self, n: int) -> list[str]:
         need = min(self.params.min_points(m) for m in self.params.models)
         if n <= 1:
-            return [f"{n} distinct reading(s) so far: turn the board slowly through every orientation"]
-        return [f"collecting: {n} of {need} points needed for a first fit; keep turning the board"]
+            return ["Only one distinct reading so far: turn the board slowly through every orientation."
+                    if n == 1 else "No readings yet: turn the board slowly through every orientation."]
+        return [f"Collected {n} of the {need} distinct readings needed for a first fit: keep turning the board."]
 
     def _provisional_centre(self) -> None:
         """Before any fit, bins are centred on the cloud's mean: crude, but far better than the origin."""
@@ -363,10 +486,11 @@ class MagCalibrator:
         if ratio >= p.min_spread_ratio(model):
             return None
         if ratio < p.min_spread_ratio_4:
-            return ("only one axis was rotated: the readings lie close to one plane (spread "
-                    f"{spread[2]:.1f} µT across it, field ≈{field_ut:.0f} µT); turn the board about another axis too")
-        return (f"coverage too narrow for the {model}-element model (thinnest spread {ratio:.2f}·B, needs "
-                f"{p.min_spread_ratio(model):.2f}·B): tumble the board through more orientations")
+            return (f"The board was turned about one axis only: the readings lie close to one plane ({spread[2]:.1f} µT "
+                    f"across it, in a field of about {field_ut:.0f} µT). Turn the board about another axis too.")
+        return (f"The readings cover too few orientations for the {model}-element model (their thinnest spread is "
+                f"{ratio * 100:.0f} % of the field, it needs {p.min_spread_ratio(model) * 100:.0f} %): tumble the "
+                "board through more orientations.")
 
     def _choose_model(self, pts: np.ndarray, quality: Quality) -> tuple[int | None, list[str]]:
         """The highest allowed model the points can support, with a reason for every step down."""
@@ -378,7 +502,8 @@ class MagCalibrator:
         b_ref = self._cal.field_ut if self._cal else math.sqrt(3.0) * spread[0]
         for model in sorted(p.models, reverse=True):
             if len(pts) < p.min_points(model):
-                reasons.append(f"{len(pts)} points: the {model}-element model needs {p.min_points(model)}")
+                reasons.append(f"The {model}-element model needs {p.min_points(model)} distinct readings; there are "
+                               f"{len(pts)} so far.")
                 continue
             why = self._spread_reason(model, spread, b_ref)
             if why:
@@ -386,9 +511,9 @@ class MagCalibrator:
                     reasons.append(why)
                 continue
             if quality.gaps_pct > p.max_gaps_pct(model):
-                reasons.append(f"gaps {quality.gaps_pct:.0f} %: the {model}-element model needs at most "
-                               f"{p.max_gaps_pct(model):.0f} %; point the board's missing directions at the "
-                               "field (see the coverage map)")
+                reasons.append(f"Gaps are {quality.gaps_pct:.0f} %: the {model}-element model needs them at most "
+                               f"{p.max_gaps_pct(model):.0f} %. Turn the board to fill the red regions of the "
+                               "coverage map.")
                 continue
             return model, reasons
         return None, reasons
@@ -403,7 +528,7 @@ class MagCalibrator:
         self._refresh_quality()
         model, reasons = self._choose_model(pts, self._quality)
         if model is None:
-            self._reasons = reasons or ["no model is allowed"]
+            self._reasons = reasons or ["No calibration model is allowed by the settings."]
             if self._cal is None:
                 self._provisional_centre()
             return
@@ -414,17 +539,19 @@ class MagCalibrator:
             lower = current_model if current_model in lower_models else max(lower_models)
             low_fit, low_inliers = self._fit(pts, lower)
             if isinstance(trial, MagFitRejection):
-                reasons.append(f"{model}-element fit failed: {'; '.join(trial.reasons)}")
+                reasons.append(_failed(trial))
                 trial, inliers = low_fit, low_inliers
             elif isinstance(low_fit, MagFit):
                 gain = 1.0 - trial.fit_error_pct / max(low_fit.fit_error_pct, 1e-12)
                 if gain * 100.0 < p.min_improvement_pct:
-                    reasons.append(f"the {model}-element fit is not clearly better than the {lower}-element one "
-                                   f"({trial.fit_error_pct:.2f} % against {low_fit.fit_error_pct:.2f} %): "
-                                   f"using {lower} elements")
+                    hi, lo = trial.fit_error_pct, low_fit.fit_error_pct
+                    digits = 1 if round(hi, 1) != round(lo, 1) else 2
+                    reasons.append(f"The {model}-element fit is not clearly better than the {lower}-element one "
+                                   f"(fit error {hi:.{digits}f} % against {lo:.{digits}f} %), "
+                                   f"so the simpler {lower}-element model is used.")
                     trial, inliers = low_fit, low_inliers
         if isinstance(trial, MagFitRejection):
-            self._reasons = reasons + [f"{trial.model}-element fit failed: {'; '.join(trial.reasons)}"]
+            self._reasons = reasons + [_failed(trial)]
             if self._cal is None:
                 self._provisional_centre()
             return
@@ -464,12 +591,13 @@ class MagCalibrator:
         p = self.params
         out: list[str] = []
         if not (p.min_field_ut <= trial.field_ut <= p.max_field_ut):
-            out.append(f"fitted field {trial.field_ut:.1f} µT is outside {p.min_field_ut:.0f}–{p.max_field_ut:.0f}"
-                       " µT: check the magnetometer scale, or a magnet is moving relative to the sensor")
+            out.append(f"A new fit found a field of {trial.field_ut:.1f} µT, outside the {p.min_field_ut:.0f}–"
+                       f"{p.max_field_ut:.0f} µT a calibration may have: check the magnetometer's scale, or whether "
+                       "a magnet moves relative to the sensor.")
         if trial.fit_error_pct > p.max_fit_error_pct:
-            out.append(f"fit error {trial.fit_error_pct:.1f} % is above {p.max_fit_error_pct:.0f} %: the field "
-                       f"varies {quality.variance_pct:.0f} % across the sphere; move away from steel, magnets "
-                       "or the laptop, and keep the board's surroundings fixed while turning it")
+            out.append(f"A new fit has a fit error of {trial.fit_error_pct:.1f} %, above the {p.max_fit_error_pct:.0f} % "
+                       f"allowed: the field strength varies by {quality.variance_pct:.0f} % across the sphere. Move away "
+                       "from steel, magnets or the laptop, and keep the board's surroundings fixed while turning it.")
         if out or self._cal is None:
             return out
         cur = self._cal
@@ -477,5 +605,14 @@ class MagCalibrator:
             return []
         if trial.model > cur.model and trial.fit_error_pct <= p.higher_model_fit_pct:
             return []
-        return [f"the new {trial.model}-element fit ({trial.fit_error_pct:.2f} %) is not better than the "
-                f"{cur.model}-element calibration in use ({self._aged_fit:.2f} % aged): keeping it"]
+        # A rejected trial is above the aged fit error, which is never below the one of the calibration in
+        # use: comparing with the latter (the number the page shows) is always true, and needs no "aged".
+        digits = 1 if round(trial.fit_error_pct, 1) != round(cur.fit_error_pct, 1) else 2
+        return [f"A new fit (fit error {trial.fit_error_pct:.{digits}f} %) is not better than the calibration in use "
+                f"({cur.fit_error_pct:.{digits}f} %)."]
+
+
+def _failed(rejection: MagFitRejection) -> str:
+    """A solver's rejection as one sentence: "The 10-element fit failed: <why>."."""
+    why = "; ".join(r.rstrip(".") for r in rejection.reasons) or "no reason given"
+    return f"The {rejection.model}-element fit failed: {why}."

@@ -12,6 +12,9 @@ Each has 1/100 of the sphere's area (cap area 2πh, with h chosen per band).
 - wobble %: the per-region mean points are compared with the region centres on a sphere of the mean
   radius; |mean offset| / radius × 100. A calibrated cloud whose centre is off the origin wobbles.
 
+`READY_LIMITS` is MotionCal's "Send Cal" table (gui.cpp OnTimer), with the fit error, the one place the
+limits live: the live calibrator judges "ready" by it and the page colours its figures by it.
+
 The region centres are MotionCal's `sphereideal` (band mid-latitudes 60.68° and 21.42°, mid-longitudes),
 except that MotionCal's southern temperate band uses the wrong longitude index (`i - 1` for `i - 84`); here
 every band uses its own index, so a perfect sphere has zero wobble in every band.
@@ -21,8 +24,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
 
 import numpy as np
+
+READY_LIMITS: Mapping[str, float] = MappingProxyType(
+    {"gaps_pct": 15.0, "variance_pct": 4.5, "wobble_pct": 4.0, "fit_error_pct": 5.0})
+"""MotionCal's limits for sending a calibration, %: a figure passes when it is below its limit (strictly).
+MotionCal enables "Send Cal" when all four pass and disables it again only when all four exceed 20 / 5 / 5 /
+6 (hysteresis); the studio has no hysteresis: "ready" is exactly "every figure passes now"."""
 
 REGIONS = 100
 _CAP_LAT = 1.37046  # 78.52°

@@ -5,6 +5,18 @@
 magnetic calibrator is fed every raw sample while a calibration runs, and `step()` is called at a
 bounded rate (every `step_every` magnetometer samples) so a fit never stalls the reader thread.
 Calibrations are loaded from the per-board store when the board says who it is, and saved on accept.
+
+Board identity. The store key comes from `BoardInfo.identity(link)` (studio/samples.py): the simulator's
+profile and seed for sim://, the board's own id when it reports one, else the link's USB serial number,
+else its USB VID/PID and port, else the board's name only. `board_key_source` says which, in words.
+Calibrations stored by earlier versions under a key several boards shared (every sim:// profile and seed,
+every MotionCal or HID board by name) are not loaded for a board that now has a key of its own: that
+sharing is what let one simulated phone's calibration be applied to every later simulated board. A note
+says such an old file exists. Keys that already told boards apart (a native board's id) are unchanged.
+
+Expected field. `set_expected_field` gives the live calibrator the earth's field where the board is (a
+number of µT or an `ExpectedField` from the World Magnetic Model); "ready" then needs the calibration's
+B within the tolerance of it. It is kept across Reset and across boards (it belongs to the place).
 Sending a calibration to the board is dialect-specific: native CalWrite, the MotionCal 68-byte
 packet, or NXP's save command; the board's echo confirms it.
 """
@@ -19,6 +31,7 @@ from typing import Any
 
 from studio.calibration import store
 from studio.calibration.accel import AccelCalibration, load_accel, save_accel
+from studio.calibration.earthfield import ExpectedField, as_expected_field
 from studio.calibration.guided import GuidedCapture, GuidedState, Phase
 from studio.calibration.gyro import GyroOffset, GyroOffsetEstimator, load_gyro, save_gyro
 from studio.calibration.magcal import MagCalibrator, MagCalParams, MagCalProgress, MagCalState
@@ -64,14 +77,22 @@ class CalibrationView:
     gyro_measured: GyroOffset | None
     """The latest measurement, not yet accepted."""
     gyro_reason: str
+    board_key_source: str | None = None
+    """How `board_key` was chosen, in words: "board id", "USB serial number", "USB VID/PID and port",
+    "simulator profile and seed" or "board name only" (None before the board said who it is). The page can
+    say "Calibrations for this board are stored as KEY (from its USB serial number)"."""
+    expected_field: ExpectedField | None = None
+    """The expected earth field "ready" is judged by (None: not given)."""
 
 
 class CalibrationSession:
     """Owned by the reader thread; the pipeline calls it for every sample and every command."""
 
     def __init__(self, store_dir: str | Path | None = None, params: MagCalParams = MagCalParams(),
-                 step_every: int = 25) -> None:
+                 step_every: int = 25, expected_field: ExpectedField | float | None = None) -> None:
         self.store_dir = store_dir
+        if expected_field is not None:
+            params = dataclasses.replace(params, expected_field=as_expected_field(expected_field))
         self.params = params
         self.step_every = step_every
         self.calibrator = MagCalibrator(params)
@@ -80,6 +101,7 @@ class CalibrationSession:
         self.accel: AccelCalibration | None = None
         self.gyro: GyroOffset | None = None
         self.board_key: str | None = None
+        self.board_key_source: str | None = None
         self.send = SendStatus("idle", "")
         self.saved_to: str | None = None
         self.notes: list[str] = []
@@ -130,29 +152,57 @@ class CalibrationSession:
         return CalibrationView(self.running, self.locked, self._progress, self.magnetic, self.accel, self.gyro,
                                self.board_key, self.send, self.saved_to, tuple(self.notes[-5:]),
                                self._guided_state, self.board_accel_cal, est is not None, est.progress if est else 0.0,
-                               self.gyro_measured, est.reason if est else "")
+                               self.gyro_measured, est.reason if est else "", self.board_key_source,
+                               self.params.expected_field)
 
     # ------------------------------------------------------------------ board identity and store
 
-    def on_board(self, board: BoardInfo) -> None:
-        """Loads the board's stored calibrations the first time it says who it is."""
+    @property
+    def expected_field(self) -> ExpectedField | None:
+        return self.params.expected_field
+
+    def set_expected_field(self, value: ExpectedField | float | None) -> None:
+        """Sets the expected earth field (µT, or an ExpectedField), or clears it with None.
+
+        ValueError for a number that is not finite or outside 15–80 µT. The live fit goes on unchanged;
+        only "ready" and the figures' ✓ depend on it.
+        """
+        expected = as_expected_field(value)
+        self.params = dataclasses.replace(self.params, expected_field=expected)
+        self.calibrator.set_expected_field(expected)
+        self._progress = self.calibrator.progress
+
+    def on_board(self, board: BoardInfo, link: Any = None) -> None:
+        """Loads the board's stored calibrations the first time it says who it is.
+
+        link: the transport's `TransportInfo` (its kind, USB serial number, VID/PID, port), which names
+        the board when the board itself reports no id; None when unknown.
+        """
         self.board_frame = board.frame
-        if board.key == self.board_key:
+        identity = board.identity(link)
+        if identity.key == self.board_key:
             return
-        self.board_key = board.key
-        mag, err = store.load_magnetic(board.key, self.store_dir)
+        key = self.board_key = identity.key
+        self.board_key_source = identity.source
+        mag, err = store.load_magnetic(key, self.store_dir)
         if err:
-            self.notes.append(f"stored magnetic calibration unreadable: {err}")
+            self.notes.append(f"The stored magnetic calibration could not be read: {err}")
         if mag is not None:
             self.calibrator = MagCalibrator(self.params, initial=mag)
             self._progress = self.calibrator.progress
-            self.notes.append(f"loaded the stored magnetic calibration of {board.key} ({mag.created_utc})")
-        self.accel, err = load_accel(board.key, self.store_dir)
+            self.notes.append(f"Loaded the stored magnetic calibration of {key} ({mag.created_utc}).")
+        elif board.key != key:
+            old, _ = store.load_magnetic(board.key, self.store_dir)
+            if old is not None:
+                self.notes.append(f"A calibration saved by an earlier version under {board.key}, a name several "
+                                  "boards shared, was not loaded: it may belong to another board. Calibrate this "
+                                  f"board and save it to store it as {key}.")
+        self.accel, err = load_accel(key, self.store_dir)
         if err:
-            self.notes.append(f"stored accelerometer calibration unreadable: {err}")
-        self.gyro, err = load_gyro(board.key, self.store_dir)
+            self.notes.append(f"The stored accelerometer calibration could not be read: {err}")
+        self.gyro, err = load_gyro(key, self.store_dir)
         if err:
-            self.notes.append(f"stored gyro offset unreadable: {err}")
+            self.notes.append(f"The stored gyro offset could not be read: {err}")
 
     # ------------------------------------------------------------------ commands
 
@@ -315,6 +365,8 @@ def state_label(view: CalibrationView) -> str:
         return f"accepted ({p.model}-element), in use"
     if not view.running:
         return "in use (stored)" if view.magnetic is not None and view.magnetic.is_calibrated else "not calibrated"
+    if p.ready:
+        return "ready: accept it"
     if p.state is MagCalState.VALID:
-        return f"calibrating: {p.model}-element fit in use, refining"
+        return f"calibrating: {p.model}-element fit in use, not ready yet"
     return f"calibrating: collecting ({p.points} points)"

@@ -12,10 +12,17 @@ File layout (`<store>/<board_key>.json`, UTF-8):
       }
     }
 
-Each stored object is the section owner's `to_json()` plus `saved_utc`. The magnetic one states its
-convention ("mag_cal = invW · (mag_raw − V)"), units, model, quality figures, date and point count; the
-accelerometer calibration (studio/calibration/accel.py) uses its own section through the same
-`load_section`/`save_section` calls. History keeps the previous `history_limit` entries, newest last.
+Each stored object is the section owner's `to_json()` plus `saved_at` (ISO 8601 UTC, when it was saved)
+and `saved_utc` (the same time, under the key older files used). The magnetic one
+states its convention ("mag_cal = invW · (mag_raw − V)"), units, model, quality figures, date and point
+count; the accelerometer calibration (studio/calibration/accel.py) uses its own section through the same
+`load_section`/`save_section` calls.
+
+The history is complete and ordered: `history` holds every earlier saved object, oldest first, and
+`current` the newest, so `load_entries` (history + current) is the full list of saves, newest last.
+Files written before that kept only the last 20 earlier objects (and only `saved_utc`); they load as they
+are, and later saves append to them. Saving an object equal to the current one (the same calibration saved
+twice; the save times aside) changes nothing, so the history holds each calibration once.
 
 The store directory is a parameter; the default is $STUDIO_CAL_DIR, else
 ~/.config/sensor-fusion-studio/calibrations/ (XDG_CONFIG_HOME respected). Writes go to a temporary file
@@ -38,7 +45,11 @@ from studio.calibration.magnetic import UNITS, MagCalibration
 FORMAT = "sensor-fusion-studio calibration"
 VERSION = 1
 MAGNETIC = "magnetic"
-HISTORY_LIMIT = 20
+HISTORY_LIMIT: int | None = None
+"""Earlier objects kept per section: None keeps every one (the history is complete; a calibration is about
+1 kB, so a thousand saves are 1 MB). An int keeps only that many of the newest."""
+SAVED_KEYS = ("saved_at", "saved_utc")
+"""The keys the store adds to each object (both hold the save time)."""
 
 
 def default_store_dir() -> Path:
@@ -93,13 +104,72 @@ def load_history(board_key: str, section: str, store_dir: str | Path | None = No
     return [dict(h) for h in hist if isinstance(h, dict)]
 
 
-def save_section(board_key: str, section: str, value: dict[str, Any], store_dir: str | Path | None = None,
-                 history_limit: int = HISTORY_LIMIT) -> Path:
-    """Stores `value` as the section's current object; the previous one moves to the history.
+def load_entries(board_key: str, section: str, store_dir: str | Path | None = None
+                 ) -> tuple[list[dict[str, Any]], str | None]:
+    """(every saved object of a section, oldest first and the current one last; error).
 
-    Other sections are kept as they are. An unreadable existing file is moved aside to `*.bad` rather
-    than overwritten silently. Raises OSError only when the directory cannot be written
-    (NotADirectoryError when the store path, or a folder above it, is a file).
+    An empty list when nothing is stored; the error is a one-line string for an unreadable file.
+    """
+    return load_file_entries(board_file(board_key, store_dir), section)
+
+
+def load_file_entries(path: str | Path, section: str) -> tuple[list[dict[str, Any]], str | None]:
+    """`load_entries` of the board file at `path` (as `stored_boards` lists it)."""
+    doc, err = _read(Path(path))
+    if doc is None:
+        return [], err
+    sec = doc.get("sections", {}).get(section)
+    if not isinstance(sec, dict):
+        return [], None
+    hist = sec.get("history", [])
+    out = [dict(h) for h in hist if isinstance(h, dict)] if isinstance(hist, list) else []
+    if isinstance(sec.get("current"), dict):
+        out.append(dict(sec["current"]))
+    return out, None
+
+
+def stored_boards(store_dir: str | Path | None = None) -> list[tuple[str, Path]]:
+    """(board key, file) of every board file in the store, sorted by key.
+
+    The key is the file's own `board` (the name it was saved under), else the file name. Files moved aside
+    (`*.json.bad`), temporary files and JSON files that are not calibration files are left out; an
+    unreadable `*.json` is listed (by its file name), so that `load_file_entries` can say what is wrong with it.
+    """
+    folder = Path(store_dir if store_dir is not None else default_store_dir())
+    try:
+        paths = sorted(p for p in folder.glob("*.json") if p.is_file() and not p.name.startswith("."))
+    except OSError:
+        return []
+    out = []
+    for path in paths:
+        doc, err = _read(path)
+        if doc is None and err is None:
+            continue
+        if doc is not None and doc.get("format") != FORMAT:
+            continue
+        key = str(doc.get("board")) if doc is not None and doc.get("board") else path.stem
+        out.append((key, path))
+    return sorted(out, key=lambda kp: kp[0])
+
+
+def _same(stored: dict[str, Any], value: dict[str, Any]) -> bool:
+    """True when `value`, as it would be stored, equals the stored object (the save times aside)."""
+    try:
+        as_stored = json.loads(json.dumps(value))
+    except (TypeError, ValueError):
+        return False
+    strip = lambda d: {k: v for k, v in d.items() if k not in SAVED_KEYS}  # noqa: E731
+    return strip(stored) == strip(as_stored)
+
+
+def save_section(board_key: str, section: str, value: dict[str, Any], store_dir: str | Path | None = None,
+                 history_limit: int | None = HISTORY_LIMIT) -> Path:
+    """Stores `value` as the section's current object; the previous one moves to the end of the history.
+
+    Saving a value equal to the current object (save times aside) leaves the file as it is. Other sections
+    are kept as they are. An unreadable existing file is moved aside to `*.bad` rather than overwritten
+    silently. Raises OSError only when the directory cannot be written (NotADirectoryError when the store
+    path, or a folder above it, is a file).
     """
     path = board_file(board_key, store_dir)
     if path.parent.exists() and not path.parent.is_dir():
@@ -114,12 +184,17 @@ def save_section(board_key: str, section: str, value: dict[str, Any], store_dir:
     doc.update({"format": FORMAT, "version": VERSION, "board": str(board_key)})
     sections = doc.setdefault("sections", {})
     sec = sections.get(section) if isinstance(sections.get(section), dict) else {}
-    history = [h for h in sec.get("history", []) if isinstance(h, dict)]
+    if isinstance(sec.get("current"), dict) and _same(sec["current"], value):
+        return path
+    old_history = sec.get("history", [])
+    history = [h for h in old_history if isinstance(h, dict)] if isinstance(old_history, list) else []
     if isinstance(sec.get("current"), dict):
         history.append(sec["current"])
+    if history_limit is not None:
+        history = history[-history_limit:] if history_limit > 0 else []
     entry = dict(value)
-    entry["saved_utc"] = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    sections[section] = {"current": entry, "history": history[-history_limit:] if history_limit > 0 else []}
+    entry["saved_at"] = entry["saved_utc"] = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    sections[section] = {"current": entry, "history": history}
     fd, tmp = tempfile.mkstemp(prefix=".cal-", suffix=".json", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
@@ -151,6 +226,10 @@ def load_magnetic(board_key: str, store_dir: str | Path | None = None) -> tuple[
 
 
 def magnetic_history(board_key: str, store_dir: str | Path | None = None) -> list[MagCalibration]:
+    """The magnetic calibrations saved before the current one, oldest first (malformed ones left out).
+
+    `studio.calibration.history.board_calibrations` gives the full list with the save times.
+    """
     out = []
     for obj in load_history(board_key, MAGNETIC, store_dir):
         try:

@@ -96,3 +96,19 @@ class OutputFile:
     def _remove(self) -> None:
         if self.path.is_file() and not self.path.is_symlink():
             self.path.unlink(missing_ok=True)
+
+
+def write_text(path: str | None, text: str) -> str | None:
+    """Writes `text` to `path` (None or "-": stdout) through OutputFile; a one-line reason when it fails."""
+    import sys
+
+    if path in (None, "-"):
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return None
+    try:
+        with OutputFile(path) as f:
+            f.write(text)
+    except OSError as exc:
+        return f"{path}: cannot write it ({exc.strerror or exc})"
+    return None

@@ -95,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
         if not session.calibration.applied:
             notes.append("no calibration in the recording header (or --calibration): calibrated columns "
                          "are the raw values")
+        elif session.calibration.magnetic is not None:
+            notes.append(magnetic_note(session))
         try:
             rows = _write(args.to, session, out_path, algorithms, frame, progress)
         except BrokenPipeError:
@@ -111,6 +113,19 @@ def run(args: argparse.Namespace) -> int:
         extra = f", algorithms {', '.join(algorithms)}" if algorithms else ""
         print(f"studio export: wrote {rows} samples to {out_path} ({args.to}, frame {frame}{extra})", file=sys.stderr)
     return 0
+
+
+def magnetic_note(session) -> str:
+    """Which magnetic calibration the export applied, when it was made, and whether it fits these readings."""
+    from studio.calibration.check import check_calibration
+
+    cal = session.calibration.magnetic
+    source = "the recording header" if session.calibration.source == "header" else session.calibration.source
+    made = f", made {cal.created_utc}" if cal.created_utc else ""
+    check = check_calibration(cal, session.raw["mag_ut"], session.raw["accel_g"])
+    verdict = ("it fits these readings" if check.fits else
+               "it does NOT fit these readings: " + " ".join(check.reasons))
+    return f"applied the {cal.model}-element magnetic calibration from {source}{made}; {verdict}"
 
 
 def _write(fmt: str, session, out_path: str, algorithms: list[str], frame: str, progress) -> int:

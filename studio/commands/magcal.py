@@ -1,4 +1,8 @@
-"""`studio magcal INPUT [--model auto|4|7|10] [--json] [--motioncal-packet FILE|-]`: offline magnetic calibration.
+"""`studio magcal INPUT`: offline magnetic calibration, and checking, exporting and saving one.
+
+    studio magcal INPUT [--model auto|4|7|10] [--json] [--motioncal-packet FILE|-]
+                        [--export ardupilot|fusion|adafruit|json [-o FILE]] [--save KEY]
+    studio magcal INPUT --check CAL.json [--json]
 
 INPUT is a studio CSV or a recording (through `studio.sources.load_samples`), magnetometer in µT. The
 samples are fed in order to the same `MagCalibrator` the live studio uses (so the buffer, the model
@@ -7,8 +11,23 @@ choice and NXP's acceptance rules are the same), then the result is printed as D
 
 When no fit was accepted, `accepted` is false, `reasons` says why, and the numbers are those of the last
 finite trial fit, or NXP's power-on defaults (V = 0, invW = I, B = 50 µT, fit 100 %) when nothing could be
-fitted. The MotionCal packet is written only for an accepted calibration. Exit 0 whenever the input was
-readable, 2 with a one-line error when it was not.
+fitted. The calibrator words its reasons for a live session ("the calibration in use"); offline there is
+none in use, so `offline_reason` rewords them here, in the output layer.
+
+- `--motioncal-packet` is written only for an accepted calibration.
+- `--export FORMAT` writes the accepted calibration for the library that applies it
+  (studio/calibration/formats.py), to `-o FILE` or, without it, to stdout (the summary then goes to
+  stderr; `--json` or `--motioncal-packet -` would share stdout and are refused). Without an accepted
+  calibration it writes nothing and exits 2 with one line.
+- `--save KEY` appends an accepted calibration to board KEY's history in the store (studio/calibration/
+  store.py, `$STUDIO_CAL_DIR` respected), as the page's Save does, and says where and how far V moved
+  since the last one. Without an accepted calibration it saves nothing, warns on stderr, and exits 0.
+- `--check CAL.json` runs no fit: it checks the calibration in CAL.json (a `studio magcal --json` result or a
+  board's stored file) on INPUT's readings (studio/calibration/check.py) and prints the DESIGN.md check
+  object (`--json`) or a summary; exit 0 whether or not it fits.
+
+Exit 0 whenever the input was readable (except `--export` without an accepted fit), 2 with a one-line
+error when INPUT or CAL.json was not, or an output could not be written.
 """
 
 from __future__ import annotations
@@ -16,18 +35,21 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 
 import numpy as np
 
+from studio.calibration import formats
+from studio.calibration.check import CalibrationCheck, check_calibration
 from studio.calibration.export import motioncal_packet
 from studio.calibration.magcal import MagCalibrator, MagCalParams
 from studio.calibration.magnetic import CONVENTION, MODELS, MagCalibration
 from studio.calibration.quality import quality_of
 
 NAME = "magcal"
-HELP = "offline magnetic calibration (hard and soft iron, NXP 4/7/10-element models)"
-OUTPUTS = ("motioncal_packet",)
+HELP = "offline magnetic calibration (hard and soft iron, NXP 4/7/10-element models); check, export, save"
+OUTPUTS = ("motioncal_packet", "output")
 
 FIT_CALLS = 400
 """About how many refits an offline run does, whatever the file length (live runs refit every N samples)."""
@@ -40,6 +62,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the machine-readable result")
     parser.add_argument("--motioncal-packet", metavar="FILE|-", default=None,
                         help="also write the 68-byte MotionCal/Adafruit calibration packet (- : hex on stdout)")
+    parser.add_argument("--export", choices=tuple(formats.FORMATS), default=None, metavar="FORMAT",
+                        help="write the accepted calibration for ardupilot (.param), fusion (x-io Fusion C), "
+                             "adafruit (Adafruit_Sensor_Calibration C) or json, to -o FILE or stdout")
+    parser.add_argument("-o", "--output", metavar="FILE", default=None, help="where --export writes (default stdout)")
+    parser.add_argument("--save", metavar="KEY", default=None,
+                        help="append the accepted calibration to board KEY's history (the page's store, $STUDIO_CAL_DIR)")
+    parser.add_argument("--check", metavar="CAL.json", default=None,
+                        help="no fit: check the calibration in CAL.json (a --json result or a board's stored file) "
+                             "on INPUT's readings")
 
 
 def calibrate_samples(samples, model: str = "auto", params: MagCalParams | None = None) -> MagCalibrator:
@@ -59,7 +90,7 @@ def calibrate_samples(samples, model: str = "auto", params: MagCalParams | None 
 
 
 def result_json(cal: MagCalibrator, model: str = "auto") -> dict:
-    """The `studio magcal --json` object for a calibrator's state."""
+    """The `studio magcal --json` object for a calibrator's state (reasons worded for an offline run)."""
     accepted = cal.calibration is not None
     progress = cal.progress
     if accepted:
@@ -75,79 +106,223 @@ def result_json(cal: MagCalibrator, model: str = "auto") -> dict:
             c = MagCalibration(model=int(model) if model != "auto" else MODELS[0], gaps_pct=progress.gaps_pct,
                                variance_pct=progress.variance_pct, wobble_pct=progress.wobble_pct,
                                points_used=progress.points)
-    return {
-        "accepted": accepted,
-        "model": c.model,
-        "hard_iron_ut": [float(v) for v in c.hard_iron_ut],
-        "soft_iron_inv": [[float(v) for v in row] for row in c.soft_iron_inv],
-        "field_ut": float(c.field_ut),
-        "fit_error_pct": float(c.fit_error_pct),
-        "gaps_pct": float(c.gaps_pct),
-        "variance_pct": float(c.variance_pct),
-        "wobble_pct": float(c.wobble_pct),
-        "points_used": int(c.points_used),
-        "reasons": list(progress.reasons),
-    }
+    return formats.result_object(c, accepted, [offline_reason(r) for r in progress.reasons])
+
+
+_OFFLINE_WORDING = (
+    # the calibrator's live wording (current and earlier) → what it means at the end of a file
+    (re.compile(r"^(?:A|the) new (\d+-element )?fit \((.*?)\) is not better than the (\d+-element )?calibration in use "
+                r"\((.*?)\)(?:: keeping it)?\.?$", re.IGNORECASE),
+     r"A later \1refit (\2) was not better than the \3fit accepted earlier in this file (\4), so that fit is the "
+     r"result."),
+    (re.compile(r"\bthe (\d+-element )?calibration in use\b", re.IGNORECASE), r"the \1fit accepted earlier in this file"),
+    (re.compile(r"\bcalibration in use\b", re.IGNORECASE), "fit accepted earlier in this file"),
+    (re.compile(r":\s*keeping it\.?$", re.IGNORECASE), ", so that fit is the result."),
+)
+
+
+def offline_reason(reason: str) -> str:
+    """A calibrator reason worded for a live session, reworded for an offline run (nothing is "in use")."""
+    text = str(reason)
+    for pattern, repl in _OFFLINE_WORDING:
+        text = pattern.sub(repl, text)
+    return text
+
+
+def _combination_problem(args: argparse.Namespace) -> str | None:
+    export_to_stdout = args.export is not None and args.output in (None, "-")
+    if args.output is not None and args.export is None:
+        return "-o/--output names where --export writes: give --export FORMAT too"
+    if args.check is not None:
+        extra = [flag for flag, on in (("--export", args.export is not None), ("--save", args.save is not None),
+                                       ("--motioncal-packet", args.motioncal_packet is not None),
+                                       ("--model", args.model != "auto")) if on]
+        if extra:
+            return (f"--check runs no fit, so it cannot be combined with {', '.join(extra)}; check and calibrate "
+                    "in two runs")
+    if export_to_stdout and args.json:
+        return "--json and --export both print on stdout: write the export to a file with -o FILE"
+    if export_to_stdout and args.motioncal_packet == "-":
+        return "--motioncal-packet - and --export both print on stdout: write one of them to a file"
+    if args.save is not None and not str(args.save).strip():
+        return "--save needs a board key (e.g. the board's serial number)"
+    return None
 
 
 def run(args: argparse.Namespace) -> int:
     from studio.cli import fail
-    from studio.commands._output import OutputFile
     from studio.sources import load_samples_or_reason, readings_problem
 
+    problem = _combination_problem(args)
+    if problem:
+        return fail(problem)
+    loaded = None
+    if args.check is not None:
+        try:
+            loaded = formats.load_calibration_file(args.check)
+        except ValueError as exc:
+            return fail(str(exc))
     samples, reason = load_samples_or_reason(args.input)
     if samples is None:
         return fail(reason)
     problem = readings_problem(args.input, samples, ("mag_ut",))
     if problem:
         return fail(problem)
+    if loaded is not None:
+        return _run_check(args, samples, loaded)
     n_mag = sum(1 for s in samples if s.mag_ut is not None)
     cal = calibrate_samples(samples, args.model)
     out = result_json(cal, args.model)
+    export_to_stdout = args.export is not None and args.output in (None, "-")
     if args.json:
         print(json.dumps(out))
     else:
-        _print_summary(args.input, len(samples), n_mag, cal, out)
+        _print_summary(args.input, len(samples), n_mag, cal, out, file=sys.stderr if export_to_stdout else sys.stdout)
     if args.motioncal_packet is not None:
-        if cal.calibration is None:
-            print("studio: no MotionCal packet written: the fit was rejected", file=sys.stderr)
-        else:
-            packet = motioncal_packet(cal.calibration)
-            if args.motioncal_packet == "-":
-                print(packet.hex())
-            else:
-                try:
-                    with OutputFile(args.motioncal_packet, binary=True) as f:
-                        f.write(packet)
-                except OSError as exc:
-                    return fail(f"{args.motioncal_packet}: cannot write the packet ({exc.strerror or exc})")
+        code = _write_packet(args, cal)
+        if code:
+            return code
+    if args.save is not None:
+        code = _save(args, cal, out, quiet_stdout=args.json or export_to_stdout)
+        if code:
+            return code
+    if args.export is not None:
+        return _export(args, cal, out)
     return 0
+
+
+def _write_packet(args: argparse.Namespace, cal: MagCalibrator) -> int:
+    from studio.cli import fail
+    from studio.commands._output import OutputFile
+
+    if cal.calibration is None:
+        print("studio: no MotionCal packet written: the fit was rejected", file=sys.stderr)
+        return 0
+    packet = motioncal_packet(cal.calibration)
+    if args.motioncal_packet == "-":
+        print(packet.hex())
+        return 0
+    try:
+        with OutputFile(args.motioncal_packet, binary=True) as f:
+            f.write(packet)
+    except OSError as exc:
+        return fail(f"{args.motioncal_packet}: cannot write the packet ({exc.strerror or exc})")
+    return 0
+
+
+def _why_rejected(out: dict) -> str:
+    """The calibrator's last reason (the verdict; earlier ones explain the model chosen), in brackets."""
+    return f" ({out['reasons'][-1].rstrip('.')})" if out["reasons"] else ""
+
+
+def _export(args: argparse.Namespace, cal: MagCalibrator, out: dict) -> int:
+    from studio.cli import fail
+    from studio.commands._output import write_text
+
+    if cal.calibration is None:
+        return fail(f"no {args.export} export written: no calibration was accepted{_why_rejected(out)}")
+    try:
+        text = formats.export_text(cal.calibration, args.export, out["reasons"])
+    except ValueError as exc:
+        return fail(f"no {args.export} export written: {exc}")
+    for note in formats.export_notes(cal.calibration, args.export):
+        print(f"studio: note: {note}", file=sys.stderr)
+    error = write_text(args.output, text)
+    return fail(error) if error else 0
+
+
+def _save(args: argparse.Namespace, cal: MagCalibrator, out: dict, quiet_stdout: bool) -> int:
+    from studio.calibration import history, store
+    from studio.cli import fail
+
+    key = str(args.save)
+    if cal.calibration is None:
+        print(f"studio: warning: nothing saved for board {key}: no calibration was accepted{_why_rejected(out)}",
+              file=sys.stderr)
+        return 0
+    try:
+        path = store.save_magnetic(key, cal.calibration)
+    except OSError as exc:
+        where = getattr(exc, "filename", None) or store.default_store_dir()
+        return fail(f"could not save the calibration of board {key}: {where}: {exc.strerror or exc}")
+    saved, _ = history.board_calibrations(key)
+    change = history.previous_change(saved)
+    where = sys.stderr if quiet_stdout else sys.stdout
+    count = len(saved)
+    print(f"saved the {cal.calibration.model}-element calibration of board {key} to {path} "
+          f"({count} calibration{'s' if count != 1 else ''} in its history)", file=where)
+    if change is not None:
+        print(("studio: warning: " if change.warning else "") + change.message, file=where)
+    return 0
+
+
+def _run_check(args: argparse.Namespace, samples, loaded: formats.LoadedCalibration) -> int:
+    mag = np.array([s.mag_ut for s in samples if s.mag_ut is not None], dtype=float).reshape(-1, 3)
+    nan3 = (math.nan, math.nan, math.nan)
+    accel = np.array([s.accel_g if s.accel_g is not None else nan3 for s in samples if s.mag_ut is not None],
+                     dtype=float).reshape(-1, 3)
+    has_accel = bool(np.any(np.all(np.isfinite(accel), axis=1)))
+    result = check_calibration(loaded.calibration, mag, accel if has_accel else None)
+    if loaded.warning:
+        print(f"studio: warning: {args.check}: {loaded.warning}; checking its numbers anyway", file=sys.stderr)
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        _print_check(args.input, args.check, loaded, result, has_accel)
+    return 0
+
+
+def _print_check(path, cal_path, loaded: formats.LoadedCalibration, r: CalibrationCheck, has_accel: bool) -> None:
+    c = loaded.calibration
+    model = f"{c.model}-element calibration" if c.model else "uncalibrated default"
+    print(f"{path} against {cal_path} ({model}, B {c.field_ut:.2f} µT): "
+          f"{'FITS' if r.fits else 'DOES NOT FIT'}, {r.points_used} readings used")
+
+    def num(v, fmt):
+        return "n/a" if v is None else fmt.format(v)
+
+    print(f"  field after calibration: {num(r.field_ut, '{:.2f} µT')} (calibration {num(r.cal_field_ut, '{:.2f} µT')}"
+          f"), {num(r.field_error_pct, '{:.1f} %')} off")
+    print(f"  residual fit error:      {num(r.residual_fit_error_pct, '{:.2f} %')} (the calibration's own fit "
+          f"error {c.fit_error_pct:.2f} %)")
+    if r.inclination_deg is not None and r.cal_inclination_deg is not None:
+        print(f"  inclination:             {r.inclination_deg:.1f}° (calibration {r.cal_inclination_deg:.1f}°)")
+    else:
+        why = ("no accelerometer readings" if not has_accel else
+               "no accelerometer readings near rest" if r.inclination_deg is None else
+               f"{r.inclination_deg:.1f}°; the calibration has no inclination to compare with")
+        print(f"  inclination:             not compared ({why})")
+    for reason in r.reasons:
+        print(f"  - {reason}")
 
 
 def _fmt(v, fmt: str = "{:+.3f}") -> str:
     return "[" + ", ".join(fmt.format(c) for c in v) + "]"
 
 
-def _print_summary(path, n_samples: int, n_mag: int, cal: MagCalibrator, out: dict) -> None:
+def _print_summary(path, n_samples: int, n_mag: int, cal: MagCalibrator, out: dict, file=None) -> None:
+    """The readable result, on `file` (stdout, or stderr when stdout carries an export)."""
+    lines = []
     st = cal.progress.buffer
-    print(f"{path}: {n_samples} samples, {n_mag} with magnetometer readings; buffer kept {len(cal.points())} "
-          f"points ({st.rejected_nonfinite} non-finite and {st.rejected_range} out-of-range readings refused)")
+    lines.append(f"{path}: {n_samples} samples, {n_mag} with magnetometer readings; buffer kept {len(cal.points())} "
+                 f"points ({st.rejected_nonfinite} non-finite and {st.rejected_range} out-of-range readings refused)")
     verdict = "ACCEPTED" if out["accepted"] else "REJECTED"
-    print(f"{verdict}: {out['model']}-element model, {out['points_used']} points used")
-    print(f"  hard iron V:     {_fmt(out['hard_iron_ut'], '{:+.2f}')} µT")
+    lines.append(f"{verdict}: {out['model']}-element model, {out['points_used']} points used")
+    lines.append(f"  hard iron V:     {_fmt(out['hard_iron_ut'], '{:+.2f}')} µT")
     for i, row in enumerate(out["soft_iron_inv"]):
-        print(("  soft iron invW:  " if i == 0 else "                   ") + _fmt(row, "{:+.5f}"))
-    print(f"  field B:         {out['field_ut']:.2f} µT")
+        lines.append(("  soft iron invW:  " if i == 0 else "                   ") + _fmt(row, "{:+.5f}"))
+    lines.append(f"  field B:         {out['field_ut']:.2f} µT")
     c = cal.calibration
     if c is not None and c.inclination_deg is not None and math.isfinite(c.inclination_deg):
-        print(f"  inclination:     {c.inclination_deg:.1f} deg")
-    print(f"  fit error {out['fit_error_pct']:.2f} %, gaps {out['gaps_pct']:.1f} %, variance "
-          f"{out['variance_pct']:.2f} %, wobble {out['wobble_pct']:.2f} %  (MotionCal sends below 5 / 15 / 4.5 / 4)")
+        lines.append(f"  inclination:     {c.inclination_deg:.1f} deg")
+    lines.append(f"  fit error {out['fit_error_pct']:.2f} %, gaps {out['gaps_pct']:.1f} %, variance "
+                 f"{out['variance_pct']:.2f} %, wobble {out['wobble_pct']:.2f} %  "
+                 "(MotionCal sends below 5 / 15 / 4.5 / 4)")
     missing = cal.progress.region_counts.count(0)
     if missing:
         d = cal.progress.suggested_direction
         hint = f"; next, point the field along {_fmt(np.round(d, 2), '{:+.2f}')} (board axes)" if d else ""
-        print(f"  coverage: {missing} of 100 regions empty{hint}")
-    print(f"  convention:      {CONVENTION}")
-    for r in out["reasons"]:
-        print(f"  - {r}")
+        lines.append(f"  coverage: {missing} of 100 regions empty{hint}")
+    lines.append(f"  convention:      {CONVENTION}")
+    lines += [f"  - {r}" for r in out["reasons"]]
+    print("\n".join(lines), file=file or sys.stdout)

@@ -8,7 +8,6 @@ tables alone). Exit 0 when the page was written, 2 with a one-line error otherwi
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from studio.commands.noise import add_evaluation_arguments, evaluate_input
@@ -31,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from studio.analysis.plots import PlotsUnavailable
     from studio.analysis.report import render_html
     from studio.cli import fail
-    from studio.commands._output import STDOUT, OutputFile
+    from studio.commands._output import STDOUT, write_text
 
     result = evaluate_input(args)
     if isinstance(result, str):
@@ -42,13 +41,9 @@ def run(args: argparse.Namespace) -> int:
         page = render_html(ev, arrays, title, plots=not args.no_plots, notes=tuple(notes))
     except PlotsUnavailable as exc:
         return fail(f"{exc}; or use --no-plots")
-    if args.output == STDOUT:
-        sys.stdout.write(page)
-        return 0
-    try:
-        with OutputFile(args.output) as f:
-            f.write(page)
-    except OSError as exc:
-        return fail(f"{args.output}: {exc.strerror or exc}")
-    print(f"wrote {args.output}")
+    error = write_text(args.output, page)
+    if error:
+        return fail(error)
+    if args.output != STDOUT:
+        print(f"wrote {args.output}")
     return 0

@@ -134,7 +134,8 @@ class NxpDecoder:
         out.append(BoardInfo(
             dialect="nxp", name=name, board_id=board_id, shield_id=shield_id,
             firmware=f"{self._build / 100:.2f}" if self._build is not None else "",
-            firmware_build=self._build, frame=frame, extra=extra))
+            firmware_build=self._build, frame=frame, extra=extra,
+            board_id_is_unique=False))  # the board byte names the model (every FRDM-K64F sends 5), not the unit
 
     # ------------------------------------------------------------------------------------------
     def _on_main(self, p: nxp.MainPacket, host_t_s: float | None, out: list[DecodedItem]) -> None:

@@ -348,6 +348,7 @@ class KalmanCore:
                 forced = True
         self.mag_rejected = not (ok or forced)
         if self.mag_rejected:
+            self._rejected_at = (norm, dip)  # the reason is worded only when someone reads the state
             return None
         hh = math.hypot(h[0], h[1])
         if hh < 0.05 * norm:
@@ -359,6 +360,22 @@ class KalmanCore:
         if forced:
             v *= p.mag_coast_inflation ** 2
         return ((2,), (z,), (v,))
+
+    def _mag_rejected_reason(self) -> str:
+        """Why the magnetometer is not used for the heading now, in plain words (|B| and dip against the learned field)."""
+        norm, dip = getattr(self, "_rejected_at", (float("nan"), float("nan")))
+        p = self.p
+        parts = []
+        if not abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut:
+            parts.append(f"|B| is {norm:.1f} µT where the field learned is {self.field_ut:.1f} µT "
+                         f"(more than {100 * p.mag_norm_tol:.0f} % off)")
+        if not abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD:
+            # dip is negative below the horizon here; people count the inclination positive downwards
+            parts.append(f"the field dips {-dip * _DEG:.1f}° where the field learned dips {-self.dip_rad * _DEG:.1f}° "
+                         f"(more than {p.mag_dip_tol_deg:g}° off)")
+        text = " and ".join(parts) or "the field changed"
+        return (f"magnetometer ignored for the heading: {text}; a magnetic disturbance, or a calibration that "
+                "does not fit this board")
 
     def _rest(self, blk: Block, acc, T) -> None:
         p = self.p
@@ -413,6 +430,7 @@ class KalmanCore:
             out.update({
                 "orientation_locks": self.locks,
                 "mag_rejected": self.mag_rejected,
+                "mag_rejected_reason": self._mag_rejected_reason() if self.mag_rejected else "",
                 "mag_disturbed_s": self.mag_disturbed_s,
                 "heading_innovation_deg": self.heading_err_rad * _DEG,
                 "field_ut": self.field_ut,

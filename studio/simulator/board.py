@@ -7,6 +7,7 @@ deterministic, it exposes its truth (orientation, biases, iron) so results can b
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -56,6 +57,14 @@ def _profile_sensors(profile: str, base: SensorModelParams) -> SensorModelParams
         return replace(base, hard_iron_ut=(0.0, 0.0, 0.0), soft_iron=eye, gyro_bias_dps=(0.0, 0.0, 0.0),
                        accel_offset_g=(0.0, 0.0, 0.0))
     return base
+
+
+def sim_board_id(params: BoardParams) -> int:
+    """The 32-bit board id a simulated native board announces in its Hello: a hash of its name, profile,
+    seed and noise seed, so that each simulated board is a board of its own wherever its bytes go (a pty
+    bridge, a recording), as the native protocol asks ("unique per board; keys stored calibrations")."""
+    text = f"{params.name}/{params.profile}/{params.seed}/{params.noise_seed}"
+    return zlib.crc32(text.encode("utf-8")) & 0xFFFFFFFF
 
 
 class SimBoard:

@@ -17,7 +17,7 @@ import threading
 import time
 
 from studio import quaternion as quat
-from studio.simulator.board import PROFILES, BoardParams, SimBoard
+from studio.simulator.board import PROFILES, BoardParams, SimBoard, sim_board_id
 from studio.transports import split_url
 from studio.transports.base import TransportClosed, TransportError, TransportInfo
 
@@ -84,8 +84,14 @@ class SimTransport:
             raise TransportError(f"sim://: {exc}") from None
         self.dialect = query.get("dialect", "native")
         self.emulator = make_emulator(self.dialect)
+        if self.dialect == "native":
+            self.emulator.board_id = sim_board_id(params)
         self.dialect_hint: str | None = self.dialect
-        self.info = TransportInfo(url=url, kind="sim", description=f"Simulated board ({profile}, {self.dialect})")
+        # The board's identity for its calibrations (studio.samples.BoardInfo.identity): NXP and MotionCal
+        # streams cannot say which simulated board they come from, the link can.
+        self.info = TransportInfo(url=url, kind="sim", description=f"Simulated board ({profile}, {self.dialect})",
+                                  extra={"sim_name": params.name, "sim_profile": profile, "sim_seed": params.seed,
+                                         "sim_noise_seed": params.noise_seed})
         self._lock = threading.Lock()
         self._pending = bytearray()
         self._closed = False

@@ -1,0 +1,42 @@
+"""kalman9 never says "mag rejected" without saying why, in figures a user can check."""
+
+from __future__ import annotations
+
+import math
+
+from studio.fusion import make_estimator
+from studio.samples import Sample
+
+FIELD_UT, DIP_DEG = 48.0, 65.0
+"""A flat, still board facing north in a 48 µT field dipping 65° (NED: the field points down and north)."""
+EARTH = (FIELD_UT * math.cos(math.radians(DIP_DEG)), 0.0, FIELD_UT * math.sin(math.radians(DIP_DEG)))
+
+
+def _run(est, mag_ut, seconds, t0=0.0, rate_hz=100.0):
+    out = None
+    for i in range(int(seconds * rate_hz)):
+        o = est.update(Sample(t_s=t0 + i / rate_hz, accel_g=(0.0, 0.0, 1.0), gyro_dps=(0.0, 0.0, 0.0), mag_ut=mag_ut))
+        out = o or out
+    return out
+
+
+def test_a_field_twenty_times_too_strong_is_rejected_with_its_figures():
+    est = make_estimator("kalman9", "NED")
+    settled = _run(est, EARTH, 5.0)
+    assert not settled.extras["mag_rejected"] and settled.extras["mag_rejected_reason"] == ""
+    strong = tuple(20 * v for v in EARTH)
+    o = _run(est, strong, 0.5, t0=5.0)
+    assert o.extras["mag_rejected"]
+    reason = o.extras["mag_rejected_reason"]
+    assert "|B| is 960.0 µT" in reason and "48.0 µT" in reason, reason
+    assert "dip" not in reason, "the dip did not change, so it is not named"
+
+
+def test_a_tilted_field_names_the_dip():
+    est = make_estimator("kalman9", "NED")
+    _run(est, EARTH, 5.0)
+    dip = math.radians(20.0)  # the same strength, dipping 20° instead of 65°
+    o = _run(est, (FIELD_UT * math.cos(dip), 0.0, FIELD_UT * math.sin(dip)), 0.5, t0=5.0)
+    assert o.extras["mag_rejected"]
+    reason = o.extras["mag_rejected_reason"]
+    assert "the field dips 20.0° where the field learned dips 65.0°" in reason and "|B|" not in reason, reason
