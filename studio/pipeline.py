@@ -545,6 +545,8 @@ class Pipeline:
                 self._link_lost(f"read failed: {exc}")
                 continue
             for item in items:
+                if self._stop.is_set():
+                    break  # a backlog must not hold up a bounded stop; the recording has the bytes already
                 self._handle(item)
             if self._device is not None:
                 stats = self._device.stats()

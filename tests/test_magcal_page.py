@@ -68,7 +68,7 @@ def test_a_calibration_from_another_board_is_flagged_with_its_figures(studio, pa
 
 
 def test_ready_is_one_obvious_cue_and_accept_then_needs_no_confirmation(studio, page, port, artifacts):
-    s = studio("sim://?seed=11&speed=4")
+    s = studio("sim://?seed=11&speed=4")  # seed 11 is ready after 65 s of tumbling: 16 s at four times real time
     _open_magcal(page, port)
     page.get_by_role("button", name="Start / restart").click()
     page.wait_for_function("() => document.body.innerText.includes('Calibrating: keep turning')", timeout=20000)
@@ -85,7 +85,7 @@ def test_ready_is_one_obvious_cue_and_accept_then_needs_no_confirmation(studio, 
 
 
 def test_accept_before_ready_asks_first(studio, page, port, artifacts):
-    s = studio()
+    s = studio("sim://?seed=11&speed=4")
     _open_magcal(page, port)
     page.get_by_role("button", name="Start / restart").click()
     # a first fit is in use, but its figures do not vouch for it yet

@@ -188,7 +188,8 @@ class Panel:
                 event.client.add_notification("Nothing to export", "There is no calibration in use yet.",
                                               color="red", auto_close_seconds=6.0)
                 return
-            event.client.send_file_download(EXPORT_FILES[name], formats.export_text(cal, name).encode("utf-8"))
+            event.client.send_file_download(EXPORT_FILES[name], formats.export_text(cal, name).encode("utf-8"),
+                                            save_immediately=True)
         send.on_click(lambda _e: post(Command("mag_send")))
         accel_start.on_click(lambda _e: post(Command("accel_start")))
         accel_skip.on_click(lambda _e: post(Command("accel_skip")))
