@@ -242,10 +242,13 @@ class Panel:
         self.rate.value = round(snap.rate_hz, 1)
         link = snap.link
         self.link.content = link_html(link)
-        self.view.algorithm_seen, self.view.frame_seen = snap.algorithm, snap.frame
-        if self.algorithm.value != snap.algorithm:
+        # Show the pipeline's choice only when it changed (another tab, a command): a refresh that lands
+        # between the user's pick and its callback must not put the old value back and lose the pick.
+        if snap.algorithm != self.view.algorithm_seen:
+            self.view.algorithm_seen = snap.algorithm
             self.algorithm.value = snap.algorithm
-        if self.frame.value != snap.frame:
+        if snap.frame != self.view.frame_seen:
+            self.view.frame_seen = snap.frame
             self.frame.value = snap.frame
         self.angles.content, self.extras.content = angles_html(snap)
         cal = snap.calibration
