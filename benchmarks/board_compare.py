@@ -19,7 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from studio import quaternion as quat  # noqa: E402
+from studio.rotations import quat_angle_between_deg  # noqa: E402
 from studio.compare import estimate_mounting  # noqa: E402
 from studio.simulator import BoardParams, SensorModelParams, SimBoard  # noqa: E402
 from studio.transports.sim import mount_quat  # noqa: E402
@@ -42,7 +42,7 @@ def trial(seed: int, seconds: float) -> tuple[float, float]:
 
     t0 = time.perf_counter()
     est = estimate_mounting(*arrays(ra), *arrays(rb))
-    return quat.angle_between_deg(est.quat_wxyz, mount), time.perf_counter() - t0
+    return quat_angle_between_deg(est.quat_wxyz, mount), time.perf_counter() - t0
 
 
 def main() -> int:

@@ -1,5 +1,8 @@
 """BROAD accuracy benchmark: the studio's fusion algorithms next to VQF and x-io Fusion (imufusion), same trials.
 
+The references run through the studio's own estimators `vqf`, `vqf6d`, `fusion` and `fusion6d`
+(studio/fusion/reference.py, the libraries' code unchanged), at the trial's stated sampling rate.
+
 Data: the BROAD benchmark (github.com/dlaidig/broad), CC-BY-4.0. D. Laidig, M. Caruso, A. Cereatti,
 T. Seel, "BROAD: A Benchmark for Robust Inertial Orientation Estimation", Data 6(7):72, 2021.
 
@@ -11,6 +14,8 @@ the board axes). `--frame NED` scores the NED output converted back with (w, y, 
 
 Usage: python benchmarks/broad.py --data ../shared/data/broad [--algorithms kalman9,kalman6,ecompass,tilt]
        [--no-reference] [--set accel_noise_g=0.05 ...] [--trials 01,24]
+       python benchmarks/broad.py --data ../shared/data/broad --cv [--json]   (cross-validated tuning,
+       leave one motion family out; see benchmarks/broad_cv.py)
 """
 
 from __future__ import annotations
@@ -28,11 +33,14 @@ import scipy.io
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from studio.fusion import KalmanParams, make_estimator  # noqa: E402
-from studio.fusion.frames import enu_quat_from_frame  # noqa: E402
+from studio.fusion import (REFERENCE_ALGORITHMS, KalmanParams, ReferenceParams, canonical_algorithm,  # noqa: E402
+                           make_estimator)
 
 G = 9.80665
-SIX_D = {"kalman6", "tilt", "vqf6d", "imufusion6d"}
+SIX_D = {"kalman6", "tilt", "vqf6d", "fusion6d", "imufusion6d"}
+REFERENCES = ("vqf9d", "vqf6d", "imufusion9d", "imufusion6d")
+"""The outside filters scored next to the studio's, by the names `run_reference` takes (aliases of the
+studio's reference estimators vqf, vqf6d, fusion, fusion6d: `canonical_algorithm` maps them)."""
 
 
 def load_trial(path: Path) -> dict:
@@ -79,7 +87,16 @@ def errors(q_est, q_opt, movement, remove_heading: bool):
 
 
 def run_studio(alg: str, tr: dict, frame: str, params: KalmanParams | None):
-    kw = {"params": params} if params is not None and alg.startswith("kalman") else {}
+    """(board → ENU quaternions, seconds) of one studio estimator, the reference algorithms included.
+
+    The reference algorithms (vqf, vqf6d, fusion, fusion6d) are the libraries' own code behind the
+    studio's estimator interface (studio/fusion/reference.py; tests/test_reference_algorithms.py checks
+    they equal vqf.VQF and imufusion.Ahrs run directly), given the trial's stated rate.
+    """
+    if canonical_algorithm(alg) in REFERENCE_ALGORITHMS:
+        kw = {"params": ReferenceParams(sample_rate_hz=tr["fs"])}
+    else:
+        kw = {"params": params} if params is not None and alg.startswith("kalman") else {}
     est = make_estimator(alg, frame, **kw)
     n = len(tr["acc"])
     t = np.arange(n) / tr["fs"]
@@ -92,54 +109,10 @@ def run_studio(alg: str, tr: dict, frame: str, params: KalmanParams | None):
     return q, el
 
 
-def run_vqf(tr: dict, six: bool):
-    from vqf import VQF
-
-    v = VQF(1.0 / tr["fs"])
-    t0 = time.perf_counter()
-    out = v.updateBatch(np.ascontiguousarray(tr["gyr"]), np.ascontiguousarray(tr["acc"]),
-                        None if six else np.ascontiguousarray(tr["mag"]))
-    el = time.perf_counter() - t0
-    return out["quat6D" if six else "quat9D"], el
-
-
-def run_imufusion(tr: dict, six: bool = False):
-    import imufusion
-
-    fs = tr["fs"]
-    ahrs = imufusion.Ahrs()
-    s = imufusion.AhrsSettings()
-    s.convention = imufusion.CONVENTION_ENU
-    s.gain = 0.5
-    s.gyroscope_range = 2000.0
-    s.acceleration_rejection = 10.0
-    s.magnetic_rejection = 10.0
-    s.rejection_timeout = int(5 * fs)
-    s.sample_rate = fs
-    ahrs.set_settings(s)
-    ahrs.set_sample_period(1.0 / fs)
-    bias = imufusion.Bias()
-    try:
-        bs = imufusion.BiasSettings()
-        bs.sample_rate = fs
-        bias.set_settings(bs)
-    except Exception:  # older/newer bindings name these differently; the bias step is optional
-        pass
-    gyr = np.degrees(tr["gyr"])
-    acc = tr["acc"] / G
-    mag = tr["mag"]
-    n = len(gyr)
-    q = np.empty((n, 4))
-    t0 = time.perf_counter()
-    for i in range(n):
-        g = bias.update(gyr[i])
-        if six:
-            ahrs.update_no_magnetometer(g, acc[i])
-        else:
-            ahrs.update(g, acc[i], mag[i])
-        q[i] = ahrs.get_quaternion()
-    el = time.perf_counter() - t0
-    return q, el
+def run_reference(name: str, tr: dict):
+    """(board → ENU quaternions, seconds) of a reference filter (a REFERENCES name or the studio's own
+    name), through the studio's estimator for it: the library's code, at the trial's stated rate."""
+    return run_studio(canonical_algorithm(name), tr, "Android", None)
 
 
 def parse_sets(items):
@@ -155,12 +128,22 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default="../shared/data/broad")
     ap.add_argument("--algorithms", default="kalman9,kalman6,ecompass,tilt")
     ap.add_argument("--frame", default="Android", choices=("Android", "Win8", "NED"))
-    ap.add_argument("--no-reference", action="store_true", help="skip vqf and imufusion")
+    ap.add_argument("--no-reference", action="store_true",
+                    help="skip the reference algorithms (vqf, vqf6d, fusion, fusion6d)")
     ap.add_argument("--set", action="append", help="KalmanParams override, name=value (tuning)")
     ap.add_argument("--trials", default="", help="comma-separated trial number prefixes (default: all)")
     ap.add_argument("--per-trial", action="store_true")
     ap.add_argument("--json", action="store_true")
-    args = ap.parse_args(argv)
+    ap.add_argument("--cv", action="store_true", help="cross-validated tuning report (benchmarks/broad_cv.py)")
+    args, rest = ap.parse_known_args(argv)
+    if args.cv:  # the CV has its own options (grids, workers); hand it the shared ones and the rest
+        from benchmarks import broad_cv
+
+        shared = ["--data", args.data] + (["--json"] if args.json else []) + (
+            ["--no-reference"] if args.no_reference else []) + (["--trials", args.trials] if args.trials else [])
+        return broad_cv.main(shared + rest)
+    if rest:
+        ap.error(f"unrecognized arguments: {' '.join(rest)}")
 
     files = sorted(Path(args.data).glob("*.mat"))
     if args.trials:
@@ -169,18 +152,14 @@ def main(argv=None) -> int:
     params = replace(KalmanParams(), **parse_sets(args.set)) if args.set else None
     algs = [a for a in args.algorithms.split(",") if a]
     if not args.no_reference:
-        algs += ["vqf9d", "vqf6d", "imufusion9d"]
+        algs += list(REFERENCES)
     res: dict[str, list] = {a: [] for a in algs}
     speed: dict[str, list] = {a: [0.0, 0] for a in algs}
     for f in files:
         tr = load_trial(f)
         for a in algs:
-            if a == "vqf9d":
-                q, el = run_vqf(tr, False)
-            elif a == "vqf6d":
-                q, el = run_vqf(tr, True)
-            elif a == "imufusion9d":
-                q, el = run_imufusion(tr)
+            if a in REFERENCES:
+                q, el = run_reference(a, tr)
             else:
                 q, el = run_studio(a, tr, args.frame, params)
             speed[a][0] += el

@@ -31,7 +31,7 @@ from studio.sources import write_csv_samples  # noqa: E402
 
 def stream(n: int, rate_hz: float = 200.0, seed: int = 0):
     """A physically consistent tumbling stream (board → ENU truth integrated from the gyro rate)."""
-    from studio.fusion.rotations import nxp_matrix_from_quat_np, quat_from_rotvec, quat_mul
+    from studio.rotations import nxp_matrix_from_quat_np, quat_from_rotvec, quat_mul
 
     rng = np.random.default_rng(seed)
     t = np.arange(n) / rate_hz

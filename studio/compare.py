@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from studio import quaternion as quat
+from studio.rotations import IDENTITY, quat_angle_between_deg, quat_conj, quat_from_matrix, quat_mul, quat_normalise
 from studio.samples import Quat
 
 
@@ -77,7 +77,7 @@ def estimate_mounting(t_a, gyro_a_dps, accel_a_g, t_b, gyro_b_dps, accel_b_g,
     finite_a = np.all(np.isfinite(aa), axis=1) & np.all(np.isfinite(ab), axis=1)
     n = int(moving.sum() + finite_a.sum())
     if n < params.min_pairs:
-        return MountingEstimate(quat.IDENTITY, 0.0, math.nan, n, (
+        return MountingEstimate(IDENTITY, 0.0, math.nan, n, (
             f"only {n} usable sample pairs (need {params.min_pairs}): move both boards together, "
             "and check both are streaming",))
     h = np.zeros((3, 3))
@@ -99,14 +99,14 @@ def estimate_mounting(t_a, gyro_a_dps, accel_a_g, t_b, gyro_b_dps, accel_b_g,
             cos = np.sum(rb * ac, axis=1) / (np.linalg.norm(rb, axis=1) * np.linalg.norm(ac, axis=1) + 1e-12)
             residuals.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
     residual = float(np.sqrt(np.mean(np.concatenate(residuals) ** 2))) if residuals else math.nan
-    q = quat.from_matrix(r)
-    return MountingEstimate(q, quat.angle_between_deg(q, quat.IDENTITY), residual, n, tuple(reasons))
+    q = quat_from_matrix(r)
+    return MountingEstimate(q, quat_angle_between_deg(q, IDENTITY), residual, n, tuple(reasons))
 
 
 def aligned(q_b_to_enu: Quat, mounting: MountingEstimate | Quat) -> Quat:
     """Board B's pose expressed for A's axes: q_B ⊗ q_R⁻¹ (equal to A's pose when both are right)."""
     q_r = mounting.quat_wxyz if isinstance(mounting, MountingEstimate) else mounting
-    return quat.normalise(quat.multiply(q_b_to_enu, quat.conjugate(q_r)))
+    return quat_normalise(quat_mul(q_b_to_enu, quat_conj(q_r)))
 
 
 def wrap_deg(x: np.ndarray | float):

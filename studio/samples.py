@@ -192,6 +192,26 @@ class Event:
 
 
 @dataclass(frozen=True, slots=True)
+class MagStatus:
+    """Whether an estimator trusts the magnetometer for the heading now, and why (one value, read by the page and exports).
+
+    disturbed: the heading is not corrected from the magnetometer (it coasts on the gyro); field_ut,
+    dip_deg: the field measured now, |B| in µT and its dip below the horizon in degrees (NaN when
+    unknown); reference_field_ut, reference_dip_deg: the field learned while undisturbed (NaN when the
+    estimator keeps none); since_s: sample time at which the current disturbance began (None when not
+    disturbed); reason: plain words for a user, empty when not disturbed.
+    """
+
+    disturbed: bool
+    field_ut: float = math.nan
+    dip_deg: float = math.nan
+    reference_field_ut: float = math.nan
+    reference_dip_deg: float = math.nan
+    since_s: float | None = None
+    reason: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class Orientation:
     """One estimator's output for one sample, presented in one frame's conventions."""
 
@@ -206,6 +226,8 @@ class Orientation:
     compass_deg: float
     extras: Mapping[str, Any] = field(default_factory=dict)
     """Estimator state worth showing: gyro offset, rejection flags, errors (JSON-ready)."""
+    mag_status: MagStatus | None = None
+    """The magnetometer's use for the heading (9-D estimators that judge the field), else None."""
 
 
 def _location(url: str) -> str:

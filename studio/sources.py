@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import dataclass
-from itertools import repeat
+from itertools import product
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -167,39 +167,6 @@ class SampleArrays:
                 for t, a, g, m, p, c in zip(*per_field)]
 
 
-def _parse_column(cells: list) -> tuple[np.ndarray, np.ndarray]:
-    """(values, present) of one column's cells (str, or ASCII bytes), meaning what `_cell_value` says."""
-    n = len(cells)
-    values = None
-    try:
-        # numpy converts each str/bytes cell with Python's float(): _cell_value's number, in C
-        values = np.array(cells, dtype=float)
-    except ValueError:
-        empty = cells[0][:0]
-        n_empty = cells.count(empty)
-        if n_empty == n:
-            return np.full(n, np.nan), np.zeros(n, bool)
-        if n_empty:
-            nan_cell = b"nan" if isinstance(empty, bytes) else "nan"
-            try:
-                values = np.array([c or nan_cell for c in cells], dtype=float)
-            except ValueError:
-                pass
-    if values is None or values.shape != (n,):
-        out = [_cell_value(_text(c)) for c in cells]
-        return (np.array([math.nan if v is None else v for v in out], dtype=float).reshape(n),
-                np.array([v is not None for v in out], dtype=bool).reshape(n))
-    present = np.ones(n, bool)
-    # NaN is either "no reading" (empty, `nan`) or a present reading such as `-nan`: ask _cell_value
-    for i in np.flatnonzero(np.isnan(values)).tolist():
-        present[i] = _cell_value(_text(cells[i])) is not None
-    return values, present
-
-
-def _text(cell) -> str:
-    return cell.decode("ascii") if isinstance(cell, bytes) else cell
-
-
 def _first_line(data: bytes) -> bytes:
     """The first line without its line end (no copy of the rest, which split() would make)."""
     end = data.find(b"\n")
@@ -224,57 +191,22 @@ def _is_plain(data: bytes) -> bool:
     return int(lengths.max()) <= csv.field_size_limit()
 
 
-def _plain_columns(data: bytes) -> tuple[list[str], list[bytes]] | None:
-    """(header, cells row-major) of a CSV that `_is_plain`; None when its rows are of unequal length."""
-    newline = b"\n"
-    if b"\r" in data:
-        if data.count(b"\r") == data.count(b"\n"):
-            newline = b"\r\n"  # csv.writer's line ends: split on them as they are
-        else:
-            data = data.replace(b"\r\n", b"\n")
-    lines = data.split(newline)
-    if lines[-1] == b"":
-        lines.pop()
-    header = lines[0].decode("ascii").split(",")
-    body = lines[1:]
-    if b"" in body:
-        body = [line for line in body if line]  # csv.DictReader skips blank rows
-    k = len(header)
-    if set(map(bytes.count, body, repeat(b",", len(body)))) - {k - 1}:
-        return None
-    return header, b",".join(body).split(b",") if body else []
-
-
-def _csv_columns(path: Path, data: bytes, is_plain: bool) -> tuple[list[str], int, dict[str, list]]:
-    """(header, row count, cells of each known column) of a studio CSV, as csv.DictReader reads it."""
-    plain = _plain_columns(data) if is_plain else None
-    if plain is not None:
-        header, cells = plain
-        header = _checked_header(header)
-        k = len(header)
-        nrows = len(cells) // k
-        # a repeated name: the last one wins, as in csv.DictReader's row dict
-        index = {name: j for j, name in enumerate(header)}
-        return header, nrows, {name: cells[j::k] for name, j in index.items() if name in SAMPLE_COLUMNS}
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.reader(f)
-        header = _checked_header(next(reader, None))
-        rows = [r for r in reader if r]
-    index = {name: j for j, name in enumerate(header)}
-    columns = {name: [r[j] if j < len(r) else "" for r in rows]
-               for name, j in index.items() if name in SAMPLE_COLUMNS}
-    return header, len(rows), columns
+_NULL_CELLS = ["", *("".join(c) for c in product("nN", "aA", "nN"))]
+"""The cells pyarrow reads as null, i.e. "no reading": empty, and `nan` in any case (as `_cell_value`)."""
 
 
 def _arrow_columns(data: bytes) -> tuple[int, dict[str, tuple[np.ndarray, np.ndarray]]] | None:
     """(row count, (values, present) of each known column) of a CSV that `_is_plain`, read by pyarrow's
     C++ CSV parser, or None.
 
-    The fast path for what studio CSVs are: numbers and empty cells. pyarrow's number grammar is a
-    subset of Python's float() with the same values, so wherever it parses every studio cell the result
-    is the csv module's. Otherwise it returns None for the other readers: rows of unequal length,
-    unparseable cells, and NaN cells (whose text, `nan` or `-nan`, decides between "no reading" and a
-    bad reading).
+    The fast path for what studio CSVs are: numbers, empty cells and `nan` (both "no reading", as
+    `_cell_value` says). pyarrow's number grammar is a subset of Python's float() with the same
+    values, so wherever it parses every studio cell the result is the csv module's. Otherwise it
+    returns None for the per-row reader: rows of unequal length, unparseable cells, and other NaN
+    spellings (`-nan`, ` nan `: a bad reading or "no reading", which `_cell_value` tells apart).
+    Why it stays: a 200 000-row studio CSV loads in 0.3 s CPU this way, 6.5 s through `iter_csv_samples`
+    (and 1.8 s with the pure-Python column splitter it replaced), next to 5.5 s for all of
+    `studio fuse --algorithm kalman9` on it.
     """
     import pyarrow as pa
     import pyarrow.csv as pacsv
@@ -288,7 +220,7 @@ def _arrow_columns(data: bytes) -> tuple[int, dict[str, tuple[np.ndarray, np.nda
             pa.BufferReader(data),
             read_options=pacsv.ReadOptions(column_names=positional, skip_rows=1),
             convert_options=pacsv.ConvertOptions(column_types={c: pa.float64() for c in keep},
-                                                 include_columns=keep, null_values=[""]))
+                                                 include_columns=keep, null_values=_NULL_CELLS))
     except pa.ArrowInvalid:
         return None
     parsed = {}
@@ -307,13 +239,12 @@ def load_csv_arrays(path: str | Path) -> SampleArrays:
     path = Path(path)
     with open(path, "rb") as f:
         data = f.read()
-    is_plain = _is_plain(data)
-    fast = _arrow_columns(data) if is_plain else None
-    if fast is not None:
-        n, parsed = fast
-    else:
-        _, n, columns = _csv_columns(path, data, is_plain)
-        parsed = {name: _parse_column(cells) for name, cells in columns.items()}
+    fast = _arrow_columns(data) if _is_plain(data) else None
+    if fast is None:
+        # anything pyarrow does not read as the csv module would: the one per-row reader
+        with open(path, newline="", encoding="utf-8") as f:
+            return SampleArrays.from_samples(iter_csv_samples(f))
+    n, parsed = fast
     for name in SAMPLE_COLUMNS:
         if name not in parsed:
             parsed[name] = (np.full(n, np.nan), np.zeros(n, bool))

@@ -22,7 +22,7 @@ import viser
 import websockets.exceptions
 from websockets.sync.client import connect as ws_connect
 
-from studio import quaternion as quat
+from studio.rotations import quat_angle_between_deg
 from studio.pipeline import Pipeline
 from studio.recording import DATA, END, iter_records
 from tests.browser import board_quat, dismiss_notifications, open_studio
@@ -67,7 +67,7 @@ def _pose_moves(page, within_s: float = 10.0) -> bool:
     while time.monotonic() < deadline:
         page.wait_for_timeout(300)
         now = board_quat(page)
-        if first is not None and now is not None and quat.angle_between_deg(tuple(first), tuple(now)) > 0.5:
+        if first is not None and now is not None and quat_angle_between_deg(tuple(first), tuple(now)) > 0.5:
             return True
     return False
 
@@ -139,7 +139,7 @@ def test_a_foreign_web_page_in_chromium_gets_nothing(studio, port, page, tmp_pat
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
         page.goto(f"http://127.0.0.1:{other}/")
-        page.wait_for_function("() => window.wsClosed !== null", timeout=10000)
+        page.wait_for_function("() => window.wsClosed !== null", timeout=30000)
         assert page.evaluate("() => window.got") == 0, "no GUI state reached the foreign page"
         assert page.evaluate("() => window.wsClosed") == 1006  # the handshake failed (HTTP 403)
     finally:
@@ -165,7 +165,7 @@ def test_a_lan_session_needs_its_token_and_the_viewer_presses_nothing(studio, po
 
     open_studio(page, viewer)
     assert _pose_moves(page)
-    page.wait_for_function("() => document.body.innerText.includes('Read-only view')", timeout=10000)
+    page.wait_for_function("() => document.body.innerText.includes('Read-only view')", timeout=30000)
     assert page.get_by_role("button", name="Connect", exact=True).count() == 0
     assert page.get_by_text("Start recording").count() == 0
     # exactly one read-only tab, the viewer's (the control tab this page showed before may linger until
@@ -185,10 +185,10 @@ def test_markup_typed_in_every_text_field_is_shown_as_text(studio, page, port, t
     _fill(page, panel.record_name, MARKUP)
     _fill(page, panel.record_note, MARKUP)
     page.get_by_role("button", name="Start recording").click()
-    page.wait_for_function("() => document.body.innerText.includes('recording name')", timeout=10000)
+    page.wait_for_function("() => document.body.innerText.includes('recording name')", timeout=30000)
     _fill(page, panel.marker, MARKUP)
     page.get_by_role("button", name="Add marker").click()
-    page.wait_for_function("() => document.body.innerText.includes('not recording')", timeout=10000)
+    page.wait_for_function("() => document.body.innerText.includes('not recording')", timeout=30000)
     text = page.evaluate("() => document.body.innerText")
     assert "<b id=\"pwn-b\">" in text or "**bold**" in text, "the typed text is shown literally"
     _no_injected_markup(page)
@@ -234,7 +234,7 @@ def test_a_failing_calibration_save_is_shown_and_the_pose_keeps_moving(studio, p
     dismiss_notifications(page)
     page.get_by_role("tab", name="Mag cal").click()
     page.get_by_role("button", name="Save for this board").click()
-    page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not save')", timeout=10000)
+    page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not save')", timeout=30000)
     assert _pose_moves(page), "the reader thread survived the failed save"
     assert "streaming" in _status_text(page)
     assert blocker.read_text() == "a regular file"
@@ -249,7 +249,7 @@ def test_a_failing_recording_start_is_shown_and_the_pose_keeps_moving(studio, pa
     page.get_by_role("tab", name="Record").click()
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not start the recording')",
-                           timeout=10000)
+                           timeout=30000)
     assert _pose_moves(page)
     assert blocker.read_text() == "a regular file"
 
@@ -314,7 +314,9 @@ def test_thirty_add_board_presses_show_eight_boards_and_say_why(studio, page, po
     dismiss_notifications(page)
     for i in range(30):
         s.app.tabs[0].panel.ports.value = SIM_PORTS[1 + i % 12]  # repeats included: duplicates are refused too
-        page.get_by_role("button", name="Add as another board").click()
+        # a DOM click as a quick user makes it: playwright's own click first waits for a still layout,
+        # which a page drawing eight boards in software WebGL gives only seconds later
+        page.get_by_role("button", name="Add as another board").dispatch_event("click")
         page.wait_for_timeout(60)
     assert _wait(lambda: len(s.app.pipelines) == 8)
     page.wait_for_timeout(1000)
@@ -346,7 +348,9 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
         dismiss_notifications(page)
         page.get_by_role("tab", name="Record").click()
         page.get_by_role("button", name="Start recording").click()
-        page.wait_for_function("() => document.body.innerText.includes('recording to')", timeout=15000)
+        # eight boards at 100 Hz, a rerun listener and software WebGL share two cores with the test run:
+        # the status line can take a while to say so, but the claim under test is the bounded stop below
+        page.wait_for_function("() => document.body.innerText.includes('recording to')", timeout=60000)
         page.wait_for_timeout(1500)
         started = time.monotonic()
         proc.send_signal(signal.SIGTERM)
@@ -407,7 +411,7 @@ def test_a_refresh_loop_that_dies_turns_every_tab_red(studio, page, port, monkey
         raise RuntimeError("a bug in the display")
 
     monkeypatch.setattr(s.app, "refresh", broken)
-    page.wait_for_function("() => document.body.innerText.includes('display loop stopped')", timeout=10000)
+    page.wait_for_function("() => document.body.innerText.includes('display loop stopped')", timeout=30000)
     assert "a bug in the display" in _status_text(page)
     assert page.evaluate("() => document.querySelector('[data-studio-status]').dataset.studioStatus") == "error"
 

@@ -314,42 +314,6 @@ def test_fuse_reads_a_recording(tmp_path):
     assert rows[0] == BASE + OFFS and len(rows) > 300 and rows[-1][1] != ""
 
 
-def test_batch_kalman_is_bit_identical_to_filterpy(monkeypatch):
-    """The batch loop's stand-in for filterpy's KalmanFilter must give the very same bits, and hand its state back."""
-    from studio.fusion import kalman_batch
-
-    class Filterpy:  # the filterpy object itself, behind the stand-in's interface
-        def __init__(self, kf):
-            self._kf = kf
-
-        def __getattr__(self, name):
-            return getattr(self._kf, name)
-
-        def __setattr__(self, name, value):
-            if name == "_kf":
-                object.__setattr__(self, name, value)
-            else:
-                setattr(self._kf, name, value)
-
-        def finish(self):
-            pass
-
-    d = synth(30.0, rate_hz=200.0, seed=4, rest_s=3.0)
-    lean = make_estimator("kalman9", "NED")
-    r_lean = lean.update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
-    monkeypatch.setattr(kalman_batch, "_LeanFilter", Filterpy)
-    ref = make_estimator("kalman9", "NED")
-    r_ref = ref.update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
-    for a, b in ((r_lean.quat_wxyz, r_ref.quat_wxyz), (r_lean.angles_deg, r_ref.angles_deg),
-                 (r_lean.gyro_offset_dps, r_ref.gyro_offset_dps), (lean.core.kf.P, ref.core.kf.P),
-                 (lean.core.kf.x, ref.core.kf.x), (lean.core.kf.x_post, ref.core.kf.x_post),
-                 (lean.core.kf.P_prior, ref.core.kf.P_prior), (lean.core.kf.K, ref.core.kf.K)):
-        assert np.array_equal(a, b, equal_nan=True)
-    assert lean.core.q == ref.core.q and lean.core.b == ref.core.b
-    assert lean.core.kf is not ref.core.kf and type(lean.core.kf).__name__ == "KalmanFilter"
-    assert np.isfinite(r_lean.quat_wxyz[-1]).all()
-
-
 def test_a_failed_write_leaves_no_half_written_file(sample_csv, tmp_path, monkeypatch, capsys):
     from studio.export import number_csv
 

@@ -7,12 +7,13 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from studio.fusion import ALGORITHMS, FRAMES, canonical_algorithm, make_estimator
 from studio.fusion.altitude import pressure_altitude_m
 from studio.fusion.frames import enu_quat_from_frame
-from studio.fusion.rotations import quat_from_rotvec_np, quat_mul_np, nxp_matrix_from_quat_np
 from studio.samples import Sample
+from tests.rotation_oracle import angle_deg, global_to_device, wxyz
 
 EARTH_UT = np.array([0.0, 20.0, -40.0])  # ENU: north and down components
 
@@ -30,12 +31,14 @@ def synth(duration_s=60.0, rate_hz=100.0, seed=0, bias_dps=(0.8, -0.5, 0.3), res
     else:
         w = omega(t)
     w[t < rest_s] = 0.0
-    q = np.empty((n, 4))
-    q[0] = (1, 0, 0, 0)
-    inc = quat_from_rotvec_np(np.radians(w) * dt[:, None])
+    # the truth is scipy's: each step turns the board by ω·dt about its own axes (right-multiplied)
+    inc = Rotation.from_rotvec(np.radians(w) * dt[:, None])
+    poses = [Rotation.identity()]
     for i in range(1, n):
-        q[i] = quat_mul_np(q[i - 1], inc[i])
-    m = nxp_matrix_from_quat_np(q)  # ENU → board
+        poses.append(poses[-1] * inc[i])
+    truth = Rotation.concatenate(poses)
+    q = wxyz(truth)
+    m = np.swapaxes(truth.as_matrix(), 1, 2)  # ENU → board
     acc = np.einsum("nij,j->ni", m, [0.0, 0.0, 1.0]) + rng.normal(0, 0.003, (n, 3))
     mag = np.einsum("nij,j->ni", m, EARTH_UT) + rng.normal(0, 0.3, (n, 3))
     gyr = w + np.asarray(bias_dps) + rng.normal(0, 0.1, (n, 3))
@@ -43,8 +46,8 @@ def synth(duration_s=60.0, rate_hz=100.0, seed=0, bias_dps=(0.8, -0.5, 0.3), res
 
 
 def angle_err_deg(q_est, q_true):
-    d = np.abs(np.sum(q_est * q_true, axis=1))
-    return np.degrees(2 * np.arccos(np.clip(d, 0, 1)))
+    """Per row, the angle (degrees) between estimate and truth (scipy's); NaN before the estimate exists."""
+    return angle_deg(q_est, q_true)
 
 
 def run_live(alg, d, frame="Android", **kw):
@@ -95,7 +98,7 @@ def test_kalman6_tilt_is_absolute_heading_relative():
     res = make_estimator("kalman6", "Android").update_batch(d["t"], d["acc"], d["gyr"], None)
     q = res.quat_wxyz
     # inclination error: angle between estimated and true "up" in board axes
-    up_est = nxp_matrix_from_quat_np(np.nan_to_num(q, nan=0.0) + [[1e-12, 0, 0, 0]])[:, :, 2]
+    up_est = global_to_device(np.nan_to_num(q, nan=0.0) + [[1e-12, 0, 0, 0]])[:, :, 2]
     up_true = d["m"][:, :, 2]
     inc = np.degrees(np.arccos(np.clip(np.sum(up_est * up_true, axis=1), -1, 1)))
     assert np.max(inc[d["t"] > 10]) < 2.5
@@ -142,7 +145,7 @@ def test_linear_acceleration_does_not_tilt_the_kalman_filter():
     assert np.nanmax(err[m]) < 4.0
     assert np.sqrt(np.nanmean(err[m] ** 2)) < 2.5
     # the plain accelerometer tilt swings by tens of degrees (atan 0.6 = 31°, low-passed)
-    up_t = nxp_matrix_from_quat_np(tilt.quat_wxyz)[:, :, 2]
+    up_t = global_to_device(tilt.quat_wxyz)[:, :, 2]
     inc = np.degrees(np.arccos(np.clip(np.sum(up_t * d["m"][:, :, 2], axis=1), -1, 1)))
     assert inc[m].max() > 10.0
 
@@ -158,8 +161,6 @@ def test_magnetic_disturbance_is_detected_coasted_and_recovered():
     # the flag was raised during the disturbance and is down at the end
     flags = []
     est2 = make_estimator("kalman9", "Android")
-    for i in np.nonzero(d["t"] > 29)[0][::10]:
-        pass
     for i in range(len(d["t"])):
         o = est2.update(Sample(t_s=float(d["t"][i]), accel_g=tuple(d["acc"][i]), gyro_dps=tuple(d["gyr"][i]),
                                mag_ut=tuple(d["mag"][i])))
@@ -179,7 +180,7 @@ def test_a_new_steady_field_becomes_the_reference():
     later = d["t"] > 30
     # the board moved to a place with a different earth-like field (same direction, 30 % stronger)
     d["mag"][later] *= 1.3
-    est, q, last = run_live("kalman9", d, params=None) if False else run_live("kalman9", d)
+    est, q, last = run_live("kalman9", d)
     assert last.extras["mag_rejected"] is False
     assert last.extras["field_ut"] == pytest.approx(1.3 * math.hypot(20, 40), rel=0.05)
     assert np.nanmax(angle_err_deg(q, d["q"])[d["t"] > 60]) < 3.0
@@ -187,7 +188,7 @@ def test_a_new_steady_field_becomes_the_reference():
 
 def test_non_finite_inputs_are_skipped_and_counted():
     d = synth(20.0, seed=5)
-    bad = {3: "acc", 10: "gyr", 17: "mag"}
+    nan_times = sum(1 for i in range(len(d["t"])) if i % 40 == 25)
     for alg in ALGORITHMS:
         est = make_estimator(alg, "NED")
         outs = []
@@ -212,8 +213,8 @@ def test_non_finite_inputs_are_skipped_and_counted():
             assert all(math.isfinite(c) for c in o.quat_wxyz), alg
             assert all(math.isfinite(v) for v in (o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg)), alg
         assert est.dropped["time"] > 0, alg
+        assert est.dropped["time"] == nan_times, alg  # every NaN time counted once, nothing else taken for one
         assert est.skipped >= est.dropped["time"] + 1, alg
-    assert bad
 
 
 def test_variable_rates_and_separate_sensors():
@@ -316,9 +317,10 @@ def test_reset_starts_over():
 
 
 def test_kalman_reused_step_matrices_are_right_every_period():
-    """F, Q, H and R are kept between periods and rewritten in place: each call must still see the
-    matrices of its own period (unit rows for H, diagonal R and Q), whatever mix of measurements came
-    before, and the batch path must agree with the live one over such a mix."""
+    """F and Q are kept between periods and rewritten in place: each step must still see the matrices
+    of its own period (F = [[I, −M·T], [0, I]], diagonal Q) and unit-row measurements with positive
+    variances, whatever mix of measurements came before, and the batch path must agree with the live
+    one over such a mix."""
     d = synth(30.0, seed=5, rest_s=4.0)
     _linear_burst(d, 10.0, 1.5, 0.5)  # tilt rows rejected for a while
     far = (d["t"] > 15.0) & (d["t"] < 18.0)
@@ -334,15 +336,13 @@ def test_kalman_reused_step_matrices_are_right_every_period():
         rest[0:3, 3:6] = 0.0
         assert np.array_equal(rest, np.eye(6)) and np.all(top != 0.0)
         assert np.array_equal(Q, np.diag(np.diag(Q))) and np.all(np.diag(Q) > 0.0)
-        predict(F=F, Q=Q)
+        predict(F, Q)
 
-    def rec_update(z, R, H):
-        idx = tuple(int(i) for i in np.argmax(H, axis=1))
-        assert np.array_equal(H, np.eye(6)[list(idx)])
-        assert np.array_equal(R, np.diag(np.diag(R))) and np.all(np.diag(R) > 0.0)
-        assert z.shape == (len(idx), 1)
+    def rec_update(idx, z, r_var):
+        assert len(set(idx)) == len(idx) and set(idx) <= set(range(6))
+        assert len(z) == len(r_var) == len(idx) and all(v > 0.0 for v in r_var)
         seen.append(idx)
-        update(z, R=R, H=H)
+        update(idx, z, r_var)
 
     kf.predict, kf.update = rec_predict, rec_update
     out = np.full((len(d["t"]), 4), np.nan)

@@ -6,24 +6,31 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from studio.fusion import FRAMES, frames, make_estimator
-from studio.fusion.rotations import nxp_matrix_from_quat, quat_mul
 from studio.samples import Sample
+from tests.rotation_oracle import about, angle_diff_deg, frame_angles_deg, global_to_device, rotation, wxyz
 
 B_H, B_V = 20.0, 40.0  # horizontal (north) and vertical (down) earth field, µT
 
 
 def rot(axis: str, deg: float):
-    """Quaternion of an active right-handed rotation about a board/ENU axis."""
-    h = math.radians(deg) / 2
-    v = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1)}[axis]
-    return (math.cos(h), v[0] * math.sin(h), v[1] * math.sin(h), v[2] * math.sin(h))
+    """(w, x, y, z) of an active right-handed rotation about a board/ENU axis (scipy's, converted)."""
+    return tuple(wxyz(about(axis, deg)))
+
+
+def then(*rotations_wxyz):
+    """The composition q1 ⊗ q2 ⊗ … (the last applied first), computed by scipy."""
+    r = rotation(rotations_wxyz[0])
+    for q in rotations_wxyz[1:]:
+        r = r * rotation(q)
+    return tuple(wxyz(r))
 
 
 def readings(q_board_to_enu):
     """Board-axis specific force (g) and field (µT) of a board at rest in pose q (board → ENU)."""
-    m = np.array(nxp_matrix_from_quat(q_board_to_enu))  # ENU → board
+    m = global_to_device(q_board_to_enu)  # ENU → board
     acc = m @ np.array([0.0, 0.0, 1.0])
     mag = m @ np.array([0.0, B_H, -B_V])
     return tuple(acc), tuple(mag)
@@ -122,7 +129,7 @@ def test_angles_rebuild_the_matrix_and_respect_ranges(frame):
     for q, v in zip(qs, vec):
         roll, pitch, yaw, compass = frames.angles_from_quat(frame, tuple(q))
         assert np.allclose(v, (roll, pitch, yaw, compass), atol=1e-9)
-        assert np.allclose(_rebuild(frame, roll, pitch, yaw), nxp_matrix_from_quat(tuple(q)), atol=1e-9)
+        assert np.allclose(_rebuild(frame, roll, pitch, yaw), global_to_device(q), atol=1e-9)
         assert 0.0 <= yaw < 360.0 and 0.0 <= compass < 360.0
         if frame == "NED":
             assert -90 <= pitch <= 90 and -180 <= roll < 180
@@ -136,13 +143,13 @@ def test_angles_rebuild_the_matrix_and_respect_ranges(frame):
                                             ("Android", "y", -90), ("Win8", "x", 90), ("Win8", "x", -90)])
 def test_gimbal_lock_poses_give_consistent_angles(frame, axis, deg):
     # the locked angle of each frame at exactly ±90°, then a heading of 40° on top
-    q = quat_mul(rot("z", -40), rot(axis, deg))
+    q = then(rot("z", -40), rot(axis, deg))
     fq = frames.frame_quat_from_enu(frame, q)
     roll, pitch, yaw, _ = frames.angles_from_quat(frame, fq)
     locked = pitch if frame != "Android" else roll
     assert abs(locked) == pytest.approx(90.0, abs=1e-9)
     assert all(math.isfinite(v) for v in (roll, pitch, yaw))
-    assert np.allclose(_rebuild(frame, roll, pitch, yaw), nxp_matrix_from_quat(fq), atol=1e-7)
+    assert np.allclose(_rebuild(frame, roll, pitch, yaw), global_to_device(fq), atol=1e-7)
     vec = frames.angles_from_quat_np(frame, np.array([fq]))[0]
     assert np.allclose(vec[:3], (roll, pitch, yaw), atol=1e-7)
 
@@ -150,11 +157,11 @@ def test_gimbal_lock_poses_give_consistent_angles(frame, axis, deg):
 def test_near_gimbal_lock_is_continuous():
     prev = None
     for d in (89.9, 89.99, 89.999, 90.0):
-        q = frames.frame_quat_from_enu("NED", quat_mul(rot("z", -40), rot("x", d)))
+        q = frames.frame_quat_from_enu("NED", then(rot("z", -40), rot("x", d)))
         roll, pitch, yaw, _ = frames.angles_from_quat("NED", q)
         assert pitch == pytest.approx(d, abs=1e-6)
         if prev is not None:
-            assert np.allclose(_rebuild("NED", roll, pitch, yaw), nxp_matrix_from_quat(q), atol=1e-7)
+            assert np.allclose(_rebuild("NED", roll, pitch, yaw), global_to_device(q), atol=1e-7)
         prev = yaw
 
 
@@ -167,7 +174,7 @@ def test_device_axes_and_accelerometer_sign():
     assert frames.device_vec("NED", (1.0, 2.0, 3.0)) == (2.0, 1.0, -3.0)
 
 
-@pytest.mark.parametrize("pose", [rot("x", 33), rot("y", -50), quat_mul(rot("z", 70), rot("x", 20))])
+@pytest.mark.parametrize("pose", [rot("x", 33), rot("y", -50), then(rot("z", 70), rot("x", 20))])
 def test_ned_quaternion_is_the_enu_one_with_axes_mapped(pose):
     ned = run("kalman9", "NED", pose)
     andr = run("kalman9", "Android", pose)
@@ -177,13 +184,47 @@ def test_ned_quaternion_is_the_enu_one_with_axes_mapped(pose):
     # the NED quaternion takes the NED-device gravity reading into NED down
     acc, _ = readings(pose)
     g = np.array(frames.device_accel("NED", acc))
-    m = np.array(nxp_matrix_from_quat(ned.quat_wxyz)).T
+    m = global_to_device(ned.quat_wxyz).T
     assert np.allclose(m @ g, (0, 0, 1), atol=1e-4)
     # the Android quaternion recovers the pose (board → ENU)
     assert qclose(andr.quat_wxyz, pose, 1e-4)
 
 
 def test_win8_and_android_share_the_quaternion():
-    pose = quat_mul(rot("z", 15), rot("y", 40))
+    pose = then(rot("z", 15), rot("y", 40))
     assert qclose(run("ecompass", "Win8", pose, 50).quat_wxyz, run("ecompass", "Android", pose, 50).quat_wxyz)
     assert qclose(run("ecompass", "Android", pose, 50).quat_wxyz, pose, 1e-9)
+
+
+def _random_poses(n, seed):
+    """Board → ENU poses spread over the sphere, none within 2° of a frame's gimbal lock (where the
+    Euler angles are not unique and only the rebuilt matrix can be compared)."""
+    out = []
+    for r in Rotation.random(n * 2, random_state=seed):
+        m = r.as_matrix()
+        # NED locks when board y is vertical, Android and Win8 when board x or y is
+        if max(abs(m[2, 0]), abs(m[2, 1])) < math.cos(math.radians(2.0)):
+            out.append(r)
+    return out[:n]
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_angles_equal_an_independent_euler_derivation(frame):
+    poses = _random_poses(300, seed=11)
+    qs = np.array([frames.frame_quat_from_enu(frame, tuple(wxyz(r))) for r in poses])
+    vec = frames.angles_from_quat_np(frame, qs)
+    for r, q, v in zip(poses, qs, vec):
+        want = frame_angles_deg(frame, r)
+        got = frames.angles_from_quat(frame, tuple(q))
+        assert np.abs(angle_diff_deg(got, want)).max() < 1e-7, (got, want)
+        assert np.abs(angle_diff_deg(v, want)).max() < 1e-7
+
+
+@pytest.mark.parametrize("alg", ["ecompass", "kalman9"])
+@pytest.mark.parametrize("frame", FRAMES)
+def test_estimators_report_the_independent_euler_angles_of_a_still_pose(alg, frame):
+    for r in _random_poses(4, seed=23):
+        o = run(alg, frame, tuple(wxyz(r)))
+        want = frame_angles_deg(frame, r)
+        got = (o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg)
+        assert np.abs(angle_diff_deg(got, want)).max() < 1e-3, (got, want)

@@ -175,7 +175,7 @@ def test_hub_inclinometer_is_an_angles_event(hub):
     assert angles.to_json()["kind"] == "angles"
 
 
-def test_quaternion_default_order_is_xyzw(hub):
+def test_rotations_default_order_is_xyzw(hub):
     s = only_sample(hub.feed_report(hub_quat(0, 0, 7071, 7071)))
     h = math.sqrt(0.5)
     assert s.quat_wxyz == pytest.approx((h, 0.0, 0.0, h), abs=1e-6)
@@ -185,7 +185,7 @@ def test_quaternion_default_order_is_xyzw(hub):
     assert (w, x, y, z) == pytest.approx(tuple(v / math.sqrt(30.0) for v in (4, 1, 2, 3)))
 
 
-def test_quaternion_wxyz_option():
+def test_rotations_wxyz_option():
     d = HidDecoder(descriptor=desc("sensor_hub_win8.hex"), quat_order="wxyz")
     s = only_sample(d.feed_report(hub_quat(1000, 2000, 3000, 4000)))
     assert s.quat_wxyz == pytest.approx(tuple(v / math.sqrt(30.0) for v in (1, 2, 3, 4)))

@@ -152,7 +152,7 @@ def test_encoders_match_independent_golden_bytes():
     assert nxp.flags_byte("Q6MA", "Win8") == 0x22 and nxp.board_byte(9, 4) == 0x89
 
 
-def test_quaternion_counts_truncate_like_a_c_cast():
+def test_rotations_counts_truncate_like_a_c_cast():
     assert nxp.clip_int16(0.99999 * 30000) == 29999
     assert nxp.clip_int16(-0.5 * 3.0) == -1
     assert nxp.clip_int16(1e9) == 32767 and nxp.clip_int16(float("nan")) == 0

@@ -4,10 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
-from studio import quaternion as quat
+from studio.rotations import IDENTITY
 from studio.simulator import BoardParams, SimBoard
 from studio.simulator.sensors import earth_field_enu_ut
+from tests.rotation_oracle import about, angle_deg, rotation, wxyz
 
 
 def _board(**kw):
@@ -76,11 +78,36 @@ def test_physical_values_are_exactly_counts_over_scale():
 def test_gyro_truth_integrates_to_the_truth_orientation():
     board = _board(profile="clean", seed=2, jitter_us=0.0)
     readings = board.readings(1000)
-    q = readings[0].truth_quat_wxyz
+    # integrated by scipy, not by the simulator's own quaternion code: body-axis steps, right-multiplied
+    r = rotation(readings[0].truth_quat_wxyz)
     for prev, cur in zip(readings, readings[1:]):
         mid = [(a + b) / 2 for a, b in zip(prev.truth_gyro_dps, cur.truth_gyro_dps)]
-        q = quat.normalise(quat.multiply(q, quat.from_rotation_vector(tuple(math.radians(w) * 0.01 for w in mid))))
-    assert quat.angle_between_deg(q, readings[-1].truth_quat_wxyz) < 0.5
+        r = r * Rotation.from_rotvec(np.radians(mid) * 0.01)
+    assert angle_deg(wxyz(r), readings[-1].truth_quat_wxyz) < 0.5
+    assert max(angle_deg(readings[0].truth_quat_wxyz, x.truth_quat_wxyz) for x in readings) > 20  # it moved
+
+
+@pytest.mark.parametrize("mount", [None, about("z", 40) * about("x", -15)], ids=["rig", "mounted"])
+def test_spin_truth_is_the_closed_form_rotation(mount):
+    """A constant body rate ω from pose q0 is q0·exp(ω·t) (scipy's); a board mounted on the rig by m
+    sees pose·m and the rate m⁻¹·ω. Gravity and field truths are those vectors in board axes."""
+    from studio.simulator.motion import Spin
+
+    start, axis, rate_dps = about("x", 30), np.array([1.0, 2.0, 3.0]), 45.0
+    kw = {} if mount is None else {"mount_wxyz": tuple(wxyz(mount))}
+    board = _board(profile="clean", seed=3, jitter_us=0.0, **kw)
+    board.motion = Spin(tuple(axis), rate_dps, start=tuple(wxyz(start)))
+    omega_rad_s = np.radians(rate_dps) * axis / np.linalg.norm(axis)
+    field = board.sensors.earth_field_enu_ut
+    m = Rotation.identity() if mount is None else mount
+    readings = board.readings(2000)  # 20 s: 900° about the axis
+    for i, r in enumerate(readings):
+        want = start * Rotation.from_rotvec(omega_rad_s * (i + 1) * board.period_s) * m
+        assert angle_deg(r.truth_quat_wxyz, wxyz(want)) < 1e-6, i
+        enu_to_board = want.inv().as_matrix()
+        assert np.allclose(r.truth_accel_g, enu_to_board @ (0.0, 0.0, 1.0), atol=1e-6)
+        assert np.allclose(r.truth_mag_ut, enu_to_board @ field, atol=1e-4)
+        assert np.allclose(r.truth_gyro_dps, m.inv().apply(np.degrees(omega_rad_s)), atol=1e-9)
 
 
 def test_tumble_covers_all_directions():
@@ -104,7 +131,7 @@ def test_saturation_clips_at_the_part_range():
     from studio.simulator.sensors import SensorModel, SensorModelParams
 
     model = SensorModel(SensorModelParams(), 100.0, np.random.default_rng(0))
-    state = MotionState(0.0, quat.IDENTITY, (5000.0, -5000.0, 0.0), (0.0, 0.0, 9.0))
+    state = MotionState(0.0, IDENTITY, (5000.0, -5000.0, 0.0), (0.0, 0.0, 9.0))
     r = model.read(state, 0, 0)
     assert r.gyro_counts[0] == 2000 * 16 and r.gyro_counts[1] == -2000 * 16  # ±2000 °/s part
     assert r.accel_counts[2] == 4 * 8192 - 1  # ±4 g part: int16 tops out one count short

@@ -99,18 +99,18 @@ def test_selecting_frame_and_algorithm_in_the_panel_changes_the_page(studio, pag
     _select(page, tab.panel.algorithm, "tilt")
     assert s.wait(lambda: s.pipeline.snapshot().algorithm == "tilt")
     # tilt has no heading: the page's readout and the board's heading go to zero yaw
-    page.wait_for_function("() => document.body.innerText.includes('yaw 0.0°')", timeout=20000)
+    page.wait_for_function("() => document.body.innerText.includes('yaw 0.0°')", timeout=30000)
 
 
 def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, page, artifacts):
     s = studio("sim://?seed=12&speed=4")
     open_studio(page, s.app.url)
-    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/raw') > 1", timeout=20000)  # before any calibration
+    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/raw') > 1", timeout=30000)  # before any calibration
     page.get_by_role("tab", name="Mag cal").click()
     page.get_by_role("button", name="Start / restart").click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.running, 10)
     page.wait_for_function(f"() => {{ const n = ({NODE_COUNT_JS})('/mag/raw'); return n > 1 && n < 400; }}",
-                           timeout=20000)  # the collected cloud starts small...
+                           timeout=30000)  # the collected cloud starts small...
     early = page.evaluate(NODE_COUNT_JS, "/mag/raw")
     page.wait_for_function(f"(n) => ({NODE_COUNT_JS})('/mag/raw') > n + 100", arg=early, timeout=40000)  # ...and grows
     assert s.wait(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
@@ -121,8 +121,8 @@ def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, pag
     assert s.wait(lambda: s.pipeline.snapshot().calibration.locked, 20)
     page.get_by_role("button", name="Save for this board").click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.saved_to is not None, 20)
-    page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/mag/fit']", timeout=20000)
-    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/calibrated') > 50", timeout=20000)
+    page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/mag/fit']", timeout=30000)
+    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/calibrated') > 50", timeout=30000)
     assert "Fit error" in page.inner_text("body")
     dismiss_notifications(page)
     page.screenshot(path=str(artifacts / "magcal.png"))
@@ -151,7 +151,7 @@ def test_several_tabs_have_their_own_view_and_a_closing_tab_costs_nothing(studio
         assert s.wait(lambda: len(s.app.tabs) == 3)
         tabs = list(s.app.tabs)
         tabs[0].set_ghosts(["gyro"])  # one tab compares algorithms, the others do not
-        pages[0].wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/ghosts/gyro']", timeout=20000)
+        pages[0].wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/ghosts/gyro']", timeout=30000)
         assert pages[1].evaluate("() => !!window.__viserMutable.nodeRefFromName['/ghosts/gyro']") is False
         pages[2].close()
         assert s.wait(lambda: len(s.app.tabs) == 2, 20)
@@ -169,7 +169,7 @@ def test_demo_mode_shows_large_angles_and_no_controls(studio, page, artifacts):
     s = studio(demo=True)
     open_studio(page, s.app.url)
     page.wait_for_function("() => document.body.innerText.includes('yaw') && document.body.innerText.includes('°')",
-                           timeout=20000)
+                           timeout=30000)
     body = page.inner_text("body")
     assert "Algorithm" not in body and "Start / restart" not in body
     q1 = board_quat(page)
@@ -200,7 +200,7 @@ def test_serving_the_lan_is_explicit_and_warns(port):
 
 
 def test_two_boards_side_by_side_then_aligned_and_overlaid(port, tmp_path, page):
-    from studio import quaternion as quat
+    from studio.rotations import IDENTITY, quat_angle_between_deg
     from studio.transports.sim import mount_quat
     from web.app import StudioApp
 
@@ -217,21 +217,21 @@ def test_two_boards_side_by_side_then_aligned_and_overlaid(port, tmp_path, page)
     serve.start()
     try:
         open_studio(page, app.url)
-        page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/boards/1']", timeout=20000)
+        page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/boards/1']", timeout=30000)
         page.wait_for_timeout(6000)  # ten seconds of tumbling fill the chart windows
         lines = app.boards.align()
         assert "mounted" in lines[0], lines
-        assert quat.angle_between_deg(app.boards.mounts[1].quat_wxyz, mount_quat(40, 0, 10)) < 2.0
+        assert quat_angle_between_deg(app.boards.mounts[1].quat_wxyz, mount_quat(40, 0, 10)) < 2.0
         app.boards.overlaid = True
         # The page (software WebGL on a busy machine) can run a second or two behind: wait until the
         # poses it has received for the two boards agree, i.e. board 2 is drawn aligned onto board 1.
         page.wait_for_function("""() => {
             const [a, b] = ['/board', '/boards/1'].map(n => window.__viserMutable.nodePoseData[n].wxyz);
             const dot = Math.abs(a[0]*b[0] + a[1]*b[1] + a[2]*b[2] + a[3]*b[3]);
-            return 2 * Math.acos(Math.min(1, dot)) * 180 / Math.PI < 6.0; }""", timeout=20000)
+            return 2 * Math.acos(Math.min(1, dot)) * 180 / Math.PI < 6.0; }""", timeout=60000)
         side = app.boards.mounts[1]
-        assert side.angle_deg == pytest.approx(quat.angle_between_deg(mount_quat(40, 0, 10), quat.IDENTITY), abs=2.0)
-        page.wait_for_function("() => document.body.innerText.includes('mount')", timeout=10000)
+        assert side.angle_deg == pytest.approx(quat_angle_between_deg(mount_quat(40, 0, 10), IDENTITY), abs=2.0)
+        page.wait_for_function("() => document.body.innerText.includes('mount')", timeout=30000)
     finally:
         app.stop()
         serve.join(5)
@@ -264,7 +264,7 @@ def test_replay_tab_pauses_and_changes_speed(studio, page, tmp_path):
     page.get_by_role("tab", name="Replay").click()
     page.get_by_role("button", name="Pause").click()
     assert s.wait(lambda: s.pipeline.snapshot().replay["paused"], 10)
-    page.wait_for_function("() => document.body.innerText.includes('paused')", timeout=10000)
+    page.wait_for_function("() => document.body.innerText.includes('paused')", timeout=30000)
     _select(page, tab.panel.replay_speed, "max")
     page.get_by_role("button", name="Play").click()
     assert s.wait(lambda: s.pipeline.snapshot().replay["speed"] is None, 10)

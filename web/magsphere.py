@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from studio import quaternion as quat
+from studio.rotations import quat_from_matrix
 from studio.calibration.magnetic import MagCalibration
 from studio.calibration.quality import REGION_CENTRES
 from studio.pipeline import StudioSnapshot
@@ -49,7 +49,7 @@ def ellipsoid_pose(cal: MagCalibration) -> tuple[tuple[float, float, float], tup
         eigvecs[:, 0] = -eigvecs[:, 0]
     eigvals = np.clip(eigvals, 1e-6, None)
     axes = tuple(float(cal.field_ut / v) for v in eigvals)
-    return axes, quat.from_matrix(eigvecs)  # type: ignore[return-value]
+    return axes, quat_from_matrix(eigvecs)  # type: ignore[return-value]
 
 
 class MagSphereView:

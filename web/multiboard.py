@@ -15,7 +15,7 @@ from collections import deque
 import numpy as np
 import viser.uplot
 
-from studio import quaternion as quat
+from studio.rotations import quat_mul, quat_normalise
 from studio.compare import MountingEstimate, MountingParams, aligned, estimate_mounting, wrap_deg
 from studio.fusion.frames import angles_from_quat, frame_quat_from_enu
 from studio.pipeline import CHART_INDEX as _COL
@@ -166,7 +166,7 @@ class BoardsTab:
                 q = board_to_enu(o)
                 if self.model.overlaid and i in self.model.mounts:
                     q = aligned(q, self.model.mounts[i])
-                frame.wxyz = np.array(quat.normalise(quat.multiply(heading_offset, q)))
+                frame.wxyz = np.array(quat_normalise(quat_mul(heading_offset, q)))
 
     def refresh_panel(self, primary: StudioSnapshot, snaps: list[StudioSnapshot]) -> None:
         self.table.content = figures_table([primary, *snaps], self.model)

@@ -256,7 +256,9 @@ class Panel:
         self.quality.content = quality_html(cal)
         self._update_magcal(snap)
         self.send_status.content = f"Send: {_esc(cal.send.message)}" if cal.send.state != "idle" else ""
-        kalman = next((o for o in snap.orientations.values() if "gyro_offset_dps" in o.extras), None)
+        # the studio's Kalman estimate (the reference algorithms have offsets of their own, not shown here)
+        kalman = next((o for name, o in snap.orientations.items()
+                       if name in ("kalman9", "kalman6") and "gyro_offset_dps" in o.extras), None)
         self._update_accel(cal, kalman.extras["gyro_offset_dps"] if kalman is not None else None)
         self.record_status.content = recording_html(snap)
         self._update_replay(snap)
@@ -378,7 +380,12 @@ def angles_html(snap: StudioSnapshot) -> tuple[str, str]:
         extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"]) + " °/s")
     if o.extras.get("accel_rejected"):
         extras.append("accelerometer ignored (the board is accelerating)")
-    if o.extras.get("mag_rejected"):
+    ms = o.mag_status
+    if ms is not None and ms.disturbed:
+        since = f" since t = {ms.since_s:.1f} s" if ms.since_s is not None else ""
+        extras.append(f"<span style='color:#c92a2a'>heading held on the gyro{_esc(since)}: "
+                      f"{_esc(ms.reason or 'magnetometer ignored')}</span>")
+    elif o.extras.get("mag_rejected"):  # an estimator that keeps no MagStatus (the reference algorithms)
         extras.append(f"<span style='color:#c92a2a'>{_esc(o.extras.get('mag_rejected_reason') or 'magnetometer ignored')}</span>")
     if o.extras.get("at_rest"):
         extras.append("at rest")

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import viser
 
-from studio import quaternion as quat
+from studio.rotations import IDENTITY, quat_conj, quat_from_axis_angle, quat_mul, quat_normalise, quat_to_matrix
 from studio.fusion.frames import enu_quat_from_frame
 from studio.samples import Orientation, Quat
 from web.models import MeshPart, board_parts
@@ -29,14 +29,14 @@ GHOST_COLOURS = [(230, 120, 40), (150, 80, 220), (40, 170, 200), (200, 60, 110),
 
 def board_to_enu(orientation: Orientation) -> Quat:
     """The board-to-ENU rotation that the scene shows, from an estimator's output in any frame."""
-    return quat.normalise(enu_quat_from_frame(orientation.frame, orientation.quat_wxyz))
+    return quat_normalise(enu_quat_from_frame(orientation.frame, orientation.quat_wxyz))
 
 
 def yaw_only(q: Quat) -> Quat:
     """The rotation about +z (up) contained in `q`: its heading."""
-    r = quat.to_matrix(q)
-    heading = math.atan2(r[1, 0], r[0, 0])
-    return quat.from_axis_angle((0.0, 0.0, 1.0), math.degrees(heading))
+    r = quat_to_matrix(q)
+    heading = math.atan2(r[1][0], r[0][0])
+    return quat_from_axis_angle((0.0, 0.0, 1.0), math.degrees(heading))
 
 
 def add_parts(scene, prefix: str, parts: list[MeshPart], opacity: float | None = None) -> list:
@@ -59,9 +59,9 @@ class PoseView:
         self._glb = None
         self._axes: list = []
         self.frame_shown: str | None = None
-        self.heading_offset: Quat = quat.IDENTITY
-        self.shown: Quat = quat.IDENTITY
-        self.last_board_to_enu: Quat = quat.IDENTITY
+        self.heading_offset: Quat = IDENTITY
+        self.shown: Quat = IDENTITY
+        self.last_board_to_enu: Quat = IDENTITY
         self.ghosts: dict[str, viser.FrameHandle] = {}
         self.show_axes("NED")
 
@@ -84,16 +84,16 @@ class PoseView:
 
     def show(self, board_to_enu_q: Quat) -> None:
         self.last_board_to_enu = board_to_enu_q
-        q = quat.normalise(quat.multiply(self.heading_offset, board_to_enu_q))
+        q = quat_normalise(quat_mul(self.heading_offset, board_to_enu_q))
         self.shown = q
         self.board.wxyz = np.array(q)
 
     def align_with_display(self) -> None:
         """Turns the view so the board's current heading points at the screen's north (away from the viewer)."""
-        self.heading_offset = quat.conjugate(yaw_only(self.last_board_to_enu))
+        self.heading_offset = quat_conj(yaw_only(self.last_board_to_enu))
 
     def clear_alignment(self) -> None:
-        self.heading_offset = quat.IDENTITY
+        self.heading_offset = IDENTITY
 
     def set_model(self, model: list[MeshPart] | bytes | None) -> None:
         """Replaces the board model: parts (OBJ/STL), GLB bytes, or None for the bundled PCB."""
@@ -129,4 +129,4 @@ class PoseView:
     def show_ghost(self, name: str, board_to_enu_q: Quat) -> None:
         handle = self.ghosts.get(name)
         if handle is not None:
-            handle.wxyz = np.array(quat.normalise(quat.multiply(self.heading_offset, board_to_enu_q)))
+            handle.wxyz = np.array(quat_normalise(quat_mul(self.heading_offset, board_to_enu_q)))

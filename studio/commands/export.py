@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algorithm", "-a", action="append", default=[], metavar="A",
                         help="fusion algorithm(s), repeatable or comma-separated; 'all' = every one the recording's "
                              "sensors allow. csv: none by default; nxp-csv: one (default: the best the sensors "
-                             "allow); rrd: all by default")
+                             "allow); rrd: all the studio's own pose algorithms by default (the reference "
+                             "algorithms vqf, vqf6d, fusion, fusion6d when named, or with 'all')")
     parser.add_argument("--frame", "-f", default=None,
                         help="NED, Android or Win8 (default: the board's own frame when it states one, else NED)")
     parser.add_argument("--calibration", metavar="FILE", default=None,
@@ -28,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dialect", default=None, choices=("auto", "native", "nxp", "motioncal", "hid"),
                         help="decode as this dialect (default: the recording header's, else auto-detect)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars even on a terminal")
+    parser.add_argument("--mag-status", action="store_true",
+                        help="csv: add each algorithm's mag_disturbed column (kalman9; 1 while the heading coasts "
+                             "on the gyro)")
 
 
 def _algorithms(requested: list[str], usable: tuple[str, ...]) -> list[str]:
@@ -82,7 +86,10 @@ def run(args: argparse.Namespace) -> int:
         usable = usable_algorithms(session)
         algorithms = _algorithms(args.algorithm, usable)
         if args.to == "rrd" and not args.algorithm:
-            algorithms = [a for a in usable if a != "altitude"]
+            from studio.fusion import REFERENCE_ALGORITHMS
+
+            # the studio's own pose algorithms; the reference ones (vqf, fusion, ...) when asked for
+            algorithms = [a for a in usable if a != "altitude" and a not in REFERENCE_ALGORITHMS]
         if args.to == "nxp-csv":
             from studio.export.nxp_csv import TOOLBOX_ALGORITHMS
 
@@ -98,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         elif session.calibration.magnetic is not None:
             notes.append(magnetic_note(session))
         try:
-            rows = _write(args.to, session, out_path, algorithms, frame, progress)
+            rows = _write(args.to, session, out_path, algorithms, frame, progress, args.mag_status)
         except BrokenPipeError:
             raise  # the reader of stdout left (`| head`): main() ends quietly
         except OSError as e:
@@ -128,7 +135,8 @@ def magnetic_note(session) -> str:
     return f"applied the {cal.model}-element magnetic calibration from {source}{made}; {verdict}"
 
 
-def _write(fmt: str, session, out_path: str, algorithms: list[str], frame: str, progress) -> int:
+def _write(fmt: str, session, out_path: str, algorithms: list[str], frame: str, progress,
+           mag_status: bool = False) -> int:
     from studio.commands._output import OutputFile
 
     if fmt == "rrd":
@@ -136,7 +144,10 @@ def _write(fmt: str, session, out_path: str, algorithms: list[str], frame: str, 
 
         return export_rrd(session, out_path, algorithms, frame, progress).samples
     if fmt == "csv":
-        from studio.export.csv_export import export_csv as writer
+        from studio.export.csv_export import export_csv
+
+        def writer(s, f, algs, fr, progress):
+            return export_csv(s, f, algs, fr, progress, mag_status)
     else:
         from studio.export.nxp_csv import export_nxp_csv
 

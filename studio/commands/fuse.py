@@ -17,13 +17,21 @@ OFFSET_COLUMNS = ("gyro_offset_x_dps", "gyro_offset_y_dps", "gyro_offset_z_dps")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from studio.fusion import ALGORITHMS, FRAMES, NXP_CODES
+    from studio.fusion import ALGORITHMS, FRAMES, NXP_CODES, REFERENCE_ALGORITHMS
 
     parser.add_argument("input", metavar="INPUT", help="studio CSV, recording or raw byte file")
     parser.add_argument("--algorithm", "-a", required=True,
-                        help=f"{', '.join(ALGORITHMS)} (or NXP {', '.join(NXP_CODES.values())})")
+                        help=f"{', '.join(ALGORITHMS)} (or NXP {', '.join(NXP_CODES.values())}). "
+                             f"{', '.join(REFERENCE_ALGORITHMS)} are reference algorithms run as their authors' "
+                             "code: VQF by Laidig & Seel (the vqf package; vqf = 9-D, vqf6d without the "
+                             "magnetometer) and x-io Fusion by Madgwick (imufusion; fusion = with the "
+                             "magnetometer, fusion6d without); VQF runs at one fixed rate, the median "
+                             "sample spacing (docs/fusion.md)")
     parser.add_argument("--frame", "-f", default="NED", help=f"{', '.join(FRAMES)} (default NED)")
     parser.add_argument("-o", "--output", metavar="OUT.csv", help="output CSV (default, or '-': stdout)")
+    parser.add_argument("--mag-status", action="store_true",
+                        help="add the column mag_disturbed (kalman9): 1 while a magnetic disturbance holds the "
+                             "heading on the gyro, 0 while the magnetometer corrects it")
 
 
 def samples_to_arrays(samples, nominal_dt_s: float = 0.01):
@@ -86,14 +94,18 @@ def _fusion_times(t_in: np.ndarray, has_t: np.ndarray, nominal_dt_s: float) -> n
     return t
 
 
-def result_table(t_in, res, est) -> tuple[tuple[str, ...], np.ndarray]:
-    """Header and (N, k) float table of the fuse output (NaN = empty cell)."""
+def result_table(t_in, res, est, mag_status: bool = False) -> tuple[tuple[str, ...], np.ndarray]:
+    """Header and (N, k) float table of the fuse output (NaN = empty cell); `mag_status` adds the
+    estimator's status columns (`mag_disturbed`: 1 while the heading coasts on the gyro), after the rest."""
     header = list(ORIENTATION_COLUMNS)
     cols = [t_in[:, None], res.quat_wxyz, res.angles_deg]
     if res.gyro_offset_dps is not None:
         header += OFFSET_COLUMNS
         cols.append(res.gyro_offset_dps)
-    for name in getattr(est, "extra_columns", ()):
+    names = tuple(getattr(est, "extra_columns", ()))
+    if mag_status:
+        names += tuple(c for c in getattr(est, "status_columns", ()) if c in res.columns)
+    for name in names:
         header.append(name)
         cols.append(res.columns[name][:, None])
     return tuple(header), np.hstack(cols)
@@ -132,7 +144,7 @@ def run(args) -> int:
     est = make_estimator(algorithm, frame)
     t_in, t, acc, gyr, mag, pres, temp = fusion_arrays(arrays)
     res = est.update_batch(t, acc, gyr, mag, pres, temp)
-    header, table = result_table(t_in, res, est)
+    header, table = result_table(t_in, res, est, mag_status=args.mag_status)
     if args.output and args.output != STDOUT:
         try:
             with OutputFile(args.output, binary=True) as f:

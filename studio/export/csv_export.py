@@ -7,8 +7,9 @@ Layout (one row per decoded sample, DESIGN.md's contract):
   no calibration, so they have no raw_ twin;
 - with one `--algorithm`: the `studio fuse` columns after its `t_s` (already the first column):
   `qw, qx, qy, qz, roll_deg, pitch_deg, yaw_deg, compass_deg`, plus `gyro_offset_{x,y,z}_dps` for the
-  Kalman filters and `altitude_m` for altitude (its filtered temperature is `altitude_temperature_c`, so
-  as not to clash with the sample column);
+  Kalman filters and the reference algorithms (vqf, fusion and their 6-D forms) and `altitude_m` for
+  altitude (its filtered temperature is `altitude_temperature_c`, so as not to clash with the sample
+  column);
 - with several algorithms: the same columns, each prefixed with the algorithm name (`kalman9_qw`, ...).
 
 Empty cells mean "no reading" (or no orientation yet), as in the sample format. Numbers are written
@@ -31,12 +32,13 @@ VECTOR_COLUMNS = SAMPLE_COLUMNS[1:10]
 RAW_COLUMNS = tuple(f"raw_{c}" for c in VECTOR_COLUMNS)
 
 
-def fuse_columns(session: Session, algorithm: str, frame: str, prefix: str) -> tuple[list[str], np.ndarray]:
+def fuse_columns(session: Session, algorithm: str, frame: str, prefix: str,
+                 mag_status: bool = False) -> tuple[list[str], np.ndarray]:
     """(names, (N, k) table) of one algorithm's `studio fuse` columns without t_s, names prefixed."""
     from studio.commands.fuse import result_table
 
     res, est = fuse(session, algorithm, frame)
-    header, table = result_table(session.t_s, res, est)
+    header, table = result_table(session.t_s, res, est, mag_status)
     names, cols = [], []
     for i, name in enumerate(header):
         if name == "t_s":
@@ -48,7 +50,7 @@ def fuse_columns(session: Session, algorithm: str, frame: str, prefix: str) -> t
 
 
 def csv_table(session: Session, algorithms: Sequence[str] = (), frame: str = "NED",
-              progress: Progress = SILENT) -> tuple[list[str], np.ndarray]:
+              progress: Progress = SILENT, mag_status: bool = False) -> tuple[list[str], np.ndarray]:
     """The export's header and its (N, k) float table (NaN = empty cell)."""
     n = len(session)
     names = list(SAMPLE_COLUMNS) + list(RAW_COLUMNS)
@@ -60,7 +62,7 @@ def csv_table(session: Session, algorithms: Sequence[str] = (), frame: str = "NE
     if algorithms:
         task = progress.task("fusing", len(algorithms))
         for alg in algorithms:
-            fnames, ftable = fuse_columns(session, alg, frame, f"{alg}_" if many else "")
+            fnames, ftable = fuse_columns(session, alg, frame, f"{alg}_" if many else "", mag_status)
             names += fnames
             cols.append(ftable)
             task.advance(1)
@@ -70,9 +72,9 @@ def csv_table(session: Session, algorithms: Sequence[str] = (), frame: str = "NE
 
 
 def export_csv(session: Session, out: TextIO, algorithms: Sequence[str] = (), frame: str = "NED",
-               progress: Progress = SILENT) -> int:
+               progress: Progress = SILENT, mag_status: bool = False) -> int:
     """Writes the studio CSV export of `session` to the text stream `out`; returns the row count."""
-    names, table = csv_table(session, algorithms, frame, progress)
+    names, table = csv_table(session, algorithms, frame, progress, mag_status)
     out.write(",".join(names) + "\n")
     task = progress.task("writing CSV", len(table))
     write_rows(out, table, task)

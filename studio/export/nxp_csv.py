@@ -6,21 +6,25 @@ writer does the same, one row per decoded sample:
 
 - On Time (s): board time; without one, host time; without that, 0.01 s per sample.
 - Algorithm / Coordinates: the Toolbox's names (Acc, Mag, Gyro, Acc+Mag, Acc+Gyro, Acc+Mag+Gyro;
-  Aerospace, Android, Windows 8) of the studio estimator and frame used.
+  Aerospace, Android, Windows 8) of the studio estimator and frame used. The reference algorithms
+  (vqf, fusion; vqf6d, fusion6d), which the Toolbox never had, get the name of their sensor set
+  (Acc+Mag+Gyro; Acc+Gyro).
 - Roll, Pitch, Compass, q0–q3: that estimator's output in the frame (q0 ≥ 0, as the Toolbox rebuilds
   q0 from q1–q3). Before it has an orientation: 0° and (1, 0, 0, 0), the Toolbox's power-on values.
 - Accelerometer, Magnetometer: calibrated, in the frame's device axes and accelerometer sign (what the
   firmware sends). Gyroscope: raw, offset not removed (also what the firmware sends). A sensor missing
   from a sample holds its last value, as the Toolbox display does (0 before the first).
-- Ang Vel: Kalman filters: gyro minus the estimated offset; gyro-only: the gyro; other algorithms: the
-  NXP "virtual gyro" from successive orientations (not low-pass filtered here).
+- Ang Vel: Kalman filters and the reference algorithms (their own offset estimate): gyro minus the
+  estimated offset; gyro-only: the gyro; other algorithms: the NXP "virtual gyro" from successive
+  orientations (not low-pass filtered here).
 - Acceleration (g): computed from Acc and the quaternion with the Toolbox's own per-frame formulas.
 - Hard iron, Soft iron, Measurements, Fit Error %, Geomagnetic field, Inclination: the board's own
   magnetic calibration packets when the stream has them (NXP boards), else the export's magnetic
   calibration, else NXP's power-on calibration (V = 0, invW = I, B = 50 µT, fit error 100 %); all in
   the frame's device axes.
 - Orientation error, Gyro offset error: from the board's V4.22 Kalman packets when present, else 0.
-  Gyro offset: the studio Kalman filter's estimate (or the board's packets), else 0.
+  Gyro offset: the studio Kalman filter's or the reference algorithm's estimate (or the board's
+  packets), else 0.
 - Altitude (m), Temp (C): the studio altitude estimator on the pressure readings, or the board's
   altitude packets; the temperature reading; else 0.
 """
@@ -35,6 +39,7 @@ import numpy as np
 from studio.calibration.magnetic import MagCalibration
 from studio.export.progress import SILENT, Progress
 from studio.export.session import Session, fuse
+from studio.rotations import quat_mul_np
 from studio.samples import Event
 
 NXP_COLUMNS = (
@@ -60,7 +65,9 @@ _DECIMALS = (3, None, None, 1, 1, 1, 3, 3, 3, 1, 1, 1, 2, 2, 2, 4, 4, 4, 4, 2, 2
 """Digits after the point of each column, as the Toolbox's ToString("F<n>") formats (None: text)."""
 
 TOOLBOX_ALGORITHMS = {"tilt": "Acc", "compass2d": "Mag", "gyro": "Gyro", "ecompass": "Acc+Mag",
-                      "kalman6": "Acc+Gyro", "kalman9": "Acc+Mag+Gyro"}
+                      "kalman6": "Acc+Gyro", "kalman9": "Acc+Mag+Gyro",
+                      # the reference algorithms have no Toolbox entry: the column names their sensor set
+                      "vqf": "Acc+Mag+Gyro", "vqf6d": "Acc+Gyro", "fusion": "Acc+Mag+Gyro", "fusion6d": "Acc+Gyro"}
 TOOLBOX_COORDINATES = {"NED": "Aerospace", "Android": "Android", "Win8": "Windows 8"}
 LINE_END = "\r"
 
@@ -131,13 +138,6 @@ def _reframe_mag(rows: np.ndarray, m: np.ndarray) -> np.ndarray:
     return out
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a.T
-    bw, bx, by, bz = b.T
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=1)
-
-
 def virtual_gyro_dps(t_s: np.ndarray, quat_wxyz: np.ndarray) -> np.ndarray:
     """Device-frame angular rate from successive orientations (NaN where either is missing or dt ≤ 0).
 
@@ -149,7 +149,7 @@ def virtual_gyro_dps(t_s: np.ndarray, quat_wxyz: np.ndarray) -> np.ndarray:
         return out
     prev, cur = quat_wxyz[:-1], quat_wxyz[1:]
     conj = prev * np.array([1.0, -1.0, -1.0, -1.0])
-    d = _quat_mul(conj, cur)
+    d = quat_mul_np(conj, cur)
     d = d * np.where(d[:, :1] < 0, -1.0, 1.0)
     dt = np.diff(t_s)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -199,7 +199,7 @@ def nxp_table(session: Session, algorithm: str, frame: str, progress: Progress =
     gyr = _ffill(gyr_dev, 0.0)
 
     offset = res.gyro_offset_dps
-    if algorithm in ("kalman6", "kalman9") and offset is not None:
+    if offset is not None:  # the Kalman filters, and the reference algorithms' own offset estimates
         angvel = gyr_dev - offset
     elif algorithm == "gyro":
         angvel = gyr_dev

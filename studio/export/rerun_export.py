@@ -10,7 +10,8 @@ Entities (the same layout as the live listener, studio.export.rerun_live):
   `imu/temperature_c` when present.
 - `world/<algorithm>`: the pose as Transform3D (quaternion, device → global frame) with a board-shaped
   box; `world` carries the global frame's view coordinates (NED: x north, y east, z down; ENU).
-  `orientation/<algorithm>/angles_deg` (roll, pitch, yaw, compass) and, for Kalman filters,
+  `orientation/<algorithm>/angles_deg` (roll, pitch, yaw, compass) and, for Kalman filters and the
+  reference algorithms (vqf, fusion and their 6-D forms),
   `orientation/<algorithm>/gyro_offset_dps`; with `altitude` asked for, `orientation/altitude/altitude_m`.
 - `mag/raw`: raw magnetometer points (evenly subsampled), one point per row at its sample's time, so the
   cloud fills up as the time cursor moves; `mag/calibrated` and `mag/fit` (Ellipsoids3D of
@@ -44,7 +45,10 @@ BOARD_HALF_SIZES_BOARD_AXES = (0.040, 0.025, 0.004)
 """Half sizes of the drawn board in m along board x, y, z (a 80 × 50 mm board)."""
 _AXIS_COLORS = [[230, 60, 60], [60, 170, 60], [60, 100, 230]]
 _ALGO_COLORS = {"tilt": [200, 160, 40], "compass2d": [160, 90, 200], "gyro": [120, 120, 120],
-                "ecompass": [40, 150, 200], "kalman6": [230, 120, 40], "kalman9": [30, 140, 70]}
+                "ecompass": [40, 150, 200], "kalman6": [230, 120, 40], "kalman9": [30, 140, 70],
+                "vqf": [200, 60, 120], "vqf6d": [230, 140, 180], "fusion": [60, 90, 200], "fusion6d": [130, 160, 230]}
+_OFFSET_ALGORITHMS = {"kalman6", "kalman9", "vqf", "vqf6d", "fusion", "fusion6d"}
+"""The estimators with a gyro offset estimate (`orientation/<algorithm>/gyro_offset_dps`)."""
 _QUIET_EVENTS = {"debug", "angular_rate", "angles", "altitude", "kalman", "mag_buffer", "uni", "accel_cal"}
 """Per-packet event kinds of the NXP and MotionCal streams: data, not news, so not written to the log."""
 
@@ -56,9 +60,9 @@ def xyzw_from_wxyz(q: np.ndarray) -> np.ndarray:
 
 
 def _quat_wxyz_from_matrix(r: np.ndarray) -> tuple[float, float, float, float]:
-    from studio.quaternion import from_matrix
+    from studio.rotations import quat_from_matrix
 
-    return tuple(float(c) for c in from_matrix(r))  # type: ignore[return-value]
+    return tuple(float(c) for c in quat_from_matrix(r))  # type: ignore[return-value]
 
 
 def ellipsoid_of(hard_iron_ut: Sequence[float], soft_iron_inv: Sequence[Sequence[float]], field_ut: float):
@@ -182,7 +186,7 @@ def log_static_layout(rec: Any, frame: str, algorithms: Iterable[str], sensors: 
                 [150, 150, 150])], fill_mode="solid", labels=[alg]), static=True)
         rec.log(f"orientation/{alg}/angles_deg", rr.SeriesLines(names=[f"{alg} roll", f"{alg} pitch", f"{alg} yaw",
                 f"{alg} compass"]), static=True)
-        if alg in ("kalman6", "kalman9"):
+        if alg in _OFFSET_ALGORITHMS:
             rec.log(f"orientation/{alg}/gyro_offset_dps", rr.SeriesLines(names=["x", "y", "z"], colors=_AXIS_COLORS),
                     static=True)
     for k in sensors:

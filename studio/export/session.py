@@ -360,6 +360,8 @@ SENSORS_NEEDED: dict[str, tuple[str, ...]] = {
     "altitude": ("pressure_pa",), "tilt": ("accel_g",), "compass2d": ("mag_ut",), "gyro": ("gyro_dps",),
     "ecompass": ("accel_g", "mag_ut"), "kalman6": ("accel_g", "gyro_dps"),
     "kalman9": ("accel_g", "gyro_dps", "mag_ut"),
+    "vqf": ("accel_g", "gyro_dps", "mag_ut"), "vqf6d": ("accel_g", "gyro_dps"),
+    "fusion": ("accel_g", "gyro_dps", "mag_ut"), "fusion6d": ("accel_g", "gyro_dps"),
 }
 """What each estimator reads; an algorithm is usable on a session that has all of them."""
 

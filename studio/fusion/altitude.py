@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from studio.fusion.estimator import ClockParams, Estimator
 from studio.fusion.lowpass import ScalarLowPass
-from studio.fusion.rotations import IDENTITY
+from studio.rotations import IDENTITY
 from studio.samples import Orientation, Sample
 
 _T0_K = 288.15

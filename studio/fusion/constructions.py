@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+from studio.rotations import cross3, dot3
+
 _I = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
@@ -68,10 +70,6 @@ def mag2d_matrix(frame: str, b) -> tuple:
     return ((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0))
 
 
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
 def ecompass_matrix(frame: str, g, b) -> tuple[tuple, float, bool]:
     """(R, delta_deg, ok): the 6-DOF eCompass and the geomagnetic inclination δ (positive down).
 
@@ -80,20 +78,20 @@ def ecompass_matrix(frame: str, g, b) -> tuple[tuple, float, bool]:
     """
     if frame == "NED":
         z = g
-        y = _cross(z, b)
-        x = _cross(y, z)
+        y = cross3(z, b)
+        x = cross3(y, z)
     else:
         z = g if frame == "Android" else (-g[0], -g[1], -g[2])
-        x = _cross(b, z)
-        y = _cross(z, x)
-    nx = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
-    ny = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
-    nz = math.sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
+        x = cross3(b, z)
+        y = cross3(z, x)
+    nx = math.sqrt(dot3(x, x))
+    ny = math.sqrt(dot3(y, y))
+    nz = math.sqrt(dot3(z, z))
     if nx == 0.0 or ny == 0.0 or nz == 0.0:
         return _I, 0.0, False
     r = tuple((x[i] / nx, y[i] / ny, z[i] / nz) for i in range(3))
-    nb = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
-    gdotb = g[0] * b[0] + g[1] * b[1] + g[2] * b[2]
+    nb = math.sqrt(dot3(b, b))
+    gdotb = dot3(g, b)
     sign = -1.0 if frame == "Android" else 1.0  # Android's Gc is acceleration-positive (points up)
     delta = math.degrees(math.asin(max(-1.0, min(1.0, sign * gdotb / (nz * nb))))) if nb > 0 else 0.0
     return r, delta, True

@@ -9,7 +9,7 @@ from studio.fusion import frames
 from studio.fusion.constructions import ecompass_matrix
 from studio.fusion.estimator import ClockParams, Estimator, finite_or_none
 from studio.fusion.lowpass import OrientationLowPass
-from studio.fusion.rotations import quat_from_nxp_matrix
+from studio.rotations import quat_from_nxp_matrix
 from studio.samples import Orientation, Sample
 
 

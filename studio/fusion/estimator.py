@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from studio.fusion import frames
-from studio.fusion.rotations import Quat
-from studio.samples import Orientation, Sample, Vec3
+from studio.rotations import Quat
+from studio.samples import MagStatus, Orientation, Sample, Vec3
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,7 @@ class BatchResult:
     angles_deg: np.ndarray
     """(N, 4): roll, pitch, yaw, compass."""
     gyro_offset_dps: np.ndarray | None = None
-    """(N, 3) in the frame's device axes (Kalman filters only)."""
+    """(N, 3) in the frame's device axes (Kalman filters and reference algorithms only)."""
     columns: dict[str, np.ndarray] = field(default_factory=dict)
     """Extra per-row columns (altitude_m, temperature_c)."""
 
@@ -124,13 +124,29 @@ class Estimator:
     def update(self, sample: Sample) -> Orientation | None:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def _screened(self, sample: Sample, use_mag: bool = True):
+        """(t_s, dt_s, accel_g, gyro_dps, mag_ut) of a sample, non-finite readings dropped (None) and counted;
+        None when the sample's time is not finite (counted under "time")."""
+        acc, bad_a = finite_or_none(sample.accel_g)
+        gyr, bad_g = finite_or_none(sample.gyro_dps)
+        mag, bad_m = finite_or_none(sample.mag_ut) if use_mag else (None, False)
+        self.dropped["accel"] += bad_a
+        self.dropped["gyro"] += bad_g
+        self.dropped["mag"] += bad_m
+        step = self.clock.step(sample.t_s)
+        if step is None:
+            self.dropped["time"] += 1
+            return None
+        return step[0], step[1], acc, gyr, mag
+
     def _orientation(self, t_s: float, q: Quat, extras: dict[str, Any] | None = None,
-                     angles: tuple[float, float, float, float] | None = None) -> Orientation:
+                     angles: tuple[float, float, float, float] | None = None,
+                     mag_status: MagStatus | None = None) -> Orientation:
         roll, pitch, yaw, compass = angles if angles is not None else frames.angles_from_quat(self.frame, q)
         ex = dict(extras) if extras else {}
         if self.frame == "Android":
             ex["android_get_orientation_deg"] = frames.android_get_orientation_deg(q)
-        return Orientation(t_s, self.name, self.frame, q, roll, pitch, yaw, compass, ex)
+        return Orientation(t_s, self.name, self.frame, q, roll, pitch, yaw, compass, ex, mag_status)
 
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
                      temperature_c=None) -> BatchResult:

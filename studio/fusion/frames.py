@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from studio.fusion.rotations import Quat, nxp_matrix_from_quat, nxp_matrix_from_quat_np
+from studio.rotations import Quat, nxp_matrix_from_quat, nxp_matrix_from_quat_np
 
 FRAMES = ("NED", "Android", "Win8")
 

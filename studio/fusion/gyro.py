@@ -6,7 +6,7 @@ import math
 
 from studio.fusion import frames
 from studio.fusion.estimator import Estimator, finite_or_none
-from studio.fusion.rotations import IDENTITY, quat_from_rotvec, quat_mul, quat_normalise
+from studio.rotations import IDENTITY, quat_from_rotvec, quat_mul, quat_normalise
 from studio.samples import Orientation, Sample
 
 _RAD = math.pi / 180.0

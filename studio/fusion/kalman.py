@@ -1,10 +1,14 @@
-"""6-DOF (Q6AG) and 9-DOF (Q9) indirect Kalman filters: gyro-propagated orientation, filterpy error-state update.
+"""6-DOF (Q6AG) and 9-DOF (Q9) indirect Kalman filters: gyro-propagated orientation, error-state Kalman update.
 
 Structure (NXP V7, §3.6 of the reference): the gyro integrates the a-priori orientation sample by sample;
 at the fusion rate (default 40 Hz, like FUSION_HZ) the accelerometer and magnetometer readings
-averaged over the fusion period measure the *error* of that orientation, filterpy's `KalmanFilter`
-estimates the error state, and the estimate is fed back (orientation and gyro offset), so the error
-state is zero again before the next period.
+averaged over the fusion period measure the *error* of that orientation, the error-state filter
+(`error_state.ErrorStateFilter`: filterpy's equations) estimates it, and the estimate is fed back
+(orientation and gyro offset), so the error state is zero again before the next period.
+
+One core for both drivers: `KalmanCore.close_block` runs every fusion period, whether `update()` built
+it sample by sample or `update_batch()` (and so `studio fuse`) built all periods at once with numpy
+(`kalman_batch`); only the per-sample sums and products are vectorised there.
 
 Internally the filter works in board axes and ENU (the Android/Win8 device axes and global frame);
 the output is converted to the requested frame at the end, since the physics does not depend on it.
@@ -30,24 +34,23 @@ Disturbances (beyond V7, whose only defence is noise inflation, which is kept):
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from studio.fusion import frames
-from studio.fusion.estimator import ClockParams, Estimator, finite_or_none
-from studio.fusion.rotations import (IDENTITY, Quat, quat_from_nxp_matrix, quat_from_rotvec, quat_mul,
-                                     quat_normalise, quat_to_matrix)
+from studio.fusion import frames, kalman_batch
 from studio.fusion.constructions import tilt_matrix
-from studio.samples import Orientation, Sample
+from studio.fusion.error_state import ErrorStateFilter
+from studio.fusion.estimator import BatchResult, ClockParams, Estimator, finite_or_none, steps_np
+from studio.rotations import (IDENTITY, Quat, cross3, dot3, quat_conj, quat_from_nxp_matrix, quat_from_rotvec,
+                               quat_mul, quat_normalise, quat_rotate, quat_to_matrix)
+from studio.samples import MagStatus, Orientation, Sample
 
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
-ZERO_STATE = np.zeros((6, 1))
-"""The error state after every feedback (read-only, shared: filterpy and the batch filter never write x in place)."""
-ZERO_STATE.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -115,11 +118,14 @@ class KalmanParams:
 
 
 class Block(NamedTuple):
-    """One fusion period's readings (board axes), as both the live and the batch paths build them.
+    """One fusion period's readings, as both the live and the batch paths build them.
 
     t_s: time of the sample that closes the period (s); tau_s: the period's length (s); accel_g,
-    mag_ut, gyro_dps: the mean readings over the period, None when it had none; gyro_seen: whether any
-    gyro reading has arrived yet (the integration starts with the first one).
+    mag_ut: the mean readings over the period in the board's attitude at the period's start (each
+    reading turned by the gyro rotation from the start to its sample), None when it had none; gyro_dps:
+    the mean gyro reading (board axes), None when it had none; gyro_seen: whether any
+    gyro reading has arrived yet (the integration starts with the first one); gyro_delta: the rotation
+    the held gyro rates integrate to over the period (board axes, offset not yet subtracted).
     """
 
     t_s: float
@@ -128,6 +134,7 @@ class Block(NamedTuple):
     mag_ut: tuple[float, float, float] | None
     gyro_dps: tuple[float, float, float] | None
     gyro_seen: bool
+    gyro_delta: Quat
 
 
 class KalmanCore:
@@ -136,30 +143,27 @@ class KalmanCore:
     def __init__(self, use_mag: bool, params: KalmanParams) -> None:
         self.use_mag = use_mag
         self.p = params
-        from filterpy.kalman import KalmanFilter  # filterpy loads scipy (≈0.7 s): only when a filter is made
-
-        self.kf = KalmanFilter(dim_x=6, dim_z=6)
-        # Matrices the once-per-period step would otherwise rebuild (np.diag, np.zeros and fancy
-        # assignment cost as much as the 6×6 products). filterpy keeps none of F, Q, H, R, so reusing
-        # them is safe; the values passed are exactly those the step built before.
+        self.kf = ErrorStateFilter(6)
+        # F is kept between periods (np.eye and block assignment cost as much as the 6×6 products);
+        # the filter keeps no reference to it, so rewriting it in place is safe
         self._F = np.eye(6)  # only the upper right block (−M·T) changes, rewritten every period
         sq = (params.gyro_noise_dps_rthz * _RAD) ** 2
         sb = (params.gyro_offset_rw_dps_rts * _RAD) ** 2
         self._q_rate = np.diag([sq, sq, sq, sb, sb, sb])  # Q = q_rate·T: the zeros stay exact zeros
-        # H and an R buffer by the selected state indices (a handful of combinations)
-        self._HR: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
 
     def reset(self) -> None:
         self.initialised = False
         self.q: Quat = IDENTITY
         self.b = (0.0, 0.0, 0.0)  # gyro offset, rad/s, board axes
-        self.kf.x = ZERO_STATE
-        self.kf.P = np.eye(6)
+        self.kf.reset(np.eye(6))
         self.accel_rejected = False
         self.accel_rejected_s = 0.0
         self.mag_rejected = False
         self.mag_disturbed_s = 0.0
+        self.mag_since_s: float | None = None  # sample time the current disturbance began
+        self.mag_seen: tuple[float, float] = (math.nan, math.nan)  # the last period's |B| (µT) and dip (rad)
+        self.t_s = math.nan  # time of the last period's close
         self.field_ut = 0.0
         self.dip_rad = 0.0
         self._cand: tuple[float, float] | None = None
@@ -183,16 +187,16 @@ class KalmanCore:
             self.q = quat_from_nxp_matrix(r)
         else:
             up = _unit(acc)
-            east = _cross(mag, up)
-            ne = math.sqrt(_dot(east, east))
+            east = cross3(mag, up)
+            ne = math.sqrt(dot3(east, east))
             if ne < 1e-9:
                 return False
             east = (east[0] / ne, east[1] / ne, east[2] / ne)
-            north = _cross(up, east)
+            north = cross3(up, east)
             # rows of the board → ENU matrix are the global axes in board coordinates (NXP R, ENU)
             self.q = quat_from_nxp_matrix(tuple(zip(east, north, up)))
             h = _rot(quat_to_matrix(self.q), mag)
-            self.field_ut = math.sqrt(_dot(mag, mag))
+            self.field_ut = math.sqrt(dot3(mag, mag))
             self.dip_rad = -math.asin(max(-1.0, min(1.0, h[2] / self.field_ut)))
         s_t, s_h, s_b = p.init_tilt_deg * _RAD, p.init_heading_deg * _RAD, p.init_offset_dps * _RAD
         self.kf.P = np.diag([s_t * s_t, s_t * s_t, s_h * s_h, s_b * s_b, s_b * s_b, s_b * s_b])
@@ -225,10 +229,23 @@ class KalmanCore:
         self.locks += 1
 
     # -------------------------------------------------------------- one fusion period
+    def propagated(self, gyro_delta: Quat, tau_s: float) -> Quat:
+        """The orientation after a gyro rotation gyro_delta over tau_s, with the offset estimate taken off."""
+        b = self.b
+        corr = quat_from_rotvec(-b[0] * tau_s, -b[1] * tau_s, -b[2] * tau_s)
+        return quat_normalise(quat_mul(quat_mul(self.q, gyro_delta), corr))
+
     def close_block(self, blk: Block) -> None:
-        """Kalman predict over the period, measurement updates, feedback. self.q is already propagated."""
-        acc = blk.accel_g
-        mag = blk.mag_ut if self.use_mag else None
+        """One fusion period: gyro propagation, Kalman predict over the period, measurement updates, feedback."""
+        self.t_s = blk.t_s
+        if self.initialised:
+            self.q = self.propagated(blk.gyro_delta, blk.tau_s)
+        # the means are in the period's start frame; the filter compares them with the attitude at the close.
+        # Comparing the plain mean instead lags it by half a period: 3.8° of heading at 300 °/s and 40 Hz,
+        # which cost 0.5° total RMSE on BROAD's fast trials
+        back = quat_conj(blk.gyro_delta)
+        acc = None if blk.accel_g is None else quat_rotate(back, blk.accel_g)
+        mag = None if blk.mag_ut is None or not self.use_mag else quat_rotate(back, blk.mag_ut)
         if not self.initialised:
             if blk.gyro_seen and acc is not None and (mag is not None or not self.use_mag):
                 self._init(acc, mag)
@@ -239,15 +256,6 @@ class KalmanCore:
         p = self.p
         T = blk.tau_s
         m = quat_to_matrix(self.q)
-        kf = self.kf
-        # predict: the gyro offset error rotates into an orientation error, F = [[I, −M·T], [0, I]]
-        F = self._F
-        nt = -T
-        m0, m1, m2 = m
-        F[0:3, 3:6] = ((nt * m0[0], nt * m0[1], nt * m0[2]), (nt * m1[0], nt * m1[1], nt * m1[2]),
-                       (nt * m2[0], nt * m2[1], nt * m2[2]))
-        kf.predict(F=F, Q=self._q_rate * T)
-
         # the accepted measurements, stacked: each selects state components (H rows are unit rows)
         idx: list[int] = []
         z: list[float] = []
@@ -266,17 +274,14 @@ class KalmanCore:
                 idx += r[0]
                 z += r[1]
                 rvar += r[2]
-        if idx:
-            key = tuple(idx)
-            hr = self._HR.get(key)
-            if hr is None:
-                k = len(idx)
-                H = np.zeros((k, 6))
-                H[np.arange(k), idx] = 1.0
-                hr = self._HR[key] = (H, np.zeros((k, k)))
-            H, R = hr
-            R.flat[::len(idx) + 1] = rvar  # R = diag(rvar); the off-diagonal zeros are never written
-            kf.update(np.array(z).reshape(-1, 1), R=R, H=H)
+        # predict: the gyro offset error rotates into an orientation error, F = [[I, −M·T], [0, I]]
+        F = self._F
+        nt = -T
+        m0, m1, m2 = m
+        F[0:3, 3:6] = ((nt * m0[0], nt * m0[1], nt * m0[2]), (nt * m1[0], nt * m1[1], nt * m1[2]),
+                       (nt * m2[0], nt * m2[1], nt * m2[2]))
+        # a refused (singular) period is counted by the filter, which keeps its last finite state
+        if self.kf.step(F, self._q_rate * T, tuple(idx), z, rvar) and idx:
             self.updates += 1
         self._feedback()
 
@@ -291,7 +296,7 @@ class KalmanCore:
                 a = min(1.0, T / p.accel_lpf_s)
                 lp = (lp[0] + a * (ag[0] - lp[0]), lp[1] + a * (ag[1] - lp[1]), lp[2] + a * (ag[2] - lp[2]))
             self._acc_glob = ag = lp
-        n = math.sqrt(_dot(ag, ag))
+        n = math.sqrt(dot3(ag, ag))
         if n < 1e-6:
             return None
         u = (ag[0] / n, ag[1] / n, ag[2] / n)
@@ -314,11 +319,12 @@ class KalmanCore:
 
     def _mag_rows(self, mag, m, T):
         p = self.p
-        norm = math.sqrt(_dot(mag, mag))
+        norm = math.sqrt(dot3(mag, mag))
         if norm < 1e-6:
             return None
         h = _rot(m, mag)
         dip = -math.asin(max(-1.0, min(1.0, h[2] / norm)))
+        self.mag_seen = (norm, dip)
         ok = (abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut
               and abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD)
         forced = False
@@ -347,6 +353,10 @@ class KalmanCore:
             elif self.mag_disturbed_s >= p.mag_max_coast_s:
                 forced = True
         self.mag_rejected = not (ok or forced)
+        if not self.mag_rejected:
+            self.mag_since_s = None
+        elif self.mag_since_s is None:
+            self.mag_since_s = self.t_s - self.mag_disturbed_s  # the start of the first period it was off
         if self.mag_rejected:
             self._rejected_at = (norm, dip)  # the reason is worded only when someone reads the state
             return None
@@ -392,15 +402,16 @@ class KalmanCore:
         self._lp_gyr = lg = (lg[0] + a * (g[0] - lg[0]), lg[1] + a * (g[1] - lg[1]), lg[2] + a * (g[2] - lg[2]))
         self._lp_acc = la = (la[0] + a * (acc[0] - la[0]), la[1] + a * (acc[1] - la[1]),
                              la[2] + a * (acc[2] - la[2]))
-        dg = (g[0] - lg[0]) ** 2 + (g[1] - lg[1]) ** 2 + (g[2] - lg[2]) ** 2
-        da = (acc[0] - la[0]) ** 2 + (acc[1] - la[1]) ** 2 + (acc[2] - la[2]) ** 2
+        # products, not ** 2: a finite but absurd reading (1e200) then gives inf, where float ** raises
+        dg = _sq_dist(g, lg)
+        da = _sq_dist(acc, la)
         still = (dg < p.rest_gyro_dps ** 2 and da < p.rest_accel_g ** 2
-                 and _dot(g, g) < p.gyro_offset_max_dps ** 2)
+                 and dot3(g, g) < p.gyro_offset_max_dps ** 2)
         self._rest_s = self._rest_s + T if still else 0.0
         self.at_rest = self._rest_s >= p.rest_time_s
 
     def _feedback(self) -> None:
-        e = self.kf.x.ravel().tolist()  # one conversion instead of six element reads
+        e = self.kf.take_error()  # and the error state is zero again
         dq = quat_from_rotvec(e[0], e[1], e[2])
         self.q = quat_normalise(quat_mul(dq, self.q))
         if self._acc_glob is not None:
@@ -411,7 +422,16 @@ class KalmanCore:
         self.b = (max(-lim, min(lim, b[0] + e[3])), max(-lim, min(lim, b[1] + e[4])),
                   max(-lim, min(lim, b[2] + e[5])))
         self.last_error = tuple(e)
-        self.kf.x = ZERO_STATE
+
+    def mag_status(self) -> MagStatus | None:
+        """The magnetometer's use for the heading after the last period (None for the 6-DOF filter)."""
+        if not self.use_mag:
+            return None
+        norm, dip = self.mag_seen
+        return MagStatus(disturbed=self.mag_rejected, field_ut=norm, dip_deg=-dip * _DEG,
+                         reference_field_ut=self.field_ut, reference_dip_deg=-self.dip_rad * _DEG,
+                         since_s=self.mag_since_s if self.mag_rejected else None,
+                         reason=self._mag_rejected_reason() if self.mag_rejected else "")
 
     def state(self) -> dict[str, Any]:
         """The inspectable state (JSON-ready, board axes): see docs/fusion.md."""
@@ -425,10 +445,12 @@ class KalmanCore:
             "error_deg": [e * _DEG for e in err[:3]],
             "offset_error_dps": [e * _DEG for e in err[3:]],
             "sigma_deg": [math.sqrt(max(0.0, P[i, i])) * _DEG for i in range(3)],
+            "singular_updates": self.kf.singular_updates,
         }
         if self.use_mag:
             out.update({
                 "orientation_locks": self.locks,
+                "mag_disturbed": self.mag_rejected,  # the name of the export column
                 "mag_rejected": self.mag_rejected,
                 "mag_rejected_reason": self._mag_rejected_reason() if self.mag_rejected else "",
                 "mag_disturbed_s": self.mag_disturbed_s,
@@ -440,7 +462,7 @@ class KalmanCore:
 
 
 class KalmanEstimator(Estimator):
-    """Live (per-sample) driver of KalmanCore; `update_batch` runs the same math vectorised."""
+    """Drives KalmanCore: `update` builds the fusion periods sample by sample, `update_batch` all at once."""
 
     has_gyro_offset = True
     use_mag = True
@@ -464,6 +486,7 @@ class KalmanEstimator(Estimator):
         self._gyro_seen = False
         self._new_block()
         self._extras: dict[str, Any] = {}
+        self._mag_status: MagStatus | None = None
 
     def _new_block(self) -> None:
         self._D: Quat = IDENTITY
@@ -489,11 +512,6 @@ class KalmanEstimator(Estimator):
                 ex[key] = list(frames.device_vec("NED", tuple(ex[key])))
         return ex
 
-    def _propagated(self) -> Quat:
-        b, tau = self.core.b, self._tau
-        corr = quat_from_rotvec(-b[0] * tau, -b[1] * tau, -b[2] * tau)
-        return quat_normalise(quat_mul(quat_mul(self.core.q, self._D), corr))
-
     def magnetic_calibration_changed(self) -> None:
         """The next fusion period re-locks the orientation to the eCompass (`KalmanCore.lock_to_ecompass`)."""
         # this period's readings so far had the old calibration: the lock must see only the new one
@@ -502,17 +520,10 @@ class KalmanEstimator(Estimator):
         self.core.lock_to_ecompass()
 
     def update(self, sample: Sample) -> Orientation | None:
-        acc, bad_a = finite_or_none(sample.accel_g)
-        gyr, bad_g = finite_or_none(sample.gyro_dps)
-        mag, bad_m = finite_or_none(sample.mag_ut) if self.use_mag else (None, False)
-        self.dropped["accel"] += bad_a
-        self.dropped["gyro"] += bad_g
-        self.dropped["mag"] += bad_m
-        step = self.clock.step(sample.t_s)
-        if step is None:
-            self.dropped["time"] += 1
+        screened = self._screened(sample, self.use_mag)
+        if screened is None:
             return None
-        t, dt = step
+        t, dt, acc, gyr, mag = screened
         if self._t0 is None:
             self._t0 = t
         if gyr is not None:
@@ -524,39 +535,109 @@ class KalmanEstimator(Estimator):
             w = self._rate
             self._D = quat_mul(self._D, quat_from_rotvec(w[0] * dt, w[1] * dt, w[2] * dt))
         self._tau += dt
+        # each reading is summed in the period's start frame (turned by the gyro rotation up to it), so that
+        # the period's mean is what one attitude saw; close_block turns it into the frame at the close
         if acc is not None:
-            self._acc[0] += acc[0]; self._acc[1] += acc[1]; self._acc[2] += acc[2]
+            a = quat_rotate(self._D, acc)
+            self._acc[0] += a[0]; self._acc[1] += a[1]; self._acc[2] += a[2]
             self._acc_n += 1
         if mag is not None:
-            self._mag[0] += mag[0]; self._mag[1] += mag[1]; self._mag[2] += mag[2]
+            h = quat_rotate(self._D, mag)
+            self._mag[0] += h[0]; self._mag[1] += h[1]; self._mag[2] += h[2]
             self._mag_n += 1
         k = math.floor((t - self._t0) * self.params.fusion_hz)
         core = self.core
         if k != self._k_prev:
             self._k_prev = k
-            if core.initialised:
-                core.q = self._propagated()
             core.close_block(Block(t, self._tau, _mean(self._acc, self._acc_n), _mean(self._mag, self._mag_n),
-                                   _mean(self._gyr, self._gyr_n), self._gyro_seen))
+                                   _mean(self._gyr, self._gyr_n), self._gyro_seen, self._D))
             self._new_block()
             if core.initialised:
                 self._extras = self._state_extras()
+                self._mag_status = core.mag_status()
             q = core.q
         elif core.initialised:
-            q = self._propagated()
+            q = core.propagated(self._D, self._tau)
         else:
             return None
         if not core.initialised:
             return None
         ex = dict(self._extras)
         ex["dropped"] = self.skipped
-        return self._orientation(t, frames.frame_quat_from_enu(self.frame, q), ex)
+        return self._orientation(t, frames.frame_quat_from_enu(self.frame, q), ex, mag_status=self._mag_status)
 
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
-                     temperature_c=None):
-        from studio.fusion.kalman_batch import run_batch
+                     temperature_c=None) -> BatchResult:
+        """`update` over arrays (NaN rows = no reading), with the per-sample work vectorised (`kalman_batch`).
 
-        return run_batch(self, t_s, accel_g, gyro_dps, mag_ut if self.use_mag else None)
+        The same `KalmanCore.close_block` runs once per fusion period, in one Python loop; the live state
+        is left where the batch ended, so `update()` continues from there. Continuing a live run takes
+        the per-sample path itself.
+        """
+        t_all = np.asarray(t_s, dtype=float)
+        n_all = len(t_all)
+        quat_out = np.full((n_all, 4), np.nan)
+        ang_out = np.full((n_all, 4), np.nan)
+        off_out = np.full((n_all, 3), np.nan)
+        if n_all == 0:
+            return BatchResult(t_all, quat_out, ang_out, off_out)
+        mag_ut = mag_ut if self.use_mag else None
+        if self.clock.t_s is not None or self.core.initialised:
+            return super().update_batch(t_all, accel_g, gyro_dps, mag_ut)
+        valid = np.isfinite(t_all)
+        self.dropped["time"] += int(n_all - valid.sum())
+        rows = np.nonzero(valid)[0]
+        t = t_all[rows]
+        if len(t) == 0:
+            return BatchResult(t_all, quat_out, ang_out, off_out)
+        readings = {}
+        for key, a in (("accel", accel_g), ("mag", mag_ut), ("gyro", gyro_dps)):
+            a = np.full((len(t), 3), np.nan) if a is None else np.asarray(a, dtype=float).reshape(n_all, 3)[rows]
+            ok = np.isfinite(a).all(axis=1)
+            self.dropped[key] += int((~ok & ~np.isnan(a).all(axis=1)).sum())  # all-NaN rows are no reading
+            readings[key] = (a, ok)
+        clock = self.clock
+        clock.backwards += int((np.diff(t) < 0).sum())
+        clock.gaps += int((np.diff(t) > clock.params.max_dt_s).sum())
+        clock.t_s = float(t[-1])
+        per = kalman_batch.fusion_periods(t, steps_np(t, clock.params), readings, self.params.fusion_hz)
+
+        core = self.core
+        close_block = core.close_block
+        q_close: list = []
+        b_close: list = []
+        disturbed_close: list = []
+        for blk in itertools.starmap(Block, zip(*per.closed)):
+            close_block(blk)
+            ok = core.initialised
+            q_close.append(core.q if ok else None)
+            b_close.append(core.b if ok else None)
+            disturbed_close.append(core.mag_rejected if ok else math.nan)
+        q, ang, off = kalman_batch.row_outputs(per, q_close, b_close, self.frame)
+        quat_out[rows], ang_out[rows], off_out[rows] = q, ang, off
+        columns = {}
+        if self.use_mag:
+            columns["mag_disturbed"] = np.full(n_all, np.nan)
+            columns["mag_disturbed"][rows] = kalman_batch.row_states(per, disturbed_close)
+        self._resume_after_batch(float(t[0]), per)
+        return BatchResult(t_all, quat_out, ang_out, off_out, columns)
+
+    def _resume_after_batch(self, t0_s: float, per: kalman_batch.Periods) -> None:
+        """The live per-sample state as if `update()` had seen the batch: `update()` continues from it."""
+        self._t0 = t0_s
+        self._k_prev = per.grid_index
+        self._rate = per.rate_rad_s
+        self._gyro_seen = per.rate_rad_s is not None
+        self._new_block()
+        if per.open_rows:
+            self._D = tuple(per.gyro_delta[-1].tolist())
+            self._tau = float(per.tau_s[-1])
+            self._acc, self._acc_n = per.open_sums["accel"]
+            self._mag, self._mag_n = per.open_sums["mag"]
+            self._gyr, self._gyr_n = per.open_sums["gyro"]
+        if self.core.initialised:
+            self._extras = self._state_extras()
+            self._mag_status = self.core.mag_status()
 
 
 class Kalman6(KalmanEstimator):
@@ -571,22 +652,21 @@ class Kalman9(KalmanEstimator):
 
     name = "kalman9"
     use_mag = True
+    status_columns = ("mag_disturbed",)
+    """Columns `studio fuse --mag-status` and `studio export --mag-status` add: 1 while the heading coasts."""
 
 
 def _mean(s, n):
     return (s[0] / n, s[1] / n, s[2] / n) if n else None
 
 
-def _dot(a, b) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+def _sq_dist(a, b) -> float:
+    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return d0 * d0 + d1 * d1 + d2 * d2
 
 
 def _unit(a):
-    n = math.sqrt(_dot(a, a))
+    n = math.sqrt(dot3(a, a))
     return (a[0] / n, a[1] / n, a[2] / n)
 
 

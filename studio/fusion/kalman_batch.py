@@ -1,29 +1,35 @@
-"""The Kalman filters' offline path: the same math as the live `update`, with the per-sample work vectorised.
+"""The Kalman filters' per-sample work over arrays: fusion periods cut from a batch, and every row's output from the periods' closes.
 
-Per sample, the live path multiplies gyro increments into the fusion period's delta D and adds the
-readings to the period's sums; only the once-per-period Kalman step is sequential. Here the
-increments are built with numpy, D is a segmented prefix product (Hillis–Steele scan, log₂ of the
-period length in numpy passes), the sums are `np.add.reduceat`, and only `KalmanCore.close_block`
-runs in a Python loop, once per fusion period. Outputs between closes are
-q_start ⊗ D ⊗ exp(−b·τ), computed for all rows at once. Results equal the live path to rounding.
+Per sample, the live `update()` multiplies gyro increments into the fusion period's rotation and adds
+the readings to the period's sums; only the once-per-period Kalman step (`KalmanCore.close_block`) is
+sequential. Here the increments are built with numpy, the period's rotation up to each row is a
+segmented prefix product (Hillis–Steele scan, log₂ of the period length in numpy passes) and the sums
+are `np.add.reduceat` (`fusion_periods`). `KalmanEstimator.update_batch` runs `close_block` once per
+closed period, and `row_outputs` turns the states after the closes into the outputs between them,
+q_start ⊗ D ⊗ exp(−b·τ), for all rows at once. Results equal the live path to rounding.
+
+No filter math and no estimator state here: this module imports neither, so nothing imports in a circle.
 """
 
 from __future__ import annotations
 
-import functools
-import gc
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from studio.fusion import frames
-from studio.fusion.estimator import BatchResult, steps_np
-from studio.fusion.kalman import ZERO_STATE, Block
-from studio.fusion.rotations import (quat_from_rotvec_np, quat_mul, quat_mul_np, quat_normalise,
-                                     quat_normalise_np, quat_from_rotvec)
+from studio.rotations import quat_from_rotvec_np, quat_mul_np, quat_normalise_np, quat_rotate_np
 
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
+
+_CHUNK_ROWS = 65536
+"""Rows per slice of the elementwise output maths: its dozens of passes run in cache, not from memory."""
+
+
+def _chunks(n: int):
+    return (slice(a, a + _CHUNK_ROWS) for a in range(0, n, _CHUNK_ROWS))
 
 
 def _segmented_prefix_product(q: np.ndarray, seg: np.ndarray) -> np.ndarray:
@@ -41,135 +47,65 @@ def _segmented_prefix_product(q: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return out
 
 
-def _find_gufunc_inv():
-    """numpy's inverse kernel itself, which `np.linalg.inv` wraps in checks costing twice the 3×3 inversion."""
-    try:
-        from numpy.linalg import _umath_linalg
-    except ImportError:  # a numpy that moved it: np.linalg.inv, same bits, only slower
-        return None
-    return functools.partial(_umath_linalg.inv, signature="d->d")
+def _tuples(a: np.ndarray) -> list[tuple]:
+    """The rows of a 2-D array as tuples of floats.
+
+    Zipped from the columns: `a.tolist()` would first build a list per row, and a few hundred thousand
+    lists alive at once set off the garbage collector's full passes (0.5 s of a 1 M-sample run),
+    whereas a tuple of floats drops out of its bookkeeping at the first young-generation pass.
+    """
+    return list(zip(*a.T.tolist()))
 
 
-_gufunc_inv = _find_gufunc_inv()
+@dataclass(frozen=True)
+class Periods:
+    """A batch's fusion periods: row arrays over the batch's valid rows, and the closed periods' inputs.
 
-
-class _LeanFilter:
-    """filterpy `KalmanFilter.predict`/`update`, operation for operation (so results are bit-identical),
-    without the per-call copies, deepcopy and bookkeeping that cost more than the 6×6 math in a batch loop.
-    The products with the zero state the feedback leaves (`ZERO_STATE`) are skipped: F·0 is exactly 0 and
-    z − H·0 exactly z, so no bit changes.
-
-    It stands in for `KalmanCore.kf` during `run_batch` only; `finish` hands x, P and the last
-    prior/posterior back to the filterpy object so the live path continues from the same state.
+    seg: period index of each row; seg_start: first row of each period; close_idx: the rows that close
+    one (each belongs to the period it closes); gyro_delta: (n, 4) rotation of the held gyro rates from
+    the period's start through each row; tau_s: (n,) time from the period's start through each row;
+    closed: the closed periods' inputs as columns of Python values, in the order of `Block`'s fields
+    (t_s, tau_s, accel_g, mag_ut, gyro_dps, gyro_seen, gyro_delta); grid_index: the last row's fusion
+    grid line count (⌊(t − t₀)·fusion_hz⌋); rate_rad_s: the gyro rate held at the last row, None before
+    any; open_sums: the readings after the last close, {"accel"|"mag"|"gyro": ([sum x, y, z], count)}.
     """
 
-    def __init__(self, kf) -> None:
-        self._kf = kf
-        self.x, self.P = kf.x, kf.P
-        self._I, self._alpha_sq = kf._I, kf._alpha_sq
-        self.inv = _gufunc_inv if kf.inv is np.linalg.inv and _gufunc_inv is not None else kf.inv
-        self._prior = self._post = None
+    seg: np.ndarray
+    seg_start: np.ndarray
+    close_idx: np.ndarray
+    gyro_delta: np.ndarray
+    tau_s: np.ndarray
+    closed: tuple[list, ...]
+    grid_index: int
+    rate_rad_s: tuple[float, float, float] | None
+    open_sums: dict[str, tuple[list[float], int]]
 
-    def predict(self, F, Q) -> None:
-        if self.x is not ZERO_STATE:
-            self.x = np.dot(F, self.x)
-        FPFT = np.dot(np.dot(F, self.P), F.T)
-        # the fading factor is 1 unless set: skipping the multiplication by 1.0 changes no bit
-        self.P = (FPFT if self._alpha_sq == 1.0 else self._alpha_sq * FPFT) + Q
-        self._prior = (self.x, self.P)
+    @property
+    def n_rows(self) -> int:
+        return len(self.seg)
 
-    def update(self, z, R, H) -> None:
-        dot = np.dot
-        y = z if self.x is ZERO_STATE else z - dot(H, self.x)
-        PHT = dot(self.P, H.T)
-        S = dot(H, PHT) + R
-        SI = self.inv(S)
-        K = dot(PHT, SI)
-        self.x = self.x + dot(K, y)
-        I_KH = self._I - dot(K, H)
-        self.P = dot(dot(I_KH, self.P), I_KH.T) + dot(dot(K, R), K.T)
-        self._post = (z, y, S, SI, K, self.x, self.P)
-
-    def finish(self) -> None:
-        kf = self._kf
-        kf.x, kf.P = self.x, self.P
-        if self._prior is not None:
-            kf.x_prior, kf.P_prior = self._prior[0].copy(), self._prior[1].copy()
-        if self._post is not None:
-            z, kf.y, kf.S, kf.SI, kf.K, x, P = self._post
-            kf.z = z.copy()
-            kf.x_post, kf.P_post = x.copy(), P.copy()
-            kf._log_likelihood = kf._likelihood = kf._mahalanobis = None
+    @property
+    def open_rows(self) -> bool:
+        """Whether rows follow the last close (a period still open at the end of the batch)."""
+        return self.n_rows > (int(self.close_idx[-1]) + 1 if len(self.close_idx) else 0)
 
 
-_CHUNK_ROWS = 65536
-"""Rows per slice of the elementwise output maths: its dozens of passes run in cache, not from memory."""
+def fusion_periods(t_s: np.ndarray, dt_s: np.ndarray, readings: dict[str, tuple[np.ndarray, np.ndarray]],
+                   fusion_hz: float) -> Periods:
+    """The fusion periods of finite, ordered-as-received sample times t_s with integration steps dt_s.
 
-
-def _chunks(n: int):
-    return (slice(a, a + _CHUNK_ROWS) for a in range(0, n, _CHUNK_ROWS))
-
-
-def _as3(a, n):
-    if a is None:
-        return np.full((n, 3), np.nan)
-    return np.asarray(a, dtype=float).reshape(n, 3)
-
-
-def run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
-    """Runs estimator `est` (a fresh or continuing KalmanEstimator) over arrays; NaN rows are no reading."""
-    # The per-period loop allocates millions of small acyclic objects (float tuples, 6×6 arrays), and
-    # the cyclic collector's passes over them found nothing while costing 5–10 % of the run: pause it.
-    collecting = gc.isenabled()
-    gc.disable()
-    try:
-        return _run_batch(est, t_s, accel_g, gyro_dps, mag_ut)
-    finally:
-        if collecting:
-            gc.enable()
-
-
-def _run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
-    t_all = np.asarray(t_s, dtype=float)
-    n_all = len(t_all)
-    quat_out = np.full((n_all, 4), np.nan)
-    off_out = np.full((n_all, 3), np.nan)
-    if n_all == 0:
-        return BatchResult(t_all, quat_out, np.full((0, 4), np.nan), off_out)
-    if est.clock.t_s is not None or est.core.initialised:
-        # continuing a live run: fall back to the exact per-sample path
-        from studio.fusion.estimator import Estimator
-
-        return Estimator.update_batch(est, t_all, accel_g, gyro_dps, mag_ut)
-    acc_all, gyr_all, mag_all = _as3(accel_g, n_all), _as3(gyro_dps, n_all), _as3(mag_ut, n_all)
-    valid = np.isfinite(t_all)
-    est.dropped["time"] += int(n_all - valid.sum())
-    rows = np.nonzero(valid)[0]
-    t = t_all[rows]
-    acc, gyr, mag = acc_all[rows], gyr_all[rows], mag_all[rows]
-    n = len(t)
-    if n == 0:
-        return BatchResult(t_all, quat_out, np.full((n_all, 4), np.nan), off_out)
-
-    def ok_rows(a, key):
-        fin = np.isfinite(a).all(axis=1)
-        est.dropped[key] += int((~fin & ~np.isnan(a).all(axis=1)).sum())
-        return fin
-
-    acc_ok, gyr_ok = ok_rows(acc, "accel"), ok_rows(gyr, "gyro")
-    mag_ok = ok_rows(mag, "mag") if est.use_mag else np.zeros(n, bool)
-    est.clock.backwards += int((np.diff(t) < 0).sum())
-    est.clock.gaps += int((np.diff(t) > est.clock.params.max_dt_s).sum())
-    est.clock.t_s = float(t[-1])
-    dt = steps_np(t, est.clock.params)
-
+    readings: {"accel": (accel_g, ok), "mag": (mag_ut, ok), "gyro": (gyro_dps, ok)}, (n, 3) arrays and
+    the rows where each is a reading. A sample crossing a 1/fusion_hz grid line closes the period it
+    belongs to, as in `update()`.
+    """
+    n = len(t_s)
+    gyr, gyr_ok = readings["gyro"]
     # held gyro rate (rad/s) and the increments; identity before the first reading
     last = np.maximum.accumulate(np.where(gyr_ok, np.arange(n), -1))
     seen = last >= 0
     rate = np.where(seen[:, None], gyr[np.maximum(last, 0)], 0.0) * _RAD
 
-    # fusion periods: a sample crossing a 1/fusion_hz grid line closes the period it belongs to
-    k = np.floor((t - t[0]) * est.params.fusion_hz)
+    k = np.floor((t_s - t_s[0]) * fusion_hz)
     close = np.zeros(n, bool)
     close[1:] = k[1:] != k[:-1]
     seg = np.cumsum(close) - close  # period index of each row (closes belong to their own period)
@@ -179,15 +115,22 @@ def _run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
     starts = np.r_[seg_start, n]
     edges = np.unique(np.r_[0, starts[np.searchsorted(seg_start, np.arange(_CHUNK_ROWS, n, _CHUNK_ROWS))], n])
     for a, b in zip(edges[:-1].tolist(), edges[1:].tolist()):
-        inc = quat_from_rotvec_np(rate[a:b] * dt[a:b, None])
+        inc = quat_from_rotvec_np(rate[a:b] * dt_s[a:b, None])
         D[a:b] = _segmented_prefix_product(inc, seg[a:b])
-    cum = np.cumsum(dt)
+    cum = np.cumsum(dt_s)
     start_of_row = seg_start[seg]
-    tau = cum - cum[start_of_row] + dt[start_of_row]
+    tau = cum - cum[start_of_row] + dt_s[start_of_row]
 
     close_idx = np.nonzero(close)[0]
     nclose = len(close_idx)
     end = int(close_idx[-1]) + 1 if nclose else 0
+    # accelerometer and magnetometer readings in the period's start frame, as `update()` sums them
+    readings = dict(readings)
+    for key in ("accel", "mag"):
+        a, m = readings[key]
+        turned = np.full_like(a, np.nan)  # rows that are no reading stay no reading (and raise no float warning)
+        turned[m] = quat_rotate_np(D[m], a[m])
+        readings[key] = (turned, m)
 
     def means(a, m):
         """Each closed period's mean reading as a tuple, None when it had none (what Block holds)."""
@@ -197,89 +140,76 @@ def _run_batch(est, t_s, accel_g, gyro_dps, mag_ut) -> BatchResult:
         s = np.add.reduceat(v, seg_start[:nclose], axis=0)
         c = np.add.reduceat(m[:end].astype(int), seg_start[:nclose])
         # s / c is Python's s[i] / c (one IEEE division each)
-        out = list(map(tuple, (s / np.maximum(c, 1)[:, None]).tolist()))
+        out = _tuples((s / np.maximum(c, 1)[:, None]))
         for j in np.flatnonzero(c == 0).tolist():
             out[j] = None
         return out
 
-    core = est.core
-    nseg = len(seg_start)
+    # the periods' inputs as plain Python values, built in C loops: the sequential loop over them is
+    # the only per-period Python, so keep numpy scalars and per-item conversions out of it
+    closed = (t_s[close_idx].tolist(), tau[close_idx].tolist(), means(*readings["accel"]),
+              means(*readings["mag"]), means(gyr, gyr_ok), seen[close_idx].tolist(),
+              _tuples(D[close_idx]))
+    open_sums = {}
+    for key, (a, m) in readings.items():
+        s = [0.0, 0.0, 0.0]
+        rows = a[end:][m[end:]].tolist()
+        for row in rows:  # one reading at a time, as `update()` adds them (numpy's pairwise sum would not)
+            s[0] += row[0]; s[1] += row[1]; s[2] += row[2]
+        open_sums[key] = (s, len(rows))
+    return Periods(seg, seg_start, close_idx, D, tau, closed, int(k[-1]) if n else 0,
+                   tuple(rate[-1].tolist()) if n and seen[-1] else None, open_sums)
+
+
+def row_states(per: Periods, after_close: list) -> np.ndarray:
+    """(n,) per-row value of a state recorded after each close: a row sees the state its period started
+    from (after the previous close), a close row the state after its own close; NaN before any close."""
+    after = np.asarray(after_close, dtype=float)
+    start = np.r_[np.nan, after]
+    out = start[np.minimum(per.seg, len(after))]
+    out[per.close_idx] = after
+    return out
+
+
+def row_outputs(per: Periods, q_close: list, b_close: list, frame: str):
+    """(quat_wxyz (n, 4), angles_deg (n, 4), gyro_offset_dps (n, 3)) of every row, in `frame`.
+
+    q_close, b_close: the core's orientation (board → ENU) and gyro offset (rad/s, board axes) after
+    each close, None where the filter had not started; rows before the first start are NaN.
+    """
+    n, close_idx = per.n_rows, per.close_idx
+    nseg = len(per.seg_start)
     q_start = np.full((nseg, 4), np.nan)  # state each period starts from
     b_start = np.zeros((nseg, 3))
-    q_close = np.full((len(close_idx), 4), np.nan)
-    # the periods' inputs as plain Python values, built in C loops: the sequential loop below is the
-    # only per-period Python, so keep numpy scalars and per-item conversions out of it
-    tau_c = tau[close_idx].tolist()
-    blocks = list(map(Block._make, zip(t[close_idx].tolist(), tau_c, means(acc, acc_ok), means(mag, mag_ok),
-                                       means(gyr, gyr_ok), seen[close_idx].tolist())))
-    D_c = list(map(tuple, D[close_idx].tolist()))
-    q_close_l: list = [None] * nclose
-    b_close_l: list = [None] * nclose
-    filterpy_kf = core.kf
-    lean = core.kf = _LeanFilter(filterpy_kf)
-    close_block = core.close_block
-    try:
-        for j in range(nclose):
-            if core.initialised:
-                b = core.b
-                ta = tau_c[j]
-                corr = quat_from_rotvec(-b[0] * ta, -b[1] * ta, -b[2] * ta)
-                core.q = quat_normalise(quat_mul(quat_mul(core.q, D_c[j]), corr))
-            close_block(blocks[j])
-            if core.initialised:
-                q_close_l[j] = core.q
-                b_close_l[j] = core.b
-    finally:
-        core.kf = filterpy_kf
-        lean.finish()
+    q_at_close = np.full((len(close_idx), 4), np.nan)
     # rows written per close in one pass (per-row numpy assignment cost more than the filter math)
-    done = [j for j in range(nclose) if q_close_l[j] is not None]
+    done = [j for j, q in enumerate(q_close) if q is not None]
     if done:
-        q_close[done] = [q_close_l[j] for j in done]
+        q_at_close[done] = [q_close[j] for j in done]
         nxt = [j + 1 for j in done]
-        q_start[nxt] = q_close[done]
-        b_start[nxt] = [b_close_l[j] for j in done]
+        q_start[nxt] = q_at_close[done]
+        b_start[nxt] = [b_close[j] for j in done]
 
-    qs = q_start[seg]
-    bs = b_start[seg]
+    qs = q_start[per.seg]
+    bs = b_start[per.seg]
+    tau, D = per.tau_s, per.gyro_delta
     q = np.empty((n, 4))
     for sl in _chunks(n):
         corr = quat_from_rotvec_np(-bs[sl] * tau[sl, None])
         q[sl] = quat_normalise_np(quat_mul_np(quat_mul_np(qs[sl], D[sl]), corr))
     q[np.isnan(qs[:, 0])] = np.nan
-    q[close_idx] = q_close
+    q[close_idx] = q_at_close
     off = np.where(np.isnan(q[:, :1]), np.nan, bs * _DEG)
     off[close_idx] = b_start[np.minimum(np.arange(len(close_idx)) + 1, nseg - 1)] * _DEG
-    off[close_idx[np.isnan(q_close[:, 0])]] = np.nan
-    if est.frame == "NED":
+    off[close_idx[np.isnan(q_at_close[:, 0])]] = np.nan
+    if frame == "NED":
         q = q[:, [0, 2, 1, 3]] * np.array([1.0, 1.0, 1.0, -1.0])
         off = off[:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
-    quat_out[rows] = q
-    off_out[rows] = off
-    ang = np.full((n_all, 4), np.nan)
-    for sl in _chunks(n_all):
-        good = ~np.isnan(quat_out[sl, 0])
-        ang[sl][good] = frames.angles_from_quat_np(est.frame, quat_out[sl][good])
-    # leave the live state consistent so update() can continue where the batch ended
-    _restore_live(est, t, dt, close_idx, D, tau, seen, rate, acc, acc_ok, mag, mag_ok, gyr, gyr_ok, k)
-    return BatchResult(t_all, quat_out, ang, off_out)
+    ang = np.full((n, 4), np.nan)
+    for sl in _chunks(n):
+        good = ~np.isnan(q[sl, 0])
+        ang[sl][good] = frames.angles_from_quat_np(frame, q[sl][good])
+    return q, ang, off
 
 
-def _restore_live(est, t, dt, close_idx, D, tau, seen, rate, acc, acc_ok, mag, mag_ok, gyr, gyr_ok, k):
-    n = len(t)
-    est._t0 = float(t[0])
-    est._k_prev = int(k[-1])
-    est._gyro_seen = bool(seen[-1])
-    est._rate = tuple(rate[-1]) if seen[-1] else None
-    start = int(close_idx[-1]) + 1 if len(close_idx) else 0
-    est._new_block()
-    if start < n:
-        est._D = tuple(D[-1])
-        est._tau = float(tau[-1])
-        for dst, a, m in ((est._acc, acc, acc_ok), (est._mag, mag, mag_ok), (est._gyr, gyr, gyr_ok)):
-            s = a[start:][m[start:]].sum(axis=0) if m[start:].any() else np.zeros(3)
-            dst[:] = [float(s[0]), float(s[1]), float(s[2])]
-        est._acc_n, est._mag_n, est._gyr_n = (int(acc_ok[start:].sum()), int(mag_ok[start:].sum()),
-                                              int(gyr_ok[start:].sum()))
-    if est.core.initialised:
-        est._extras = est._state_extras()
+__all__ = ["Periods", "fusion_periods", "row_outputs"]

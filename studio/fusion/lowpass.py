@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from studio.fusion.estimator import finite_or_none
-from studio.fusion.rotations import Quat, quat_conj, quat_from_nxp_matrix, quat_mul, quat_normalise, rotvec_from_quat
+from studio.rotations import Quat, quat_conj, quat_from_nxp_matrix, quat_mul, quat_normalise, rotvec_from_quat
 
 
 def lpf_coefficient(dt_s: float, tau_s: float) -> float:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from studio import quaternion as quat
+from studio.rotations import quat_conj, quat_mul, quat_normalise, quat_rotate
 from studio.simulator.motion import MotionState, Spin, Still, Tumble, TumbleParams
 from studio.simulator.reading import SimReading
 from studio.simulator.sensors import SensorModel, SensorModelParams
@@ -96,8 +96,8 @@ class SimBoard:
         m = self.params.mount_wxyz
         if m == (1.0, 0.0, 0.0, 0.0):
             return state
-        omega = quat.rotate(quat.conjugate(m), state.gyro_dps)  # rig axes → this board's axes
-        return MotionState(state.t_s, quat.normalise(quat.multiply(state.quat_wxyz, m)), omega,
+        omega = quat_rotate(quat_conj(m), state.gyro_dps)  # rig axes → this board's axes
+        return MotionState(state.t_s, quat_normalise(quat_mul(state.quat_wxyz, m)), omega,
                            state.lin_accel_enu_g)
 
     def step(self) -> SimReading:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from studio import quaternion as quat
+from studio.rotations import IDENTITY, quat_from_rotvec, quat_mul, quat_normalise
 from studio.samples import Quat, Vec3
 
 
@@ -46,8 +46,8 @@ class TumbleParams:
 class Still:
     """The board at rest in a fixed orientation (default: flat, face up, board y pointing north)."""
 
-    def __init__(self, quat_wxyz: Quat = quat.IDENTITY) -> None:
-        self._q = quat.normalise(quat_wxyz)
+    def __init__(self, quat_wxyz: Quat = IDENTITY) -> None:
+        self._q = quat_normalise(quat_wxyz)
         self._t_s = 0.0
 
     def step(self, dt_s: float) -> MotionState:
@@ -58,17 +58,17 @@ class Still:
 class Spin:
     """A constant rotation about one board axis (e.g. yaw on a turntable)."""
 
-    def __init__(self, axis: Vec3 = (0.0, 0.0, 1.0), rate_dps: float = 30.0, start: Quat = quat.IDENTITY) -> None:
+    def __init__(self, axis: Vec3 = (0.0, 0.0, 1.0), rate_dps: float = 30.0, start: Quat = IDENTITY) -> None:
         n = math.sqrt(sum(c * c for c in axis))
         self._omega = tuple(c / n * rate_dps for c in axis)
-        self._q = quat.normalise(start)
+        self._q = quat_normalise(start)
         self._t_s = 0.0
 
     def step(self, dt_s: float) -> MotionState:
         self._t_s += dt_s
         w = self._omega
-        self._q = quat.normalise(
-            quat.multiply(self._q, quat.from_rotation_vector(tuple(math.radians(c) * dt_s for c in w)))
+        self._q = quat_normalise(
+            quat_mul(self._q, quat_from_rotvec(*(math.radians(c) * dt_s for c in w)))
         )
         return MotionState(self._t_s, self._q, w, (0.0, 0.0, 0.0))  # type: ignore[arg-type]
 
@@ -85,7 +85,7 @@ class Tumble:
         self._amp = rng.uniform(0.5, 1.0, size=(3, 3))
         self._amp /= self._amp.sum(axis=1, keepdims=True)
         self._acc_freq_hz = rng.uniform(0.3, 0.8, size=3)
-        self._q = quat.normalise(tuple(rng.normal(size=4)))  # type: ignore[arg-type]
+        self._q = quat_normalise(tuple(rng.normal(size=4)))  # type: ignore[arg-type]
         self._t_s = 0.0
 
     def _envelope(self, t_s: float) -> float:
@@ -111,8 +111,8 @@ class Tumble:
     def step(self, dt_s: float) -> MotionState:
         # Midpoint rate over the step keeps the integration second-order accurate.
         omega_mid = self.rate_dps(self._t_s + 0.5 * dt_s)
-        dq = quat.from_rotation_vector(tuple(float(c) for c in np.radians(omega_mid) * dt_s))  # type: ignore[arg-type]
-        self._q = quat.normalise(quat.multiply(self._q, dq))
+        dq = quat_from_rotvec(*(float(c) for c in np.radians(omega_mid) * dt_s))
+        self._q = quat_normalise(quat_mul(self._q, dq))
         self._t_s += dt_s
         omega = self.rate_dps(self._t_s)
         env = self._envelope(self._t_s)

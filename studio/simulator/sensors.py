@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from studio import quaternion as quat
+from studio.rotations import quat_to_matrix
 from studio.simulator.motion import MotionState
 from studio.simulator.reading import SensorScales, SimReading
 
@@ -112,7 +112,7 @@ class SensorModel:
 
     def read(self, state: MotionState, seq: int, t_us: int) -> SimReading:
         p, rng, sc = self.params, self._rng, self.params.scales
-        r_t = quat.to_matrix(state.quat_wxyz).T  # ENU → board
+        r_t = np.array(quat_to_matrix(state.quat_wxyz)).T  # ENU → board
         f_true = r_t @ (np.array([0.0, 0.0, 1.0]) + np.asarray(state.lin_accel_enu_g))
         m_true = r_t @ self._b_enu
         w_true = np.asarray(state.gyro_dps, dtype=float)

@@ -16,7 +16,7 @@ import importlib
 import threading
 import time
 
-from studio import quaternion as quat
+from studio.rotations import quat_from_axis_angle, quat_mul, quat_normalise
 from studio.simulator.board import PROFILES, BoardParams, SimBoard, sim_board_id
 from studio.transports import split_url
 from studio.transports.base import TransportClosed, TransportError, TransportInfo
@@ -42,8 +42,8 @@ def make_emulator(dialect: str):
 
 def mount_quat(yaw_deg: float, pitch_deg: float, roll_deg: float) -> tuple[float, float, float, float]:
     """The mounting rotation: about z by yaw, then the new y by pitch, then the new x by roll (degrees)."""
-    q = quat.multiply(quat.from_axis_angle((0, 0, 1), yaw_deg), quat.from_axis_angle((0, 1, 0), pitch_deg))
-    return quat.normalise(quat.multiply(q, quat.from_axis_angle((1, 0, 0), roll_deg)))
+    q = quat_mul(quat_from_axis_angle((0, 0, 1), yaw_deg), quat_from_axis_angle((0, 1, 0), pitch_deg))
+    return quat_normalise(quat_mul(q, quat_from_axis_angle((1, 0, 0), roll_deg)))
 
 
 def _number(query: dict[str, str], key: str, default: float, cast=float):
