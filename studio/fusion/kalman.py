@@ -433,8 +433,9 @@ class KalmanCore:
                          since_s=self.mag_since_s if self.mag_rejected else None,
                          reason=self._mag_rejected_reason() if self.mag_rejected else "")
 
-    def state(self) -> dict[str, Any]:
-        """The inspectable state (JSON-ready, board axes): see docs/fusion.md."""
+    def state(self, mag_status: MagStatus | None = None) -> dict[str, Any]:
+        """The inspectable state (JSON-ready, board axes): see docs/fusion.md. `mag_status`, when the caller
+        has this period's already, saves wording the reason a second time."""
         P = self.kf.P
         err = getattr(self, "last_error", (0.0,) * 6)
         out = {
@@ -448,11 +449,12 @@ class KalmanCore:
             "singular_updates": self.kf.singular_updates,
         }
         if self.use_mag:
+            ms = mag_status or self.mag_status()
             out.update({
                 "orientation_locks": self.locks,
                 "mag_disturbed": self.mag_rejected,  # the name of the export column
                 "mag_rejected": self.mag_rejected,
-                "mag_rejected_reason": self._mag_rejected_reason() if self.mag_rejected else "",
+                "mag_rejected_reason": ms.reason,
                 "mag_disturbed_s": self.mag_disturbed_s,
                 "heading_innovation_deg": self.heading_err_rad * _DEG,
                 "field_ut": self.field_ut,
@@ -503,14 +505,16 @@ class KalmanEstimator(Estimator):
         b = self.core.b
         return frames.device_vec(self.frame, (b[0] * _DEG, b[1] * _DEG, b[2] * _DEG))
 
-    def _state_extras(self) -> dict[str, Any]:
-        """core.state() with vectors in the frame's axes (device axes, or its global axes for errors)."""
-        ex = self.core.state()
+    def _refresh_state(self) -> None:
+        """After a close: the MagStatus and the extras (core.state() with vectors in the frame's axes:
+        device axes, or its global axes for errors), the reason worded once for both."""
+        self._mag_status = self.core.mag_status()
+        ex = self.core.state(self._mag_status)
         ex["gyro_offset_dps"] = self.gyro_offset_dps
         if self.frame == "NED":
             for key in ("error_deg", "offset_error_dps", "sigma_deg"):
                 ex[key] = list(frames.device_vec("NED", tuple(ex[key])))
-        return ex
+        self._extras = ex
 
     def magnetic_calibration_changed(self) -> None:
         """The next fusion period re-locks the orientation to the eCompass (`KalmanCore.lock_to_ecompass`)."""
@@ -553,8 +557,7 @@ class KalmanEstimator(Estimator):
                                    _mean(self._gyr, self._gyr_n), self._gyro_seen, self._D))
             self._new_block()
             if core.initialised:
-                self._extras = self._state_extras()
-                self._mag_status = core.mag_status()
+                self._refresh_state()
             q = core.q
         elif core.initialised:
             q = core.propagated(self._D, self._tau)
@@ -636,8 +639,7 @@ class KalmanEstimator(Estimator):
             self._mag, self._mag_n = per.open_sums["mag"]
             self._gyr, self._gyr_n = per.open_sums["gyro"]
         if self.core.initialised:
-            self._extras = self._state_extras()
-            self._mag_status = self.core.mag_status()
+            self._refresh_state()
 
 
 class Kalman6(KalmanEstimator):
