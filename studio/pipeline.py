@@ -14,6 +14,7 @@ then (`stop_all` does both for a set of pipelines).
 
 from __future__ import annotations
 
+import collections
 import errno
 import logging
 import math
@@ -105,9 +106,19 @@ class PipelineParams:
     evaluation_rate_hz: float = 200.0
     """Highest sample rate the evaluation history is sized for, Hz; a faster board keeps a shorter window."""
     recordings_dir: str = "recordings"
+    """Where recordings started from the page go; the page names the file, never the folder."""
     live_check: LiveCheckParams = LiveCheckParams()
     """How often, and on how many readings, the magnetic calibration in use is checked against the data."""
-    """Where recordings started from the page go; the page names the file, never the folder."""
+    read_max_bytes: int = 16384
+    """Most bytes taken from the link per read (default 16384: ~2.5 s of a 100 Hz board in the native
+    dialect). What a read brings is decoded and fused before the next read, and a recording started in
+    between begins at the next one: smaller keeps that prompt on a loaded machine, larger costs fewer calls."""
+    command_interval_s: float = 0.05
+    """While a long read is worked through, commands are taken and the link is read again this often, s
+    (default 0.05): a machine that cannot keep up must not also ignore Stop or Record, or record late."""
+    max_behind_s: float = 5.0
+    """Samples still unfused this long after they were read are dropped and counted, s (default 5): the
+    page shows at most this much of the past, and the backlog of a too-slow machine stays bounded."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,6 +127,19 @@ class Command:
 
     name: str
     args: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class PoseSnapshot:
+    """The little a pose refresh draws (60 times a second, for every board), without copying chart windows.
+
+    Its fields are named as in StudioSnapshot, so whatever draws a pose takes either.
+    """
+
+    host_t_s: float
+    algorithm: str
+    frame: str
+    orientations: Mapping[str, Orientation]
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,6 +177,17 @@ class StudioSnapshot:
     notices: tuple[Notice, ...] = ()
     """The most recent notices (at most NOTICES_KEPT), oldest first."""
     reader_alive: bool = True
+    handled_host_t_s: float | None = None
+    """When the newest sample was decoded and fused (host monotonic s); see `behind_s`."""
+
+    @property
+    def behind_s(self) -> float:
+        """How long after it was read the newest sample was handled, s: above a second or so, this machine
+        cannot keep up with the boards and the page shows the past."""
+        latest = self.latest_sample
+        if self.handled_host_t_s is None or latest is None or latest.host_t_s is None:
+            return 0.0
+        return self.handled_host_t_s - latest.host_t_s
     mag_check: MagCheckView | None = None
     """The live validity check of the magnetic calibration in use (None: none in use, or calibrating)."""
     mag_history: BoardHistory | None = None
@@ -271,6 +306,8 @@ class Pipeline:
         self._history = RingBuffer(max(1, int(params.evaluation_window_s * params.evaluation_rate_hz)), 14)
         self._board: BoardInfo | None = None
         self._latest: Sample | None = None
+        self._handled_host_t_s: float | None = None
+        self._shed_total = 0  # samples dropped unfused because this machine could not keep up
         self._orientations: dict[str, Orientation] = {}
         self._events: list[Event] = []
         self._samples_total = 0
@@ -354,6 +391,11 @@ class Pipeline:
             h = self._history.view() if last is None else self._history.tail(last)
         return SessionArrays(h[:, 0], h[:, 1], h[:, 2], h[:, 3:6], h[:, 6:9], h[:, 9:12], h[:, 12], h[:, 13])
 
+    def pose_snapshot(self) -> PoseSnapshot:
+        """The current orientations only: what a pose refresh needs, at a fraction of `snapshot()`'s cost."""
+        with self._lock:
+            return PoseSnapshot(time.monotonic(), self._algorithm, self._frame, dict(self._orientations))
+
     def snapshot(self) -> StudioSnapshot:
         with self._lock:
             device = self._device
@@ -373,7 +415,7 @@ class Pipeline:
                 chart=self._chart.view(),
                 mag_raw_ut=self._mag_raw.view(),
                 link={**(device.stats() if device else {}), "reconnects": self._reconnects,
-                      **self._throughput.rates(), **self._rate.jitter()},
+                      "not_fused": self._shed_total, **self._throughput.rates(), **self._rate.jitter()},
                 events=tuple(self._events[-20:]),
                 errors_total=self._errors_total,
                 last_error=self._last_error,
@@ -386,6 +428,7 @@ class Pipeline:
                 mag_change=self._mag_change(),
                 notices=tuple(self._notices),
                 reader_alive=self._thread is None or self._thread.is_alive(),
+                handled_host_t_s=self._handled_host_t_s,
             )
 
     # ----------------------------------------------------------------- notices and stopping (any thread)
@@ -514,9 +557,20 @@ class Pipeline:
             self._request_listeners_stop()  # after the last item delivered: every listener ends at the same point
 
     def _read_loop(self) -> None:
+        """Reads, decodes and fuses until stopped: commands are taken between short slices of work.
+
+        What a read brings waits in `pending` and is worked through `command_interval_s` at a time; in
+        between, commands run and the link is read again (without waiting while work is pending). So
+        the recording gets every byte when it arrives, and Stop and Record are heard, even on a machine
+        too slow to fuse every board: there the oldest samples are shed (`_shed`) and counted.
+        """
         backoff = self.params.reconnect_initial_s
+        pending: collections.deque = collections.deque()
+        pending_from: Device | None = None
         while not self._stop.is_set():
             self._drain_commands()
+            if self._device is not pending_from:
+                pending.clear()  # connected elsewhere or disconnected: what is left belongs to the old link
             if self._url is None:
                 self._stop.wait(self.params.poll_timeout_s)
                 continue
@@ -526,9 +580,12 @@ class Pipeline:
                     backoff = min(backoff * 2, self.params.reconnect_max_s)
                     continue
                 backoff = self.params.reconnect_initial_s
+            pending_from = self._device
             try:
-                items = self._device.poll(self.params.poll_timeout_s)
+                pending.extend(self._device.poll(0.0 if pending else self.params.poll_timeout_s,
+                                                 self.params.read_max_bytes))
             except EndOfStream as exc:
+                self._work_through(pending)  # the end of a recording comes after its last samples
                 self._close_device()
                 with self._lock:
                     self._url = None
@@ -536,22 +593,49 @@ class Pipeline:
                 self.finished.set()
                 continue
             except TransportClosed as exc:
+                self._work_through(pending)
                 self._close_device()
                 self._link_lost(str(exc))
                 continue
             except Exception as exc:  # a failing transport must not kill the studio
                 log.exception("read failed")
+                self._work_through(pending)
                 self._close_device()
                 self._link_lost(f"read failed: {exc}")
                 continue
-            for item in items:
-                if self._stop.is_set():
-                    break  # a backlog must not hold up a bounded stop; the recording has the bytes already
-                self._handle(item)
+            self._shed(pending)
+            self._work_through(pending, time.monotonic() + self.params.command_interval_s)
             if self._device is not None:
                 stats = self._device.stats()
                 with self._lock:
                     self._throughput.tick(time.monotonic(), stats.get("bytes", 0), stats.get("messages", 0))
+
+    def _work_through(self, pending: collections.deque, until_s: float = math.inf) -> None:
+        """Handles pending items, oldest first, until `until_s` (host monotonic) or a stop request."""
+        while pending and not self._stop.is_set():  # a backlog must not hold up a bounded stop
+            self._handle(pending.popleft())
+            if time.monotonic() >= until_s:
+                return
+
+    def _shed(self, pending: collections.deque) -> None:
+        """Drops samples read more than `max_behind_s` ago, unfused: the page must not drift ever further
+        into the past. Events and board information are always handled; the recording has everything."""
+        oldest_s = time.monotonic() - self.params.max_behind_s
+        shed = 0
+        while pending and isinstance(pending[0], Sample) and pending[0].host_t_s is not None \
+                and pending[0].host_t_s < oldest_s:
+            pending.popleft()
+            shed += 1
+        if not shed:
+            return
+        with self._lock:
+            first = self._shed_total == 0
+            self._shed_total += shed
+        if first:
+            self._notify("warning", f"This computer cannot keep up with {self._url}: samples more than "
+                                    f"{self.params.max_behind_s:.0f} s old are dropped unfused and undrawn "
+                                    "(counted under the link's \"not fused\"; a recording keeps them all). "
+                                    "Fewer boards, or a lower rate, would help.")
 
     def _replay_command(self, command: Command) -> None:
         transport = self._device.transport if self._device is not None else None
@@ -715,6 +799,7 @@ class Pipeline:
                 self._status = f"streaming from {self._url}"
             self._samples_total += 1
             self._latest = sample
+            self._handled_host_t_s = time.monotonic()
             self._orientations.update(orientations)
             self._chart.append(row)
             self._history.append(_history_row(raw))
@@ -805,6 +890,8 @@ class Pipeline:
                 self._dialect_request = command.args.get("dialect")
                 self._board = None
                 self._samples_total = 0
+                self._handled_host_t_s = None
+                self._shed_total = 0
                 self._chart.clear()
                 self._mag_raw.clear()
                 self._history.clear()

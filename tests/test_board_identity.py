@@ -202,7 +202,7 @@ def test_the_pipeline_hands_the_link_to_the_calibration(tmp_path):
         dialect = "motioncal"
         sent = False
 
-        def poll(self, timeout_s=0.05):
+        def poll(self, timeout_s=0.05, max_bytes=65536):
             time.sleep(timeout_s)
             if not self.sent:
                 self.sent = True

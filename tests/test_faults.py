@@ -335,22 +335,37 @@ def test_thirty_add_board_presses_show_eight_boards_and_say_why(studio, page, po
 def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(tmp_path, port, page):
     devices = [f"sim://?seed={i}" for i in range(8)]
     rrd = tmp_path / "live.rrd"
-    proc = subprocess.Popen([sys.executable, "-m", "studio", "run", "--no-browser", "--port", str(port),
-                             "--rerun", str(rrd), *devices], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out_path, err_path = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+    # files, not pipes: nobody reads a pipe while the test drives the page, and a full one would stall the studio
+    with open(out_path, "w") as out, open(err_path, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "studio", "run", "--no-browser", "--port", str(port),
+                                 "--rerun", str(rrd), *devices], cwd=tmp_path, stdout=out, stderr=err, text=True)
     try:
-        line = ""
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and not line.startswith("Studio running"):
-            line = proc.stdout.readline()
-        url = line.split("at ", 1)[1].strip()
-        open_studio(page, url)
+        while time.monotonic() < deadline and "Studio running" not in out_path.read_text():
+            time.sleep(0.1)
+        url = out_path.read_text().split("Studio running at ", 1)[1].split()[0]
+        open_studio(page, url, timeout_ms=60000)
         dismiss_notifications(page)
-        page.get_by_role("tab", name="Record").click()
-        page.get_by_role("button", name="Start recording").click()
-        # eight boards at 100 Hz, a rerun listener and software WebGL share two cores with the test run:
-        # the status line can take a while to say so, but the claim under test is the bounded stop below
-        page.wait_for_function("() => document.body.innerText.includes('recording to')", timeout=60000)
+        # DOM clicks: a pointer click lands where the button was a moment ago, and eight boards drawn in
+        # software WebGL on a loaded machine keep the layout busy (see the status line's fixed height)
+        start = page.get_by_role("button", name="Start recording")
+        for _ in range(10):  # the tab opens on a pointer click only; a press lost to a moving layout is pressed again
+            page.get_by_role("tab", name="Record").click()
+            try:
+                start.wait_for(state="visible", timeout=3000)
+                break
+            except Exception:
+                continue
+        start.dispatch_event("click")
+        try:
+            page.wait_for_function("() => document.body.innerText.includes('recording to')", timeout=60000)
+        except Exception as exc:  # say what the page and the studio said, not only that it timed out
+            text = page.evaluate("() => document.body.innerText")
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=10)
+            raise AssertionError(f"no recording after 60 s; the page said:\n{text[:2000]}\n"
+                                 f"stderr:\n{err_path.read_text()[-3000:]}") from exc
         page.wait_for_timeout(1500)
         started = time.monotonic()
         proc.send_signal(signal.SIGTERM)
@@ -360,7 +375,7 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
         if proc.poll() is None:
             proc.kill()
     assert took < 3.0, f"SIGTERM took {took:.2f} s"
-    assert proc.returncode == 0, proc.stderr.read()
+    assert proc.returncode == 0, err_path.read_text()
     [recording] = (tmp_path / "recordings").glob("session-*.sfr")  # the name the studio gives an unnamed one
     report: list = []
     records = list(iter_records(recording, report))

@@ -273,7 +273,7 @@ class _Board:
 
     dialect = "test"
 
-    def poll(self, timeout_s=0.05):
+    def poll(self, timeout_s=0.05, max_bytes=65536):
         time.sleep(timeout_s)
         if not self.sent:
             self.sent = True

@@ -24,7 +24,7 @@ class ScriptedDevice:
 
     dialect = "test"
 
-    def poll(self, timeout_s=0.05):
+    def poll(self, timeout_s=0.05, max_bytes=65536):
         if self.batches:
             batch = self.batches.pop(0)
             for tap in self.taps:

@@ -70,7 +70,7 @@ class EndlessDevice:
         self.t_s = 0.0
         self.transport = type("T", (), {"info": TransportInfo("test://", "test")})()
 
-    def poll(self, timeout_s=0.05):
+    def poll(self, timeout_s=0.05, max_bytes=65536):
         if self.fail_with is not None:
             raise self.fail_with
         time.sleep(0.01)

@@ -15,7 +15,7 @@ from typing import Callable
 
 import viser
 
-from studio.pipeline import Pipeline, StudioSnapshot
+from studio.pipeline import Pipeline, PoseSnapshot, StudioSnapshot
 from studio.wording import reason
 from web.access import VIEWER, AccessPolicy
 from web.charts import AnglesChart, RateChart, SensorChart
@@ -151,7 +151,7 @@ class TabView(TabState):
         if "panel" in parts:
             boards.refresh_panel(primary, snaps)
 
-    def refresh_pose(self, snap: StudioSnapshot) -> None:
+    def refresh_pose(self, snap: StudioSnapshot | PoseSnapshot) -> None:
         o = snap.orientations.get(snap.algorithm)
         self.pose.show_axes(snap.frame)
         if o is not None:
@@ -250,7 +250,10 @@ class StudioApp:
             role = self.gate.role(client.client_id)
             if role is None:
                 return  # refused by the gate (it closes the connection); never given a panel
-            tab = TabView(client, pipeline, self, read_only=role == VIEWER)
+            # Built as one message batch: on a loaded machine building takes seconds, and a button the
+            # page shows before its callback is attached would swallow the press without a word.
+            with client.atomic():
+                tab = TabView(client, pipeline, self, read_only=role == VIEWER)
             with self._tabs_lock:
                 self._tabs[client.client_id] = tab
 
@@ -290,8 +293,11 @@ class StudioApp:
         return pipe
 
     def refresh(self, parts: set[str]) -> None:
-        snap = self.pipeline.snapshot()
-        extra = [p.snapshot() for p in self.boards.extra]
+        # Most refreshes are pose-only (60 Hz against the panel's 4): those copy no chart windows, so
+        # eight boards leave the reader threads their share of the interpreter.
+        full = bool(parts - {"pose"})
+        snap = self.pipeline.snapshot() if full else self.pipeline.pose_snapshot()
+        extra = [p.snapshot() if full else p.pose_snapshot() for p in self.boards.extra]
         if "panel" in parts and not self.demo:
             self.sphere.update(snap)
         if "pose" in parts and extra:

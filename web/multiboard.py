@@ -19,7 +19,7 @@ from studio.rotations import quat_mul, quat_normalise
 from studio.compare import MountingEstimate, MountingParams, aligned, estimate_mounting, wrap_deg
 from studio.fusion.frames import angles_from_quat, frame_quat_from_enu
 from studio.pipeline import CHART_INDEX as _COL
-from studio.pipeline import Pipeline, StudioSnapshot
+from studio.pipeline import Pipeline, PoseSnapshot, StudioSnapshot
 from web.charts import _series
 from web.models import MeshPart, board_parts
 from web.pose import GHOST_COLOURS, add_parts, board_to_enu
@@ -90,7 +90,7 @@ class BoardsModel:
                 lines.append(f"board {i + 1}: " + "; ".join(est.reasons))
         return lines
 
-    def update(self, primary: StudioSnapshot, snaps: list[StudioSnapshot]) -> None:
+    def update(self, primary: StudioSnapshot | PoseSnapshot, snaps: list[StudioSnapshot] | list[PoseSnapshot]) -> None:
         oa = primary.orientations.get(primary.algorithm)
         for i, snap in enumerate(snaps, 1):
             ob = snap.orientations.get(snap.algorithm)
@@ -154,7 +154,7 @@ class BoardsTab:
             self.frames[index] = frame
         return self.frames[index]
 
-    def refresh_pose(self, snaps: list[StudioSnapshot], heading_offset) -> None:
+    def refresh_pose(self, snaps: list[StudioSnapshot] | list[PoseSnapshot], heading_offset) -> None:
         for i, snap in enumerate(snaps, 1):
             o = snap.orientations.get(snap.algorithm)
             frame = self._frame(i)

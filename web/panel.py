@@ -365,7 +365,8 @@ def link_html(link) -> str:
     return (f"{link.get('bytes_per_s', 0) / 1e3:.1f} kB/s · {link.get('messages_per_s', 0):.0f} msg/s · "
             f"errors {int(link.get('errors', 0))} · reconnects {int(link.get('reconnects', 0))} · "
             f"period jitter {link.get('period_std_ms', 0):.2f} ms (max {link.get('period_max_ms', 0):.1f})"
-            + (f" · seq gaps {int(link['seq_gaps'])}" if "seq_gaps" in link else ""))
+            + (f" · seq gaps {int(link['seq_gaps'])}" if "seq_gaps" in link else "")
+            + (f" · not fused {int(link['not_fused'])} (this computer fell behind)" if link.get("not_fused") else ""))
 
 
 def angles_html(snap: StudioSnapshot) -> tuple[str, str]:

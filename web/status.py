@@ -43,8 +43,14 @@ def status_level(snap: StudioSnapshot, display_error: str | None = None,
             return "idle", f"{status} · paused"
         if latest is not None and latest.host_t_s is not None:
             period = 1.0 / snap.rate_hz if snap.rate_hz > 0 else 0.0
+            stale_s = max(STALE_AFTER_S, STALE_PERIODS * period)
+            working = snap.handled_host_t_s is not None and now_s - snap.handled_host_t_s < stale_s
+            if working and snap.behind_s > stale_s:
+                # the data is there, but the studio is still working through what it read seconds ago
+                return "warning", (f"{snap.behind_s:.0f} s behind {snap.device_url}: this computer cannot keep "
+                                   "up with the data, so the page shows the past (fewer boards would help)")
             silent_s = now_s - latest.host_t_s
-            if silent_s > max(STALE_AFTER_S, STALE_PERIODS * period):
+            if silent_s > stale_s:
                 return "error", f"no data from {snap.device_url} for {silent_s:.0f} s (the pose is not moving)"
         return "ok", status
     if status.startswith(("cannot open", "reconnecting", "stopped", "finished")):
@@ -67,4 +73,7 @@ def status_html(snap: StudioSnapshot, display_error: str | None = None, now_s: f
         parts.append(f"<span style='color:{COLOURS['error']}'>{html.escape(error.text)}</span>")
     if snap.last_error:
         parts.append(f"<span style='color:#868e96'>last error: {html.escape(snap.last_error)}</span>")
-    return f"<div style='font-size:13px' data-studio-status='{level}'><b>Status:</b> " + " · ".join(parts) + "</div>"
+    # Two lines are kept for it whatever it says: a status that flips between "streaming" and a longer
+    # "no data" under load would otherwise move every button below it, and a press during the move is lost.
+    return (f"<div style='font-size:13px;line-height:1.35;min-height:2.7em' data-studio-status='{level}'>"
+            "<b>Status:</b> " + " · ".join(parts) + "</div>")

@@ -55,6 +55,10 @@ def _number(query: dict[str, str], key: str, default: float, cast=float):
         raise TransportError(f"sim://: {key}={query[key]!r} is not a number") from None
 
 
+CATCH_UP_SAMPLES = 64
+"""Most readings one read generates (default 64, 0.64 s of a 100 Hz board); the rest follow in the next reads."""
+
+
 class SimTransport:
     """Generates the board's bytes on demand; `board` exposes the simulator (and its truth)."""
 
@@ -133,7 +137,8 @@ class SimTransport:
                 if self._closed:
                     raise TransportClosed("sim:// is closed")
                 if not self._pending:
-                    self._generate(self._due_samples())
+                    # a reader that fell behind catches up a slice at a time, so that no read stalls it
+                    self._generate(min(self._due_samples(), CATCH_UP_SAMPLES))
                 if self._pending:
                     out = bytes(self._pending[:max_bytes])
                     del self._pending[:max_bytes]
