@@ -126,14 +126,18 @@ def quat_to_matrix(q: Quat) -> tuple[Vec3, Vec3, Vec3]:
     )
 
 
-def quat_rotate(q: Quat, v: Vec3) -> Vec3:
-    """q ⊗ v ⊗ q* for a 3-vector v: v turned by q."""
-    m = quat_to_matrix(q)
+def mat_vec(m, v: Vec3) -> Vec3:
+    """M·v for a 3×3 matrix given as rows (e.g. `quat_to_matrix`'s), in plain floats."""
     return (
         m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
         m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
         m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
     )
+
+
+def quat_rotate(q: Quat, v: Vec3) -> Vec3:
+    """q ⊗ v ⊗ q* for a 3-vector v: v turned by q (build `quat_to_matrix` once to turn several)."""
+    return mat_vec(quat_to_matrix(q), v)
 
 
 def quat_angle_between_deg(a: Quat, b: Quat) -> float:

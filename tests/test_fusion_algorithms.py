@@ -217,6 +217,28 @@ def test_non_finite_inputs_are_skipped_and_counted():
         assert est.skipped >= est.dropped["time"] + 1, alg
 
 
+@pytest.mark.parametrize("alg", ["kalman9", "kalman6", "vqf", "fusion"])
+def test_the_batch_path_counts_what_the_live_path_counts(alg):
+    # rows with a NaN time and a non-finite reading together: the live path counts both, so must the batch
+    d = synth(20.0, seed=5)
+    acc, gyr, mag, t = d["acc"].copy(), d["gyr"].copy(), d["mag"].copy(), d["t"].copy()
+    n = len(t)
+    acc[3::40] = (math.inf, 0.0, 1.0)
+    gyr[10::40, 0] = math.nan
+    mag[17::40] = (0.0, -math.inf, math.nan)
+    t[25::40] = math.nan
+    acc[25::80] = (math.nan, math.inf, 0.0)  # on rows whose time is NaN too
+    t[300] = t[299] - 0.02  # a step backwards
+    t[600:] += 2.0  # a gap
+    live = make_estimator(alg, "NED")
+    for i in range(n):
+        live.update(Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]), mag_ut=tuple(mag[i])))
+    batch = make_estimator(alg, "NED")
+    batch.update_batch(t, acc, gyr, mag)
+    assert batch.dropped == live.dropped, alg
+    assert (batch.clock.backwards, batch.clock.gaps) == (live.clock.backwards, live.clock.gaps) == (1, 1), alg
+
+
 def test_variable_rates_and_separate_sensors():
     d = synth(60.0, seed=6, jitter=0.5)
     n = len(d["t"])

@@ -61,13 +61,6 @@ class SampleClock:
         return t_s, dt
 
 
-def steps_np(t_s: np.ndarray, params: ClockParams) -> np.ndarray:
-    """The SampleClock's dt for a finite time array (same rules, vectorised)."""
-    dt = np.diff(t_s, prepend=t_s[:1])
-    dt = np.where(dt < 0.0, 0.0, dt)
-    return np.minimum(dt, params.max_dt_s)
-
-
 def finite_or_none(v: Vec3 | None) -> tuple[Vec3 | None, bool]:
     """(v, dropped): v when present and finite, else None; dropped is True for a present non-finite v."""
     if v is None:
@@ -138,6 +131,28 @@ class Estimator:
             self.dropped["time"] += 1
             return None
         return step[0], step[1], acc, gyr, mag
+
+    def _screened_arrays(self, a, name: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(values, usable) of an (N, 3) reading array (None: no readings), counted as `_screened` counts:
+        an all-NaN row is no reading, any other non-finite row is dropped under `name`."""
+        if a is None:
+            return np.full((n, 3), np.nan), np.zeros(n, dtype=bool)
+        a = np.asarray(a, dtype=float).reshape(n, 3)
+        usable = np.isfinite(a).all(axis=1)
+        self.dropped[name] += int(np.count_nonzero(~usable & ~np.isnan(a).all(axis=1)))
+        return a, usable
+
+    def _batch_steps(self, t: np.ndarray) -> np.ndarray:
+        """The SampleClock's dt for finite times `t`, carrying on from (and advancing) the live clock,
+        with its backwards steps and gaps counted as `SampleClock.step` counts them."""
+        clock = self.clock
+        if not len(t):
+            return np.zeros(0)
+        dt = np.diff(t, prepend=t[0] if clock.t_s is None else clock.t_s)
+        clock.backwards += int(np.count_nonzero(dt < 0.0))
+        clock.gaps += int(np.count_nonzero(dt > clock.params.max_dt_s))
+        clock.t_s = float(t[-1])
+        return np.minimum(np.where(dt < 0.0, 0.0, dt), clock.params.max_dt_s)
 
     def _orientation(self, t_s: float, q: Quat, extras: dict[str, Any] | None = None,
                      angles: tuple[float, float, float, float] | None = None,

@@ -44,9 +44,9 @@ import numpy as np
 from studio.fusion import frames, kalman_batch
 from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
-from studio.fusion.estimator import BatchResult, ClockParams, Estimator, finite_or_none, steps_np
-from studio.rotations import (IDENTITY, Quat, cross3, dot3, quat_conj, quat_from_nxp_matrix, quat_from_rotvec,
-                               quat_mul, quat_normalise, quat_rotate, quat_to_matrix)
+from studio.fusion.estimator import BatchResult, ClockParams, Estimator, finite_or_none
+from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
+                               quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
 from studio.samples import MagStatus, Orientation, Sample
 
 _RAD = math.pi / 180.0
@@ -195,7 +195,7 @@ class KalmanCore:
             north = cross3(up, east)
             # rows of the board → ENU matrix are the global axes in board coordinates (NXP R, ENU)
             self.q = quat_from_nxp_matrix(tuple(zip(east, north, up)))
-            h = _rot(quat_to_matrix(self.q), mag)
+            h = mat_vec(quat_to_matrix(self.q), mag)
             self.field_ut = math.sqrt(dot3(mag, mag))
             self.dip_rad = -math.asin(max(-1.0, min(1.0, h[2] / self.field_ut)))
         s_t, s_h, s_b = p.init_tilt_deg * _RAD, p.init_heading_deg * _RAD, p.init_offset_dps * _RAD
@@ -243,9 +243,9 @@ class KalmanCore:
         # the means are in the period's start frame; the filter compares them with the attitude at the close.
         # Comparing the plain mean instead lags it by half a period: 3.8° of heading at 300 °/s and 40 Hz,
         # which cost 0.5° total RMSE on BROAD's fast trials
-        back = quat_conj(blk.gyro_delta)
-        acc = None if blk.accel_g is None else quat_rotate(back, blk.accel_g)
-        mag = None if blk.mag_ut is None or not self.use_mag else quat_rotate(back, blk.mag_ut)
+        back = quat_to_matrix(quat_conj(blk.gyro_delta))
+        acc = None if blk.accel_g is None else mat_vec(back, blk.accel_g)
+        mag = None if blk.mag_ut is None or not self.use_mag else mat_vec(back, blk.mag_ut)
         if not self.initialised:
             if blk.gyro_seen and acc is not None and (mag is not None or not self.use_mag):
                 self._init(acc, mag)
@@ -287,7 +287,7 @@ class KalmanCore:
 
     def _accel_rows(self, acc, m, T):
         p = self.p
-        ag = _rot(m, acc)
+        ag = mat_vec(m, acc)
         if p.accel_lpf_s > 0.0:
             lp = self._acc_glob
             if lp is None:
@@ -322,7 +322,7 @@ class KalmanCore:
         norm = math.sqrt(dot3(mag, mag))
         if norm < 1e-6:
             return None
-        h = _rot(m, mag)
+        h = mat_vec(m, mag)
         dip = -math.asin(max(-1.0, min(1.0, h[2] / norm)))
         self.mag_seen = (norm, dip)
         ok = (abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut
@@ -416,7 +416,7 @@ class KalmanCore:
         self.q = quat_normalise(quat_mul(dq, self.q))
         if self._acc_glob is not None:
             # the low-passed global vector was expressed with the old estimate: move it with the correction
-            self._acc_glob = _rot(quat_to_matrix(dq), self._acc_glob)
+            self._acc_glob = mat_vec(quat_to_matrix(dq), self._acc_glob)
         lim = self.p.gyro_offset_max_dps * _RAD
         b = self.b
         self.b = (max(-lim, min(lim, b[0] + e[3])), max(-lim, min(lim, b[1] + e[4])),
@@ -541,12 +541,13 @@ class KalmanEstimator(Estimator):
         self._tau += dt
         # each reading is summed in the period's start frame (turned by the gyro rotation up to it), so that
         # the period's mean is what one attitude saw; close_block turns it into the frame at the close
+        d = quat_to_matrix(self._D) if acc is not None or mag is not None else None
         if acc is not None:
-            a = quat_rotate(self._D, acc)
+            a = mat_vec(d, acc)
             self._acc[0] += a[0]; self._acc[1] += a[1]; self._acc[2] += a[2]
             self._acc_n += 1
         if mag is not None:
-            h = quat_rotate(self._D, mag)
+            h = mat_vec(d, mag)
             self._mag[0] += h[0]; self._mag[1] += h[1]; self._mag[2] += h[2]
             self._mag_n += 1
         k = math.floor((t - self._t0) * self.params.fusion_hz)
@@ -595,15 +596,9 @@ class KalmanEstimator(Estimator):
             return BatchResult(t_all, quat_out, ang_out, off_out)
         readings = {}
         for key, a in (("accel", accel_g), ("mag", mag_ut), ("gyro", gyro_dps)):
-            a = np.full((len(t), 3), np.nan) if a is None else np.asarray(a, dtype=float).reshape(n_all, 3)[rows]
-            ok = np.isfinite(a).all(axis=1)
-            self.dropped[key] += int((~ok & ~np.isnan(a).all(axis=1)).sum())  # all-NaN rows are no reading
-            readings[key] = (a, ok)
-        clock = self.clock
-        clock.backwards += int((np.diff(t) < 0).sum())
-        clock.gaps += int((np.diff(t) > clock.params.max_dt_s).sum())
-        clock.t_s = float(t[-1])
-        per = kalman_batch.fusion_periods(t, steps_np(t, clock.params), readings, self.params.fusion_hz)
+            values, ok = self._screened_arrays(a, key, n_all)
+            readings[key] = (values[rows], ok[rows])
+        per = kalman_batch.fusion_periods(t, self._batch_steps(t), readings, self.params.fusion_hz)
 
         core = self.core
         close_block = core.close_block
@@ -670,12 +665,6 @@ def _sq_dist(a, b) -> float:
 def _unit(a):
     n = math.sqrt(dot3(a, a))
     return (a[0] / n, a[1] / n, a[2] / n)
-
-
-def _rot(m, v):
-    return (m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2])
 
 
 __all__ = ["Block", "Kalman6", "Kalman9", "KalmanCore", "KalmanEstimator", "KalmanParams"]

@@ -215,30 +215,6 @@ class ReferenceEstimator(Estimator):
         return self._orientation(t, frames.frame_quat_from_enu(self.frame, self._quat_enu()), ex)
 
     # -------------------------------------------------------------- batch path
-    def _screen(self, a, name: str, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """(values, usable) of an (N, 3) array: NaN rows are no reading, other non-finite rows are counted."""
-        if a is None:
-            return np.zeros((n, 3)), np.zeros(n, dtype=bool)
-        a = np.asarray(a, dtype=float).reshape(n, 3)
-        present = ~np.isnan(a).all(axis=1)
-        usable = np.isfinite(a).all(axis=1)
-        self.dropped[name] += int(np.count_nonzero(present & ~usable))
-        return np.where(usable[:, None], a, 0.0), usable
-
-    def _clock_steps(self, t: np.ndarray) -> np.ndarray:
-        """The SampleClock's dt for finite times `t`, carrying on from (and advancing) the live clock."""
-        clock = self.clock
-        if not len(t):
-            return np.zeros(0)
-        prev = t[0] if clock.t_s is None else clock.t_s
-        dt = np.diff(t, prepend=prev)
-        back = dt < 0.0
-        gap = dt > clock.params.max_dt_s
-        clock.backwards += int(np.count_nonzero(back))
-        clock.gaps += int(np.count_nonzero(gap))
-        clock.t_s = float(t[-1])
-        return np.where(back, 0.0, np.minimum(dt, clock.params.max_dt_s))
-
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
                      temperature_c=None) -> BatchResult:
         """The live path over arrays (NaN rows = no reading), in one pass through the library.
@@ -247,9 +223,11 @@ class ReferenceEstimator(Estimator):
         """
         t_s = np.asarray(t_s, dtype=float)
         n = len(t_s)
-        acc, acc_ok = self._screen(accel_g, "accel", n)
-        gyr, gyr_ok = self._screen(gyro_dps, "gyro", n)
-        mag, mag_ok = self._screen(mag_ut if self.use_mag else None, "mag", n)
+        acc, acc_ok = self._screened_arrays(accel_g, "accel", n)
+        gyr, gyr_ok = self._screened_arrays(gyro_dps, "gyro", n)
+        mag, mag_ok = self._screened_arrays(mag_ut if self.use_mag else None, "mag", n)
+        # the library is given zeros where a row has no usable reading (it is told which rows have none)
+        acc, gyr, mag = (np.where(ok[:, None], a, 0.0) for a, ok in ((acc, acc_ok), (gyr, gyr_ok), (mag, mag_ok)))
         keep = np.isfinite(t_s)
         self.dropped["time"] += int(n - np.count_nonzero(keep))
         rows = np.flatnonzero(keep)
@@ -264,7 +242,7 @@ class ReferenceEstimator(Estimator):
             pending, self._pending = self._pending, []
             for _t, p_dt, p_acc, p_gyr, p_mag in pending:
                 self._step(p_dt, p_acc, p_gyr, p_mag)
-        dt = self._clock_steps(t)
+        dt = self._batch_steps(t)
         acc, acc_ok, gyr, gyr_ok = acc[rows], acc_ok[rows], gyr[rows], gyr_ok[rows]
         mag, mag_ok = mag[rows], mag_ok[rows]
         # the held gyro rate: each row's reading, or the last one before it (the held one before the batch)
