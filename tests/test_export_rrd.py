@@ -188,6 +188,36 @@ def test_live_listener_on_a_running_pipeline(tmp_path):
     assert any("board:" in t for t in texts(data["/log"]))
 
 
+def test_rrd_says_when_kalman9_held_its_heading_on_the_gyro(tmp_path):
+    from dataclasses import replace
+
+    from studio.export.rerun_export import export_rrd
+    from tests.test_mag_status import _arrays
+
+    # a still board in a clean field, then a magnet beside it (tripled field), then clean again
+    t, acc, gyr, mag, n1, n2 = _arrays()
+    n = len(t)
+    nan = np.full(n, np.nan)
+    raw = {"accel_g": acc, "gyro_dps": gyr, "mag_ut": mag, "pressure_pa": nan, "temperature_c": nan}
+    vectors = ("accel_g", "gyro_dps", "mag_ut")
+    session = replace(load_session(make_recording(tmp_path / "s.sfr", reads=5)), t_s=t, host_t_s=t, raw=raw,
+                      cal={k: raw[k] for k in vectors}, present={k: np.ones(n, dtype=bool) for k in vectors},
+                      board_quat_wxyz=np.full((n, 4), np.nan), events=[], _fusion_inputs=None)
+    out = tmp_path / "s.rrd"
+    export_rrd(session, out, ["kalman9", "kalman6"], "NED")
+    data = read_rrd(out)
+    res, _ = fuse(session, "kalman9", "NED")
+    col = res.columns["mag_disturbed"]
+    ok = np.isfinite(col)
+    entity = data["/orientation/kalman9/mag_disturbed"]
+    flags = column_array(entity, "Scalars:scalars", 1)[:, 0]
+    np.testing.assert_array_equal(flags, col[ok])
+    np.testing.assert_allclose(index_array(entity, "board_time"), t[ok], rtol=0, atol=0.6e-9)
+    by_row = dict(zip(np.flatnonzero(ok), flags))
+    assert by_row[n1 - 1] == 0.0 and by_row[n1 + n2 - 1] == 1.0  # clean, then held on the gyro by the magnet
+    assert "/orientation/kalman6/mag_disturbed" not in data  # no magnetometer, nothing to say
+
+
 def test_rrd_altitude_is_a_scalar_not_a_pose(tmp_path):
     rec = make_recording(tmp_path / "s.sfr", reads=20)
     out = tmp_path / "s.rrd"

@@ -12,7 +12,9 @@ Entities (the same layout as the live listener, studio.export.rerun_live):
   box; `world` carries the global frame's view coordinates (NED: x north, y east, z down; ENU).
   `orientation/<algorithm>/angles_deg` (roll, pitch, yaw, compass) and, for Kalman filters and the
   reference algorithms (vqf, fusion and their 6-D forms),
-  `orientation/<algorithm>/gyro_offset_dps`; with `altitude` asked for, `orientation/altitude/altitude_m`.
+  `orientation/<algorithm>/gyro_offset_dps`; for kalman9, `orientation/kalman9/mag_disturbed` (1 while a
+  magnetic disturbance holds the heading on the gyro, else 0); with `altitude` asked for,
+  `orientation/altitude/altitude_m`.
 - `mag/raw`: raw magnetometer points (evenly subsampled), one point per row at its sample's time, so the
   cloud fills up as the time cursor moves; `mag/calibrated` and `mag/fit` (Ellipsoids3D of
   {m : |invW·(m − V)| = B}) when a magnetic calibration is known.
@@ -280,7 +282,7 @@ def export_rrd(session: Session, path: str | Path, algorithms: Sequence[str], fr
 
         pose_rows: dict[str, int] = {}
         for alg in algorithms:
-            res, _ = fuse(session, alg, frame)
+            res, est = fuse(session, alg, frame)
             task.advance(1)
             ok = np.nonzero(np.isfinite(res.quat_wxyz).all(axis=1))[0]
             q = xyzw_from_wxyz(res.quat_wxyz)
@@ -291,6 +293,11 @@ def export_rrd(session: Session, path: str | Path, algorithms: Sequence[str], fr
             if res.gyro_offset_dps is not None:
                 send.send(f"orientation/{alg}/gyro_offset_dps", times,
                           lambda i, a=res.gyro_offset_dps: rr.Scalars.columns(scalars=a[i]), ok)
+            for name in getattr(est, "status_columns", ()):  # kalman9's mag_disturbed: why the heading holds
+                if name in res.columns:
+                    col = res.columns[name]
+                    send.send(f"orientation/{alg}/{name}", times, lambda i, a=col: rr.Scalars.columns(scalars=a[i]),
+                              np.nonzero(np.isfinite(col))[0])
             task.advance(1)
 
         if want_altitude and np.isfinite(session.raw["pressure_pa"]).any():
