@@ -160,6 +160,30 @@ def test_live_listener_buffers_and_round_trips(tmp_path):
     assert listener.samples_sent == 120 and listener.events_logged == 1
 
 
+def test_live_listener_writes_kalman9s_disturbance_flag_as_the_file_export_does(tmp_path):
+    from dataclasses import replace
+
+    from studio.samples import MagStatus
+
+    path = tmp_path / "live.rrd"
+    listener = RerunLiveListener(path, flush_s=0.05)
+    expected = []
+    for i in range(60):
+        s = Sample(t_s=i * 0.01, seq=i, accel_g=(0.0, 0.0, 1.0), gyro_dps=(0.0, 0.0, 0.0), mag_ut=(20.0, 0.0, -40.0),
+                   host_t_s=time.monotonic())
+        disturbed = 20 <= i < 40  # a magnet passes by
+        k9 = replace(_orientation(i), mag_status=MagStatus(disturbed, reason="magnet" if disturbed else ""))
+        k6 = replace(_orientation(i), algorithm="kalman6")  # keeps no MagStatus: no flag written for it
+        expected.append(1.0 if disturbed else 0.0)
+        listener.on_sample(s, {"kalman9": k9, "kalman6": k6})
+    listener.stop()
+    data = read_rrd(path)
+    flags = column_array(data["/orientation/kalman9/mag_disturbed"], "Scalars:scalars", 1)[:, 0]
+    np.testing.assert_array_equal(flags, expected)
+    assert list(index_array(data["/orientation/kalman9/mag_disturbed"], "sample")) == list(range(60))
+    assert "/orientation/kalman6/mag_disturbed" not in data
+
+
 def test_live_listener_on_a_running_pipeline(tmp_path):
     path = tmp_path / "live.rrd"
     listener = RerunLiveListener(path, flush_s=0.1)

@@ -76,7 +76,7 @@ class RerunLiveListener(Listener):
         self._vec: dict[str, list] = {k: [] for k in rx.VECTORS}
         self._has: dict[str, list] = {k: [] for k in rx.VECTORS}
         self._scalars: dict[str, list] = {k: [] for k in rx.SCALAR_ENTITIES}
-        self._orient: dict[str, tuple[list[int], list, list, list]] = {}
+        self._orient: dict[str, tuple[list[int], list, list, list, list]] = {}
         self._mag_rows: list[int] = []
 
     def _host(self, host_t_s: float | None) -> float:
@@ -104,12 +104,13 @@ class RerunLiveListener(Listener):
             for name, o in orientations.items():
                 if name == "altitude":
                     continue
-                rows, quats, angles, offsets = self._orient.setdefault(name, ([], [], [], []))
+                rows, quats, angles, offsets, disturbed = self._orient.setdefault(name, ([], [], [], [], []))
                 rows.append(row)
                 quats.append(o.quat_wxyz)
                 angles.append((o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg))
                 off = o.extras.get("gyro_offset_dps")
                 offsets.append(_NAN3 if off is None else tuple(off))
+                disturbed.append(math.nan if o.mag_status is None else float(o.mag_status.disturbed))
                 if not self._layout_done:
                     self._first_layout(o.frame)
             now = time.monotonic()
@@ -145,7 +146,7 @@ class RerunLiveListener(Listener):
             a = np.array(self._scalars[k], dtype=float)
             rows = np.nonzero(np.isfinite(a))[0]
             self._send.send(entity, times, lambda i, a=a: rr.Scalars.columns(scalars=a[i]), rows)
-        for name, (rows, quats, angles, offsets) in self._orient.items():
+        for name, (rows, quats, angles, offsets, disturbed) in self._orient.items():
             r = np.array(rows, dtype=np.int64)
             q = rx.xyzw_from_wxyz(np.array(quats, dtype=float))
             ang = np.array(angles, dtype=float).reshape(-1, 4)
@@ -158,6 +159,9 @@ class RerunLiveListener(Listener):
             have = np.nonzero(np.isfinite(off).all(axis=1))[0]
             self._send.send(f"orientation/{name}/gyro_offset_dps", sub,
                             lambda i, a=off: rr.Scalars.columns(scalars=a[i]), have)
+            flag = np.array(disturbed, dtype=float)  # as `studio export --to rrd` writes it (kalman9 only)
+            self._send.send(f"orientation/{name}/mag_disturbed", sub,
+                            lambda i, a=flag: rr.Scalars.columns(scalars=a[i]), np.nonzero(np.isfinite(flag))[0])
         if self._mag_rows:
             mag = np.array(self._vec["mag_ut"], dtype=float).reshape(n, 3)
             rows = np.array(self._mag_rows, dtype=np.int64)
