@@ -3,7 +3,6 @@ live and batch alike, screen bad readings, and work through `studio fuse`, every
 
 from __future__ import annotations
 
-import csv
 import math
 import subprocess
 import sys
@@ -17,8 +16,7 @@ from studio.fusion import ALGORITHMS, FRAMES, REFERENCE_ALGORITHMS, ReferencePar
 from studio.fusion.frames import device_vec, enu_quat_from_frame
 from studio.samples import Sample
 from studio.simulator.board import BoardParams, SimBoard
-from studio.sources import write_csv_samples
-from tests.test_fusion_algorithms import synth
+from tests.test_fuse_cli import read, sample_csv  # noqa: F401 - the fuse tests' input file (a fixture)
 
 G = 9.80665
 ROOT = Path(__file__).resolve().parent.parent
@@ -332,23 +330,6 @@ def test_extras_say_rest_and_magnetic_disturbance():
 
 
 # ------------------------------------------------------------------------- the CLI and the exports
-@pytest.fixture()
-def sample_csv(tmp_path):
-    d = synth(6.0, rate_hz=100.0, seed=9, rest_s=2.0)
-    samples = [Sample(t_s=float(d["t"][i]), accel_g=tuple(d["acc"][i]), gyro_dps=tuple(d["gyr"][i]),
-                      mag_ut=None if i % 2 else tuple(d["mag"][i])) for i in range(len(d["t"]))]
-    samples[50] = Sample(t_s=samples[50].t_s, accel_g=(math.nan, 0.0, 1.0), gyro_dps=samples[50].gyro_dps)
-    path = tmp_path / "in.csv"
-    with open(path, "w", newline="") as f:
-        write_csv_samples(samples, f)
-    return path, samples
-
-
-def read(path):
-    with open(path, newline="") as f:
-        return list(csv.reader(f))
-
-
 @pytest.mark.parametrize("alg", REFERENCE_ALGORITHMS)
 def test_studio_fuse_writes_the_csv(sample_csv, tmp_path, alg):
     path, samples = sample_csv
