@@ -111,8 +111,8 @@ class PipelineParams:
     """How often, and on how many readings, the magnetic calibration in use is checked against the data."""
     read_max_bytes: int = 16384
     """Most bytes taken from the link per read (default 16384: ~2.5 s of a 100 Hz board in the native
-    dialect). What a read brings is decoded and fused before the next read, and a recording started in
-    between begins at the next one: smaller keeps that prompt on a loaded machine, larger costs fewer calls."""
+    dialect). Reads come every `command_interval_s` even while earlier ones are still being fused, so this
+    bounds one read's cost, not how late a recording starts; larger costs fewer calls."""
     command_interval_s: float = 0.05
     """While a long read is worked through, commands are taken and the link is read again this often, s
     (default 0.05): a machine that cannot keep up must not also ignore Stop or Record, or record late."""
