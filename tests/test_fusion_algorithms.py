@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from studio.fusion import ALGORITHMS, FRAMES, canonical_algorithm, make_estimator
+from studio.fusion import ALGORITHMS, FRAMES, ReferenceParams, canonical_algorithm, make_estimator
 from studio.fusion.altitude import pressure_altitude_m
 from studio.fusion.frames import enu_quat_from_frame
 from studio.samples import Sample
@@ -141,9 +141,14 @@ def test_linear_acceleration_does_not_tilt_the_kalman_filter():
     res = make_estimator("kalman9", "Android").update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
     err = angle_err_deg(res.quat_wxyz, d["q"])
     tilt = make_estimator("tilt", "Android", ).update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
-    # 0.6 g for 1.5 s (a hard shove); the BROAD-tuned filter leans by about 3° at most
+    # 0.6 g for 1.5 s (a hard shove): the filter leans by under 4°, less than VQF on the same samples (6°)
     assert np.nanmax(err[m]) < 4.0
-    assert np.sqrt(np.nanmean(err[m] ** 2)) < 2.5
+    assert np.sqrt(np.nanmean(err[m] ** 2)) < 3.0
+    vqf = make_estimator("vqf", "Android", params=ReferenceParams(sample_rate_hz=100.0))
+    err_vqf = angle_err_deg(vqf.update_batch(d["t"], d["acc"], d["gyr"], d["mag"]).quat_wxyz, d["q"])
+    assert np.nanmax(err[m]) < np.nanmax(err_vqf[m])
+    after = (d["t"] > 21.5) & (d["t"] < 30)  # and it comes back upright no slower than VQF
+    assert np.nanmax(err[after]) < np.nanmax(err_vqf[after])
     # the plain accelerometer tilt swings by tens of degrees (atan 0.6 = 31°, low-passed)
     up_t = global_to_device(tilt.quat_wxyz)[:, :, 2]
     inc = np.degrees(np.arccos(np.clip(np.sum(up_t * d["m"][:, :, 2], axis=1), -1, 1)))
@@ -184,6 +189,26 @@ def test_a_new_steady_field_becomes_the_reference():
     assert last.extras["mag_rejected"] is False
     assert last.extras["field_ut"] == pytest.approx(1.3 * math.hypot(20, 40), rel=0.05)
     assert np.nanmax(angle_err_deg(q, d["q"])[d["t"] > 60]) < 3.0
+
+
+def test_a_field_steady_only_at_rest_is_not_adopted():
+    # the board lies still from 20 s on, next to a magnet that adds a constant field (body-fixed, still):
+    # |B| and dip stay steady, but only while nothing turns, so it is not a new place's field (VQF's rule)
+    d = synth(70.0, seed=4, omega=lambda t: np.column_stack([40 * np.sin(0.5 * t), 30 * np.sin(0.31 * t + 1),
+                                                             60 * np.sin(0.17 * t + 2)]) * (t < 20)[:, None])
+    still = d["t"] > 20
+    d["mag"][still] += [25.0, -15.0, 10.0]
+    est, q, last = run_live("kalman9", d)
+    # 50 s still in the new field, far beyond mag_new_field_s (20 s): still coasting on the learned field
+    assert last.extras["mag_rejected"] is True
+    assert last.extras["field_ut"] == pytest.approx(math.hypot(20, 40), rel=0.05)
+    assert np.nanmax(angle_err_deg(q, d["q"])[still]) < 3.0
+    # the same numbers while turning: the new field is adopted once it has been steady for 20 s of rotation
+    d2 = synth(70.0, seed=4)
+    d2["mag"][d2["t"] > 20] *= 1.3
+    _, _, last2 = run_live("kalman9", d2)
+    assert last2.extras["mag_rejected"] is False
+    assert last2.extras["field_ut"] == pytest.approx(1.3 * math.hypot(20, 40), rel=0.05)
 
 
 def test_non_finite_inputs_are_skipped_and_counted():

@@ -21,15 +21,18 @@ Measurements (each used only when accepted):
     The magnetometer corrects heading only, so a magnetic disturbance never tilts the estimate;
   * gyro offset at rest (3 rows, H = [0 I]): the mean gyro reading when the board is still.
 
-Disturbances (beyond V7, whose only defence is noise inflation, which is kept):
-  * linear acceleration: the accelerometer variance grows with (|a| − 1 g)² (V7); a reading with
-    ||a| − 1 g| above `accel_reject_g` or a tilt innovation above `accel_gate_deg` is rejected and the
-    filter coasts on the gyro; after `accel_recovery_s` of continuous rejection it accepts again;
+Disturbances (beyond V7, whose only defence is noise inflation):
+  * linear acceleration: the specific force is low-passed in the global frame, where linear
+    acceleration averages out (V7's variance inflation with (|a| − 1 g)² is kept as an option); a
+    low-passed vector with ||a| − 1 g| above `accel_reject_g` or a tilt innovation above
+    `accel_gate_deg` is rejected and the filter coasts on the gyro; after `accel_recovery_s` of
+    continuous rejection it accepts again;
   * magnetic disturbance: the field's magnitude and dip in the global frame are compared to a
     tracked reference (this is the inclination tracking); outside `mag_norm_tol` / `mag_dip_tol_deg`
     the heading update is skipped (coast on the gyro). A new field that stays steady for
-    `mag_new_field_s` becomes the reference (recovery); after `mag_max_coast_s` the heading is
-    corrected again with inflated noise even if the field never settled.
+    `mag_new_field_s` of rotation (above `mag_new_field_min_dps`) becomes the reference (recovery);
+    after `mag_max_coast_s` the heading is corrected again with inflated noise even if the field
+    never settled.
 """
 
 from __future__ import annotations
@@ -62,24 +65,34 @@ class KalmanParams:
       sample is its own fusion period.
     gyro_noise_dps_rthz: orientation process noise σ_θ (°/s/√Hz, gyro noise plus model error), 0.12.
       Raising it trusts the accelerometer and magnetometer more (faster, noisier).
-    gyro_offset_rw_dps_rts: gyro offset random walk σ_b (°/s/√s), 0.002. Raising it tracks a drifting
+    gyro_offset_rw_dps_rts: gyro offset random walk σ_b (°/s/√s), 0.001. Raising it tracks a drifting
       offset faster but lets motion leak into the offset.
     accel_lpf_s: time constant of the low-pass applied to the specific force rotated into the global
-      frame (VQF's idea: linear acceleration averages out there, gravity does not), default 3 s; 0 uses
+      frame (VQF's idea: linear acceleration averages out there, gravity does not), default 2 s; 0 uses
       each period's reading directly. Raising it rejects long accelerations better but lets gyro
       drift build up for longer before the tilt sees it.
     accel_noise_g: accelerometer (tilt) noise floor in g (≈ rad), 0.015. Raising it slows the tilt
       correction (less sensitive to linear acceleration, more gyro drift).
-    accel_inflation: V7's linear-acceleration inflation, variance += k·(|a| − 1 g)², default 3.
+    accel_inflation: V7's linear-acceleration inflation, variance += k·(|a| − 1 g)² of the low-passed
+      vector, default 0.5 (V7: 3, on the unfiltered reading). The low-pass already averages most linear
+      acceleration out, and de-weighting what is left slows the tilt after every motion (BROAD
+      inclination RMSE 0.83° at 0, 0.92° at 0.5, 0.96° at 3); but only the inflation sees a long push
+      in one direction: 0.6 g for 1.5 s leans the estimate 8.8° at 0, 3.8° at 0.5 and 6.1° for VQF
+      (tests/test_fusion_algorithms.py). 0.5 is the smallest value that leans less than VQF there.
     accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
     accel_gate_deg: reject when the tilt innovation exceeds this, default 10°.
     accel_recovery_s: continuous rejection after which the accelerometer is used again, default 2 s.
     mag_noise_deg: heading noise floor (°), 12. Raising it slows the heading correction.
     mag_inflation: V7-style inflation, variance (rad²) += k·((|B| − B_ref)/B_ref)², default 20.
-    mag_norm_tol: relative deviation of |B| from the reference beyond which the field is disturbed, 0.1.
+    mag_norm_tol: relative deviation of |B| from the reference beyond which the field is disturbed,
+      0.05 (VQF: 0.1). A calibration residual shows first as a |B| that varies with the attitude, so
+      the tighter gate also keeps the heading off the worst-calibrated attitudes.
     mag_dip_tol_deg: deviation of the dip angle beyond which the field is disturbed, default 8°.
     mag_ref_tau_s: time constant of the reference (field, inclination) tracking, default 20 s.
     mag_new_field_s: steady time after which a new field becomes the reference, default 20 s.
+    mag_new_field_min_dps: that time counts only while the board turns at least this fast (0.5 s
+      low-passed gyro rate), default 20 °/s (VQF's magNewMinGyr): a field that keeps its |B| and dip
+      through rotation is homogeneous, one seen only at rest may be a magnet beside the board.
     mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
     mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
     rest_gyro_dps, rest_accel_g: motion thresholds of the rest detector (deviation of each fusion
@@ -92,19 +105,20 @@ class KalmanParams:
 
     fusion_hz: float = 40.0
     gyro_noise_dps_rthz: float = 0.12
-    gyro_offset_rw_dps_rts: float = 0.002
-    accel_lpf_s: float = 3.0
+    gyro_offset_rw_dps_rts: float = 0.001
+    accel_lpf_s: float = 2.0
     accel_noise_g: float = 0.015
-    accel_inflation: float = 3.0
+    accel_inflation: float = 0.5
     accel_reject_g: float = 0.15
     accel_gate_deg: float = 10.0
     accel_recovery_s: float = 2.0
     mag_noise_deg: float = 12.0
     mag_inflation: float = 20.0
-    mag_norm_tol: float = 0.1
+    mag_norm_tol: float = 0.05
     mag_dip_tol_deg: float = 8.0
     mag_ref_tau_s: float = 20.0
     mag_new_field_s: float = 20.0
+    mag_new_field_min_dps: float = 20.0
     mag_max_coast_s: float = 60.0
     mag_coast_inflation: float = 3.0
     rest_gyro_dps: float = 2.0
@@ -338,7 +352,11 @@ class KalmanCore:
             self.mag_disturbed_s += T
             c = self._cand
             if c is not None and abs(norm - c[0]) < p.mag_norm_tol * c[0] and abs(dip - c[1]) < p.mag_dip_tol_deg * _RAD:
-                self._cand_s += T
+                # only a field that stays the same while the board turns is a new homogeneous field; one
+                # that stays the same while the board is still may be a magnet resting beside it (VQF)
+                lg = self._lp_gyr
+                if lg is not None and dot3(lg, lg) >= p.mag_new_field_min_dps ** 2:
+                    self._cand_s += T
                 a = min(1.0, T / 2.0)
                 self._cand = (c[0] + a * (norm - c[0]), c[1] + a * (dip - c[1]))
             else:
