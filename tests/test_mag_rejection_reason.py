@@ -29,7 +29,7 @@ def test_a_field_twenty_times_too_strong_is_rejected_with_its_figures():
     assert o.extras["mag_rejected"]
     reason = o.extras["mag_rejected_reason"]
     assert "|B| is 960.0 µT" in reason and "48.0 µT" in reason, reason
-    assert "dip" not in reason, "the dip did not change, so it is not named"
+    assert "the field dips" not in reason, "the dip did not change, so it is not named"
 
 
 def test_a_tilted_field_names_the_dip():
@@ -40,3 +40,26 @@ def test_a_tilted_field_names_the_dip():
     assert o.extras["mag_rejected"]
     reason = o.extras["mag_rejected_reason"]
     assert "the field dips 20.0° where the field learned dips 65.0°" in reason and "|B|" not in reason, reason
+
+
+def test_the_reason_says_how_a_new_field_is_taken_and_counts_the_turning():
+    est = make_estimator("kalman9", "NED")
+    _run(est, EARTH, 5.0)
+    strong = tuple(1.3 * v for v in EARTH)
+    still = _run(est, strong, 3.0, t0=5.0)  # the board lies still in a 30 % stronger field
+    assert "turn it" in still.extras["mag_rejected_reason"]
+    assert "20 s of turning faster than 20 °/s" in still.extras["mag_rejected_reason"]
+    assert "0 s so far" in still.extras["mag_rejected_reason"], "lying still does not count"
+    # turning about the vertical at 45 °/s in that field (readings consistent with the rotation): time counts
+    rate_hz, w_dps, t0, out = 100.0, 45.0, 8.0, None
+    for i in range(int(5.0 * rate_hz)):
+        yaw = math.radians(w_dps * i / rate_hz)
+        # NED board turned clockwise (seen from above) by yaw: the field in board axes turns the other way
+        bx = strong[0] * math.cos(yaw)
+        by = -strong[0] * math.sin(yaw)
+        o = est.update(Sample(t_s=t0 + i / rate_hz, accel_g=(0.0, 0.0, 1.0), gyro_dps=(0.0, 0.0, w_dps),
+                              mag_ut=(bx, by, strong[2])))
+        out = o or out
+    assert out.extras["mag_rejected"]
+    assert "4 s so far" in out.extras["mag_rejected_reason"] or "5 s so far" in out.extras["mag_rejected_reason"], \
+        out.extras["mag_rejected_reason"]

@@ -402,8 +402,12 @@ class KalmanCore:
             parts.append(f"the field dips {-dip * _DEG:.1f}° where the field learned dips {-self.dip_rad * _DEG:.1f}° "
                          f"(more than {p.mag_dip_tol_deg:g}° off)")
         text = " and ".join(parts) or "the field changed"
+        # what brings the heading back: the old field returning, or this one holding while the board turns
+        turned = "" if self._cand is None else f", {self._cand_s:.0f} s so far"
         return (f"magnetometer ignored for the heading: {text}; a magnetic disturbance, or a calibration that "
-                "does not fit this board")
+                f"does not fit this board. If the board has moved to a new place, turn it: a field that keeps "
+                f"its strength and dip for {p.mag_new_field_s:g} s of turning faster than "
+                f"{p.mag_new_field_min_dps:g} °/s becomes the new reference{turned}")
 
     def _rest(self, blk: Block, acc, T) -> None:
         p = self.p
