@@ -17,12 +17,12 @@ Protocol (each step is one function below):
   * grids (`GRIDS`): the parameters the KalmanParams docstring names as the main trade-offs, each
     at the shipped value and one or two others: accel_noise_g (tilt correction speed), mag_noise_deg
     (heading correction speed, 9-D only), accel_lpf_s (global-frame low-pass: linear acceleration
-    rejection against drift), accel_inflation (de-weighting of a low-passed vector off 1 g),
-    mag_norm_tol (the |B| disturbance gate, 9-D only) and, for kalman6, gyro_offset_rw_dps_rts, the
-    only other lever on its unobserved heading drift. accel_inflation starts at 0.5, not 0: at 0 a long
-    push tilts the filter more than VQF (tests/test_fusion_algorithms.py), which BROAD does not
-    measure. σ_θ (gyro_noise_dps_rthz) is left out: the gains depend on σ_θ against the noise floors,
-    which the grid already scales.
+    rejection against drift), mag_norm_tol (the |B| disturbance gate, 9-D only) and
+    gyro_offset_rw_dps_rts (how fast the offset may drift; for kalman6 the only other lever on its
+    unobserved heading drift). accel_inflation stays at V7's 3: BROAD barely tells it from 0.5 (0.005°),
+    and only it keeps a long push from tilting the filter, which BROAD does not measure
+    (tests/test_fusion_algorithms.py). σ_θ (gyro_noise_dps_rthz) is left out: the gains depend on σ_θ
+    against the noise floors, which the grid already scales.
 
 Caveat: the parameters off the grid keep their shipped values, which were tuned on all 15 trials, and
 the grid is centred on the shipped values; so the held-out figure is still optimistic. An independent
@@ -56,10 +56,10 @@ from benchmarks.broad import REFERENCES, SIX_D, errors, load_trial, run_referenc
 from studio.fusion import KalmanParams  # noqa: E402
 
 GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
-    "kalman9": {"accel_noise_g": (0.0075, 0.015), "mag_noise_deg": (6.0, 12.0, 24.0), "accel_lpf_s": (2.0, 3.0),
-                "accel_inflation": (0.5, 3.0), "mag_norm_tol": (0.05, 0.1)},
-    "kalman6": {"accel_noise_g": (0.0075, 0.015, 0.03), "accel_lpf_s": (2.0, 3.0),
-                "accel_inflation": (0.5, 3.0), "gyro_offset_rw_dps_rts": (0.001, 0.002)},
+    "kalman9": {"accel_noise_g": (0.0075, 0.015), "mag_noise_deg": (6.0, 12.0), "accel_lpf_s": (1.5, 2.0, 3.0),
+                "mag_norm_tol": (0.05, 0.1), "gyro_offset_rw_dps_rts": (0.001, 0.002)},
+    "kalman6": {"accel_noise_g": (0.0075, 0.015, 0.03), "accel_lpf_s": (1.5, 2.0, 3.0),
+                "gyro_offset_rw_dps_rts": (0.001, 0.002)},
 }
 """Grid axes per filter (values of KalmanParams fields); the shipped defaults are one of the points."""
 CATEGORIES = ("slow rotation", "fast rotation", "slow translation", "fast translation", "with breaks",

@@ -10,6 +10,7 @@ import pytest
 import scipy.io
 
 from benchmarks import broad, broad_cv
+from studio.fusion import KalmanParams
 
 SHARED_BROAD = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"
 COARSE = ["all_trials", "undisturbed", "disturbed"]
@@ -66,10 +67,12 @@ def test_categories_follow_the_groups():
 
 
 def test_the_grid_holds_the_shipped_defaults_once():
-    grid = broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.015), "mag_noise_deg": (6.0, 12.0)})
-    assert grid[1] == {"accel_noise_g": 0.0075, "mag_noise_deg": 12.0}  # first axis slowest
+    d = KalmanParams()
+    grid = broad_cv.expand_grid({"accel_noise_g": (d.accel_noise_g / 2, d.accel_noise_g),
+                                 "mag_noise_deg": (d.mag_noise_deg / 2, d.mag_noise_deg)})
+    assert grid[1] == {"accel_noise_g": d.accel_noise_g / 2, "mag_noise_deg": d.mag_noise_deg}  # first axis slowest
     assert broad_cv.with_defaults(grid) == (grid, 3)
-    off = broad_cv.expand_grid({"accel_noise_g": (0.03,)})
+    off = broad_cv.expand_grid({"accel_noise_g": (4 * d.accel_noise_g,)})
     assert broad_cv.with_defaults(off) == (off + [{}], 1)  # appended, as the empty override
 
 
@@ -159,7 +162,7 @@ def test_the_command_runs_the_protocol_end_to_end(tmp_path, capsys, monkeypatch)
     seen = []
     real_tune = broad_cv.tune
     monkeypatch.setattr(broad_cv, "tune", lambda train: seen.append(sorted(train)) or real_tune(train))
-    grid = "accel_noise_g=0.015,1000"  # 1000 g: the accelerometer is all but ignored, the tilt drifts
+    grid = f"accel_noise_g={KalmanParams().accel_noise_g:g},1000"  # 1000 g: the accelerometer is all but ignored
     assert broad.main(["--data", str(tmp_path), "--cv", "--json", "--no-reference", "--workers", "1",
                        "--quiet", "--grid9", grid, "--grid6", grid]) == 0
     rep = json.loads(capsys.readouterr().out)
@@ -169,7 +172,8 @@ def test_the_command_runs_the_protocol_end_to_end(tmp_path, capsys, monkeypatch)
     for alg in ("kalman9", "kalman6"):
         cv = rep["cv"][alg]
         per = {n: np.array(v) for n, v in cv["per_trial"].items()}
-        assert all(per[n][0, 0] < min(3.0, per[n][1, 0]) for n in per)  # the known best: the shipped 0.015
+        # the known best: the shipped noise floor (under 4°: 12 s trials are mostly the start-up convergence)
+        assert all(per[n][0, 0] < min(4.0, per[n][1, 0]) for n in per)
         assert cv["default"] == 0 and cv["best_all"] == 0 and [f["pick"] for f in cv["folds"]] == [0, 0]
         held = rep["rows"][f"**{alg}, CV held-out**"]
         assert held["mean"] == pytest.approx(np.mean([per[n][0, 0] for n in per]))

@@ -387,3 +387,27 @@ def test_absurd_but_finite_readings_neither_raise_nor_poison_the_state():
     for i in range(320, 400):
         o = est.update(Sample(t_s=i / 100, accel_g=(0.0, 0.0, 1.0), gyro_dps=(0.0, 0.0, 0.0), mag_ut=(20.0, 0.0, 40.0)))
     assert o is not None and all(math.isfinite(c) for c in o.quat_wxyz)
+
+
+def test_the_accelerometer_low_pass_is_scipys_butterworth():
+    # the oracle: scipy.signal's second-order Butterworth at VQF's cut-off √2/(2π·τ), started in steady state
+    from scipy.signal import butter, lfilter, lfilter_zi
+
+    from studio.fusion.kalman import KalmanCore
+
+    tau_s, T = 2.0, 0.025
+    core = KalmanCore(True, KalmanParams(accel_lpf_s=tau_s))
+    rng = np.random.default_rng(3)
+    x = np.array([0.05, -0.02, 1.0]) + rng.normal(0, 0.3, (400, 3))
+    x[150:] += [0.4, 0.0, 0.0]  # a step in the middle
+    ours = np.array([core._low_pass(tuple(v), T) for v in x])
+    b, a = butter(2, math.sqrt(2.0) / (2.0 * math.pi * tau_s), fs=1.0 / T)
+    ref = np.column_stack([lfilter(b, a, x[:, i], zi=lfilter_zi(b, a) * x[0, i])[0] for i in range(3)])
+    assert np.abs(ours - ref).max() < 1e-12
+    # a second-order roll-off: 3 Hz shaking of 1 g comes through at about (f_c / 3 Hz)² of its size
+    t = np.arange(4000) * T
+    core2 = KalmanCore(True, KalmanParams(accel_lpf_s=tau_s))
+    shake = np.column_stack([np.sin(2 * math.pi * 3.0 * t), np.zeros_like(t), np.ones_like(t)])
+    out = np.array([core2._low_pass(tuple(v), T) for v in shake])
+    fc = math.sqrt(2.0) / (2.0 * math.pi * tau_s)
+    assert np.abs(out[2000:, 0]).max() < 1.2 * (fc / 3.0) ** 2

@@ -23,7 +23,7 @@ Measurements (each used only when accepted):
 
 Disturbances (beyond V7, whose only defence is noise inflation):
   * linear acceleration: the specific force is low-passed in the global frame, where linear
-    acceleration averages out (V7's variance inflation with (|a| − 1 g)² is kept as an option); a
+    acceleration averages out (VQF), and V7's variance inflation with (|a| − 1 g)² is kept; a
     low-passed vector with ||a| − 1 g| above `accel_reject_g` or a tilt innovation above
     `accel_gate_deg` is rejected and the filter coasts on the gyro; after `accel_recovery_s` of
     continuous rejection it accepts again;
@@ -67,18 +67,17 @@ class KalmanParams:
       Raising it trusts the accelerometer and magnetometer more (faster, noisier).
     gyro_offset_rw_dps_rts: gyro offset random walk σ_b (°/s/√s), 0.001. Raising it tracks a drifting
       offset faster but lets motion leak into the offset.
-    accel_lpf_s: time constant of the low-pass applied to the specific force rotated into the global
-      frame (VQF's idea: linear acceleration averages out there, gravity does not), default 2 s; 0 uses
-      each period's reading directly. Raising it rejects long accelerations better but lets gyro
-      drift build up for longer before the tilt sees it.
-    accel_noise_g: accelerometer (tilt) noise floor in g (≈ rad), 0.015. Raising it slows the tilt
+    accel_lpf_s: time constant τ of the low-pass applied to the specific force rotated into the global
+      frame (VQF's idea and VQF's filter: linear acceleration averages out there, gravity does not;
+      second-order Butterworth, cut-off √2/(2π·τ)), default 1.5 s; 0 uses each period's reading
+      directly. Raising it rejects long accelerations better but lets gyro drift build up for longer
+      before the tilt sees it.
+    accel_noise_g: accelerometer (tilt) noise floor in g (≈ rad), 0.0075. Raising it slows the tilt
       correction (less sensitive to linear acceleration, more gyro drift).
     accel_inflation: V7's linear-acceleration inflation, variance += k·(|a| − 1 g)² of the low-passed
-      vector, default 0.5 (V7: 3, on the unfiltered reading). The low-pass already averages most linear
-      acceleration out, and de-weighting what is left slows the tilt after every motion (BROAD
-      inclination RMSE 0.83° at 0, 0.92° at 0.5, 0.96° at 3); but only the inflation sees a long push
-      in one direction: 0.6 g for 1.5 s leans the estimate 8.8° at 0, 3.8° at 0.5 and 6.1° for VQF
-      (tests/test_fusion_algorithms.py). 0.5 is the smallest value that leans less than VQF there.
+      vector, default 3 (V7's). The low-pass averages shaking out; only the inflation sees a long push
+      in one direction: 0.6 g for 1.5 s leans the estimate 3.3° with it, 9.9° without it, and 6.1° for
+      VQF on the same samples (tests/test_fusion_algorithms.py). On BROAD it costs 0.01° total RMSE.
     accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
     accel_gate_deg: reject when the tilt innovation exceeds this, default 10°.
     accel_recovery_s: continuous rejection after which the accelerometer is used again, default 2 s.
@@ -106,9 +105,9 @@ class KalmanParams:
     fusion_hz: float = 40.0
     gyro_noise_dps_rthz: float = 0.12
     gyro_offset_rw_dps_rts: float = 0.001
-    accel_lpf_s: float = 2.0
-    accel_noise_g: float = 0.015
-    accel_inflation: float = 0.5
+    accel_lpf_s: float = 1.5
+    accel_noise_g: float = 0.0075
+    accel_inflation: float = 3.0
     accel_reject_g: float = 0.15
     accel_gate_deg: float = 10.0
     accel_recovery_s: float = 2.0
@@ -186,7 +185,9 @@ class KalmanCore:
         self._rest_s = 0.0
         self._lp_gyr: tuple[float, float, float] | None = None
         self._lp_acc: tuple[float, float, float] | None = None
-        self._acc_glob: tuple[float, float, float] | None = None
+        self._acc_glob: tuple[float, float, float] | None = None  # the low-pass output, None before its first input
+        self._lp_z1 = self._lp_z2 = (0.0, 0.0, 0.0)
+        self._lp_coeffs: tuple[float, ...] | None = None
         self.tilt_err_rad = 0.0
         self.heading_err_rad = 0.0
         self.updates = 0
@@ -303,13 +304,7 @@ class KalmanCore:
         p = self.p
         ag = mat_vec(m, acc)
         if p.accel_lpf_s > 0.0:
-            lp = self._acc_glob
-            if lp is None:
-                lp = ag
-            else:
-                a = min(1.0, T / p.accel_lpf_s)
-                lp = (lp[0] + a * (ag[0] - lp[0]), lp[1] + a * (ag[1] - lp[1]), lp[2] + a * (ag[2] - lp[2]))
-            self._acc_glob = ag = lp
+            ag = self._low_pass(ag, T)
         n = math.sqrt(dot3(ag, ag))
         if n < 1e-6:
             return None
@@ -330,6 +325,31 @@ class KalmanCore:
         k = ang / s if s > 1e-12 else 1.0
         v = p.accel_noise_g ** 2 + p.accel_inflation * dev * dev
         return ((0, 1), (u[1] * k, -u[0] * k), (v, v))
+
+    def _low_pass(self, x, T):
+        """One step of VQF's low-pass of the global-frame specific force: second-order Butterworth, cut-off
+        √2/(2π·accel_lpf_s), direct form II transposed; it starts in the steady state of its first input.
+
+        Second order, not first: a first-order low-pass lets shaking through at 1/(2π·f·τ), a second-order
+        one at its square, and shaking that gets through is a tilt error (BROAD's fast translation:
+        inclination RMSE 1.27° with a first-order 2 s low-pass, 0.59° with this one).
+        """
+        c = self._lp_coeffs
+        if c is None or c[0] != T:
+            C = math.tan(math.pi * T * math.sqrt(2.0) / (2.0 * math.pi * self.p.accel_lpf_s))
+            D = C * C + math.sqrt(2.0) * C + 1.0
+            b0 = C * C / D
+            c = self._lp_coeffs = (T, b0, 2.0 * b0, 2.0 * (C * C - 1.0) / D, (1.0 - math.sqrt(2.0) * C + C * C) / D)
+        _, b0, b1, a1, a2 = c  # b2 = b0
+        if self._acc_glob is None:
+            self._lp_z1 = (x[0] * (1.0 - b0), x[1] * (1.0 - b0), x[2] * (1.0 - b0))
+            self._lp_z2 = (x[0] * (b0 - a2), x[1] * (b0 - a2), x[2] * (b0 - a2))
+        z1, z2 = self._lp_z1, self._lp_z2
+        y = (b0 * x[0] + z1[0], b0 * x[1] + z1[1], b0 * x[2] + z1[2])
+        self._lp_z1 = (b1 * x[0] - a1 * y[0] + z2[0], b1 * x[1] - a1 * y[1] + z2[1], b1 * x[2] - a1 * y[2] + z2[2])
+        self._lp_z2 = (b0 * x[0] - a2 * y[0], b0 * x[1] - a2 * y[1], b0 * x[2] - a2 * y[2])
+        self._acc_glob = y
+        return y
 
     def _mag_rows(self, mag, m, T):
         p = self.p
@@ -438,7 +458,10 @@ class KalmanCore:
         self.q = quat_normalise(quat_mul(dq, self.q))
         if self._acc_glob is not None:
             # the low-passed global vector was expressed with the old estimate: move it with the correction
-            self._acc_glob = mat_vec(quat_to_matrix(dq), self._acc_glob)
+            # the filter's state vectors too: they are sums of past inputs and outputs, all in that frame
+            r = quat_to_matrix(dq)
+            self._acc_glob = mat_vec(r, self._acc_glob)
+            self._lp_z1, self._lp_z2 = mat_vec(r, self._lp_z1), mat_vec(r, self._lp_z2)
         lim = self.p.gyro_offset_max_dps * _RAD
         b = self.b
         self.b = (max(-lim, min(lim, b[0] + e[3])), max(-lim, min(lim, b[1] + e[4])),
