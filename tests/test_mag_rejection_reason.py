@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import re
+
+import pytest
 
 from studio.fusion import make_estimator
 from studio.samples import Sample
@@ -63,3 +66,23 @@ def test_the_reason_says_how_a_new_field_is_taken_and_counts_the_turning():
     assert out.extras["mag_rejected"]
     assert "4 s so far" in out.extras["mag_rejected_reason"] or "5 s so far" in out.extras["mag_rejected_reason"], \
         out.extras["mag_rejected_reason"]
+
+
+def test_a_rejection_during_a_fast_turn_says_the_board_turns_fast():
+    est = make_estimator("kalman9", "NED")
+    _run(est, EARTH, 5.0)
+    rate_hz, w_dps, out = 100.0, 300.0, None
+    strong = tuple(1.2 * v for v in EARTH)  # 20 % too strong while the board spins about the vertical
+    for i in range(int(2.0 * rate_hz)):
+        yaw = math.radians(w_dps * i / rate_hz)
+        o = est.update(Sample(t_s=5.0 + i / rate_hz, accel_g=(0.0, 0.0, 1.0), gyro_dps=(0.0, 0.0, w_dps),
+                              mag_ut=(strong[0] * math.cos(yaw), -strong[0] * math.sin(yaw), strong[2])))
+        out = o or out
+    assert out.extras["fast_rotation"] is True
+    assert out.extras["turn_rate_dps"] == pytest.approx(300.0, rel=0.05)  # a 0.5 s low-pass after 2 s: 98 %
+    assert out.extras["mag_rejected"]
+    said = re.search(r"while the board turns fast \((\d+) °/s\)", out.extras["mag_rejected_reason"])
+    assert said and abs(int(said.group(1)) - 300) <= 15, out.extras["mag_rejected_reason"]
+    # still again: the reason no longer speaks of turning
+    still = _run(est, strong, 3.0, t0=7.0)
+    assert still.extras["fast_rotation"] is False and "turns fast" not in still.extras["mag_rejected_reason"]

@@ -106,3 +106,21 @@ def test_the_page_says_why_the_heading_holds_still():
     snap = replace(Pipeline().snapshot(), algorithm="kalman9", orientations={"kalman9": o})
     _, extras = angles_html(snap)
     assert "heading held on the gyro since t = 5.0 s" in extras and "144.0 µT" in extras
+
+
+def test_the_page_says_the_board_turns_fast():
+    from dataclasses import replace
+
+    from studio.pipeline import Pipeline
+    from web.panel import angles_html
+
+    est = make_estimator("kalman9", "NED")
+    o = None
+    for i in range(300):  # 3 s flat, then 1 s spinning at 400 °/s about the vertical
+        w = 400.0 if i >= 200 else 0.0
+        yaw = math.radians(400.0 * max(0, i - 200) / 100.0)
+        o = est.update(Sample(t_s=i / 100.0, accel_g=(0.0, 0.0, 1.0), gyro_dps=(0.0, 0.0, w),
+                              mag_ut=(20.0 * math.cos(yaw), -20.0 * math.sin(yaw), 40.0))) or o
+    snap = replace(Pipeline().snapshot(), algorithm="kalman9", orientations={"kalman9": o})
+    _, extras = angles_html(snap)
+    assert "turning fast (" in extras and o.extras["turn_rate_dps"] > 300  # 0.5 s low-pass, 1 s in: 86 %

@@ -390,6 +390,8 @@ def angles_html(snap: StudioSnapshot) -> tuple[str, str]:
         extras.append(f"<span style='color:#c92a2a'>{_esc(o.extras.get('mag_rejected_reason') or 'magnetometer ignored')}</span>")
     if o.extras.get("at_rest"):
         extras.append("at rest")
+    if o.extras.get("fast_rotation"):
+        extras.append(f"turning fast ({o.extras.get('turn_rate_dps', 0.0):.0f} °/s)")
     go = o.extras.get("android_get_orientation_deg")
     if go:
         extras.append("getOrientation: " + ", ".join(f"{_esc(k)} {v:.1f}°" for k, v in go.items()))

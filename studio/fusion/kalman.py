@@ -94,6 +94,10 @@ class KalmanParams:
       through rotation is homogeneous, one seen only at rest may be a magnet beside the board.
     mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
     mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
+    fast_rotation_dps: turn rate (0.5 s low-passed, offset removed) from which the state reports fast
+      rotation (`fast_rotation`, and in the magnetometer's rejection reason), default 180 °/s. On
+      BROAD's fast turns (300–600 °/s) |B| reads about 5 % above the field learned at rest, so the heading
+      coasts through much of them; the reason then says the board is turning fast, which is why.
     rest_gyro_dps, rest_accel_g: motion thresholds of the rest detector (deviation of each fusion
       period's mean from its 0.5 s low-pass), defaults 2 °/s and 0.04 g.
     rest_time_s: stillness needed before the gyro offset is measured directly, default 1.5 s.
@@ -120,6 +124,7 @@ class KalmanParams:
     mag_new_field_min_dps: float = 20.0
     mag_max_coast_s: float = 60.0
     mag_coast_inflation: float = 3.0
+    fast_rotation_dps: float = 180.0
     rest_gyro_dps: float = 2.0
     rest_accel_g: float = 0.04
     rest_time_s: float = 1.5
@@ -409,6 +414,16 @@ class KalmanCore:
             v *= p.mag_coast_inflation ** 2
         return ((2,), (z,), (v,))
 
+    def turn_rate_dps(self) -> float:
+        """The board's turn rate (°/s): the 0.5 s low-passed gyro rate of the rest detector, offset removed."""
+        lg = self._lp_gyr
+        if lg is None:
+            return 0.0
+        b = self.b
+        # products, not ** 2: an absurd but finite reading then gives inf instead of raising
+        w = (lg[0] - b[0] * _DEG, lg[1] - b[1] * _DEG, lg[2] - b[2] * _DEG)
+        return math.sqrt(dot3(w, w))
+
     def _mag_rejected_reason(self) -> str:
         """Why the magnetometer is not used for the heading now, in plain words (|B| and dip against the learned field)."""
         norm, dip = getattr(self, "_rejected_at", (float("nan"), float("nan")))
@@ -422,6 +437,9 @@ class KalmanCore:
             parts.append(f"the field dips {-dip * _DEG:.1f}° where the field learned dips {-self.dip_rad * _DEG:.1f}° "
                          f"(more than {p.mag_dip_tol_deg:g}° off)")
         text = " and ".join(parts) or "the field changed"
+        rate = self.turn_rate_dps()
+        if rate >= p.fast_rotation_dps:
+            text += f", while the board turns fast ({rate:.0f} °/s)"
         # what brings the heading back: the old field returning, or this one holding while the board turns
         turned = "" if self._cand is None else f", {self._cand_s:.0f} s so far"
         return (f"magnetometer ignored for the heading: {text}; a magnetic disturbance, or a calibration that "
@@ -483,10 +501,13 @@ class KalmanCore:
         has this period's already, saves wording the reason a second time."""
         P = self.kf.P
         err = getattr(self, "last_error", (0.0,) * 6)
+        rate = self.turn_rate_dps()
         out = {
             "accel_rejected": self.accel_rejected,
             "accel_rejected_s": self.accel_rejected_s,
             "at_rest": self.at_rest,
+            "turn_rate_dps": rate,
+            "fast_rotation": rate >= self.p.fast_rotation_dps,
             "tilt_innovation_deg": self.tilt_err_rad * _DEG,
             "error_deg": [e * _DEG for e in err[:3]],
             "offset_error_dps": [e * _DEG for e in err[3:]],
