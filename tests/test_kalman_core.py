@@ -411,3 +411,25 @@ def test_the_accelerometer_low_pass_is_scipys_butterworth():
     out = np.array([core2._low_pass(tuple(v), T) for v in shake])
     fc = math.sqrt(2.0) / (2.0 * math.pi * tau_s)
     assert np.abs(out[2000:, 0]).max() < 1.2 * (fc / 3.0) ** 2
+
+
+def test_the_low_pass_holds_at_a_zero_period_and_passes_through_past_nyquist():
+    from studio.fusion.kalman import KalmanCore
+
+    core = KalmanCore(True, KalmanParams(accel_lpf_s=1.5))
+    for v in ((0.0, 0.0, 1.0), (0.3, 0.0, 1.0), (0.3, 0.0, 1.0)):
+        y = core._low_pass(v, 0.025)
+    # periods of no time (the clock went backwards) change nothing, however many there are
+    assert all(core._low_pass((0.9, 0.9, 0.0), 0.0) == y for _ in range(50))
+    # a cut-off past the period's Nyquist rate (τ = 1 ms at 40 Hz) would be unstable: the reading passes
+    tiny = KalmanCore(True, KalmanParams(accel_lpf_s=0.001))
+    outs = [tiny._low_pass((0.1 * k, 0.0, 1.0), 0.025) for k in range(200)]
+    assert outs[-1] == (0.1 * 199, 0.0, 1.0) and all(math.isfinite(c) for o in outs for c in o)
+    # and a long period (5 s, past Nyquist for τ = 1.5 s) too; the next normal period restarts the filter
+    assert core._low_pass((0.0, 0.5, 1.0), 5.0) == (0.0, 0.5, 1.0)
+    assert core._low_pass((0.0, 0.5, 1.0), 0.025) == pytest.approx((0.0, 0.5, 1.0), abs=1e-12)
+    # a whole filter run with a tiny τ stays finite (a user's setting, not a tuned one)
+    d = synth(20.0, seed=1)
+    res = make_estimator("kalman9", "Android", params=KalmanParams(accel_lpf_s=0.001)).update_batch(
+        d["t"], d["acc"], d["gyr"], d["mag"])
+    assert np.isfinite(res.quat_wxyz[200:]).all()

@@ -339,9 +339,19 @@ class KalmanCore:
         one at its square, and shaking that gets through is a tilt error (BROAD's fast translation:
         inclination RMSE 1.27° with a first-order 2 s low-pass, 0.59° with this one).
         """
+        if T <= 0.0:
+            # a period without time (the clock went backwards): nothing to filter over, the output stays
+            return x if self._acc_glob is None else self._acc_glob
+        fc_t = T * math.sqrt(2.0) / (2.0 * math.pi * self.p.accel_lpf_s)  # cut-off × period
+        if not fc_t < 0.45:
+            # the cut-off is at or past the period's Nyquist rate (a tiny τ or a long period): the filter
+            # would be unstable there, and it could not remove anything anyway. Pass the reading through;
+            # the next period starts the filter afresh, in the steady state of its input
+            self._acc_glob = None
+            return x
         c = self._lp_coeffs
         if c is None or c[0] != T:
-            C = math.tan(math.pi * T * math.sqrt(2.0) / (2.0 * math.pi * self.p.accel_lpf_s))
+            C = math.tan(math.pi * fc_t)
             D = C * C + math.sqrt(2.0) * C + 1.0
             b0 = C * C / D
             c = self._lp_coeffs = (T, b0, 2.0 * b0, 2.0 * (C * C - 1.0) / D, (1.0 - math.sqrt(2.0) * C + C * C) / D)
