@@ -89,8 +89,8 @@ class KalmanParams:
     mag_dip_tol_deg: deviation of the dip angle beyond which the field is disturbed, default 8°.
     mag_ref_tau_s: time constant of the reference (field, inclination) tracking, default 20 s.
     mag_new_field_s: steady time after which a new field becomes the reference, default 20 s.
-    mag_new_field_min_dps: that time counts only while the board turns at least this fast (0.5 s
-      low-passed gyro rate), default 20 °/s (VQF's magNewMinGyr): a field that keeps its |B| and dip
+    mag_new_field_min_dps: that time counts only while the board turns at least this fast
+      (`turn_rate_dps`), default 20 °/s (VQF's magNewMinGyr): a field that keeps its |B| and dip
       through rotation is homogeneous, one seen only at rest may be a magnet beside the board.
     mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
     mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
@@ -389,8 +389,7 @@ class KalmanCore:
             if c is not None and abs(norm - c[0]) < p.mag_norm_tol * c[0] and abs(dip - c[1]) < p.mag_dip_tol_deg * _RAD:
                 # only a field that stays the same while the board turns is a new homogeneous field; one
                 # that stays the same while the board is still may be a magnet resting beside it (VQF)
-                lg = self._lp_gyr
-                if lg is not None and dot3(lg, lg) >= p.mag_new_field_min_dps ** 2:
+                if self.turn_rate_dps() >= p.mag_new_field_min_dps:
                     self._cand_s += T
                 a = min(1.0, T / 2.0)
                 self._cand = (c[0] + a * (norm - c[0]), c[1] + a * (dip - c[1]))
