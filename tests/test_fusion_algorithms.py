@@ -143,7 +143,7 @@ def test_linear_acceleration_does_not_tilt_the_kalman_filter():
     tilt = make_estimator("tilt", "Android", ).update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
     # 0.6 g for 1.5 s (a hard shove): the filter leans by under 4°, less than VQF on the same samples (6°)
     assert np.nanmax(err[m]) < 4.0
-    assert np.sqrt(np.nanmean(err[m] ** 2)) < 3.0
+    assert np.sqrt(np.nanmean(err[m] ** 2)) < 2.5
     vqf = make_estimator("vqf", "Android", params=ReferenceParams(sample_rate_hz=100.0))
     err_vqf = angle_err_deg(vqf.update_batch(d["t"], d["acc"], d["gyr"], d["mag"]).quat_wxyz, d["q"])
     assert np.nanmax(err[m]) < np.nanmax(err_vqf[m])
