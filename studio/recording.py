@@ -7,8 +7,9 @@ File layout (all integers little-endian):
     ...
 
 The first record is the header (type H: JSON with device URL, dialect, software versions,
-calibration, notes). Then data records (type D: raw bytes exactly as read), marks (type M:
-JSON, e.g. {"gap": "link lost"} or a user's marker) and a closing record (type E) on a clean stop.
+calibration, notes; the writer adds the wall-clock start `started_utc` and the `host` name). Then
+data records (type D: raw bytes exactly as read), marks (type M: JSON, e.g. {"gap": "link lost"} or
+a user's marker) and a closing record (type E) on a clean stop.
 Each record carries a CRC-32 over everything before it, so damage costs only that record: a
 reader resynchronises on the next b"SR". A file killed mid-write replays up to its last flush.
 """
@@ -16,6 +17,7 @@ reader resynchronises on the next b"SR". A file killed mid-write replays up to i
 from __future__ import annotations
 
 import json
+import socket
 import struct
 import time
 import zlib
@@ -94,8 +96,10 @@ class RecordingWriter:
         self.bytes_written = 0
         """Everything handed to the file, framing included."""
         self.chunks = 0
+        # where and when, for the report a lab files (`studio.analysis.provenance`); a caller's keys win
         header = {"format": "sensor-fusion-studio recording", "version": 1,
-                  "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **header}
+                  "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                  "host": socket.gethostname(), **header}
         try:
             self._write(MAGIC)
             self._write(encode_record(HEADER, 0.0, json.dumps(header, default=str).encode("utf-8")))

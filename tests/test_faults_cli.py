@@ -17,9 +17,8 @@ import studio.commands.decode
 from studio import recording
 from studio.cli import main
 from studio.export import load_session
-from studio.recording import RecordingWriter
 from studio.simulator import BoardParams, SimBoard
-from studio.simulator.emulate_native import NativeEmulator
+from studio.simulator.recorded import write_native_recording
 from studio.sources import load_csv_arrays, readings_problem
 from tests.test_export_csv import make_recording
 from tests.test_sources import csv_files, per_row
@@ -254,19 +253,7 @@ def test_through_the_real_console_script_no_traceback_appears(recordings, text_c
 def still_recording(path: Path, seconds: float, rate_hz: float, seed: int) -> Path:
     """A native recording of a still board, straight from the simulator."""
     board = SimBoard(BoardParams(profile="still", seed=seed, rate_hz=rate_hz))
-    emulator = NativeEmulator()
-    writer = RecordingWriter(path, {"device": "sim://?profile=still", "dialect": "native"})
-    writer.write_data(0.0, emulator.hello(board.params.name, rate_hz, board.sensor_params.scales))
-    chunk = b""
-    for i in range(board.duration_samples(seconds)):
-        r = board.step()
-        chunk += emulator.encode(r)
-        if i % 5 == 4:
-            writer.write_data(r.t_us * 1e-6, chunk)
-            chunk = b""
-    writer.write_data(None, chunk)
-    writer.close()
-    return path
+    return write_native_recording(path, board, seconds)
 
 
 @pytest.mark.parametrize("seconds, rate_hz, report", [(3.5, 25.0, True), (0.8, 100.0, False)])

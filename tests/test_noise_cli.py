@@ -13,10 +13,9 @@ import numpy as np
 import pytest
 
 from studio.cli import main
-from studio.recording import RecordingWriter
 from studio.samples import Sample
 from studio.simulator import BoardParams, SimBoard
-from studio.simulator.emulate_native import NativeEmulator
+from studio.simulator.recorded import write_native_recording
 from studio.sources import write_csv_samples
 
 DROPPED = (500, 501, 502, 2000)
@@ -24,24 +23,13 @@ DROPPED = (500, 501, 502, 2000)
 BOARD_FAST_PPM = 30.0
 
 
-def write_recording(path: Path, seconds: float, seed: int = 5) -> None:
+def write_recording(path: Path, seconds: float, seed: int = 5, header: dict | None = None) -> None:
     """A native-protocol recording of a still board at 100 Hz, in 5-reading USB chunks that reach the host
-    1–5 ms late, on a host clock that runs 30 ppm slow against the board's."""
+    1–5 ms late, on a host clock that runs 30 ppm slow against the board's. `header` adds header keys."""
     board = SimBoard(BoardParams(profile="still", seed=seed, rate_hz=100.0))
-    emulator = NativeEmulator()
-    writer = RecordingWriter(path, {"device": "sim://?profile=still", "dialect": "native"})
     rng = np.random.default_rng(seed)
-    writer.write_data(50.0, emulator.hello(board.params.name, 100.0, board.sensor_params.scales))
-    chunk = b""
-    for i in range(board.duration_samples(seconds)):
-        r = board.step()
-        if i not in DROPPED:
-            chunk += emulator.encode(r)
-        if i % 5 == 4:
-            host = 50.0 + r.t_us * 1e-6 / (1 + BOARD_FAST_PPM * 1e-6) + rng.uniform(1e-3, 5e-3)
-            writer.write_data(host, chunk)
-            chunk = b""
-    writer.close()
+    write_native_recording(path, board, seconds, header, chunk_readings=5, hello_host_s=50.0, dropped=DROPPED,
+                           host_s=lambda t: 50.0 + t / (1 + BOARD_FAST_PPM * 1e-6) + rng.uniform(1e-3, 5e-3))
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +61,8 @@ def test_json_follows_the_contract(recording, capsys):
         assert fields <= set(obj[key]), key
         for f in fields - {"gaps", "rate_hz", "period_std_s", "period_max_s", "drift_ppm"}:
             assert len(obj[key][f]) == 3 and all(isinstance(v, float) for v in obj[key][f])
-    assert set(obj) == {"accel", "gyro", "mag", "pressure", "timing"}
+    assert set(obj) == {"accel", "gyro", "mag", "pressure", "timing", "span_s"}
+    assert obj["span_s"] == pytest.approx([0.0, 59.99], abs=0.011)  # still throughout: the whole record
     # the default simulated parts: FXOS8700 126 µg/√Hz and 100 nT/√Hz, FXAS21002 25 mdps/√Hz
     assert obj["accel"]["noise_density_ug_rthz"] == pytest.approx([126.0] * 3, rel=0.10)
     assert obj["gyro"]["noise_density_mdps_rthz"] == pytest.approx([25.0] * 3, rel=0.10)
@@ -95,8 +84,10 @@ def test_bundled_parts_and_user_figures(recording, capsys):
     assert gyro["gyro.noise_density_mdps_rthz"]["passed"] is False  # the user's 10 replaces FXAS21002's 25
     assert gyro["gyro.noise_density_mdps_rthz"]["source"] == "user"
     assert gyro["gyro.mean_dps"]["passed"] is True  # |offset| ≤ 3 °/s
-    accel = {c["key"]: c for c in obj["accel"]["checks"]}
-    assert accel["accel.noise_density_ug_rthz"]["passed"] is True
+    accel = {c["key"]: c for c in obj["accel"]["checks"]}["accel.noise_density_ug_rthz"]
+    # the default tolerance is 0 %: the verdict is the plain comparison of the worst axis with 126
+    assert accel["tolerance_pct"] == 0.0
+    assert accel["passed"] is (max(abs(v) for v in obj["accel"]["noise_density_ug_rthz"]) <= 126.0)
     mag = {c["key"]: c for c in obj["mag"]["checks"]}
     assert mag["mag.std_ut"]["passed"] is True and mag["mag.noise_density_nt_rthz"]["limit"] == 100.0
 
@@ -115,7 +106,9 @@ def test_mpl3115_says_it_has_no_bundled_figure(recording, capsys):
     code, out, _ = run_cli(capsys, "noise", str(recording), "--part", "mpl3115")
     assert code == 0
     assert "MPL3115" in out and "pressure.std_pa" in out
-    assert "noise_density_mdps_rthz" in out and "drift_ppm" in out
+    # the table names figures as the report does, with units, never by their JSON keys
+    assert "noise density (mdps/√Hz)" in out and "board clock vs host (ppm, + = board fast)" in out
+    assert "noise_density_mdps_rthz" not in out and "drift_ppm" not in out
 
 
 def test_csv_input_has_no_host_times(tmp_path, capsys):
@@ -127,7 +120,8 @@ def test_csv_input_has_no_host_times(tmp_path, capsys):
     code, out, _ = run_cli(capsys, "noise", str(path), "--json", "--skip-s", "10")
     assert code == 0
     obj = json.loads(out)
-    assert set(obj) == {"accel", "gyro", "timing"}
+    assert set(obj) == {"accel", "gyro", "timing", "span_s"}
+    assert obj["span_s"] == pytest.approx([10.0, 59.98], abs=1e-4)  # from the first sample, not the cut
     assert obj["timing"]["drift_ppm"] is None and obj["timing"]["dropped_seq"] is None
     assert obj["gyro"]["samples"] == 2500  # 10 s of 60 skipped
     assert obj["timing"]["rate_hz"] == pytest.approx(50.0, rel=1e-5)
@@ -211,3 +205,4 @@ def test_no_timestamps_needs_the_rate(tmp_path, capsys):
     assert code == 0 and obj["timing"]["rate_hz"] is None
     assert obj["gyro"]["noise_density_mdps_rthz"] == pytest.approx([100.0 / np.sqrt(50)] * 3, rel=0.05)
     assert any("no board timestamps" in n for n in obj["timing"]["notes"])
+    assert obj["span_s"] == pytest.approx([0.0, 49.99])  # placed by --rate: sample index / rate

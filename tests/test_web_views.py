@@ -249,7 +249,12 @@ def test_the_evaluate_folder_analyses_a_still_board_and_shows_timing(studio, pag
     body = page.inner_text("body")
     assert "µg/√Hz" in body and "jitter" in body and "gaps" in body
     tab = s.app.tabs[0]
-    assert len(tab.evaluate.allan.data[0]) > 5  # τ grid of the Allan curve
+    data = tab.evaluate.allan.data
+    assert len(data[0]) > 5  # τ grid of the Allan curve
+    assert len(data) == 10  # τ, three axes, then each axis's 68 % lower and upper bound
+    for axis in range(3):
+        adev, lo, hi = data[1 + axis], data[4 + 2 * axis], data[5 + 2 * axis]
+        assert np.all(lo < adev) and np.all(adev < hi)
 
 
 def test_replay_tab_pauses_and_changes_speed(studio, page, tmp_path):

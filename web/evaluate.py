@@ -1,7 +1,8 @@
 """Board evaluation in the page: noise figures and Allan deviation of the still board, and live timing health.
 
 The analysis runs on the pipeline's raw history (`Pipeline.history()`, the last few minutes) when
-the user asks for it; the timing histogram refreshes with the panel from the same history.
+the user asks for it, on its longest still span only (`studio.analysis.span`, as `studio noise` does),
+and says which span that was; the timing histogram refreshes with the panel from the same history.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 import viser.uplot
 
 from studio.analysis.datasheets import part_figures
-from studio.analysis.session import evaluate
+from studio.analysis.span import SpanEvaluation, evaluate_still_span
 from studio.analysis.timing import timing_health
 from studio.pipeline import Pipeline
 from web.charts import _series
@@ -54,6 +55,26 @@ def figures_html(ev) -> str:
             + (f"<ul style='margin:2px 0 0 14px;padding:0;font-size:11px;color:#868e96'>{notes}</ul>" if notes else ""))
 
 
+def evaluation_html(result: SpanEvaluation) -> str:
+    """Which span was evaluated (or why nothing was) and its caveats, above the figures."""
+    if result.evaluation is None:
+        why = result.error or "nothing to evaluate"
+        return (f"<p style='font-size:12px;color:#c92a2a;margin:0'>Not evaluated: {html.escape(why)}. "
+                "Let the board lie still and press again.</p>")
+    head, *rest = result.notes or ("",)
+    caveats = "".join(f"<li>{html.escape(n)}</li>" for n in rest)
+    return ((f"<p style='font-size:12px;margin:0 0 2px 0'>{html.escape(head)}</p>" if head else "")
+            + (f"<ul style='margin:0 0 2px 14px;padding:0;font-size:11px;color:#8a5a00'>{caveats}</ul>"
+               if caveats else "")
+            + figures_html(result.evaluation))
+
+
+def _band_series(colours: tuple[str, ...]) -> tuple:
+    """The 68 % bounds (lower, upper per axis) as faint lines; the bands fill between them."""
+    return tuple(viser.uplot.Series(label=f"{axis} {edge} 68 %", stroke=f"{colour}55", width=0.5)
+                 for axis, colour in zip("xyz", colours) for edge in ("lo", "hi"))
+
+
 class EvaluateTab:
     """The Evaluate folder of one browser tab."""
 
@@ -63,10 +84,13 @@ class EvaluateTab:
             run = gui.add_button("Analyse noise (keep the board still)")
             self.figures = gui.add_html("<i>Collects up to 5 minutes of raw data; press to analyse it.</i>")
             self.allan = gui.add_uplot(
-                data=(np.array([0.1, 1.0]), np.ones(2), np.ones(2), np.ones(2)),
-                series=_series(("gyro x", "gyro y", "gyro z"), _XYZ),
+                data=(np.array([0.1, 1.0]), *(np.ones(2) for _ in range(9))),
+                series=_series(("gyro x", "gyro y", "gyro z"), _XYZ) + _band_series(_XYZ),
+                bands=tuple(viser.uplot.Band(series=(4 + 2 * i + 1, 4 + 2 * i), fill=f"{c}33")
+                            for i, c in enumerate(_XYZ)),
                 scales={"x": viser.uplot.Scale(time=False, distr=3), "y": viser.uplot.Scale(distr=3)},
-                legend=viser.uplot.Legend(show=True), aspect=1.6, title="Gyro Allan deviation [°/s] vs τ [s]")
+                legend=viser.uplot.Legend(show=True), aspect=1.6,
+                title="Gyro Allan deviation [°/s] vs τ [s], 68 % band")
             self.timing = gui.add_markdown("")
             self.histogram = gui.add_uplot(
                 data=(np.zeros(2), np.zeros(2)), series=_series(("periods",), ("#1971c2",)),
@@ -81,12 +105,16 @@ class EvaluateTab:
             self.figures.content = "<i>not enough data yet: let the board stream for a while</i>"
             return
         figures, _notes, _errors = part_figures(DEFAULT_PARTS)
-        ev = evaluate(arrays, datasheet=figures)
-        self.figures.content = figures_html(ev)
-        gyro = ev.sensors.get("gyro")
+        result = evaluate_still_span(arrays, datasheet=figures)
+        self.figures.content = evaluation_html(result)
+        if result.evaluation is None:
+            return
+        gyro = result.evaluation.sensors.get("gyro")
         if gyro is not None and len(gyro.axes[0].taus_s) >= 2:
             taus = gyro.axes[0].taus_s
-            self.allan.data = (taus, *(np.asarray(a.adev[: len(taus)]) for a in gyro.axes))
+            n = len(taus)
+            bounds = [np.asarray(b[:n]) for a in gyro.axes for b in (a.adev_lo, a.adev_hi)]
+            self.allan.data = (taus, *(np.asarray(a.adev[:n]) for a in gyro.axes), *bounds)
 
     def refresh(self) -> None:
         now = time.monotonic()

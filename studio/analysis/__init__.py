@@ -31,3 +31,11 @@ from studio.analysis.timing import TimingHealth as TimingHealth
 from studio.analysis.timing import TimingParams as TimingParams
 from studio.analysis.timing import clock_drift_ppm as clock_drift_ppm
 from studio.analysis.timing import timing_health as timing_health
+from studio.analysis.allan_confidence import AllanConfidence as AllanConfidence
+from studio.analysis.allan_confidence import ConfidenceParams as ConfidenceParams
+from studio.analysis.allan_confidence import allan_confidence as allan_confidence
+from studio.analysis.span import SpanEvaluation as SpanEvaluation
+from studio.analysis.span import evaluate_still_span as evaluate_still_span
+from studio.analysis.still import StillParams as StillParams
+from studio.analysis.still import StillSpan as StillSpan
+from studio.analysis.still import still_span as still_span

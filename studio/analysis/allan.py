@@ -16,6 +16,9 @@ For a rate signal y sampled at fs, with θ the running integral of y, the overla
 - rate random walk K: the +1/2-slope line σ(τ) = K·√(τ/3) fitted through the random-walk part of the
   curve (after taking the fitted white-noise term out), evaluated at τ = 3 s.
 
+Given the curve's confidence bounds (studio/analysis/allan_confidence.py), each figure also gets an
+interval carried over from the points it was read from (see the `AllanFigures` fields).
+
 The white-noise fit region is the points left of the minimum whose local log-log slope is within
 `slope_tolerance` of −1/2. All functions are pure and take numpy arrays, so the web view can run them
 on a ring buffer.
@@ -70,6 +73,19 @@ class AllanFigures:
     rate_random_walk: float | None
     """K: the +1/2 line at τ = 3 s, unit/√s (e.g. °/s/√s). None when the curve shows no random-walk rise."""
     rate_random_walk_fit_s: tuple[float, float] | None
+    random_walk_interval: tuple[float, float] | None = None
+    """(lo, hi) of N, unit: N scaled by the geometric mean of lo/σ and hi/σ over the points of the −1/2
+    fit. The fit is a mean of log σ over those points, and the sd of a mean of errors is at most the mean
+    of their sds (Cauchy–Schwarz), so this is exact for perfectly correlated points (overlapping ADEV
+    points at neighbouring τ nearly are) and conservative otherwise. None without bounds or without N."""
+    bias_instability_interval: tuple[float, float] | None = None
+    """(lo, hi) of B, unit: the bounds of the minimum point divided by 0.664, as B itself. They do not
+    include the downward pull of picking the lowest of several noisy points. None without bounds."""
+    rate_random_walk_interval: tuple[float, float] | None = None
+    """(lo, hi) of K, unit/√s: K scaled like N's interval, over the points of its estimate with the same
+    1/τ weights, each point's log bound first multiplied by σ²/(σ² − N²/τ) (1…2: taking out the white
+    term magnifies the relative error of what is left; N's own error is neglected, it comes from the
+    short-τ points with hundreds of times the degrees of freedom). None without bounds or without K."""
 
 
 def tau_grid(n_samples: int, rate_hz: float, params: AllanParams = AllanParams()) -> np.ndarray:
@@ -129,14 +145,16 @@ def _fixed_slope_fit(log_tau: np.ndarray, log_adev: np.ndarray, slope: float, at
     return math.exp(intercept + slope * math.log(at_tau_s))
 
 
-def _rate_random_walk(taus: np.ndarray, sig: np.ndarray, rw: float | None,
-                      params: AllanParams) -> tuple[float | None, tuple[float, float] | None]:
+def _rate_random_walk(taus: np.ndarray, sig: np.ndarray, rw: float | None, params: AllanParams
+                      ) -> tuple[float | None, tuple[float, float] | None, np.ndarray, np.ndarray]:
     """K from the rising side of the curve, with the white-noise term N²/τ taken out first.
 
     Right of the minimum the curve is σ² ≈ N²/τ + K²τ/3; subtracting the fitted white term removes the
     upward bias a plain +1/2 line has near the minimum, so the precise short-τ points can be used. Each
     point gives K² = 3(σ² − N²/τ)/τ; they are averaged in log with weights 1/τ, roughly the number of
     independent clusters behind each point (the long-τ points are the noisy ones).
+
+    Also returns the points used and, per point, d log K / d log σ = σ²/(σ² − N²/τ) (for the interval).
     """
     var = sig * sig
     if rw is not None:
@@ -146,19 +164,43 @@ def _rate_random_walk(taus: np.ndarray, sig: np.ndarray, rw: float | None,
         rest = var
         use = np.abs(_local_slopes(np.log(taus), np.log(sig)) - 0.5) <= params.slope_tolerance
     if use.sum() < 2:  # one noisy tail point is not a slope
-        return None, None
+        return None, None, use & False, np.ones(0)
     weights = 1.0 / taus[use]
     log_k2 = np.log(3.0 * rest[use] / taus[use])
     k = math.sqrt(math.exp(float(np.sum(weights * log_k2) / np.sum(weights))))
-    return k, (float(taus[use].min()), float(taus[use].max()))
+    return k, (float(taus[use].min()), float(taus[use].max())), use, var[use] / rest[use]
 
 
-def allan_figures(taus_s, adev, params: AllanParams = AllanParams()) -> AllanFigures:
-    """Random walk (−1/2 line at 1 s), bias instability (min/0.664) and rate random walk (+1/2 line at 3 s)."""
+def _scaled_interval(value: float | None, sig: np.ndarray, lo: np.ndarray | None, hi: np.ndarray | None,
+                     use: np.ndarray, weights: np.ndarray | None = None,
+                     gain: np.ndarray | None = None) -> tuple[float, float] | None:
+    """`value` times the weighted geometric mean of (lo/σ)^gain and (hi/σ)^gain over the points `use`."""
+    if value is None or lo is None or hi is None or not use.any():
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_lo = np.log(lo[use] / sig[use])
+        log_hi = np.log(hi[use] / sig[use])
+    if not (np.isfinite(log_lo).all() and np.isfinite(log_hi).all()):
+        return None
+    w = np.ones(int(use.sum())) if weights is None else weights
+    g = 1.0 if gain is None else gain
+    return (value * math.exp(float(np.sum(w * g * log_lo) / np.sum(w))),
+            value * math.exp(float(np.sum(w * g * log_hi) / np.sum(w))))
+
+
+def allan_figures(taus_s, adev, params: AllanParams = AllanParams(), adev_lo=None,
+                  adev_hi=None) -> AllanFigures:
+    """Random walk (−1/2 line at 1 s), bias instability (min/0.664) and rate random walk (+1/2 line at 3 s).
+
+    With the ADEV's confidence bounds `adev_lo`/`adev_hi` (same shape as `adev`, e.g. from
+    `allan_confidence`), each figure also gets its interval (see `AllanFigures`).
+    """
     taus = np.asarray(taus_s, dtype=float)
     sig = np.asarray(adev, dtype=float)
     ok = np.isfinite(taus) & np.isfinite(sig) & (taus > 0) & (sig > 0)
     taus, sig = taus[ok], sig[ok]
+    lo = None if adev_lo is None else np.asarray(adev_lo, dtype=float)[ok]
+    hi = None if adev_hi is None else np.asarray(adev_hi, dtype=float)[ok]
     if len(taus) == 0:
         return AllanFigures(None, None, None, None, False, None, None)
     i_min = int(np.argmin(sig))
@@ -173,13 +215,20 @@ def allan_figures(taus_s, adev, params: AllanParams = AllanParams()) -> AllanFig
         rw = _fixed_slope_fit(lt[white], ls[white], -0.5, 1.0)
         fit_rw = (float(taus[white].min()), float(taus[white].max()))
 
-    rrw, fit_rrw = _rate_random_walk(taus[i_min:], sig[i_min:], rw, params)
+    rrw, fit_rrw, use, gain = _rate_random_walk(taus[i_min:], sig[i_min:], rw, params)
+    bi = float(sig[i_min] / FLICKER_FLOOR)
+    at_min = idx == i_min
+    tail = (lambda a: None if a is None else a[i_min:])  # noqa: E731
     return AllanFigures(
         random_walk=rw,
         random_walk_fit_s=fit_rw,
-        bias_instability=float(sig[i_min] / FLICKER_FLOOR),
+        bias_instability=bi,
         bias_instability_tau_s=float(taus[i_min]),
         bias_instability_at_edge=bool(i_min == len(taus) - 1),
         rate_random_walk=rrw,
         rate_random_walk_fit_s=fit_rrw,
+        random_walk_interval=_scaled_interval(rw, sig, lo, hi, white),
+        bias_instability_interval=_scaled_interval(bi, sig, lo, hi, at_min),
+        rate_random_walk_interval=_scaled_interval(rrw, sig[i_min:], tail(lo), tail(hi), use,
+                                                   1.0 / taus[i_min:][use], gain),
     )

@@ -2,9 +2,10 @@
 
 A figure is keyed `SENSOR.FIELD`, FIELD being a key of that sensor's `studio noise --json` object, e.g.
 `gyro.noise_density_mdps_rthz=25`. Every figure is a limit that the measurement should not exceed:
-each axis passes when |measured| ≤ value·(1 + tolerance). The default tolerance (10 %) absorbs the
-estimator's own uncertainty and the fact that datasheets mostly quote typical values; set it to 0 for a
-strict reading of a maximum.
+each axis passes when |measured| ≤ value·(1 + tolerance). The default tolerance is 0 %: a limit is read
+as the maximum it states, so 101.4 nT/√Hz fails a limit of 100. A tolerance (`--tolerance-pct`) is an
+explicit, stated allowance, e.g. for a datasheet that quotes a typical value; every `Check` carries the
+one it was judged with, and its margin (limit − worst axis) says how close the call was.
 
 The bundled figures are those of the project's reference (shared/reference/accuracy.md):
 - FXOS8700: accelerometer noise density below 126 µg/√Hz; magnetometer below 100 nT/√Hz (≈1 µT rms at
@@ -17,7 +18,7 @@ The bundled figures are those of the project's reference (shared/reference/accur
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Iterable, Mapping
 
 from studio.analysis.noise import SENSOR_UNITS, sensor_fields
@@ -33,6 +34,9 @@ class DatasheetFigure:
     """The part name, or "user"."""
     note: str = ""
 
+
+DEFAULT_TOLERANCE_PCT = 0.0
+"""How far above its limit a figure may be and still pass, % (default 0: the limit is a maximum)."""
 
 PARTS: dict[str, tuple[DatasheetFigure, ...]] = {
     "fxos8700": (
@@ -121,14 +125,36 @@ class Check:
     source: str
     note: str
     tolerance_pct: float
+    """The allowance above the limit this check was judged with, %."""
+
+    @property
+    def worst(self) -> float | None:
+        """The largest |measured| over the axes, in the figure's unit (None: nothing measured).
+
+        Magnitudes, because a limit like a zero-rate offset of ±3 °/s is as far out at −2.9 as at +2.9."""
+        known = [abs(v) for v in self.measured if v is not None]
+        return max(known) if known else None
+
+    @property
+    def margin(self) -> float | None:
+        """limit − worst, in the figure's unit: negative when the worst axis is above the limit."""
+        worst = self.worst
+        return None if worst is None else self.limit - worst
+
+    @property
+    def margin_pct(self) -> float | None:
+        """The margin as % of the limit (None when nothing was measured or the limit is 0)."""
+        margin = self.margin
+        return None if margin is None or self.limit == 0 else 100.0 * margin / self.limit
 
     def to_json(self) -> dict[str, Any]:
         return {"key": self.key, "limit": self.limit, "measured": list(self.measured), "passed": self.passed,
-                "source": self.source, "note": self.note, "tolerance_pct": self.tolerance_pct}
+                "source": self.source, "note": self.note, "tolerance_pct": self.tolerance_pct,
+                "worst": self.worst, "margin": self.margin, "margin_pct": self.margin_pct}
 
 
 def compare(figures_json: Mapping[str, Any], figures: Iterable[DatasheetFigure],
-            tolerance_pct: float = 10.0) -> list[Check]:
+            tolerance_pct: float = DEFAULT_TOLERANCE_PCT) -> list[Check]:
     """Checks each figure against `figures_json` (the `studio noise --json` object, keyed by sensor).
 
     A user figure for the same key as a bundled one replaces it (the user knows their part's grade).
@@ -146,8 +172,8 @@ def compare(figures_json: Mapping[str, Any], figures: Iterable[DatasheetFigure],
         raw = None if not isinstance(obj, Mapping) else obj.get(name)
         vals = raw if isinstance(raw, list) else [raw]
         measured = tuple(None if v is None or not math.isfinite(float(v)) else float(v) for v in vals)
-        known = [abs(v) for v in measured if v is not None]
-        passed = None if not known else all(v <= f.value * allowed for v in known)
         note = f.note if obj is not None else f"no {sensor} data in this recording"
-        out.append(Check(f.key, f.value, measured, passed, f.source, note, tolerance_pct))
+        unjudged = Check(f.key, f.value, measured, None, f.source, note, tolerance_pct)
+        worst = unjudged.worst  # the verdict and the margin shown beside it come from the same number
+        out.append(replace(unjudged, passed=None if worst is None else worst <= f.value * allowed))
     return out

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from studio.analysis.allan import AllanFigures, AllanParams, allan_deviation, allan_figures
+from studio.analysis.allan_confidence import ConfidenceParams, allan_confidence
 
 SENSOR_UNITS: dict[str, str] = {"accel": "g", "gyro": "dps", "mag": "ut", "pressure": "pa"}
 """The unit each sensor's values arrive in (studio Sample units)."""
@@ -33,7 +34,8 @@ class NoiseParams:
     """How the noise of a still recording is measured."""
 
     segment_s: float = 10.0
-    """Welch segment length, s (default 10; capped at the record length). Raising gives finer frequency
+    """Welch segment length, s (default 10; capped so that at least `MIN_WELCH_SEGMENTS` half-overlapping
+    segments fit in the record). Raising gives finer frequency
     resolution (the white band starts lower) but fewer averaged segments, so a noisier PSD."""
     band_lo_frac: float = 0.1
     """Lower edge of the white-noise band as a fraction of Nyquist (default 0.1). Lowering lets bias
@@ -45,6 +47,8 @@ class NoiseParams:
     """Temperature drift is fitted only when the temperature spans at least this much, °C (default 0.5).
     Lowering fits slopes to quantisation steps of the temperature sensor."""
     allan: AllanParams = field(default_factory=AllanParams)
+    confidence: ConfidenceParams = field(default_factory=ConfidenceParams)
+    """Confidence level of the Allan bounds and the noise identification's minimum block count."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,6 +71,13 @@ class AxisNoise:
     taus_s: np.ndarray
     adev: np.ndarray
     """Overlapping Allan deviation at `taus_s`, unit."""
+    adev_lo: np.ndarray
+    adev_hi: np.ndarray
+    """Confidence bounds of `adev` (68.3 % by default: Greenhall's EDF and the χ² law), unit; NaN where
+    no noise type could be identified."""
+    alpha: np.ndarray
+    """Noise type at each τ, the exponent α of S(f) ∝ f^α: a float array of the integers −2…2 (0 white
+    rate noise, −1 flicker, −2 rate random walk), NaN where none could be identified."""
     allan: AllanFigures
     temp_slope_per_c: float | None
     """Linear-regression slope against temperature, unit/°C (None: no temperature or too small a span)."""
@@ -83,15 +94,31 @@ def estimate_rate_hz(t_s) -> float | None:
     return float(1.0 / np.median(d)) if len(d) else None
 
 
+MIN_WELCH_SEGMENTS = 8
+"""Half-overlapping segments `psd_welch` averages at least, when the record allows (see there)."""
+MIN_WELCH_SEGMENT_SAMPLES = 16
+"""The shortest Welch segment, samples: a shorter Hann window leaves too few frequency bins to tell a band."""
+
+
 def psd_welch(values, rate_hz: float, segment_s: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided Welch PSD (unit²/Hz) of a 1-D record: Hann window, 50 % overlap, linear detrend."""
+    """One-sided Welch PSD (unit²/Hz) of a 1-D record: Hann window, 50 % overlap, linear detrend.
+
+    A segment is `segment_s` long, but never longer than lets `MIN_WELCH_SEGMENTS` half-overlapping
+    segments fit (2/9 of the record), nor shorter than `MIN_WELCH_SEGMENT_SAMPLES`: one periodogram
+    scatters by 100 % (χ² with 2 degrees of freedom) per bin, an average of K by about 1/√K, so the
+    spectrum shows a level rather than noise. Averaging leaves the level of white noise (σ²/(fs/2))
+    unchanged and costs only frequency resolution. Fewer than 16 samples give two empty arrays.
+    """
     from scipy.signal import welch  # scipy is heavy to import; only the analysis needs it
 
     x = np.asarray(values, dtype=float)
-    if len(x) < 16 or not rate_hz > 0:
+    if len(x) < MIN_WELCH_SEGMENT_SAMPLES or not rate_hz > 0:
         return np.zeros(0), np.zeros(0)
-    nperseg = int(min(len(x), max(16, round(segment_s * rate_hz))))
-    freqs, pxx = welch(x, fs=rate_hz, window="hann", nperseg=nperseg, detrend="linear", scaling="density")
+    # K half-overlapping segments of n samples span (K + 1)·n/2 samples
+    fitting = (2 * len(x)) // (MIN_WELCH_SEGMENTS + 1)
+    nperseg = int(max(MIN_WELCH_SEGMENT_SAMPLES, min(round(segment_s * rate_hz), fitting)))
+    freqs, pxx = welch(x, fs=rate_hz, window="hann", nperseg=min(nperseg, len(x)), detrend="linear",
+                       scaling="density")
     return freqs, pxx
 
 
@@ -147,6 +174,7 @@ def noise_figures(t_s, values, unit: str, temperature_c=None, rate_hz: float | N
     with np.errstate(over="ignore", invalid="ignore"):  # absurd values give inf/NaN figures, never a crash
         freqs, pxx = psd_welch(yk, rate_hz, params.segment_s)
         taus, adev = allan_deviation(yk, rate_hz, params=params.allan)
+        conf = allan_confidence(yk, rate_hz, taus, adev, params.confidence)
         mean, std = float(np.mean(yk)), float(np.std(yk, ddof=1))
     slope = None
     if temps is not None and len(temps) == len(y):
@@ -163,7 +191,10 @@ def noise_figures(t_s, values, unit: str, temperature_c=None, rate_hz: float | N
         psd=pxx,
         taus_s=taus,
         adev=adev,
-        allan=allan_figures(taus, adev, params.allan),
+        adev_lo=conf.adev_lo,
+        adev_hi=conf.adev_hi,
+        alpha=conf.alpha,
+        allan=allan_figures(taus, adev, params.allan, conf.adev_lo, conf.adev_hi),
         temp_slope_per_c=slope,
     )
 
@@ -197,6 +228,27 @@ def _fields(sensor: str) -> tuple[tuple[str, Any, float], ...]:
 def sensor_fields(sensor: str) -> tuple[str, ...]:
     """The figure keys `SensorNoise.to_json` gives for a sensor (what `--datasheet` keys may name)."""
     return tuple(name for name, _, _ in _fields(sensor))
+
+
+# (json key of the figure, AllanFigures → its (lo, hi) in the sensor's unit); scaled like the figure
+_INTERVALS = {
+    "arw_deg_rthr": lambda f: f.random_walk_interval,
+    "vrw_mps_rthr": lambda f: f.random_walk_interval,
+    "bias_instability_dph": lambda f: f.bias_instability_interval,
+    "bias_instability_ug": lambda f: f.bias_instability_interval,
+    "bias_instability_nt": lambda f: f.bias_instability_interval,
+    "bias_instability_pa": lambda f: f.bias_instability_interval,
+    "rrw_dph_rthr": lambda f: f.rate_random_walk_interval,
+}
+
+
+def interval_fields(sensor: str) -> tuple[str, ...]:
+    """The `<figure>_lo`/`<figure>_hi` keys `SensorNoise.to_json` adds; never datasheet keys."""
+    return tuple(f"{name}_{end}" for name, _, _ in _fields(sensor) if name in _INTERVALS for end in ("lo", "hi"))
+
+
+def _json_alpha(v: float) -> int | None:
+    return int(v) if math.isfinite(v) else None
 
 
 def _num(v: float | None, scale: float) -> float | None:
@@ -245,20 +297,32 @@ class SensorNoise:
     def to_json(self, curves: bool = False) -> dict[str, Any]:
         """The sensor's `studio noise --json` object: the contract keys first, then extras.
 
-        Vector sensors give 3-lists, pressure gives plain numbers. `curves` adds the Allan and PSD curves.
+        Vector sensors give 3-lists, pressure gives plain numbers. The Allan figures' confidence bounds
+        follow as `<figure>_lo`/`<figure>_hi` (`interval_fields`). `curves` adds the Allan curve with its
+        bounds and noise type per τ (`adev_lo_<unit>`, `adev_hi_<unit>`, `alpha`), and the PSD.
         """
         vector = len(self.axes) != 1
         out: dict[str, Any] = {}
         for name, get, scale in _fields(self.sensor):
             vals = [_num(get(a), scale) for a in self.axes]
             out[name] = vals if vector else vals[0]
+        for name, _, scale in _fields(self.sensor):
+            interval = _INTERVALS.get(name)
+            if interval is None:
+                continue
+            for end, i in (("lo", 0), ("hi", 1)):
+                vals = [None if (iv := interval(a.allan)) is None else _num(iv[i], scale) for a in self.axes]
+                out[f"{name}_{end}"] = vals if vector else vals[0]
         out["rate_hz"] = self.rate_hz
         out["samples"] = self.samples
         out["notes"] = self.notes()
         if curves:
             unit = SENSOR_UNITS[self.sensor]
             out["allan"] = {"taus_s": [float(v) for v in self.axes[0].taus_s],
-                            f"adev_{unit}": [[float(v) for v in a.adev] for a in self.axes]}
+                            f"adev_{unit}": [[float(v) for v in a.adev] for a in self.axes],
+                            f"adev_lo_{unit}": [[_num(v, 1.0) for v in a.adev_lo] for a in self.axes],
+                            f"adev_hi_{unit}": [[_num(v, 1.0) for v in a.adev_hi] for a in self.axes],
+                            "alpha": [[_json_alpha(v) for v in a.alpha] for a in self.axes]}
             out["psd"] = {"freqs_hz": [float(v) for v in self.axes[0].psd_freqs_hz],
                           f"psd_{unit}2_per_hz": [[float(v) for v in a.psd] for a in self.axes]}
         return out

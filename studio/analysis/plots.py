@@ -54,17 +54,28 @@ def _draw_allan(ax: Any, ev: BoardEvaluation, sensor: str) -> None:
         if len(a.taus_s) == 0:
             continue
         ax.loglog(a.taus_s, a.adev, color=colour, label=name or sensor)
+        _draw_allan_band(ax, a, colour)
         f = a.allan
         if f.random_walk is not None:
             ax.loglog(a.taus_s, f.random_walk / np.sqrt(a.taus_s), color=colour, ls=":", lw=0.8)
             ax.plot([1.0], [f.random_walk], marker="o", color=colour, ms=4)
         if f.bias_instability is not None and f.bias_instability_tau_s is not None:
             ax.plot([f.bias_instability_tau_s], [f.bias_instability * 0.664], marker="v", color=colour, ms=5)
-    ax.set_title(f"{sensor}: Allan deviation (dotted: −1/2 fit, ● N at τ = 1 s, ▼ minimum)", fontsize=9)
+    ax.set_title(f"{sensor}: Allan deviation, 68 % band (dotted: −1/2 fit, ● N at τ = 1 s, ▼ minimum)",
+                 fontsize=9)
     ax.set_xlabel("τ (s)")
     ax.set_ylabel(f"σ(τ) ({unit})")
     ax.grid(True, alpha=0.3)
     _legend(ax)
+
+
+def _draw_allan_band(ax: Any, a: Any, colour: str) -> None:
+    """The ADEV's confidence band; τ without bounds (no noise type identified) leave a gap, not a guess."""
+    lo, hi = np.asarray(a.adev_lo, dtype=float), np.asarray(a.adev_hi, dtype=float)
+    ok = np.isfinite(lo) & np.isfinite(hi) & (lo > 0)
+    if ok.any():
+        ax.fill_between(a.taus_s, np.where(ok, lo, np.nan), np.where(ok, hi, np.nan), where=ok,
+                        color=colour, alpha=0.2, lw=0)
 
 
 def _say(ax: Any, sentence: str) -> None:
@@ -78,10 +89,13 @@ def _legend(ax: Any) -> None:
         ax.legend(fontsize=8)
 
 
-def _log_binned(f: np.ndarray, p: np.ndarray, bins: int = 120) -> tuple[np.ndarray, np.ndarray]:
+def _log_binned(f: np.ndarray, p: np.ndarray, bins: int = 80, min_count: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """The PSD averaged in log-spaced frequency bins: the plot then shows the level, not the χ² scatter.
 
-    Only positive, finite frequencies with finite values are binned (none: two empty arrays).
+    Adjacent bins are merged, from the lowest frequency up, until each averages at least `min_count`
+    frequencies (the lowest bins of a log scale hold one frequency each, and would stay as jagged as the
+    raw estimate); the last group keeps what is left. Only positive, finite frequencies with finite values
+    are binned (none: two empty arrays).
     """
     keep = np.isfinite(f) & (f > 0) & np.isfinite(p)
     f, p = f[keep], p[keep]
@@ -93,8 +107,18 @@ def _log_binned(f: np.ndarray, p: np.ndarray, bins: int = 120) -> tuple[np.ndarr
     counts = np.bincount(which, minlength=bins)[:bins]
     sums = np.bincount(which, weights=p, minlength=bins)[:bins]
     fsum = np.bincount(which, weights=f, minlength=bins)[:bins]
-    keep = counts > 0
-    return fsum[keep] / counts[keep], sums[keep] / counts[keep]
+    groups = np.zeros(bins, dtype=int)
+    group, filled = 0, 0
+    for i, n in enumerate(counts):
+        groups[i] = group
+        filled += int(n)
+        if filled >= min_count:
+            group, filled = group + 1, 0
+    if filled and group:  # a short remainder joins the group before it rather than plot a jagged end
+        groups[groups == group] = group - 1
+    n = np.bincount(groups, weights=counts)
+    ok = n > 0
+    return np.bincount(groups, weights=fsum)[ok] / n[ok], np.bincount(groups, weights=sums)[ok] / n[ok]
 
 
 def _draw_psd(ax: Any, ev: BoardEvaluation, sensor: str) -> None:
@@ -118,11 +142,22 @@ def _draw_psd(ax: Any, ev: BoardEvaluation, sensor: str) -> None:
     for c in ev.checks:
         if c.key.startswith(f"{sensor}.noise_density"):
             ax.axhline(c.limit, color="k", lw=1.2, label=f"datasheet {c.limit:g}")
-    ax.set_title(f"{sensor}: noise density √PSD (dashed: white-band level)", fontsize=9)
+    if drawn:
+        _at_least_a_decade(ax)
+    ax.set_title(f"{sensor}: noise density √PSD, Welch-averaged (dashed: white-band level)", fontsize=9)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(label)
     ax.grid(True, alpha=0.3)
     _legend(ax)
+
+
+def _at_least_a_decade(ax: Any) -> None:
+    """Widens a log y-axis to a decade about its middle: autoscaled to a flat white spectrum, a ±10 %
+    estimator scatter would fill the panel and read as structure."""
+    lo, hi = ax.get_ylim()
+    if lo > 0 and hi > 0 and hi / lo < 10.0:
+        middle = math.sqrt(lo * hi)
+        ax.set_ylim(middle / math.sqrt(10.0), middle * math.sqrt(10.0))
 
 
 def _draw_series(ax: Any, arrays: SessionArrays, sensor: str) -> None:

@@ -1,8 +1,17 @@
-"""The board evaluation report: one self-contained HTML page (tables plus embedded PNG plots) for a session.
+"""The board evaluation report: one self-contained HTML page a lab can file, for one session.
 
-`render_html(ev, arrays, title)` returns the page as a string; nothing is fetched when it is opened
-(no scripts, no external styles, images inlined as base64 data URIs), so it can be mailed or attached
-to an issue as is. Plots need matplotlib; without it (`plots=False`) the page has the tables only.
+`render_html(ev, arrays, title, ...)` returns the page as a string: where the session came from (device,
+board, firmware, host, date, duration, notes, markers: `studio.analysis.provenance`), the calibration in
+use and whether it fits the session (`studio.analysis.calibration_review`), the datasheet verdict with
+limit, measured value, margin and the tolerance used, the noise figures with their intervals, the timing
+health, the caveats, and the plots. Nothing is fetched when it is opened (no scripts, no external
+styles, images inlined as base64 data URIs), so it can be mailed, attached to an issue or printed to
+PDF from a browser as is. Every text that comes from data is `html.escape`d. Plots need matplotlib;
+without it (`plots=False`) the page has the tables only, and a plot that cannot be drawn is a sentence
+saying why.
+
+The plain-text labels (`FIELD_LABELS`, `TIMING_LABELS`, `figure_label`, `check_texts`) are shared with
+`studio noise`'s terminal table, so the two never name a figure differently.
 """
 
 from __future__ import annotations
@@ -10,7 +19,8 @@ from __future__ import annotations
 import base64
 import html
 import math
-from typing import Any
+from datetime import datetime, timedelta, timezone
+from typing import Any, Mapping
 
 from studio.analysis.noise import AXES
 from studio.analysis.session import BoardEvaluation, SessionArrays, session_summary
@@ -21,7 +31,9 @@ h1{font-size:1.5em}h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #
 table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}
 th{background:#f3f3f3}td.k,th.k{text-align:left}.pass{color:#186a1e;font-weight:600}
 .fail{color:#b00020;font-weight:600}.na{color:#777}img{max-width:100%;border:1px solid #eee}
-ul.notes li{color:#8a5a00}
+ul.notes li{color:#8a5a00}.ci{color:#555;font-size:.85em}.user{white-space:pre-wrap;background:#fafafa;
+border-left:3px solid #ccc;padding:.3em .8em}
+@media print{body{margin:0;max-width:none}h2{break-after:avoid}table,img{break-inside:avoid}}
 """
 
 FIELD_LABELS: dict[str, str] = {
@@ -36,6 +48,9 @@ FIELD_LABELS: dict[str, str] = {
     "mean_pa": "mean (Pa)", "std_pa": "std (Pa)", "noise_density_pa_rthz": "noise density (Pa/√Hz)",
     "bias_instability_pa": "bias instability (Pa)", "temp_slope_pa_per_c": "temperature drift (Pa/°C)",
 }
+
+SENSOR_NAMES: dict[str, str] = {"accel": "accelerometer", "gyro": "gyroscope", "mag": "magnetometer",
+                                "pressure": "pressure"}
 
 TIMING_LABELS: tuple[tuple[str, str, float], ...] = (
     ("rate_hz", "measured rate (Hz, missing samples counted in)", 1.0),
@@ -69,6 +84,41 @@ def _fmt(v: Any, scale: float = 1.0) -> str:
     return html.escape(str(v))
 
 
+def figure_label(key: str) -> str:
+    """`gyro.noise_density_mdps_rthz` → "gyroscope noise density (mdps/√Hz)" (plain text)."""
+    sensor, _, name = key.partition(".")
+    return f"{SENSOR_NAMES.get(sensor, sensor)} {FIELD_LABELS.get(name, name)}"
+
+
+def interval_text(obj: Mapping[str, Any], key: str, axis: int | None) -> str | None:
+    """"lo–hi" of a figure from its `<key>_lo`/`<key>_hi` entries, "–" when they exist but hold no number,
+    None when the evaluation gives no interval for this figure at all (plain text)."""
+    if f"{key}_lo" not in obj and f"{key}_hi" not in obj:
+        return None
+
+    def end(name: str) -> Any:
+        v = obj.get(name)
+        if isinstance(v, list):
+            v = v[axis] if axis is not None and axis < len(v) else None
+        return v if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
+    lo, hi = end(f"{key}_lo"), end(f"{key}_hi")
+    return "–" if lo is None or hi is None else f"{_fmt(float(lo))}–{_fmt(float(hi))}"
+
+
+def check_texts(c: Any) -> dict[str, str]:
+    """A datasheet check's cells as plain text: verdict, limit, measured, worst, margin, tolerance."""
+    return {
+        "verdict": {True: "PASS", False: "FAIL", None: "n/a"}[c.passed],
+        "limit": _fmt(c.limit),
+        "measured": ", ".join(_fmt(v) for v in c.measured),
+        "worst": _fmt(c.worst),
+        "margin": _fmt(c.margin),
+        "margin_pct": "–" if c.margin_pct is None else f"{c.margin_pct:+.1f} %",
+        "tolerance": f"{c.tolerance_pct:g} %",
+    }
+
+
 def _img(png: bytes, alt: str) -> str:
     data = base64.b64encode(png).decode("ascii")
     return f'<p><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"></p>'
@@ -80,75 +130,266 @@ def _verdict(passed: bool | None) -> str:
     return '<span class="pass">PASS</span>' if passed else '<span class="fail">FAIL</span>'
 
 
+def _esc(text: str) -> str:
+    return html.escape(text)
+
+
+def _kv_table(rows: list[tuple[str, str]]) -> str:
+    """A two-column table; both columns are already escaped HTML."""
+    return "<table>" + "".join(f'<tr><td class="k">{k}</td><td class="k">{v}</td></tr>' for k, v in rows) + "</table>"
+
+
 def _sensor_table(name: str, obj: dict[str, Any]) -> str:
     vector = isinstance(obj.get(next(iter(obj))), list)
     head = "".join(f"<th>{a}</th>" for a in (AXES if vector else ("value",)))
-    rows = [f'<tr><th class="k">{html.escape(name)}</th>{head}</tr>']
+    rows = [f'<tr><th class="k">{_esc(SENSOR_NAMES.get(name, name))}</th>{head}</tr>']
     for key, label in FIELD_LABELS.items():
         if key not in obj:
             continue
         vals = obj[key] if isinstance(obj[key], list) else [obj[key]]
-        rows.append(f'<tr><td class="k">{html.escape(label)}</td>' + "".join(f"<td>{_fmt(v)}</td>" for v in vals)
-                    + "</tr>")
+        cells = []
+        for i, v in enumerate(vals):
+            interval = interval_text(obj, key, i if vector else None)
+            extra = "" if interval is None else f'<br><span class="ci">{_esc(interval)}</span>'
+            cells.append(f"<td>{_fmt(v)}{extra}</td>")
+        rows.append(f'<tr><td class="k">{_esc(label)}</td>' + "".join(cells) + "</tr>")
     rows.append(f'<tr><td class="k">rate (Hz) / samples</td><td colspan="{3 if vector else 1}">'
                 f'{_fmt(obj.get("rate_hz"))} / {_fmt(obj.get("samples"))}</td></tr>')
     return "<table>" + "".join(rows) + "</table>"
 
 
+def _when(started_utc: str | None, at_s: float) -> str | None:
+    """Wall-clock UTC of a moment `at_s` after the recording's start, or None when the start is unknown."""
+    if not started_utc or not math.isfinite(at_s):
+        return None
+    try:
+        start = datetime.strptime(started_utc, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=timezone.utc)
+    except ValueError:
+        return None
+    return (start + timedelta(seconds=at_s)).strftime("%Y-%m-%d %H:%M:%S UTC")
+
+
+def _duration(seconds: float | None) -> str:
+    if seconds is None or not math.isfinite(seconds):
+        return "–"
+    if seconds < 120:
+        return f"{seconds:.3g} s" if seconds < 10 else f"{seconds:.1f} s"
+    return f"{seconds:.0f} s ({seconds / 60:.1f} min)"
+
+
+def _session_section(prov: Any, summary: dict[str, Any], span_s: tuple[float, float] | None,
+                     record_s: tuple[float, float] | None) -> str:
+    parts = ["<h2>Session</h2>"]
+    if prov is None:
+        parts.append("<p>Where this session came from is not known: the page was made from the readings "
+                     "alone, without the file.</p>")
+        prov_unknown = "unknown"
+    else:
+        prov_unknown = "unknown" if prov.source != "recording" else "not recorded"
+        if prov.unknown_reason:
+            parts.append(f"<p>{_esc(prov.unknown_reason[0].upper() + prov.unknown_reason[1:])}.</p>")
+
+    def known(value: Any) -> str:
+        return _esc(str(value)) if value not in (None, "") else f'<span class="na">{prov_unknown}</span>'
+
+    rows: list[tuple[str, str]] = []
+    if prov is not None:
+        board = None
+        if prov.board_name or prov.board_id is not None:
+            board = prov.board_name or "board"
+            if prov.board_id is not None:
+                board += f", id {prov.board_id}"
+                board += " (names the model, not the unit)" if prov.board_id_is_unique is False else ""
+            if prov.shield_id is not None:
+                board += f", shield {prov.shield_id}"
+        firmware = prov.firmware or None
+        if prov.firmware_build is not None:
+            firmware = f"{firmware} (build {prov.firmware_build})" if firmware else f"build {prov.firmware_build}"
+        started = None
+        if prov.started_utc:
+            started = _when(prov.started_utc, 0.0) or prov.started_utc
+        rows += [("file", _esc(prov.file_name)), ("device", known(prov.device)), ("dialect", known(prov.dialect)),
+                 ("board", known(board)), ("firmware", known(firmware)), ("host", known(prov.host)),
+                 ("recorded (start)", known(started))]
+        if prov.source == "recording":
+            rows.append(("recorded for (host clock)", known(_duration(prov.recorded_s)
+                                                           if prov.recorded_s is not None else None)))
+    extent = None if record_s is None else record_s[1] - record_s[0]
+    rows.append(("duration (board time)", _esc(_duration(extent)) if extent is not None
+                 else _esc(_duration(summary["duration_s"]))))
+    if span_s is not None:
+        rows.append(("evaluated span (board time from the first sample)",
+                     _esc(f"{span_s[0]:.1f}–{span_s[1]:.1f} s ({_duration(span_s[1] - span_s[0])})")))
+    readings = ", ".join(f"{SENSOR_NAMES[k]} {v}" for k, v in summary["readings"].items() if v)
+    rows.append(("samples evaluated", _esc(f"{summary['samples']} ({readings or 'no sensor readings'})")))
+    rows.append(("temperature span (°C)", _fmt(summary["temperature_span_c"])))
+    if prov is not None and prov.source == "recording":
+        rows.append(("studio version", known(prov.studio_version)))
+        ended = "yes" if prov.clean_end else "no: it was cut short (replays up to its last flush)"
+        damage = f"; {prov.damaged_records} damaged stretches skipped" if prov.damaged_records else ""
+        rows.append(("closed cleanly", _esc(ended + damage)))
+    parts.append(_kv_table(rows))
+    if prov is not None:
+        parts += [f"<p class=\"na\">{_esc(p)}</p>" for p in prov.problems]
+    return "".join(parts)
+
+
+def _notes_and_markers(prov: Any) -> str:
+    if prov is None or prov.source != "recording":
+        return ""
+    parts = ["<h2>Notes and markers</h2>"]
+    parts.append(f'<div class="user">{_esc(prov.notes)}</div>' if prov.notes
+                 else "<p>No notes were written with this recording.</p>")
+    if not prov.markers:
+        parts.append("<p>No markers, gaps or link events were recorded.</p>")
+        return "".join(parts)
+    parts.append('<table><tr><th>time from start (s)</th><th class="k">wall clock</th><th class="k">kind</th>'
+                 '<th class="k">text</th></tr>')
+    for m in prov.markers:
+        parts.append(f'<tr><td>{_fmt(m.at_s)}</td><td class="k">{_esc(_when(prov.started_utc, m.at_s) or "–")}</td>'
+                     f'<td class="k">{_esc(m.kind)}</td><td class="k">{_esc(m.text)}</td></tr>')
+    parts.append("</table><p class=\"na\">Times are the host's, from the start of the recording.</p>")
+    return "".join(parts)
+
+
+def _calibration_section(review: Any) -> str:
+    parts = ["<h2>Calibration</h2>"]
+    if review is None:
+        return parts[0] + "<p>The calibration in use is not known for this page.</p>"
+    if review.recorded:
+        rows = []
+        mag = review.magnetic
+        if mag is not None:
+            v = mag.get("hard_iron_ut")
+            hard = ", ".join(_fmt(float(c)) for c in v) if isinstance(v, list) and all(
+                isinstance(c, (int, float)) for c in v) else "–"
+            rows.append(("magnetic", _esc(f"{mag.get('model', '?')}-element, hard iron V = [{hard}] µT, "
+                                          f"B = {_fmt(mag.get('field_ut'))} µT, fit error "
+                                          f"{_fmt(mag.get('fit_error_pct'))} %")))
+        else:
+            rows.append(("magnetic", "none (raw readings)"))
+        rows.append(("accelerometer", "in use" if review.accel is not None else "none"))
+        rows.append(("gyroscope", "in use" if review.gyro is not None else "none"))
+        parts.append(_kv_table(rows))
+    c = review.check
+    if c is not None:
+        parts.append(_kv_table([
+            ("field after calibration", _esc(f"{_fmt(c.field_ut)} µT (the calibration's B: "
+                                             f"{_fmt(c.cal_field_ut)} µT, {_fmt(c.field_error_pct)} % off)")),
+            ("residual about the calibrated sphere", _esc(f"{_fmt(c.residual_fit_error_pct)} %")),
+            ("dip angle", _esc(f"{_fmt(c.inclination_deg)}° (the calibration's: {_fmt(c.cal_inclination_deg)}°)")),
+            ("readings used / spread of direction", _esc(f"{c.points_used} / {_fmt(review.spread_deg)}°")),
+        ]))
+    cls = {True: "pass", False: "fail", None: "na"}[review.fits]
+    parts.append(f'<p class="{cls}">{_esc(review.verdict)}</p>')
+    return "".join(parts)
+
+
+def _checks_section(ev: BoardEvaluation) -> str:
+    parts = ["<h2>Against the datasheet</h2>"]
+    if not ev.checks:
+        return parts[0] + ("<p>No datasheet figures were given (<code>--part</code>, <code>--datasheet</code>), "
+                           "so there is no verdict.</p>")
+    tolerances = sorted({c.tolerance_pct for c in ev.checks})
+    rule = ("every axis is at or below its limit" if tolerances == [0.0] else
+            "every axis is at or below its limit + the tolerance")
+    parts.append(f"<p>Tolerance used: <b>{_esc(', '.join(f'{t:g} %' for t in tolerances))}</b>. A figure passes "
+                 f"when {rule}; the margin is the limit − the worst axis (|value|), negative when it is over."
+                 "</p>")
+    parts.append('<table><tr><th class="k">figure</th><th class="k">key</th><th>limit</th><th>measured (x, y, z)'
+                 '</th><th>worst</th><th>margin</th><th>margin (% of limit)</th><th>tolerance</th>'
+                 '<th>verdict</th><th class="k">source</th></tr>')
+    for c in ev.checks:
+        t = check_texts(c)
+        parts.append(f'<tr><td class="k">{_esc(figure_label(c.key))}</td><td class="k"><code>{_esc(c.key)}</code>'
+                     f'</td><td>{t["limit"]}</td><td>{t["measured"]}</td><td>{t["worst"]}</td>'
+                     f'<td>{t["margin"]}</td><td>{_esc(t["margin_pct"])}</td><td>{_esc(t["tolerance"])}</td>'
+                     f'<td>{_verdict(c.passed)}</td><td class="k">{_esc(c.source)}: {_esc(c.note)}</td></tr>')
+    parts.append("</table>")
+    return "".join(parts)
+
+
+def _interval_note() -> str:
+    from studio.analysis.noise import NoiseParams
+
+    level = getattr(getattr(NoiseParams(), "confidence", None), "confidence", None)
+    share = f"{100 * level:.0f} % " if isinstance(level, float) else ""
+    return (f"<p class=\"na\">Below a figure: its {share}confidence interval (lo–hi) where the evaluation gives "
+            "one; – where it could not be computed.</p>")
+
+
+def _plots_section(ev: BoardEvaluation, arrays: SessionArrays) -> str:
+    from studio.analysis import plots as p
+
+    parts = ["<h2>Plots</h2>"]
+    missing = [n for n in ev.notes if n.partition(":")[0] in SENSOR_NAMES]
+    parts += [f"<p>No panels for the {_esc(SENSOR_NAMES[n.partition(':')[0]])}: {_esc(n.partition(':')[2].strip())}."
+              "</p>" for n in missing]
+    if not ev.sensors:
+        return "".join(parts) + "<p>No sensor had enough readings to plot.</p>"
+    figures = (("readings over time", lambda: p.series_png(ev, arrays)),
+               ("noise spectra", lambda: p.psd_png(ev)),
+               ("Allan deviation", lambda: p.allan_png(ev)),
+               ("sample periods and clock offset", lambda: p.timing_png(ev, arrays)))
+    for alt, draw in figures:
+        try:
+            parts.append(_img(draw(), alt))
+        except p.PlotsUnavailable:
+            raise
+        except Exception as exc:  # one figure that cannot be drawn must not cost the filed page
+            parts.append(f"<p>The {_esc(alt)} plot could not be drawn ({_esc(type(exc).__name__)}: "
+                         f"{_esc(str(exc))}).</p>")
+    return "".join(parts)
+
+
 def render_html(ev: BoardEvaluation, arrays: SessionArrays, title: str = "Board evaluation",
-                plots: bool = True, notes: tuple[str, ...] = ()) -> str:
-    """The report page. `plots=False` leaves out the figures (no matplotlib needed); `notes` are shown
-    with the evaluation's own caveats."""
+                plots: bool = True, notes: tuple[str, ...] = (), provenance: Any = None, calibration: Any = None,
+                span_s: tuple[float, float] | None = None, record_s: tuple[float, float] | None = None,
+                generated_utc: str | None = None) -> str:
+    """The report page.
+
+    `plots=False` leaves out the figures (no matplotlib needed); `notes` are shown with the evaluation's
+    own caveats. `provenance` (a `Provenance`) and `calibration` (a `CalibrationReview`) fill the session
+    and calibration sections, which otherwise say they are unknown; `span_s` is the span evaluated and
+    `record_s` the whole record's first and last board time, s from its first sample; `generated_utc`
+    is stated as the date of the report.
+    """
     out = ev.to_json()
     summary = session_summary(arrays)
-    parts = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
-             f"<style>{_STYLE}</style></head><body><h1>{html.escape(title)}</h1>"]
-    readings = ", ".join(f"{k} {v}" for k, v in summary["readings"].items() if v)
-    parts.append(f"<p>{summary['samples']} samples over {_fmt(summary['duration_s'])} s of board time "
-                 f"({html.escape(readings or 'no sensor readings')}); temperature span "
-                 f"{_fmt(summary['temperature_span_c'])} °C.</p>")
-
-    if ev.checks:
-        parts.append("<h2>Against the datasheet</h2><table><tr><th class=\"k\">figure</th><th>limit</th>"
-                     "<th>measured</th><th>verdict</th><th class=\"k\">source</th></tr>")
-        for c in ev.checks:
-            measured = ", ".join(_fmt(v) for v in c.measured)
-            parts.append(f'<tr><td class="k">{html.escape(c.key)}</td><td>{_fmt(c.limit)}</td><td>{measured}</td>'
-                         f'<td>{_verdict(c.passed)}</td><td class="k">{html.escape(c.source)}: '
-                         f'{html.escape(c.note)}</td></tr>')
-        parts.append(f"</table><p>A figure passes when every axis is at or below the limit + "
-                     f"{ev.tolerance_pct:g} %.</p>")
+    parts = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{_esc(title)}</title>"
+             f"<style>{_STYLE}</style></head><body><h1>{_esc(title)}</h1>"]
+    if generated_utc:
+        parts.append(f"<p class=\"na\">Report generated {_esc(generated_utc)}.</p>")
+    parts.append(_session_section(provenance, summary, span_s, record_s))
+    parts.append(_notes_and_markers(provenance))
+    parts.append(_calibration_section(calibration))
+    parts.append(_checks_section(ev))
 
     parts.append("<h2>Noise</h2>")
     for name in ev.sensors:
         parts.append(_sensor_table(name, out[name]))
+    if any(k.endswith("_lo") for name in ev.sensors for k in out[name]):
+        parts.append(_interval_note())
     notes = list(notes) + [n for name in ev.sensors for n in out[name]["notes"]] + list(out["timing"]["notes"])
 
     parts.append("<h2>Timing</h2><table>")
     for key, label, scale in TIMING_LABELS:
-        parts.append(f'<tr><td class="k">{html.escape(label)}</td><td>{_fmt(out["timing"].get(key), scale)}</td></tr>')
+        parts.append(f'<tr><td class="k">{_esc(label)}</td><td>{_fmt(out["timing"].get(key), scale)}</td></tr>')
     parts.append("</table>")
     if ev.sensor_timing:
         parts.append("<table><tr><th class=\"k\">sensor</th><th>rate (Hz)</th><th>jitter (µs)</th><th>gaps</th></tr>")
         for name, st in ev.sensor_timing.items():
-            parts.append(f'<tr><td class="k">{html.escape(name)}</td><td>{_fmt(st.rate_hz)}</td>'
+            parts.append(f'<tr><td class="k">{_esc(SENSOR_NAMES.get(name, name))}</td><td>{_fmt(st.rate_hz)}</td>'
                          f'<td>{_fmt(st.period_std_s, 1e6)}</td><td>{st.gaps}</td></tr>')
         parts.append("</table>")
     if notes:
-        parts.append("<h2>Notes</h2><ul class=\"notes\">" + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
+        parts.append("<h2>Caveats</h2><ul class=\"notes\">" + "".join(f"<li>{_esc(n)}</li>" for n in notes)
                      + "</ul>")
 
-    if plots and ev.sensors:
-        from studio.analysis import plots as p
-
-        parts.append("<h2>Plots</h2>")
-        parts.append(_img(p.series_png(ev, arrays), "readings over time"))
-        parts.append(_img(p.psd_png(ev), "noise spectra"))
-        parts.append(_img(p.allan_png(ev), "Allan deviation"))
-        parts.append(_img(p.timing_png(ev, arrays), "sample periods and clock offset"))
-    elif plots:
-        parts.append("<p>No sensor had enough readings to plot.</p>")
-    parts.append("<p class=\"na\">Noise density: one-sided Welch PSD over 10–80 % of Nyquist. Random walk: the "
-                 "−1/2-slope Allan line at τ = 1 s; bias instability: Allan minimum / 0.664 (IEEE Std 952). "
-                 "See docs/board-evaluation.md.</p></body></html>")
+    if plots:
+        parts.append(_plots_section(ev, arrays))
+    parts.append("<p class=\"na\">Noise density: one-sided Welch PSD (Hann window, half-overlapping segments of "
+                 "10 s or 2/9 of the record, whichever is shorter, so that at least 8 are averaged) over 10–80 % "
+                 "of Nyquist. Random walk: the −1/2-slope Allan line at τ = 1 s; bias instability: Allan minimum / "
+                 "0.664 (IEEE Std 952). See docs/board-evaluation.md.</p></body></html>")
     return "".join(parts)

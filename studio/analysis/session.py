@@ -12,7 +12,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from studio.analysis.datasheets import Check, DatasheetFigure, compare
+from studio.analysis.datasheets import DEFAULT_TOLERANCE_PCT, Check, DatasheetFigure, compare
 from studio.analysis.noise import NoiseParams, SensorNoise, estimate_rate_hz, sensor_noise
 from studio.analysis.timing import TimingHealth, TimingParams, timing_health
 from studio.samples import Sample
@@ -56,7 +56,24 @@ class SessionArrays:
         """The session without its first `start_s` seconds of board time (warm-up, settling)."""
         if start_s <= 0 or not np.isfinite(self.t_s).any():
             return self
-        keep = ~(self.t_s < np.nanmin(self.t_s) + start_s)
+        return self._rows(~(self.t_s < np.nanmin(self.t_s) + start_s))
+
+    def board_time_s(self, rate_hz: float | None = None) -> np.ndarray:
+        """Board time of each sample, s: `t_s`, or sample index / `rate_hz` when the session has no board
+        timestamps at all (all NaN when it has neither)."""
+        if np.isfinite(self.t_s).any() or rate_hz is None:
+            return self.t_s
+        return np.arange(len(self.t_s)) / rate_hz
+
+    def span(self, start_s: float, end_s: float, rate_hz: float | None = None,
+             origin_s: float = 0.0) -> "SessionArrays":
+        """The samples whose board time (`board_time_s(rate_hz)`) minus `origin_s` is within [start_s, end_s];
+        samples with no board time are left out."""
+        t = self.board_time_s(rate_hz) - origin_s
+        with np.errstate(invalid="ignore"):
+            return self._rows((t >= start_s) & (t <= end_s))
+
+    def _rows(self, keep: np.ndarray) -> "SessionArrays":
         return SessionArrays(*(getattr(self, f)[keep] for f in self.__dataclass_fields__))
 
     def sensor_rows(self, sensor: str) -> np.ndarray:
@@ -78,7 +95,7 @@ class BoardEvaluation:
     checks: tuple[Check, ...] = ()
     notes: tuple[str, ...] = ()
     """Session-level caveats (no timestamps, sensor too short to analyse...)."""
-    tolerance_pct: float = 10.0
+    tolerance_pct: float = DEFAULT_TOLERANCE_PCT
 
     def figures_json(self, curves: bool = False) -> dict[str, Any]:
         """The sensor objects of the contract, without checks (what `compare` reads)."""
@@ -109,7 +126,8 @@ class BoardEvaluation:
         return out
 
 
-def evaluate(arrays: SessionArrays, datasheet: Iterable[DatasheetFigure] = (), tolerance_pct: float = 10.0,
+def evaluate(arrays: SessionArrays, datasheet: Iterable[DatasheetFigure] = (),
+             tolerance_pct: float = DEFAULT_TOLERANCE_PCT,
              rate_hz: float | None = None, params: NoiseParams = NoiseParams(),
              timing_params: TimingParams = TimingParams()) -> BoardEvaluation:
     """Noise of every sensor present, timing of the stream and of each sensor, and the datasheet checks.

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from studio.analysis.windows import moving_stats, runs
 from studio.samples import Sample, Vec3
 
 
@@ -140,38 +141,6 @@ def detect_poses_in_samples(samples: list[Sample], params: PoseParams = PosePara
     return detect_poses(accel, gyro_dps=gyro, t_s=t, params=params)
 
 
-def _moving_stats(x: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
-    """Centred moving mean and std over `w` samples, skipping non-finite rows (NaN where fewer than half
-    of the window is finite)."""
-    n = len(x)
-    finite = np.isfinite(x).all(axis=1)
-    # Subtracting the overall mean first keeps the cumulative sums well conditioned (raw counts ~3e4).
-    centre = x[finite].mean(axis=0) if finite.any() else np.zeros(3)
-    xz = np.where(finite[:, None], x - centre, 0.0)
-    c1 = np.vstack([np.zeros((1, 3)), np.cumsum(xz, axis=0)])
-    c2 = np.vstack([np.zeros((1, 3)), np.cumsum(xz * xz, axis=0)])
-    cf = np.concatenate([[0], np.cumsum(finite)])
-    half = w // 2
-    lo = np.clip(np.arange(n) - half, 0, n)
-    hi = np.clip(lo + w, 0, n)
-    lo = np.clip(hi - w, 0, n)
-    cnt = (cf[hi] - cf[lo]).astype(float)
-    ok = cnt >= max(2.0, 0.5 * w)
-    safe = np.where(ok, cnt, 1.0)[:, None]
-    mean = (c1[hi] - c1[lo]) / safe
-    var = np.maximum((c2[hi] - c2[lo]) / safe - mean * mean, 0.0)
-    mean[~ok] = np.nan
-    var[~ok] = np.nan
-    return mean + centre, np.sqrt(var)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(start, stop) index pairs of the True runs of `mask` (stop exclusive)."""
-    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
-    d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
-
-
 def _rate_hz(t_s: np.ndarray | None, default_hz: float) -> float:
     if t_s is None or len(t_s) < 2:
         return default_hz
@@ -232,7 +201,7 @@ def detect_poses(
     if n == 0 or finite.sum() < 2:
         return PoseDetection((), (), n, n_bad, rate)
     w = max(3, int(round(params.window_s * rate)))
-    _, a_std = _moving_stats(accel, w)
+    _, a_std = moving_stats(accel, w)
     still = np.nan_to_num(a_std, nan=np.inf).max(axis=1) <= params.accel_std_max_g
 
     gyro = None
@@ -241,7 +210,7 @@ def detect_poses(
         if len(gyro) != n or not np.isfinite(gyro).all(axis=1).any():
             gyro = None
     if gyro is not None:
-        g_mean, g_std = _moving_stats(gyro, w)
+        g_mean, g_std = moving_stats(gyro, w)
         g_ok = np.isfinite(g_std).all(axis=1)
         quiet = g_ok & still & (g_std.max(axis=1, initial=0, where=np.isfinite(g_std)) <= params.gyro_std_max_dps)
         offset = np.median(g_mean[quiet], axis=0) if quiet.any() else np.zeros(3)
@@ -257,7 +226,7 @@ def detect_poses(
     poses: list[StaticPose] = []
     rejected: list[RejectedRun] = []
     short = 0
-    for a, b in _runs(still):
+    for a, b in runs(still):
         a2, b2 = a + trim, b - trim
         if b2 - a2 < min_len:
             short += 1

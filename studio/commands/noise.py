@@ -14,8 +14,11 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from studio.analysis.datasheets import DEFAULT_TOLERANCE_PCT
 
 NAME = "noise"
 HELP = "noise (PSD density, Allan deviation) and timing health of a still board, against its datasheet"
@@ -29,12 +32,16 @@ def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
                         help="compare with bundled datasheet figures: fxos8700, fxas21002, mpl3115")
     parser.add_argument("--datasheet", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                         help="your own limit for a figure, e.g. gyro.noise_density_mdps_rthz=25 (overrides --part)")
-    parser.add_argument("--tolerance-pct", type=float, default=10.0,
-                        help="a figure passes up to this much above its limit (default 10)")
+    parser.add_argument("--tolerance-pct", type=float, default=DEFAULT_TOLERANCE_PCT, metavar="PCT",
+                        help="a figure passes up to this many %% above its limit (default 0: the limit is a "
+                             "maximum); the page and the verdict lines state the tolerance used")
     parser.add_argument("--rate", type=float, default=None, metavar="HZ",
                         help="nominal sample rate (default: from the board timestamps)")
     parser.add_argument("--skip-s", type=float, default=0.0, metavar="S",
                         help="leave out the first S seconds (warm-up)")
+    parser.add_argument("--span", default=None, metavar="S:E",
+                        help="evaluate seconds S to E of board time from the first sample (default: the "
+                             "longest span in which the board lay still)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,10 +65,48 @@ def clean_json(value: Any) -> Any:
     return value
 
 
-def evaluate_input(args: argparse.Namespace):
-    """Loads INPUT and evaluates it; returns (evaluation, arrays, notes) or a one-line error string."""
+@dataclass(frozen=True, slots=True)
+class EvaluatedInput:
+    """What `evaluate_input` gives a command: the evaluation, the rows it covers, notes, and the span."""
+
+    ev: Any
+    """The `BoardEvaluation` of the span."""
+    arrays: Any
+    """The `SessionArrays` evaluated (the span only)."""
+    notes: list[str]
+    """Plain-language notes: the datasheet parts', then which span was evaluated and what it is short for."""
+    span_s: tuple[float, float] | None
+    """The span evaluated, [start, end] s of board time from the recording's first sample (None without
+    timestamps)."""
+    still: Any = None
+    """The `StillSpan` detection over the recording (after --skip-s), None without a time base."""
+
+
+def parse_span(text: str) -> tuple[float, float] | str:
+    """`--span S:E` as (S, E) seconds, or a one-line error."""
+    start, sep, end = text.partition(":")
+    try:
+        first, last = float(start), float(end)
+    except ValueError:
+        return f"--span {text}: must be START:END in seconds, e.g. 10:250"
+    if not sep or not (math.isfinite(first) and math.isfinite(last)):
+        return f"--span {text}: must be START:END in seconds, e.g. 10:250"
+    if not first < last:
+        return f"--span {text}: the start must come before the end"
+    return first, last
+
+
+def evaluate_input(args: argparse.Namespace) -> EvaluatedInput | str:
+    """Loads INPUT and evaluates its still span (or `--span`); returns an `EvaluatedInput` or a one-line error.
+
+    `args` needs the `add_evaluation_arguments` options and `input`; a Namespace without `span` means
+    auto-detection.
+    """
+    import numpy as np
+
     from studio.analysis.datasheets import parse_datasheet_items, part_figures
-    from studio.analysis.session import SessionArrays, evaluate
+    from studio.analysis.session import SessionArrays
+    from studio.analysis.span import evaluate_still_span
     from studio.sources import load_samples_or_reason, readings_problem
 
     names = [n for item in args.part for n in item.split(",")]
@@ -74,6 +119,10 @@ def evaluate_input(args: argparse.Namespace):
         return f"--rate {args.rate}: must be a positive number of Hz"
     if not (args.tolerance_pct >= 0 and math.isfinite(args.tolerance_pct)):
         return f"--tolerance-pct {args.tolerance_pct}: must be a number ≥ 0"
+    span_text = getattr(args, "span", None)
+    span = parse_span(span_text) if span_text is not None else None
+    if isinstance(span, str):
+        return span
     samples, reason = load_samples_or_reason(args.input)
     if samples is None:
         return reason
@@ -82,30 +131,39 @@ def evaluate_input(args: argparse.Namespace):
     problem = readings_problem(args.input, samples, ("accel_g", "gyro_dps", "mag_ut", "pressure_pa"), any_of=True)
     if problem:
         return f"{problem}: nothing to analyse"
-    arrays = SessionArrays.from_samples(samples).skip(args.skip_s)
+    loaded = SessionArrays.from_samples(samples)
+    arrays = loaded.skip(args.skip_s)
     if len(arrays) == 0:
         return f"{args.input}: no samples left after --skip-s {args.skip_s:g}"
-    ev = evaluate(arrays, figures + user, args.tolerance_pct, rate_hz=args.rate)
+    t = loaded.board_time_s(args.rate)
+    origin = float(np.nanmin(t)) if np.isfinite(t).any() else None
+    result = evaluate_still_span(arrays, figures + user, args.tolerance_pct, rate_hz=args.rate, span_s=span,
+                                 origin_s=origin)
+    if result.error:
+        if span is not None:
+            return f"--span {span_text}: {result.error}"
+        return f"{args.input}: {result.error}; choose a span with --span S:E to evaluate it anyway"
+    ev = result.evaluation
     if not ev.sensors:
         why = "; ".join(ev.notes) or "no accelerometer, gyroscope, magnetometer or pressure readings"
         return f"{args.input}: nothing to analyse ({why})"
-    return ev, arrays, notes
+    return EvaluatedInput(ev, result.arrays, notes + list(result.notes), result.span_s, result.still)
 
 
-def write_plot(path: str, ev, arrays, title: str, notes: tuple[str, ...] = ()) -> str | None:
-    """Writes OUT.png (one sheet) or OUT.html (the report); returns an error string or None."""
+def write_plot(path: str, input_path: str, result: EvaluatedInput) -> str | None:
+    """Writes OUT.png (one sheet) or OUT.html (the `studio report` page); returns an error string or None."""
     from studio.analysis.plots import PlotsUnavailable, summary_png
-    from studio.analysis.report import render_html
     from studio.commands._output import OutputFile
+    from studio.commands.report import report_page  # report builds on this module, so imported here
 
     problem = plot_path_problem(path)
     if problem:
         return problem
     try:
         if Path(path).suffix.lower() == ".png":
-            data = summary_png(ev, arrays)
+            data = summary_png(result.ev, result.arrays)
         else:
-            data = render_html(ev, arrays, title, notes=notes).encode("utf-8")
+            data = report_page(input_path, result, f"Board evaluation: {Path(input_path).name}").encode("utf-8")
         with OutputFile(path, binary=True) as f:
             f.write(data)
     except PlotsUnavailable as exc:
@@ -122,27 +180,51 @@ def plot_path_problem(path: str) -> str | None:
     return None
 
 
+def _aligned(rows: list[list[str]], left: tuple[int, ...] = (0,)) -> list[str]:
+    """Rows of cells as lines, two spaces apart: the `left` columns left-aligned (text), the rest
+    right-aligned (numbers)."""
+    widths = [max(len(r[i]) for r in rows if i < len(r)) for i in range(max(len(r) for r in rows))]
+    return ["  " + "  ".join(c.ljust(widths[i]) if i in left else c.rjust(widths[i]) for i, c in enumerate(r)).rstrip()
+            for r in rows]
+
+
 def _print_summary(ev, notes: list[str]) -> None:
+    """The terminal table: the report's human labels with units, intervals, and the verdict lines."""
+    from studio.analysis.noise import AXES
+    from studio.analysis.report import FIELD_LABELS, SENSOR_NAMES, TIMING_LABELS, _fmt, check_texts, figure_label
+    from studio.analysis.report import interval_text
+
     out = clean_json(ev.to_json())
     for name in ev.sensors:
         obj = out[name]
-        print(f"{name}  ({obj['samples']} samples at {obj['rate_hz']:.4g} Hz)")
-        for key, vals in obj.items():
-            if key in ("rate_hz", "samples", "notes", "checks"):
+        vector = any(isinstance(obj.get(k), list) for k in FIELD_LABELS)
+        print(f"{SENSOR_NAMES.get(name, name)}  ({obj['samples']} samples at {_fmt(obj['rate_hz'])} Hz)")
+        rows = [["figure", *(AXES if vector else ("value",))]]
+        for key, label in FIELD_LABELS.items():
+            if key not in obj:
                 continue
-            vals = vals if isinstance(vals, list) else [vals]
-            cells = "  ".join("        –" if v is None else f"{v:>9.4g}" for v in vals)
-            print(f"  {key:<26}{cells}")
+            vals = obj[key] if isinstance(obj[key], list) else [obj[key]]
+            cells = []
+            for i, v in enumerate(vals):
+                interval = interval_text(obj, key, i if vector else None)
+                cells.append(_fmt(v) + ("" if interval is None else f" ({interval})"))
+            rows.append([label, *cells])
+        print("\n".join(_aligned(rows)))
+    if any(k.endswith("_lo") for name in ev.sensors for k in out[name]):
+        print("  (in brackets: the figure's confidence interval, lo–hi)")
     t = out["timing"]
     print("timing")
-    for key in ("rate_hz", "period_std_s", "period_max_s", "gaps", "missing_samples", "dropped_seq",
-                "out_of_order", "drift_ppm"):
-        v = t.get(key)
-        print(f"  {key:<26}{'–' if v is None else format(v, '.6g')}")
-    for c in ev.checks:
-        verdict = {True: "PASS", False: "FAIL", None: "n/a"}[c.passed]
-        measured = ", ".join("–" if v is None else f"{v:.4g}" for v in c.measured)
-        print(f"{verdict:<5} {c.key} ≤ {c.limit:g} (+{c.tolerance_pct:g} %): {measured}  [{c.source}]")
+    print("\n".join(_aligned([[label, _fmt(t.get(key), scale)] for key, label, scale in TIMING_LABELS])))
+    if ev.checks:
+        tolerances = ", ".join(sorted({f"{c.tolerance_pct:g} %" for c in ev.checks}))
+        print(f"datasheet (tolerance {tolerances}; margin = limit − worst axis, negative when over)")
+        rows = []
+        for c in ev.checks:
+            x = check_texts(c)
+            rows.append([x["verdict"], f"{figure_label(c.key)} [{c.key}]", f"limit {x['limit']}",
+                         f"measured {x['measured']}", f"margin {x['margin']} ({x['margin_pct']})",
+                         f"tolerance {x['tolerance']}", c.source])
+        print("\n".join(_aligned(rows, left=(0, 1, 2, 3, 4, 5, 6))))
     for n in notes + [n for name in ev.sensors for n in out[name]["notes"]] + t["notes"]:
         print(f"note: {n}")
 
@@ -155,16 +237,16 @@ def run(args: argparse.Namespace) -> int:
     result = evaluate_input(args)
     if isinstance(result, str):
         return fail(result)
-    ev, arrays, notes = result
+    ev, notes = result.ev, result.notes
     if args.json:
         out = clean_json(ev.to_json(curves=args.curves))
         out["timing"]["notes"] = notes + out["timing"]["notes"]
+        out["span_s"] = clean_json(list(result.span_s)) if result.span_s is not None else None
         print(json.dumps(out))
     else:
         _print_summary(ev, notes)
     if args.plot:
-        error = write_plot(args.plot, ev, arrays, f"Board evaluation: {Path(args.input).name}",
-                           tuple(notes))
+        error = write_plot(args.plot, args.input, result)
         if error:
             return fail(error)
         if not args.json:
