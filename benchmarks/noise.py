@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 from studio.analysis.allan import FLICKER_FLOOR, allan_deviation, allan_figures  # noqa: E402
 from studio.analysis.noise import sensor_noise  # noqa: E402
 from studio.analysis.session import SessionArrays, evaluate  # noqa: E402
+from studio.analysis.span import evaluate_still_span  # noqa: E402
 from studio.analysis.timing import timing_health  # noqa: E402
 from studio.samples import Sample  # noqa: E402
 from studio.simulator import BoardParams, SensorModelParams, SimBoard  # noqa: E402
@@ -120,7 +121,8 @@ def load_xio(path: Path) -> list[Sample]:
 
 
 def still_stretch(gyro_dps: np.ndarray, threshold_dps: float = 1.5) -> slice:
-    """The longest run of samples whose gyro magnitude stays within `threshold_dps` of the recording's median."""
+    """The longest run of samples whose gyro magnitude stays within `threshold_dps` of the recording's median
+    (a plain reference rule beside the studio's still-span detection)."""
     mag = np.linalg.norm(gyro_dps - np.median(gyro_dps, axis=0), axis=1)
     calm = mag < threshold_dps
     best, start = (0, 0), None
@@ -152,10 +154,14 @@ def xio(path: Path) -> None:
         f"{(hist.edges_s[i] + hist.edges_s[i + 1]) * 500:.3f} ms ×{hist.counts[i]}" for i in top)
         + f"; {hist.below} shorter and {hist.above} longer than the histogram")
     s = still_stretch(arrays.gyro_dps)
-    still = [samples[i] for i in range(s.start, s.stop)]
-    ev = evaluate(SessionArrays.from_samples(still))
-    out = ev.to_json()
-    print(f"  still stretch {still[0].t_s:.1f}–{still[-1].t_s:.1f} s ({len(still)} samples): noise density "
+    found = evaluate_still_span(arrays)
+    if found.evaluation is None:
+        print(f"  still span: none ({found.error})")
+        return
+    out = found.evaluation.to_json()
+    print(f"  still span found {found.span_s[0]:.1f}–{found.span_s[1]:.1f} s ({len(found.arrays)} samples; "
+          f"the reference rule, |gyro − median| < 1.5 °/s, gives {arrays.t_s[s.start]:.1f}–"
+          f"{arrays.t_s[s.stop - 1]:.1f} s): noise density "
           f"accel {fmt3(out['accel']['noise_density_ug_rthz'])} µg/√Hz, "
           f"gyro {fmt3(out['gyro']['noise_density_mdps_rthz'])} mdps/√Hz, "
           f"mag {fmt3(out['mag']['noise_density_nt_rthz'])} nT/√Hz; "
