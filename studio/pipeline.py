@@ -20,7 +20,6 @@ import logging
 import math
 import os
 import queue
-import re
 import threading
 import time
 from dataclasses import dataclass, field
@@ -35,7 +34,9 @@ from studio.calibration.session import CalibrationSession, CalibrationView
 from studio.calibration.history import BoardHistory, HardIronChange
 from studio.calibration.live_check import LiveCheck, LiveCheckParams, MagCheckView
 from studio.device import DECODER_FAULT, Device
+from studio.markers import Marker
 from studio.ring import RingBuffer
+from studio.session_list import check_name, recording_in
 from studio.samples import BoardInfo, Event, Orientation, Sample
 from studio.transports.base import EndOfStream, TransportClosed, TransportError
 from studio.wording import reason, size_text
@@ -82,6 +83,20 @@ class Notice:
     """A plain sentence for people."""
     host_t_s: float
     """When it happened, host monotonic s."""
+
+
+@dataclass(frozen=True, slots=True)
+class RecordingView:
+    """A recording in progress, as the Record tab shows it."""
+
+    path: str
+    elapsed_s: float
+    """Since the recording started, s."""
+    file_bytes: int
+    """Handed to the file so far (framing included): what the disk holds after the next flush."""
+    markers: int
+    last_marker: Marker | None
+    """The newest marker added (None before the first)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,13 +184,16 @@ class StudioSnapshot:
     last_error: str | None
     calibration: CalibrationView
     replay: Mapping[str, Any] | None
-    """position_s, duration_s, fraction, speed (None: max), paused — when the source is a recording."""
+    """position_s, duration_s, fraction, speed (None: max), paused, waiting_for_page, at_end, file (its
+    name), note and markers (a tuple of Marker) — when the source is a recording."""
     recording: str | None
-    """The file being recorded to, or None."""
+    """The file being recorded to, or None (`recording_view` has its figures)."""
     mag_points_ut: np.ndarray
     """The live calibrator's active raw points, N×3 (what the fit uses)."""
     notices: tuple[Notice, ...] = ()
     """The most recent notices (at most NOTICES_KEPT), oldest first."""
+    recording_view: RecordingView | None = None
+    """Elapsed time, size and markers of the recording in progress (None: not recording)."""
     reader_alive: bool = True
     handled_host_t_s: float | None = None
     """When the newest sample was decoded and fused (host monotonic s); see `behind_s`."""
@@ -227,7 +245,8 @@ COMMAND_TITLES = {
     "accel_board_capture": "capture the pose on the board",
     "gyro_start": "start the gyro offset measurement", "gyro_accept": "save the gyro offset",
     "replay_pause": "pause the replay", "replay_play": "play the replay", "replay_speed": "change the replay speed",
-    "replay_seek": "move in the replay",
+    "replay_seek": "move in the replay", "replay_open": "open the recording",
+    "replay_page_connected": "start the replay",
     "record_start": "start the recording", "record_stop": "stop the recording", "record_mark": "add the marker",
     "write": "write to the board",
 }
@@ -302,6 +321,12 @@ class Pipeline:
         self._build_estimators()
         rows = int(params.chart_window_s * params.max_rate_hz)
         self._chart = RingBuffer(rows, len(CHART_COLUMNS))
+        self._chart_decoder: object | None = None
+        """The decoder whose clock `_chart_offset_s` was anchored for (a seek brings a new one, its clock at 0)."""
+        self._chart_offset_s = 0.0
+        """Added to a sample's clock for the chart's time column: the replay position its decoder started at."""
+        self._chart_anchor_clock_s = math.inf
+        """The clock of the sample the offset was anchored at (a lower one is a restarted clock)."""
         self._mag_raw = RingBuffer(params.mag_points, 3)
         self._history = RingBuffer(max(1, int(params.evaluation_window_s * params.evaluation_rate_hz)), 14)
         self._board: BoardInfo | None = None
@@ -319,6 +344,8 @@ class Pipeline:
         self._check = LiveCheck(params.live_check)
         self._mag_history: BoardHistory | None = None
         self._recorder: RecordingListener | None = None
+        self._page_seen = False
+        """A page has connected: a replay that waits for one (`wait=page`) plays as soon as it opens."""
         self._reconnects = 0
         self._identity: tuple[int, int | None, str | None] | None = None
         """USB VID/PID/serial of the board once opened, to find it again after a replug."""
@@ -375,6 +402,10 @@ class Pipeline:
         """Queues a command for the reader thread (thread-safe, never blocks)."""
         self._commands.put(command)
 
+    def page_connected(self) -> None:
+        """Tells the pipeline a page connected (web.app calls it per client): a waiting replay starts."""
+        self.post(Command("replay_page_connected"))
+
     def subscribe(self, listener: Listener) -> None:
         with self._lock:
             self._listeners = (*self._listeners, listener)
@@ -421,6 +452,7 @@ class Pipeline:
                 last_error=self._last_error,
                 calibration=self._cal.view(),
                 recording=str(self._recorder.path) if self._recorder else None,
+                recording_view=self._recorder.view() if self._recorder else None,
                 replay=_replay_state(device.transport) if device is not None else None,
                 mag_points_ut=self._cal.calibrator.points(),
                 mag_check=self._check.view,
@@ -508,6 +540,8 @@ class Pipeline:
                 self._last_error = str(exc)
             return False
         device.taps.append(self._tap)
+        if self._page_seen and hasattr(device.transport, "page_connected"):
+            device.transport.page_connected()  # the page came before the replay was open
         info = device.transport.info
         if info.vid is not None:
             self._identity = (info.vid, info.pid, info.serial_number)
@@ -639,28 +673,52 @@ class Pipeline:
 
     def _replay_command(self, command: Command) -> None:
         transport = self._device.transport if self._device is not None else None
+        if command.name == "replay_page_connected":
+            self._page_seen = True
+            if transport is not None and hasattr(transport, "page_connected"):
+                transport.page_connected()
+            return  # a live board has nothing to start: not an error
         if transport is None or not hasattr(transport, "seek"):
             raise ValueError("the source is not a recording")
         if command.name == "replay_pause":
             transport.pause(True)
         elif command.name == "replay_play":
+            if transport.at_end:  # Play at the end plays it again, rather than nothing
+                self._replay_moved(lambda: transport.seek(0.0))
             transport.pause(False)
         elif command.name == "replay_speed":
             speed = command.args.get("speed")
             transport.set_speed(None if speed in (None, "max") else float(speed))
+        elif "at_s" in command.args:
+            at_s = float(command.args["at_s"])
+            if not 0.0 <= at_s <= transport.duration_s:
+                raise ValueError(f"seek time must be between 0 and {transport.duration_s:.1f} s")
+            self._replay_moved(lambda: transport.seek_s(at_s))
         else:
             fraction = float(command.args["fraction"])
             if not 0.0 <= fraction <= 1.0:
                 raise ValueError("seek position must be between 0 and 1")
-            transport.seek(fraction)
-            # Decoding, calibration and fusion run again from the raw bytes at the new position.
-            from studio.device import decoder_for
+            self._replay_moved(lambda: transport.seek(fraction))
 
-            self._device.decoder = decoder_for(self._dialect_request, transport)
-            with self._lock:
-                self._reset_estimators()
-                self._chart.clear()
-                self._orientations.clear()
+    def _replay_moved(self, move: Callable[[], None]) -> None:
+        """Moves the replay; decoding, calibration and fusion run again from the raw bytes at the new position."""
+        from studio.device import decoder_for
+
+        transport = self._device.transport
+        move()
+        self._device.decoder = decoder_for(self._dialect_request, transport)
+        with self._lock:
+            self._reset_estimators()
+            self._chart.clear()
+            self._orientations.clear()
+
+    def _open_replay(self, name: str) -> None:
+        """Replays `name` from the recordings folder in place of the current source (checked: see session_list)."""
+        path = recording_in(self.params.recordings_dir, name)
+        if self._recorder is not None:
+            raise ValueError(f"recording to {self._recorder.path}; stop the recording first")
+        self._execute(Command("connect", {"url": f"replay://{path.resolve()}?speed=1&hold=1"}))
+        self._notify("info", f"Replaying {path.name}")
 
     def _start_recording(self, name: str, note: str) -> None:
         if self._recorder is not None:
@@ -793,7 +851,7 @@ class Pipeline:
         if raw.quat_wxyz is not None:
             orientations[BOARD_FUSION] = _board_orientation(raw, self._board)
         selected = orientations.get(self._algorithm)
-        row = _chart_row(sample, raw, selected)
+        row = _chart_row(sample, raw, selected, self._chart_time_offset_s(sample))
         with self._lock:
             if self._samples_total == 0:
                 self._status = f"streaming from {self._url}"
@@ -808,6 +866,20 @@ class Pipeline:
             self._rate.tick(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), sample.t_s)
         self._check_calibration(sample.host_t_s if sample.host_t_s is not None else time.monotonic())
         self._deliver("on_sample", sample, orientations)
+
+    def _chart_time_offset_s(self, sample: Sample) -> float:
+        """The chart time offset for `sample`, anchored again whenever the device's decoder changes (a seek, a connect)."""
+        decoder = getattr(self._device, "decoder", None)  # a scripted test device has none
+        clock_s = _sample_clock_s(sample)
+        # Samples decoded before a seek may still be waiting: the first one from the new decoder shows
+        # itself by a clock below the anchor's (it starts again at 0), and moves the anchor to itself.
+        if decoder is not self._chart_decoder or clock_s < self._chart_anchor_clock_s:
+            self._chart_decoder = decoder
+            self._chart_anchor_clock_s = clock_s
+            transport = getattr(self._device, "transport", None)
+            position = getattr(transport, "position_s", None) if hasattr(transport, "seek") else None
+            self._chart_offset_s = chart_offset_s(position, clock_s)
+        return self._chart_offset_s
 
     def _check_calibration(self, now_s: float) -> None:
         """Once a second: does the magnetic calibration in use fit the newest raw readings?"""
@@ -934,8 +1006,10 @@ class Pipeline:
             with self._lock:
                 data = self._cal.send_bytes(self._device.dialect_name(), self._device.inner_decoder)
             self._device.write(data)
-        elif command.name in ("replay_pause", "replay_play", "replay_speed", "replay_seek"):
+        elif command.name in ("replay_pause", "replay_play", "replay_speed", "replay_seek", "replay_page_connected"):
             self._replay_command(command)
+        elif command.name == "replay_open":
+            self._open_replay(str(command.args.get("name", "")))
         elif command.name == "record_start":
             self._start_recording(str(command.args.get("name", "")), str(command.args.get("note", "")))
         elif command.name == "record_stop":
@@ -946,8 +1020,8 @@ class Pipeline:
             text = str(command.args.get("text", ""))
             if len(text) > MARKER_MAX_CHARS:
                 raise ValueError(f"the marker has {len(text)} characters; the limit is {MARKER_MAX_CHARS}")
-            at_s = self._recorder.mark({"marker": text})
-            self._notify("info", f"Marker added at {at_s:.1f} s")
+            marker = self._recorder.mark({"marker": text})
+            self._notify("info", f"Marker {marker.number} added at {marker.at_s:.1f} s" + (f": {text}" if text else ""))
         elif command.name == "write":
             if self._device is None:
                 raise ValueError("no device connected")
@@ -969,14 +1043,9 @@ def stop_all(pipelines: Iterable[Pipeline], timeout_s: float = 3.0) -> bool:
     return all(results)
 
 
-RECORDING_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,79}$")
-
-
 def recording_path(folder: str, name: str) -> Path:
     """`folder/name.sfr` for a plain file name from the page; ValueError for anything path-like."""
-    name = name.strip() or time.strftime("session-%Y%m%d-%H%M%S")
-    if not RECORDING_NAME.match(name) or ".." in name:
-        raise ValueError(f"recording name {name!r}: use letters, digits, '.', '_' or '-' (no folders)")
+    name = check_name(name.strip() or time.strftime("session-%Y%m%d-%H%M%S"))
     if not name.endswith(".sfr"):
         name += ".sfr"
     return Path(folder) / name
@@ -996,15 +1065,31 @@ def _vectors(sample: Sample) -> list[float]:
     return [*a, *g, *m, math.sqrt(sum(c * c for c in a)), math.sqrt(sum(c * c for c in m))]
 
 
-def _chart_row(sample: Sample, raw: Sample, orientation: Orientation | None) -> list[float]:
+def _chart_row(sample: Sample, raw: Sample, orientation: Orientation | None, t_offset_s: float = 0.0) -> list[float]:
     if orientation is not None:
         rpy = (orientation.roll_deg, orientation.pitch_deg, orientation.yaw_deg)
         compass = orientation.compass_deg
     else:
         rpy, compass = (math.nan, math.nan, math.nan), math.nan
-    t = sample.t_s if sample.t_s is not None else (sample.host_t_s or math.nan)
+    t = _sample_clock_s(sample) + t_offset_s
     host = sample.host_t_s if sample.host_t_s is not None else math.nan
     return [t, *rpy, *_vectors(sample), *_vectors(raw), compass, host]
+
+
+def _sample_clock_s(sample: Sample) -> float:
+    """The clock the chart's time column follows: the board's (s since its decoder's first message), else the host's."""
+    return sample.t_s if sample.t_s is not None else (sample.host_t_s or math.nan)
+
+
+def chart_offset_s(replay_position_s: float | None, sample_clock_s: float) -> float:
+    """What to add to a fresh decoder's clock so its first sample sits at `replay_position_s` on the chart.
+
+    A live source (no position) keeps its clock as it is. A replay's decoder restarts its board clock at
+    0 after a seek; anchoring it at the recording time it started from keeps the time axis going on.
+    """
+    if replay_position_s is None or not math.isfinite(sample_clock_s):
+        return 0.0
+    return replay_position_s - sample_clock_s
 
 
 BOARD_FUSION = "board"
@@ -1027,7 +1112,9 @@ def _replay_state(transport) -> dict[str, Any] | None:
     if not hasattr(transport, "seek"):
         return None
     return {"position_s": transport.position_s, "duration_s": transport.duration_s, "fraction": transport.position,
-            "speed": transport.speed, "paused": transport.paused}
+            "speed": transport.speed, "paused": transport.paused, "at_end": transport.at_end,
+            "waiting_for_page": transport.waiting_for_page, "file": transport.path.name, "note": transport.note,
+            "markers": transport.markers}
 
 
 def _calibration_json(view: CalibrationView) -> dict[str, Any]:
@@ -1113,6 +1200,8 @@ class RecordingListener(Listener):
         self.error: BaseException | None = None
         """The write failure that ended the recording, or None."""
         self._accepting = True
+        self._markers = 0
+        self._last_marker: Marker | None = None
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._write_loop, name="studio-recorder", daemon=True)
         self._thread.start()
@@ -1132,15 +1221,21 @@ class RecordingListener(Listener):
         if self._accepting:  # after a stop or a failure nobody would take it off the queue
             self._queue.put(("data", host_t_s, chunk))
 
-    def mark(self, info: Mapping[str, Any]) -> float:
-        """A timestamped marker (a user's note) in the recording; returns its time, s from the start.
-
-        ValueError once the recording has stopped."""
+    def mark(self, info: Mapping[str, Any]) -> Marker:
+        """A timestamped user's marker ({"marker": text}) in the recording; returns it, numbered and timed
+        from the start of the recording. Called on the reader thread only. ValueError once it has stopped."""
         if not self._accepting:
             raise ValueError("the recording has stopped")
         host_t_s = time.monotonic()
         self._queue.put(("mark", host_t_s, dict(info)))
-        return self.writer.relative(host_t_s)
+        self._markers += 1
+        self._last_marker = Marker(self._markers, self.writer.relative(host_t_s), str(info.get("marker", "")))
+        return self._last_marker
+
+    def view(self) -> RecordingView:
+        """Its figures now (the writer's byte count is read from another thread: an int, never torn)."""
+        return RecordingView(str(self.path), self.writer.relative(None), self.writer.bytes_written,
+                             self._markers, self._last_marker)
 
     def on_event(self, item) -> None:
         if isinstance(item, Event) and item.kind == "link" and self._accepting:

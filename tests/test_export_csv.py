@@ -26,6 +26,7 @@ from studio.transports.sim import SimTransport
 
 VECTOR_COLUMNS = list(SAMPLE_COLUMNS[1:10])
 RAW = ["raw_" + c for c in VECTOR_COLUMNS]
+MARKER = ["marker"]  # always last: the columns before it keep their places
 FUSE = ["qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "compass_deg"]
 OFFS = ["gyro_offset_x_dps", "gyro_offset_y_dps", "gyro_offset_z_dps"]
 # Transcribed from the Toolbox source (Toolbox/Form.cs, checkBoxRecord_CheckedChanged), not from our constant
@@ -96,7 +97,7 @@ def test_csv_matches_direct_decode(tmp_path, capsys, dialect):
     out = tmp_path / "s.csv"
     assert main(["export", str(rec), "--to", "csv", "-o", str(out)]) == 0
     header, rows = read_csv(out)
-    assert header == list(SAMPLE_COLUMNS) + RAW
+    assert header == list(SAMPLE_COLUMNS) + RAW + MARKER
     direct = samples_of(rec)
     assert len(direct) > 20 and len(rows) == len(direct)
     for s, row in zip(direct, rows):
@@ -146,7 +147,7 @@ def test_one_algorithm_keeps_the_design_layout_and_equals_studio_fuse(tmp_path):
     assert main(["export", str(rec), "--to", "csv", "-o", str(out), "--algorithm", "Q9"]) == 0
     assert main(["fuse", str(rec), "--algorithm", "kalman9", "--frame", "NED", "-o", str(fused)]) == 0
     header, rows = read_csv(out)
-    assert header == list(SAMPLE_COLUMNS) + RAW + FUSE + OFFS
+    assert header == list(SAMPLE_COLUMNS) + RAW + FUSE + OFFS + MARKER
     fheader, frows = read_csv(fused)
     assert len(rows) == len(frows) == len(samples_of(rec))
     filled = 0
@@ -168,7 +169,7 @@ def test_several_algorithms_are_prefixed(tmp_path):
     header, rows = read_csv(many)
     base = list(SAMPLE_COLUMNS) + RAW
     assert header == base + [f"kalman9_{c}" for c in FUSE + OFFS] + [f"ecompass_{c}" for c in FUSE] + \
-        [f"tilt_{c}" for c in FUSE]
+        [f"tilt_{c}" for c in FUSE] + MARKER
     _, rows1 = read_csv(one)
     assert [r["ecompass_qw"] for r in rows] == [r["qw"] for r in rows1]
 
@@ -277,7 +278,7 @@ def test_stdout_output(tmp_path, capsys):
     rec = make_recording(tmp_path / "s.sfr", reads=10)
     assert main(["export", str(rec), "--to", "csv", "-o", "-"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].split(",") == list(SAMPLE_COLUMNS) + RAW and len(lines) == 1 + len(samples_of(rec))
+    assert lines[0].split(",") == list(SAMPLE_COLUMNS) + RAW + MARKER and len(lines) == 1 + len(samples_of(rec))
 
 
 _json = st.recursive(st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=5),

@@ -344,8 +344,10 @@ def test_a_stopped_recording_is_closed_cleanly_with_notices_for_start_mark_and_s
         time.sleep(0.3)
         marker = "m" * MARKER_MAX_CHARS
         pipe.post(Command("record_mark", {"text": marker}))
-        assert _wait(lambda: _notice(pipe, "info", "Marker added at"))
-        at_s = float(_notice(pipe, "info", "Marker added at").text.split(" at ")[1].removesuffix(" s"))
+        assert _wait(lambda: _notice(pipe, "info", "Marker 1 added at"))
+        text = _notice(pipe, "info", "Marker 1 added at").text
+        assert text.endswith(f" s: {marker}")  # the marker is confirmed with its text
+        at_s = float(text.split(" at ")[1].split(" s: ")[0])
         assert 0.2 < at_s < 5.0
         pipe.post(Command("record_stop"))
         assert _wait(lambda: _notice(pipe, "info", "Recording stopped"))

@@ -26,13 +26,18 @@ from web.models import ModelError, load_user_model
 from web.multiboard import BoardsModel, BoardsTab
 from web.panel import Panel, TabState, ViewerPanel
 from web.pose import PoseView, board_to_enu
-from web.status import notice_colour, status_html
+from web.readout import DEMO, readout_html
+from web.status import notice_colour, status_html, status_level
 
 log = logging.getLogger(__name__)
 
 
 MAX_BOARDS = 8
 """Boards shown at once, the first included: each costs a reader thread and about 9 MB."""
+
+
+DEMO_PANEL_WIDTH_PX = 580
+"""Width of the demo's panel, CSS px: two of the readout's large cells (8 ch of 56 px each) and their gap."""
 
 
 class PortBusyError(RuntimeError):
@@ -74,6 +79,12 @@ class TabView(TabState):
         self.evaluate = None
         if app.demo:
             self.readout = client.gui.add_html("")
+            self.readout_shown = True
+            """Whether this tab's demo readout is on screen (H hides it, leaving the 3D view alone)."""
+            # viser offers no key events, but a command-palette command takes a hotkey
+            toggle = client.gui.add_command("Show or hide the readout", hotkey="H",
+                                            description="the 3D view alone, or with yaw/pitch/roll")
+            toggle.on_trigger(lambda _e: self.toggle_readout())
         else:
             self.readout = None
             if read_only:
@@ -92,6 +103,15 @@ class TabView(TabState):
         else:  # the board and the magnetometer sphere beside it
             client.camera.position = (-0.9, -2.4, 1.6)
             client.camera.look_at = (-0.6, 0.2, 0.0)
+
+    def toggle_readout(self) -> None:
+        """Hides the demo readout's panel, or brings it back."""
+        self.readout_shown = not self.readout_shown
+        panel = self.client.gui.main_panel
+        if self.readout_shown:
+            panel.expand()
+        else:
+            panel.minimize()
 
     # --- view state (TabState) ------------------------------------------------------------------
     def set_ghosts(self, names: list[str]) -> None:
@@ -178,7 +198,7 @@ class TabView(TabState):
         if self.rate_chart is not None:
             self.rate_chart.update(snap.host_t_s, snap.rate_hz, snap.errors_total)
         if self.readout is not None:
-            self.readout.content = demo_readout(snap, status)
+            self.readout.content = demo_readout(snap, status, self.refresh_error or self.app.display_error)
         self.show_notices(snap)
 
     def show_notices(self, snap: StudioSnapshot) -> None:
@@ -193,18 +213,16 @@ class TabView(TabState):
                                          auto_close_seconds=None if notice.level == "error" else 8.0)
 
 
-def demo_readout(snap: StudioSnapshot, status: str) -> str:
-    """The kiosk view's big yaw/pitch/roll numbers (`status`: the status line's HTML, shown until a pose exists)."""
-    o = snap.orientations.get(snap.algorithm)
-    if o is None:
-        body = f"<div style='font-size:20px'>{status}</div>"
-    else:
-        cells = "".join(
-            f"<div style='text-align:center'><div style='font-size:16px;color:#868e96'>{name}</div>"
-            f"<div style='font-size:44px;font-weight:700;font-variant-numeric:tabular-nums'>{value:6.1f}°</div></div>"
-            for name, value in (("yaw", o.yaw_deg), ("pitch", o.pitch_deg), ("roll", o.roll_deg)))
-        body = f"<div style='display:flex;justify-content:space-around'>{cells}</div>"
-    return f"<div style='padding:6px'>{body}</div>"
+def demo_readout(snap: StudioSnapshot, status: str, display_error: str | None = None) -> str:
+    """The demo's large readout; below it `status` (the status line's HTML) whenever something is wrong,
+    since the demo shows no panel that would say so (before the first pose the readout itself says why)."""
+    level, _ = status_level(snap, display_error)
+    has_pose = snap.algorithm in snap.orientations
+    return (readout_html(snap, DEMO, display_error) + (status if level != "ok" and has_pose else "")
+            + DEMO_KEY_HINT)
+
+
+DEMO_KEY_HINT = "<div style='font-size:12px;color:#868e96;text-align:right'>H hides or shows this panel</div>"
 
 
 class StudioApp:
@@ -236,6 +254,8 @@ class StudioApp:
         self.sphere = MagSphereView(self.server)
         if demo:
             self.sphere.root.visible = False
+            # wide enough for the readout's cells two to a row at its large size (one to a row is too tall)
+            self.server.gui.main_panel.float(x=-16, y=16, width=DEMO_PANEL_WIDTH_PX)
         self.periods_s = {"pose": 1.0 / pose_hz, "chart": 1.0 / chart_hz, "panel": 1.0 / panel_hz}
         self._stop = threading.Event()
         self._tabs: dict[int, TabView] = {}
@@ -256,6 +276,7 @@ class StudioApp:
                 tab = TabView(client, pipeline, self, read_only=role == VIEWER)
             with self._tabs_lock:
                 self._tabs[client.client_id] = tab
+            pipeline.page_connected()  # a replay waiting for its page (studio replay) starts now
 
         @self.server.on_client_disconnect
         def _(client: viser.ClientHandle) -> None:

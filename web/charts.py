@@ -22,6 +22,44 @@ ANGLE_RANGES = {
     "Win8": ((0.0, 360.0), (-180.0, 180.0), (-90.0, 90.0)),
 }
 
+TURN_DEG = 360.0
+
+DRAWN_RANGES_DEG = {"yaw_deg": (0.0, 360.0), "pitch_deg": (-180.0, 180.0), "roll_deg": (-180.0, 180.0)}
+"""Where each angle column is drawn: the widest range it has in any frame of ANGLE_RANGES (a ±90° angle
+never comes near a wrap, so treating every angle as wrapping is safe and needs no frame)."""
+
+
+def unwrap_deg(values_deg: np.ndarray, period_deg: float = TURN_DEG) -> np.ndarray:
+    """The angle series with every step taken the short way round: no step exceeds half a period.
+
+    NaN samples stay NaN and are stepped over, so a gap in the orientation does not reset the turn count.
+    """
+    out = np.array(values_deg, dtype=float)
+    ok = np.flatnonzero(np.isfinite(out))
+    if len(ok) < 2:
+        return out
+    steps = np.diff(out[ok])
+    turns = np.round((steps - ((steps + period_deg / 2.0) % period_deg - period_deg / 2.0)) / period_deg)
+    # whole turns added, never a sum of steps: a series that does not wrap comes back bit for bit
+    out[ok] -= np.concatenate(([0.0], np.cumsum(turns))) * period_deg
+    return out
+
+
+def continuous_angle_deg(values_deg: np.ndarray, range_deg: tuple[float, float]) -> np.ndarray:
+    """An angle as drawn: unwrapped, then moved by whole turns so the newest sample lies in `range_deg`.
+
+    uPlot draws a NaN as a line to the next point (it breaks lines only at nulls, which viser's float
+    arrays cannot carry), so a wrap cannot be drawn as a gap; drawn this way the line leaves the fixed
+    axis through one edge instead of striking down to the other, and the newest value reads true.
+    """
+    lo, hi = range_deg
+    period = hi - lo
+    out = unwrap_deg(values_deg, period)
+    finite = out[np.isfinite(out)]
+    if len(finite):
+        out -= np.floor((finite[-1] - lo) / period) * period
+    return out
+
 
 def thin(rows: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
     """Every k-th row so that at most `max_points` remain (the newest row always kept)."""
@@ -55,9 +93,15 @@ class _Chart:
         rows = chart[~np.isnan(chart[:, _COL[columns[0]]])]
         if len(rows) < 2:
             return
-        rows = thin(rows)
-        self.points = len(rows)
-        self.handle.data = (rows[:, _COL["t_s"]],) + tuple(rows[:, _COL[c]] for c in columns)
+        # unwrapped before thinning, so that a wrap between two kept rows is still seen
+        series = [self.drawn(c, rows[:, _COL[c]]) for c in columns]
+        keep = thin(np.arange(len(rows)))
+        self.points = len(keep)
+        self.handle.data = (rows[keep, _COL["t_s"]],) + tuple(v[keep] for v in series)
+
+    def drawn(self, column: str, values: np.ndarray) -> np.ndarray:
+        """The values of `column` as this chart draws them (as they are, unless a subclass says otherwise)."""
+        return values
 
 
 class AnglesChart(_Chart):
@@ -67,6 +111,9 @@ class AnglesChart(_Chart):
 
     def __init__(self, gui) -> None:
         super().__init__(gui, "Yaw / pitch / roll [deg]", ("yaw", "pitch", "roll"), _XYZ, (-180.0, 360.0))
+
+    def drawn(self, column: str, values: np.ndarray) -> np.ndarray:
+        return continuous_angle_deg(values, DRAWN_RANGES_DEG[column])
 
 
 class SensorChart(_Chart):

@@ -16,7 +16,7 @@ import numpy as np
 import viser.uplot
 
 from studio.rotations import quat_mul, quat_normalise
-from studio.compare import MountingEstimate, MountingParams, aligned, estimate_mounting, wrap_deg
+from studio.compare import MountingEstimate, MountingParams, aligned, estimate_mounting
 from studio.fusion.frames import angles_from_quat, frame_quat_from_enu
 from studio.pipeline import CHART_INDEX as _COL
 from studio.pipeline import Pipeline, PoseSnapshot, StudioSnapshot
@@ -40,6 +40,12 @@ def estimate_from_snapshots(a: StudioSnapshot, b: StudioSnapshot) -> MountingEst
                              cols(b, ["host_t_s"])[:, 0], cols(b, gyro), cols(b, accel), params)
 
 
+def difference_deg(a_deg, b_deg):
+    """b − a the short way round, in (−180, 180]: boards either side of a wrap (359° and 1°) differ by 2°, not a turn."""
+    d = (np.asarray(b_deg, dtype=float) - np.asarray(a_deg, dtype=float)) % 360.0
+    return np.where(d > 180.0, d - 360.0, d)
+
+
 class Differences:
     """Yaw/pitch/roll of board i (aligned) minus the primary's, sampled at each refresh, in the primary's frame."""
 
@@ -51,7 +57,7 @@ class Differences:
         ra, pa, ya, _ = angles_from_quat(frame, frame_quat_from_enu(frame, q_a_enu))
         rb, pb, yb, _ = angles_from_quat(frame, frame_quat_from_enu(frame, q_b_enu))
         self.t.append(host_t_s)
-        self.d.append((float(wrap_deg(yb - ya)), float(wrap_deg(pb - pa)), float(wrap_deg(rb - ra))))
+        self.d.append(tuple(float(x) for x in difference_deg((ya, pa, ra), (yb, pb, rb))))
 
     def arrays(self):
         if len(self.t) < 2:

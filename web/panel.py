@@ -16,14 +16,21 @@ from studio import fusion
 from studio.calibration import formats
 from studio.calibration.session import CalibrationView
 from studio.pipeline import BOARD_FUSION, Command, Pipeline, StudioSnapshot
+from studio.session_list import RecordingEntry, list_recordings
+from studio.wording import size_text
+from studio.fusion.frames import device_vec
+from web.compare import BOARD_AXES_TEXT, comparison_html, frame_axes_text, frame_notes_html
 from web.magcal_view import cue_html, history_html, quality_html, warning_html
 from web.magsphere import legend_html
+from web.readout import PANEL, readout_html
 
 EXPORT_FILES = {"fusion": "mag_calibration_fusion.h", "adafruit": "mag_calibration_adafruit.h",
                 "ardupilot": "mag_calibration.param", "json": "mag_calibration.json"}
 """The file name the page downloads for each of `studio magcal --export`'s formats."""
 
 REPLAY_SPEEDS = ("0.25", "0.5", "1", "2", "5", "10", "max")
+NO_MARKERS = "(no markers)"
+NO_RECORDINGS = "(no recordings)"
 
 class Panel:
     """GUI handles and their callbacks for one tab."""
@@ -33,6 +40,7 @@ class Panel:
         self.view = view
         self._list_ports = list_ports
         self.status = gui.add_html("<b>Status:</b> starting…")
+        self.readout = gui.add_html("")  # above the tabs: the pose is in view whichever tab is open
         tabs = gui.add_tab_group()
         with tabs.add_tab("Device", icon=viser.Icon.CPU):
             self.ports = gui.add_dropdown("Port", options=tuple(list_ports()) or ("sim://",))
@@ -53,12 +61,14 @@ class Panel:
                                               hint=f"'{BOARD_FUSION}' is the board's own on-board fusion, when it sends one")
             self.frame = gui.add_dropdown("Frame", options=fusion.FRAMES, initial_value=snap.frame)
             self.angles = gui.add_html("")
+            self.comparison = gui.add_html("")
             with gui.add_folder("Compare with", expand_by_default=False):
                 self.compare = {name: gui.add_checkbox(name, initial_value=False)
                                 for name in (*fusion.ALGORITHMS, BOARD_FUSION) if name != "altitude"}
             align = gui.add_button("Align with display", icon=viser.Icon.ARROW_UP)
             unalign = gui.add_button("Reset alignment")
             self.extras = gui.add_html("")
+            self.frame_notes = gui.add_html("")
         with tabs.add_tab("Mag cal", icon=viser.Icon.MAGNET):
             self.mag_cue = gui.add_html("")
             self.mag_warning = gui.add_html("")
@@ -115,6 +125,13 @@ class Panel:
             self.replay_speed = gui.add_dropdown("Speed", options=REPLAY_SPEEDS, initial_value="1", disabled=True)
             self.replay_position = gui.add_slider("Position", min=0.0, max=1.0, step=0.001, initial_value=0.0,
                                                   disabled=True)
+            self.replay_markers = gui.add_html("")
+            self.replay_marker_pick = gui.add_dropdown("Jump to", options=(NO_MARKERS,), disabled=True)
+            self.replay_go = gui.add_button("Go to marker", icon=viser.Icon.FLAG, disabled=True)
+            self.session_pick = gui.add_dropdown("Recording", options=(NO_RECORDINGS,),
+                                                 hint="the recordings in the studio's recordings folder")
+            session_open = gui.add_button("Open recording", icon=viser.Icon.FOLDER_OPEN)
+            session_refresh = gui.add_button("Refresh list", icon=viser.Icon.REFRESH)
         with tabs.add_tab("View", icon=viser.Icon.EYE):
             self.raw_charts = gui.add_checkbox("Raw sensor charts", initial_value=False)
             self.show_sphere = gui.add_checkbox("Magnetometer sphere", initial_value=True)
@@ -200,9 +217,20 @@ class Panel:
         record_start.on_click(lambda _e: post(Command("record_start", {"name": self.record_name.value,
                                                                         "note": self.record_note.value})))
         record_stop.on_click(lambda _e: post(Command("record_stop")))
-        add_marker.on_click(lambda _e: post(Command("record_mark", {"text": self.marker.value})))
+
+        @add_marker.on_click
+        def _(_e) -> None:
+            post(Command("record_mark", {"text": self.marker.value}))
+            self.marker.value = ""  # ready for the next one; the Record tab confirms this one
+
         self._replay_shown_position = 0.0
         self._replay_paused = False
+        self._replay_markers_shown: tuple | None = None
+        self._marker_times: dict[str, float] = {}
+        """Each marker dropdown label → its time, s."""
+        self._session_names: dict[str, str] = {}
+        """Each recording dropdown label → its file name (the pipeline checks the name again)."""
+        self._refresh_sessions()
         self._ready = False
         self._ready_reasons: tuple[str, ...] = ()
         self._gui = gui
@@ -222,6 +250,20 @@ class Panel:
             if abs(self.replay_position.value - self._replay_shown_position) > 0.002:
                 post(Command("replay_seek", {"fraction": float(self.replay_position.value)}))
 
+        @self.replay_go.on_click
+        def _(_e) -> None:
+            at_s = self._marker_times.get(self.replay_marker_pick.value)
+            if at_s is not None:
+                post(Command("replay_seek", {"at_s": at_s}))
+
+        @session_open.on_click
+        def _(_e) -> None:
+            name = self._session_names.get(self.session_pick.value)
+            if name is not None:  # only a name the studio listed itself
+                post(Command("replay_open", {"name": name}))
+
+        session_refresh.on_click(lambda _e: self._refresh_sessions())
+
         self.raw_charts.on_update(lambda _e: self.view.set_raw_charts(self.raw_charts.value))
         self.show_sphere.on_update(lambda _e: self.view.set_sphere_visible(self.show_sphere.value))
         default_model.on_click(lambda _e: self.view.load_model(None, None))
@@ -234,6 +276,7 @@ class Panel:
     def update(self, snap: StudioSnapshot, status_html: str) -> None:
         """Shows `snap`; `status_html` is the tab's status line (web.status), already escaped."""
         self.status.content = status_html
+        self.readout.content = readout_html(snap, PANEL)
         self.device.value = snap.device_url or ""
         self.dialect.value = snap.dialect or ""
         if snap.board is not None:
@@ -251,6 +294,9 @@ class Panel:
             self.view.frame_seen = snap.frame
             self.frame.value = snap.frame
         self.angles.content, self.extras.content = angles_html(snap)
+        self.comparison.content = comparison_html(snap.orientations, snap.algorithm,
+                                                  [n for n, box in self.compare.items() if box.value])
+        self.frame_notes.content = frame_notes_html(snap.frame)
         cal = snap.calibration
         self.coverage.value = float(cal.progress.coverage_pct)
         self.quality.content = quality_html(cal)
@@ -259,7 +305,8 @@ class Panel:
         # the studio's Kalman estimate (the reference algorithms have offsets of their own, not shown here)
         kalman = next((o for name, o in snap.orientations.items()
                        if name in ("kalman9", "kalman6") and "gyro_offset_dps" in o.extras), None)
-        self._update_accel(cal, kalman.extras["gyro_offset_dps"] if kalman is not None else None)
+        # its offset is in the frame's axes: shown in board axes, beside the calibration's
+        self._update_accel(cal, None if kalman is None else device_vec(kalman.frame, kalman.extras["gyro_offset_dps"]))
         self.record_status.content = recording_html(snap)
         self._update_replay(snap)
 
@@ -305,14 +352,27 @@ class Panel:
         r = snap.replay
         for handle in (self.replay_toggle, self.replay_speed, self.replay_position):
             handle.disabled = r is None
+        markers = tuple(r["markers"]) if r is not None else ()
+        self.replay_marker_pick.disabled = self.replay_go.disabled = not markers
         if r is None:
             return
         self._replay_paused = bool(r["paused"])
         self.replay_toggle.label = "Play" if r["paused"] else "Pause"
-        self.replay_info.content = (f"{r['position_s']:.1f} / {r['duration_s']:.1f} s"
-                                    + (" · paused" if r["paused"] else ""))  # numbers only: no escaping needed
+        self.replay_info.content = replay_info_html(r)
         self._replay_shown_position = round(float(r["fraction"]), 3)
         self.replay_position.value = self._replay_shown_position
+        shown = (r["file"], r["note"], markers)
+        if shown != self._replay_markers_shown:  # once per recording, not at every refresh
+            self._replay_markers_shown = shown
+            self.replay_markers.content = markers_html(markers, r["note"], r["duration_s"])
+            self._marker_times = {marker_label(m): m.at_s for m in markers}
+            self.replay_marker_pick.options = tuple(self._marker_times) or (NO_MARKERS,)
+
+    def _refresh_sessions(self) -> None:
+        """Lists the recordings folder again (on the page's request: never per refresh)."""
+        entries = list_recordings(self.pipeline.params.recordings_dir)
+        self._session_names = {session_label(e): e.name for e in entries}
+        self.session_pick.options = tuple(self._session_names) or (NO_RECORDINGS,)
 
     def _update_accel(self, cal: CalibrationView, kalman_offset_dps=None) -> None:
         g = cal.guided
@@ -337,7 +397,7 @@ class Panel:
             text = "in use: " + (", ".join(f"{v:.3f}" for v in cal.gyro.offset_dps) + " °/s" if cal.gyro else "none")
         if kalman_offset_dps is not None:
             text += " · Kalman run-time estimate " + ", ".join(f"{v:.3f}" for v in kalman_offset_dps) + " °/s"
-        self.gyro_text.content = f"Gyro offset: {text}"
+        self.gyro_text.content = f"Gyro offset, {BOARD_AXES_TEXT}: {text}"
 
 
 def _esc(text) -> str:
@@ -378,7 +438,8 @@ def angles_html(snap: StudioSnapshot) -> tuple[str, str]:
               f"yaw <b>{o.yaw_deg:.1f}°</b> · compass <b>{o.compass_deg:.1f}°</b>")
     extras = []
     if "gyro_offset_dps" in o.extras:
-        extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"]) + " °/s")
+        extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"])
+                      + f" °/s in {frame_axes_text(o.frame)}")
     if o.extras.get("accel_rejected"):
         extras.append("accelerometer ignored (the board is accelerating)")
     ms = o.mag_status
@@ -399,7 +460,50 @@ def angles_html(snap: StudioSnapshot) -> tuple[str, str]:
 
 
 def recording_html(snap: StudioSnapshot) -> str:
-    return f"recording to <code>{_esc(snap.recording)}</code>" if snap.recording else "not recording"
+    """The recording in progress: file, elapsed time, bytes written, markers, and the newest marker confirmed."""
+    r = snap.recording_view
+    if r is None:
+        return f"recording to <code>{_esc(snap.recording)}</code>" if snap.recording else "not recording"
+    line = (f"<span style='color:#c92a2a'>●</span> recording to <code>{_esc(r.path)}</code><br>"
+            f"{r.elapsed_s:.1f} s · {_esc(size_text(r.file_bytes))} written · "
+            f"{r.markers} marker{'' if r.markers == 1 else 's'}")
+    m = r.last_marker
+    if m is not None:
+        line += f"<br>marker {m.number} added at {m.at_s:.1f} s" + (f": {_esc(m.text)}" if m.text else "")
+    return line
+
+
+def replay_info_html(r) -> str:
+    """Where the replay is (`StudioSnapshot.replay`): file, position, and why it is not playing."""
+    state = (" · waiting for the page" if r["waiting_for_page"] else
+             " · at the end (Play starts over)" if r["at_end"] else " · paused" if r["paused"] else "")
+    return f"<code>{_esc(r['file'])}</code> {r['position_s']:.1f} / {r['duration_s']:.1f} s{state}"
+
+
+def marker_label(m) -> str:
+    """A marker as a dropdown option (unique: it starts with the marker's number)."""
+    text = m.text if len(m.text) <= 40 else m.text[:39] + "…"
+    return f"{m.number}. {m.at_s:.1f} s" + (f" {text}" if text else "")
+
+
+def markers_html(markers, note: str, duration_s: float) -> str:
+    """The recording's note and its markers on a strip under the position slider, then listed (escaped)."""
+    parts = [f"<div style='font-size:12px'><b>Note:</b> {_esc(note)}</div>"] if note else []
+    if not markers:
+        return "".join(parts) + "<div style='font-size:11px;color:#868e96'>no markers in this recording</div>"
+    span = max(duration_s, 1e-9)
+    ticks = "".join(f"<div title='{_esc(marker_label(m))}' style='position:absolute;left:{min(100.0, 100 * m.at_s / span):.2f}%;"
+                    "top:0;width:2px;height:10px;background:#e8590c'></div>" for m in markers)
+    parts.append(f"<div style='position:relative;height:10px;margin:2px 0 4px;background:#f1f3f5'>{ticks}</div>")
+    rows = "".join(f"<li>{m.at_s:.1f} s: {_esc(m.text) or '<i>(no text)</i>'}</li>" for m in markers)
+    parts.append(f"<ol style='margin:0 0 0 18px;padding:0;font-size:12px'>{rows}</ol>")
+    return "".join(parts)
+
+
+def session_label(entry: RecordingEntry) -> str:
+    """A recording as a dropdown option: its name, length (when the file says it cheaply) and size."""
+    length = f" · {entry.duration_s:.1f} s" if entry.duration_s is not None else " · cut short"
+    return f"{entry.name}{length} · {size_text(entry.file_bytes)}"
 
 
 class ViewerPanel:

@@ -15,6 +15,7 @@ import viser
 from studio.rotations import IDENTITY, quat_conj, quat_from_axis_angle, quat_mul, quat_normalise, quat_to_matrix
 from studio.fusion.frames import enu_quat_from_frame
 from studio.samples import Orientation, Quat
+from web.compare import ghost_colour, ghost_slot, label_position_m
 from web.models import MeshPart, board_parts
 
 DEVICE_AXES: dict[str, dict[str, tuple[float, float, float]]] = {
@@ -25,6 +26,7 @@ DEVICE_AXES: dict[str, dict[str, tuple[float, float, float]]] = {
 """Each frame's device axes, as directions in board axes (DESIGN.md)."""
 
 GHOST_COLOURS = [(230, 120, 40), (150, 80, 220), (40, 170, 200), (200, 60, 110), (120, 160, 40), (90, 90, 90)]
+"""The further boards' colours (web.multiboard); algorithm ghosts take web.compare.GHOST_PALETTE's."""
 
 
 def board_to_enu(orientation: Orientation) -> Quat:
@@ -63,6 +65,7 @@ class PoseView:
         self.shown: Quat = IDENTITY
         self.last_board_to_enu: Quat = IDENTITY
         self.ghosts: dict[str, viser.FrameHandle] = {}
+        self._ghost_labels: dict[str, list] = {}
         self.show_axes("NED")
 
     def show_axes(self, frame: str) -> None:
@@ -111,19 +114,31 @@ class PoseView:
             self._model = add_parts(self.scene, "/board/model", model)
 
     def set_ghosts(self, names: list[str]) -> None:
-        """One translucent board per name (the other algorithms being compared)."""
+        """One translucent board per name (the other algorithms being compared), each in its own colour.
+
+        The board carries a dot of its colour at its +y edge; its name stands in a world-fixed place of
+        its own (web.compare.label_position_m) beside a dot of the same colour, so no two labels meet."""
         for name in list(self.ghosts):
             if name not in names:
                 self.ghosts.pop(name).remove()
-        for i, name in enumerate(names):
+                for handle in self._ghost_labels.pop(name):
+                    handle.remove()
+        for name in names:
             if name in self.ghosts:
                 continue
-            colour = GHOST_COLOURS[i % len(GHOST_COLOURS)]
+            colour = ghost_colour(name)
             frame = self.scene.add_frame(f"/ghosts/{name}", show_axes=False)
             pcb = [p for p in board_parts() if p.name == "pcb"]
             add_parts(self.scene, f"/ghosts/{name}/model", [MeshPart(p.name, p.vertices, p.faces, colour) for p in pcb],
                       opacity=0.35)
-            self.scene.add_label(f"/ghosts/{name}/label", text=name, position=(0.0, 0.45, 0.05))
+            self.scene.add_icosphere(f"/ghosts/{name}/tip", radius=0.025, color=colour, position=(0.0, 0.4, 0.0))
+            x, y, z = label_position_m(ghost_slot(name))
+            self._ghost_labels[name] = [
+                self.scene.add_icosphere(f"/ghost_labels/{name}/dot", radius=0.025, color=colour,
+                                         position=(x, y, z - 0.06)),  # just under its name
+                self.scene.add_label(f"/ghost_labels/{name}/text", text=name, position=(x, y, z),
+                                     anchor="bottom-center"),
+            ]
             self.ghosts[name] = frame
 
     def show_ghost(self, name: str, board_to_enu_q: Quat) -> None:

@@ -1,4 +1,7 @@
-"""`studio replay FILE`: the live studio over a recording (replay://FILE), at its own pace or faster."""
+"""`studio replay FILE`: the live studio over a recording (replay://FILE), at its own pace or faster.
+
+The replay waits, paused at 0, until a page connects; at the end it pauses (Play starts over) unless `--loop`.
+"""
 
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError
         except ValueError:
             return fail(f"--speed must be a positive number or 'max', not {args.speed!r}")
-    # hold=1: at the end the replay pauses, so the page's timeline can seek back.
-    url = f"replay://{path.resolve()}?speed={args.speed}" + ("&loop=1" if args.loop else "&hold=1")
+    # hold=1: at the end the replay pauses, so the page's timeline can seek back (or Play starts over).
+    # wait=page: it starts when the first page connects, so nobody misses its beginning.
+    url = f"replay://{path.resolve()}?speed={args.speed}&wait=page" + ("&loop=1" if args.loop else "&hold=1")
     return run_command.run_studio(args, url)

@@ -10,7 +10,10 @@ Layout (one row per decoded sample, DESIGN.md's contract):
   Kalman filters and the reference algorithms (vqf, fusion and their 6-D forms) and `altitude_m` for
   altitude (its filtered temperature is `altitude_temperature_c`, so as not to clash with the sample
   column);
-- with several algorithms: the same columns, each prefixed with the algorithm name (`kalman9_qw`, ...).
+- with several algorithms: the same columns, each prefixed with the algorithm name (`kalman9_qw`, ...);
+- last, `marker`: text, empty except on the row nearest in host time to each marker added while
+  recording (its text; several on one row are joined by " | "), and on the first row the recording's
+  note as "note: TEXT". Appended last so that every column before it keeps its place.
 
 Empty cells mean "no reading" (or no orientation yet), as in the sample format. Numbers are written
 shortest round-trip (studio.export.number_csv), so a reader gets back exactly the decoded float.
@@ -18,18 +21,25 @@ shortest round-trip (studio.export.number_csv), so a reader gets back exactly th
 
 from __future__ import annotations
 
+import csv
+import io
 from typing import Sequence, TextIO
 
 import numpy as np
 
-from studio.export.number_csv import write_rows
+from studio.export.number_csv import ROWS_PER_WRITE, rows_text
 from studio.export.progress import SILENT, Progress
 from studio.export.session import VECTORS, Session, fuse
+from studio.markers import marker_text, recording_note
 from studio.sources import SAMPLE_COLUMNS
 
 VECTOR_COLUMNS = SAMPLE_COLUMNS[1:10]
 """accel_x_g … mag_z_ut, in the order of the sample format."""
 RAW_COLUMNS = tuple(f"raw_{c}" for c in VECTOR_COLUMNS)
+MARKER_COLUMN = "marker"
+MARKER_SEPARATOR = " | "
+"""Between the texts of markers that land on the same row."""
+NOTE_PREFIX = "note: "
 
 
 def fuse_columns(session: Session, algorithm: str, frame: str, prefix: str,
@@ -71,12 +81,58 @@ def csv_table(session: Session, algorithms: Sequence[str] = (), frame: str = "NE
     return names, table
 
 
+def marker_cells(session: Session) -> dict[int, str]:
+    """Row → text of the `marker` column: the note on row 0, each user's marker on the row nearest its time.
+
+    A marker's time is its record's host time, the clock the samples of a recording carry too; where
+    the samples have no host time, it goes on the row of the next sample after it.
+    """
+    n = len(session)
+    texts: dict[int, list[str]] = {}
+    if not n:
+        return {}
+    note = recording_note(session.header)
+    if note:
+        texts[0] = [NOTE_PREFIX + note]
+    host = session.host_t_s
+    timed = np.flatnonzero(np.isfinite(host))
+    for logged in session.events:
+        text = marker_text(logged.item) if isinstance(logged.item, dict) else None
+        if text is None:
+            continue
+        if logged.host_t_s is not None and len(timed):
+            row = int(timed[np.argmin(np.abs(host[timed] - logged.host_t_s))])
+        else:
+            row = min(logged.sample_index, n - 1)
+        texts.setdefault(row, []).append(text)
+    return {row: MARKER_SEPARATOR.join(parts) for row, parts in texts.items()}
+
+
+def _text_cell(text: str) -> str:
+    """One CSV cell holding `text`, quoted as the csv module reads it back (commas, quotes, line ends)."""
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow([text])
+    return buf.getvalue()
+
+
 def export_csv(session: Session, out: TextIO, algorithms: Sequence[str] = (), frame: str = "NED",
                progress: Progress = SILENT, mag_status: bool = False) -> int:
     """Writes the studio CSV export of `session` to the text stream `out`; returns the row count."""
     names, table = csv_table(session, algorithms, frame, progress, mag_status)
-    out.write(",".join(names) + "\n")
+    cells = marker_cells(session)
+    out.write(",".join([*names, MARKER_COLUMN]) + "\n")
     task = progress.task("writing CSV", len(table))
-    write_rows(out, table, task)
+    for start in range(0, len(table), ROWS_PER_WRITE):
+        block = table[start:start + ROWS_PER_WRITE]
+        # an empty last column makes every line end in ","; the few marked rows get their text after it
+        text = rows_text(np.hstack([block, np.full((len(block), 1), np.nan)])).decode("ascii")
+        marked = [row - start for row in cells if start <= row < start + len(block)]
+        if marked:
+            lines = text.split("\n")
+            for i in marked:
+                lines[i] += _text_cell(cells[start + i])
+            text = "\n".join(lines)
+        out.write(text)
+        task.advance(len(block))
     task.done()
     return len(table)

@@ -3,14 +3,17 @@
 URL: replay://PATH?speed=1 (real time; 2 = twice as fast) or speed=max. A relative PATH is
 relative to the working directory (replay://session.sfr, replay:///abs/path.sfr). The end of the
 recording closes the transport (TransportClosed), as an unplugged board would; `loop=1` starts
-over instead.
+over instead, and `hold=1` pauses there. `wait=page` starts paused at 0 until the pipeline says a page
+connected (`studio replay`: nothing is played before anyone can see it).
 """
 
 from __future__ import annotations
 
+import bisect
 import time
 from pathlib import Path
 
+from studio.markers import Marker, marker_text, recording_note
 from studio.recording import DATA, MARK, iter_records, read_header
 from studio.transports import split_url
 from studio.transports.base import EndOfStream, TransportClosed, TransportError, TransportInfo
@@ -40,13 +43,18 @@ class ReplayTransport:
         except ValueError as exc:
             raise TransportError(f"replay://: {exc}") from None
         self._records = [r for r in records if r.kind == DATA]
+        self.markers = _markers(records, self._records[0].host_t_s if self._records else 0.0)
+        """The user's markers, on this replay's timeline (s from the first data record)."""
+        self.note = recording_note(self.header)
         self.dialect_hint = self.header.get("dialect") or _dialect_from_marks(records)
         self.info = TransportInfo(url=url, kind="replay", description=f"Replay of {self.path.name}")
         self._index = 0
         self._start: float | None = None
         self._pending = b""
         self._closed = False
-        self.paused = False
+        self.waiting_for_page = query.get("wait", "") == "page"
+        """Paused at 0 until `page_connected()`; any play, pause or seek ends the wait too."""
+        self.paused = self.waiting_for_page
 
     @property
     def duration_s(self) -> float:
@@ -66,6 +74,7 @@ class ReplayTransport:
 
     def pause(self, paused: bool) -> None:
         self.paused = paused
+        self.waiting_for_page = False
         self._start = None  # resuming continues from here, not from where the clock would be
 
     @property
@@ -75,9 +84,28 @@ class ReplayTransport:
         i = min(self._index, len(self._records) - 1)
         return self._records[i].host_t_s - self._records[0].host_t_s
 
+    @property
+    def at_end(self) -> bool:
+        """True once every data record has been played."""
+        return self._index >= len(self._records)
+
+    def page_connected(self) -> None:
+        """Starts a replay that waits for a page (`wait=page`); otherwise changes nothing."""
+        if self.waiting_for_page:
+            self.pause(False)
+
     def seek(self, fraction: float) -> None:
         """Continues from `fraction` (0..1) of the recording; pacing restarts from there."""
-        self._index = max(0, min(len(self._records), int(fraction * len(self._records))))
+        self._go_to(int(fraction * len(self._records)))
+
+    def seek_s(self, at_s: float) -> None:
+        """Continues from the first data record at or after `at_s` (s on the timeline of `position_s`)."""
+        t0 = self._records[0].host_t_s if self._records else 0.0
+        self._go_to(bisect.bisect_left(self._records, at_s + t0 - 1e-9, key=lambda r: r.host_t_s))
+
+    def _go_to(self, index: int) -> None:
+        self._index = max(0, min(len(self._records), index))
+        self.waiting_for_page = False
         self._start = None
         self._pending = b""
 
@@ -122,6 +150,21 @@ class ReplayTransport:
 
     def close(self) -> None:
         self._closed = True
+
+
+def _markers(records, t0_s: float) -> tuple[Marker, ...]:
+    """The user's markers among the recording's marks, numbered in order, timed from the first data record."""
+    found = []
+    for record in records:
+        if record.kind != MARK:
+            continue
+        try:
+            text = marker_text(record.json())
+        except ValueError:  # a damaged mark is not worth failing the replay over
+            continue
+        if text is not None:
+            found.append(Marker(len(found) + 1, max(0.0, record.host_t_s - t0_s), text))
+    return tuple(found)
 
 
 def _dialect_from_marks(records) -> str | None:

@@ -1,0 +1,108 @@
+"""The pose readout in headless Chromium: the demo's large cells never clip or overlap; the panel's is on every tab."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.browser import dismiss_notifications, open_studio
+from tests.test_web_views import Studio
+
+pytestmark = pytest.mark.browser
+
+CELL_BOXES_JS = """() => [...document.querySelectorAll('[data-readout-cell]')].map(c => {
+  const r = c.getBoundingClientRect(); const v = c.lastElementChild.getBoundingClientRect();
+  const vis = c.checkVisibility ? c.checkVisibility() : true;
+  return {label: c.dataset.readoutCell, x: r.left, y: r.top, w: r.width, h: r.height, visible: vis,
+          valueLeft: v.left, valueRight: v.right, text: c.lastElementChild.innerText,
+          valueOverflow: c.lastElementChild.scrollWidth > c.lastElementChild.clientWidth + 0.5};
+}).filter(c => c.visible)"""
+
+
+@pytest.fixture
+def studio(port, tmp_path):
+    made: list[Studio] = []
+
+    def make(demo: bool) -> Studio:
+        made.append(Studio(port, "sim://?seed=11", tmp_path, demo))
+        return made[-1]
+
+    yield make
+    for s in made:
+        s.close()
+
+
+def _cells(page) -> list[dict]:
+    try:
+        page.wait_for_function(f"() => ({CELL_BOXES_JS})().length === 4", timeout=60000)
+    except Exception as exc:  # say what the page showed instead
+        raise AssertionError(f"no four readout cells; the page says: {page.inner_text('body')[:600]!r}") from exc
+    return page.evaluate(CELL_BOXES_JS)
+
+
+def _assert_clear(cells: list[dict], width: int, height: int) -> None:
+    assert [c["label"] for c in cells] == ["yaw", "pitch", "roll", "compass"]
+    for c in cells:
+        assert c["text"].endswith("°"), c
+        assert 0 <= c["x"] and c["x"] + c["w"] <= width and 0 <= c["y"] and c["y"] + c["h"] <= height, c
+        # the numeral itself stays inside its own cell: it cannot run into the neighbour
+        assert c["x"] - 0.5 <= c["valueLeft"] and c["valueRight"] <= c["x"] + c["w"] + 0.5, c
+        assert not c["valueOverflow"], c
+    for i, a in enumerate(cells):
+        for b in cells[i + 1:]:
+            apart = (a["x"] + a["w"] <= b["x"] + 0.5 or b["x"] + b["w"] <= a["x"] + 0.5
+                     or a["y"] + a["h"] <= b["y"] + 0.5 or b["y"] + b["h"] <= a["y"] + 0.5)
+            assert apart, (a, b)
+
+
+WIDEST_JS = """() => { for (const c of document.querySelectorAll('[data-readout-cell]'))
+  c.lastElementChild.innerText = '-179.9°'; }"""
+
+
+@pytest.mark.parametrize("width,height", [(1280, 720), (1920, 1080)])
+def test_demo_cells_stay_inside_the_viewport_and_apart(studio, page, artifacts, width, height):
+    s = studio(demo=True)
+    page.set_viewport_size({"width": width, "height": height})
+    open_studio(page, s.app.url)
+    dismiss_notifications(page)
+    cells = _cells(page)
+    _assert_clear(cells, width, height)
+    assert min(c["h"] for c in cells) > 50  # the large size, not the panel's
+    assert "|B|" in page.inner_text("body") and "magnetic:" in page.inner_text("body")
+    # Stopped first: at 60 pose refreshes a second, software WebGL at 1920×1080 may not finish the
+    # frame a screenshot waits for; and no refresh may put the live numbers back while the cells are measured.
+    s.app.stop()
+    page.screenshot(path=str(artifacts / f"demo_{width}x{height}.png"), timeout=120000)
+    # the widest value in every cell at once (the live pose rarely shows it): still clear of its neighbours
+    page.evaluate(WIDEST_JS)
+    _assert_clear(_cells(page), width, height)
+
+
+def test_the_panel_readout_shows_on_the_device_tab_the_page_opens_on_and_on_the_others(studio, page, artifacts):
+    s = studio(demo=False)
+    page.set_viewport_size({"width": 1280, "height": 720})
+    open_studio(page, s.app.url)
+    _assert_clear(_cells(page), 1280, 720)
+    body = page.inner_text("body")
+    assert "Refresh ports" in body  # the Device tab is the one open
+    assert "|B|" in body and "|g|" in body and "magnetic:" in body
+    dismiss_notifications(page)
+    page.screenshot(path=str(artifacts / "panel_readout_1280x720.png"), timeout=120000)
+    line_px = page.evaluate("() => document.querySelector('[data-readout-magnetic]').getBoundingClientRect().height")
+    assert 0 < line_px < 2 * 11 * 1.35  # one line of the 11 px text, however long the reason
+    page.get_by_role("tab", name="Record").click()
+    page.wait_for_function("() => document.body.innerText.includes('Start recording')", timeout=20000)
+    _assert_clear(_cells(page), 1280, 720)
+
+
+VISIBLE_CELLS_JS = f"() => ({CELL_BOXES_JS})().filter(c => c.w > 0 && c.h > 0).length"
+
+
+def test_in_the_demo_h_hides_the_readout_and_brings_it_back(studio, page):
+    s = studio(demo=True)
+    open_studio(page, s.app.url)
+    _cells(page)
+    page.mouse.click(200, 400)  # the 3D view has the focus, not a field that would take the key
+    page.keyboard.press("h")
+    page.wait_for_function(f"() => ({VISIBLE_CELLS_JS})() === 0", timeout=30000)
+    page.keyboard.press("h")
+    page.wait_for_function(f"() => ({VISIBLE_CELLS_JS})() === 4", timeout=30000)
