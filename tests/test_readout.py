@@ -174,3 +174,20 @@ def test_the_demo_readout_is_the_same_readout_large_with_the_status_when_somethi
     assert shown.startswith(readout_html(snap, DEMO)) and "STATUS" not in shown and "H hides" in shown
     stopped = dataclasses.replace(snap, status="stopped: the board went away")
     assert "<div>STATUS</div>" in demo_readout(stopped, "<div>STATUS</div>")
+
+
+def test_the_read_only_viewer_shows_the_same_readout(idle_snap):
+    """The LAN viewer link's panel (no controls) carries the readout too, escaped like everything else."""
+    from web.panel import ViewerPanel
+
+    class Gui:
+        def add_html(self, content):
+            return type("H", (), {"content": content})()
+
+    snap = _with_pose(idle_snap, _orientation("NED", Rotation.from_euler("ZYX", [30, 10, -20], degrees=True)
+                                               .as_quat(scalar_first=True)))
+    viewer = ViewerPanel(Gui())
+    viewer.update(snap, "status")
+    assert viewer.readout.content == readout_html(snap, PANEL)
+    cells = _cells(viewer.readout.content)
+    assert {"yaw", "pitch", "roll", "compass"} <= set(cells)

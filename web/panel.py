@@ -511,6 +511,7 @@ class ViewerPanel:
 
     def __init__(self, gui) -> None:
         self.status = gui.add_html("<b>Status:</b> starting…")
+        self.readout = gui.add_html("")
         gui.add_html("<i>Read-only view: open the control link to change anything.</i>")
         self.device = gui.add_html("")
         self.angles = gui.add_html("")
@@ -520,6 +521,7 @@ class ViewerPanel:
 
     def update(self, snap: StudioSnapshot, status_html: str) -> None:
         self.status.content = status_html
+        self.readout.content = readout_html(snap, PANEL)
         board = snap.board
         name = " ".join(x for x in (board.name, board.firmware, board.frame or "") if x) if board else ""
         self.device.content = (f"<code>{_esc(snap.device_url or '')}</code> · {_esc(snap.dialect or '')} · "
