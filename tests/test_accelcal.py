@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -331,6 +332,17 @@ def test_guided_capture_says_when_the_board_is_in_the_wrong_pose():
     assert state.captured[0]
     state = _feed(gc, board.hold((0, 0, 1), 1.0))  # still lying flat: pose 1 asks for +X up
     assert state.phase == Phase.WRONG_POSE and "done" in state.message
+
+
+def test_every_phase_has_plain_words_for_the_page():
+    """The page shows the phase in words, never its token ("waiting:", "wrong_pose:" leaked before)."""
+    for phase in Phase:
+        words = phase.words
+        assert words and "_" not in words and words.lower() != phase.value
+        assert words[0].isupper()
+    assert len({p.words for p in Phase}) == len(Phase)
+    source = (Path(__file__).resolve().parents[1] / "web" / "panel.py").read_text(encoding="utf-8")
+    assert "phase.value" not in source, "the panel must show phase.words, not the token"
 
 
 def test_guided_capture_skip_go_to_reset_and_external():

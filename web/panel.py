@@ -382,7 +382,7 @@ class Panel:
         else:
             done = sum(g.captured)
             fit = f" · fit {g.fit.model}-element, {g.fit.residual_mg:.2f} mg" if g.fit and g.fit.accepted else ""
-            self.accel_text.content = f"<b>{done}/12 poses</b> · {_esc(g.phase.value)}: {_esc(g.message)}{fit}"
+            self.accel_text.content = f"<b>{done}/12 poses</b> · {_esc(g.phase.words)}: {_esc(g.message)}{fit}"
             self.accel_progress.value = 100.0 * g.progress
         board = cal.board_accel_cal
         if board is not None:

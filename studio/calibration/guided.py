@@ -106,6 +106,20 @@ class Phase(str, Enum):
     DONE = "done"
     """Every pose captured (more can still be redone with `go_to`)."""
 
+    @property
+    def words(self) -> str:
+        """The phase as a user reads it (the value is a token for code and JSON, never for a page)."""
+        return PHASE_WORDS[self]
+
+
+PHASE_WORDS: dict[Phase, str] = {
+    Phase.WAITING: "Put the board in this pose and hold it still",
+    Phase.SETTLING: "Right pose, hold still",
+    Phase.AVERAGING: "Measuring, hold still",
+    Phase.WRONG_POSE: "Not the pose asked for",
+    Phase.DONE: "All poses captured",
+}
+
 
 @dataclass(frozen=True)
 class GuidedState:
