@@ -155,6 +155,11 @@ class PoseSnapshot:
     algorithm: str
     frame: str
     orientations: Mapping[str, Orientation]
+    samples_total: int = 0
+    """Samples fused so far: a pose refresh tells from it how many samples arrived since the last one."""
+    sample_host_t_s: float | None = None
+    """When the newest fused sample reached this computer (time.monotonic(), s); None before one, or when
+    its source gave no arrival time."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -197,6 +202,10 @@ class StudioSnapshot:
     reader_alive: bool = True
     handled_host_t_s: float | None = None
     """When the newest sample was decoded and fused (host monotonic s); see `behind_s`."""
+    angle_history: np.ndarray = field(default_factory=lambda: _no_angle_history())  # defined further down
+    """Every algorithm's angles over the chart window (read-only): rows of ANGLE_HISTORY_COLUMNS — the chart
+    time t_s (s, as `chart`'s) then roll, pitch, yaw in degrees per ANGLE_HISTORY_ALGORITHMS name (NaN where
+    it gave none), oldest first, row for row with `chart`."""
 
     @property
     def behind_s(self) -> float:
@@ -206,6 +215,11 @@ class StudioSnapshot:
         if self.handled_host_t_s is None or latest is None or latest.host_t_s is None:
             return 0.0
         return self.handled_host_t_s - latest.host_t_s
+
+    @property
+    def sample_host_t_s(self) -> float | None:
+        """When the newest fused sample reached this computer (as `PoseSnapshot.sample_host_t_s`)."""
+        return None if self.latest_sample is None else self.latest_sample.host_t_s
     mag_check: MagCheckView | None = None
     """The live validity check of the magnetic calibration in use (None: none in use, or calibrating)."""
     mag_history: BoardHistory | None = None
@@ -321,6 +335,8 @@ class Pipeline:
         self._build_estimators()
         rows = int(params.chart_window_s * params.max_rate_hz)
         self._chart = RingBuffer(rows, len(CHART_COLUMNS))
+        self._angles = RingBuffer(rows, len(ANGLE_HISTORY_COLUMNS))
+        """Every algorithm's angles, appended and cleared with `_chart`: its rows are the chart's, one for one."""
         self._chart_decoder: object | None = None
         """The decoder whose clock `_chart_offset_s` was anchored for (a seek brings a new one, its clock at 0)."""
         self._chart_offset_s = 0.0
@@ -425,7 +441,8 @@ class Pipeline:
     def pose_snapshot(self) -> PoseSnapshot:
         """The current orientations only: what a pose refresh needs, at a fraction of `snapshot()`'s cost."""
         with self._lock:
-            return PoseSnapshot(time.monotonic(), self._algorithm, self._frame, dict(self._orientations))
+            return PoseSnapshot(time.monotonic(), self._algorithm, self._frame, dict(self._orientations),
+                                self._samples_total, None if self._latest is None else self._latest.host_t_s)
 
     def snapshot(self) -> StudioSnapshot:
         with self._lock:
@@ -444,6 +461,7 @@ class Pipeline:
                 latest_sample=self._latest,
                 orientations=dict(self._orientations),
                 chart=self._chart.view(),
+                angle_history=self._angles.view(),
                 mag_raw_ut=self._mag_raw.view(),
                 link={**(device.stats() if device else {}), "reconnects": self._reconnects,
                       "not_fused": self._shed_total, **self._throughput.rates(), **self._rate.jitter()},
@@ -710,6 +728,7 @@ class Pipeline:
         with self._lock:
             self._reset_estimators()
             self._chart.clear()
+            self._angles.clear()
             self._orientations.clear()
 
     def _open_replay(self, name: str) -> None:
@@ -852,6 +871,7 @@ class Pipeline:
             orientations[BOARD_FUSION] = _board_orientation(raw, self._board)
         selected = orientations.get(self._algorithm)
         row = _chart_row(sample, raw, selected, self._chart_time_offset_s(sample))
+        angles = _angle_row(row[0], orientations)
         with self._lock:
             if self._samples_total == 0:
                 self._status = f"streaming from {self._url}"
@@ -860,6 +880,7 @@ class Pipeline:
             self._handled_host_t_s = time.monotonic()
             self._orientations.update(orientations)
             self._chart.append(row)
+            self._angles.append(angles)
             self._history.append(_history_row(raw))
             if raw.mag_ut is not None:
                 self._mag_raw.append(raw.mag_ut)
@@ -946,6 +967,7 @@ class Pipeline:
             with self._lock:
                 self._algorithm = name
                 self._chart.clear()
+                self._angles.clear()
         elif command.name == "select_frame":
             frame = str(command.args["frame"])
             if frame not in fusion.FRAMES:
@@ -955,6 +977,7 @@ class Pipeline:
                 self._build_estimators()
                 self._orientations.clear()
                 self._chart.clear()
+                self._angles.clear()
         elif command.name == "connect":
             self._close_device()
             with self._lock:
@@ -965,6 +988,7 @@ class Pipeline:
                 self._handled_host_t_s = None
                 self._shed_total = 0
                 self._chart.clear()
+                self._angles.clear()
                 self._mag_raw.clear()
                 self._history.clear()
                 # the expected earth field belongs to the place, not the board: it stays
@@ -1094,6 +1118,35 @@ def chart_offset_s(replay_position_s: float | None, sample_clock_s: float) -> fl
 
 BOARD_FUSION = "board"
 """The name under which a board's own on-board fusion (Sample.quat_wxyz) appears among the orientations."""
+
+ANGLE_HISTORY_ALGORITHMS: tuple[str, ...] = (*fusion.ALGORITHMS, BOARD_FUSION)
+"""Whose angles `StudioSnapshot.angle_history` keeps, in its column order: every estimator, then the board's own."""
+ANGLE_HISTORY_COLUMNS: tuple[str, ...] = ("t_s", *(f"{angle}_deg:{name}" for name in ANGLE_HISTORY_ALGORITHMS
+                                                   for angle in ("roll", "pitch", "yaw")))
+"""Columns of `StudioSnapshot.angle_history`: the chart time, then roll/pitch/yaw (degrees) per algorithm."""
+_NAN_ANGLES = (math.nan, math.nan, math.nan)
+
+
+_ANGLE_HISTORY_SLOT = {name: i for i, name in enumerate(ANGLE_HISTORY_ALGORITHMS)}
+
+
+def angle_history_index(algorithm: str) -> int:
+    """Column of `algorithm`'s roll in `StudioSnapshot.angle_history` (pitch and yaw follow); KeyError if unknown."""
+    return 1 + 3 * _ANGLE_HISTORY_SLOT[algorithm]
+
+
+def _no_angle_history() -> np.ndarray:
+    out = np.empty((0, len(ANGLE_HISTORY_COLUMNS)))
+    out.setflags(write=False)
+    return out
+
+
+def _angle_row(t_s: float, orientations: Mapping[str, Orientation]) -> list[float]:
+    row = [t_s]
+    for name in ANGLE_HISTORY_ALGORITHMS:
+        o = orientations.get(name)
+        row += _NAN_ANGLES if o is None else (o.roll_deg, o.pitch_deg, o.yaw_deg)
+    return row
 
 
 def _board_orientation(sample: Sample, board: BoardInfo | None) -> Orientation:

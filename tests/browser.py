@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import struct
+
 BOARD_QUAT_JS = """(name) => {
   const m = window.__viserMutable; if (!m) return null;
   const o = m.nodeRefFromName[name]; if (!o) return null;
@@ -50,3 +52,36 @@ LABEL_TEXT_JS = """(name) => { const n = window.__viserSceneTree.getState()[name
 def wait_for_label(page, name: str, text: str, timeout_ms: int = 20000) -> None:
     """Waits until the scene label `name` says `text` (labels are drawn in WebGL, not DOM text)."""
     page.wait_for_function(f"([n, t]) => ({LABEL_TEXT_JS})(n) === t", arg=[name, text], timeout=timeout_ms)
+
+
+def decode_viser_frame(data: bytes) -> tuple[float | None, list[dict]]:
+    """(server send time, messages) of one viser websocket frame: u64 len(msgpack) | u64 len(zstd) | zstd(msgpack).
+
+    The send time is the server process's time.perf_counter() (viser's `timestampSec`)."""
+    import msgspec
+    import zstandard
+
+    if isinstance(data, str) or len(data) < 16:
+        return None, []
+    msgpack_len, zstd_len = struct.unpack_from("<QQ", data, 0)
+    raw = zstandard.ZstdDecompressor().decompress(data[16:16 + zstd_len], max_output_size=max(msgpack_len, 1))
+    payload = msgspec.msgpack.decode(raw)
+    return payload.get("timestampSec"), payload.get("messages", [])
+
+
+def record_orientations(page, name: str = "/board") -> list[tuple[float, tuple]]:
+    """Starts collecting (arrival time.perf_counter(), wxyz) of every orientation of scene node `name` that
+    the page receives (call before opening the page); the list grows while the page is open."""
+    import time
+
+    received: list[tuple[float, tuple]] = []
+
+    def on_ws(ws) -> None:
+        def on_frame(payload) -> None:
+            for m in decode_viser_frame(payload if isinstance(payload, bytes) else b"")[1]:
+                if m.get("type") == "SetOrientationMessage" and m.get("name") == name:
+                    received.append((time.perf_counter(), tuple(float(c) for c in m["wxyz"])))
+        ws.on("framereceived", on_frame)
+
+    page.on("websocket", on_ws)
+    return received

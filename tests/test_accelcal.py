@@ -341,7 +341,7 @@ def test_every_phase_has_plain_words_for_the_page():
         assert words and "_" not in words and words.lower() != phase.value
         assert words[0].isupper()
     assert len({p.words for p in Phase}) == len(Phase)
-    source = (Path(__file__).resolve().parents[1] / "web" / "panel.py").read_text(encoding="utf-8")
+    source = (Path(__file__).resolve().parents[1] / "web" / "tabs" / "accelgyro.py").read_text(encoding="utf-8")
     assert "phase.value" not in source, "the panel must show phase.words, not the token"
 
 

@@ -12,7 +12,7 @@ from studio.device import Device
 from studio.pipeline import CHART_COLUMNS, CHART_INDEX, Command, Pipeline, chart_offset_s
 from tests.test_replay import _record, _wait
 from web.charts import DRAWN_RANGES_DEG, AnglesChart, continuous_angle_deg, unwrap_deg
-from web.multiboard import Differences, difference_deg
+from web.multiboard import Differences
 
 
 def _wrap(x, lo):
@@ -100,32 +100,34 @@ def lo_hi(x, rng):
 
 
 # -- the two boards' differences --------------------------------------------------------------------------------
-
-@pytest.mark.parametrize("a, b, expected", [
-    (359.0, 1.0, 2.0), (1.0, 359.0, -2.0), (179.0, -179.0, 2.0), (-179.0, 179.0, -2.0),
-    (0.0, 180.0, 180.0), (180.0, 0.0, 180.0), (10.0, 10.0, 0.0), (-90.0, 630.0, 0.0),
-])
-def test_difference_by_hand(a, b, expected):
-    assert difference_deg(a, b) == pytest.approx(expected)
-
-
-def test_difference_against_complex_angles():
-    rng = np.random.default_rng(3)
-    a, b = rng.uniform(-720, 720, 1000), rng.uniform(-720, 720, 1000)
-    oracle = np.degrees(np.angle(np.exp(1j * np.radians(b - a))))  # (−180, 180]
-    got = difference_deg(a, b)
-    assert np.allclose(got, oracle) and np.all((got > -180.0) & (got <= 180.0))
-
+# The difference is the relative rotation, not Euler differences: see tests/test_multiboard_layout.py for
+# gimbal lock; here the wraps.
 
 def test_two_boards_four_degrees_apart_differ_by_four_degrees_all_the_way_round():
     diffs = Differences()
     for i, heading in enumerate(np.arange(0.0, 720.0, 1.0)):  # the yaw passes its wrap twice
         qa = (math.cos(math.radians(heading) / 2), 0.0, 0.0, math.sin(math.radians(heading) / 2))
         qb = (math.cos(math.radians(heading + 4) / 2), 0.0, 0.0, math.sin(math.radians(heading + 4) / 2))
-        diffs.add(float(i), "NED", qa, qb)
-    _t, d_yaw, d_pitch, d_roll = diffs.arrays()
-    assert np.allclose(np.abs(d_yaw), 4.0, atol=1e-6)
-    assert np.allclose(d_pitch, 0.0, atol=1e-6) and np.allclose(d_roll, 0.0, atol=1e-6)
+        diffs.add(float(i), qa, qb)
+    _t, angle, about_x, about_y, about_z = diffs.arrays()
+    assert np.allclose(angle, 4.0, atol=1e-6) and np.allclose(about_z, 4.0, atol=1e-6)
+    assert np.allclose(about_x, 0.0, atol=1e-6) and np.allclose(about_y, 0.0, atol=1e-6)
+
+
+def test_differences_against_scipy_for_random_pairs():
+    from scipy.spatial.transform import Rotation
+
+    from tests.rotation_oracle import rotation, wxyz
+
+    a = Rotation.random(500, random_state=3)
+    b = a * Rotation.from_rotvec(np.random.default_rng(4).normal(0.0, 0.3, (500, 3)))
+    diffs = Differences(history=500)
+    for k in range(500):
+        diffs.add(float(k), wxyz(a[k]), wxyz(b[k]) * (-1.0 if k % 2 else 1.0))  # either sign of q is the pose
+    _t, angle, *axes = diffs.arrays()
+    rel = rotation(wxyz(a)).inv() * rotation(wxyz(b))
+    assert np.allclose(angle, np.degrees(rel.magnitude()), atol=1e-9)
+    assert np.allclose(np.column_stack(axes), np.degrees(rel.as_rotvec()), atol=1e-9)
 
 
 # -- the chart's time after a seek ------------------------------------------------------------------------------

@@ -72,8 +72,8 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     page.get_by_role("tab", name="Fusion").click()
     page.get_by_text("Compare with", exact=True).click()
     for name in COMPARED:  # as a user does: one box after another
-        page.locator(f"[id='{panel.compare[name]._impl.uuid}']").click()
-    assert wait_until(lambda: all(panel.compare[n].value for n in COMPARED), 20)
+        page.locator(f"[id='{panel.fusion.compare[name]._impl.uuid}']").click()
+    assert wait_until(lambda: all(panel.fusion.compare[n].value for n in COMPARED), 20)
     for name in COMPARED:
         page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) !== null", arg=f"/ghost_labels/{name}/text",
                                timeout=30000)
@@ -115,12 +115,12 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     dismiss_notifications(page)
     page.wait_for_timeout(500)
     page.screenshot(path=str(artifacts / "compare_ghosts.png"))
-    assert panel.gyro_text.content.startswith("Gyro offset, board axes (x, y, z): ")  # the Accel/gyro tab's
+    assert panel.accelgyro.gyro_text.content.startswith("Gyro offset, board axes (x, y, z): ")  # the Accel/gyro tab's
 
     page.get_by_text("Compare with", exact=True).click()
 
     # unticking removes the ghost and its label
-    page.locator(f"[id='{panel.compare['gyro']._impl.uuid}']").click()
+    page.locator(f"[id='{panel.fusion.compare['gyro']._impl.uuid}']").click()
     page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) === null", arg="/ghost_labels/gyro/text",
                            timeout=30000)
     page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) === null", arg="/ghosts/gyro", timeout=30000)

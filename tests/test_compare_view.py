@@ -16,7 +16,7 @@ from studio.pipeline import BOARD_FUSION
 from studio.rotations import quat_from_axis_angle
 from studio.samples import Orientation
 from web import compare
-from web.panel import angles_html
+from web.tabs.fusion import angles_html
 
 COMPARABLE = [n for n in (*fusion.ALGORITHMS, BOARD_FUSION) if n != "altitude"]
 """The names of the Fusion tab's "Compare with" boxes."""

@@ -182,11 +182,11 @@ def test_markup_typed_in_every_text_field_is_shown_as_text(studio, page, port, t
     dismiss_notifications(page)
     page.get_by_role("tab", name="Record").click()
     panel = _panel(s)
-    _fill(page, panel.record_name, MARKUP)
-    _fill(page, panel.record_note, MARKUP)
+    _fill(page, panel.record.record_name, MARKUP)
+    _fill(page, panel.record.record_note, MARKUP)
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.includes('recording name')", timeout=30000)
-    _fill(page, panel.marker, MARKUP)
+    _fill(page, panel.record.marker, MARKUP)
     page.get_by_role("button", name="Add marker").click()
     page.wait_for_function("() => document.body.innerText.includes('not recording')", timeout=30000)
     text = page.evaluate("() => document.body.innerText")
@@ -199,7 +199,9 @@ def test_markup_typed_in_every_text_field_is_shown_as_text(studio, page, port, t
 def test_board_and_exception_text_is_escaped_in_every_status_field():
     """Board names, device URLs, reasons and notices reach the page only through these; none may be markup."""
     from studio.pipeline import Notice
-    from web.panel import ViewerPanel, angles_html, recording_html
+    from web.panel import ViewerPanel
+    from web.tabs.fusion import angles_html
+    from web.tabs.record import recording_html
     from web.status import status_html
 
     class Gui:
@@ -296,7 +298,7 @@ def test_a_full_disk_stops_the_recording_with_a_message_and_keeps_what_was_recor
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
     page.get_by_role("tab", name="Record").click()
-    _fill(page, _panel(s).record_name, "full-disk")
+    _fill(page, _panel(s).record.record_name, "full-disk")
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('disk is full')", timeout=30000)
     assert _pose_moves(page)
@@ -313,7 +315,7 @@ def test_thirty_add_board_presses_show_eight_boards_and_say_why(studio, page, po
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
     for i in range(30):
-        s.app.tabs[0].panel.ports.value = SIM_PORTS[1 + i % 12]  # repeats included: duplicates are refused too
+        s.app.tabs[0].panel.device.ports.value = SIM_PORTS[1 + i % 12]  # repeats included: duplicates are refused too
         # a DOM click as a quick user makes it: playwright's own click first waits for a still layout,
         # which a page drawing eight boards in software WebGL gives only seconds later
         page.get_by_role("button", name="Add as another board").dispatch_event("click")

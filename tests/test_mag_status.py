@@ -99,7 +99,7 @@ def test_the_page_says_why_the_heading_holds_still():
     from dataclasses import replace
 
     from studio.pipeline import Pipeline
-    from web.panel import angles_html
+    from web.tabs.fusion import angles_html
 
     t, acc, gyr, mag, n1, n2 = _arrays()
     o = _live(t, acc, gyr, mag)[n1 + n2 - 1]
@@ -112,7 +112,7 @@ def test_the_page_says_the_board_turns_fast():
     from dataclasses import replace
 
     from studio.pipeline import Pipeline
-    from web.panel import angles_html
+    from web.tabs.fusion import angles_html
 
     est = make_estimator("kalman9", "NED")
     o = None

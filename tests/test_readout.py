@@ -171,7 +171,7 @@ def test_magnetic_status_calibrated_once_a_fit_is_in_use(idle_snap):
 def test_the_demo_readout_is_the_same_readout_large_with_the_status_when_something_is_wrong(idle_snap):
     snap = _with_pose(idle_snap, _orientation("NED", (1, 0, 0, 0)), status="streaming from sim://")
     shown = demo_readout(snap, "<div>STATUS</div>")
-    assert shown.startswith(readout_html(snap, DEMO)) and "STATUS" not in shown and "H hides" in shown
+    assert shown.startswith(readout_html(snap, DEMO)) and "STATUS" not in shown and "H: controls" in shown
     stopped = dataclasses.replace(snap, status="stopped: the board went away")
     assert "<div>STATUS</div>" in demo_readout(stopped, "<div>STATUS</div>")
 

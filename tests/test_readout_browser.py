@@ -92,17 +92,3 @@ def test_the_panel_readout_shows_on_the_device_tab_the_page_opens_on_and_on_the_
     page.get_by_role("tab", name="Record").click()
     page.wait_for_function("() => document.body.innerText.includes('Start recording')", timeout=20000)
     _assert_clear(_cells(page), 1280, 720)
-
-
-VISIBLE_CELLS_JS = f"() => ({CELL_BOXES_JS})().filter(c => c.w > 0 && c.h > 0).length"
-
-
-def test_in_the_demo_h_hides_the_readout_and_brings_it_back(studio, page):
-    s = studio(demo=True)
-    open_studio(page, s.app.url)
-    _cells(page)
-    page.mouse.click(200, 400)  # the 3D view has the focus, not a field that would take the key
-    page.keyboard.press("h")
-    page.wait_for_function(f"() => ({VISIBLE_CELLS_JS})() === 0", timeout=30000)
-    page.keyboard.press("h")
-    page.wait_for_function(f"() => ({VISIBLE_CELLS_JS})() === 4", timeout=30000)

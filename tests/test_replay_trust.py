@@ -156,7 +156,7 @@ def test_several_markers_on_one_row_are_joined(tmp_path):
 # ----------------------------------------------------------------------------------------------- recording figures
 
 def test_recording_shows_elapsed_time_bytes_and_markers_and_confirms_each_marker(tmp_path):
-    from web.panel import recording_html
+    from web.tabs.record import recording_html
 
     pipe = _pipe(recordings_dir=str(tmp_path))
     pipe.start("sim://?seed=1")
@@ -186,7 +186,7 @@ def test_recording_shows_elapsed_time_bytes_and_markers_and_confirms_each_marker
 # ----------------------------------------------------------------------------------------------- replay timeline
 
 def test_the_replay_carries_the_markers_and_note_and_seeks_to_a_marker(tmp_path):
-    from web.panel import marker_label, markers_html
+    from web.tabs.replay import marker_label, markers_html
 
     rec = _marked_recording(tmp_path / "m.sfr", [(10, "start"), (300, "<b>late</b>")], note="a & b", reads=400)
     pipe = _pipe()

@@ -14,7 +14,7 @@ from tests.studio_harness import InProcessStudio
 from tests.test_faults import _fill
 from tests.test_replay_trust import _marked_recording
 from tests.waiting import wait_until
-from web.panel import marker_label, session_label
+from web.tabs.replay import marker_label, session_label
 
 pytestmark = pytest.mark.browser
 
@@ -53,11 +53,11 @@ def test_replay_waits_for_the_page_goes_to_a_marker_and_opens_another_recording(
         page.get_by_role("button", name="Pause").click()
         assert wait_until(lambda: snap().replay["paused"], 10)
         marker = snap().replay["markers"][0]
-        _select(page, panel.replay_marker_pick, marker_label(marker))
+        _select(page, panel.replay.replay_marker_pick, marker_label(marker))
         page.get_by_role("button", name="Go to marker").click()
         assert wait_until(lambda: abs(snap().replay["position_s"] - 0.51) < 0.011, 10)  # first data after 0.501 s
         other = next(e for e in list_recordings(folder) if e.name == "other.sfr")
-        _select(page, panel.session_pick, session_label(other))
+        _select(page, panel.replay.session_pick, session_label(other))
         page.get_by_role("button", name="Open recording").click()
         assert wait_until(lambda: (snap().replay or {}).get("file") == "other.sfr", 15)
         _has_text(page, "other marker")
@@ -74,7 +74,7 @@ def test_the_record_tab_shows_the_figures_and_confirms_a_marker(port, tmp_path, 
         s.pipeline.post(Command("record_start", {"name": "shown"}))
         assert wait_until(lambda: snap().recording_view is not None, 10)
         _open_tab(page, "Record")
-        _fill(page, s.app.tabs[0].panel.marker, "<i>lid</i> open")
+        _fill(page, s.app.tabs[0].panel.record.marker, "<i>lid</i> open")
         page.get_by_role("button", name="Add marker").click()
         assert wait_until(lambda: snap().recording_view.markers == 1, 10)
         _has_text(page, "marker 1 added at")

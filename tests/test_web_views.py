@@ -93,10 +93,10 @@ def test_selecting_frame_and_algorithm_in_the_panel_changes_the_page(studio, pag
     tab = s.app.tabs[0]
     page.get_by_role("tab", name="Fusion").click()
     wait_for_label(page, "/board/axis_x", "x (NED)")
-    _select(page, tab.panel.frame, "Android")
+    _select(page, tab.panel.fusion.frame, "Android")
     wait_for_label(page, "/board/axis_x", "x (Android)")
     assert s.wait(lambda: s.pipeline.snapshot().frame == "Android")
-    _select(page, tab.panel.algorithm, "tilt")
+    _select(page, tab.panel.fusion.algorithm, "tilt")
     assert s.wait(lambda: s.pipeline.snapshot().algorithm == "tilt")
     # tilt has no heading: the page's readout and the board's heading go to zero yaw
     page.wait_for_function("() => document.body.innerText.includes('yaw 0.0°')", timeout=30000)
@@ -163,20 +163,6 @@ def test_several_tabs_have_their_own_view_and_a_closing_tab_costs_nothing(studio
     finally:
         for p in pages[:2]:
             p.close()
-
-
-def test_demo_mode_shows_large_angles_and_no_controls(studio, page, artifacts):
-    s = studio(demo=True)
-    open_studio(page, s.app.url)
-    page.wait_for_function("() => document.body.innerText.includes('yaw') && document.body.innerText.includes('°')",
-                           timeout=30000)
-    body = page.inner_text("body")
-    assert "Algorithm" not in body and "Start / restart" not in body
-    q1 = board_quat(page)
-    page.wait_for_timeout(1000)
-    assert board_quat(page) != q1
-    dismiss_notifications(page)
-    page.screenshot(path=str(artifacts / "demo.png"))
 
 
 def test_serving_the_lan_is_explicit_and_warns(port):
@@ -270,7 +256,7 @@ def test_replay_tab_pauses_and_changes_speed(studio, page, tmp_path):
     page.get_by_role("button", name="Pause").click()
     assert s.wait(lambda: s.pipeline.snapshot().replay["paused"], 10)
     page.wait_for_function("() => document.body.innerText.includes('paused')", timeout=30000)
-    _select(page, tab.panel.replay_speed, "max")
+    _select(page, tab.panel.replay.replay_speed, "max")
     page.get_by_role("button", name="Play").click()
     assert s.wait(lambda: s.pipeline.snapshot().replay["speed"] is None, 10)
     assert s.wait(lambda: s.pipeline.snapshot().replay["fraction"] > 0.99, 20)

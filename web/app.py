@@ -22,11 +22,16 @@ from web.charts import AnglesChart, RateChart, SensorChart
 from web.evaluate import EvaluateTab
 from web.gate import Gate
 from web.magsphere import MagSphereView
-from web.models import ModelError, load_user_model
+from web.models import MeshPart, ModelError, load_user_model
 from web.multiboard import BoardsModel, BoardsTab
-from web.panel import Panel, TabState, ViewerPanel
+from web.panel import Panel, ViewerPanel
+from web.tabs.state import TabState
 from web.pose import PoseView, board_to_enu
+from web.target_pose import TargetPoseView
+from web.smooth import PoseSmoother
+from web.dial import heading_dial_svg
 from web.readout import DEMO, readout_html
+from web.share import share_html
 from web.status import notice_colour, status_html, status_level
 
 log = logging.getLogger(__name__)
@@ -36,8 +41,17 @@ MAX_BOARDS = 8
 """Boards shown at once, the first included: each costs a reader thread and about 9 MB."""
 
 
-DEMO_PANEL_WIDTH_PX = 580
-"""Width of the demo's panel, CSS px: two of the readout's large cells (8 ch of 56 px each) and their gap."""
+DEMO_READOUT_WIDTH_PX = 1180
+"""Width of the demo's readout along the foot of the page, CSS px: its four large cells (8 ch of 56 px
+each) and their gaps in one row, inside a 1280 px wide window."""
+DEMO_CONTROLS_WIDTH_PX = 440
+"""Width of the demo's control panel (H), CSS px."""
+DEMO_CONTROLS_HEIGHT_PX = 430
+"""Height of the demo's control panel (H), CSS px: it ends above the readout in a 1280×720 window."""
+DEMO_DIAL_WIDTH_PX = 280
+"""Width of the demo's heading dial panel (D), CSS px: the dial (web.dial.DIAL_PX) and its margins."""
+DEMO_SHARE_WIDTH_PX = 300
+"""Width of the demo's QR code panel (Q), CSS px: the code (web.share) and its margins."""
 
 
 class PortBusyError(RuntimeError):
@@ -65,8 +79,16 @@ class TabView(TabState):
         self.read_only = read_only
         """A viewer's tab (the LAN viewer link): everything is shown, nothing can be pressed."""
         self.pose = PoseView(client.scene)
+        self.target = TargetPoseView(client.scene)
+        """The ghost of the pose a guided accelerometer capture asks for (web.target_pose)."""
+        if app.model is not None:
+            self.pose.set_model(app.model)
+        self.smoother = PoseSmoother()
+        """The board's pose between samples, at the display rate (web.smooth)."""
         self.ghost_names: list[str] = []
         self.boards_tab: BoardsTab | None = None
+        self.shown_model = app.model
+        """The model this tab draws as its board (None: the bundled PCB); the further boards stand clear of it."""
         self.notices_seen = max((n.id for n in pipeline.snapshot().notices), default=0)
         """The newest pipeline notice this tab has shown (older ones predate the tab)."""
         self.refresh_error: str | None = None
@@ -77,14 +99,9 @@ class TabView(TabState):
         self.sensors = []
         self.rate_chart = None
         self.evaluate = None
+        self.controls = self.dial_panel = self.dial = self.share_panel = None
         if app.demo:
-            self.readout = client.gui.add_html("")
-            self.readout_shown = True
-            """Whether this tab's demo readout is on screen (H hides it, leaving the 3D view alone)."""
-            # viser offers no key events, but a command-palette command takes a hotkey
-            toggle = client.gui.add_command("Show or hide the readout", hotkey="H",
-                                            description="the 3D view alone, or with yaw/pitch/roll")
-            toggle.on_trigger(lambda _e: self.toggle_readout())
+            self._build_demo(client, pipeline, read_only)
         else:
             self.readout = None
             if read_only:
@@ -97,21 +114,48 @@ class TabView(TabState):
                 self.rate_chart = RateChart(client.gui)
             if not read_only:
                 self.evaluate = EvaluateTab(client.gui, pipeline)
-        if app.demo:  # the board fills the view; north points away from the viewer
-            client.camera.position = (0.0, -1.3, 0.8)
-            client.camera.look_at = (0.0, 0.0, 0.0)
+        if app.demo:  # the board fills the view above the readout; north points away from the viewer
+            client.camera.position = (0.0, -1.45, 0.55)
+            client.camera.look_at = (0.0, 0.0, -0.3)
         else:  # the board and the magnetometer sphere beside it
             client.camera.position = (-0.9, -2.4, 1.6)
             client.camera.look_at = (-0.6, 0.2, 0.0)
 
-    def toggle_readout(self) -> None:
-        """Hides the demo readout's panel, or brings it back."""
-        self.readout_shown = not self.readout_shown
-        panel = self.client.gui.main_panel
-        if self.readout_shown:
-            panel.expand()
-        else:
-            panel.minimize()
+    def _build_demo(self, client: viser.ClientHandle, pipeline: Pipeline, read_only: bool) -> None:
+        """The demo: the 3D view fills the page, the large readout (the main panel) runs along its foot,
+        and the controls, the heading dial and the viewer link's QR code are panels of their own that a
+        key shows or hides (viser offers no key events, but a command-palette command takes a hotkey)."""
+        gui = client.gui
+        self.readout = gui.add_html("")
+        if not read_only:
+            self.controls = gui.add_panel(visible=False)
+            with self.controls.add_tab("Controls", icon=viser.Icon.ADJUSTMENTS):
+                self.panel = Panel(gui, pipeline, self, self.app.list_ports)
+            # short enough to leave the readout at the foot of a 720 px window in view (it scrolls)
+            self.controls.float(x=16, y=16, width=DEMO_CONTROLS_WIDTH_PX, height=DEMO_CONTROLS_HEIGHT_PX)
+        self.dial_panel = gui.add_panel(visible=self.app.dial)
+        with self.dial_panel.add_tab("Heading", icon=viser.Icon.COMPASS):
+            self.dial = gui.add_html(heading_dial_svg(None))
+        self.dial_panel.float(x=-16, y=16, width=DEMO_DIAL_WIDTH_PX)
+        self.share_panel = gui.add_panel(visible=False)
+        with self.share_panel.add_tab("Viewer link", icon=viser.Icon.QRCODE):
+            gui.add_html(share_html(self.app.viewer_link, self.app.host))
+        self.share_panel.float(x=-16, y=16, width=DEMO_SHARE_WIDTH_PX)
+        keys = [("D", "Show or hide the heading dial", "a compass card with the board's heading", self.dial_panel),
+                ("Q", "Show or hide the viewer link's QR code", "for a phone in the audience (read-only)",
+                 self.share_panel)]
+        if self.controls is not None:
+            keys.insert(0, ("H", "Show or hide the controls", "the studio's control panel over the 3D view",
+                            self.controls))
+        for key, label, description, panel in keys:
+            command = gui.add_command(label, hotkey=key, description=description)
+            command.on_trigger(lambda _e, panel=panel: self.toggle(panel))
+        self.demo_keys = tuple(key for key, *_ in keys)
+        """The demo's hotkeys, named under its readout."""
+
+    def toggle(self, panel) -> None:
+        """Shows one of the demo's panels (controls, dial, QR code), or hides it."""
+        panel.visible = not panel.visible
 
     # --- view state (TabState) ------------------------------------------------------------------
     def set_ghosts(self, names: list[str]) -> None:
@@ -135,6 +179,7 @@ class TabView(TabState):
     def load_model(self, filename: str | None, data: bytes | None, client=None) -> None:
         if filename is None or data is None:
             self.pose.set_model(None)
+            self.shown_model = None
             return
         refused = self.app.gate.refused_upload(self.client.client_id, filename)
         if refused is not None:
@@ -143,7 +188,8 @@ class TabView(TabState):
                                          f"the limit is {limit_mb:.0f} MB.", color="red", auto_close_seconds=10.0)
             return
         try:
-            self.pose.set_model(load_user_model(filename, data))
+            self.shown_model = load_user_model(filename, data)
+            self.pose.set_model(self.shown_model)
         except (ModelError, UnicodeDecodeError) as exc:
             self.client.add_notification("Cannot load that model", str(exc), color="red", auto_close_seconds=8.0)
 
@@ -155,7 +201,10 @@ class TabView(TabState):
 
     def _boards(self) -> BoardsTab | None:
         if self.boards_tab is None and self.app.boards.extra and not self.app.demo:
-            self.boards_tab = BoardsTab(self.client, self.app.boards, self._notify)
+            panel = self.panel or self.viewer_panel  # the Boards folder goes just under its readout
+            self.boards_tab = BoardsTab(self.client, self.app.boards, self._notify,
+                                        order=panel.readout.order + 0.5 if panel else None,
+                                        user_model=lambda: self.shown_model)
         return self.boards_tab
 
     def _notify(self, title: str, body: str) -> None:
@@ -175,16 +224,20 @@ class TabView(TabState):
         o = snap.orientations.get(snap.algorithm)
         self.pose.show_axes(snap.frame)
         if o is not None:
-            self.pose.show(board_to_enu(o))
+            self.pose.show(self.smoother.pose(board_to_enu(o), snap.samples_total, o.t_s, snap.sample_host_t_s,
+                                              time.monotonic()))
         for name in self.ghost_names:
             g = snap.orientations.get(name)
             if g is not None:
                 self.pose.show_ghost(name, board_to_enu(g))
+        self.target.follow(self.pose.shown)  # re-sent only when the target moved (60 Hz here)
 
     def refresh_charts(self, snap: StudioSnapshot) -> None:
+        if self.readout is not None:  # the demo's numerals and dial follow the board at the chart rate
+            self.refresh_demo(snap)
         if self.angles is None:
             return
-        self.angles.update(snap.chart)
+        self.angles.update(snap.chart, snap.angle_history, self.ghost_names, snap.algorithm)
         for chart in self.sensors:
             chart.update(snap.chart)
 
@@ -192,14 +245,22 @@ class TabView(TabState):
         status = status_html(snap, self.refresh_error or self.app.display_error)
         if self.panel is not None:
             self.panel.update(snap, status)
+        if self.evaluate is not None:
             self.evaluate.refresh()
         if self.viewer_panel is not None:
             self.viewer_panel.update(snap, status)
         if self.rate_chart is not None:
             self.rate_chart.update(snap.host_t_s, snap.rate_hz, snap.errors_total)
-        if self.readout is not None:
-            self.readout.content = demo_readout(snap, status, self.refresh_error or self.app.display_error)
+        self.target.ask(snap.calibration)
         self.show_notices(snap)
+
+    def refresh_demo(self, snap: StudioSnapshot) -> None:
+        """The demo's readout, and its dial when shown."""
+        error = self.refresh_error or self.app.display_error
+        self.readout.content = demo_readout(snap, status_html(snap, error), error, self.demo_keys)
+        if self.dial_panel.visible:
+            o = snap.orientations.get(snap.algorithm)
+            self.dial.content = heading_dial_svg(None if o is None else o.compass_deg)
 
     def show_notices(self, snap: StudioSnapshot) -> None:
         """Each pipeline notice newer than this tab has seen, once, as a notification (plain text)."""
@@ -213,24 +274,38 @@ class TabView(TabState):
                                          auto_close_seconds=None if notice.level == "error" else 8.0)
 
 
-def demo_readout(snap: StudioSnapshot, status: str, display_error: str | None = None) -> str:
+def demo_readout(snap: StudioSnapshot, status: str, display_error: str | None = None,
+                 keys: tuple[str, ...] = ("H", "D", "Q")) -> str:
     """The demo's large readout; below it `status` (the status line's HTML) whenever something is wrong,
     since the demo shows no panel that would say so (before the first pose the readout itself says why)."""
     level, _ = status_level(snap, display_error)
     has_pose = snap.algorithm in snap.orientations
     return (readout_html(snap, DEMO, display_error) + (status if level != "ok" and has_pose else "")
-            + DEMO_KEY_HINT)
+            + demo_key_hint(keys))
 
 
-DEMO_KEY_HINT = "<div style='font-size:12px;color:#868e96;text-align:right'>H hides or shows this panel</div>"
+DEMO_KEYS = {"H": "controls", "D": "heading dial", "Q": "viewer link QR code"}
+
+
+def demo_key_hint(keys: tuple[str, ...]) -> str:
+    """The line under the demo's readout that names its hotkeys."""
+    named = " · ".join(f"{k}: {DEMO_KEYS[k]}" for k in keys)
+    return f"<div data-demo-keys style='font-size:12px;color:#868e96;text-align:right'>{named}</div>"
 
 
 class StudioApp:
     def __init__(self, pipeline: Pipeline, host: str = "127.0.0.1", port: int = 8080, demo: bool = False,
                  extra_pipelines: tuple[Pipeline, ...] = (),
                  pose_hz: float = 60.0, chart_hz: float = 10.0, panel_hz: float = 4.0,
-                 list_ports: Callable[[], list[str]] = _default_ports) -> None:
+                 list_ports: Callable[[], list[str]] = _default_ports, dial: bool = False,
+                 model: list[MeshPart] | bytes | None = None) -> None:
         self.pipeline = pipeline
+        self.dial = dial
+        """The demo opens with its heading dial shown (D shows or hides it either way)."""
+        self.model = model
+        """The board model every tab draws (a customer's, from `studio run --model`); None: the bundled PCB."""
+        self.viewer_link: str | None = None
+        """The read-only viewer link on the LAN (set by `share_on`); the demo's QR code shows it."""
         self.boards = BoardsModel(pipeline)
         for extra in extra_pipelines:
             self.boards.add(extra)
@@ -254,8 +329,8 @@ class StudioApp:
         self.sphere = MagSphereView(self.server)
         if demo:
             self.sphere.root.visible = False
-            # wide enough for the readout's cells two to a row at its large size (one to a row is too tall)
-            self.server.gui.main_panel.float(x=-16, y=16, width=DEMO_PANEL_WIDTH_PX)
+            # along the foot of the page, below the board (the camera frames it above), all four cells in a row
+            self.server.gui.main_panel.float(x=16, y=-16, width=DEMO_READOUT_WIDTH_PX)
         self.periods_s = {"pose": 1.0 / pose_hz, "chart": 1.0 / chart_hz, "panel": 1.0 / panel_hz}
         self._stop = threading.Event()
         self._tabs: dict[int, TabView] = {}
@@ -291,6 +366,12 @@ class StudioApp:
     def lan_urls(self, address: str) -> tuple[str, str]:
         """The control and the read-only viewer URLs at `address` (this machine's LAN address)."""
         return self.policy.url(address), self.policy.url(address, VIEWER)
+
+    def share_on(self, address: str) -> tuple[str, str]:
+        """The control and viewer URLs at `address`; tabs opened from now on show the viewer's as a QR code."""
+        control, viewer = self.lan_urls(address)
+        self.viewer_link = viewer
+        return control, viewer
 
     @property
     def tabs(self) -> list[TabView]:

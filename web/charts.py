@@ -1,4 +1,4 @@
-"""Rolling uPlot charts of the pipeline's chart window: angles, the three sensors with |g| and |B|, link rate."""
+"""Rolling uPlot charts of the pipeline's chart window: angles (other algorithms' overlaid), the sensors, link rate."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import numpy as np
 import viser
 import viser.uplot
 
-from studio.pipeline import CHART_INDEX as _COL
+from studio.pipeline import ANGLE_HISTORY_ALGORITHMS, CHART_INDEX as _COL, angle_history_index
+from web.compare import ghost_colour
 
 MAX_POINTS = 500
 """Points per series sent to the browser; the window is thinned to this (uPlot data is float64)."""
@@ -104,16 +105,90 @@ class _Chart:
         return values
 
 
+OVERLAY_WIDTH_PX = 1.0
+"""Line width of an overlaid algorithm's angles, CSS px (the selected algorithm's are 1.5)."""
+OVERLAY_DASH_PX = {"yaw_deg": (8.0, 4.0), "pitch_deg": (4.0, 3.0), "roll_deg": (1.5, 3.0)}
+"""Dash pattern (on, off; CSS px) per overlaid angle: one algorithm's three lines share its colour, so the
+dashes tell its yaw, pitch and roll apart."""
+_ANGLE_OFFSET = {"roll_deg": 0, "pitch_deg": 1, "yaw_deg": 2}  # within an algorithm's history columns
+
+
+def overlay_series(name: str) -> tuple:
+    """uPlot series of an overlaid algorithm: its yaw, pitch, roll in its ghost colour, thin and dashed."""
+    colour = "#%02x%02x%02x" % ghost_colour(name)
+    return tuple(viser.uplot.Series(label=f"{label} · {name}", stroke=colour, width=OVERLAY_WIDTH_PX,
+                                    dash=OVERLAY_DASH_PX[column])
+                 for label, column in zip(("yaw", "pitch", "roll"), AnglesChart.columns))
+
+
 class AnglesChart(_Chart):
-    """Yaw (or the Win8 compass), pitch and roll in degrees, in the frame's conventions."""
+    """Yaw (or the Win8 compass), pitch and roll in degrees, in the frame's conventions; other algorithms'
+    angles overlaid on request, in their ghost colours."""
 
     columns = ("yaw_deg", "pitch_deg", "roll_deg")
 
     def __init__(self, gui) -> None:
         super().__init__(gui, "Yaw / pitch / roll [deg]", ("yaw", "pitch", "roll"), _XYZ, (-180.0, 360.0))
+        self.base_series = _series(("yaw", "pitch", "roll"), _XYZ)
+        self.overlaid: tuple[str, ...] = ()
+        """The algorithms whose series the chart holds now, after the selected one's."""
 
     def drawn(self, column: str, values: np.ndarray) -> np.ndarray:
         return continuous_angle_deg(values, DRAWN_RANGES_DEG[column])
+
+    def update(self, chart: np.ndarray, history: np.ndarray | None = None, overlay=(),
+               selected: str | None = None) -> None:
+        """Draws the selected algorithm's angles from `chart` and, from `history` (StudioSnapshot.angle_history,
+        row for row with `chart`), those of each `overlay` name but `selected`."""
+        names = () if history is None else tuple(
+            n for n in dict.fromkeys(overlay) if n != selected and n in ANGLE_HISTORY_ALGORITHMS)
+        data = self._data(chart, history, names)
+        if names != self.overlaid:
+            self._change_series(names, data)
+        elif data is not None:
+            self.handle.data = data
+
+    def _data(self, chart: np.ndarray, history: np.ndarray | None, names: tuple[str, ...]) -> tuple | None:
+        """x, the selected angles, then each overlaid algorithm's: None while fewer than two rows are drawable."""
+        if len(chart) == 0:
+            return None
+        drawable = ~np.isnan(chart[:, _COL[self.columns[0]]])
+        rows = chart[drawable]
+        if len(rows) < 2:
+            return None
+        # unwrapped before thinning, so that a wrap between two kept rows is still seen
+        series = [self.drawn(c, rows[:, _COL[c]]) for c in self.columns]
+        if names:
+            wanted = [(name, c) for name in names for c in self.columns]
+            # only the overlaid columns are copied: the whole history is every algorithm's
+            past = _row_for_row(history[:, [angle_history_index(n) + _ANGLE_OFFSET[c] for n, c in wanted]],
+                                len(chart))[drawable]
+            series += [self.drawn(c, past[:, i]) for i, (_name, c) in enumerate(wanted)]
+        keep = thin(np.arange(len(rows)))
+        self.points = len(keep)
+        return (rows[keep, _COL["t_s"]],) + tuple(v[keep] for v in series)
+
+    def _change_series(self, names: tuple[str, ...], data: tuple | None) -> None:
+        """Swaps the series set, never leaving the page more series than data arrays (uPlot reads
+        data[i] for every series i, and ignores arrays beyond its series)."""
+        series = self.base_series + tuple(s for name in names for s in overlay_series(name))
+        if data is None:
+            data = tuple(np.zeros(2) for _ in series)
+        if len(names) > len(self.overlaid):
+            self.handle.data = data
+            self.handle.series = series
+        else:
+            self.handle.series = series
+            self.handle.data = data
+        self.overlaid = names
+
+
+def _row_for_row(history: np.ndarray, rows: int) -> np.ndarray:
+    """The newest `rows` rows of `history` (NaN rows in front when it holds fewer): both buffers take a row
+    per sample, so their tails are the same samples."""
+    if len(history) >= rows:
+        return history[len(history) - rows:]
+    return np.vstack((np.full((rows - len(history), history.shape[1]), np.nan), history))
 
 
 class SensorChart(_Chart):

@@ -5,7 +5,6 @@ Pure functions from snapshot parts to HTML, every text escaped: the panel puts t
 
 from __future__ import annotations
 
-import html
 import math
 from typing import Any, Mapping, Sequence
 
@@ -13,12 +12,9 @@ from studio.calibration.history import HardIronChange
 from studio.calibration.live_check import MagCheckView
 from studio.calibration.quality import READY_LIMITS
 from studio.calibration.session import CalibrationView, state_label
+from web.markup import esc
 
 GREEN, RED, AMBER, GREY = "#2b8a3e", "#c92a2a", "#e67700", "#868e96"
-
-
-def _esc(text: Any) -> str:
-    return html.escape(str(text))
 
 
 def _figure(name: str, value: float | None, unit: str, passes: bool | None, limit: float | None) -> str:
@@ -45,8 +41,8 @@ def cue_html(view: CalibrationView, check: MagCheckView | None) -> str:
         colour, text = GREEN if view.locked else "#1971c2", "Calibrated" + (" (accepted)" if view.locked else "")
     else:
         colour, text = GREY, "Not calibrated: press Start and turn the board through every orientation"
-    return (f"<div data-studio-magcal='{_esc(text.split(':')[0].lower())}' style='border-radius:6px;padding:8px 10px;"
-            f"background:{colour};color:white;font-size:16px;font-weight:700'>{_esc(text)}</div>")
+    return (f"<div data-studio-magcal='{esc(text.split(':')[0].lower())}' style='border-radius:6px;padding:8px 10px;"
+            f"background:{colour};color:white;font-size:16px;font-weight:700'>{esc(text)}</div>")
 
 
 def quality_html(view: CalibrationView) -> str:
@@ -68,11 +64,11 @@ def quality_html(view: CalibrationView) -> str:
     ]
     model = f"{p.model}-element" if p.model else "none yet"
     missing = p.ready_reasons if view.running else ()
-    reasons = "".join(f"<li>{_esc(r)}</li>" for r in (*missing, *(r for r in p.reasons if r not in missing)))
+    reasons = "".join(f"<li>{esc(r)}</li>" for r in (*missing, *(r for r in p.reasons if r not in missing)))
     cal = view.magnetic
     hard = "" if cal is None else (f"<div style='font-size:12px'>V = ({', '.join(f'{v:.1f}' for v in cal.hard_iron_ut)}) µT"
                                    f" · {p.points} points</div>")
-    return (f"<div style='font-size:13px'><b>{_esc(state_label(view))}</b> · model {model}"
+    return (f"<div style='font-size:13px'><b>{esc(state_label(view))}</b> · model {model}"
             f"<table style='width:100%'>{''.join(rows)}</table>{hard}"
             + (f"<ul style='margin:4px 0 0 16px;padding:0;color:#a61e4d'>{reasons}</ul>" if reasons else "")
             + "</div>")
@@ -91,10 +87,10 @@ def warning_html(check: MagCheckView | None) -> str:
         figures.append(f"dip now {c.inclination_deg:.1f}°, calibrated at {c.cal_inclination_deg:.1f}°")
     if c.residual_fit_error_pct is not None:
         figures.append(f"residual fit {c.residual_fit_error_pct:.1f} %")
-    line = _esc(" · ".join(figures))
+    line = esc(" · ".join(figures))
     if c.fits:
         return f"<div style='font-size:12px;color:{GREEN}'>The calibration in use fits the readings: {line}</div>"
-    reasons = "".join(f"<li>{_esc(r)}</li>" for r in c.reasons)
+    reasons = "".join(f"<li>{esc(r)}</li>" for r in c.reasons)
     if check.ignored:
         return (f"<div style='font-size:12px;color:{AMBER}'>In use although it does not fit (you chose to use it "
                 f"anyway): {line}</div>")
@@ -113,15 +109,15 @@ def history_html(history: Sequence[Mapping[str, Any]], drift: Mapping[str, Any] 
     rows = []
     for entry in list(history)[::-1][:8]:
         v = entry.get("hard_iron_ut") or ()
-        rows.append(f"<tr><td>{_esc(str(entry.get('saved_at', ''))[:16].replace('T', ' '))}</td>"
-                    f"<td>{_esc(entry.get('model', ''))}</td>"
-                    f"<td>{_esc(', '.join(f'{x:.1f}' for x in v))}</td>"
+        rows.append(f"<tr><td>{esc(str(entry.get('saved_at', ''))[:16].replace('T', ' '))}</td>"
+                    f"<td>{esc(entry.get('model', ''))}</td>"
+                    f"<td>{esc(', '.join(f'{x:.1f}' for x in v))}</td>"
                     f"<td>{_num(entry.get('field_ut'))}</td><td>{_num(entry.get('fit_error_pct'))}</td></tr>")
     parts = [f"<table style='font-size:11px;width:100%'><tr><th>saved</th><th>model</th><th>V µT</th>"
              f"<th>B µT</th><th>fit %</th></tr>{''.join(rows)}</table>"]
     if change is not None:
         colour = RED if change.warning else GREY
-        parts.append(f"<div style='font-size:12px;color:{colour}'>{_esc(change.message)}</div>")
+        parts.append(f"<div style='font-size:12px;color:{colour}'>{esc(change.message)}</div>")
     if drift is not None and drift.get("hard_iron_ut_per_day") is not None:
         parts.append(f"<div style='font-size:12px;color:{GREY}'>hard-iron drift "
                      f"{drift['hard_iron_ut_per_day']:.2f} µT/day · largest step {_num(drift.get('max_step_ut'))} µT</div>")

@@ -26,12 +26,15 @@ class ReadoutSize:
     """Font size of the labels above them and of the |B|, |g| and magnetic lines, CSS px."""
     gap_px: int
     """Space between cells, CSS px (the cells wrap onto a second row rather than clip)."""
+    reason_lines: int = 1
+    """Lines the magnetic status may take: a longer reason ends in "…" (all of it in the tooltip). The
+    space is kept even when the reason is short, so the cells never move when it comes and goes."""
 
 
 PANEL = ReadoutSize(value_px=16, label_px=11, gap_px=4)
 """Above the panel's tabs: the four cells fit one row of viser's "medium" control width."""
-DEMO = ReadoutSize(value_px=56, label_px=18, gap_px=16)
-"""The demo's numerals, legible across a room (two cells a row in the demo's panel, web.app)."""
+DEMO = ReadoutSize(value_px=56, label_px=18, gap_px=16, reason_lines=2)
+"""The demo's numerals, legible across a room (four cells in a row along the foot of the page, web.app)."""
 
 CELL_WIDTH_CH = 8.0
 """Width of one angle cell in `ch` of its own font: the widest value, '-179.9°', is seven glyphs, none
@@ -149,8 +152,13 @@ def values_html(v: ReadoutValues, size: ReadoutSize) -> str:
     # One line, so the cells above never move down when a long reason comes and goes; the whole reason
     # is the line's tooltip (and stays in the Fusion tab's text).
     line = f"magnetic: {m.state}" + (f" ({m.reason})" if m.reason else "")
+    if size.reason_lines == 1:
+        fit = "white-space:nowrap;overflow:hidden;text-overflow:ellipsis"
+    else:
+        fit = (f"display:-webkit-box;-webkit-box-orient:vertical;-webkit-line-clamp:{size.reason_lines};"
+               f"overflow:hidden;min-height:{1.35 * size.reason_lines:.2f}em")
     mag = (f"<div data-readout-magnetic='{html.escape(m.state)}' title='{html.escape(line)}' "
-           f"style='{small};text-align:center;white-space:nowrap;overflow:hidden;text-overflow:ellipsis'>"
+           f"style='{small};text-align:center;{fit}'>"
            f"magnetic: <b style='color:{MAG_COLOURS.get(m.state, '#868e96')}'>{html.escape(m.state)}</b>"
            + (f" ({html.escape(m.reason)})" if m.reason else "") + "</div>")
     return f"<div data-readout style='padding:4px 0'>{top}{norms}{mag}</div>"

@@ -39,7 +39,11 @@ def add_server_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-browser", action="store_true", help="do not open a browser window")
     p.add_argument("--rerun", metavar="FILE.rrd", help="also write the live session to a rerun recording")
     p.add_argument("--demo", action="store_true",
-                   help="kiosk view for customers: large pose and yaw/pitch/roll, no controls, auto-reconnect")
+                   help="kiosk view for customers: the 3D pose full screen with large yaw/pitch/roll; keys H "
+                        "(controls), D (heading dial) and Q (viewer link as a QR code); auto-reconnect")
+    p.add_argument("--dial", action="store_true", help="with --demo: open with the heading dial shown")
+    p.add_argument("--model", metavar="FILE", help="the board model every tab draws: a .glb, .obj or .stl "
+                                                   "(default: the bundled PCB)")
     p.add_argument("--algorithm", default="kalman9", help="initial fusion algorithm (default kalman9; any of `studio fuse --help`)")
     p.add_argument("--frame", default="NED", help="initial frame: NED, Android or Win8 (default NED)")
     p.add_argument("--duration", type=float, default=None, help=argparse.SUPPRESS)
@@ -75,6 +79,15 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
         return fail(str(exc))
     if args.frame not in fusion.FRAMES:
         return fail(f"unknown frame {args.frame!r}; choose one of {', '.join(fusion.FRAMES)}")
+    model = None
+    if args.model:
+        from web.models import ModelError, load_user_model
+
+        try:
+            with open(args.model, "rb") as f:
+                model = load_user_model(os.path.basename(args.model), f.read())
+        except (OSError, ModelError, UnicodeDecodeError) as exc:
+            return fail(f"cannot use the model {args.model}: {exc}")
     stop = threading.Event()
     # Installed before anything starts, so a Ctrl-C or SIGTERM at any moment ends the studio cleanly.
     signal.signal(signal.SIGTERM, _stop_handler(stop))
@@ -91,7 +104,8 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
     from web.gate import GateError
 
     try:
-        app = StudioApp(pipeline, host=args.host, port=args.port, demo=args.demo, extra_pipelines=extra)
+        app = StudioApp(pipeline, host=args.host, port=args.port, demo=args.demo, extra_pipelines=extra,
+                        dial=args.dial, model=model)
     except (PortBusyError, GateError) as exc:
         return fail(str(exc))
     except OSError as exc:
@@ -101,7 +115,7 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
         pipe.start(extra_url, None if args.dialect == "auto" else args.dialect)
     if args.host not in LOCAL_HOSTS:
         address = _lan_address() if args.host in ("0.0.0.0", "::") else args.host
-        control, viewer = app.lan_urls(address)
+        control, viewer = app.share_on(address)
         print(f"WARNING: serving on {args.host}: anyone on your network who has the control link below can "
               f"control the board and write recordings. Share the viewer link for a read-only view.",
               file=sys.stderr, flush=True)

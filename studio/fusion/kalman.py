@@ -47,7 +47,7 @@ import numpy as np
 from studio.fusion import frames, kalman_batch
 from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
-from studio.fusion.estimator import BatchResult, ClockParams, Estimator, finite_or_none
+from studio.fusion.estimator import BatchResult, ClockParams, Estimator
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
 from studio.samples import MagStatus, Orientation, Sample

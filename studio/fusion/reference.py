@@ -45,7 +45,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from studio.fusion import frames
-from studio.fusion.estimator import BatchResult, ClockParams, Estimator, finite_or_none
+from studio.fusion.estimator import BatchResult, ClockParams, Estimator
 from studio.samples import Orientation, Quat, Sample, Vec3
 
 log = logging.getLogger(__name__)

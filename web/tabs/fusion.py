@@ -1,0 +1,100 @@
+"""The Fusion tab: choose the algorithm and frame, read its angles, compare it with other algorithms."""
+
+from __future__ import annotations
+
+import viser
+
+from studio import fusion
+from studio.pipeline import BOARD_FUSION, Command, Pipeline, StudioSnapshot
+from web.compare import comparison_html, frame_axes_text, frame_notes_html
+from web.markup import esc
+from web.tabs.state import TabState
+
+COMPARABLE = tuple(name for name in (*fusion.ALGORITHMS, BOARD_FUSION) if name != "altitude")
+"""What can be drawn as a ghost board: every orientation estimator (altitude gives none)."""
+COMPARE_HINT = "{name} as a ghost board, in the table, and dashed on the angles chart (in its colour)"
+
+
+class FusionTab:
+    """Algorithm and frame choice, the angles and extras of the chosen one, the comparison and alignment."""
+
+    def __init__(self, gui, pipeline: Pipeline, view: TabState) -> None:
+        self.view = view
+        snap = pipeline.snapshot()
+        self.algorithm = gui.add_dropdown("Algorithm", options=tuple(fusion.ALGORITHMS) + (BOARD_FUSION,),
+                                          initial_value=snap.algorithm,
+                                          hint=f"'{BOARD_FUSION}' is the board's own on-board fusion, when it sends one")
+        self.frame = gui.add_dropdown("Frame", options=fusion.FRAMES, initial_value=snap.frame)
+        self.angles = gui.add_html("")
+        self.comparison = gui.add_html("")
+        with gui.add_folder("Compare with", expand_by_default=False):
+            # one tick drives the ghost board, the table row and the angles chart's overlay alike
+            self.compare = {name: gui.add_checkbox(name, initial_value=False, hint=COMPARE_HINT.format(name=name))
+                            for name in COMPARABLE}
+        align = gui.add_button("Align with display", icon=viser.Icon.ARROW_UP)
+        unalign = gui.add_button("Reset alignment")
+        self.extras = gui.add_html("")
+        self.frame_notes = gui.add_html("")
+
+        @self.algorithm.on_update
+        def _(_e) -> None:
+            if self.algorithm.value != view.algorithm_seen:
+                pipeline.post(Command("select_algorithm", {"name": self.algorithm.value}))
+
+        @self.frame.on_update
+        def _(_e) -> None:
+            if self.frame.value != view.frame_seen:
+                pipeline.post(Command("select_frame", {"frame": self.frame.value}))
+
+        for box in self.compare.values():
+            box.on_update(lambda _e: view.set_ghosts(self.compared()))
+        align.on_click(lambda _e: view.align())
+        unalign.on_click(lambda _e: view.unalign())
+
+    def compared(self) -> list[str]:
+        """The algorithms ticked for comparison, in the folder's order."""
+        return [name for name, box in self.compare.items() if box.value]
+
+    def update(self, snap: StudioSnapshot) -> None:
+        view = self.view
+        # Show the pipeline's choice only when it changed (another tab, a command): a refresh that lands
+        # between the user's pick and its callback must not put the old value back and lose the pick.
+        if snap.algorithm != view.algorithm_seen:
+            view.algorithm_seen = snap.algorithm
+            self.algorithm.value = snap.algorithm
+        if snap.frame != view.frame_seen:
+            view.frame_seen = snap.frame
+            self.frame.value = snap.frame
+        self.angles.content, self.extras.content = angles_html(snap)
+        self.comparison.content = comparison_html(snap.orientations, snap.algorithm, self.compared())
+        self.frame_notes.content = frame_notes_html(snap.frame)
+
+
+def angles_html(snap: StudioSnapshot) -> tuple[str, str]:
+    """(angles, extras) of the selected algorithm as HTML; empty strings before it has an orientation."""
+    o = snap.orientations.get(snap.algorithm)
+    if o is None:
+        return "", ""
+    angles = (f"roll <b>{o.roll_deg:.1f}°</b> · pitch <b>{o.pitch_deg:.1f}°</b> · "
+              f"yaw <b>{o.yaw_deg:.1f}°</b> · compass <b>{o.compass_deg:.1f}°</b>")
+    extras = []
+    if "gyro_offset_dps" in o.extras:
+        extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"])
+                      + f" °/s in {frame_axes_text(o.frame)}")
+    if o.extras.get("accel_rejected"):
+        extras.append("accelerometer ignored (the board is accelerating)")
+    ms = o.mag_status
+    if ms is not None and ms.disturbed:
+        since = f" since t = {ms.since_s:.1f} s" if ms.since_s is not None else ""
+        extras.append(f"<span style='color:#c92a2a'>heading held on the gyro{esc(since)}: "
+                      f"{esc(ms.reason or 'magnetometer ignored')}</span>")
+    elif o.extras.get("mag_rejected"):  # an estimator that keeps no MagStatus (the reference algorithms)
+        extras.append(f"<span style='color:#c92a2a'>{esc(o.extras.get('mag_rejected_reason') or 'magnetometer ignored')}</span>")
+    if o.extras.get("at_rest"):
+        extras.append("at rest")
+    if o.extras.get("fast_rotation"):
+        extras.append(f"turning fast ({o.extras.get('turn_rate_dps', 0.0):.0f} °/s)")
+    go = o.extras.get("android_get_orientation_deg")
+    if go:
+        extras.append("getOrientation: " + ", ".join(f"{esc(k)} {v:.1f}°" for k, v in go.items()))
+    return angles, " · ".join(extras)
