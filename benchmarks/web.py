@@ -1,15 +1,45 @@
-"""Web view performance: pose updates reaching the page, Python-to-websocket latency, server CPU, many tabs.
+"""Web view performance: pose updates reaching the page, websocket latency, sample to pixel, server CPU, many tabs.
 
-    python benchmarks/web.py [--seconds 10] [--rate 200] [--clients 1,5]
+    python benchmarks/web.py [--seconds 8] [--rate 200] [--clients 1,5,10] [--breakdown]
 
 Runs the studio in this process on the simulated board at `--rate` Hz and opens headless Chromium
 tabs (Debian's /usr/bin/chromium through playwright). It decodes the websocket frames each tab
 receives (zstd + msgpack, viser's wire format) and counts the `/board` orientation messages. The
-latency is from the Python assignment of that exact quaternion (`board.wxyz = q`) to the moment
-viser put the frame carrying it on the websocket (the frame's `timestampSec`, which is this
-process's `time.perf_counter()`). Server CPU is this process's CPU time less the main thread's (which runs the playwright
-client and the frame decoding), over wall time, as % of one core: viser, the web refresh loop,
-the pipeline (decode, calibration, all seven estimators) and the simulator itself. Figures are medians over the measured seconds.
+latency is from the Python assignment of that exact quaternion (`board.wxyz = q`; with several tabs,
+the latest assignment of it before the frame left) to the moment viser put the frame carrying it on
+the websocket (the frame's `timestampSec`, which is this process's `time.perf_counter()`). Server CPU
+is this process's CPU time less the main thread's (which runs the playwright client and the frame
+decoding), over wall time, as % of one core: viser, the web refresh loop, the pipeline (decode,
+calibration, all seven estimators) and the simulator itself. Figures are medians over the measured
+seconds. Each page renders with software WebGL on this machine's cores, beside the studio: with many
+tabs the browser, not the studio, may be the limit (`--breakdown` shows the poses drawn per second).
+
+Sample to pixel is the time from a sample's arrival on this computer (`sample_host_t_s`, the
+time.monotonic() at which the transport read it) to the end of the first animation frame that draws
+a pose including it. How it is measured, and what it assumes:
+
+- Server side, every `/board` quaternion a tab is sent is recorded with the `sample_host_t_s` of the
+  snapshot it was drawn from: the newest sample it includes (web.smooth may interpolate towards it).
+- viser's page reads the websocket in a Web Worker (WebsocketClientWorker.ts: decode, then a pacing
+  timer) and posts the decoded batch to the main thread, which queues it and requests a frame
+  (messageQueue.ts, frameloop "demand"). The queue is drained in that frame's first useFrame callback,
+  the `/board` object's quaternion is set by SceneTree's pose applier later in the same callback list,
+  and three.js renders the scene in that same frame. So the pose a frame draws is the `/board`
+  object's quaternion after the frame's callbacks ran.
+- The page (an init script, before viser loads) runs a requestAnimationFrame loop whose callback posts
+  a MessageChannel task; that task runs after the frame's main-thread work (rAF callbacks, WebGL draw
+  calls, style, layout, paint) and records performance.now() whenever the `/board` quaternion differs
+  from the previous frame's. That time is the pixel time: when the frame was handed to the compositor.
+  Software WebGL rasterises it in the GPU process after that and a real display would add up to one
+  refresh of scan-out; neither is counted (headless Chromium has no display).
+- The page also records when each `/board` pose reached the main thread from the worker (a listener
+  added to viser's Worker before viser's own), for `--breakdown`.
+- A drawn quaternion is matched to the latest server record of the same quaternion (within 1e-6)
+  sent at or before it was drawn. The page's performance.now() is mapped to time.monotonic() through
+  the Unix time: performance.timeOrigin + performance.now() against time.time() − time.monotonic()
+  (page_clock_offset_s); one machine's clocks, so the error is Chromium's calibration of its
+  timeOrigin, about 1 ms. --breakdown checks it against round trips to the page (how far apart the two
+  are, and the round trips' own bound, which is only tight on an idle page: ~1 ms agreement seen).
 """
 
 from __future__ import annotations
@@ -17,6 +47,7 @@ from __future__ import annotations
 import argparse
 import os
 import socket
+import statistics
 import struct
 import sys
 import tempfile
@@ -37,6 +68,49 @@ from tests.conftest import CHROMIUM, CHROMIUM_FLAGS  # noqa: E402
 
 _ZSTD = zstandard.ZstdDecompressor()
 
+PAGE_HOOKS_JS = """(() => {
+  const rec = window.__benchPose = { arrivals: [], drawn: [] };
+  // viser's websocket lives in a Worker that posts decoded batches; listening first sees them before viser does.
+  const NativeWorker = window.Worker;
+  window.Worker = class extends NativeWorker {
+    constructor(...args) {
+      super(...args);
+      this.addEventListener("message", (e) => {
+        const d = e.data;
+        if (!d || d.type !== "message_batch") return;
+        const t = performance.now();
+        for (const m of d.messages) {
+          if (m.type === "SetOrientationMessage" && m.name === "/board") rec.arrivals.push([t, ...Array.from(m.wxyz)]);
+        }
+      });
+    }
+  };
+  // A task posted from a rAF callback runs once the frame's main-thread work (render included) is done.
+  const channel = new MessageChannel();
+  let last = null;
+  channel.port1.onmessage = () => {
+    const m = window.__viserMutable;
+    const o = m && m.nodeRefFromName && m.nodeRefFromName["/board"];
+    if (!o) return;
+    const q = o.quaternion;
+    if (last === null || q.w !== last[0] || q.x !== last[1] || q.y !== last[2] || q.z !== last[3]) {
+      last = [q.w, q.x, q.y, q.z];
+      rec.drawn.push([performance.now(), ...last]);
+    }
+  };
+  const frame = () => { channel.port2.postMessage(0); requestAnimationFrame(frame); };
+  requestAnimationFrame(frame);
+})();"""
+
+PAGE_OPEN_TIMEOUT_MS = 120000
+"""Ten software-WebGL pages opening on a shared two-core machine can each take a minute."""
+
+WARM_UP_POSES_DRAWN = 20
+"""Poses each page has drawn before the measurement starts."""
+
+QUAT_MATCH_TOLERANCE = 1e-6
+"""Largest component difference between a drawn and a sent quaternion that are one pose (float64 both ways)."""
+
 
 def decode_frame(data: bytes) -> tuple[float | None, list[dict]]:
     """(server send time, messages) of one viser websocket frame: u64 len(msgpack) | u64 len(zstd) | zstd(msgpack)."""
@@ -53,20 +127,78 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def page_clock_offset_s(page) -> float:
+    """offset, s: time.monotonic() = performance.now() / 1000 − offset for `page`.
+
+    performance.timeOrigin + performance.now() is the Unix time in ms (Chromium calibrates it against the
+    system clock), and time.time() − time.monotonic() is read here to microseconds: no round trip to the
+    page enters, so a busy page cannot blur it."""
+    origin_s = page.evaluate("performance.timeOrigin") / 1e3
+    wall_minus_monotonic_s = statistics.median(time.time() - time.monotonic() for _ in range(9))
+    return wall_minus_monotonic_s - origin_s
+
+
+def round_trip_offset_s(page, trips: int = 20) -> tuple[float, float]:
+    """(offset, error bound), s, as page_clock_offset_s but from round trips (monotonic, performance.now(),
+    monotonic): the shortest of `trips` gives it, within half its length. A check on the other."""
+    best_rtt_s, best_offset_s = float("inf"), 0.0
+    for _ in range(trips):
+        t0_s = time.monotonic()
+        page_ms = page.evaluate("performance.now()")
+        t1_s = time.monotonic()
+        if t1_s - t0_s < best_rtt_s:
+            best_rtt_s, best_offset_s = t1_s - t0_s, page_ms / 1e3 - (t0_s + t1_s) / 2
+    return best_offset_s, best_rtt_s / 2
+
+
+def match_sent(drawn: np.ndarray, sent_t_s: np.ndarray, sent_q: np.ndarray) -> np.ndarray:
+    """For each drawn row (t_s, w, x, y, z), the index of the latest sent pose of that quaternion at or
+    before t_s (−1: none)."""
+    out = np.full(len(drawn), -1)
+    for i, row in enumerate(drawn):
+        candidates = np.nonzero(sent_t_s <= row[0])[0]
+        if len(candidates) == 0:
+            continue
+        same = np.max(np.abs(sent_q[candidates] - row[1:]), axis=1) < QUAT_MATCH_TOLERANCE
+        if same.any():
+            out[i] = candidates[same][-1]
+    return out
+
+
+def percentiles_ms(values_s: list[float] | np.ndarray) -> tuple[float, float]:
+    if len(values_s) == 0:
+        return float("nan"), float("nan")
+    ms = np.asarray(values_s) * 1e3
+    return float(np.percentile(ms, 50)), float(np.percentile(ms, 95))
+
+
 def run(seconds: float, rate_hz: float, clients: int) -> dict:
     from playwright.sync_api import sync_playwright
 
+    import web.app as app_module
     import web.pose as pose_module
     from web.app import StudioApp
 
-    assigned: dict[tuple, float] = {}
+    assigned: dict[tuple, list[float]] = {}
+    """perf_counter() of each assignment of a quaternion (every tab is sent the same newest pose)."""
+    sent: list[tuple[float, float | None, tuple]] = []
+    """(time.monotonic() of the assignment, sample_host_t_s of its newest sample, quaternion) per /board pose sent."""
+    sent_lock = threading.Lock()
     original_show = pose_module.PoseView.show
+    original_refresh_pose = app_module.TabView.refresh_pose
 
     def show(self, q):
         original_show(self, q)
-        assigned[tuple(round(c, 5) for c in self.shown)] = time.perf_counter()
+        assigned.setdefault(tuple(round(c, 5) for c in self.shown), []).append(time.perf_counter())
+        with sent_lock:
+            sent.append((time.monotonic(), getattr(self, "bench_sample_host_t_s", None), tuple(self.shown)))
+
+    def refresh_pose(self, snap):
+        self.pose.bench_sample_host_t_s = snap.sample_host_t_s
+        original_refresh_pose(self, snap)
 
     pose_module.PoseView.show = show
+    app_module.TabView.refresh_pose = refresh_pose
     pipeline = Pipeline(opener=lambda u, d: Device.open(u, d))
     app = StudioApp(pipeline, port=free_port())
     pipeline.start(f"sim://?rate={rate_hz}&seed=1")
@@ -78,6 +210,7 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
         with sync_playwright() as p:
             ctx = p.chromium.launch_persistent_context(tempfile.mkdtemp(), executable_path=CHROMIUM, headless=True,
                                                        args=CHROMIUM_FLAGS, viewport={"width": 640, "height": 400})
+            ctx.add_init_script(PAGE_HOOKS_JS)
             pages = []
             for i in range(clients):
                 page = ctx.new_page()
@@ -90,18 +223,27 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
                                 arrivals[i].append(time.perf_counter())
                                 key = tuple(round(float(c), 5) for c in m["wxyz"])
                                 if key in assigned and sent_s is not None:
-                                    latencies.append(sent_s - assigned[key])
+                                    # this tab's assignment: the latest of that pose before the frame left
+                                    before = [t for t in assigned[key] if t <= sent_s]
+                                    if before:
+                                        latencies.append(sent_s - before[-1])
                     ws.on("framereceived", on_frame)
 
                 page.on("websocket", on_ws)
-                open_studio(page, app.url)
+                open_studio(page, app.url, timeout_ms=PAGE_OPEN_TIMEOUT_MS)
                 pages.append(page)
-            pages[0].wait_for_timeout(2000)  # warm up
+            # Warm up: a page's first seconds (shaders, chart setup) can stall it for tens of seconds on a
+            # loaded machine; measure once every page draws poses steadily.
+            for page in pages:
+                page.wait_for_function(f"() => window.__benchPose.drawn.length >= {WARM_UP_POSES_DRAWN}",
+                                       timeout=180000)
+            pages[0].wait_for_timeout(2000)
             for a in arrivals:
                 a.clear()
             latencies.clear()
             rates_in = []
             cpu0, main0, wall0 = time.process_time(), time.thread_time(), time.perf_counter()
+            measured_from_s = time.monotonic()
             end = wall0 + seconds
             while time.perf_counter() < end:
                 pages[0].wait_for_timeout(500)
@@ -109,43 +251,112 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
             # The main thread runs playwright and the frame decoding above: it is the test client, not the server.
             server_cpu_s = (time.process_time() - cpu0) - (time.thread_time() - main0)
             cpu = server_cpu_s / (time.perf_counter() - wall0) * 100
+            measured_to_s = time.monotonic()
+            page_records = []
+            clock_checks_ms = []
+            for page in pages:
+                offset_s = page_clock_offset_s(page)
+                check_s, bound_s = round_trip_offset_s(page)
+                clock_checks_ms.append((abs(check_s - offset_s) * 1e3, bound_s * 1e3))
+                page_records.append((page.evaluate("window.__benchPose"), offset_s))
             ctx.close()
     finally:
         pose_module.PoseView.show = original_show
+        app_module.TabView.refresh_pose = original_refresh_pose
         app.stop()
         serve.join(5)
         pipeline.stop()
         app.close()
+
+    with sent_lock:
+        sent_t_s = np.array([s[0] for s in sent])
+        sent_sample_t_s = np.array([np.nan if s[1] is None else s[1] for s in sent])
+        sent_q = np.array([s[2] for s in sent])
+    sample_to_pixel: list[float] = []
+    sample_to_send: list[float] = []
+    send_to_page: list[float] = []
+    page_to_pixel: list[float] = []
+    drawn_total = matched_total = 0
+    for record, offset_s in page_records:
+        drawn = np.array(record["drawn"], dtype=float).reshape(-1, 5)
+        came = np.array(record["arrivals"], dtype=float).reshape(-1, 5)
+        drawn[:, 0] = drawn[:, 0] / 1e3 - offset_s
+        came[:, 0] = came[:, 0] / 1e3 - offset_s
+        drawn = drawn[(drawn[:, 0] >= measured_from_s) & (drawn[:, 0] <= measured_to_s)]
+        index = match_sent(drawn, sent_t_s, sent_q)
+        drawn_total += len(drawn)
+        for row, k in zip(drawn, index):
+            if k < 0 or np.isnan(sent_sample_t_s[k]):
+                continue
+            matched_total += 1
+            sample_to_pixel.append(row[0] - sent_sample_t_s[k])
+            sample_to_send.append(sent_t_s[k] - sent_sample_t_s[k])
+            # when this pose reached the page's main thread: the first arrival of that quaternion after it was sent
+            same = (came[:, 0] >= sent_t_s[k]) & (np.max(np.abs(came[:, 1:] - row[1:]), axis=1) < QUAT_MATCH_TOLERANCE)
+            if same.any():
+                came_s = came[np.nonzero(same)[0][0], 0]
+                send_to_page.append(came_s - sent_t_s[k])
+                page_to_pixel.append(row[0] - came_s)
     per_client = [len(a) / seconds for a in arrivals]
     lat = np.array(latencies) * 1e3 if latencies else np.array([np.nan])
+    pixel_p50_ms, pixel_p95_ms = percentiles_ms(sample_to_pixel)
     return {
         "clients": clients,
         "pose_updates_per_s": float(np.median(per_client)),
         "min_client_updates_per_s": float(min(per_client)),
         "latency_p50_ms": float(np.percentile(lat, 50)),
         "latency_p95_ms": float(np.percentile(lat, 95)),
+        "sample_to_pixel_p50_ms": pixel_p50_ms,
+        "sample_to_pixel_p95_ms": pixel_p95_ms,
         "server_cpu_pct": cpu,
         "input_rate_hz": float(np.median(rates_in)),
+        "drawn_poses": drawn_total,
+        "drawn_per_s": drawn_total / clients / seconds,
+        "matched_poses": matched_total,
+        "sample_to_send_ms": percentiles_ms(sample_to_send),
+        "send_to_page_ms": percentiles_ms(send_to_page),
+        "page_to_pixel_ms": percentiles_ms(page_to_pixel),
+        "clock_check_ms": max(clock_checks_ms),
     }
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--rate", type=float, default=200.0)
-    ap.add_argument("--clients", default="1,5")
+    ap.add_argument("--clients", default="1,5,10")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also print where sample-to-pixel time goes, and the clock mapping's error bound")
     args = ap.parse_args()
     if not os.path.exists(CHROMIUM):
         print(f"{CHROMIUM} is missing (apt-get install -y chromium)", file=sys.stderr)
         return 2
     print(f"input {args.rate:.0f} Hz; goal: ≥ 50 pose updates/s, p95 ≤ 20 ms, CPU ≤ 25 % (1 client), "
-          "no input-rate drop with 5 clients")
-    print(f"{'clients':>7} {'updates/s':>10} {'min/s':>7} {'p50 ms':>7} {'p95 ms':>7} {'CPU %':>6} {'input Hz':>9}")
+          "no input-rate drop with 5 clients; sample to pixel p95 ≤ 50 ms at 200 Hz input")
+    print(f"{'':>7} {'':>10} {'':>7} {'Python→websocket':>15} {'sample→pixel':>15}")
+    print(f"{'clients':>7} {'updates/s':>10} {'min/s':>7} {'p50 ms':>7} {'p95 ms':>7} {'p50 ms':>7} {'p95 ms':>7} "
+          f"{'CPU %':>6} {'input Hz':>9}")
+    results = []
     for n in (int(c) for c in args.clients.split(",")):
         r = run(args.seconds, args.rate, n)
+        results.append(r)
         print(f"{r['clients']:>7} {r['pose_updates_per_s']:>10.1f} {r['min_client_updates_per_s']:>7.1f} "
-              f"{r['latency_p50_ms']:>7.1f} {r['latency_p95_ms']:>7.1f} {r['server_cpu_pct']:>6.1f} "
+              f"{r['latency_p50_ms']:>7.1f} {r['latency_p95_ms']:>7.1f} "
+              f"{r['sample_to_pixel_p50_ms']:>7.1f} {r['sample_to_pixel_p95_ms']:>7.1f} {r['server_cpu_pct']:>6.1f} "
               f"{r['input_rate_hz']:>9.1f}", flush=True)
+    if args.breakdown:
+        print("\nsample→pixel, p50 / p95 ms of each leg: sample arrival → Python assignment (refresh wait,"
+              " smoothing), assignment → page main thread (viser, websocket, worker decode and pacing), main"
+              " thread → end of the frame that drew it; drawn/s: poses drawn per tab and second; matched: drawn"
+              " poses traced to their sample; clock check: the round-trip clock mapping's distance from the one used"
+              " ± its own bound, worst tab")
+        print(f"{'clients':>7} {'→assign':>13} {'→page':>13} {'→pixel':>13} {'drawn/s':>8} {'matched':>12} "
+              f"{'clock check ms':>15}")
+        for r in results:
+            legs = " ".join(f"{a:>6.1f}/{b:<6.1f}" for a, b in (r["sample_to_send_ms"], r["send_to_page_ms"],
+                                                                 r["page_to_pixel_ms"]))
+            print(f"{r['clients']:>7} {legs} {r['drawn_per_s']:>8.1f} {r['matched_poses']:>5}/{r['drawn_poses']:<6} "
+                  f"{r['clock_check_ms'][0]:>7.2f} ± {r['clock_check_ms'][1]:<5.2f}")
     return 0
 
 
