@@ -5,7 +5,8 @@
 Runs the studio in this process on the simulated board (as benchmarks/web.py does) and photographs
 it in headless Chromium (Debian's /usr/bin/chromium through playwright): docs/img/tab_device.png,
 tab_fusion.png, tab_magcal.png, tab_accelgyro.png, tab_record.png, tab_replay.png, tab_view.png,
-demo_1280x720.png and demo_1920x1080.png (overwritten). Calibrations and recordings go to a
+demo_1280x720.png, demo_panels_1280x720.png (with the dial and the QR code) and demo_1920x1080.png
+(overwritten). Calibrations and recordings go to a
 throwaway folder, so the pictures show a fresh install and nothing of this machine's saved state.
 """
 
@@ -37,6 +38,8 @@ TABS = [("Device", "tab_device.png"), ("Fusion", "tab_fusion.png"), ("Mag cal", 
 TAB_VIEWPORT = {"width": 1600, "height": 1000}
 DEMO_VIEWPORTS = [{"width": 1280, "height": 720}, {"width": 1920, "height": 1080}]
 SIM_URL = "sim://?seed=11"
+EXAMPLE_LAN_ADDRESS = "192.0.2.7"
+"""The viewer link's address in the demo's QR code picture (TEST-NET-1: documentation only)."""
 SETTLE_MS = 1500
 """After a tab is clicked, or a refresh pause begins: the panel's 4 Hz refresh and the last frame land."""
 SCREENSHOT_TIMEOUT_MS = 120000
@@ -121,15 +124,23 @@ def shoot_tabs(ctx, out: Path, state_dir: Path, fill_s: float) -> None:
 
 def shoot_demo(ctx, out: Path, state_dir: Path, fill_s: float) -> None:
     studio = Studio(demo=True, state_dir=state_dir)
+    studio.app.share_on(EXAMPLE_LAN_ADDRESS)  # so that Q shows a QR code (of a link nobody can reach)
     try:
-        for viewport in DEMO_VIEWPORTS:
+        for i, viewport in enumerate(DEMO_VIEWPORTS):
             page = ctx.new_page()
             try:
                 page.set_viewport_size(viewport)
                 open_studio(page, studio.app.url)
                 dismiss_notifications(page)
                 page.wait_for_timeout(fill_s * 1000)
-                still_screenshot(page, studio, out / f"demo_{viewport['width']}x{viewport['height']}.png")
+                size = f"{viewport['width']}x{viewport['height']}"
+                still_screenshot(page, studio, out / f"demo_{size}.png")
+                if i == 0:  # the same view with the heading dial (D) and the viewer link's QR code (Q)
+                    tab = studio.app.tabs[-1]
+                    tab.toggle(tab.dial_panel)
+                    tab.toggle(tab.share_panel)
+                    page.wait_for_timeout(SETTLE_MS)
+                    still_screenshot(page, studio, out / f"demo_panels_{size}.png")
             finally:
                 page.close()
     finally:

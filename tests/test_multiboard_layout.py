@@ -3,6 +3,7 @@ alignment record and the figures table."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -226,3 +227,29 @@ def test_the_figures_table_has_every_column_with_units_and_escapes_the_device():
     assert "&lt;2&gt;" in html and "<2>" not in html
     assert ">40.3</td>" in html and ">ref</td>" in html and ">48.1</td>" in html
     assert "table-layout:fixed" in html
+
+
+class _RecordingGui:
+    """Enough of viser's GuiApi for BoardsTab: records which controls it is asked to make."""
+
+    def __init__(self) -> None:
+        self.made: list[str] = []
+
+    def __getattr__(self, name):
+        def make(*_args, **_kwargs):
+            self.made.append(name)
+            handle = types.SimpleNamespace(on_click=lambda f: f, on_update=lambda f: f, content="", value="")
+            return contextlib.nullcontext(handle) if name == "add_folder" else handle
+        return make
+
+
+@pytest.mark.parametrize("read_only", [False, True])
+def test_a_viewer_tab_gets_no_layout_or_alignment_control(read_only):
+    """The layout and the alignment are every tab's: the LAN viewer link may see them, not change them."""
+    gui = _RecordingGui()
+    client = types.SimpleNamespace(gui=gui, scene=None)
+    model = mb.BoardsModel(primary=None)
+    mb.BoardsTab(client, model, notify=lambda *_a: None, read_only=read_only)
+    controls = {"add_button", "add_dropdown"} & set(gui.made)
+    assert (controls == set()) is read_only
+    assert "add_html" in gui.made and "add_uplot" in gui.made  # the result, the table, the chart: shown to all

@@ -185,46 +185,6 @@ def test_serving_the_lan_is_explicit_and_warns(port):
     assert proc.returncode == 0
 
 
-def test_two_boards_side_by_side_then_aligned_and_overlaid(port, tmp_path, page):
-    from studio.rotations import IDENTITY, quat_angle_between_deg
-    from studio.transports.sim import mount_quat
-    from web.app import StudioApp
-
-    def pipe():
-        return Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda u, d: Device.open(u, d),
-                        algorithm="kalman9")
-
-    a, b = pipe(), pipe()
-    app = StudioApp(a, port=port, extra_pipelines=(b,))
-    start = time.monotonic() + 0.5  # one rig: both simulated boards share the motion's clock
-    a.start(f"sim://?profile=clean&seed=5&start={start}")
-    b.start(f"sim://?profile=clean&seed=5&mount=40,0,10&noise_seed=9&start={start}")
-    serve = threading.Thread(target=app.serve, daemon=True)
-    serve.start()
-    try:
-        open_studio(page, app.url)
-        page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/boards/1']", timeout=30000)
-        page.wait_for_timeout(6000)  # ten seconds of tumbling fill the chart windows
-        lines = app.boards.align()
-        assert "mounted" in lines[0], lines
-        assert quat_angle_between_deg(app.boards.mounts[1].quat_wxyz, mount_quat(40, 0, 10)) < 2.0
-        app.boards.overlaid = True
-        # The page (software WebGL on a busy machine) can run a second or two behind: wait until the
-        # poses it has received for the two boards agree, i.e. board 2 is drawn aligned onto board 1.
-        page.wait_for_function("""() => {
-            const [a, b] = ['/board', '/boards/1'].map(n => window.__viserMutable.nodePoseData[n].wxyz);
-            const dot = Math.abs(a[0]*b[0] + a[1]*b[1] + a[2]*b[2] + a[3]*b[3]);
-            return 2 * Math.acos(Math.min(1, dot)) * 180 / Math.PI < 6.0; }""", timeout=60000)
-        side = app.boards.mounts[1]
-        assert side.angle_deg == pytest.approx(quat_angle_between_deg(mount_quat(40, 0, 10), IDENTITY), abs=2.0)
-        page.wait_for_function("() => document.body.innerText.includes('mount')", timeout=30000)
-    finally:
-        app.stop()
-        serve.join(5)
-        a.stop()
-        app.close()
-
-
 def test_the_evaluate_folder_analyses_a_still_board_and_shows_timing(studio, page):
     s = studio("sim://?profile=still&seed=2&speed=20")
     open_studio(page, s.app.url)

@@ -140,7 +140,7 @@ class TabView(TabState):
         self.share_panel = gui.add_panel(visible=False)
         with self.share_panel.add_tab("Viewer link", icon=viser.Icon.QRCODE):
             gui.add_html(share_html(self.app.viewer_link, self.app.host))
-        self.share_panel.float(x=-16, y=16, width=DEMO_SHARE_WIDTH_PX)
+        self.share_panel.float(x=-(16 + DEMO_DIAL_WIDTH_PX + 16), y=16, width=DEMO_SHARE_WIDTH_PX)  # beside the dial
         keys = [("D", "Show or hide the heading dial", "a compass card with the board's heading", self.dial_panel),
                 ("Q", "Show or hide the viewer link's QR code", "for a phone in the audience (read-only)",
                  self.share_panel)]
@@ -204,7 +204,7 @@ class TabView(TabState):
             panel = self.panel or self.viewer_panel  # the Boards folder goes just under its readout
             self.boards_tab = BoardsTab(self.client, self.app.boards, self._notify,
                                         order=panel.readout.order + 0.5 if panel else None,
-                                        user_model=lambda: self.shown_model)
+                                        user_model=lambda: self.shown_model, read_only=self.read_only)
         return self.boards_tab
 
     def _notify(self, title: str, body: str) -> None:
@@ -326,11 +326,13 @@ class StudioApp:
         self.server.gui.configure_theme(control_width="large" if demo else "medium", show_share_button=False,
                                         dark_mode=demo)
         self.server.scene.set_up_direction("+z")
+        self.server.scene.configure_default_lights(cast_shadow=False)
         self.sphere = MagSphereView(self.server)
         if demo:
             self.sphere.root.visible = False
             # along the foot of the page, below the board (the camera frames it above), all four cells in a row
-            self.server.gui.main_panel.float(x=16, y=-16, width=DEMO_READOUT_WIDTH_PX)
+            # right-aligned: viser's axes widget at the bottom left stays clear of it
+            self.server.gui.main_panel.float(x=-16, y=-16, width=DEMO_READOUT_WIDTH_PX)
         self.periods_s = {"pose": 1.0 / pose_hz, "chart": 1.0 / chart_hz, "panel": 1.0 / panel_hz}
         self._stop = threading.Event()
         self._tabs: dict[int, TabView] = {}

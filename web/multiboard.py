@@ -304,9 +304,12 @@ class BoardsTab:
     """One browser tab's view of the extra boards: layout, alignment and its result, the figures and the difference."""
 
     def __init__(self, client, model: BoardsModel, notify, order: float | None = None,
-                 user_model: Callable[[], list[MeshPart] | bytes | None] = lambda: None) -> None:
+                 user_model: Callable[[], list[MeshPart] | bytes | None] = lambda: None,
+                 read_only: bool = False) -> None:
         """`order` places the folder in the panel (viser's order: just under the readout, above the tabs);
-        `user_model` tells what the tab shows as its primary board, so the row stands clear of it."""
+        `user_model` tells what the tab shows as its primary board, so the row stands clear of it;
+        `read_only` (the LAN viewer link) shows everything but offers neither the layout nor the alignment,
+        which every tab shares."""
         self.client = client
         self.model = model
         self.user_model = user_model
@@ -315,8 +318,10 @@ class BoardsTab:
         gui = client.gui
         self.folder = gui.add_folder("Boards", order=order, expand_by_default=True)
         with self.folder:
-            self.mode = gui.add_dropdown("Layout", options=("Side by side", "Overlaid"), initial_value="Side by side")
-            align = gui.add_button("Align mounting")
+            if not read_only:
+                self.mode = gui.add_dropdown("Layout", options=("Side by side", "Overlaid"),
+                                             initial_value="Side by side")
+                align = gui.add_button("Align mounting")
             self.result = gui.add_html(alignment_html(model.alignments, model.mounts))
             self.table = gui.add_html("")
             self.chart = gui.add_uplot(
@@ -324,6 +329,9 @@ class BoardsTab:
                 scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
                 legend=viser.uplot.Legend(show=True), aspect=2.0,
                 title="Board 2 turned from board 1 (board axes) [deg]")
+
+        if read_only:
+            return
 
         @align.on_click
         def _(_e) -> None:

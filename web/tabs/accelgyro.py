@@ -23,13 +23,13 @@ class AccelGyroTab:
         # Labels stay short enough for the medium panel (web/tests: none may be cut); details go in hints.
         accel_start = gui.add_button("Start 12-pose capture", icon=viser.Icon.PLAYER_PLAY,
                                      hint="asks for each pose in turn; the calibration in use stays until you accept")
-        accel_skip = gui.add_button("Skip this pose", hint="leave this pose empty and go to the next one")
-        accel_accept = gui.add_button("Accept accel fit", icon=viser.Icon.CHECK,
+        self.accel_skip = accel_skip = gui.add_button("Skip this pose", disabled=True, hint="leave this pose empty and go to the next one")
+        self.accel_accept = accel_accept = gui.add_button("Accept accel fit", icon=viser.Icon.CHECK, disabled=True,
                                       hint="apply the fit over the captured poses and save it for this board")
         board_capture = gui.add_button("Capture on the NXP board",
                                        hint="NXP Sensor Fusion boards: the board averages this pose for 2 s itself "
                                             "(PAnn) and reports its result (type 8)")
-        accel_cancel = gui.add_button("Cancel capture", hint="forget the poses captured; nothing is applied")
+        self.accel_cancel = accel_cancel = gui.add_button("Cancel capture", disabled=True, hint="forget the poses captured; nothing is applied")
         self.accel_progress = gui.add_progress_bar(0.0)
         self.accel_text = gui.add_html("")
         self.grid = gui.add_html("")
@@ -57,6 +57,9 @@ class AccelGyroTab:
 
     def _show(self, cal: CalibrationView, kalman_offset_dps=None) -> None:
         g = cal.guided
+        # what acts on a capture is pressable only while there is one
+        self.accel_skip.disabled = self.accel_cancel.disabled = g is None
+        self.accel_accept.disabled = g is None or g.fit is None
         if g is None:
             self.accel_text.content = "in use: " + (f"{cal.accel.model}-element" if cal.accel else "none")
             self.accel_progress.value = 0.0
