@@ -48,25 +48,21 @@ import argparse
 import os
 import socket
 import statistics
-import struct
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
-import msgspec
 import numpy as np
-import zstandard
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from studio.device import Device  # noqa: E402
 from studio.pipeline import Pipeline  # noqa: E402
-from tests.browser import open_studio  # noqa: E402
+from tests.browser import decode_viser_frame, open_studio  # noqa: E402
 from tests.conftest import CHROMIUM, CHROMIUM_FLAGS  # noqa: E402
 
-_ZSTD = zstandard.ZstdDecompressor()
 
 PAGE_HOOKS_JS = """(() => {
   const rec = window.__benchPose = { arrivals: [], drawn: [] };
@@ -110,15 +106,6 @@ WARM_UP_POSES_DRAWN = 20
 
 QUAT_MATCH_TOLERANCE = 1e-6
 """Largest component difference between a drawn and a sent quaternion that are one pose (float64 both ways)."""
-
-
-def decode_frame(data: bytes) -> tuple[float | None, list[dict]]:
-    """(server send time, messages) of one viser websocket frame: u64 len(msgpack) | u64 len(zstd) | zstd(msgpack)."""
-    if isinstance(data, str) or len(data) < 16:
-        return None, []
-    msgpack_len, zstd_len = struct.unpack_from("<QQ", data, 0)
-    payload = msgspec.msgpack.decode(_ZSTD.decompress(data[16:16 + zstd_len], max_output_size=max(msgpack_len, 1)))
-    return payload.get("timestampSec"), payload.get("messages", [])
 
 
 def free_port() -> int:
@@ -217,7 +204,7 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
 
                 def on_ws(ws, i=i):
                     def on_frame(payload):
-                        sent_s, messages = decode_frame(payload if isinstance(payload, bytes) else b"")
+                        sent_s, messages = decode_viser_frame(payload if isinstance(payload, bytes) else b"")
                         for m in messages:
                             if m.get("type") == "SetOrientationMessage" and m.get("name") == "/board":
                                 arrivals[i].append(time.perf_counter())
