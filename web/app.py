@@ -421,6 +421,11 @@ class StudioApp:
                 if "panel" in parts:
                     tab.refresh_panel(snap)
                     tab.refresh_error = None
+                if parts - {"pose"}:
+                    # charts and panel right behind the pose, not at viser's next send window: the page's
+                    # worker paces batches to the server's send rhythm, and a stray late batch held the
+                    # next pose back (sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
+                    tab.client.flush()
             except Exception as exc:  # one tab's failure must not stop the others
                 if tab.client.client_id not in set(self.server.get_clients()):
                     continue  # it closed mid-update: nothing to report
