@@ -727,8 +727,7 @@ class Pipeline:
         self._device.decoder = decoder_for(self._dialect_request, transport)
         with self._lock:
             self._reset_estimators()
-            self._chart.clear()
-            self._angles.clear()
+            self._clear_chart_windows()
             self._orientations.clear()
 
     def _open_replay(self, name: str) -> None:
@@ -888,6 +887,11 @@ class Pipeline:
         self._check_calibration(sample.host_t_s if sample.host_t_s is not None else time.monotonic())
         self._deliver("on_sample", sample, orientations)
 
+    def _clear_chart_windows(self) -> None:
+        """Empties the chart window and the angle history together (under the lock): they stay row for row."""
+        self._chart.clear()
+        self._angles.clear()
+
     def _chart_time_offset_s(self, sample: Sample) -> float:
         """The chart time offset for `sample`, anchored again whenever the device's decoder changes (a seek, a connect)."""
         decoder = getattr(self._device, "decoder", None)  # a scripted test device has none
@@ -966,8 +970,7 @@ class Pipeline:
             name = BOARD_FUSION if requested == BOARD_FUSION else fusion.canonical_algorithm(requested)
             with self._lock:
                 self._algorithm = name
-                self._chart.clear()
-                self._angles.clear()
+                self._clear_chart_windows()
         elif command.name == "select_frame":
             frame = str(command.args["frame"])
             if frame not in fusion.FRAMES:
@@ -976,8 +979,7 @@ class Pipeline:
                 self._frame = frame
                 self._build_estimators()
                 self._orientations.clear()
-                self._chart.clear()
-                self._angles.clear()
+                self._clear_chart_windows()
         elif command.name == "connect":
             self._close_device()
             with self._lock:
@@ -987,8 +989,7 @@ class Pipeline:
                 self._samples_total = 0
                 self._handled_host_t_s = None
                 self._shed_total = 0
-                self._chart.clear()
-                self._angles.clear()
+                self._clear_chart_windows()
                 self._mag_raw.clear()
                 self._history.clear()
                 # the expected earth field belongs to the place, not the board: it stays

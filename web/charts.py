@@ -88,17 +88,27 @@ class _Chart:
         self.points = 0
 
     def update(self, chart: np.ndarray, columns: tuple[str, ...] | None = None) -> None:
-        columns = columns or self.columns
+        data = self._data(chart, columns or self.columns)
+        if data is not None:
+            self.handle.data = data
+
+    def _data(self, chart: np.ndarray, columns: tuple[str, ...], more=None) -> tuple | None:
+        """x, then each of `columns` as drawn, on the rows where the first is drawable, thinned; then the
+        series `more(drawable)` gives (a mask of the chart's rows) on the same rows. None while fewer than
+        two rows are drawable."""
         if len(chart) == 0:
-            return
-        rows = chart[~np.isnan(chart[:, _COL[columns[0]]])]
+            return None
+        drawable = ~np.isnan(chart[:, _COL[columns[0]]])
+        rows = chart[drawable]
         if len(rows) < 2:
-            return
+            return None
         # unwrapped before thinning, so that a wrap between two kept rows is still seen
         series = [self.drawn(c, rows[:, _COL[c]]) for c in columns]
+        if more is not None:
+            series += more(drawable)
         keep = thin(np.arange(len(rows)))
         self.points = len(keep)
-        self.handle.data = (rows[keep, _COL["t_s"]],) + tuple(v[keep] for v in series)
+        return (rows[keep, _COL["t_s"]],) + tuple(v[keep] for v in series)
 
     def drawn(self, column: str, values: np.ndarray) -> np.ndarray:
         """The values of `column` as this chart draws them (as they are, unless a subclass says otherwise)."""
@@ -142,31 +152,19 @@ class AnglesChart(_Chart):
         row for row with `chart`), those of each `overlay` name but `selected`."""
         names = () if history is None else tuple(
             n for n in dict.fromkeys(overlay) if n != selected and n in ANGLE_HISTORY_ALGORITHMS)
-        data = self._data(chart, history, names)
+        wanted = [(name, c) for name in names for c in self.columns]
+
+        def overlaid(drawable: np.ndarray) -> list[np.ndarray]:
+            # only the overlaid columns are copied: the whole history is every algorithm's
+            past = _row_for_row(history[:, [angle_history_index(n) + _ANGLE_OFFSET[c] for n, c in wanted]],
+                                len(chart))[drawable]
+            return [self.drawn(c, past[:, i]) for i, (_name, c) in enumerate(wanted)]
+
+        data = self._data(chart, self.columns, overlaid if names else None)
         if names != self.overlaid:
             self._change_series(names, data)
         elif data is not None:
             self.handle.data = data
-
-    def _data(self, chart: np.ndarray, history: np.ndarray | None, names: tuple[str, ...]) -> tuple | None:
-        """x, the selected angles, then each overlaid algorithm's: None while fewer than two rows are drawable."""
-        if len(chart) == 0:
-            return None
-        drawable = ~np.isnan(chart[:, _COL[self.columns[0]]])
-        rows = chart[drawable]
-        if len(rows) < 2:
-            return None
-        # unwrapped before thinning, so that a wrap between two kept rows is still seen
-        series = [self.drawn(c, rows[:, _COL[c]]) for c in self.columns]
-        if names:
-            wanted = [(name, c) for name in names for c in self.columns]
-            # only the overlaid columns are copied: the whole history is every algorithm's
-            past = _row_for_row(history[:, [angle_history_index(n) + _ANGLE_OFFSET[c] for n, c in wanted]],
-                                len(chart))[drawable]
-            series += [self.drawn(c, past[:, i]) for i, (_name, c) in enumerate(wanted)]
-        keep = thin(np.arange(len(rows)))
-        self.points = len(keep)
-        return (rows[keep, _COL["t_s"]],) + tuple(v[keep] for v in series)
 
     def _change_series(self, names: tuple[str, ...], data: tuple | None) -> None:
         """Swaps the series set, never leaving the page more series than data arrays (uPlot reads

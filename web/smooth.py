@@ -24,10 +24,7 @@ never had."""
 
 def slerp(q0: Quat, q1: Quat, fraction: float) -> Quat:
     """The rotation `fraction` (0–1) of the way from `q0` to `q1`, the short way round (unit quaternions)."""
-    step = quat_mul(quat_conj(q0), q1)
-    if step[0] < 0.0:  # q and −q are one rotation: take the shorter arc
-        step = (-step[0], -step[1], -step[2], -step[3])
-    v = rotvec_from_quat(step)
+    v = rotvec_from_quat(quat_mul(quat_conj(q0), q1))  # its angle is at most π: the shorter arc
     angle_rad = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if angle_rad < 1e-12:
         return quat_normalise(q1)
@@ -55,11 +52,6 @@ class PoseSmoother:
         self._latest: _Sample | None = None
         self.lag_periods = 0.0
         """How far the last pose drawn was behind the newest sample, in sample periods (0–1)."""
-
-    def reset(self) -> None:
-        """Forget the history (another algorithm, frame or board is drawn now)."""
-        self._previous = self._latest = None
-        self.lag_periods = 0.0
 
     def pose(self, quat: Quat, samples_total: int, t_s: float | None, arrived_s: float | None,
              now_s: float) -> Quat:
