@@ -69,7 +69,7 @@ def live_cost_us(n: int, tmp: Path) -> tuple[float, float]:
         samples.append(Sample(t_s=i * 0.01, seq=i, accel_g=(0.01, 0.02, 1.0), gyro_dps=(0.1, 0.2, 0.3),
                               mag_ut=(20.0, 1.0, -40.0), host_t_s=time.monotonic()))
         q = (math.cos(a), 0.0, 0.0, math.sin(a))
-        orients.append({name: Orientation(i * 0.01, name, "NED", q, 1.0, 2.0, 3.0, 3.0, {})
+        orients.append({name: Orientation(i * 0.01, name, "NED", q, 1.0, 2.0, 3.0, 3.0)
                         for name in ("tilt", "ecompass", "kalman6", "kalman9")})
     listener = RerunLiveListener(tmp / "live.rrd", flush_s=0.5)
     t0 = time.perf_counter()

@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from studio.estimator_state import NO_FLAGS, ECompassReading, Flags, KalmanState, MagStatus, ReferenceState
+
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
@@ -192,26 +194,6 @@ class Event:
 
 
 @dataclass(frozen=True, slots=True)
-class MagStatus:
-    """Whether an estimator trusts the magnetometer for the heading now, and why (one value, read by the page and exports).
-
-    disturbed: the heading is not corrected from the magnetometer (it coasts on the gyro); field_ut,
-    dip_deg: the field measured now, |B| in µT and its dip below the horizon in degrees (NaN when
-    unknown); reference_field_ut, reference_dip_deg: the field learned while undisturbed (NaN when the
-    estimator keeps none); since_s: sample time at which the current disturbance began (None when not
-    disturbed); reason: plain words for a user, empty when not disturbed.
-    """
-
-    disturbed: bool
-    field_ut: float = math.nan
-    dip_deg: float = math.nan
-    reference_field_ut: float = math.nan
-    reference_dip_deg: float = math.nan
-    since_s: float | None = None
-    reason: str = ""
-
-
-@dataclass(frozen=True, slots=True)
 class Orientation:
     """One estimator's output for one sample, presented in one frame's conventions."""
 
@@ -224,10 +206,26 @@ class Orientation:
     pitch_deg: float
     yaw_deg: float
     compass_deg: float
-    extras: Mapping[str, Any] = field(default_factory=dict)
-    """Estimator state worth showing: gyro offset, rejection flags, errors (JSON-ready)."""
+    flags: Flags = NO_FLAGS
+    """What the estimator is doing now: at rest, accelerometer ignored, turning fast, Fusion's own flags."""
     mag_status: MagStatus | None = None
-    """The magnetometer's use for the heading (9-D estimators that judge the field), else None."""
+    """The magnetometer's use for the heading (every 9-D estimator that judges the field), else None."""
+    gyro_offset_dps: Vec3 | None = None
+    """The estimator's gyro offset estimate in the frame's device axes (Kalman and reference algorithms)."""
+    kalman: KalmanState | None = None
+    """The Kalman filters' internals (kalman6, kalman9)."""
+    reference: ReferenceState | None = None
+    """The reference libraries' figures (vqf, fusion and their 6-D forms)."""
+    ecompass: ECompassReading | None = None
+    omega_dps: Vec3 | None = None
+    """NXP's virtual gyro of the orientation low-pass (tilt, compass2d, ecompass)."""
+    altitude_m: float | None = None
+    temperature_c: float | None = None
+    """The altitude estimator's filtered height and temperature."""
+    android_get_orientation_deg: Mapping[str, float] | None = None
+    """SensorManager.getOrientation's azimuth, pitch and roll (Android frame only)."""
+    dropped: int = 0
+    """Non-finite readings the estimator dropped so far."""
 
 
 def _location(url: str) -> str:

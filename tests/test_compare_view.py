@@ -131,6 +131,6 @@ def test_the_notes_list_every_frame_with_the_one_in_use_in_bold():
 def test_the_fusion_tab_says_which_axes_the_gyro_offset_is_in(frame, axes):
     o = orientation("kalman9", frame, (1.0, 0.0, 0.0, 0.0))
     o = Orientation(o.t_s, o.algorithm, o.frame, o.quat_wxyz, o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg,
-                    extras={"gyro_offset_dps": [0.1, 0.2, 0.3]})
+                    gyro_offset_dps=(0.1, 0.2, 0.3))
     _, extras = angles_html(SimpleNamespace(orientations={"kalman9": o}, algorithm="kalman9"))
     assert f"gyro offset 0.10, 0.20, 0.30 °/s in {axes}" in extras

@@ -129,7 +129,7 @@ def _orientation(i: int) -> Orientation:
     a = 0.01 * i
     q = (math.cos(a / 2), 0.0, 0.0, math.sin(a / 2))
     return Orientation(i * 0.01, "kalman9", "NED", q, 0.0, 0.0, math.degrees(a), math.degrees(a),
-                       {"gyro_offset_dps": (0.1, 0.2, 0.3)})
+                       gyro_offset_dps=(0.1, 0.2, 0.3))
 
 
 def test_live_listener_buffers_and_round_trips(tmp_path):

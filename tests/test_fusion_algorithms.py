@@ -119,7 +119,7 @@ def test_batch_equals_live(alg, frame):
     ok = ~np.isnan(live[:, 0])
     assert ok.sum() > 0.9 * len(ok)
     assert np.abs(live[ok] - batch[ok]).max() < 1e-9
-    assert np.allclose(res.gyro_offset_dps[-1], last.extras["gyro_offset_dps"], atol=1e-9)
+    assert np.allclose(res.gyro_offset_dps[-1], last.gyro_offset_dps, atol=1e-9)
     assert res.angles_deg[-1] == pytest.approx((last.roll_deg, last.pitch_deg, last.yaw_deg, last.compass_deg),
                                                abs=1e-6)
     # after a batch, live updates continue from the same state
@@ -170,11 +170,11 @@ def test_magnetic_disturbance_is_detected_coasted_and_recovered():
         o = est2.update(Sample(t_s=float(d["t"][i]), accel_g=tuple(d["acc"][i]), gyro_dps=tuple(d["gyr"][i]),
                                mag_ut=tuple(d["mag"][i])))
         if o is not None and 31 < d["t"][i] < 39:
-            flags.append(o.extras["mag_rejected"])
+            flags.append(o.mag_status.disturbed)
     assert np.mean(flags) > 0.9
-    assert last.extras["mag_rejected"] is False
-    assert last.extras["field_ut"] == pytest.approx(math.hypot(20, 40), rel=0.03)
-    assert last.extras["inclination_deg"] == pytest.approx(math.degrees(math.atan2(40, 20)), abs=1.5)
+    assert last.mag_status.disturbed is False
+    assert last.mag_status.reference_field_ut == pytest.approx(math.hypot(20, 40), rel=0.03)
+    assert last.mag_status.reference_dip_deg == pytest.approx(math.degrees(math.atan2(40, 20)), abs=1.5)
     # the eCompass, which has no gyro to coast on, is pulled off
     e = make_estimator("ecompass", "Android").update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
     assert np.nanmax(angle_err_deg(e.quat_wxyz, d["q"])[dist]) > 10
@@ -186,8 +186,8 @@ def test_a_new_steady_field_becomes_the_reference():
     # the board moved to a place with a different earth-like field (same direction, 30 % stronger)
     d["mag"][later] *= 1.3
     est, q, last = run_live("kalman9", d)
-    assert last.extras["mag_rejected"] is False
-    assert last.extras["field_ut"] == pytest.approx(1.3 * math.hypot(20, 40), rel=0.05)
+    assert last.mag_status.disturbed is False
+    assert last.mag_status.reference_field_ut == pytest.approx(1.3 * math.hypot(20, 40), rel=0.05)
     assert np.nanmax(angle_err_deg(q, d["q"])[d["t"] > 60]) < 3.0
 
 
@@ -200,15 +200,15 @@ def test_a_field_steady_only_at_rest_is_not_adopted():
     d["mag"][still] += [25.0, -15.0, 10.0]
     est, q, last = run_live("kalman9", d)
     # 50 s still in the new field, far beyond mag_new_field_s (20 s): still coasting on the learned field
-    assert last.extras["mag_rejected"] is True
-    assert last.extras["field_ut"] == pytest.approx(math.hypot(20, 40), rel=0.05)
+    assert last.mag_status.disturbed is True
+    assert last.mag_status.reference_field_ut == pytest.approx(math.hypot(20, 40), rel=0.05)
     assert np.nanmax(angle_err_deg(q, d["q"])[still]) < 3.0
     # the same numbers while turning: the new field is adopted once it has been steady for 20 s of rotation
     d2 = synth(70.0, seed=4)
     d2["mag"][d2["t"] > 20] *= 1.3
     _, _, last2 = run_live("kalman9", d2)
-    assert last2.extras["mag_rejected"] is False
-    assert last2.extras["field_ut"] == pytest.approx(1.3 * math.hypot(20, 40), rel=0.05)
+    assert last2.mag_status.disturbed is False
+    assert last2.mag_status.reference_field_ut == pytest.approx(1.3 * math.hypot(20, 40), rel=0.05)
 
 
 def test_non_finite_inputs_are_skipped_and_counted():
@@ -336,23 +336,23 @@ def test_altitude_formula_and_low_pass():
     assert pressure_altitude_m(89874.6) == pytest.approx(1000.0, abs=1.0)  # ISA table value
     est = make_estimator("altitude")
     o = est.update(Sample(t_s=0.0, pressure_pa=101325.0, temperature_c=20.0))
-    assert o.quat_wxyz == (1.0, 0.0, 0.0, 0.0) and o.extras["altitude_m"] == pytest.approx(0.0, abs=1e-9)
+    assert o.quat_wxyz == (1.0, 0.0, 0.0, 0.0) and o.altitude_m == pytest.approx(0.0, abs=1e-9)
     for i in range(1, 151):
         o = est.update(Sample(t_s=i * 0.01, pressure_pa=89874.6, temperature_c=10.0))
-    assert o.extras["altitude_m"] == pytest.approx(1000 * (1 - (1 - 0.01 / 1.5) ** 150), rel=0.01)
-    assert 10.0 < o.extras["temperature_c"] < 20.0
+    assert o.altitude_m == pytest.approx(1000 * (1 - (1 - 0.01 / 1.5) ** 150), rel=0.01)
+    assert 10.0 < o.temperature_c < 20.0
 
 
-def test_kalman_extras_are_inspectable():
+def test_kalman_state_is_inspectable():
     d = synth(10.0, rest_s=10.0)
     _, _, last = run_live("kalman9", d, "NED")
-    ex = last.extras
-    for key in ("gyro_offset_dps", "accel_rejected", "mag_rejected", "at_rest", "error_deg", "sigma_deg",
-                "field_ut", "inclination_deg", "mag_disturbed_s", "dropped"):
-        assert key in ex
-    assert ex["at_rest"] is True
+    ms, ks = last.mag_status, last.kalman
+    for value in (last.gyro_offset_dps, last.flags.accel_rejected, ms.disturbed, last.flags.at_rest, ks.error_deg,
+                  ks.sigma_deg, ms.reference_field_ut, ms.reference_dip_deg, ms.disturbed_s, last.dropped):
+        assert value is not None
+    assert last.flags.at_rest is True
     # NED device axes: x = board y, y = board x, z = -board z
-    assert ex["gyro_offset_dps"] == pytest.approx((-0.5, 0.8, -0.3), abs=0.1)
+    assert last.gyro_offset_dps == pytest.approx((-0.5, 0.8, -0.3), abs=0.1)
 
 
 def test_reset_starts_over():
@@ -454,9 +454,9 @@ def test_kalman9_relocks_to_the_field_when_a_magnetic_calibration_arrives():
     assert err_told[after].max() < 3.0  # locked to the eCompass of the calibrated field at once
     assert err_untold[after].min() > 20  # without it, the new field looks like a disturbance: coasting
     state = told.update(Sample(t_s=25.01, accel_g=tuple(d["acc"][-1]), gyro_dps=tuple(d["gyr"][-1]),
-                               mag_ut=tuple(d["mag"][-1]))).extras
-    assert state["orientation_locks"] == 1 and not state["mag_rejected"]
-    assert np.allclose(state["gyro_offset_dps"], (0.8, -0.5, 0.3), atol=0.2)  # kept across the lock
+                               mag_ut=tuple(d["mag"][-1])))
+    assert state.kalman.orientation_locks == 1 and not state.mag_status.disturbed
+    assert np.allclose(state.gyro_offset_dps, (0.8, -0.5, 0.3), atol=0.2)  # kept across the lock
     # the filters without magnetic memory accept the call and carry on
     for name in ALGORITHMS:
         make_estimator(name, "NED").magnetic_calibration_changed()

@@ -67,7 +67,7 @@ def test_heading_30_east(alg):
     assert andr.yaw_deg == pytest.approx(30, abs=1e-3) and andr.compass_deg == pytest.approx(30, abs=1e-3)
     # Win8: yaw is anticlockwise, compass = 360 - yaw
     assert win.yaw_deg == pytest.approx(330, abs=1e-3) and win.compass_deg == pytest.approx(30, abs=1e-3)
-    assert andr.extras["android_get_orientation_deg"]["azimuth"] == pytest.approx(30, abs=1e-3)
+    assert andr.android_get_orientation_deg["azimuth"] == pytest.approx(30, abs=1e-3)
 
 
 def test_nose_up_pitch_signs():
@@ -78,7 +78,7 @@ def test_nose_up_pitch_signs():
     # Android (legacy orientation sensor): pitch positive when z moves toward y, i.e. top edge down
     assert andr.pitch_deg == pytest.approx(-20, abs=1e-3)
     assert win.pitch_deg == pytest.approx(20, abs=1e-3)
-    go = andr.extras["android_get_orientation_deg"]
+    go = andr.android_get_orientation_deg
     assert go["pitch"] == pytest.approx(-20, abs=1e-3) and go["roll"] == pytest.approx(0, abs=1e-3)
 
 
@@ -89,7 +89,7 @@ def test_roll_signs_and_get_orientation_flip():
     assert ned.roll_deg == pytest.approx(25, abs=1e-3)  # NED: right wing down is positive roll
     # Android: roll positive when x moves toward z (here x moves toward -z)
     assert andr.roll_deg == pytest.approx(-25, abs=1e-3)
-    assert andr.extras["android_get_orientation_deg"]["roll"] == pytest.approx(25, abs=1e-3)
+    assert andr.android_get_orientation_deg["roll"] == pytest.approx(25, abs=1e-3)
     assert win.roll_deg == pytest.approx(25, abs=1e-3)  # Win8 rotations are clockwise (normal) again
 
 
@@ -98,7 +98,7 @@ def test_android_ranges_differ_from_get_orientation():
     q = rot("x", 120)
     o = run("ecompass", "Android", q)
     assert o.pitch_deg == pytest.approx(-120, abs=1e-3)
-    go = o.extras["android_get_orientation_deg"]
+    go = o.android_get_orientation_deg
     assert abs(go["pitch"]) <= 90.0 + 1e-9
     assert go["pitch"] == pytest.approx(-60, abs=1e-3)
 

@@ -100,13 +100,13 @@ def test_implausible_offset_is_rejected():
 
 
 def test_kalman_extras_and_difference():
-    o = Orientation(0.0, "kalman6", "NED", (1.0, 0, 0, 0), 0, 0, 0, 0, {"gyro_offset_dps": [1.0, -0.5, 2.4]})
+    o = Orientation(0.0, "kalman6", "NED", (1.0, 0, 0, 0), 0, 0, 0, 0, gyro_offset_dps=(1.0, -0.5, 2.4))
     assert kalman_gyro_offset_dps(o) == (1.0, -0.5, 2.4)
-    o2 = Orientation(0.0, "kalman9", "NED", (1.0, 0, 0, 0), 0, 0, 0, 0,
-                     {"gyro_offset_x_dps": 1, "gyro_offset_y_dps": 2, "gyro_offset_z_dps": 3})
+    o2 = Orientation(0.0, "kalman9", "NED", (1.0, 0, 0, 0), 0, 0, 0, 0, gyro_offset_dps=(1, 2, 3))
     assert kalman_gyro_offset_dps(o2) == (1.0, 2.0, 3.0)
-    bad = Orientation(0.0, "tilt", "NED", (1.0, 0, 0, 0), 0, 0, 0, 0, {"gyro_offset_dps": ["x", 1, 2]})
+    bad = Orientation(0.0, "tilt", "NED", (1.0, 0, 0, 0), 0, 0, 0, 0, gyro_offset_dps=("x", 1, 2))
     assert kalman_gyro_offset_dps(bad) is None and kalman_gyro_offset_dps(None) is None
+    assert kalman_gyro_offset_dps(Orientation(0.0, "tilt", "NED", (1.0, 0, 0, 0), 0, 0, 0, 0)) is None
     meas = GyroOffset((1.2, -0.7, 2.5), (0.2, 0.2, 0.2), 300, 3.0)
     assert offset_difference_dps(meas, (1.0, -0.5, 2.4)) == pytest.approx((-0.2, 0.2, -0.1))
     assert offset_difference_dps(None, (1.0, 2.0, 3.0)) is None

@@ -7,6 +7,7 @@ import ast
 import gc
 import math
 from collections import Counter
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -173,11 +174,11 @@ def test_a_filter_with_zero_noise_counts_its_singular_updates_and_keeps_flying_o
             q = Estimator.update_batch(est, d["t"], d["acc"], d["gyr"], d["mag"]).quat_wxyz
         started = ~np.isnan(q[:, 0])
         assert started.sum() > len(q) - 10 and np.isfinite(q[started]).all()
-        state = est.core.state()
-        assert state["singular_updates"] > 300 and est.core.updates == 0
-        assert np.isfinite(est.core.kf.P).all() and all(math.isfinite(v) for v in state["sigma_deg"])
+        state = est.core.kalman_state(est.core.turn_rate_dps())
+        assert state.refused_steps > 300 and est.core.updates == 0
+        assert np.isfinite(est.core.kf.P).all() and all(math.isfinite(v) for v in state.sigma_deg)
         o = est.update(Sample(t_s=float(d["t"][-1]) + 0.05, accel_g=(0, 0, 1), gyro_dps=(0, 0, 0), mag_ut=(0, 20, -40)))
-        assert o.extras["singular_updates"] >= state["singular_updates"]  # reported live too
+        assert o.kalman.refused_steps >= state.refused_steps  # reported live too
 
 
 def test_absurd_readings_are_refused_and_the_orientation_stays_finite():
@@ -236,8 +237,15 @@ def test_the_batch_path_equals_the_live_path_and_continues_like_it(alg):
                                   mag_ut=None if np.isnan(d["mag"][i]).all() else tuple(d["mag"][i])))
         outs.append(o)
     assert np.allclose(outs[0].quat_wxyz, outs[1].quat_wxyz, rtol=0, atol=1e-12)
-    assert {k: v for k, v in outs[0].extras.items() if isinstance(v, (bool, int))} == \
-           {k: v for k, v in outs[1].extras.items() if isinstance(v, (bool, int))}
+    assert _counts_and_flags(outs[0]) == _counts_and_flags(outs[1])
+
+
+def _counts_and_flags(o) -> dict:
+    """Every bool and int of an Orientation's typed state (flags, Kalman internals, MagStatus, dropped)."""
+    parts = {"flags": o.flags, "kalman": o.kalman, "mag_status": o.mag_status}
+    out = {f"{k}.{f.name}": getattr(v, f.name) for k, v in parts.items() if v is not None for f in fields(v)}
+    out["dropped"] = o.dropped
+    return {k: v for k, v in out.items() if isinstance(v, (bool, int))}
 
 
 # -------------------------------------------------------------- the garbage collector keeps running

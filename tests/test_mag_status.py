@@ -13,8 +13,8 @@ from studio.fusion import make_estimator
 from studio.samples import Sample
 
 FIELD_UT, DIP_DEG = 48.0, 65.0
-"""A flat, still board facing north in a 48 µT field dipping 65° (NED: the field points down and north)."""
-EARTH = (FIELD_UT * math.cos(math.radians(DIP_DEG)), 0.0, FIELD_UT * math.sin(math.radians(DIP_DEG)))
+"""A flat, still board facing north in a 48 µT field dipping 65° (the board's z is up: the field points down and north)."""
+EARTH = (FIELD_UT * math.cos(math.radians(DIP_DEG)), 0.0, -FIELD_UT * math.sin(math.radians(DIP_DEG)))
 MAGNET = tuple(3.0 * v for v in EARTH)  # a magnet by the board: the field triples, the direction stays
 RATE_HZ = 100.0
 
@@ -57,7 +57,7 @@ def test_a_disturbance_is_one_value_with_figures_and_since_when():
     assert max(abs((o.yaw_deg - before + 180.0) % 360.0 - 180.0) for o in out[n1:n1 + n2]) < 0.5
 
 
-def test_the_6dof_filter_and_reference_algorithms_keep_no_mag_status():
+def test_the_6dof_filter_keeps_no_mag_status():
     t, acc, gyr, mag, _, _ = _arrays(1.0, 0.0, 0.0)
     est = make_estimator("kalman6", "NED")
     o = [est.update(Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]))) for i in range(len(t))][-1]
@@ -123,4 +123,4 @@ def test_the_page_says_the_board_turns_fast():
                               mag_ut=(20.0 * math.cos(yaw), -20.0 * math.sin(yaw), 40.0))) or o
     snap = replace(Pipeline().snapshot(), algorithm="kalman9", orientations={"kalman9": o})
     _, extras = angles_html(snap)
-    assert "turning fast (" in extras and o.extras["turn_rate_dps"] > 300  # 0.5 s low-pass, 1 s in: 86 %
+    assert "turning fast (" in extras and o.kalman.turn_rate_dps > 300  # 0.5 s low-pass, 1 s in: 86 %

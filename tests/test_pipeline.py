@@ -314,7 +314,7 @@ def test_the_fusion_relocks_when_a_magnetic_calibration_comes_into_use(tmp_path)
         snap = pipe.snapshot()
         assert snap.calibration.magnetic.hard_iron_ut == hard_iron
         k9 = snap.orientations["kalman9"]
-        assert k9.extras["orientation_locks"] == 1 and not k9.extras["mag_rejected"]
+        assert k9.kalman.orientation_locks == 1 and not k9.mag_status.disturbed
         assert k9.compass_deg == pytest.approx(0.0, abs=2.0) or k9.compass_deg == pytest.approx(360.0, abs=2.0)
     finally:
         pipe.stop()

@@ -148,7 +148,7 @@ def test_magnetic_status_names_the_state_and_the_reason(idle_snap):
     assert f"title='magnetic: disturbed (no magnetic calibration in use; {html.escape(why)})'" in page
 
     reference = _orientation("NED", (1, 0, 0, 0), algorithm="vqf",
-                             extras={"mag_rejected": True, "mag_rejected_reason": "VQF detected a disturbance"})
+                             mag_status=MagStatus(disturbed=True, reason="VQF detected a disturbance"))
     page = readout_html(_with_pose(idle_snap, reference), PANEL)
     assert "data-readout-magnetic='disturbed'" in page and "VQF detected a disturbance" in page
 

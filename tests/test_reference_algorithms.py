@@ -203,7 +203,7 @@ def live(est, t, acc, gyr, mag):
         outs.append(o)
         if o is not None:
             q[i] = o.quat_wxyz
-            off[i] = o.extras["gyro_offset_dps"]
+            off[i] = o.gyro_offset_dps
     return q, off, outs
 
 
@@ -243,7 +243,7 @@ def test_live_equals_batch_with_a_given_rate_and_damaged_input(alg):
     for o in ok:
         assert all(math.isfinite(c) for c in o.quat_wxyz)
         assert all(math.isfinite(v) for v in (o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg))
-    assert ok[-1].extras["dropped"] == a.skipped == 3 + want["mag"]
+    assert ok[-1].dropped == a.skipped == 3 + want["mag"]
 
 
 @pytest.mark.parametrize("alg", REFERENCE_ALGORITHMS)
@@ -256,7 +256,7 @@ def test_live_rate_from_the_first_samples_and_batch_from_the_median(alg):
     assert all(o is None for o in outs[:k - 1]) and all(o is not None for o in outs[k - 1:])
     assert np.isfinite(res.quat_wxyz).all()  # the batch knows its rate at once: every row
     assert a.sample_rate_hz == pytest.approx(100.0, rel=1e-9) and b.sample_rate_hz == pytest.approx(100.0, rel=1e-9)
-    assert outs[-1].extras["sample_rate_hz"] == a.sample_rate_hz
+    assert outs[-1].reference.sample_rate_hz == a.sample_rate_hz
     assert qdist(q_live[k - 1:], res.quat_wxyz[k - 1:]).max() < 1e-6
 
 
@@ -301,32 +301,32 @@ def test_no_accelerometer_yet_no_orientation():
     assert est.update(Sample(t_s=0.02, gyro_dps=(1.0, 0.0, 0.0))) is not None  # a gyro-only step after that
 
 
-# ------------------------------------------------------------------------- extras: why the page says so
-def test_extras_say_rest_and_magnetic_disturbance():
+# ------------------------------------------------------------------------- the state: why the page says so
+def test_the_state_says_rest_and_magnetic_disturbance():
     # VQF at rest: rest detected, and no magnetic reference (it takes one only while the board turns)
     t, acc, gyr, mag, _ = sim_arrays(20.0, profile="still")
     _, _, outs = live(make_estimator("vqf", "NED"), t, acc, gyr, mag)
-    ex = outs[1500].extras
-    assert ex["at_rest"] and ex["mag_rejected"] and "no magnetic reference" in ex["mag_rejected_reason"]
-    assert len(ex["gyro_offset_dps"]) == 3 and ex["gyro_offset_sigma_dps"] > 0
+    o = outs[1500]
+    assert o.flags.at_rest and o.mag_status.disturbed and "no magnetic reference" in o.mag_status.reason
+    assert len(o.gyro_offset_dps) == 3 and o.reference.gyro_offset_sigma_dps > 0
     # VQF tumbling: it takes the field, then a magnet next to the board after 40 s changes its strength
     t, acc, gyr, mag, _ = sim_arrays(50.0, profile="clean")
     mag[4000:] *= 1.6
     _, _, outs = live(make_estimator("vqf", "NED"), t, acc, gyr, mag)
-    ex = outs[3900].extras
-    assert not ex["mag_rejected"] and ex["mag_rejected_reason"] == "" and not ex["at_rest"]
-    assert ex["field_ut"] > 10 and 0 < ex["inclination_deg"] < 90
-    late = outs[4300].extras
-    assert late["mag_rejected"] and "disturbance" in late["mag_rejected_reason"]
+    o = outs[3900]
+    assert not o.mag_status.disturbed and o.mag_status.reason == "" and not o.flags.at_rest
+    assert o.mag_status.reference_field_ut > 10 and 0 < o.mag_status.reference_dip_deg < 90
+    late = outs[4300].mag_status
+    assert late.disturbed and "disturbance" in late.reason
     # x-io Fusion: the magnetometer is ignored when the field turns (the magnet pulls it sideways)
     t, acc, gyr, mag, _ = sim_arrays(30.0, profile="still")
     mag2 = mag.copy()
     mag2[2000:] = mag[2000:] @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]).T
     _, _, fouts = live(make_estimator("fusion", "NED"), t, acc, gyr, mag2)
-    assert not fouts[1900].extras["mag_rejected"] and not fouts[1900].extras["startup"]
-    ex = fouts[2050].extras
-    assert ex["mag_rejected"] and "ignores the magnetometer" in ex["mag_rejected_reason"]
-    assert fouts[2050].extras["mag_error_deg"] > 10
+    assert not fouts[1900].mag_status.disturbed and not fouts[1900].flags.startup
+    ms = fouts[2050].mag_status
+    assert ms.disturbed and "ignores the magnetometer" in ms.reason
+    assert fouts[2050].reference.mag_error_deg > 10
 
 
 # ------------------------------------------------------------------------- the CLI and the exports

@@ -74,8 +74,8 @@ class ViewerPanel:
         name = board_text(snap.board) if snap.board else ""
         self.device.content = (f"<code>{esc(snap.device_url or '')}</code> · {esc(snap.dialect or '')} · "
                                f"{esc(name)} · {snap.rate_hz:.1f} Hz")
-        angles, extras = angles_html(snap)
-        self.angles.content = angles + (f"<br>{extras}" if extras else "")
+        angles, state = angles_html(snap)
+        self.angles.content = angles + (f"<br>{state}" if state else "")
         self.quality.content = quality_html(snap.calibration)
         self.link.content = link_html(snap.link)
         self.recording.content = recording_html(snap)

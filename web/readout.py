@@ -90,9 +90,6 @@ def magnetic_status(snap: StudioSnapshot) -> MagneticStatus:
     unfitted = "no magnetic calibration in use; " if cal.magnetic is None or not cal.magnetic.is_calibrated else ""
     if ms is not None and ms.disturbed:
         return MagneticStatus("disturbed", unfitted + (ms.reason or "the heading runs on the gyro alone"))
-    if o is not None and ms is None and o.extras.get("mag_rejected"):  # estimators keeping no MagStatus
-        why = o.extras.get("mag_rejected_reason") or "the magnetometer is ignored"
-        return MagneticStatus("disturbed", unfitted + why)
     if cal.running:
         return MagneticStatus("uncalibrated",
                               f"calibration in progress ({cal.progress.coverage_pct:.0f} % of directions covered)")

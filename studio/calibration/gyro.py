@@ -216,16 +216,11 @@ def estimate_gyro_offset(samples: list[Sample], params: GyroOffsetParams = GyroO
 
 
 def kalman_gyro_offset_dps(orientation: Orientation | None) -> Vec3 | None:
-    """The run-time gyro offset a Kalman estimator reports in its `extras` (None when it has none).
-
-    Accepts `gyro_offset_dps` (3 numbers) or the `studio fuse` column names `gyro_offset_{x,y,z}_dps`.
-    """
+    """The run-time gyro offset an estimator reports (`Orientation.gyro_offset_dps`), as 3 finite floats;
+    None when it has none or it is not 3 finite numbers."""
     if orientation is None:
         return None
-    ex = orientation.extras or {}
-    v = ex.get("gyro_offset_dps")
-    if v is None and all(f"gyro_offset_{a}_dps" in ex for a in "xyz"):
-        v = [ex[f"gyro_offset_{a}_dps"] for a in "xyz"]
+    v = orientation.gyro_offset_dps
     try:
         if v is None or len(v) != 3:
             return None

@@ -220,7 +220,7 @@ def nxp_table(session: Session, algorithm: str, frame: str, progress: Progress =
     w = mag_rows[:, 3:12]
     soft = w[:, [0, 4, 8, 1, 2, 5]]  # XX, YY, ZZ, XY, XZ, YZ
 
-    # Kalman extras: the board's V4.22 packets; the gyro offset from the studio filter first
+    # Kalman state: the board's V4.22 packets; the gyro offset from the studio filter first
     kal_err = _event_rows(session, "kalman", 3, lambda f: f["orientation_error_deg"])
     kal_off = _event_rows(session, "kalman", 3, lambda f: f["gyro_offset_dps"])
     kal_off_err = _event_rows(session, "kalman", 3, lambda f: f["gyro_offset_error_dps"])

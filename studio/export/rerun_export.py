@@ -12,9 +12,11 @@ Entities (the same layout as the live listener, studio.export.rerun_live):
   box; `world` carries the global frame's view coordinates (NED: x north, y east, z down; ENU).
   `orientation/<algorithm>/angles_deg` (roll, pitch, yaw, compass) and, for Kalman filters and the
   reference algorithms (vqf, fusion and their 6-D forms),
-  `orientation/<algorithm>/gyro_offset_dps`; for kalman9, `orientation/kalman9/mag_disturbed` (1 while a
-  magnetic disturbance holds the heading on the gyro, else 0); with `altitude` asked for,
-  `orientation/altitude/altitude_m`.
+  `orientation/<algorithm>/gyro_offset_dps`; for the algorithms that judge the field (kalman9, vqf,
+  fusion), `orientation/<algorithm>/mag_disturbed` (1 while a magnetic disturbance holds the heading on
+  the gyro, else 0), `.../mag_disturbed_since_s` (while disturbed: the sample time it began) and
+  `.../mag_disturbed_reason` (TextLog, the reason in words where a disturbance begins or its cause
+  changes); with `altitude` asked for, `orientation/altitude/altitude_m`.
 - `mag/raw`: raw magnetometer points (evenly subsampled), one point per row at its sample's time, so the
   cloud fills up as the time cursor moves; `mag/calibrated` and `mag/fit` (Ellipsoids3D of
   {m : |invW·(m − V)| = B}) when a magnetic calibration is known.
@@ -293,11 +295,8 @@ def export_rrd(session: Session, path: str | Path, algorithms: Sequence[str], fr
             if res.gyro_offset_dps is not None:
                 send.send(f"orientation/{alg}/gyro_offset_dps", times,
                           lambda i, a=res.gyro_offset_dps: rr.Scalars.columns(scalars=a[i]), ok)
-            for name in getattr(est, "status_columns", ()):  # kalman9's mag_disturbed: why the heading holds
-                if name in res.columns:
-                    col = res.columns[name]
-                    send.send(f"orientation/{alg}/{name}", times, lambda i, a=col: rr.Scalars.columns(scalars=a[i]),
-                              np.nonzero(np.isfinite(col))[0])
+            if res.mag_status is not None:  # the algorithms that judge the field: why the heading holds
+                send_mag_status(send, alg, times, res.mag_status, res.mag_status.onsets())
             task.advance(1)
 
         if want_altitude and np.isfinite(session.raw["pressure_pa"]).any():
@@ -338,6 +337,21 @@ def _log_magnetics(rec: Any, send: ColumnSender, session: Session, times, limit:
         rec.log("mag/sphere", rr.Ellipsoids3D(half_sizes=[[cal.field_ut] * 3], colors=[[60, 100, 230]],
                                               fill_mode="majorwireframe"), static=True)
     return len(rows)
+
+
+def send_mag_status(send: ColumnSender, name: str, times: Mapping[str, np.ndarray], status: Any,
+                    reason_rows: np.ndarray) -> None:
+    """One algorithm's `MagStatusColumns` (the file export's and the live listener's): the 1/0 flag on every
+    row with an orientation, the disturbance's start time on its rows, its reason as text on `reason_rows`."""
+    import rerun as rr
+
+    flag, since, reason = status.disturbed, status.since_s, status.reason
+    send.send(f"orientation/{name}/mag_disturbed", times, lambda i: rr.Scalars.columns(scalars=flag[i]),
+              np.flatnonzero(np.isfinite(flag)))
+    send.send(f"orientation/{name}/mag_disturbed_since_s", times, lambda i: rr.Scalars.columns(scalars=since[i]),
+              np.flatnonzero(np.isfinite(since)))
+    send.send(f"orientation/{name}/mag_disturbed_reason", times,
+              lambda i: rr.TextLog.columns(text=list(reason[i]), level=["WARN"] * len(i)), reason_rows)
 
 
 def _log_events(send: ColumnSender, session: Session) -> int:

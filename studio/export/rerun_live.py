@@ -22,6 +22,8 @@ import numpy as np
 from studio.calibration.magnetic import MagCalibration
 from studio.export import rerun_export as rx
 from studio.pipeline import Listener
+from studio.estimator_state import MagStatus
+from studio.fusion.estimator import MagStatusColumns
 from studio.samples import Orientation, Sample
 
 _NAN3 = (math.nan, math.nan, math.nan)
@@ -64,6 +66,7 @@ class RerunLiveListener(Listener):
         self._closer: threading.Thread | None = None
         self._closer_lock = threading.Lock()
         self._next_mag_t = -math.inf
+        self._last_status: dict[str, MagStatus | None] = {}  # each algorithm's last status already sent
         self.samples_sent = 0
         self.events_logged = 0
         self._clear()
@@ -104,13 +107,13 @@ class RerunLiveListener(Listener):
             for name, o in orientations.items():
                 if name == "altitude":
                     continue
-                rows, quats, angles, offsets, disturbed = self._orient.setdefault(name, ([], [], [], [], []))
+                rows, quats, angles, offsets, status = self._orient.setdefault(name, ([], [], [], [], []))
                 rows.append(row)
                 quats.append(o.quat_wxyz)
                 angles.append((o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg))
-                off = o.extras.get("gyro_offset_dps")
+                off = o.gyro_offset_dps
                 offsets.append(_NAN3 if off is None else tuple(off))
-                disturbed.append(math.nan if o.mag_status is None else float(o.mag_status.disturbed))
+                status.append(o.mag_status)
                 if not self._layout_done:
                     self._first_layout(o.frame)
             now = time.monotonic()
@@ -146,7 +149,7 @@ class RerunLiveListener(Listener):
             a = np.array(self._scalars[k], dtype=float)
             rows = np.nonzero(np.isfinite(a))[0]
             self._send.send(entity, times, lambda i, a=a: rr.Scalars.columns(scalars=a[i]), rows)
-        for name, (rows, quats, angles, offsets, disturbed) in self._orient.items():
+        for name, (rows, quats, angles, offsets, status) in self._orient.items():
             r = np.array(rows, dtype=np.int64)
             q = rx.xyzw_from_wxyz(np.array(quats, dtype=float))
             ang = np.array(angles, dtype=float).reshape(-1, 4)
@@ -159,9 +162,10 @@ class RerunLiveListener(Listener):
             have = np.nonzero(np.isfinite(off).all(axis=1))[0]
             self._send.send(f"orientation/{name}/gyro_offset_dps", sub,
                             lambda i, a=off: rr.Scalars.columns(scalars=a[i]), have)
-            flag = np.array(disturbed, dtype=float)  # as `studio export --to rrd` writes it (kalman9 only)
-            self._send.send(f"orientation/{name}/mag_disturbed", sub,
-                            lambda i, a=flag: rr.Scalars.columns(scalars=a[i]), np.nonzero(np.isfinite(flag))[0])
+            if any(ms is not None for ms in status):  # as `studio export --to rrd` writes it
+                cols = MagStatusColumns.of(status)
+                rx.send_mag_status(self._send, name, sub, cols, cols.onsets(self._last_status.get(name)))
+                self._last_status[name] = status[-1]
         if self._mag_rows:
             mag = np.array(self._vec["mag_ut"], dtype=float).reshape(n, 3)
             rows = np.array(self._mag_rows, dtype=np.int64)

@@ -4,7 +4,7 @@ Height is the ISA troposphere formula h = T0/L · (1 − (p/p0)^(R·L/(g0·M))) 
 L = 0.0065 K/m, p0 = 101325 Pa, g0 = 9.80665 m/s², M = 0.0289644 kg/mol, R = 8.3144598 J/(mol·K):
 h = 44330.8 · (1 − (p/p0)^0.190263) m (Android's getAltitude uses 44330 and 1/5.255). The result is an
 `Orientation` with the identity quaternion and zero angles (altitude says nothing about attitude); the
-values are in extras["altitude_m"] and extras["temperature_c"].
+values are in `Orientation.altitude_m` and `Orientation.temperature_c`.
 """
 
 from __future__ import annotations
@@ -69,5 +69,5 @@ class Altitude(Estimator):
         tc = sample.temperature_c
         if tc is not None and math.isfinite(tc):
             self.temp.update(tc, dt)
-        return Orientation(t, self.name, self.frame, IDENTITY, 0.0, 0.0, 0.0, 0.0,
-                           {"altitude_m": h, "temperature_c": self.temp.value})
+        return Orientation(t, self.name, self.frame, IDENTITY, 0.0, 0.0, 0.0, 0.0, altitude_m=h,
+                           temperature_c=self.temp.value, dropped=self.skipped)

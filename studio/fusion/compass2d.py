@@ -39,4 +39,4 @@ class Compass2d(LowPassedEstimator, Estimator):
         if result is None:
             return None
         t, q = result
-        return self._orientation(t, q, {"omega_dps": self.lpf.omega_dps})
+        return self._orientation(t, q, omega_dps=self.lpf.omega_dps)

@@ -10,6 +10,7 @@ from studio.fusion.constructions import ecompass_matrix
 from studio.fusion.estimator import ClockParams, Estimator, finite_or_none
 from studio.fusion.lowpass import OrientationLowPass
 from studio.rotations import quat_from_nxp_matrix
+from studio.estimator_state import ECompassReading
 from studio.samples import Orientation, Sample
 
 
@@ -68,9 +69,6 @@ class ECompass(Estimator):
             q = self.lpf.update(quat_from_nxp_matrix(r), dt)
         g = self._acc
         b = self._mag
-        return self._orientation(t, q, {
-            "delta_deg": delta,
-            "accel_norm_g": math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]),
-            "field_ut": math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]),
-            "omega_dps": self.lpf.omega_dps,
-        })
+        reading = ECompassReading(delta_deg=delta, field_ut=math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]),
+                                  accel_norm_g=math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]))
+        return self._orientation(t, q, ecompass=reading, omega_dps=self.lpf.omega_dps)

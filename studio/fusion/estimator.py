@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from studio.fusion import frames
 from studio.rotations import Quat
-from studio.samples import MagStatus, Orientation, Sample, Vec3
+from studio.estimator_state import MagStatus
+from studio.samples import Orientation, Sample, Vec3
 
 
 @dataclass(frozen=True)
@@ -82,7 +83,60 @@ class BatchResult:
     gyro_offset_dps: np.ndarray | None = None
     """(N, 3) in the frame's device axes (Kalman filters and reference algorithms only)."""
     columns: dict[str, np.ndarray] = field(default_factory=dict)
-    """Extra per-row columns (altitude_m, temperature_c)."""
+    """Extra per-row columns (altitude_m, temperature_c; mag_disturbed, the same array as `mag_status.disturbed`)."""
+    mag_status: MagStatusColumns | None = None
+    """Every row's magnetometer status (the estimators that judge the field), else None."""
+
+
+@dataclass(frozen=True)
+class MagStatusColumns:
+    """The `MagStatus` of every row of a batch, as columns: what `--mag-status` and the rrd export write.
+
+    disturbed: 1 while the heading coasts on the gyro, 0 while the magnetometer corrects it, NaN before
+    the estimator has an orientation; since_s: the sample time the current disturbance began (NaN when
+    not disturbed); reason: the plain-words reason (an object array of str, "" when not disturbed).
+    """
+
+    disturbed: np.ndarray
+    since_s: np.ndarray
+    reason: np.ndarray
+
+    @classmethod
+    def from_flags(cls, t_s: np.ndarray, disturbed: np.ndarray, reason: np.ndarray) -> MagStatusColumns:
+        """The columns of a per-sample flag (1/0/NaN): each disturbance began at the time of its first row."""
+        on = disturbed == 1.0
+        start = on & ~np.r_[False, on[:-1]]
+        first = np.maximum.accumulate(np.where(start, np.arange(len(on)), -1))
+        since = np.where(on, np.asarray(t_s, dtype=float)[np.maximum(first, 0)], np.nan)
+        return cls(disturbed, since, reason)
+
+    @classmethod
+    def of(cls, statuses: Sequence[MagStatus | None]) -> MagStatusColumns:
+        """The columns of live `Orientation.mag_status` values (None: no status on that row)."""
+        n = len(statuses)
+        out = cls(np.full(n, np.nan), np.full(n, np.nan), np.full(n, "", dtype=object))
+        for i, ms in enumerate(statuses):
+            if ms is not None:
+                out.disturbed[i] = ms.disturbed
+                out.since_s[i] = math.nan if ms.since_s is None else ms.since_s
+                out.reason[i] = ms.reason
+        return out
+
+    def onsets(self, before: MagStatus | None = None) -> np.ndarray:
+        """Rows where a disturbance begins or its reason's wording changes (figures aside), `before` being
+        the status just before the first row: where the rrd export writes the reason as text, rather than on
+        every row of a disturbance."""
+        words = np.array([_figures_out(r) for r in self.reason.tolist()], dtype=object)
+        on = self.disturbed == 1.0
+        was_on = before is not None and before.disturbed
+        prev_words = np.r_[np.array([_figures_out(before.reason) if was_on else ""], dtype=object), words[:-1]]
+        changed = (words != prev_words) | ~np.r_[was_on, on[:-1]]
+        return np.flatnonzero(on & changed)
+
+
+def _figures_out(text: str) -> str:
+    """The text with its digits masked: a reason whose figures alone changed says the same thing."""
+    return "".join("#" if c.isdigit() else c for c in text)
 
 
 class Estimator:
@@ -154,14 +208,13 @@ class Estimator:
         clock.t_s = float(t[-1])
         return np.minimum(np.where(dt < 0.0, 0.0, dt), clock.params.max_dt_s)
 
-    def _orientation(self, t_s: float, q: Quat, extras: dict[str, Any] | None = None,
-                     angles: tuple[float, float, float, float] | None = None,
-                     mag_status: MagStatus | None = None) -> Orientation:
+    def _orientation(self, t_s: float, q: Quat, angles: tuple[float, float, float, float] | None = None,
+                     **state: Any) -> Orientation:
+        """The `Orientation` of quaternion `q` in this frame; `state`: its typed fields (flags, mag_status...)."""
         roll, pitch, yaw, compass = angles if angles is not None else frames.angles_from_quat(self.frame, q)
-        ex = dict(extras) if extras else {}
-        if self.frame == "Android":
-            ex["android_get_orientation_deg"] = frames.android_get_orientation_deg(q)
-        return Orientation(t_s, self.name, self.frame, q, roll, pitch, yaw, compass, ex, mag_status)
+        android = frames.android_get_orientation_deg(q) if self.frame == "Android" else None
+        return Orientation(t_s, self.name, self.frame, q, roll, pitch, yaw, compass,
+                           android_get_orientation_deg=android, dropped=self.skipped, **state)
 
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
                      temperature_c=None) -> BatchResult:
@@ -195,8 +248,8 @@ class Estimator:
             quat[i] = o.quat_wxyz
             ang[i] = (o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg)
             if off is not None:
-                off[i] = o.extras["gyro_offset_dps"]
+                off[i] = o.gyro_offset_dps
             for c in cols:
-                v = o.extras.get(c)
+                v = getattr(o, c)
                 cols[c][i] = np.nan if v is None else v
         return BatchResult(t_s, quat, ang, off, cols)

@@ -27,19 +27,19 @@ Disturbances (beyond V7, whose only defence is noise inflation):
     low-passed vector with ||a| − 1 g| above `accel_reject_g` or a tilt innovation above
     `accel_gate_deg` is rejected and the filter coasts on the gyro; after `accel_recovery_s` of
     continuous rejection it accepts again;
-  * magnetic disturbance: the field's magnitude and dip in the global frame are compared to a
-    tracked reference (this is the inclination tracking); outside `mag_norm_tol` / `mag_dip_tol_deg`
-    the heading update is skipped (coast on the gyro). A new field that stays steady for
-    `mag_new_field_s` of rotation (above `mag_new_field_min_dps`) becomes the reference (recovery);
-    after `mag_max_coast_s` the heading is corrected again with inflated noise even if the field
-    never settled.
+  * magnetic disturbance: `kalman_mag.MagneticGate` compares the field's magnitude and dip with a
+    tracked reference and skips the heading update while they are off (coast on the gyro).
+
+Every output `Orientation` carries the state after the last period as typed values: `Flags`,
+`KalmanState`, the gyro offset and (9-DOF) the `MagStatus` (studio/estimator_state.py). The tuning is
+`KalmanParams` (kalman_params.py).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -47,92 +47,16 @@ import numpy as np
 from studio.fusion import frames, kalman_batch
 from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
-from studio.fusion.estimator import BatchResult, ClockParams, Estimator
+from studio.fusion.estimator import BatchResult, ClockParams, Estimator, MagStatusColumns
+from studio.fusion.kalman_mag import MagneticGate
+from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
-from studio.samples import MagStatus, Orientation, Sample
+from studio.estimator_state import Flags, KalmanState, MagStatus
+from studio.samples import Orientation, Sample
 
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
-
-
-@dataclass(frozen=True)
-class KalmanParams:
-    """Tuning of the indirect Kalman filters; one set for every board and trial (units in the names).
-
-    fusion_hz: rate of the Kalman update, default 40 Hz (NXP FUSION_HZ). The gyro is integrated at
-      every sample regardless. Raising it costs CPU for little accuracy; below the sample rate each
-      sample is its own fusion period.
-    gyro_noise_dps_rthz: orientation process noise σ_θ (°/s/√Hz, gyro noise plus model error), 0.12.
-      Raising it trusts the accelerometer and magnetometer more (faster, noisier).
-    gyro_offset_rw_dps_rts: gyro offset random walk σ_b (°/s/√s), 0.001. Raising it tracks a drifting
-      offset faster but lets motion leak into the offset.
-    accel_lpf_s: time constant τ of the low-pass applied to the specific force rotated into the global
-      frame (VQF's idea and VQF's filter: linear acceleration averages out there, gravity does not;
-      second-order Butterworth, cut-off √2/(2π·τ)), default 1.5 s; 0 uses each period's reading
-      directly. Raising it rejects long accelerations better but lets gyro drift build up for longer
-      before the tilt sees it.
-    accel_noise_g: accelerometer (tilt) noise floor in g (≈ rad), 0.0075. Raising it slows the tilt
-      correction (less sensitive to linear acceleration, more gyro drift).
-    accel_inflation: V7's linear-acceleration inflation, variance += k·(|a| − 1 g)² of the low-passed
-      vector, default 3 (V7's). The low-pass averages shaking out; only the inflation sees a long push
-      in one direction: 0.6 g for 1.5 s leans the estimate 3.3° with it, 9.9° without it, and 6.1° for
-      VQF on the same samples (tests/test_fusion_algorithms.py). On BROAD it costs 0.01° total RMSE.
-    accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
-    accel_gate_deg: reject when the tilt innovation exceeds this, default 10°.
-    accel_recovery_s: continuous rejection after which the accelerometer is used again, default 2 s.
-    mag_noise_deg: heading noise floor (°), 12. Raising it slows the heading correction.
-    mag_inflation: V7-style inflation, variance (rad²) += k·((|B| − B_ref)/B_ref)², default 20.
-    mag_norm_tol: relative deviation of |B| from the reference beyond which the field is disturbed,
-      0.05 (VQF: 0.1). A calibration residual shows first as a |B| that varies with the attitude, so
-      the tighter gate also keeps the heading off the worst-calibrated attitudes.
-    mag_dip_tol_deg: deviation of the dip angle beyond which the field is disturbed, default 8°.
-    mag_ref_tau_s: time constant of the reference (field, inclination) tracking, default 20 s.
-    mag_new_field_s: steady time after which a new field becomes the reference, default 20 s.
-    mag_new_field_min_dps: that time counts only while the board turns at least this fast
-      (`turn_rate_dps`), default 20 °/s (VQF's magNewMinGyr): a field that keeps its |B| and dip
-      through rotation is homogeneous, one seen only at rest may be a magnet beside the board.
-    mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
-    mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
-    fast_rotation_dps: turn rate (0.5 s low-passed, offset removed) from which the state reports fast
-      rotation (`fast_rotation`, and in the magnetometer's rejection reason), default 180 °/s. On
-      BROAD's fast turns (300–600 °/s) |B| reads about 5 % above the field learned at rest, so the heading
-      coasts through much of them; the reason then says the board is turning fast, which is why.
-    rest_gyro_dps, rest_accel_g: motion thresholds of the rest detector (deviation of each fusion
-      period's mean from its 0.5 s low-pass), defaults 2 °/s and 0.04 g.
-    rest_time_s: stillness needed before the gyro offset is measured directly, default 1.5 s.
-    rest_offset_noise_dps: noise of that offset measurement, default 0.05 °/s.
-    gyro_offset_max_dps: clamp on the offset estimate, default 7 °/s (NXP).
-    init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.5 °/s.
-    """
-
-    fusion_hz: float = 40.0
-    gyro_noise_dps_rthz: float = 0.12
-    gyro_offset_rw_dps_rts: float = 0.001
-    accel_lpf_s: float = 1.5
-    accel_noise_g: float = 0.0075
-    accel_inflation: float = 3.0
-    accel_reject_g: float = 0.15
-    accel_gate_deg: float = 10.0
-    accel_recovery_s: float = 2.0
-    mag_noise_deg: float = 12.0
-    mag_inflation: float = 20.0
-    mag_norm_tol: float = 0.05
-    mag_dip_tol_deg: float = 8.0
-    mag_ref_tau_s: float = 20.0
-    mag_new_field_s: float = 20.0
-    mag_new_field_min_dps: float = 20.0
-    mag_max_coast_s: float = 60.0
-    mag_coast_inflation: float = 3.0
-    fast_rotation_dps: float = 180.0
-    rest_gyro_dps: float = 2.0
-    rest_accel_g: float = 0.04
-    rest_time_s: float = 1.5
-    rest_offset_noise_dps: float = 0.05
-    gyro_offset_max_dps: float = 7.0
-    init_tilt_deg: float = 5.0
-    init_heading_deg: float = 10.0
-    init_offset_dps: float = 0.5
 
 
 class Block(NamedTuple):
@@ -162,6 +86,7 @@ class KalmanCore:
         self.use_mag = use_mag
         self.p = params
         self.kf = ErrorStateFilter(6)
+        self.mag = MagneticGate(params)
         # F is kept between periods (np.eye and block assignment cost as much as the 6×6 products);
         # the filter keeps no reference to it, so rewriting it in place is safe
         self._F = np.eye(6)  # only the upper right block (−M·T) changes, rewritten every period
@@ -177,15 +102,8 @@ class KalmanCore:
         self.kf.reset(np.eye(6))
         self.accel_rejected = False
         self.accel_rejected_s = 0.0
-        self.mag_rejected = False
-        self.mag_disturbed_s = 0.0
-        self.mag_since_s: float | None = None  # sample time the current disturbance began
-        self.mag_seen: tuple[float, float] = (math.nan, math.nan)  # the last period's |B| (µT) and dip (rad)
+        self.mag.reset()
         self.t_s = math.nan  # time of the last period's close
-        self.field_ut = 0.0
-        self.dip_rad = 0.0
-        self._cand: tuple[float, float] | None = None
-        self._cand_s = 0.0
         self.at_rest = False
         self._rest_s = 0.0
         self._lp_gyr: tuple[float, float, float] | None = None
@@ -194,7 +112,8 @@ class KalmanCore:
         self._lp_z1 = self._lp_z2 = (0.0, 0.0, 0.0)
         self._lp_coeffs: tuple[float, ...] | None = None
         self.tilt_err_rad = 0.0
-        self.heading_err_rad = 0.0
+        self.heading_err_rad = math.nan if not self.use_mag else 0.0
+        self.last_error: tuple[float, ...] = (0.0,) * 6
         self.updates = 0
         self.lock_pending = False
         self.locks = 0
@@ -216,8 +135,8 @@ class KalmanCore:
             # rows of the board → ENU matrix are the global axes in board coordinates (NXP R, ENU)
             self.q = quat_from_nxp_matrix(tuple(zip(east, north, up)))
             h = mat_vec(quat_to_matrix(self.q), mag)
-            self.field_ut = math.sqrt(dot3(mag, mag))
-            self.dip_rad = -math.asin(max(-1.0, min(1.0, h[2] / self.field_ut)))
+            field_ut = math.sqrt(dot3(mag, mag))
+            self.mag.learn(field_ut, -math.asin(max(-1.0, min(1.0, h[2] / field_ut))))
         s_t, s_h, s_b = p.init_tilt_deg * _RAD, p.init_heading_deg * _RAD, p.init_offset_dps * _RAD
         self.kf.P = np.diag([s_t * s_t, s_t * s_t, s_h * s_h, s_b * s_b, s_b * s_b, s_b * s_b])
         self.initialised = True
@@ -242,8 +161,6 @@ class KalmanCore:
         self.kf.P[3:, 3:] = P_offset
         self.b = b
         self._acc_glob = None
-        self._cand, self._cand_s, self.mag_disturbed_s = None, 0.0, 0.0
-        self.mag_rejected = False
         self.accel_rejected, self.accel_rejected_s = False, 0.0
         self.lock_pending = False
         self.locks += 1
@@ -372,52 +289,16 @@ class KalmanCore:
         if norm < 1e-6:
             return None
         h = mat_vec(m, mag)
-        dip = -math.asin(max(-1.0, min(1.0, h[2] / norm)))
-        self.mag_seen = (norm, dip)
-        ok = (abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut
-              and abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD)
-        forced = False
-        if ok:
-            self.mag_disturbed_s = 0.0
-            self._cand = None
-            a = min(1.0, T / p.mag_ref_tau_s)
-            self.field_ut += a * (norm - self.field_ut)
-            self.dip_rad += a * (dip - self.dip_rad)
-        else:
-            self.mag_disturbed_s += T
-            c = self._cand
-            if c is not None and abs(norm - c[0]) < p.mag_norm_tol * c[0] and abs(dip - c[1]) < p.mag_dip_tol_deg * _RAD:
-                # only a field that stays the same while the board turns is a new homogeneous field; one
-                # that stays the same while the board is still may be a magnet resting beside it (VQF)
-                if self.turn_rate_dps() >= p.mag_new_field_min_dps:
-                    self._cand_s += T
-                a = min(1.0, T / 2.0)
-                self._cand = (c[0] + a * (norm - c[0]), c[1] + a * (dip - c[1]))
-            else:
-                self._cand = (norm, dip)
-                self._cand_s = 0.0
-            if self._cand_s >= p.mag_new_field_s:
-                # a new field that stayed steady: adopt it as the reference and correct again
-                self.field_ut, self.dip_rad = self._cand
-                self._cand = None
-                self.mag_disturbed_s = 0.0
-                ok = True
-            elif self.mag_disturbed_s >= p.mag_max_coast_s:
-                forced = True
-        self.mag_rejected = not (ok or forced)
-        if not self.mag_rejected:
-            self.mag_since_s = None
-        elif self.mag_since_s is None:
-            self.mag_since_s = self.t_s - self.mag_disturbed_s  # the start of the first period it was off
-        if self.mag_rejected:
-            self._rejected_at = (norm, dip)  # the reason is worded only when someone reads the state
+        gate = self.mag
+        forced = gate.judge(norm, -math.asin(max(-1.0, min(1.0, h[2] / norm))), T, self.t_s, self.turn_rate_dps)
+        if forced is None:
             return None
         hh = math.hypot(h[0], h[1])
         if hh < 0.05 * norm:
             return None
         z = math.atan2(h[0], h[1])
         self.heading_err_rad = z
-        rel = (norm - self.field_ut) / self.field_ut
+        rel = (norm - gate.field_ut) / gate.field_ut
         v = (p.mag_noise_deg * _RAD) ** 2 + p.mag_inflation * rel * rel
         if forced:
             v *= p.mag_coast_inflation ** 2
@@ -432,29 +313,6 @@ class KalmanCore:
         # products, not ** 2: an absurd but finite reading then gives inf instead of raising
         w = (lg[0] - b[0] * _DEG, lg[1] - b[1] * _DEG, lg[2] - b[2] * _DEG)
         return math.sqrt(dot3(w, w))
-
-    def _mag_rejected_reason(self) -> str:
-        """Why the magnetometer is not used for the heading now, in plain words (|B| and dip against the learned field)."""
-        norm, dip = getattr(self, "_rejected_at", (float("nan"), float("nan")))
-        p = self.p
-        parts = []
-        if not abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut:
-            parts.append(f"|B| is {norm:.1f} µT where the field learned is {self.field_ut:.1f} µT "
-                         f"(more than {100 * p.mag_norm_tol:.0f} % off)")
-        if not abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD:
-            # dip is negative below the horizon here; people count the inclination positive downwards
-            parts.append(f"the field dips {-dip * _DEG:.1f}° where the field learned dips {-self.dip_rad * _DEG:.1f}° "
-                         f"(more than {p.mag_dip_tol_deg:g}° off)")
-        text = " and ".join(parts) or "the field changed"
-        rate = self.turn_rate_dps()
-        if rate >= p.fast_rotation_dps:
-            text += f", while the board turns fast ({rate:.0f} °/s)"
-        # what brings the heading back: the old field returning, or this one holding while the board turns
-        turned = "" if self._cand is None else f", {self._cand_s:.0f} s so far"
-        return (f"magnetometer ignored for the heading: {text}; a magnetic disturbance, or a calibration that "
-                f"does not fit this board. If the board has moved to a new place, turn it: a field that keeps "
-                f"its strength and dip for {p.mag_new_field_s:g} s of turning faster than "
-                f"{p.mag_new_field_min_dps:g} °/s becomes the new reference{turned}")
 
     def _rest(self, blk: Block, acc, T) -> None:
         p = self.p
@@ -497,45 +355,24 @@ class KalmanCore:
 
     def mag_status(self) -> MagStatus | None:
         """The magnetometer's use for the heading after the last period (None for the 6-DOF filter)."""
-        if not self.use_mag:
-            return None
-        norm, dip = self.mag_seen
-        return MagStatus(disturbed=self.mag_rejected, field_ut=norm, dip_deg=-dip * _DEG,
-                         reference_field_ut=self.field_ut, reference_dip_deg=-self.dip_rad * _DEG,
-                         since_s=self.mag_since_s if self.mag_rejected else None,
-                         reason=self._mag_rejected_reason() if self.mag_rejected else "")
+        return self.mag.status(self.turn_rate_dps()) if self.use_mag else None
 
-    def state(self, mag_status: MagStatus | None = None) -> dict[str, Any]:
-        """The inspectable state (JSON-ready, board axes): see docs/fusion.md. `mag_status`, when the caller
-        has this period's already, saves wording the reason a second time."""
+    def flags(self, turn_rate_dps: float) -> Flags:
+        """What the filter is doing after the last period (at rest, accelerometer rejected, turning fast)."""
+        return Flags(at_rest=self.at_rest, accel_rejected=self.accel_rejected,
+                     fast_rotation=turn_rate_dps >= self.p.fast_rotation_dps)
+
+    def kalman_state(self, turn_rate_dps: float) -> KalmanState:
+        """The filter's internals after the last period, board axes and ENU (docs/fusion.md)."""
         P = self.kf.P
-        err = getattr(self, "last_error", (0.0,) * 6)
-        rate = self.turn_rate_dps()
-        out = {
-            "accel_rejected": self.accel_rejected,
-            "accel_rejected_s": self.accel_rejected_s,
-            "at_rest": self.at_rest,
-            "turn_rate_dps": rate,
-            "fast_rotation": rate >= self.p.fast_rotation_dps,
-            "tilt_innovation_deg": self.tilt_err_rad * _DEG,
-            "error_deg": [e * _DEG for e in err[:3]],
-            "offset_error_dps": [e * _DEG for e in err[3:]],
-            "sigma_deg": [math.sqrt(max(0.0, P[i, i])) * _DEG for i in range(3)],
-            "singular_updates": self.kf.singular_updates,
-        }
-        if self.use_mag:
-            ms = mag_status or self.mag_status()
-            out.update({
-                "orientation_locks": self.locks,
-                "mag_disturbed": self.mag_rejected,  # the name of the export column
-                "mag_rejected": self.mag_rejected,
-                "mag_rejected_reason": ms.reason,
-                "mag_disturbed_s": self.mag_disturbed_s,
-                "heading_innovation_deg": self.heading_err_rad * _DEG,
-                "field_ut": self.field_ut,
-                "inclination_deg": self.dip_rad * _DEG,
-            })
-        return out
+        e = self.last_error
+        return KalmanState(
+            error_deg=(e[0] * _DEG, e[1] * _DEG, e[2] * _DEG),
+            offset_error_dps=(e[3] * _DEG, e[4] * _DEG, e[5] * _DEG),
+            sigma_deg=tuple(math.sqrt(max(0.0, P[i, i])) * _DEG for i in range(3)),
+            refused_steps=self.kf.singular_updates, tilt_innovation_deg=self.tilt_err_rad * _DEG,
+            heading_innovation_deg=self.heading_err_rad * _DEG, accel_rejected_s=self.accel_rejected_s,
+            turn_rate_dps=turn_rate_dps, orientation_locks=self.locks)
 
 
 class KalmanEstimator(Estimator):
@@ -562,8 +399,7 @@ class KalmanEstimator(Estimator):
         self._rate = None  # held gyro rate, rad/s
         self._gyro_seen = False
         self._new_block()
-        self._extras: dict[str, Any] = {}
-        self._mag_status: MagStatus | None = None
+        self._state: dict[str, Any] = {}  # the Orientation's typed fields after the last close
 
     def _new_block(self) -> None:
         self._D: Quat = IDENTITY
@@ -581,15 +417,17 @@ class KalmanEstimator(Estimator):
         return frames.device_vec(self.frame, (b[0] * _DEG, b[1] * _DEG, b[2] * _DEG))
 
     def _refresh_state(self) -> None:
-        """After a close: the MagStatus and the extras (core.state() with vectors in the frame's axes:
-        device axes, or its global axes for errors), the reason worded once for both."""
-        self._mag_status = self.core.mag_status()
-        ex = self.core.state(self._mag_status)
-        ex["gyro_offset_dps"] = self.gyro_offset_dps
+        """After a close: the Orientation's typed state, vectors in the frame's axes (device axes for rates,
+        its global axes for errors), worded once for every sample up to the next close."""
+        core = self.core
+        rate = core.turn_rate_dps()
+        ks = core.kalman_state(rate)
         if self.frame == "NED":
-            for key in ("error_deg", "offset_error_dps", "sigma_deg"):
-                ex[key] = list(frames.device_vec("NED", tuple(ex[key])))
-        self._extras = ex
+            ned = frames.device_vec
+            ks = replace(ks, error_deg=ned("NED", ks.error_deg), offset_error_dps=ned("NED", ks.offset_error_dps),
+                         sigma_deg=ned("NED", ks.sigma_deg))
+        self._state = {"flags": core.flags(rate), "kalman": ks, "mag_status": core.mag_status(),
+                       "gyro_offset_dps": self.gyro_offset_dps}
 
     def magnetic_calibration_changed(self) -> None:
         """The next fusion period re-locks the orientation to the eCompass (`KalmanCore.lock_to_ecompass`)."""
@@ -641,9 +479,7 @@ class KalmanEstimator(Estimator):
             return None
         if not core.initialised:
             return None
-        ex = dict(self._extras)
-        ex["dropped"] = self.skipped
-        return self._orientation(t, frames.frame_quat_from_enu(self.frame, q), ex, mag_status=self._mag_status)
+        return self._orientation(t, frames.frame_quat_from_enu(self.frame, q), **self._state)
 
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
                      temperature_c=None) -> BatchResult:
@@ -679,21 +515,32 @@ class KalmanEstimator(Estimator):
         close_block = core.close_block
         q_close: list = []
         b_close: list = []
+        gate = core.mag
         disturbed_close: list = []
+        since_close: list = []
+        reason_close: list = []
         for blk in itertools.starmap(Block, zip(*per.closed)):
             close_block(blk)
             ok = core.initialised
             q_close.append(core.q if ok else None)
             b_close.append(core.b if ok else None)
-            disturbed_close.append(core.mag_rejected if ok else math.nan)
+            # the reason is worded only for the periods that have one
+            held = ok and gate.rejected
+            disturbed_close.append(held if ok else math.nan)
+            since_close.append(gate.since_s if held else math.nan)
+            reason_close.append(gate.reason(core.turn_rate_dps()) if held else "")
         q, ang, off = kalman_batch.row_outputs(per, q_close, b_close, self.frame)
         quat_out[rows], ang_out[rows], off_out[rows] = q, ang, off
         columns = {}
+        status = None
         if self.use_mag:
-            columns["mag_disturbed"] = np.full(n_all, np.nan)
-            columns["mag_disturbed"][rows] = kalman_batch.row_states(per, disturbed_close)
+            status = MagStatusColumns(np.full(n_all, np.nan), np.full(n_all, np.nan), np.full(n_all, "", dtype=object))
+            status.disturbed[rows] = kalman_batch.row_states(per, disturbed_close)
+            status.since_s[rows] = kalman_batch.row_states(per, since_close)
+            status.reason[rows] = kalman_batch.row_states(per, reason_close, "")
+            columns["mag_disturbed"] = status.disturbed
         self._resume_after_batch(float(t[0]), per)
-        return BatchResult(t_all, quat_out, ang_out, off_out, columns)
+        return BatchResult(t_all, quat_out, ang_out, off_out, columns, status)
 
     def _resume_after_batch(self, t0_s: float, per: kalman_batch.Periods) -> None:
         """The live per-sample state as if `update()` had seen the batch: `update()` continues from it."""
@@ -724,8 +571,6 @@ class Kalman9(KalmanEstimator):
 
     name = "kalman9"
     use_mag = True
-    status_columns = ("mag_disturbed",)
-    """Columns `studio fuse --mag-status` and `studio export --mag-status` add: 1 while the heading coasts."""
 
 
 def _mean(s, n):
@@ -742,4 +587,4 @@ def _unit(a):
     return (a[0] / n, a[1] / n, a[2] / n)
 
 
-__all__ = ["Block", "Kalman6", "Kalman9", "KalmanCore", "KalmanEstimator", "KalmanParams"]
+__all__ = ["Block", "Kalman6", "Kalman9", "KalmanCore", "KalmanEstimator", "KalmanParams", "MagneticGate"]

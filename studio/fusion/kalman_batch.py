@@ -161,11 +161,12 @@ def fusion_periods(t_s: np.ndarray, dt_s: np.ndarray, readings: dict[str, tuple[
                    tuple(rate[-1].tolist()) if n and seen[-1] else None, open_sums)
 
 
-def row_states(per: Periods, after_close: list) -> np.ndarray:
+def row_states(per: Periods, after_close: list, before=math.nan) -> np.ndarray:
     """(n,) per-row value of a state recorded after each close: a row sees the state its period started
-    from (after the previous close), a close row the state after its own close; NaN before any close."""
-    after = np.asarray(after_close, dtype=float)
-    start = np.r_[np.nan, after]
+    from (after the previous close), a close row the state after its own close; `before` (NaN) before any
+    close. Numbers give a float array, anything else (the reasons' text) an object array."""
+    after = np.asarray(after_close, dtype=float if isinstance(before, float) else object)
+    start = np.r_[np.array([before], dtype=after.dtype), after]
     out = start[np.minimum(per.seg, len(after))]
     out[per.close_idx] = after
     return out

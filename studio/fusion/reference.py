@@ -39,18 +39,21 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 import numpy as np
 
 from studio.fusion import frames
-from studio.fusion.estimator import BatchResult, ClockParams, Estimator
+from studio.estimator_state import Flags, MagStatus, ReferenceState
+from studio.fusion.estimator import BatchResult, ClockParams, Estimator, MagStatusColumns
+from studio.rotations import mat_vec, quat_to_matrix
 from studio.samples import Orientation, Quat, Sample, Vec3
 
 log = logging.getLogger(__name__)
 
 G_MPS2 = 9.80665
+_VQF_ROWS_PER_CALL = 65536
 """Standard gravity: the studio's g → VQF's m/s²."""
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
@@ -137,6 +140,7 @@ class ReferenceEstimator(Estimator):
         self._gyr: Vec3 = _ZERO  # held gyro reading, board axes, °/s
         self._acc_seen = False
         self._first_step = True
+        self._mag_since_s: float | None = None  # sample time the library's current disturbance began
         self._drop_library()
 
     # -------------------------------------------------------------- library hooks
@@ -152,8 +156,19 @@ class ReferenceEstimator(Estimator):
     def _quat_enu(self) -> Quat:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _library_extras(self) -> dict[str, Any]:  # pragma: no cover - abstract
+    def _library_state(self) -> dict[str, Any]:  # pragma: no cover - abstract
+        """The Orientation's typed fields the library gives now: flags, reference, gyro_offset_dps and
+        (9-D) mag_status without its since_s (the driver times the disturbance)."""
         raise NotImplementedError
+
+    def _timed(self, t_s: float, ms: MagStatus | None) -> MagStatus | None:
+        """`ms` with since_s and disturbed_s: a disturbance began at the first sample the library flagged."""
+        if ms is None or not ms.disturbed:
+            self._mag_since_s = None
+            return ms
+        if self._mag_since_s is None:
+            self._mag_since_s = t_s
+        return replace(ms, since_s=self._mag_since_s, disturbed_s=t_s - self._mag_since_s)
 
     # -------------------------------------------------------------- live path
     def _start(self, period_s: float) -> None:
@@ -209,10 +224,9 @@ class ReferenceEstimator(Estimator):
         self._step(dt, acc, gyr, mag)
         if not self._acc_seen:
             return None
-        ex = self._library_extras()
-        ex["sample_rate_hz"] = self.sample_rate_hz
-        ex["dropped"] = self.skipped
-        return self._orientation(t, frames.frame_quat_from_enu(self.frame, self._quat_enu()), ex)
+        state = self._library_state()
+        state["mag_status"] = self._timed(t, state.get("mag_status"))
+        return self._orientation(t, frames.frame_quat_from_enu(self.frame, self._quat_enu()), **state)
 
     # -------------------------------------------------------------- batch path
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
@@ -253,7 +267,7 @@ class ReferenceEstimator(Estimator):
             dt[0] = self.sample_period_s
             self._first_step = False
         seen = np.logical_or.accumulate(acc_ok) | self._acc_seen if len(rows) else np.zeros(0, dtype=bool)
-        q_enu, offset = self._feed_batch(dt, acc, acc_ok, held, mag, mag_ok)
+        q_enu, offset, flagged = self._feed_batch(dt, acc, acc_ok, held, mag, mag_ok)
         if len(rows):
             self._gyr = tuple(float(c) for c in held[-1])
             self._acc_seen = bool(seen[-1])
@@ -271,19 +285,31 @@ class ReferenceEstimator(Estimator):
             if self.frame == "NED":
                 o = o[:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
             off[rows[seen]] = o
-        return BatchResult(t_s, quat, ang, off)
+        if flagged is None:
+            return BatchResult(t_s, quat, ang, off)
+        status = self._status_columns(t_s, rows[seen], t[seen], *(a[seen] for a in flagged))
+        return BatchResult(t_s, quat, ang, off, {"mag_disturbed": status.disturbed}, status)
 
-    def _feed_batch(self, dt, acc, acc_ok, gyr, mag, mag_ok) -> tuple[np.ndarray, np.ndarray]:
-        """(K, 4) board → ENU quaternions and (K, 3) gyro offsets (board axes, °/s) after each row."""
-        k = len(dt)
-        q = np.empty((k, 4))
-        off = np.empty((k, 3))
-        for i in range(k):
-            self._feed(float(dt[i]), tuple(acc[i]) if acc_ok[i] else None, tuple(gyr[i]),
-                       tuple(mag[i]) if mag_ok[i] else None)
-            q[i] = self._quat_enu()
-            off[i] = self._offset_board_dps()
-        return q, off
+    def _status_columns(self, t_s, out_rows, t, disturbed, reason) -> MagStatusColumns:
+        """The (N,) MagStatus columns of a batch from the rows with an output, timed on from the live state."""
+        n = len(t_s)
+        status = MagStatusColumns(np.full(n, np.nan), np.full(n, np.nan), np.full(n, "", dtype=object))
+        if not len(out_rows):
+            return status
+        d = disturbed.astype(float)
+        timed = MagStatusColumns.from_flags(t, d, reason)
+        since = timed.since_s
+        if self._mag_since_s is not None and d[0] == 1.0:  # a disturbance the live path had begun goes on
+            run_end = len(d) if d.all() else int(np.argmin(d))
+            since[:run_end] = self._mag_since_s
+        self._mag_since_s = float(since[-1]) if d[-1] == 1.0 else None
+        status.disturbed[out_rows], status.since_s[out_rows], status.reason[out_rows] = d, since, reason
+        return status
+
+    def _feed_batch(self, dt, acc, acc_ok, gyr, mag, mag_ok):  # pragma: no cover - abstract
+        """(K, 4) board → ENU quaternions, (K, 3) gyro offsets (board axes, °/s) after each row, and for the
+        9-D forms (disturbed (K,) bool, reason (K,) object) of each row, else None."""
+        raise NotImplementedError
 
     def _offset_board_dps(self) -> Vec3:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -330,46 +356,56 @@ class _VqfEstimator(ReferenceEstimator):
         b = self._v.getBiasEstimate()[0]
         return (float(b[0]) * _DEG, float(b[1]) * _DEG, float(b[2]) * _DEG)
 
-    def _library_extras(self) -> dict[str, Any]:
+    def _library_state(self) -> dict[str, Any]:
         v = self._v
         bias, sigma = v.getBiasEstimate()
-        ex: dict[str, Any] = {
-            "gyro_offset_dps": frames.device_vec(self.frame, (float(bias[0]) * _DEG, float(bias[1]) * _DEG,
-                                                              float(bias[2]) * _DEG)),
-            "gyro_offset_sigma_dps": float(sigma) * _DEG,
-            "at_rest": bool(v.getRestDetected()),
-        }
-        if self.use_mag:
-            norm = float(v.getMagRefNorm())
-            disturbed = bool(v.getMagDistDetected())
-            ex["mag_rejected"] = disturbed
-            if not disturbed:
-                ex["mag_rejected_reason"] = ""
-            elif norm == 0.0:
-                vp = v.params
-                ex["mag_rejected_reason"] = (
-                    f"VQF has no magnetic reference yet: it takes a field that stays steady while the board "
+        offset = frames.device_vec(self.frame, (float(bias[0]) * _DEG, float(bias[1]) * _DEG, float(bias[2]) * _DEG))
+        state: dict[str, Any] = {"flags": Flags(at_rest=bool(v.getRestDetected())), "gyro_offset_dps": offset}
+        if not self.use_mag:
+            state["reference"] = ReferenceState(self.sample_rate_hz, gyro_offset_sigma_dps=float(sigma) * _DEG)
+            return state
+        state["reference"] = ReferenceState(self.sample_rate_hz, gyro_offset_sigma_dps=float(sigma) * _DEG,
+                                            heading_offset_deg=float(v.getDelta()) * _DEG)
+        norm, dip = v.state["magNormDip"]
+        ref = float(v.getMagRefNorm())
+        disturbed = bool(v.getMagDistDetected())
+        state["mag_status"] = MagStatus(disturbed, field_ut=float(norm), dip_deg=float(dip) * _DEG,
+                                        reference_field_ut=ref, reference_dip_deg=float(v.getMagRefDip()) * _DEG,
+                                        reason=self._reason(ref) if disturbed else "")
+        return state
+
+    def _reason(self, reference_field_ut: float) -> str:
+        """VQF's disturbance in words: no reference field yet, or a field off the reference."""
+        if reference_field_ut == 0.0:
+            vp = self._v.params
+            return (f"VQF has no magnetic reference yet: it takes a field that stays steady while the board "
                     f"turns (over {vp['magNewMinGyr']:g} °/s) for {vp['magNewFirstTime']:g} s; the heading "
                     "coasts on the gyro until then")
-            else:
-                ex["mag_rejected_reason"] = ("VQF detected a magnetic disturbance: the field's strength or dip "
-                                             "is off its reference, the heading coasts on the gyro")
-            ex["field_ut"] = norm
-            ex["inclination_deg"] = float(v.getMagRefDip()) * _DEG
-            ex["heading_offset_deg"] = float(v.getDelta()) * _DEG
-        return ex
+        return ("VQF detected a magnetic disturbance: the field's strength or dip is off its reference, the heading "
+                "coasts on the gyro")
 
     def _feed_batch(self, dt, acc, acc_ok, gyr, mag, mag_ok):
         # VQF has one batch call (its C++ loop): zero rows are its "no reading", like the live path
         g = np.ascontiguousarray(gyr * _RAD)
         a = np.ascontiguousarray(np.where(acc_ok[:, None], acc * G_MPS2, 0.0))
-        if self.use_mag:
-            out = self._v.updateBatch(g, a, np.ascontiguousarray(np.where(mag_ok[:, None], mag, 0.0)))
-            q = out["quat9D"]
-        else:
+        if not self.use_mag:
             out = self._v.updateBatch(g, a)
-            q = out["quat6D"]
-        return q, np.degrees(out["bias"])
+            return out["quat6D"], np.degrees(out["bias"]), None
+        m = np.ascontiguousarray(np.where(mag_ok[:, None], mag, 0.0))
+        k = len(dt)
+        q, bias = np.empty((k, 4)), np.empty((k, 3))
+        disturbed, ref = np.zeros(k, dtype=bool), np.zeros(k)
+        # the full state carries the reference field each row's reason needs; in slices, since it holds
+        # about a hundred numbers a row
+        for c in range(0, k, _VQF_ROWS_PER_CALL):
+            sl = slice(c, c + _VQF_ROWS_PER_CALL)
+            out = self._v.updateBatchFullState(g[sl], a[sl], m[sl])
+            q[sl], bias[sl] = out["quat9D"], out["bias"]
+            disturbed[sl], ref[sl] = out["magDistDetected"], out["magRefNorm"]
+        reason = np.full(k, "", dtype=object)
+        for i in np.flatnonzero(disturbed).tolist():
+            reason[i] = self._reason(float(ref[i]))
+        return q, np.degrees(bias), (disturbed, reason)
 
 
 class Vqf9(_VqfEstimator):
@@ -404,6 +440,7 @@ class _FusionEstimator(ReferenceEstimator):
     def _drop_library(self) -> None:
         self._ahrs = None
         self._bias = None
+        self._mag: Vec3 | None = None
 
     def _make_library(self, period_s: float) -> None:
         import imufusion  # imported with the first sample, not when the studio starts
@@ -442,6 +479,7 @@ class _FusionEstimator(ReferenceEstimator):
             self._ahrs.update_no_magnetometer(g, a)
         self._had_acc = acc is not None
         self._had_mag = mag is not None
+        self._mag = mag
 
     def _feed_batch(self, dt, acc, acc_ok, gyr, mag, mag_ok):
         # the live `_feed` row by row, on the arrays' rows (the same float64 values, the same calls)
@@ -449,6 +487,8 @@ class _FusionEstimator(ReferenceEstimator):
         k = len(dt)
         q = np.empty((k, 4))
         off = np.full((k, 3), np.nan)
+        ignored = np.zeros(k, dtype=bool)
+        error = np.zeros(k)
         acc = np.ascontiguousarray(np.where(acc_ok[:, None], acc, 0.0))
         mag = np.ascontiguousarray(np.where(mag_ok[:, None], mag, 0.0))
         gyr = np.ascontiguousarray(gyr, dtype=float)
@@ -461,12 +501,26 @@ class _FusionEstimator(ReferenceEstimator):
             ahrs.set_sample_period(steps[i])
             if use_mag:
                 ahrs.update(g, acc[i], mag[i])
+                st = ahrs.get_internal_states()
+                ignored[i], error[i] = st.magnetometer_ignored, st.magnetic_error
             else:
                 ahrs.update_no_magnetometer(g, acc[i])
             q[i] = ahrs.get_quaternion()
         if k:
             self._had_acc, self._had_mag = bool(acc_ok[-1]), bool(mag_ok[-1])
-        return q, off
+            self._mag = tuple(mag[-1]) if mag_ok[-1] else None
+        if not use_mag:
+            return q, off, None
+        disturbed = ignored & mag_ok
+        reason = np.full(k, "", dtype=object)
+        for i in np.flatnonzero(disturbed).tolist():
+            reason[i] = self._reason(float(error[i]))
+        return q, off, (disturbed, reason)
+
+    def _reason(self, error_deg: float) -> str:
+        p = self.params
+        return (f"Fusion ignores the magnetometer: its heading disagrees by {error_deg:.0f}° "
+                f"(over {p.fusion_mag_rejection_deg:g}°) until it recovers after {p.fusion_recovery_s:g} s")
 
     def _quat_enu(self) -> Quat:
         q = self._ahrs.get_quaternion()
@@ -478,29 +532,37 @@ class _FusionEstimator(ReferenceEstimator):
         b = self._bias.get_offset()
         return (float(b[0]), float(b[1]), float(b[2]))
 
-    def _library_extras(self) -> dict[str, Any]:
+    def _library_state(self) -> dict[str, Any]:
         st = self._ahrs.get_internal_states()
         fl = self._ahrs.get_flags()
-        p = self.params
-        ex: dict[str, Any] = {
-            "accel_rejected": bool(self._had_acc and st.accelerometer_ignored),
-            "accel_error_deg": float(st.acceleration_error),
-            "startup": bool(fl.startup),
-            "accel_recovery": bool(fl.acceleration_recovery),
-            "gyro_overrange": bool(fl.overrange_recovery),
-        }
+        flags = Flags(accel_rejected=bool(self._had_acc and st.accelerometer_ignored), startup=bool(fl.startup),
+                      accel_recovery=bool(fl.acceleration_recovery), gyro_overrange=bool(fl.overrange_recovery),
+                      mag_recovery=bool(self.use_mag and fl.magnetic_recovery))
+        state: dict[str, Any] = {"flags": flags}
         if self._bias is not None:
-            ex["gyro_offset_dps"] = frames.device_vec(self.frame, self._offset_board_dps())
-        if self.use_mag:
-            rejected = bool(self._had_mag and st.magnetometer_ignored)
-            ex["mag_rejected"] = rejected
-            ex["mag_rejected_reason"] = (
-                f"Fusion ignores the magnetometer: its heading disagrees by {st.magnetic_error:.0f}° "
-                f"(over {p.fusion_mag_rejection_deg:g}°) until it recovers after {p.fusion_recovery_s:g} s"
-                if rejected else "")
-            ex["mag_error_deg"] = float(st.magnetic_error)
-            ex["mag_recovery"] = bool(fl.magnetic_recovery)
-        return ex
+            state["gyro_offset_dps"] = frames.device_vec(self.frame, self._offset_board_dps())
+        if not self.use_mag:
+            state["reference"] = ReferenceState(self.sample_rate_hz, accel_error_deg=float(st.acceleration_error))
+            return state
+        state["reference"] = ReferenceState(self.sample_rate_hz, accel_error_deg=float(st.acceleration_error),
+                                            mag_error_deg=float(st.magnetic_error))
+        disturbed = bool(self._had_mag and st.magnetometer_ignored)
+        field_ut, dip_deg = _field_and_dip(self._quat_enu(), self._mag)
+        state["mag_status"] = MagStatus(disturbed, field_ut=field_ut, dip_deg=dip_deg,
+                                        reason=self._reason(float(st.magnetic_error)) if disturbed else "")
+        return state
+
+
+def _field_and_dip(q_enu: Quat, mag: Vec3 | None) -> tuple[float, float]:
+    """|B| (µT) of a reading and its dip below the horizon (°, positive down) in the attitude q (board → ENU);
+    NaN for no reading. Fusion keeps no figures of the field, so the page gets the reading's."""
+    if mag is None:
+        return math.nan, math.nan
+    norm = math.sqrt(mag[0] * mag[0] + mag[1] * mag[1] + mag[2] * mag[2])
+    if norm == 0.0:
+        return 0.0, math.nan
+    up = mat_vec(quat_to_matrix(q_enu), mag)[2]
+    return norm, -math.degrees(math.asin(max(-1.0, min(1.0, up / norm))))
 
 
 class Fusion9(_FusionEstimator):

@@ -39,4 +39,4 @@ class Tilt(LowPassedEstimator, Estimator):
             return None
         t, q = result
         roll, pitch, _, _ = frames.angles_from_quat(self.frame, q)
-        return self._orientation(t, q, {"omega_dps": self.lpf.omega_dps}, (roll, pitch, 0.0, 0.0))
+        return self._orientation(t, q, (roll, pitch, 0.0, 0.0), omega_dps=self.lpf.omega_dps)

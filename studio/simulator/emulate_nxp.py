@@ -232,7 +232,7 @@ class NxpEmulator:
             q = orientation.quat_wxyz
             q_c = tuple(k(c * 30000) for c in q)  # truncation, like the (int16) cast
             roll, pitch, compass = orientation.roll_deg, orientation.pitch_deg, orientation.compass_deg
-            offset = orientation.extras.get("gyro_offset_dps") if orientation.extras else None
+            offset = orientation.gyro_offset_dps
         else:
             q_c, roll, pitch, compass, offset = _IDENTITY_COUNTS, 0.0, 0.0, 0.0, None
         if self.algorithm == "Q3":

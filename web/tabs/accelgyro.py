@@ -50,10 +50,10 @@ class AccelGyroTab:
     def update(self, snap: StudioSnapshot) -> None:
         # the studio's Kalman estimate (the reference algorithms have offsets of their own, not shown here)
         kalman = next((o for name, o in snap.orientations.items()
-                       if name in ("kalman9", "kalman6") and "gyro_offset_dps" in o.extras), None)
+                       if name in ("kalman9", "kalman6") and o.gyro_offset_dps is not None), None)
         # its offset is in the frame's axes: shown in board axes, beside the calibration's
         self._show(snap.calibration,
-                   None if kalman is None else device_vec(kalman.frame, kalman.extras["gyro_offset_dps"]))
+                   None if kalman is None else device_vec(kalman.frame, kalman.gyro_offset_dps))
 
     def _show(self, cal: CalibrationView, kalman_offset_dps=None) -> None:
         g = cal.guided

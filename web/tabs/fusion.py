@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import viser
 
 from studio import fusion
@@ -16,7 +18,7 @@ COMPARE_HINT = "{name} as a ghost board, in the table, and dashed on the angles 
 
 
 class FusionTab:
-    """Algorithm and frame choice, the angles and extras of the chosen one, the comparison and alignment."""
+    """Algorithm and frame choice, the angles and state of the chosen one, the comparison and alignment."""
 
     def __init__(self, gui, pipeline: Pipeline, view: TabState) -> None:
         self.view = view
@@ -33,7 +35,7 @@ class FusionTab:
                             for name in COMPARABLE}
         align = gui.add_button("Align with display", icon=viser.Icon.ARROW_UP)
         unalign = gui.add_button("Reset alignment")
-        self.extras = gui.add_html("")
+        self.estimator_state = gui.add_html("")
         self.frame_notes = gui.add_html("")
 
         @self.algorithm.on_update
@@ -65,36 +67,36 @@ class FusionTab:
         if snap.frame != view.frame_seen:
             view.frame_seen = snap.frame
             self.frame.value = snap.frame
-        self.angles.content, self.extras.content = angles_html(snap)
+        self.angles.content, self.estimator_state.content = angles_html(snap)
         self.comparison.content = comparison_html(snap.orientations, snap.algorithm, self.compared())
         self.frame_notes.content = frame_notes_html(snap.frame)
 
 
 def angles_html(snap: StudioSnapshot) -> tuple[str, str]:
-    """(angles, extras) of the selected algorithm as HTML; empty strings before it has an orientation."""
+    """(angles, state) of the selected algorithm as HTML (the state: gyro offset, flags, the magnetometer's
+    status with its reason and since when); empty strings before it has an orientation."""
     o = snap.orientations.get(snap.algorithm)
     if o is None:
         return "", ""
     angles = (f"roll <b>{o.roll_deg:.1f}°</b> · pitch <b>{o.pitch_deg:.1f}°</b> · "
               f"yaw <b>{o.yaw_deg:.1f}°</b> · compass <b>{o.compass_deg:.1f}°</b>")
-    extras = []
-    if "gyro_offset_dps" in o.extras:
-        extras.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.extras["gyro_offset_dps"])
-                      + f" °/s in {frame_axes_text(o.frame)}")
-    if o.extras.get("accel_rejected"):
-        extras.append("accelerometer ignored (the board is accelerating)")
+    state = []
+    if o.gyro_offset_dps is not None:
+        state.append("gyro offset " + ", ".join(f"{v:.2f}" for v in o.gyro_offset_dps)
+                     + f" °/s in {frame_axes_text(o.frame)}")
+    if o.flags.accel_rejected:
+        state.append("accelerometer ignored (the board is accelerating)")
     ms = o.mag_status
     if ms is not None and ms.disturbed:
         since = f" since t = {ms.since_s:.1f} s" if ms.since_s is not None else ""
-        extras.append(f"<span style='color:#c92a2a'>heading held on the gyro{esc(since)}: "
-                      f"{esc(ms.reason or 'magnetometer ignored')}</span>")
-    elif o.extras.get("mag_rejected"):  # an estimator that keeps no MagStatus (the reference algorithms)
-        extras.append(f"<span style='color:#c92a2a'>{esc(o.extras.get('mag_rejected_reason') or 'magnetometer ignored')}</span>")
-    if o.extras.get("at_rest"):
-        extras.append("at rest")
-    if o.extras.get("fast_rotation"):
-        extras.append(f"turning fast ({o.extras.get('turn_rate_dps', 0.0):.0f} °/s)")
-    go = o.extras.get("android_get_orientation_deg")
+        state.append(f"<span style='color:#c92a2a'>heading held on the gyro{esc(since)}: "
+                     f"{esc(ms.reason or 'magnetometer ignored')}</span>")
+    if o.flags.at_rest:
+        state.append("at rest")
+    if o.flags.fast_rotation:
+        rate = o.kalman.turn_rate_dps if o.kalman is not None else math.nan
+        state.append(f"turning fast ({rate:.0f} °/s)")
+    go = o.android_get_orientation_deg
     if go:
-        extras.append("getOrientation: " + ", ".join(f"{esc(k)} {v:.1f}°" for k, v in go.items()))
-    return angles, " · ".join(extras)
+        state.append("getOrientation: " + ", ".join(f"{esc(k)} {v:.1f}°" for k, v in go.items()))
+    return angles, " · ".join(state)

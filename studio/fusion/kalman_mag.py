@@ -1,0 +1,118 @@
+"""The 9-DOF Kalman filter's magnetic judgement: whether the field is the one learned, and if not, why and since when.
+
+The field's magnitude |B| and dip in the global frame are compared to a tracked reference (this is the
+inclination tracking); outside `mag_norm_tol` / `mag_dip_tol_deg` the heading update is skipped and the
+heading coasts on the gyro. A new field that stays steady for `mag_new_field_s` of rotation (above
+`mag_new_field_min_dps`) becomes the reference (recovery); after `mag_max_coast_s` the heading is
+corrected again with inflated noise even if the field never settled. `MagneticGate.status` gives the
+outcome as one `MagStatus`. Dips are in radians, positive below the horizon (ENU: −asin(h_up/|B|)).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from studio.estimator_state import MagStatus
+from studio.fusion.kalman_params import KalmanParams
+
+_RAD = math.pi / 180.0
+_DEG = 180.0 / math.pi
+
+
+class MagneticGate:
+    """The learned field and the disturbance state of one filter; `judge` runs once per fusion period."""
+
+    def __init__(self, params: KalmanParams) -> None:
+        self.p = params
+        self.reset()
+
+    def reset(self) -> None:
+        self.field_ut = 0.0  # the learned reference: |B| (µT) and dip (rad)
+        self.dip_rad = 0.0
+        self.rejected = False
+        self.disturbed_s = 0.0  # how long the field has been off the reference
+        self.since_s: float | None = None  # sample time the current disturbance began
+        self.seen: tuple[float, float] = (math.nan, math.nan)  # the last period's |B| (µT) and dip (rad)
+        self._rejected_at = (math.nan, math.nan)
+        self._cand: tuple[float, float] | None = None
+        self._cand_s = 0.0
+
+    def learn(self, field_ut: float, dip_rad: float) -> None:
+        """Takes this field as the reference and forgets any disturbance (start-up, a lock to the eCompass)."""
+        self.field_ut, self.dip_rad = field_ut, dip_rad
+        self._cand, self._cand_s, self.disturbed_s = None, 0.0, 0.0
+        self.rejected, self.since_s = False, None
+
+    def judge(self, norm: float, dip: float, T: float, t_s: float, turn_rate_dps: Callable[[], float]) -> bool | None:
+        """Judges this period's field (|B| µT, dip rad) over a period of T s closing at t_s: None when the
+        heading must not be corrected (disturbed), else whether the correction is forced (long coast)."""
+        p = self.p
+        self.seen = (norm, dip)
+        ok = (abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut
+              and abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD)
+        forced = False
+        if ok:
+            self.disturbed_s = 0.0
+            self._cand = None
+            a = min(1.0, T / p.mag_ref_tau_s)
+            self.field_ut += a * (norm - self.field_ut)
+            self.dip_rad += a * (dip - self.dip_rad)
+        else:
+            self.disturbed_s += T
+            c = self._cand
+            if c is not None and abs(norm - c[0]) < p.mag_norm_tol * c[0] and abs(dip - c[1]) < p.mag_dip_tol_deg * _RAD:
+                # only a field that stays the same while the board turns is a new homogeneous field; one
+                # that stays the same while the board is still may be a magnet resting beside it (VQF)
+                if turn_rate_dps() >= p.mag_new_field_min_dps:
+                    self._cand_s += T
+                a = min(1.0, T / 2.0)
+                self._cand = (c[0] + a * (norm - c[0]), c[1] + a * (dip - c[1]))
+            else:
+                self._cand = (norm, dip)
+                self._cand_s = 0.0
+            if self._cand_s >= p.mag_new_field_s:
+                # a new field that stayed steady: adopt it as the reference and correct again
+                self.field_ut, self.dip_rad = self._cand
+                self._cand = None
+                self.disturbed_s = 0.0
+                ok = True
+            elif self.disturbed_s >= p.mag_max_coast_s:
+                forced = True
+        self.rejected = not (ok or forced)
+        if not self.rejected:
+            self.since_s = None
+            return forced
+        if self.since_s is None:
+            self.since_s = t_s - self.disturbed_s  # the start of the first period it was off
+        self._rejected_at = (norm, dip)  # the reason is worded only when someone reads the state
+        return None
+
+    def reason(self, turn_rate_dps: float) -> str:
+        """Why the magnetometer is not used for the heading now, in plain words (|B| and dip against the learned field)."""
+        norm, dip = self._rejected_at
+        p = self.p
+        parts = []
+        if not abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut:
+            parts.append(f"|B| is {norm:.1f} µT where the field learned is {self.field_ut:.1f} µT "
+                         f"(more than {100 * p.mag_norm_tol:.0f} % off)")
+        if not abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD:
+            parts.append(f"the field dips {dip * _DEG:.1f}° where the field learned dips {self.dip_rad * _DEG:.1f}° "
+                         f"(more than {p.mag_dip_tol_deg:g}° off)")
+        text = " and ".join(parts) or "the field changed"
+        if turn_rate_dps >= p.fast_rotation_dps:
+            text += f", while the board turns fast ({turn_rate_dps:.0f} °/s)"
+        # what brings the heading back: the old field returning, or this one holding while the board turns
+        turned = "" if self._cand is None else f", {self._cand_s:.0f} s so far"
+        return (f"magnetometer ignored for the heading: {text}; a magnetic disturbance, or a calibration that "
+                f"does not fit this board. If the board has moved to a new place, turn it: a field that keeps "
+                f"its strength and dip for {p.mag_new_field_s:g} s of turning faster than "
+                f"{p.mag_new_field_min_dps:g} °/s becomes the new reference{turned}")
+
+    def status(self, turn_rate_dps: float) -> MagStatus:
+        """The outcome of the last period's judgement, with the figures and (when disturbed) the reason."""
+        norm, dip = self.seen
+        return MagStatus(disturbed=self.rejected, field_ut=norm, dip_deg=dip * _DEG,
+                         reference_field_ut=self.field_ut, reference_dip_deg=self.dip_rad * _DEG,
+                         since_s=self.since_s if self.rejected else None,
+                         reason=self.reason(turn_rate_dps) if self.rejected else "", disturbed_s=self.disturbed_s)

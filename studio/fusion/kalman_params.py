@@ -1,0 +1,84 @@
+"""The Kalman filters' tuning: one frozen set of parameters for every board and trial (units in the names)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class KalmanParams:
+    """Tuning of the indirect Kalman filters; one set for every board and trial (units in the names).
+
+    fusion_hz: rate of the Kalman update, default 40 Hz (NXP FUSION_HZ). The gyro is integrated at
+      every sample regardless. Raising it costs CPU for little accuracy; below the sample rate each
+      sample is its own fusion period.
+    gyro_noise_dps_rthz: orientation process noise σ_θ (°/s/√Hz, gyro noise plus model error), 0.12.
+      Raising it trusts the accelerometer and magnetometer more (faster, noisier).
+    gyro_offset_rw_dps_rts: gyro offset random walk σ_b (°/s/√s), 0.001. Raising it tracks a drifting
+      offset faster but lets motion leak into the offset.
+    accel_lpf_s: time constant τ of the low-pass applied to the specific force rotated into the global
+      frame (VQF's idea and VQF's filter: linear acceleration averages out there, gravity does not;
+      second-order Butterworth, cut-off √2/(2π·τ)), default 1.5 s; 0 uses each period's reading
+      directly. Raising it rejects long accelerations better but lets gyro drift build up for longer
+      before the tilt sees it.
+    accel_noise_g: accelerometer (tilt) noise floor in g (≈ rad), 0.0075. Raising it slows the tilt
+      correction (less sensitive to linear acceleration, more gyro drift).
+    accel_inflation: V7's linear-acceleration inflation, variance += k·(|a| − 1 g)² of the low-passed
+      vector, default 3 (V7's). The low-pass averages shaking out; only the inflation sees a long push
+      in one direction: 0.6 g for 1.5 s leans the estimate 3.3° with it, 9.9° without it, and 6.1° for
+      VQF on the same samples (tests/test_fusion_algorithms.py). On BROAD it costs 0.01° total RMSE.
+    accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
+    accel_gate_deg: reject when the tilt innovation exceeds this, default 10°.
+    accel_recovery_s: continuous rejection after which the accelerometer is used again, default 2 s.
+    mag_noise_deg: heading noise floor (°), 12. Raising it slows the heading correction.
+    mag_inflation: V7-style inflation, variance (rad²) += k·((|B| − B_ref)/B_ref)², default 20.
+    mag_norm_tol: relative deviation of |B| from the reference beyond which the field is disturbed,
+      0.05 (VQF: 0.1). A calibration residual shows first as a |B| that varies with the attitude, so
+      the tighter gate also keeps the heading off the worst-calibrated attitudes.
+    mag_dip_tol_deg: deviation of the dip angle beyond which the field is disturbed, default 8°.
+    mag_ref_tau_s: time constant of the reference (field, inclination) tracking, default 20 s.
+    mag_new_field_s: steady time after which a new field becomes the reference, default 20 s.
+    mag_new_field_min_dps: that time counts only while the board turns at least this fast
+      (`turn_rate_dps`), default 20 °/s (VQF's magNewMinGyr): a field that keeps its |B| and dip
+      through rotation is homogeneous, one seen only at rest may be a magnet beside the board.
+    mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
+    mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
+    fast_rotation_dps: turn rate (0.5 s low-passed, offset removed) from which the state reports fast
+      rotation (`fast_rotation`, and in the magnetometer's rejection reason), default 180 °/s. On
+      BROAD's fast turns (300–600 °/s) |B| reads about 5 % above the field learned at rest, so the heading
+      coasts through much of them; the reason then says the board is turning fast, which is why.
+    rest_gyro_dps, rest_accel_g: motion thresholds of the rest detector (deviation of each fusion
+      period's mean from its 0.5 s low-pass), defaults 2 °/s and 0.04 g.
+    rest_time_s: stillness needed before the gyro offset is measured directly, default 1.5 s.
+    rest_offset_noise_dps: noise of that offset measurement, default 0.05 °/s.
+    gyro_offset_max_dps: clamp on the offset estimate, default 7 °/s (NXP).
+    init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.5 °/s.
+    """
+
+    fusion_hz: float = 40.0
+    gyro_noise_dps_rthz: float = 0.12
+    gyro_offset_rw_dps_rts: float = 0.001
+    accel_lpf_s: float = 1.5
+    accel_noise_g: float = 0.0075
+    accel_inflation: float = 3.0
+    accel_reject_g: float = 0.15
+    accel_gate_deg: float = 10.0
+    accel_recovery_s: float = 2.0
+    mag_noise_deg: float = 12.0
+    mag_inflation: float = 20.0
+    mag_norm_tol: float = 0.05
+    mag_dip_tol_deg: float = 8.0
+    mag_ref_tau_s: float = 20.0
+    mag_new_field_s: float = 20.0
+    mag_new_field_min_dps: float = 20.0
+    mag_max_coast_s: float = 60.0
+    mag_coast_inflation: float = 3.0
+    fast_rotation_dps: float = 180.0
+    rest_gyro_dps: float = 2.0
+    rest_accel_g: float = 0.04
+    rest_time_s: float = 1.5
+    rest_offset_noise_dps: float = 0.05
+    gyro_offset_max_dps: float = 7.0
+    init_tilt_deg: float = 5.0
+    init_heading_deg: float = 10.0
+    init_offset_dps: float = 0.5
