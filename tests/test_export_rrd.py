@@ -242,6 +242,61 @@ def test_rrd_says_when_kalman9_held_its_heading_on_the_gyro(tmp_path):
     assert "/orientation/kalman6/mag_disturbed" not in data  # no magnetometer, nothing to say
 
 
+def test_rrd_carries_the_reason_and_since_when_for_each_algorithm_that_judges_the_field(tmp_path):
+    from dataclasses import replace
+
+    from studio.export.rerun_export import export_rrd
+    from tests.test_mag_status import _arrays
+
+    t, acc, gyr, mag, n1, n2 = _arrays()  # a still board; a magnet triples the field from 5 s to 8 s
+    n = len(t)
+    nan = np.full(n, np.nan)
+    raw = {"accel_g": acc, "gyro_dps": gyr, "mag_ut": mag, "pressure_pa": nan, "temperature_c": nan}
+    vectors = ("accel_g", "gyro_dps", "mag_ut")
+    session = replace(load_session(make_recording(tmp_path / "s.sfr", reads=5)), t_s=t, host_t_s=t, raw=raw,
+                      cal={k: raw[k] for k in vectors}, present={k: np.ones(n, dtype=bool) for k in vectors},
+                      board_quat_wxyz=np.full((n, 4), np.nan), events=[], _fusion_inputs=None)
+    out = tmp_path / "s.rrd"
+    export_rrd(session, out, ["kalman9", "fusion", "kalman6"], "NED")
+    data = read_rrd(out)
+    res, _ = fuse(session, "kalman9", "NED")
+    since = data["/orientation/kalman9/mag_disturbed_since_s"]
+    held = np.isfinite(res.mag_status.since_s)
+    np.testing.assert_array_equal(column_array(since, "Scalars:scalars", 1)[:, 0], res.mag_status.since_s[held])
+    np.testing.assert_allclose(index_array(since, "board_time"), t[held], rtol=0, atol=0.6e-9)
+    assert abs(res.mag_status.since_s[n1 + n2 - 1] - t[n1]) <= 0.026  # the disturbance's start, on its rows
+    reasons = data["/orientation/kalman9/mag_disturbed_reason"]
+    said = texts(reasons)
+    # written where the disturbance begins, not on each of its 300 rows; the words and figures of that moment
+    assert said == [res.mag_status.reason[np.flatnonzero(held)[0]]] and "where the field learned is 48.0 µT" in said[0]
+    assert index_array(reasons, "board_time")[0] == pytest.approx(res.mag_status.since_s[held][0], abs=0.026)
+    assert "/orientation/fusion/mag_disturbed" in data  # every algorithm that judges the field has the entities
+    assert "/orientation/kalman6/mag_disturbed_reason" not in data
+
+
+def test_live_listener_writes_the_reason_once_per_disturbance_across_flushes(tmp_path):
+    from dataclasses import replace
+
+    from studio.samples import MagStatus
+
+    path = tmp_path / "live.rrd"
+    listener = RerunLiveListener(path, flush_s=0.0)  # a flush after every sample: the reason must not repeat
+    for i in range(60):
+        s = Sample(t_s=i * 0.01, seq=i, accel_g=(0.0, 0.0, 1.0), gyro_dps=(0.0, 0.0, 0.0), mag_ut=(20.0, 0.0, -40.0),
+                   host_t_s=time.monotonic())
+        disturbed = 20 <= i < 40 or i >= 50
+        ms = MagStatus(disturbed, since_s=(0.2 if i < 40 else 0.5) if disturbed else None,
+                       reason=f"magnet, |B| {100 + i} µT" if disturbed else "")
+        listener.on_sample(s, {"kalman9": replace(_orientation(i), mag_status=ms)})
+    listener.stop()
+    data = read_rrd(path)
+    reasons = data["/orientation/kalman9/mag_disturbed_reason"]
+    assert texts(reasons) == ["magnet, |B| 120 µT", "magnet, |B| 150 µT"]
+    assert list(index_array(reasons, "sample")) == [20, 50]
+    since = column_array(data["/orientation/kalman9/mag_disturbed_since_s"], "Scalars:scalars", 1)[:, 0]
+    np.testing.assert_array_equal(since, [0.2] * 20 + [0.5] * 10)
+
+
 def test_rrd_altitude_is_a_scalar_not_a_pose(tmp_path):
     rec = make_recording(tmp_path / "s.sfr", reads=20)
     out = tmp_path / "s.rrd"

@@ -5,6 +5,7 @@ presentation as an `Orientation`, and the batch result with its per-sample fallb
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -134,9 +135,12 @@ class MagStatusColumns:
         return np.flatnonzero(on & changed)
 
 
+_FIGURES = re.compile(r"\d+(?:\.\d+)?")
+
+
 def _figures_out(text: str) -> str:
     """The text with its digits masked: a reason whose figures alone changed says the same thing."""
-    return "".join("#" if c.isdigit() else c for c in text)
+    return _FIGURES.sub("#", text)
 
 
 class Estimator:
