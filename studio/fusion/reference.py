@@ -53,7 +53,6 @@ from studio.samples import Orientation, Quat, Sample, Vec3
 log = logging.getLogger(__name__)
 
 G_MPS2 = 9.80665
-_VQF_ROWS_PER_CALL = 65536
 """Standard gravity: the studio's g → VQF's m/s²."""
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
@@ -392,20 +391,18 @@ class _VqfEstimator(ReferenceEstimator):
             out = self._v.updateBatch(g, a)
             return out["quat6D"], np.degrees(out["bias"]), None
         m = np.ascontiguousarray(np.where(mag_ok[:, None], mag, 0.0))
-        k = len(dt)
-        q, bias = np.empty((k, 4)), np.empty((k, 3))
-        disturbed, ref = np.zeros(k, dtype=bool), np.zeros(k)
-        # the full state carries the reference field each row's reason needs; in slices, since it holds
-        # about a hundred numbers a row
-        for c in range(0, k, _VQF_ROWS_PER_CALL):
-            sl = slice(c, c + _VQF_ROWS_PER_CALL)
-            out = self._v.updateBatchFullState(g[sl], a[sl], m[sl])
-            q[sl], bias[sl] = out["quat9D"], out["bias"]
-            disturbed[sl], ref[sl] = out["magDistDetected"], out["magRefNorm"]
-        reason = np.full(k, "", dtype=object)
-        for i in np.flatnonzero(disturbed).tolist():
-            reason[i] = self._reason(float(ref[i]))
-        return q, np.degrees(bias), (disturbed, reason)
+        had_reference = self._v.getMagRefNorm() != 0.0
+        out = self._v.updateBatch(g, a, m)
+        disturbed = out["magDistDetected"].astype(bool)
+        k = len(disturbed)
+        # VQF's reference stays 0 until it takes its first field, and it flags every sample until then: the
+        # leading run of flagged rows of a library without a reference is "no reference yet" (the live
+        # path asks getMagRefNorm; tests/test_estimator_state.py checks both give the same reasons)
+        no_ref_rows = 0 if had_reference else (k if disturbed.all() else int(np.argmin(disturbed)))
+        which = disturbed.astype(np.intp)
+        which[:no_ref_rows] = 2
+        reason = np.array(["", self._reason(1.0), self._reason(0.0)], dtype=object)[which]
+        return out["quat9D"], np.degrees(out["bias"]), (disturbed, reason)
 
 
 class Vqf9(_VqfEstimator):
@@ -487,8 +484,8 @@ class _FusionEstimator(ReferenceEstimator):
         k = len(dt)
         q = np.empty((k, 4))
         off = np.full((k, 3), np.nan)
-        ignored = np.zeros(k, dtype=bool)
-        error = np.zeros(k)
+        ignored: list[bool] = []
+        error: list[float] = []
         acc = np.ascontiguousarray(np.where(acc_ok[:, None], acc, 0.0))
         mag = np.ascontiguousarray(np.where(mag_ok[:, None], mag, 0.0))
         gyr = np.ascontiguousarray(gyr, dtype=float)
@@ -502,7 +499,8 @@ class _FusionEstimator(ReferenceEstimator):
             if use_mag:
                 ahrs.update(g, acc[i], mag[i])
                 st = ahrs.get_internal_states()
-                ignored[i], error[i] = st.magnetometer_ignored, st.magnetic_error
+                ignored.append(st.magnetometer_ignored)
+                error.append(st.magnetic_error)
             else:
                 ahrs.update_no_magnetometer(g, acc[i])
             q[i] = ahrs.get_quaternion()
@@ -511,10 +509,12 @@ class _FusionEstimator(ReferenceEstimator):
             self._mag = tuple(mag[-1]) if mag_ok[-1] else None
         if not use_mag:
             return q, off, None
-        disturbed = ignored & mag_ok
+        disturbed = np.array(ignored, dtype=bool) & mag_ok
+        error = np.array(error)
         reason = np.full(k, "", dtype=object)
-        for i in np.flatnonzero(disturbed).tolist():
-            reason[i] = self._reason(float(error[i]))
+        # the reason names the error in whole degrees: worded once per value, not once per row
+        shown, row_of = np.unique(np.rint(error[disturbed]), return_inverse=True)
+        reason[disturbed] = np.array([self._reason(float(e)) for e in shown] + [""], dtype=object)[row_of]
         return q, off, (disturbed, reason)
 
     def _reason(self, error_deg: float) -> str:
