@@ -11,7 +11,7 @@ import pytest
 from studio.cli import main
 from studio.estimator_state import Flags, KalmanState, MagStatus, ReferenceState
 from studio.fusion import ReferenceParams, make_estimator
-from tests.test_mag_status import _arrays
+from tests.test_mag_status import _arrays, write_sample_csv
 from tests.test_reference_algorithms import live, sim_arrays
 
 TURN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -92,12 +92,7 @@ def test_the_algorithms_without_a_field_judgement_keep_none_and_say_what_they_ha
 def test_fuse_mag_status_carries_the_reason_and_since_when(tmp_path, name):
     t, acc, gyr, mag, first, last, words, _ = _magnet_scene(name)
     src = tmp_path / "in.csv"
-    with open(src, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["t_s", "accel_x_g", "accel_y_g", "accel_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps",
-                    "mag_x_ut", "mag_y_ut", "mag_z_ut"])
-        for i in range(len(t)):
-            w.writerow([repr(float(v)) for v in (t[i], *acc[i], *gyr[i], *mag[i])])
+    write_sample_csv(src, t, acc, gyr, mag)
     out = tmp_path / "out.csv"
     assert main(["fuse", str(src), "-a", name, "--mag-status", "-o", str(out)]) == 0
     with open(out, newline="") as f:

@@ -212,14 +212,13 @@ def test_live_listener_on_a_running_pipeline(tmp_path):
     assert any("board:" in t for t in texts(data["/log"]))
 
 
-def test_rrd_says_when_kalman9_held_its_heading_on_the_gyro(tmp_path):
+def _magnet_session(tmp_path):
+    """A recording's session holding tests.test_mag_status's arrays (a still board, a magnet for 3 s), and them."""
     from dataclasses import replace
 
-    from studio.export.rerun_export import export_rrd
     from tests.test_mag_status import _arrays
 
-    # a still board in a clean field, then a magnet beside it (tripled field), then clean again
-    t, acc, gyr, mag, n1, n2 = _arrays()
+    arrays = t, acc, gyr, mag, _, _ = _arrays()
     n = len(t)
     nan = np.full(n, np.nan)
     raw = {"accel_g": acc, "gyro_dps": gyr, "mag_ut": mag, "pressure_pa": nan, "temperature_c": nan}
@@ -227,6 +226,14 @@ def test_rrd_says_when_kalman9_held_its_heading_on_the_gyro(tmp_path):
     session = replace(load_session(make_recording(tmp_path / "s.sfr", reads=5)), t_s=t, host_t_s=t, raw=raw,
                       cal={k: raw[k] for k in vectors}, present={k: np.ones(n, dtype=bool) for k in vectors},
                       board_quat_wxyz=np.full((n, 4), np.nan), events=[], _fusion_inputs=None)
+    return session, arrays
+
+
+def test_rrd_says_when_kalman9_held_its_heading_on_the_gyro(tmp_path):
+    from studio.export.rerun_export import export_rrd
+
+    # a still board in a clean field, then a magnet beside it (tripled field), then clean again
+    session, (t, acc, gyr, mag, n1, n2) = _magnet_session(tmp_path)
     out = tmp_path / "s.rrd"
     export_rrd(session, out, ["kalman9", "kalman6"], "NED")
     data = read_rrd(out)
@@ -243,19 +250,9 @@ def test_rrd_says_when_kalman9_held_its_heading_on_the_gyro(tmp_path):
 
 
 def test_rrd_carries_the_reason_and_since_when_for_each_algorithm_that_judges_the_field(tmp_path):
-    from dataclasses import replace
-
     from studio.export.rerun_export import export_rrd
-    from tests.test_mag_status import _arrays
 
-    t, acc, gyr, mag, n1, n2 = _arrays()  # a still board; a magnet triples the field from 5 s to 8 s
-    n = len(t)
-    nan = np.full(n, np.nan)
-    raw = {"accel_g": acc, "gyro_dps": gyr, "mag_ut": mag, "pressure_pa": nan, "temperature_c": nan}
-    vectors = ("accel_g", "gyro_dps", "mag_ut")
-    session = replace(load_session(make_recording(tmp_path / "s.sfr", reads=5)), t_s=t, host_t_s=t, raw=raw,
-                      cal={k: raw[k] for k in vectors}, present={k: np.ones(n, dtype=bool) for k in vectors},
-                      board_quat_wxyz=np.full((n, 4), np.nan), events=[], _fusion_inputs=None)
+    session, (t, acc, gyr, mag, n1, n2) = _magnet_session(tmp_path)  # a magnet triples the field from 5 s to 8 s
     out = tmp_path / "s.rrd"
     export_rrd(session, out, ["kalman9", "fusion", "kalman6"], "NED")
     data = read_rrd(out)

@@ -74,15 +74,20 @@ def test_the_batch_column_is_the_live_flag_row_for_row():
     assert col[n1 + 10:n1 + n2].min() == 1.0 and col[n1 - 1] == 0.0
 
 
-def test_fuse_adds_the_column_only_when_asked(tmp_path):
-    t, acc, gyr, mag, n1, n2 = _arrays()
-    src = tmp_path / "in.csv"
-    with open(src, "w", newline="") as f:
+def write_sample_csv(path, t, acc, gyr, mag) -> None:
+    """The arrays as a studio CSV of samples (every number round-trips)."""
+    with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t_s", "accel_x_g", "accel_y_g", "accel_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps",
                     "mag_x_ut", "mag_y_ut", "mag_z_ut"])
         for i in range(len(t)):
             w.writerow([repr(float(v)) for v in (t[i], *acc[i], *gyr[i], *mag[i])])
+
+
+def test_fuse_adds_the_column_only_when_asked(tmp_path):
+    t, acc, gyr, mag, n1, n2 = _arrays()
+    src = tmp_path / "in.csv"
+    write_sample_csv(src, t, acc, gyr, mag)
     plain, flagged = tmp_path / "plain.csv", tmp_path / "flagged.csv"
     assert main(["fuse", str(src), "-a", "kalman9", "-o", str(plain)]) == 0
     assert main(["fuse", str(src), "-a", "kalman9", "--mag-status", "-o", str(flagged)]) == 0
