@@ -14,7 +14,7 @@ from studio.fusion import FRAMES, make_estimator
 from studio.pipeline import CHART_COLUMNS, CHART_INDEX, Pipeline, PipelineParams
 from studio.samples import MagStatus
 from web.app import demo_readout
-from web.readout import DEMO, PANEL, readout_html
+from web.readout import DEMO, PANEL, magnetic_status, readout_html
 
 CELL_RE = re.compile(r"data-readout-cell='(\w+)' style='width:([\d.]+)ch;[^']*'>.*?"
                      r"font-variant-numeric:tabular-nums[^>]*>([^<]*)</div>")
@@ -146,6 +146,10 @@ def test_magnetic_status_names_the_state_and_the_reason(idle_snap):
     # one line whatever the reason's length; the tooltip carries all of it
     assert "white-space:nowrap;overflow:hidden;text-overflow:ellipsis" in page
     assert f"title='magnetic: disturbed (no magnetic calibration in use; {html.escape(why)})'" in page
+
+    timed = _orientation("NED", (1, 0, 0, 0), mag_status=MagStatus(disturbed=True, since_s=12.34, reason=why))
+    assert magnetic_status(_with_pose(idle_snap, timed)).reason.startswith("no magnetic calibration in use; since "
+                                                                            "t = 12.3 s: |B| is 71.0 µT")
 
     reference = _orientation("NED", (1, 0, 0, 0), algorithm="vqf",
                              mag_status=MagStatus(disturbed=True, reason="VQF detected a disturbance"))

@@ -89,7 +89,8 @@ def magnetic_status(snap: StudioSnapshot) -> MagneticStatus:
     # an uncalibrated magnetometer is the likeliest cause of a disturbance: say so first
     unfitted = "no magnetic calibration in use; " if cal.magnetic is None or not cal.magnetic.is_calibrated else ""
     if ms is not None and ms.disturbed:
-        return MagneticStatus("disturbed", unfitted + (ms.reason or "the heading runs on the gyro alone"))
+        since = f"since t = {ms.since_s:.1f} s: " if ms.since_s is not None else ""
+        return MagneticStatus("disturbed", unfitted + since + (ms.reason or "the heading runs on the gyro alone"))
     if cal.running:
         return MagneticStatus("uncalibrated",
                               f"calibration in progress ({cal.progress.coverage_pct:.0f} % of directions covered)")
