@@ -1,4 +1,4 @@
-"""The README's two set-up commands exist, and CI runs exactly the second one."""
+"""The README stays a front door: the two set-up commands (CI runs the second), a line per command, live links."""
 
 import re
 from pathlib import Path
