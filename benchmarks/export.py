@@ -24,7 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
-from studio.commands.fuse import samples_to_arrays  # noqa: E402
+from studio.fusion.table import samples_to_arrays  # noqa: E402
 from studio.device import decode_file  # noqa: E402
 from studio.export import load_session, usable_algorithms  # noqa: E402
 from studio.fusion import make_estimator  # noqa: E402

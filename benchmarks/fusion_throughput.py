@@ -106,7 +106,7 @@ def main(argv=None) -> int:
                                                                check=True, cwd=root, env=env), args.repeat)
             print(f"  the same as a subprocess (start-up and imports in): {n / sub:10,.0f} samples/s"
                   f"  (CPU time: {n / sub_cpu:,.0f}/s)")
-        from studio.commands.fuse import fusion_arrays, result_table
+        from studio.fusion.table import fusion_arrays, result_table
         from studio.export.number_csv import write_table
         from studio.sources import load_sample_arrays, load_samples
 

@@ -2,7 +2,8 @@
 
 A command module has NAME, HELP, `add_arguments(parser)` and `run(args) -> exit code`, and may name the
 options that are output files in OUTPUTS (argparse dests): those are checked before the command runs, so
-an unwritable path is a one-line error (exit 2) before any input is read.
+an unwritable path is a one-line error (exit 2) before any input is read. A `StudioError` raised by a
+command or the library below it is turned into its one-line message and exit code here, and only here.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from types import ModuleType
 
 import studio
 import studio.commands
+from studio.errors import StudioError, one_line
 
 
 def _command_modules() -> list[ModuleType]:
@@ -56,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
             if problem:
                 return fail(problem)
         return int(args._run(args) or 0)
+    except StudioError as exc:
+        return fail(exc.message, code=exc.exit_code)
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
@@ -77,9 +81,8 @@ def _unexpected(command: str, exc: Exception) -> int:
 
 
 def fail(message: str, code: int = 2) -> int:
-    """Prints a one-line error for people and returns the exit code (the commands' usual error path)."""
-    line = " ".join(part.strip() for part in str(message).splitlines())  # a quoted exception may hold line breaks
-    print(f"studio: error: {line}", file=sys.stderr)
+    """Prints a one-line error for people and returns the exit code."""
+    print(f"studio: error: {one_line(message)}", file=sys.stderr)
     return code
 
 

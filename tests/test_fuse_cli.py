@@ -189,7 +189,7 @@ def same_csv(got: str, want: str) -> bool:
 
 
 def oracle_fuse_text(path, alg, frame):
-    from studio.commands.fuse import result_table
+    from studio.fusion.table import result_table
     from studio.sources import load_samples
 
     est = make_estimator(alg, frame)
@@ -280,7 +280,7 @@ def test_fuse_output_is_number_for_number_the_per_row_pipeline(tmp_path, capsys,
 
 
 def test_fusion_arrays_equal_the_per_sample_conversion(tmp_path):
-    from studio.commands.fuse import fusion_arrays, samples_to_arrays
+    from studio.fusion.table import fusion_arrays, samples_to_arrays
     from studio.sources import load_sample_arrays, load_samples
 
     path = awkward_csv(tmp_path / "in.csv", n=600, seed=5)

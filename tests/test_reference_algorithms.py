@@ -342,7 +342,7 @@ def test_studio_fuse_writes_the_csv(sample_csv, tmp_path, alg):
         q = [float(c) for c in r[1:5]]
         assert math.isclose(sum(c * c for c in q), 1.0, rel_tol=1e-6)
     # the same numbers as the estimator's batch on the same rows (the CSV round trip is exact)
-    from studio.commands.fuse import fusion_arrays
+    from studio.fusion.table import fusion_arrays
     from studio.sources import load_sample_arrays
 
     _, t, acc, gyr, mag, _, _ = fusion_arrays(load_sample_arrays(path))

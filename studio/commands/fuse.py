@@ -3,17 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
-
-import numpy as np
 
 NAME = "fuse"
 HELP = "offline fusion: run one algorithm over a CSV or recording and write orientation CSV"
 OUTPUTS = ("output",)
-
-ORIENTATION_COLUMNS = ("t_s", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "compass_deg")
-OFFSET_COLUMNS = ("gyro_offset_x_dps", "gyro_offset_y_dps", "gyro_offset_z_dps")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,125 +28,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "heading on the gyro, 0 while the magnetometer corrects it")
 
 
-def samples_to_arrays(samples, nominal_dt_s: float = 0.01):
-    """`fusion_arrays` of a list of samples."""
-    from studio.sources import SampleArrays
-
-    return fusion_arrays(SampleArrays.from_samples(samples), nominal_dt_s)
-
-
-def fusion_arrays(arrays, nominal_dt_s: float = 0.01):
-    """(t_as_given, t_for_fusion, accel, gyro, mag, pressure, temperature) arrays from `SampleArrays`.
-
-    Missing readings are NaN rows; a present but non-finite vector becomes an all-inf row so the
-    estimator drops and counts it rather than taking it for "no reading". A sample without time gets
-    the previous time plus `nominal_dt_s`, as the live clock does.
-    """
-    present = arrays.present
-    t_in = arrays.t_s.copy()
-    t_in[~present["t_s"]] = np.nan
-    t = _fusion_times(t_in, present["t_s"], nominal_dt_s)
-    vecs = []
-    for name in ("accel_g", "gyro_dps", "mag_ut"):
-        v = getattr(arrays, name).copy()
-        ok = present[name]
-        v[~ok] = np.nan
-        v[ok & ~np.isfinite(v).all(axis=1)] = np.inf
-        vecs.append(v)
-    pres = arrays.pressure_pa.copy()
-    ok = present["pressure_pa"]
-    pres[~ok] = np.nan
-    pres[ok & ~np.isfinite(pres)] = np.inf
-    temp = arrays.temperature_c.copy()
-    temp[~present["temperature_c"]] = np.nan
-    return (t_in, t, *vecs, pres, temp)
-
-
-def _fusion_times(t_in: np.ndarray, has_t: np.ndarray, nominal_dt_s: float) -> np.ndarray:
-    """Given times, and for rows without one the last finite time plus `nominal_dt_s` (0 at the start)."""
-    t = t_in.copy()
-    missing = np.flatnonzero(~has_t)
-    if not len(missing):
-        return t
-    # the previous time is the last finite row before, given or itself made up: step by step, since
-    # repeated additions round differently from a multiplication
-    idx = np.arange(len(t))
-    last_given = np.maximum.accumulate(np.where(has_t & np.isfinite(t_in), idx, -1)).tolist()
-    given = t_in.tolist()
-    made_i, made_t = -1, 0.0
-    for i in missing.tolist():
-        j = last_given[i]
-        if made_i > j:
-            cur = made_t + nominal_dt_s
-        elif j >= 0:
-            cur = given[j] + nominal_dt_s
-        else:
-            cur = 0.0
-        t[i] = cur
-        if math.isfinite(cur):
-            made_i, made_t = i, cur
-    return t
-
-
-def result_table(t_in, res, est, mag_status: bool = False) -> tuple[tuple[str, ...], np.ndarray]:
-    """Header and (N, k) float table of the fuse output (NaN = empty cell); `mag_status` adds the
-    estimator's status columns (`mag_disturbed`: 1 while the heading coasts on the gyro), after the rest."""
-    header = list(ORIENTATION_COLUMNS)
-    cols = [t_in[:, None], res.quat_wxyz, res.angles_deg]
-    if res.gyro_offset_dps is not None:
-        header += OFFSET_COLUMNS
-        cols.append(res.gyro_offset_dps)
-    names = tuple(getattr(est, "extra_columns", ()))
-    if mag_status:
-        names += tuple(c for c in getattr(est, "status_columns", ()) if c in res.columns)
-    for name in names:
-        header.append(name)
-        cols.append(res.columns[name][:, None])
-    return tuple(header), np.hstack(cols)
-
-
-def run(args) -> int:
-    from studio.cli import fail
+def run(args: argparse.Namespace) -> int:
     from studio.commands._output import STDOUT, OutputFile
+    from studio.errors import StudioError
     from studio.export.number_csv import write_table
-    from studio.export.session import SENSORS_NEEDED
-    from studio.fusion import canonical_algorithm, canonical_frame, make_estimator
-    from studio.sources import READING_WORDS, SourceError, load_sample_arrays, readings_problem, word_list
+    from studio.fusion.offline import FuseOptions, fuse_input
 
-    try:
-        algorithm = canonical_algorithm(args.algorithm)
-        frame = canonical_frame(args.frame)
-    except ValueError as e:
-        return fail(str(e))
-    try:
-        arrays = load_sample_arrays(args.input)
-    except (SourceError, OSError, ValueError) as e:
-        return fail(f"cannot read {args.input}: {e}")
-    except Exception as e:  # a decoder failure must still give one line, not a traceback
-        return fail(f"cannot read {args.input}: {type(e).__name__}: {e}")
-    if not len(arrays):
-        return fail(f"{args.input}: no samples")
-    # every row would come out empty: an input without what the algorithm reads is unusable, not a result
-    needed = SENSORS_NEEDED[algorithm]
-    problem = readings_problem(args.input, arrays, needed)
-    if problem:
-        return fail(f"{problem}; {algorithm} reads the {word_list([READING_WORDS[n] for n in needed], 'and')}")
-    if arrays.present["t_s"].any():  # times that are all text drop every row; no time at all is the nominal clock
-        problem = readings_problem(args.input, arrays, ("t_s",))
-        if problem:
-            return fail(problem)
-    est = make_estimator(algorithm, frame)
-    t_in, t, acc, gyr, mag, pres, temp = fusion_arrays(arrays)
-    res = est.update_batch(t, acc, gyr, mag, pres, temp)
-    header, table = result_table(t_in, res, est, mag_status=args.mag_status)
+    fused = fuse_input(FuseOptions(args.input, args.algorithm, args.frame, args.mag_status))
     if args.output and args.output != STDOUT:
         try:
             with OutputFile(args.output, binary=True) as f:
-                write_table(f, header, table)
+                write_table(f, fused.header, fused.table)
         except OSError as e:
-            return fail(f"cannot write {args.output}: {e}")
+            raise StudioError(f"cannot write {args.output}: {e}") from e
     else:
-        write_table(sys.stdout, header, table)
-    if est.skipped:
-        print(f"studio fuse: {est.skipped} non-finite readings dropped {est.dropped}", file=sys.stderr)
+        write_table(sys.stdout, fused.header, fused.table)
+    if fused.skipped:
+        print(f"studio fuse: {fused.skipped} non-finite readings dropped {fused.dropped}", file=sys.stderr)
     return 0

@@ -45,7 +45,7 @@ NOTE_PREFIX = "note: "
 def fuse_columns(session: Session, algorithm: str, frame: str, prefix: str,
                  mag_status: bool = False) -> tuple[list[str], np.ndarray]:
     """(names, (N, k) table) of one algorithm's `studio fuse` columns without t_s, names prefixed."""
-    from studio.commands.fuse import result_table
+    from studio.fusion.table import result_table
 
     res, est = fuse(session, algorithm, frame)
     header, table = result_table(session.t_s, res, est, mag_status)
