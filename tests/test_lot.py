@@ -155,7 +155,7 @@ def test_the_process_pool_gives_the_in_process_rows_in_input_order(paths, rows):
 
 
 def test_a_unit_that_raises_costs_only_its_row(paths, monkeypatch):
-    import studio.commands.noise as noise
+    import studio.analysis.evaluation as noise
 
     real = noise.evaluate_input
 

@@ -1,8 +1,9 @@
 """Lot evaluation: many recordings of still boards → one JSON row per unit, and the spread across the units.
 
 `evaluate_unit(path, options)` is the worker: a top-level function of plain values (a path and the
-`studio noise` options as a dict) that returns a JSON-able row and never raises, so it can run in
-process, in a `ProcessPoolExecutor` or on a Dask cluster and its result travels as a small dict.
+`studio noise` options, `EvaluationOptions` or a dict of its fields) that returns a JSON-able row and never
+raises, so it can run in process, in a `ProcessPoolExecutor` or on a Dask cluster and its result travels
+as a small dict.
 `evaluate_lot(paths, options, run)` runs it over a lot (results in input order) and `lot_spread(rows)`
 gives, per figure and axis, the mean, std, worst and count across the units that measured it, and the
 pass rate of every datasheet check.
@@ -16,16 +17,16 @@ still span evaluated, [start, end] s of board time from the first sample; `figur
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from studio.analysis.evaluation import EvaluationOptions, evaluation_options
 from studio.analysis.noise import sensor_fields
 
 RECORDING_SUFFIXES = (".sfr", ".csv")
@@ -62,23 +63,6 @@ class Lot:
                 "notes": list(self.notes)}
 
 
-def _evaluation_parser() -> argparse.ArgumentParser:
-    from studio.commands.noise import add_evaluation_arguments
-
-    parser = argparse.ArgumentParser(add_help=False)
-    add_evaluation_arguments(parser)
-    return parser
-
-
-def evaluation_options(args: argparse.Namespace | Mapping[str, Any] = ()) -> dict[str, Any]:
-    """The `studio noise` evaluation options (--part, --datasheet, --tolerance-pct, ...) as a plain dict:
-    each at its default unless `args` gives it. Read from the shared parser, so an option added to
-    `add_evaluation_arguments` travels to the workers without a change here."""
-    given = vars(args) if isinstance(args, argparse.Namespace) else dict(args)
-    defaults = vars(_evaluation_parser().parse_args([]))
-    return {key: given.get(key, default) for key, default in defaults.items()}
-
-
 def _evaluation_of(result: Any) -> tuple[Any, list[str], list[float] | None] | str:
     """`evaluate_input`'s result as (evaluation, notes, span evaluated [start, end] s or None), or its error
     string: the one place that knows its return shape."""
@@ -96,15 +80,14 @@ def error_row(path: str, error: str) -> dict[str, Any]:
             "checks": [], "notes": []}
 
 
-def evaluate_unit(path: str, options: Mapping[str, Any]) -> dict[str, Any]:
+def evaluate_unit(path: str, options: EvaluationOptions | Mapping[str, Any]) -> dict[str, Any]:
     """One unit's JSON-able row (see the module docstring); an unreadable recording gives a row with its
     `error`, never an exception, so one bad unit cannot stop the lot."""
-    from studio.commands.noise import clean_json, evaluate_input
+    from studio.analysis.evaluation import clean_json, evaluate_input
 
     path = str(path)
     try:
-        args = argparse.Namespace(**{**evaluation_options(options), "input": path})
-        result = _evaluation_of(evaluate_input(args))
+        result = _evaluation_of(evaluate_input(replace(evaluation_options(options), input=path)))
         if isinstance(result, str):
             return error_row(path, result)
         ev, notes, span_s = result
@@ -152,7 +135,7 @@ def find_recordings(inputs: Sequence[str]) -> tuple[list[str], list[str]] | str:
     return paths, notes
 
 
-def evaluate_in_pool(paths: Sequence[str], options: dict[str, Any], jobs: int) -> list[dict[str, Any]]:
+def evaluate_in_pool(paths: Sequence[str], options: EvaluationOptions | Mapping[str, Any], jobs: int) -> list[dict[str, Any]]:
     """The rows from a pool of `jobs` worker processes (at most one per path), in the order of `paths`."""
     with ProcessPoolExecutor(max_workers=min(jobs, len(paths))) as pool:
         futures = [pool.submit(evaluate_unit, p, options) for p in paths]
@@ -166,7 +149,7 @@ def _row_of(future: Future, path: str) -> dict[str, Any]:
         return error_row(path, f"{path}: the worker evaluating it failed ({type(exc).__name__}: {exc})")
 
 
-def _on_dask(paths: Sequence[str], options: dict[str, Any], run: LotRun) -> list[dict[str, Any]] | str:
+def _on_dask(paths: Sequence[str], options: EvaluationOptions, run: LotRun) -> list[dict[str, Any]] | str:
     try:
         from distributed import Client
     except ImportError:
@@ -182,8 +165,8 @@ def _on_dask(paths: Sequence[str], options: dict[str, Any], run: LotRun) -> list
         return [_row_of(f, p) for f, p in zip(futures, paths)]
 
 
-def evaluate_lot(paths: Sequence[str], options: Mapping[str, Any], run: LotRun = LotRun()
-                 ) -> list[dict[str, Any]] | str:
+def evaluate_lot(paths: Sequence[str], options: EvaluationOptions | Mapping[str, Any],
+                 run: LotRun = LotRun()) -> list[dict[str, Any]] | str:
     """Every unit's row, in the order of `paths` whatever the order they finish in; or a one-line error
     when the lot could not be run at all (no Dask, an unreachable scheduler, a bad --jobs)."""
     options = evaluation_options(options)

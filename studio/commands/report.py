@@ -17,7 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from studio.commands.noise import add_evaluation_arguments, evaluate_input
+from studio.commands.noise import add_evaluation_arguments, evaluation_options
 
 NAME = "report"
 HELP = "write a self-contained HTML evaluation report (noise, timing, datasheet checks, plots) of a session"
@@ -45,94 +45,51 @@ def _is_lot(args: argparse.Namespace) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    if _is_lot(args):
-        return run_lot(args)
-    args = argparse.Namespace(**{**vars(args), "input": args.input[0]})
-    return run_single(args)
+    return run_lot(args) if _is_lot(args) else run_single(args)
+
+
+def _write(path: str, page: str) -> None:
+    from studio.commands._output import write_text
+    from studio.errors import StudioError
+
+    error = write_text(path, page)
+    if error:
+        raise StudioError(error)
 
 
 def run_lot(args: argparse.Namespace) -> int:
     import json
 
-    from studio.analysis.lot import LotRun, evaluate_lot, evaluation_options, find_recordings, make_lot
-    from studio.analysis.lot_report import render_lot_html
-    from studio.cli import fail
-    from studio.commands._output import STDOUT, write_text
+    from studio.analysis.evaluation import clean_json
+    from studio.analysis.lot import LotRun
+    from studio.analysis.lot_run import lot_recordings, lot_report
+    from studio.commands._output import STDOUT
+    from studio.errors import StudioError
 
     if args.json and args.output == STDOUT:
-        return fail("--json prints to stdout: write the page to a file (-o lot.html)")
-    found = find_recordings(args.input)
-    if isinstance(found, str):
-        return fail(found)
-    paths, notes = found
+        raise StudioError("--json prints to stdout: write the page to a file (-o lot.html)")
+    paths, notes = lot_recordings(args.input)
     for note in notes:
         print(note, file=sys.stderr)
-    rows = evaluate_lot(paths, evaluation_options(args), LotRun(jobs=args.jobs, dask_scheduler=args.dask))
-    if isinstance(rows, str):
-        return fail(rows)
-    errors = [r["error"] for r in rows if r["error"] is not None]
-    if len(errors) == len(rows):
-        # one reason for every unit is an option's fault (checked before any file is read): say it once
-        if len(set(errors)) == 1:
-            return fail(errors[0])
-        return fail(f"none of the {len(rows)} units could be evaluated; the first: {errors[0]}")
-    lot = make_lot(rows, notes)
-    page = render_lot_html(lot, args.title or f"Lot evaluation: {len(rows)} units")
-    error = write_text(args.output, page)
-    if error:
-        return fail(error)
+    report = lot_report(paths, notes, evaluation_options(args), LotRun(jobs=args.jobs, dask_scheduler=args.dask),
+                        args.title)
+    _write(args.output, report.page)
     if args.json:
-        from studio.commands.noise import clean_json
-
-        print(json.dumps(clean_json(lot.to_json())))
+        print(json.dumps(clean_json(report.lot.to_json())))
     if args.output != STDOUT:
-        print(f"wrote {args.output} ({len(rows) - len(errors)} of {len(rows)} units evaluated)",
+        units = len(report.lot.rows)
+        print(f"wrote {args.output} ({report.evaluated} of {units} units evaluated)",
               file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
-def report_page(input_path: str, result, title: str, plots: bool = True) -> str:
-    """The page of one evaluated session (`EvaluatedInput`): where it came from, the calibration it was
-    recorded with, and its figures. `studio noise --plot OUT.html` writes the same page.
-
-    Raises `PlotsUnavailable` when plots are asked for and matplotlib is missing.
-    """
-    import time
-
-    from studio.analysis.calibration_review import review_calibration
-    from studio.analysis.provenance import read_provenance
-    from studio.analysis.report import render_html
-
-    provenance = read_provenance(input_path)
-    # the calibration is checked on the raw readings evaluated, those of the still span
-    calibration = review_calibration(provenance.calibration if provenance.source == "recording" else None,
-                                     result.arrays.mag_ut, result.arrays.accel_g)
-    still = result.still
-    record_s = None
-    if still is not None and still.record_start_s is not None and still.record_end_s is not None:
-        record_s = (still.record_start_s, still.record_end_s)
-    return render_html(result.ev, result.arrays, title, plots=plots, notes=tuple(result.notes),
-                       provenance=provenance, calibration=calibration, span_s=result.span_s, record_s=record_s,
-                       generated_utc=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
-
-
 def run_single(args: argparse.Namespace) -> int:
     """One session's page: its evaluation, where it came from, and the calibration it was recorded with."""
-    from studio.analysis.plots import PlotsUnavailable
-    from studio.cli import fail
-    from studio.commands._output import STDOUT, write_text
+    from studio.analysis.report_page import session_report
+    from studio.commands._output import STDOUT
 
-    result = evaluate_input(args)
-    if isinstance(result, str):
-        return fail(result)
-    title = args.title or f"Board evaluation: {Path(args.input).name}"
-    try:
-        page = report_page(args.input, result, title, plots=not args.no_plots)
-    except PlotsUnavailable as exc:
-        return fail(f"{exc}; or use --no-plots")
-    error = write_text(args.output, page)
-    if error:
-        return fail(error)
+    page = session_report(evaluation_options(args, args.input[0]), args.title, plots=not args.no_plots)
+    _write(args.output, page)
     if args.output != STDOUT:
         print(f"wrote {args.output}")
     return 0
