@@ -1,4 +1,4 @@
-"""Imports go one way only: web → studio → firmware_protocol (an AST scan of every module)."""
+"""Imports go one way only: web → studio → firmware_protocol, library code never reaches up into the CLI, and\nno modules import each other round in a cycle (AST scans of every module, function-level imports included)."""
 
 import ast
 from pathlib import Path
@@ -9,8 +9,7 @@ ROOT = Path(__file__).resolve().parent.parent
 LAYERS = {"firmware_protocol": 0, "studio": 1, "web": 2}
 STDLIB_ONLY = "firmware_protocol"
 COMPOSITION_ROOTS = {"studio/commands/run.py", "studio/commands/replay.py"}
-"""The CLI commands that start the web view wire the layers together: they alone may import `web`,
-and only inside a function, so importing the studio never imports the page."""
+"""The CLI commands that start the web view wire the layers together: they alone may import `web`,\nand only inside a function, so importing the studio never imports the page."""
 
 
 def _imports(path: Path, top_level_only: bool = False) -> list[tuple[int, str]]:
@@ -57,6 +56,187 @@ def test_the_scan_catches_an_upward_import(tmp_path):
     assert any("run.py:1 imports web.app" in v for v in found)  # a composition root imports web lazily only
     assert any("studio/bad.py:1 imports web.app" in v for v in found)
     assert any("stdlib-only" in v for v in found)
+
+
+CLI_MODULES = ("studio.commands", "studio.cli")
+"""The command line: it drives the library and is never imported by it."""
+CLI_FILES = {"studio/cli.py", "studio/__main__.py"}
+"""Files that are the command line besides studio/commands/ (they may import it)."""
+
+
+def _is_cli(rel: str) -> bool:
+    return rel in CLI_FILES or rel.startswith("studio/commands/")
+
+
+def cli_imports(root: Path) -> list[str]:
+    """Every import of `studio.commands` or `studio.cli` from library code (studio/ outside the command line,\n    web/, firmware_protocol/), at any depth of the module."""
+    bad = []
+    for package in LAYERS:
+        for path in sorted((root / package).rglob("*.py")):
+            rel = path.relative_to(root).as_posix()
+            if _is_cli(rel):
+                continue
+            for lineno, name in _resolved_imports(root, path):
+                if any(name == m or name.startswith(m + ".") for m in CLI_MODULES):
+                    bad.append(f"{rel}:{lineno} imports {name} (library code must not import the command line)")
+    return bad
+
+
+def _module_name(root: Path, path: Path) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _all_modules(root: Path) -> dict[str, Path]:
+    return {_module_name(root, p): p for package in LAYERS for p in sorted((root / package).rglob("*.py"))}
+
+
+def _resolved_imports(root: Path, path: Path, modules: dict[str, Path] | None = None) -> list[tuple[int, str]]:
+    """(line, module) of every import in `path`, relative ones resolved; `from package import submodule`\n    names the submodule (when `modules` knows it), `from module import name` the module."""
+    modules = _all_modules(root) if modules is None else modules
+    here = _module_name(root, path).split(".")
+    package = here if path.name == "__init__.py" else here[:-1]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - (node.level - 1)]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            for alias in node.names:
+                sub = f"{module}.{alias.name}"
+                found.append((node.lineno, sub if sub in modules else module))
+    return found
+
+
+def import_graph(root: Path) -> dict[str, set[str]]:
+    """Module → the modules of the scanned packages it imports (anywhere in it). An import of a package's\n    submodule does not count as one of the package itself (Python runs the package first, but the package\n    importing its submodules is not a cycle)."""
+    modules = _all_modules(root)
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        targets = set()
+        for _, imported in _resolved_imports(root, path, modules):
+            parts = imported.split(".")
+            while parts and ".".join(parts) not in modules:  # `import a.b.c` of an attribute path
+                parts.pop()
+            if parts and ".".join(parts) != name:
+                targets.add(".".join(parts))
+        graph[name] = targets
+    return graph
+
+
+def import_cycles(root: Path) -> list[list[str]]:
+    """The strongly connected components of more than one module in the import graph (Tarjan's algorithm,\n    iterative), each as a cycle through its modules, sorted."""
+    graph = import_graph(root)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components = []
+    for start in sorted(graph):
+        if start in index:
+            continue
+        work = [(start, iter(sorted(graph[start])))]
+        index[start] = low[start] = len(index)
+        stack.append(start)
+        on_stack.add(start)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph[child]))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
+                        break
+                if len(component) > 1:
+                    components.append(_cycle_through(sorted(component), graph))
+    return sorted(components)
+
+
+def _cycle_through(component: list[str], graph: dict[str, set[str]]) -> list[str]:
+    """One import cycle through the component's first module: a → b → ... → a (breadth first, so shortest)."""
+    members = set(component)
+    first = component[0]
+    came_from: dict[str, str] = {}
+    frontier = [first]
+    while frontier:
+        following = []
+        for node in frontier:
+            for child in sorted(graph[node] & members):
+                if child == first:
+                    path = [node]
+                    while path[-1] != first:
+                        path.append(came_from[path[-1]])
+                    return [first, *reversed(path[:-1]), first] if len(path) > 1 else [first, node, first]
+                if child not in came_from:
+                    came_from[child] = node
+                    following.append(child)
+        frontier = following
+    return component
+
+
+def test_library_code_never_imports_the_command_line():
+    assert cli_imports(ROOT) == []
+
+
+def test_the_scan_catches_a_library_import_of_the_command_line(tmp_path):
+    for package in LAYERS:
+        (tmp_path / package).mkdir()
+    (tmp_path / "studio" / "commands").mkdir()
+    (tmp_path / "studio" / "commands" / "__init__.py").write_text("")
+    (tmp_path / "studio" / "commands" / "fuse.py").write_text("from studio.cli import fail\n")  # allowed
+    (tmp_path / "studio" / "cli.py").write_text("import studio.commands\n")  # allowed
+    (tmp_path / "studio" / "analysis").mkdir()
+    (tmp_path / "studio" / "analysis" / "lot.py").write_text(
+        "def f():\n    from studio.commands.noise import evaluate_input\n")
+    (tmp_path / "studio" / "export.py").write_text("from .cli import fail\n")
+    (tmp_path / "web" / "app.py").write_text("import studio.commands.run as run\n")
+    found = cli_imports(tmp_path)
+    assert len(found) == 3, found
+    assert any("studio/analysis/lot.py:2 imports studio.commands.noise" in v for v in found)  # function level
+    assert any("studio/export.py:1 imports studio.cli" in v for v in found)  # relative
+    assert any("web/app.py:1 imports studio.commands.run" in v for v in found)
+
+
+def test_no_modules_import_each_other_in_a_cycle():
+    cycles = import_cycles(ROOT)
+    assert cycles == [], "import cycles: " + "; ".join(" → ".join(c) for c in cycles)
+
+
+def test_the_scan_catches_an_import_cycle(tmp_path):
+    for package in LAYERS:
+        (tmp_path / package).mkdir()
+    analysis = tmp_path / "studio" / "analysis"
+    analysis.mkdir()
+    (analysis / "__init__.py").write_text("from studio.analysis import lot\n")  # a package importing its module
+    (analysis / "lot.py").write_text("def f():\n    from . import report\n")  # relative, function level
+    (analysis / "report.py").write_text("import studio.analysis.lot_report\n")
+    (analysis / "lot_report.py").write_text("from studio.analysis.lot import Lot\n")
+    (tmp_path / "studio" / "a.py").write_text("from studio import b\n")
+    (tmp_path / "studio" / "b.py").write_text("import studio.a\n")
+    (tmp_path / "studio" / "c.py").write_text("from studio.a import x\nfrom studio.analysis import lot\n")
+    assert import_cycles(tmp_path) == [
+        ["studio.a", "studio.b", "studio.a"],
+        ["studio.analysis.lot", "studio.analysis.report", "studio.analysis.lot_report", "studio.analysis.lot"],
+    ]
 
 
 @pytest.mark.parametrize("package", sorted(LAYERS))
