@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from studio.calibration.magnetic import MagCalibration
 from studio.cli import main
-from studio.commands.magcal import calibrate_samples
+from studio.calibration.offline import calibrate_samples
 from studio.sources import load_samples
 from tests.test_export_csv import make_recording
 

@@ -20,7 +20,7 @@ from studio.calibration import store
 from studio.calibration.check import CalibrationCheck, CheckParams, check_calibration
 from studio.calibration.magnetic import MagCalibration
 from studio.cli import main
-from studio.commands.magcal import calibrate_samples
+from studio.calibration.offline import calibrate_samples
 from studio.samples import Sample
 from studio.simulator.sensors import SensorModelParams
 from tests.magdata import fibonacci_sphere, sim_readings, write_csv

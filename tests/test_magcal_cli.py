@@ -117,7 +117,7 @@ def test_readable_summary(good_csv, capsys):
     ("The board was turned about one axis only.", "The board was turned about one axis only."),
 ])
 def test_offline_wording_of_live_reasons(live, offline):
-    from studio.commands.magcal import offline_reason
+    from studio.calibration.offline import offline_reason
 
     assert offline_reason(live) == offline
 

@@ -18,7 +18,7 @@ import pytest
 from studio.calibration import formats
 from studio.calibration.magnetic import MagCalibration
 from studio.cli import main
-from studio.commands.magcal import calibrate_samples
+from studio.calibration.offline import calibrate_samples
 from studio.samples import Sample
 from tests.magdata import sim_readings, write_csv
 

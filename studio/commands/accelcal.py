@@ -57,16 +57,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from studio.cli import fail
-    from studio.sources import load_samples_or_reason, readings_problem
+    from studio.sample_input import load_samples_needing
 
-    samples, reason = load_samples_or_reason(args.input)
-    if samples is None:
-        return fail(reason)
-    problem = readings_problem(args.input, samples, ("accel_g",))
-    if problem:
-        return fail(problem)
-
+    samples = load_samples_needing(args.input, ("accel_g",))
     pose_params = PoseParams(
         accel_std_max_g=args.still_mg / 1000.0, min_pose_s=args.min_pose_s, rate_hz=args.rate_hz
     )

@@ -36,12 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from studio.cli import fail
+    from studio.errors import StudioError
 
     if args.board is not None:
         board, err = history.board_history(args.board)
         if err is not None:
-            return fail(err)
+            raise StudioError(err)
         boards = [board]
     else:
         boards, errors = history.all_boards()

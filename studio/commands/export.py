@@ -49,39 +49,39 @@ def _algorithms(requested: list[str], usable: tuple[str, ...]) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from studio.cli import fail
+    from studio.errors import StudioError
     from studio.export import ExportError, best_algorithm, load_calibration_file, load_session, usable_algorithms
     from studio.export.progress import terminal_progress
     from studio.fusion import canonical_frame
 
     out_path = args.output
     if out_path == "-" and args.to == "rrd":
-        return fail("--to rrd needs a file name (-o OUT.rrd)")
+        raise StudioError("--to rrd needs a file name (-o OUT.rrd)")
     if out_path != "-" and Path(out_path).resolve() == Path(args.input).resolve():
-        return fail(f"refusing to overwrite the input {args.input}")
+        raise StudioError(f"refusing to overwrite the input {args.input}")
     try:
         frame_req = canonical_frame(args.frame) if args.frame else None
         _algorithms(args.algorithm, ())  # validate names before the (long) decode
     except ValueError as e:
-        return fail(str(e))
+        raise StudioError(str(e))
     try:
         calibration = load_calibration_file(args.calibration) if args.calibration else None
     except ExportError as e:
-        return fail(str(e))
+        raise StudioError(str(e))
     dialect = None if args.dialect in (None, "auto") else args.dialect
     with terminal_progress(False if args.no_progress else None) as progress:
         try:
             session = load_session(args.input, calibration, dialect, progress)
         except ExportError as e:
-            return fail(str(e))
+            raise StudioError(str(e))
         except Exception as e:  # a decoder failure must still give one line, not a traceback
-            return fail(f"cannot read {args.input}: {type(e).__name__}: {e}")
+            raise StudioError(f"cannot read {args.input}: {type(e).__name__}: {e}")
         notes = []
         if session.header_error:
             notes.append(session.header_error)
         damage = session.damage_summary()
         if len(session) == 0:
-            return fail(f"{args.input}: no samples" + (f" ({damage})" if damage else ""))
+            raise StudioError(f"{args.input}: no samples" + (f" ({damage})" if damage else ""))
         frame = frame_req or session.frame or "NED"
         usable = usable_algorithms(session)
         algorithms = _algorithms(args.algorithm, usable)
@@ -94,11 +94,11 @@ def run(args: argparse.Namespace) -> int:
             from studio.export.nxp_csv import TOOLBOX_ALGORITHMS
 
             if len(algorithms) > 1:
-                return fail("--to nxp-csv takes one --algorithm (the Toolbox logs one orientation)")
+                raise StudioError("--to nxp-csv takes one --algorithm (the Toolbox logs one orientation)")
             algorithms = algorithms or [best_algorithm(session)]
             if algorithms[0] not in TOOLBOX_ALGORITHMS:
-                return fail(f"the NXP Toolbox has no algorithm for {algorithms[0]!r}; choose one of "
-                            f"{', '.join(TOOLBOX_ALGORITHMS)}")
+                raise StudioError(f"the NXP Toolbox has no algorithm for {algorithms[0]!r}; choose one of "
+                                  f"{', '.join(TOOLBOX_ALGORITHMS)}")
         if not session.calibration.applied:
             notes.append("no calibration in the recording header (or --calibration): calibrated columns "
                          "are the raw values")
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         except BrokenPipeError:
             raise  # the reader of stdout left (`| head`): main() ends quietly
         except OSError as e:
-            return fail(f"cannot write {out_path}: {e}")
+            raise StudioError(f"cannot write {out_path}: {e}")
     for note in notes:
         print(f"studio export: {note}", file=sys.stderr)
     if damage:

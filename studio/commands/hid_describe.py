@@ -61,15 +61,15 @@ def format_view(view, source: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from firmware_protocol.hid_sensor import parse_descriptor
-    from studio.cli import fail
+    from studio.errors import StudioError
     from studio.transports.base import TransportError
 
     try:
         descriptor = _load(args.source)
     except TransportError as exc:
-        return fail(str(exc))
+        raise StudioError(str(exc))
     except (OSError, ValueError) as exc:
-        return fail(f"cannot read {args.source}: {exc}" if isinstance(exc, OSError) else str(exc))
+        raise StudioError(f"cannot read {args.source}: {exc}" if isinstance(exc, OSError) else str(exc))
     view = parse_descriptor(descriptor)
     if args.json:
         print(json.dumps(view.to_json(), indent=2))

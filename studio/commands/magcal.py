@@ -11,8 +11,7 @@ choice and NXP's acceptance rules are the same), then the result is printed as D
 
 When no fit was accepted, `accepted` is false, `reasons` says why, and the numbers are those of the last
 finite trial fit, or NXP's power-on defaults (V = 0, invW = I, B = 50 µT, fit 100 %) when nothing could be
-fitted. The calibrator words its reasons for a live session ("the calibration in use"); offline there is
-none in use, so `offline_reason` rewords them here, in the output layer.
+fitted (reasons worded for a file: `studio.calibration.offline`, which does the work).
 
 - `--motioncal-packet` is written only for an accepted calibration.
 - `--export FORMAT` writes the accepted calibration for the library that applies it
@@ -35,25 +34,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import sys
 
 import numpy as np
 
 from studio.calibration import formats
-from studio.calibration.check import CalibrationCheck, check_calibration
+from studio.calibration.check import CalibrationCheck
 from studio.calibration.export import motioncal_packet
-from studio.calibration.magcal import MagCalibrator, MagCalParams
-from studio.calibration.magnetic import CONVENTION, MODELS, MagCalibration
-from studio.calibration.quality import quality_of
+from studio.calibration.magcal import MagCalibrator
+from studio.calibration.magnetic import CONVENTION
+from studio.errors import StudioError
 
 NAME = "magcal"
 HELP = "offline magnetic calibration (hard and soft iron, NXP 4/7/10-element models); check, export, save"
 OUTPUTS = ("motioncal_packet", "output")
-
-FIT_CALLS = 400
-"""About how many refits an offline run does, whatever the file length (live runs refit every N samples)."""
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="INPUT", help="studio CSV or recording (magnetometer in µT)")
@@ -71,62 +65,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--check", metavar="CAL.json", default=None,
                         help="no fit: check the calibration in CAL.json (a --json result or a board's stored file) "
                              "on INPUT's readings")
-
-
-def calibrate_samples(samples, model: str = "auto", params: MagCalParams | None = None) -> MagCalibrator:
-    """Runs the live calibrator over a list of `Sample`s; returns it after a final forced refit."""
-    base = params or MagCalParams()
-    if model != "auto":
-        base = MagCalParams(**{**{f: getattr(base, f) for f in base.__dataclass_fields__}, "models": (int(model),)})
-    cal = MagCalibrator(base)
-    with_mag = [s for s in samples if s.mag_ut is not None]
-    every = max(20, len(with_mag) // FIT_CALLS)
-    for i, s in enumerate(with_mag):
-        cal.add_sample(s)
-        if i % every == every - 1:
-            cal.step()
-    cal.step(force=True)
-    return cal
-
-
-def result_json(cal: MagCalibrator, model: str = "auto") -> dict:
-    """The `studio magcal --json` object for a calibrator's state (reasons worded for an offline run)."""
-    accepted = cal.calibration is not None
-    progress = cal.progress
-    if accepted:
-        c = cal.calibration
-    else:
-        trial = cal.last_trial
-        if trial is not None:
-            q = quality_of(trial.apply_array(cal.points()))
-            c = MagCalibration(trial.model, trial.hard_iron_ut, trial.soft_iron_inv, trial.field_ut,
-                               trial.fit_error_pct, q.gaps_pct, q.variance_pct, q.wobble_pct, None,
-                               trial.points_used)
-        else:
-            c = MagCalibration(model=int(model) if model != "auto" else MODELS[0], gaps_pct=progress.gaps_pct,
-                               variance_pct=progress.variance_pct, wobble_pct=progress.wobble_pct,
-                               points_used=progress.points)
-    return formats.result_object(c, accepted, [offline_reason(r) for r in progress.reasons])
-
-
-_OFFLINE_WORDING = (
-    # the calibrator's live wording (current and earlier) → what it means at the end of a file
-    (re.compile(r"^(?:A|the) new (\d+-element )?fit \((.*?)\) is not better than the (\d+-element )?calibration in use "
-                r"\((.*?)\)(?:: keeping it)?\.?$", re.IGNORECASE),
-     r"A later \1refit (\2) was not better than the \3fit accepted earlier in this file (\4), so that fit is the "
-     r"result."),
-    (re.compile(r"\bthe (\d+-element )?calibration in use\b", re.IGNORECASE), r"the \1fit accepted earlier in this file"),
-    (re.compile(r"\bcalibration in use\b", re.IGNORECASE), "fit accepted earlier in this file"),
-    (re.compile(r":\s*keeping it\.?$", re.IGNORECASE), ", so that fit is the result."),
-)
-
-
-def offline_reason(reason: str) -> str:
-    """A calibrator reason worded for a live session, reworded for an offline run (nothing is "in use")."""
-    text = str(reason)
-    for pattern, repl in _OFFLINE_WORDING:
-        text = pattern.sub(repl, text)
-    return text
 
 
 def _combination_problem(args: argparse.Namespace) -> str | None:
@@ -150,24 +88,14 @@ def _combination_problem(args: argparse.Namespace) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from studio.cli import fail
-    from studio.sources import load_samples_or_reason, readings_problem
+    from studio.calibration.offline import calibrate_samples, load_calibration, result_json
+    from studio.sample_input import load_samples_needing
 
     problem = _combination_problem(args)
     if problem:
-        return fail(problem)
-    loaded = None
-    if args.check is not None:
-        try:
-            loaded = formats.load_calibration_file(args.check)
-        except ValueError as exc:
-            return fail(str(exc))
-    samples, reason = load_samples_or_reason(args.input)
-    if samples is None:
-        return fail(reason)
-    problem = readings_problem(args.input, samples, ("mag_ut",))
-    if problem:
-        return fail(problem)
+        raise StudioError(problem)
+    loaded = load_calibration(args.check) if args.check is not None else None
+    samples = load_samples_needing(args.input, ("mag_ut",))
     if loaded is not None:
         return _run_check(args, samples, loaded)
     n_mag = sum(1 for s in samples if s.mag_ut is not None)
@@ -179,35 +107,29 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_summary(args.input, len(samples), n_mag, cal, out, file=sys.stderr if export_to_stdout else sys.stdout)
     if args.motioncal_packet is not None:
-        code = _write_packet(args, cal)
-        if code:
-            return code
+        _write_packet(args, cal)
     if args.save is not None:
-        code = _save(args, cal, out, quiet_stdout=args.json or export_to_stdout)
-        if code:
-            return code
+        _save(args, cal, out, quiet_stdout=args.json or export_to_stdout)
     if args.export is not None:
-        return _export(args, cal, out)
+        _export(args, cal, out)
     return 0
 
 
-def _write_packet(args: argparse.Namespace, cal: MagCalibrator) -> int:
-    from studio.cli import fail
+def _write_packet(args: argparse.Namespace, cal: MagCalibrator) -> None:
     from studio.commands._output import OutputFile
 
     if cal.calibration is None:
         print("studio: no MotionCal packet written: the fit was rejected", file=sys.stderr)
-        return 0
+        return
     packet = motioncal_packet(cal.calibration)
     if args.motioncal_packet == "-":
         print(packet.hex())
-        return 0
+        return
     try:
         with OutputFile(args.motioncal_packet, binary=True) as f:
             f.write(packet)
     except OSError as exc:
-        return fail(f"{args.motioncal_packet}: cannot write the packet ({exc.strerror or exc})")
-    return 0
+        raise StudioError(f"{args.motioncal_packet}: cannot write the packet ({exc.strerror or exc})") from exc
 
 
 def _why_rejected(out: dict) -> str:
@@ -215,54 +137,42 @@ def _why_rejected(out: dict) -> str:
     return f" ({out['reasons'][-1].rstrip('.')})" if out["reasons"] else ""
 
 
-def _export(args: argparse.Namespace, cal: MagCalibrator, out: dict) -> int:
-    from studio.cli import fail
+def _export(args: argparse.Namespace, cal: MagCalibrator, out: dict) -> None:
     from studio.commands._output import write_text
 
     if cal.calibration is None:
-        return fail(f"no {args.export} export written: no calibration was accepted{_why_rejected(out)}")
+        raise StudioError(f"no {args.export} export written: no calibration was accepted{_why_rejected(out)}")
     try:
         text = formats.export_text(cal.calibration, args.export, out["reasons"])
     except ValueError as exc:
-        return fail(f"no {args.export} export written: {exc}")
+        raise StudioError(f"no {args.export} export written: {exc}") from exc
     for note in formats.export_notes(cal.calibration, args.export):
         print(f"studio: note: {note}", file=sys.stderr)
     error = write_text(args.output, text)
-    return fail(error) if error else 0
+    if error:
+        raise StudioError(error)
 
 
-def _save(args: argparse.Namespace, cal: MagCalibrator, out: dict, quiet_stdout: bool) -> int:
-    from studio.calibration import history, store
-    from studio.cli import fail
+def _save(args: argparse.Namespace, cal: MagCalibrator, out: dict, quiet_stdout: bool) -> None:
+    from studio.calibration.offline import save_calibration
 
     key = str(args.save)
     if cal.calibration is None:
         print(f"studio: warning: nothing saved for board {key}: no calibration was accepted{_why_rejected(out)}",
               file=sys.stderr)
-        return 0
-    try:
-        path = store.save_magnetic(key, cal.calibration)
-    except OSError as exc:
-        where = getattr(exc, "filename", None) or store.default_store_dir()
-        return fail(f"could not save the calibration of board {key}: {where}: {exc.strerror or exc}")
-    saved, _ = history.board_calibrations(key)
-    change = history.previous_change(saved)
+        return
+    saved = save_calibration(key, cal.calibration)
     where = sys.stderr if quiet_stdout else sys.stdout
-    count = len(saved)
-    print(f"saved the {cal.calibration.model}-element calibration of board {key} to {path} "
-          f"({count} calibration{'s' if count != 1 else ''} in its history)", file=where)
-    if change is not None:
-        print(("studio: warning: " if change.warning else "") + change.message, file=where)
-    return 0
+    print(f"saved the {cal.calibration.model}-element calibration of board {key} to {saved.path} "
+          f"({saved.count} calibration{'s' if saved.count != 1 else ''} in its history)", file=where)
+    if saved.change is not None:
+        print(("studio: warning: " if saved.change.warning else "") + saved.change.message, file=where)
 
 
 def _run_check(args: argparse.Namespace, samples, loaded: formats.LoadedCalibration) -> int:
-    mag = np.array([s.mag_ut for s in samples if s.mag_ut is not None], dtype=float).reshape(-1, 3)
-    nan3 = (math.nan, math.nan, math.nan)
-    accel = np.array([s.accel_g if s.accel_g is not None else nan3 for s in samples if s.mag_ut is not None],
-                     dtype=float).reshape(-1, 3)
-    has_accel = bool(np.any(np.all(np.isfinite(accel), axis=1)))
-    result = check_calibration(loaded.calibration, mag, accel if has_accel else None)
+    from studio.calibration.offline import check_on_samples
+
+    result, has_accel = check_on_samples(loaded.calibration, samples)
     if loaded.warning:
         print(f"studio: warning: {args.check}: {loaded.warning}; checking its numbers anyway", file=sys.stderr)
     if args.json:

@@ -7,7 +7,7 @@ import signal
 import sys
 import time
 
-from studio.cli import fail
+from studio.errors import StudioError
 
 NAME = "record"
 HELP = "Record the raw byte stream of a device to a studio recording (replays exactly; crash-safe)."
@@ -39,12 +39,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         scheme_of(args.device)
     except TransportError as exc:
-        return fail(str(exc))
+        raise StudioError(str(exc))
     dialect = None if args.dialect == "auto" else args.dialect
     try:
         recorder = RecordingListener(args.output, recording_header(args.device, dialect, args.note))
     except OSError as exc:
-        return fail(f"cannot write {args.output}: {exc}")
+        raise StudioError(f"cannot write {args.output}: {exc}")
     pipeline = Pipeline()
     pipeline.subscribe(recorder)
     stop = {"now": False}
@@ -72,8 +72,8 @@ def run(args: argparse.Namespace) -> int:
         # The recording stopped itself (a full disk, a failing write); what was flushed before is kept.
         from studio.wording import reason, size_text
 
-        return fail(f"recording stopped: {reason(recorder.error)}; {size_text(recorder.writer.bytes_recorded)} "
-                    f"recorded so far are kept in {args.output}", 1)
+        raise StudioError(f"recording stopped: {reason(recorder.error)}; {size_text(recorder.writer.bytes_recorded)} "
+                          f"recorded so far are kept in {args.output}", exit_code=1)
     print(f"recorded {recorder.writer.bytes_recorded} bytes ({snap.samples_total} samples) to {args.output}",
           file=sys.stderr)
     return 0

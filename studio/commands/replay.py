@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from studio.cli import fail
+from studio.errors import StudioError
 from studio.commands import run as run_command
 
 NAME = "replay"
@@ -26,13 +26,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if not path.exists():
-        return fail(f"{path}: no such recording")
+        raise StudioError(f"{path}: no such recording")
     if args.speed != "max":
         try:
             if float(args.speed) <= 0:
                 raise ValueError
         except ValueError:
-            return fail(f"--speed must be a positive number or 'max', not {args.speed!r}")
+            raise StudioError(f"--speed must be a positive number or 'max', not {args.speed!r}")
     # hold=1: at the end the replay pauses, so the page's timeline can seek back (or Play starts over).
     # wait=page: it starts when the first page connects, so nobody misses its beginning.
     url = f"replay://{path.resolve()}?speed={args.speed}&wait=page" + ("&loop=1" if args.loop else "&hold=1")

@@ -10,7 +10,7 @@ import sys
 import threading
 import webbrowser
 
-from studio.cli import fail
+from studio.errors import StudioError
 
 NAME = "run"
 OUTPUTS = ("rerun",)
@@ -67,18 +67,18 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
     from web.app import MAX_BOARDS
 
     if not (0 <= args.port <= 65535):
-        return fail(f"port {args.port} is not between 0 and 65535")
+        raise StudioError(f"port {args.port} is not between 0 and 65535")
     urls = (url, *extra_urls)
     if len(urls) > MAX_BOARDS:
-        return fail(f"{len(urls)} devices given; the studio shows at most {MAX_BOARDS} boards at once")
+        raise StudioError(f"{len(urls)} devices given; the studio shows at most {MAX_BOARDS} boards at once")
     if len(set(urls)) != len(urls):
-        return fail("a device is given twice; each board can be shown once")
+        raise StudioError("a device is given twice; each board can be shown once")
     try:
         algorithm = fusion.canonical_algorithm(args.algorithm)
     except ValueError as exc:
-        return fail(str(exc))
+        raise StudioError(str(exc))
     if args.frame not in fusion.FRAMES:
-        return fail(f"unknown frame {args.frame!r}; choose one of {', '.join(fusion.FRAMES)}")
+        raise StudioError(f"unknown frame {args.frame!r}; choose one of {', '.join(fusion.FRAMES)}")
     model = None
     if args.model:
         from web.models import ModelError, load_user_model
@@ -87,7 +87,7 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
             with open(args.model, "rb") as f:
                 model = load_user_model(os.path.basename(args.model), f.read())
         except (OSError, ModelError, UnicodeDecodeError) as exc:
-            return fail(f"cannot use the model {args.model}: {exc}")
+            raise StudioError(f"cannot use the model {args.model}: {exc}")
     stop = threading.Event()
     # Installed before anything starts, so a Ctrl-C or SIGTERM at any moment ends the studio cleanly.
     signal.signal(signal.SIGTERM, _stop_handler(stop))
@@ -100,16 +100,16 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
         try:
             pipeline.subscribe(RerunLiveListener(args.rerun))
         except OSError as exc:
-            return fail(f"cannot write {args.rerun}: {exc}")
+            raise StudioError(f"cannot write {args.rerun}: {exc}")
     from web.gate import GateError
 
     try:
         app = StudioApp(pipeline, host=args.host, port=args.port, demo=args.demo, extra_pipelines=extra,
                         dial=args.dial, model=model)
     except (PortBusyError, GateError) as exc:
-        return fail(str(exc))
+        raise StudioError(str(exc))
     except OSError as exc:
-        return fail(f"cannot serve on {args.host}:{args.port}: {exc}")
+        raise StudioError(f"cannot serve on {args.host}:{args.port}: {exc}")
     pipeline.start(url, None if args.dialect == "auto" else args.dialect)
     for pipe, extra_url in zip(extra, extra_urls):
         pipe.start(extra_url, None if args.dialect == "auto" else args.dialect)

@@ -6,7 +6,7 @@ import argparse
 import signal
 import sys
 
-from studio.cli import fail
+from studio.errors import StudioError
 
 NAME = "simulate"
 HELP = "Put the simulated board on a serial pty (for the studio, MotionCal, the NXP Toolbox via a bridge, ...)."
@@ -28,10 +28,10 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         if scheme_of(args.device) != "sim":
-            return fail("--device must be a sim:// URL")
+            raise StudioError("--device must be a sim:// URL")
         bridge = PtyBridge(SimTransport(args.device), args.pty)
     except (TransportError, OSError) as exc:
-        return fail(str(exc))
+        raise StudioError(str(exc))
     stop = {"now": False}
 
     def _stop(_signum, _frame) -> None:
