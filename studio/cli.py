@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(args, "_run"):
         parser.print_help()
         return 2
-    from studio.commands._output import output_problem
+    from studio.output_files import output_problem
 
     try:
         for dest in args._outputs:

@@ -331,7 +331,7 @@ def test_a_failed_write_leaves_no_half_written_file(sample_csv, tmp_path, monkey
 
 
 def test_a_failed_write_to_a_device_or_symlink_keeps_it(tmp_path):
-    from studio.commands._output import OutputFile
+    from studio.output_files import OutputFile
 
     target = tmp_path / "target.csv"
     target.write_text("kept")

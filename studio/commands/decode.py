@@ -33,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 @contextmanager
 def _output(path: str | None):
     """The text stream to write to: stdout for no -o (or "-"), else an `OutputFile` (gone again on failure)."""
-    from studio.commands._output import STDOUT, OutputFile
+    from studio.output_files import STDOUT, OutputFile
 
     if path is None or path == STDOUT:
         yield sys.stdout

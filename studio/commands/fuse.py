@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from studio.commands._output import STDOUT, OutputFile
+    from studio.output_files import STDOUT, OutputFile
     from studio.errors import StudioError
     from studio.export.number_csv import write_table
     from studio.fusion.offline import FuseOptions, fuse_input

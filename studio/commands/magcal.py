@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_packet(args: argparse.Namespace, cal: MagCalibrator) -> None:
-    from studio.commands._output import OutputFile
+    from studio.output_files import OutputFile
 
     if cal.calibration is None:
         print("studio: no MotionCal packet written: the fit was rejected", file=sys.stderr)
@@ -138,7 +138,7 @@ def _why_rejected(out: dict) -> str:
 
 
 def _export(args: argparse.Namespace, cal: MagCalibrator, out: dict) -> None:
-    from studio.commands._output import write_text
+    from studio.output_files import write_text
 
     if cal.calibration is None:
         raise StudioError(f"no {args.export} export written: no calibration was accepted{_why_rejected(out)}")

@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from studio.analysis.evaluation import evaluated, noise_json
     from studio.analysis.noise_summary import summary_lines
     from studio.analysis.report_page import plot_bytes, plot_path_problem
-    from studio.commands._output import OutputFile
+    from studio.output_files import OutputFile
     from studio.errors import StudioError
 
     if args.plot and (problem := plot_path_problem(args.plot)):

@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write(path: str, page: str) -> None:
-    from studio.commands._output import write_text
+    from studio.output_files import write_text
     from studio.errors import StudioError
 
     error = write_text(path, page)
@@ -63,7 +63,7 @@ def run_lot(args: argparse.Namespace) -> int:
     from studio.analysis.evaluation import clean_json
     from studio.analysis.lot import LotRun
     from studio.analysis.lot_run import lot_recordings, lot_report
-    from studio.commands._output import STDOUT
+    from studio.output_files import STDOUT
     from studio.errors import StudioError
 
     if args.json and args.output == STDOUT:
@@ -86,7 +86,7 @@ def run_lot(args: argparse.Namespace) -> int:
 def run_single(args: argparse.Namespace) -> int:
     """One session's page: its evaluation, where it came from, and the calibration it was recorded with."""
     from studio.analysis.report_page import session_report
-    from studio.commands._output import STDOUT
+    from studio.output_files import STDOUT
 
     page = session_report(evaluation_options(args, args.input[0]), args.title, plots=not args.no_plots)
     _write(args.output, page)
