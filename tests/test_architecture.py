@@ -1,4 +1,5 @@
-"""Imports go one way only: web → studio → firmware_protocol, library code never reaches up into the CLI, and\nno modules import each other round in a cycle (AST scans of every module, function-level imports included)."""
+"""Imports go one way only: web → studio → firmware_protocol, library code never reaches up into the CLI, and
+no modules import each other round in a cycle (AST scans of every module, function-level imports included)."""
 
 import ast
 from pathlib import Path
@@ -9,28 +10,19 @@ ROOT = Path(__file__).resolve().parent.parent
 LAYERS = {"firmware_protocol": 0, "studio": 1, "web": 2}
 STDLIB_ONLY = "firmware_protocol"
 COMPOSITION_ROOTS = {"studio/commands/run.py", "studio/commands/replay.py"}
-"""The CLI commands that start the web view wire the layers together: they alone may import `web`,\nand only inside a function, so importing the studio never imports the page."""
-
-
-def _imports(path: Path, top_level_only: bool = False) -> list[tuple[int, str]]:
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    found = []
-    nodes = ast.iter_child_nodes(tree) if top_level_only else ast.walk(tree)
-    for node in nodes:
-        if isinstance(node, ast.Import):
-            found += [(node.lineno, alias.name) for alias in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found.append((node.lineno, node.module))
-    return found
+"""The CLI commands that start the web view wire the layers together: they alone may import `web`,
+and only inside a function, so importing the studio never imports the page."""
 
 
 def violations(root: Path) -> list[str]:
     bad = []
+    modules = _all_modules(root)
     for package, level in LAYERS.items():
         for path in sorted((root / package).rglob("*.py")):
             rel = path.relative_to(root).as_posix()
-            for lineno, name in _imports(path, top_level_only=False):
-                if rel in COMPOSITION_ROOTS and name.split(".")[0] == "web" and (lineno, name) not in _imports(path, True):
+            top_level = _resolved_imports(root, path, modules, top_level_only=True)
+            for lineno, name in _resolved_imports(root, path, modules):
+                if rel in COMPOSITION_ROOTS and name.split(".")[0] == "web" and (lineno, name) not in top_level:
                     continue
                 top = name.split(".")[0]
                 if top in LAYERS and LAYERS[top] > level:
@@ -69,7 +61,8 @@ def _is_cli(rel: str) -> bool:
 
 
 def cli_imports(root: Path) -> list[str]:
-    """Every import of `studio.commands` or `studio.cli` from library code (studio/ outside the command line,\n    web/, firmware_protocol/), at any depth of the module."""
+    """Every import of `studio.commands` or `studio.cli` from library code (studio/ outside the command line,
+    web/, firmware_protocol/), at any depth of the module."""
     bad = []
     for package in LAYERS:
         for path in sorted((root / package).rglob("*.py")):
@@ -91,13 +84,17 @@ def _all_modules(root: Path) -> dict[str, Path]:
     return {_module_name(root, p): p for package in LAYERS for p in sorted((root / package).rglob("*.py"))}
 
 
-def _resolved_imports(root: Path, path: Path, modules: dict[str, Path] | None = None) -> list[tuple[int, str]]:
-    """(line, module) of every import in `path`, relative ones resolved; `from package import submodule`\n    names the submodule (when `modules` knows it), `from module import name` the module."""
+def _resolved_imports(root: Path, path: Path, modules: dict[str, Path] | None = None,
+                      top_level_only: bool = False) -> list[tuple[int, str]]:
+    """(line, module) of every import in `path` (at its top level only, with `top_level_only`), relative ones
+    resolved; `from package import submodule` names the submodule (when `modules` knows it), `from module
+    import name` the module."""
     modules = _all_modules(root) if modules is None else modules
     here = _module_name(root, path).split(".")
     package = here if path.name == "__init__.py" else here[:-1]
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     found = []
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+    for node in ast.iter_child_nodes(tree) if top_level_only else ast.walk(tree):
         if isinstance(node, ast.Import):
             found += [(node.lineno, alias.name) for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -113,7 +110,9 @@ def _resolved_imports(root: Path, path: Path, modules: dict[str, Path] | None = 
 
 
 def import_graph(root: Path) -> dict[str, set[str]]:
-    """Module → the modules of the scanned packages it imports (anywhere in it). An import of a package's\n    submodule does not count as one of the package itself (Python runs the package first, but the package\n    importing its submodules is not a cycle)."""
+    """Module → the modules of the scanned packages it imports (anywhere in it). An import of a package's
+    submodule does not count as one of the package itself (Python runs the package first, but the package
+    importing its submodules is not a cycle)."""
     modules = _all_modules(root)
     graph: dict[str, set[str]] = {}
     for name, path in modules.items():
@@ -129,7 +128,8 @@ def import_graph(root: Path) -> dict[str, set[str]]:
 
 
 def import_cycles(root: Path) -> list[list[str]]:
-    """The strongly connected components of more than one module in the import graph (Tarjan's algorithm,\n    iterative), each as a cycle through its modules, sorted."""
+    """The strongly connected components of more than one module in the import graph (Tarjan's algorithm,
+    iterative), each as a cycle through its modules, sorted."""
     graph = import_graph(root)
     index: dict[str, int] = {}
     low: dict[str, int] = {}
@@ -197,19 +197,25 @@ def test_library_code_never_imports_the_command_line():
     assert cli_imports(ROOT) == []
 
 
-def test_the_scan_catches_a_library_import_of_the_command_line(tmp_path):
+def _plant(root: Path, files: dict[str, str]) -> Path:
+    """A tree of the three packages with `files` (path → source) in it."""
     for package in LAYERS:
-        (tmp_path / package).mkdir()
-    (tmp_path / "studio" / "commands").mkdir()
-    (tmp_path / "studio" / "commands" / "__init__.py").write_text("")
-    (tmp_path / "studio" / "commands" / "fuse.py").write_text("from studio.cli import fail\n")  # allowed
-    (tmp_path / "studio" / "cli.py").write_text("import studio.commands\n")  # allowed
-    (tmp_path / "studio" / "analysis").mkdir()
-    (tmp_path / "studio" / "analysis" / "lot.py").write_text(
-        "def f():\n    from studio.commands.noise import evaluate_input\n")
-    (tmp_path / "studio" / "export.py").write_text("from .cli import fail\n")
-    (tmp_path / "web" / "app.py").write_text("import studio.commands.run as run\n")
-    found = cli_imports(tmp_path)
+        (root / package).mkdir()
+    for rel, source in files.items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(source)
+    return root
+
+
+def test_the_scan_catches_a_library_import_of_the_command_line(tmp_path):
+    found = cli_imports(_plant(tmp_path, {
+        "studio/commands/__init__.py": "",
+        "studio/commands/fuse.py": "from studio.cli import fail\n",  # the command line may import itself
+        "studio/cli.py": "import studio.commands\n",
+        "studio/analysis/lot.py": "def f():\n    from studio.commands.noise import evaluate_input\n",
+        "studio/export.py": "from .cli import fail\n",
+        "web/app.py": "import studio.commands.run as run\n",
+    }))
     assert len(found) == 3, found
     assert any("studio/analysis/lot.py:2 imports studio.commands.noise" in v for v in found)  # function level
     assert any("studio/export.py:1 imports studio.cli" in v for v in found)  # relative
@@ -222,17 +228,15 @@ def test_no_modules_import_each_other_in_a_cycle():
 
 
 def test_the_scan_catches_an_import_cycle(tmp_path):
-    for package in LAYERS:
-        (tmp_path / package).mkdir()
-    analysis = tmp_path / "studio" / "analysis"
-    analysis.mkdir()
-    (analysis / "__init__.py").write_text("from studio.analysis import lot\n")  # a package importing its module
-    (analysis / "lot.py").write_text("def f():\n    from . import report\n")  # relative, function level
-    (analysis / "report.py").write_text("import studio.analysis.lot_report\n")
-    (analysis / "lot_report.py").write_text("from studio.analysis.lot import Lot\n")
-    (tmp_path / "studio" / "a.py").write_text("from studio import b\n")
-    (tmp_path / "studio" / "b.py").write_text("import studio.a\n")
-    (tmp_path / "studio" / "c.py").write_text("from studio.a import x\nfrom studio.analysis import lot\n")
+    _plant(tmp_path, {
+        "studio/analysis/__init__.py": "from studio.analysis import lot\n",  # a package importing its module
+        "studio/analysis/lot.py": "def f():\n    from . import report\n",  # relative, function level
+        "studio/analysis/report.py": "import studio.analysis.lot_report\n",
+        "studio/analysis/lot_report.py": "from studio.analysis.lot import Lot\n",
+        "studio/a.py": "from studio import b\n",
+        "studio/b.py": "import studio.a\n",
+        "studio/c.py": "from studio.a import x\nfrom studio.analysis import lot\n",
+    })
     assert import_cycles(tmp_path) == [
         ["studio.a", "studio.b", "studio.a"],
         ["studio.analysis.lot", "studio.analysis.report", "studio.analysis.lot_report", "studio.analysis.lot"],

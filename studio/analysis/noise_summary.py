@@ -16,8 +16,8 @@ def _aligned(rows: list[list[str]], left: tuple[int, ...] = (0,)) -> list[str]:
 def summary_lines(ev, notes: list[str]) -> list[str]:
     """The lines of the summary of a `BoardEvaluation` and the notes said before its own."""
     from studio.analysis.noise import AXES
-    from studio.analysis.report import FIELD_LABELS, SENSOR_NAMES, TIMING_LABELS, _fmt, check_texts, figure_label
-    from studio.analysis.report import interval_text
+    from studio.analysis.report import FIELD_LABELS, SENSOR_NAMES, TIMING_LABELS, _fmt, check_texts, figure_cells
+    from studio.analysis.report import figure_label
 
     lines: list[str] = []
     out = clean_json(ev.to_json())
@@ -29,11 +29,8 @@ def summary_lines(ev, notes: list[str]) -> list[str]:
         for key, label in FIELD_LABELS.items():
             if key not in obj:
                 continue
-            vals = obj[key] if isinstance(obj[key], list) else [obj[key]]
-            cells = []
-            for i, v in enumerate(vals):
-                interval = interval_text(obj, key, i if vector else None)
-                cells.append(_fmt(v) + ("" if interval is None else f" ({interval})"))
+            cells = [value + ("" if interval is None else f" ({interval})")
+                     for value, interval in figure_cells(obj, key, vector)]
             rows.append([label, *cells])
         lines += _aligned(rows)
     if any(k.endswith("_lo") for name in ev.sensors for k in out[name]):

@@ -139,6 +139,13 @@ def _kv_table(rows: list[tuple[str, str]]) -> str:
     return "<table>" + "".join(f'<tr><td class="k">{k}</td><td class="k">{v}</td></tr>' for k, v in rows) + "</table>"
 
 
+def figure_cells(obj: dict[str, Any], key: str, vector: bool) -> list[tuple[str, str | None]]:
+    """(value, confidence interval or None) texts of figure `key` of a sensor's JSON object, one per axis
+    (one for a scalar sensor)."""
+    vals = obj[key] if isinstance(obj[key], list) else [obj[key]]
+    return [(_fmt(v), interval_text(obj, key, i if vector else None)) for i, v in enumerate(vals)]
+
+
 def _sensor_table(name: str, obj: dict[str, Any]) -> str:
     vector = isinstance(obj.get(next(iter(obj))), list)
     head = "".join(f"<th>{a}</th>" for a in (AXES if vector else ("value",)))
@@ -146,12 +153,8 @@ def _sensor_table(name: str, obj: dict[str, Any]) -> str:
     for key, label in FIELD_LABELS.items():
         if key not in obj:
             continue
-        vals = obj[key] if isinstance(obj[key], list) else [obj[key]]
-        cells = []
-        for i, v in enumerate(vals):
-            interval = interval_text(obj, key, i if vector else None)
-            extra = "" if interval is None else f'<br><span class="ci">{_esc(interval)}</span>'
-            cells.append(f"<td>{_fmt(v)}{extra}</td>")
+        cells = [f"<td>{value}" + ("" if interval is None else f'<br><span class="ci">{_esc(interval)}</span>')
+                 + "</td>" for value, interval in figure_cells(obj, key, vector)]
         rows.append(f'<tr><td class="k">{_esc(label)}</td>' + "".join(cells) + "</tr>")
     rows.append(f'<tr><td class="k">rate (Hz) / samples</td><td colspan="{3 if vector else 1}">'
                 f'{_fmt(obj.get("rate_hz"))} / {_fmt(obj.get("samples"))}</td></tr>')
