@@ -50,19 +50,20 @@ def test_the_scan_catches_an_upward_import(tmp_path):
     assert any("stdlib-only" in v for v in found)
 
 
-CLI_MODULES = ("studio.commands", "studio.cli")
-"""The command line: it drives the library and is never imported by it."""
-CLI_FILES = {"studio/cli.py", "studio/__main__.py"}
-"""Files that are the command line besides studio/commands/ (they may import it)."""
+CLI_MODULES = ("studio.commands", "studio.cli", "argparse")
+"""The command line (and its parser, so no argparse Namespace reaches the library): it drives the library
+and is never imported by it."""
+CLI_FILES = {"studio/cli.py"}
+"""Files that are the command line besides studio/commands/ and the packages' __main__.py (they may import it)."""
 
 
 def _is_cli(rel: str) -> bool:
-    return rel in CLI_FILES or rel.startswith("studio/commands/")
+    return rel in CLI_FILES or rel.startswith("studio/commands/") or rel.endswith("/__main__.py")
 
 
 def cli_imports(root: Path) -> list[str]:
-    """Every import of `studio.commands` or `studio.cli` from library code (studio/ outside the command line,
-    web/, firmware_protocol/), at any depth of the module."""
+    """Every import of `studio.commands`, `studio.cli` or argparse from library code (studio/ outside the
+    command line, web/, firmware_protocol/), at any depth of the module."""
     bad = []
     for package in LAYERS:
         for path in sorted((root / package).rglob("*.py")):
@@ -215,8 +216,11 @@ def test_the_scan_catches_a_library_import_of_the_command_line(tmp_path):
         "studio/analysis/lot.py": "def f():\n    from studio.commands.noise import evaluate_input\n",
         "studio/export.py": "from .cli import fail\n",
         "web/app.py": "import studio.commands.run as run\n",
+        "studio/fusion/offline.py": "import argparse\n",
+        "firmware_protocol/__main__.py": "import argparse\n",  # a package's own command line
     }))
-    assert len(found) == 3, found
+    assert len(found) == 4, found
+    assert any("studio/fusion/offline.py:1 imports argparse" in v for v in found)
     assert any("studio/analysis/lot.py:2 imports studio.commands.noise" in v for v in found)  # function level
     assert any("studio/export.py:1 imports studio.cli" in v for v in found)  # relative
     assert any("web/app.py:1 imports studio.commands.run" in v for v in found)
