@@ -34,6 +34,8 @@ from studio.calibration.accel import (  # noqa: E402
     polar_symmetric,
 )
 from studio.calibration.poses import PoseParams, detect_poses  # noqa: E402
+from studio.rotations import (quat_from_axis_angle, quat_from_matrix, quat_mul, quat_to_matrix, shortest_arc,  # noqa: E402
+                              slerp)
 
 
 @dataclass(frozen=True)
@@ -50,34 +52,20 @@ class RobotTruth:
         return polar_symmetric(np.linalg.inv(self.w))
 
 
-def _rot(axis: np.ndarray, angle_rad: float) -> np.ndarray:
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + math.sin(angle_rad) * k + (1 - math.cos(angle_rad)) * (k @ k)
+def _rot(axis, angle_rad: float) -> np.ndarray:
+    return np.array(quat_to_matrix(quat_from_axis_angle(tuple(float(c) for c in axis), math.degrees(angle_rad))))
 
 
 def _board_to_world(up_board: np.ndarray, yaw_rad: float) -> np.ndarray:
     """A rotation R (board → world, z up) with Rᵀ·e_z = up_board, and a yaw about the vertical."""
-    u = up_board / np.linalg.norm(up_board)
-    axis = np.cross(u, [0.0, 0.0, 1.0])
-    s = np.linalg.norm(axis)
-    r = np.eye(3) if s < 1e-12 else _rot(axis, math.atan2(s, u[2]))
-    if s < 1e-12 and u[2] < 0:
-        r = np.diag([1.0, -1.0, -1.0])
-    return _rot([0, 0, 1], yaw_rad) @ r
+    # upside down, the tilt is the half turn about board x (as the accelerometer's flat rotation)
+    tilt = shortest_arc(tuple(float(c) for c in up_board), (0.0, 0.0, 1.0), opposite_axis=(1.0, 0.0, 0.0))
+    return np.array(quat_to_matrix(quat_mul(quat_from_axis_angle((0.0, 0.0, 1.0), math.degrees(yaw_rad)), tilt)))
 
 
 def _slerp_rotations(r0: np.ndarray, r1: np.ndarray, f: np.ndarray) -> list[np.ndarray]:
-    d = r1 @ r0.T
-    angle = math.acos(np.clip((np.trace(d) - 1) / 2, -1, 1))
-    if angle < 1e-9:
-        return [r0 for _ in f]
-    if abs(angle - math.pi) < 1e-6:
-        w, v = np.linalg.eigh(0.5 * (d + d.T))
-        axis = v[:, np.argmax(w)]
-    else:
-        axis = np.array([d[2, 1] - d[1, 2], d[0, 2] - d[2, 0], d[1, 0] - d[0, 1]]) / (2 * math.sin(angle))
-    return [_rot(axis, angle * fi) @ r0 for fi in f]
+    q0, q1 = quat_from_matrix(r0), quat_from_matrix(r1)
+    return [np.array(quat_to_matrix(slerp(q0, q1, float(fi)))) for fi in f]
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:

@@ -35,6 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from studio.fusion import (REFERENCE_ALGORITHMS, KalmanParams, ReferenceParams, canonical_algorithm,  # noqa: E402
                            make_estimator)
+from studio.fusion.frames import enu_quat_from_frame_np  # noqa: E402
+from studio.rotations import quat_conj_np, quat_mul_np  # noqa: E402
 
 G = 9.80665
 SIX_D = {"kalman6", "tilt", "vqf6d", "fusion6d", "imufusion6d"}
@@ -57,27 +59,16 @@ def load_trial(path: Path) -> dict:
     }
 
 
-def qmul(a, b):
-    aw, ax, ay, az = a.T
-    bw, bx, by, bz = b.T
-    return np.column_stack((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw))
-
-
-def conj(q):
-    return q * np.array([1, -1, -1, -1])
-
-
 def errors(q_est, q_opt, movement, remove_heading: bool):
     """(total, heading, inclination) RMSE in degrees."""
-    e = qmul(q_est, conj(q_opt))
+    e = quat_mul_np(q_est, quat_conj_np(q_opt))
     m = movement & np.isfinite(e).all(axis=1)
     e = e[m]
     if remove_heading and len(e):
         psi = 2 * np.arctan2(e[:, 3], e[:, 0])
         off = math.atan2(np.mean(np.sin(psi)), np.mean(np.cos(psi)))
         rz = np.array([[math.cos(-off / 2), 0, 0, math.sin(-off / 2)]])
-        e = qmul(np.repeat(rz, len(e), 0), e)
+        e = quat_mul_np(rz, e)
     w = np.abs(e[:, 0])
     total = 2 * np.arccos(np.clip(w, -1, 1))
     heading = 2 * np.arctan(np.abs(e[:, 3] / np.where(w == 0, 1e-12, e[:, 0])))
@@ -103,10 +94,7 @@ def run_studio(alg: str, tr: dict, frame: str, params: KalmanParams | None):
     t0 = time.perf_counter()
     res = est.update_batch(t, tr["acc"] / G, np.degrees(tr["gyr"]), tr["mag"])
     el = time.perf_counter() - t0
-    q = res.quat_wxyz
-    if frame == "NED":
-        q = q[:, [0, 2, 1, 3]] * np.array([1, 1, 1, -1])
-    return q, el
+    return enu_quat_from_frame_np(frame, res.quat_wxyz), el
 
 
 def run_reference(name: str, tr: dict):

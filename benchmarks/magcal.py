@@ -35,16 +35,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from studio.calibration.magcal import MagCalibrator, MagCalParams  # noqa: E402
 from studio.calibration.magnetic import MagFit, solve  # noqa: E402
+from studio.rotations import nxp_matrix_from_quat_np, quat_mul, quat_mul_np, quat_normalise_np  # noqa: E402
 
 
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """N×4 (w, x, y, z) → N×3×3 rotation matrices (body → world)."""
-    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+def world_to_body(q: np.ndarray) -> np.ndarray:
+    """N×3×3 matrices R(q)ᵀ taking world vectors into body axes, of N×4 body → world (w, x, y, z)."""
+    return nxp_matrix_from_quat_np(quat_normalise_np(q))
 
 
 def tumble(n: int, rate_hz: float, rng: np.random.Generator, rate_dps: float = 90.0,
@@ -63,11 +59,8 @@ def tumble(n: int, rate_hz: float, rng: np.random.Generator, rate_dps: float = 9
         rate = float(np.linalg.norm(w[i]))
         half = rate / rate_hz / 2.0
         axis = w[i] / rate if rate > 0 else np.zeros(3)
-        dw, (dx, dy, dz) = math.cos(half), axis * math.sin(half)
-        q = np.array([q[0] * dw - q[1] * dx - q[2] * dy - q[3] * dz,
-                      q[0] * dx + q[1] * dw + q[2] * dz - q[3] * dy,
-                      q[0] * dy - q[1] * dz + q[2] * dw + q[3] * dx,
-                      q[0] * dz + q[1] * dy - q[2] * dx + q[3] * dw])
+        dx, dy, dz = axis * math.sin(half)
+        q = np.array(quat_mul(tuple(q), (math.cos(half), dx, dy, dz)))
         q /= np.linalg.norm(q)
     return qs
 
@@ -79,10 +72,7 @@ def one_axis(n: int, rate_hz: float, rng: np.random.Generator, wobble_deg: float
     tilt = np.radians(wobble_deg) * np.sin(2 * np.pi * 0.2 * t + rng.uniform(0, 2 * np.pi))
     qz = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], 1)
     qx = np.stack([np.cos(tilt / 2), np.sin(tilt / 2), 0 * tilt, 0 * tilt], 1)
-    w1, x1, y1, z1 = qz.T
-    w2, x2, y2, z2 = qx.T
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], 1)
+    return quat_mul_np(qz, qx)
 
 
 def phone_case(seed: int, seconds: float = 90.0, rate_hz: float = 100.0, motion: str = "tumble",
@@ -91,11 +81,11 @@ def phone_case(seed: int, seconds: float = 90.0, rate_hz: float = 100.0, motion:
     rng = np.random.default_rng(seed)
     n = int(seconds * rate_hz)
     quats = tumble(n, rate_hz, rng) if motion == "tumble" else one_axis(n, rate_hz, rng)
-    rot = quat_to_matrix(quats)
+    to_body = world_to_body(quats)
     incl = math.radians(60.0)
     b_world = 48.0 * np.array([0.0, math.cos(incl), -math.sin(incl)])  # ENU, dipping north
-    body = np.einsum("nji,j->ni", rot, b_world)
-    accel = np.einsum("nji,j->ni", rot, np.array([0.0, 0.0, 1.0]))
+    body = np.einsum("nij,j->ni", to_body, b_world)
+    accel = np.einsum("nij,j->ni", to_body, np.array([0.0, 0.0, 1.0]))
     d = rng.normal(size=3)
     v = d / np.linalg.norm(d) * 1000.0
     w = np.diag(rng.uniform(0.85, 1.15, 3))
@@ -188,7 +178,7 @@ def bench_degenerate() -> None:
 
 def _design(quat: np.ndarray) -> np.ndarray:
     """Rows of m = R(q)ᵀ·b + V per sample: N×3×6 for the unknowns (b_ENU, V)."""
-    rt = np.transpose(quat_to_matrix(quat), (0, 2, 1))  # world → body
+    rt = world_to_body(quat)
     return np.concatenate([rt, np.broadcast_to(np.eye(3), rt.shape)], axis=2)
 
 

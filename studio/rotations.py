@@ -141,9 +141,69 @@ def quat_rotate(q: Quat, v: Vec3) -> Vec3:
 
 
 def quat_angle_between_deg(a: Quat, b: Quat) -> float:
-    """The smallest rotation angle taking a to b, in degrees (0..180)."""
-    dot = abs(sum(x * y for x, y in zip(quat_normalise(a), quat_normalise(b))))
-    return math.degrees(2.0 * math.acos(min(1.0, dot)))
+    """The smallest rotation angle taking a to b, in degrees (0..180): the angle of a* ⊗ b.
+
+    From atan2(|vector part|, |w|), not 2·acos|w|: acos is flat near 1, so it loses the angle near 0°
+    (1.7e-6° of error at 1e-7°), while atan2 keeps full relative precision there and near 180°. |w|
+    treats q and −q alike. A corrupt input (see `CORRUPT_NORM`) counts as the identity.
+    """
+    w, x, y, z = quat_mul(quat_conj(quat_normalise(a)), quat_normalise(b))
+    return math.degrees(2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w)))
+
+
+def slerp(q0: Quat, q1: Quat, fraction: float) -> Quat:
+    """The rotation `fraction` (0–1) of the way from `q0` to `q1`, the short way round (unit quaternions)."""
+    v = rotvec_from_quat(quat_mul(quat_conj(q0), q1))  # its angle is at most π: the shorter arc
+    angle_rad = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if angle_rad < 1e-12:
+        return quat_normalise(q1)
+    part = quat_from_axis_angle(v, math.degrees(angle_rad * fraction))
+    return quat_normalise(quat_mul(q0, part))
+
+
+PARALLEL_SIN = 1e-15
+"""|a × b| of two unit vectors below which `shortest_arc` takes them as parallel or opposite."""
+
+
+def shortest_arc(a: Vec3, b: Vec3, opposite_axis: Vec3 | None = None) -> Quat:
+    """The smallest rotation taking direction `a` to direction `b` (any finite, non-zero lengths).
+
+    Opposite vectors (unit |a × b| < `PARALLEL_SIN`, a · b < 0) have no one shortest arc: a half turn
+    about any axis perpendicular to `a` serves. The half turn is then about `opposite_axis` (its part
+    perpendicular to `a`), or by default about a × x (a × y when `a` is within 26° of ±x, the
+    x axis being too close to serve). Parallel ones (the same bound, a · b > 0) give the identity. ValueError for a zero or
+    non-finite vector, or an `opposite_axis` along `a`.
+    """
+    na, nb = math.sqrt(dot3(a, a)), math.sqrt(dot3(b, b))
+    if not (na > 0 and nb > 0 and math.isfinite(na) and math.isfinite(nb)):
+        raise ValueError("shortest_arc needs two finite, non-zero vectors")
+    ua = (a[0] / na, a[1] / na, a[2] / na)
+    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
+    cos_angle = dot3(ua, ub)
+    # The axis without its rounding-noise part along a: near a half turn |a × b| is small, and that
+    # noise (~1e-16) would tip the axis out of the plane perpendicular to a, so a would miss b.
+    axis = _perpendicular_part(cross3(ua, ub), ua)
+    sin_angle = math.sqrt(dot3(axis, axis))
+    if sin_angle < PARALLEL_SIN:
+        if cos_angle > 0:
+            return IDENTITY
+        if opposite_axis is None:
+            opposite_axis = cross3(ua, (1.0, 0.0, 0.0) if abs(ua[0]) < 0.9 else (0.0, 1.0, 0.0))
+        k = _perpendicular_part(opposite_axis, ua)
+        n = math.sqrt(dot3(k, k))
+        if not n > 1e-9 * math.sqrt(dot3(opposite_axis, opposite_axis)):
+            raise ValueError("shortest_arc's opposite_axis must not lie along a")
+        return (0.0, k[0] / n, k[1] / n, k[2] / n)
+    # the angle from atan2, not from 1 + cos: that sum loses the angle's last digits near a half turn
+    half = 0.5 * math.atan2(sin_angle, cos_angle)
+    s = math.sin(half) / sin_angle
+    return (math.cos(half), axis[0] * s, axis[1] * s, axis[2] * s)
+
+
+def _perpendicular_part(v: Vec3, unit: Vec3) -> Vec3:
+    """v without its component along the unit vector `unit`."""
+    d = dot3(v, unit)
+    return (v[0] - d * unit[0], v[1] - d * unit[1], v[2] - d * unit[2])
 
 
 def quat_from_matrix(m) -> Quat:
@@ -216,6 +276,11 @@ def quat_mul_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         ),
         axis=-1,
     )
+
+
+def quat_conj_np(q: np.ndarray) -> np.ndarray:
+    """Row-wise quat_conj of (..., 4) arrays."""
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
 def quat_rotate_np(q: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -45,8 +45,9 @@ def about(axis: str | tuple, deg: float) -> Rotation:
 
 
 def angle_deg(q_a, q_b) -> np.ndarray:
-    """The angle (degrees) of the rotation between studio quaternions a and b, per row; NaN rows stay NaN."""
-    a, b = np.atleast_2d(np.asarray(q_a, float)), np.atleast_2d(np.asarray(q_b, float))
+    """The angle (degrees) of the rotation between studio quaternions a and b, per row (one row broadcasts);
+    NaN rows stay NaN."""
+    a, b = np.broadcast_arrays(np.atleast_2d(np.asarray(q_a, float)), np.atleast_2d(np.asarray(q_b, float)))
     out = np.full(len(a), np.nan)
     ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
     if ok.any():

@@ -18,8 +18,8 @@ from studio.calibration.accel import (
     calibrate_poses,
     firmware_offsets,
     fit_sphere,
+    flat_rotation_for,
     polar_symmetric,
-    shortest_arc,
 )
 from studio.calibration.poses import detect_poses
 
@@ -113,7 +113,7 @@ def test_flat_pose_too_tilted_is_not_used():
 
 def test_shortest_arc():
     for u in ([0, 0, 1], [0.2, -0.1, 0.97], [1, 0, 0], [0, 0, -1], [0.1, 0.1, -1]):
-        r = shortest_arc(np.array(u, float))
+        r = flat_rotation_for(np.array(u, float))
         assert np.allclose(r @ [0, 0, 1], np.array(u) / np.linalg.norm(u), atol=1e-12)
         assert np.allclose(r.T @ r, np.eye(3), atol=1e-12)
 

@@ -13,10 +13,11 @@ from scipy.spatial.transform import Rotation
 from studio.calibration.guided import GUIDED_POSES, GuidedPose, GuidedState, Phase
 from studio.calibration.gyro import GyroOffset
 from studio.calibration.session import CalibrationSession
+from studio.rotations import shortest_arc
 from tests.rotation_oracle import rotation, wxyz
 from web.capture_view import (VIEW_BOX, capture_html, cell_state, gyro_state, picture_points, pose_grid_html,
                               pose_picture_svg, pose_quat)
-from web.target_pose import (TARGET_LABEL_NODE, TARGET_NODE, TargetPoseView, shortest_arc, target_board_to_enu)
+from web.target_pose import TARGET_LABEL_NODE, TARGET_NODE, TargetPoseView, target_board_to_enu
 
 Z = np.array([0.0, 0.0, 1.0])
 HOSTILE = "<script>alert('x')</script>\"'&<img src=x onerror=alert(1)>"

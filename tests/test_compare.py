@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from studio.rotations import quat_angle_between_deg
 from studio.compare import aligned, estimate_mounting, pair_by_time, wrap_deg
 from studio.simulator import BoardParams, SimBoard
 from studio.transports.sim import mount_quat
+from tests.rotation_oracle import angle_deg
 
 
 def _rig(mount, seconds=40.0, rate_hz=100.0, jitter_us=0.0):
@@ -31,7 +31,7 @@ def test_the_mounting_rotation_is_recovered_within_half_a_degree(ypr):
     ra, rb = _rig(mount)
     est = estimate_mounting(*_arrays(ra), *_arrays(rb))
     assert est.ok, est.reasons
-    assert quat_angle_between_deg(est.quat_wxyz, mount) < 0.5
+    assert angle_deg(est.quat_wxyz, mount) < 0.5
     assert est.residual_deg < 5.0
 
 
@@ -39,14 +39,14 @@ def test_jittered_clocks_still_pair_and_recover_the_mount():
     mount = mount_quat(45.0, 10.0, -20.0)
     ra, rb = _rig(mount, jitter_us=300.0)
     est = estimate_mounting(*_arrays(ra), *_arrays(rb))
-    assert quat_angle_between_deg(est.quat_wxyz, mount) < 0.5
+    assert angle_deg(est.quat_wxyz, mount) < 0.5
 
 
 def test_b_aligned_with_the_estimate_matches_a():
     mount = mount_quat(60.0, -15.0, 5.0)
     ra, rb = _rig(mount, seconds=20)
     est = estimate_mounting(*_arrays(ra), *_arrays(rb))
-    errors = [quat_angle_between_deg(aligned(b.truth_quat_wxyz, est), a.truth_quat_wxyz) for a, b in zip(ra, rb)]
+    errors = [angle_deg(aligned(b.truth_quat_wxyz, est), a.truth_quat_wxyz) for a, b in zip(ra, rb)]
     assert max(errors) < 0.5
 
 

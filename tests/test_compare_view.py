@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from studio import fusion
 from studio.fusion.frames import FRAMES, angles_from_quat, frame_quat_from_enu
 from studio.pipeline import BOARD_FUSION
-from studio.rotations import quat_from_axis_angle
+from studio.rotations import quat_angle_between_deg, quat_from_axis_angle
 from studio.samples import Orientation
 from web import compare
 from web.tabs.fusion import angles_html
@@ -61,7 +61,7 @@ def test_the_difference_is_the_angle_of_the_relative_rotation(seed):
     a, b = Rotation.random(2, random_state=seed)
     expected = np.degrees((a.inv() * b).magnitude())
     sign = rng.choice([-1.0, 1.0])  # q and −q are the same rotation
-    got = compare.difference_deg(scipy_wxyz(a), tuple(sign * c for c in scipy_wxyz(b)))
+    got = quat_angle_between_deg(scipy_wxyz(a), tuple(sign * c for c in scipy_wxyz(b)))
     assert got == pytest.approx(expected, abs=1e-9)
 
 
@@ -69,7 +69,7 @@ def test_the_difference_is_exact_near_zero_and_near_half_a_turn():
     a = Rotation.from_euler("zyx", [10, 20, 30], degrees=True)
     for angle_deg in (1e-5, 0.01, 179.99, 180.0):
         b = a * Rotation.from_rotvec(np.radians(angle_deg) * np.array([0.6, 0.0, 0.8]))
-        assert compare.difference_deg(scipy_wxyz(a), scipy_wxyz(b)) == pytest.approx(angle_deg, abs=1e-7)
+        assert quat_angle_between_deg(scipy_wxyz(a), scipy_wxyz(b)) == pytest.approx(angle_deg, abs=1e-7)
 
 
 def test_rows_put_the_selected_first_and_compare_across_frames():

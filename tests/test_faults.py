@@ -22,12 +22,12 @@ import viser
 import websockets.exceptions
 from websockets.sync.client import connect as ws_connect
 
-from studio.rotations import quat_angle_between_deg
 from studio.pipeline import Pipeline
 from studio.recording import DATA, END, iter_records
 from tests.browser import board_quat, dismiss_notifications, open_studio
 from tests.studio_harness import InProcessStudio
 from tests.conftest import free_port
+from tests.rotation_oracle import angle_deg
 from tests.waiting import wait_until
 
 pytestmark = pytest.mark.browser
@@ -67,7 +67,7 @@ def _pose_moves(page, within_s: float = 10.0) -> bool:
     while time.monotonic() < deadline:
         page.wait_for_timeout(300)
         now = board_quat(page)
-        if first is not None and now is not None and quat_angle_between_deg(tuple(first), tuple(now)) > 0.5:
+        if first is not None and now is not None and angle_deg(tuple(first), tuple(now)) > 0.5:
             return True
     return False
 

@@ -41,7 +41,7 @@ def _table_fits(page) -> dict:
 
 def test_boards_folder_table_alignment_spacing_and_overlay(port, tmp_path, page):
     """One rig of two simulated boards, the second mounted at (40°, 0°, 10°): the whole two-board view."""
-    from studio.rotations import quat_angle_between_deg
+    from tests.rotation_oracle import angle_deg
     from studio.transports.sim import mount_quat
     from web import multiboard as mb
     from web.app import StudioApp
@@ -100,7 +100,7 @@ def test_boards_folder_table_alignment_spacing_and_overlay(port, tmp_path, page)
         page.wait_for_timeout(3000)  # long after a toast would have gone
         assert result.is_visible() and "mounted" in result.inner_text() and "residual" in result.inner_text()
         assert 1 in app.boards.mounts
-        assert quat_angle_between_deg(app.boards.mounts[1].quat_wxyz, mount_quat(40, 0, 10)) < 2.0
+        assert angle_deg(app.boards.mounts[1].quat_wxyz, mount_quat(40, 0, 10)) < 2.0
 
         # overlaid: board 2 is drawn aligned onto board 1. The page (software WebGL on a busy machine) can
         # run a second or two behind: wait until the poses it has received for the two boards agree.

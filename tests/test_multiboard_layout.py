@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 from studio.compare import MountingEstimate
 from studio.fusion.frames import angles_from_quat, frame_quat_from_enu
 from studio.rotations import IDENTITY
-from tests.rotation_oracle import rotation, wxyz
+from tests.rotation_oracle import angle_deg, rotation, wxyz
 from web import multiboard as mb
 from web.models import MeshPart, board_parts, normalise_parts
 
@@ -46,7 +46,7 @@ def _near_lock_pair(yaw_deg=72.6, pitch_deg=89.76, roll_deg=12.3, turn_deg=1.0):
 
 def test_euler_differences_of_two_poses_a_degree_apart_near_pitch_90_are_huge():
     q_a, q_b = _near_lock_pair()
-    truth_deg = np.degrees((rotation(q_a).inv() * rotation(q_b)).magnitude())
+    truth_deg = angle_deg(q_a, q_b)
     assert truth_deg == pytest.approx(1.0, abs=1e-9)
     assert np.max(np.abs(_euler_difference_deg("NED", q_a, q_b))) > 100.0  # the ~130° spike, from one degree
 

@@ -16,6 +16,7 @@ from studio.fusion import ALGORITHMS, FRAMES, REFERENCE_ALGORITHMS, ReferencePar
 from studio.fusion.frames import device_vec, enu_quat_from_frame
 from studio.samples import Sample
 from studio.simulator.board import BoardParams, SimBoard
+from tests.rotation_oracle import angle_deg
 from tests.test_fuse_cli import read, sample_csv  # noqa: F401 - the fuse tests' input file (a fixture)
 
 G = 9.80665
@@ -157,7 +158,7 @@ def test_simulated_board_with_jitter_equals_the_library_in_every_frame(alg):
         t, acc, gyr, mag, rs = sim_arrays(30.0, profile="clean")  # an ideal part: no iron, no offsets
         res = make_estimator(alg, "NED").update_batch(t, acc, gyr, mag)
         truth = np.array([r.truth_quat_wxyz for r in rs])
-        err = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(to_enu("NED", res.quat_wxyz) * truth, axis=1)), 0, 1)))
+        err = angle_deg(to_enu("NED", res.quat_wxyz), truth)
         assert np.median(err[1000:]) < 2.0
 
 

@@ -23,6 +23,7 @@ from studio.analysis.still import StillParams, span_warnings, still_span
 from studio.cli import main
 from studio.samples import Sample
 from studio.sources import write_csv_samples
+from tests.rotation_oracle import angle_deg
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 IMU_TK = SHARED / "imu_tk"
@@ -157,8 +158,7 @@ def test_imu_tk_span_lies_inside_one_static_pose():
 def _angle_spread_deg(quat: np.ndarray) -> float:
     """Largest angle between the first finite optical orientation and any other, degrees (NaN skipped)."""
     q = quat[np.isfinite(quat).all(axis=1)]
-    q = q / np.linalg.norm(q, axis=1)[:, None]
-    return float(np.degrees(2 * np.arccos(np.clip(np.abs(q @ q[0]), 0.0, 1.0))).max())
+    return float(angle_deg(q, q[0]).max())
 
 
 @pytest.mark.skipif(not BROAD.is_dir(), reason="shared BROAD data not present")

@@ -12,10 +12,10 @@ import time
 import numpy as np
 import pytest
 
-from studio.rotations import quat_angle_between_deg
 from studio.device import Device
 from studio.pipeline import Pipeline
 from tests.browser import board_quat, dismiss_notifications, open_studio, uplot_lengths
+from tests.rotation_oracle import angle_deg
 
 pytestmark = pytest.mark.browser
 
@@ -55,7 +55,7 @@ def test_studio_run_serves_a_moving_board_and_a_live_chart(page, port, artifacts
         second = board_quat(page)
         assert first is not None and second is not None
         assert abs(np.linalg.norm(second) - 1.0) < 1e-3
-        assert quat_angle_between_deg(tuple(first), tuple(second)) > 1.0, "the board must move"
+        assert angle_deg(tuple(first), tuple(second)) > 1.0, "the board must move"
         page.wait_for_function("() => window.__viserTestpoints && Object.keys(window.__viserTestpoints.uplots||{}).length > 0",
                                timeout=30000)
         page.wait_for_function(
@@ -94,7 +94,7 @@ def test_board_in_the_page_follows_the_simulator_truth(page, port):
             # The page lags the board by the websocket and its worker's pacing (seconds when software
             # WebGL loads the machine): the pose it received must lie on the truth of the last 3 s.
             recent = [q for t, q in list(sim.truth_history) if now - 3.0 <= t <= now]
-            errors.append(min(quat_angle_between_deg(tuple(shown), q) for q in recent))
+            errors.append(min(angle_deg(tuple(shown), q) for q in recent))
             page.wait_for_timeout(400)
         assert np.median(errors) < 5.0, errors
     finally:

@@ -10,7 +10,7 @@ import math
 import zlib
 from dataclasses import dataclass
 
-from studio.rotations import Quat, quat_conj, quat_mul, quat_normalise
+from studio.rotations import quat_angle_between_deg
 from studio.fusion.frames import FRAMES, enu_quat_from_frame
 from studio.pipeline import BOARD_FUSION
 from studio.samples import Orientation
@@ -77,13 +77,6 @@ class CompareRow:
     """Rotation angle of q_selected⁻¹ ⊗ q_this (0 for the selected algorithm itself)."""
 
 
-def difference_deg(selected: Quat, other: Quat) -> float:
-    """The angle (0…180°) of the rotation q_selected⁻¹ ⊗ q_other: how far apart two orientations are."""
-    w, x, y, z = quat_normalise(quat_mul(quat_conj(selected), other))
-    # atan2 of |vector| and |w| is exact near 0° (acos is not) and treats q and −q alike (wrap-safe).
-    return math.degrees(2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w)))
-
-
 def compare_rows(orientations: dict[str, Orientation], selected: str, shown: list[str]) -> list[CompareRow]:
     """The selected algorithm first, then each shown one that has an orientation, in `shown`'s order."""
     base = orientations.get(selected)
@@ -96,7 +89,7 @@ def compare_rows(orientations: dict[str, Orientation], selected: str, shown: lis
         if o is None:
             continue
         # via board→ENU, so that two estimators reporting in different frames still compare
-        diff = 0.0 if name == selected else difference_deg(base_q, enu_quat_from_frame(o.frame, o.quat_wxyz))
+        diff = 0.0 if name == selected else quat_angle_between_deg(base_q, enu_quat_from_frame(o.frame, o.quat_wxyz))
         rows.append(CompareRow(name, o.yaw_deg, o.pitch_deg, o.roll_deg, diff))
     return rows
 

@@ -10,26 +10,15 @@ board is faster than the display), the newest is shown as it is: nothing is gain
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from studio.rotations import quat_conj, quat_from_axis_angle, quat_mul, quat_normalise, rotvec_from_quat
+from studio.rotations import slerp
 from studio.samples import Quat
 
 MAX_INTERPOLATED_PERIOD_S = 0.25
 """Longest sample period that is interpolated, s (default 0.25, 4 Hz): across a longer gap (a pause, a
 lost link) the pose jumps to the new sample rather than sweeping slowly through an orientation the board
 never had."""
-
-
-def slerp(q0: Quat, q1: Quat, fraction: float) -> Quat:
-    """The rotation `fraction` (0–1) of the way from `q0` to `q1`, the short way round (unit quaternions)."""
-    v = rotvec_from_quat(quat_mul(quat_conj(q0), q1))  # its angle is at most π: the shorter arc
-    angle_rad = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    if angle_rad < 1e-12:
-        return quat_normalise(q1)
-    part = quat_from_axis_angle(v, math.degrees(angle_rad * fraction))
-    return quat_normalise(quat_mul(q0, part))
 
 
 @dataclass(frozen=True, slots=True)

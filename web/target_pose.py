@@ -9,13 +9,11 @@ is being asked for.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from studio.calibration.guided import GuidedPose
 from studio.calibration.session import CalibrationView
-from studio.rotations import IDENTITY, cross3, dot3, quat_angle_between_deg, quat_mul, quat_normalise, quat_rotate
+from studio.rotations import quat_angle_between_deg, quat_mul, quat_normalise, quat_rotate, shortest_arc
 from studio.samples import Quat, Vec3
 from web.models import MeshPart, board_parts
 from web.pose import add_parts
@@ -33,31 +31,6 @@ LABEL_POSITION_M = (0.0, 0.0, 0.72)
 FOLLOW_STEP_DEG = 1.0
 """The ghost is re-sent only when its target moved by more than this: the pose refresh runs at 60 Hz."""
 _Z_UP: Vec3 = (0.0, 0.0, 1.0)
-_ANTIPARALLEL = 1e-12
-"""|a × b| below this (a · b < 0): the vectors are opposite within rounding and a × b gives no axis."""
-
-
-def shortest_arc(a: Vec3, b: Vec3) -> Quat:
-    """The smallest rotation taking direction `a` to direction `b` (any non-zero lengths)."""
-    na, nb = math.sqrt(dot3(a, a)), math.sqrt(dot3(b, b))
-    if not (na > 0 and nb > 0 and math.isfinite(na) and math.isfinite(nb)):
-        raise ValueError("shortest_arc needs two finite, non-zero vectors")
-    ua = (a[0] / na, a[1] / na, a[2] / na)
-    ub = (b[0] / nb, b[1] / nb, b[2] / nb)
-    c = cross3(ua, ub)
-    sin_angle, cos_angle = math.sqrt(dot3(c, c)), dot3(ua, ub)
-    if sin_angle < _ANTIPARALLEL and cos_angle < 0:
-        # every axis perpendicular to a serves; take one from the coordinate axis least along a
-        helper = (1.0, 0.0, 0.0) if abs(ua[0]) < 0.9 else (0.0, 1.0, 0.0)
-        axis = cross3(ua, helper)
-        n = math.sqrt(dot3(axis, axis))
-        return (0.0, axis[0] / n, axis[1] / n, axis[2] / n)
-    if sin_angle == 0.0:
-        return IDENTITY
-    # the angle from atan2, not from 1 + cos: that sum loses the angle's last digits near a half turn
-    half = 0.5 * math.atan2(sin_angle, cos_angle)
-    k = math.sin(half) / sin_angle
-    return (math.cos(half), c[0] * k, c[1] * k, c[2] * k)
 
 
 def target_board_to_enu(current: Quat, expected_up: Vec3) -> Quat:

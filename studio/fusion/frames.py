@@ -71,6 +71,29 @@ def enu_quat_from_frame(frame: str, q: Quat) -> Quat:
     return frame_quat_from_enu(frame, q)  # the NED mapping is its own inverse
 
 
+_NED_QUAT_ORDER, _NED_QUAT_SIGN = [0, 2, 1, 3], np.array([1.0, 1.0, 1.0, -1.0])
+_NED_VEC_ORDER, _NED_VEC_SIGN = [1, 0, 2], np.array([1.0, 1.0, -1.0])
+
+
+def frame_quat_from_enu_np(frame: str, q: np.ndarray) -> np.ndarray:
+    """Row-wise frame_quat_from_enu of (N, 4) quaternions (its own inverse too); NaN rows stay NaN."""
+    if frame == "NED":
+        return q[:, _NED_QUAT_ORDER] * _NED_QUAT_SIGN
+    return q
+
+
+def enu_quat_from_frame_np(frame: str, q: np.ndarray) -> np.ndarray:
+    """Row-wise enu_quat_from_frame of (N, 4) frame quaternions; NaN rows stay NaN."""
+    return frame_quat_from_enu_np(frame, q)
+
+
+def device_vec_np(frame: str, v: np.ndarray) -> np.ndarray:
+    """Row-wise device_vec of (N, 3) board-axis vectors; NaN rows stay NaN."""
+    if frame == "NED":
+        return v[:, _NED_VEC_ORDER] * _NED_VEC_SIGN
+    return v
+
+
 def _wrap360(psi: float) -> float:
     if psi < 0.0:
         psi += 360.0

@@ -202,9 +202,7 @@ def row_outputs(per: Periods, q_close: list, b_close: list, frame: str):
     off = np.where(np.isnan(q[:, :1]), np.nan, bs * _DEG)
     off[close_idx] = b_start[np.minimum(np.arange(len(close_idx)) + 1, nseg - 1)] * _DEG
     off[close_idx[np.isnan(q_at_close[:, 0])]] = np.nan
-    if frame == "NED":
-        q = q[:, [0, 2, 1, 3]] * np.array([1.0, 1.0, 1.0, -1.0])
-        off = off[:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
+    q, off = frames.frame_quat_from_enu_np(frame, q), frames.device_vec_np(frame, off)
     ang = np.full((n, 4), np.nan)
     for sl in _chunks(n):
         good = ~np.isnan(q[sl, 0])

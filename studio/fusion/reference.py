@@ -258,19 +258,14 @@ class ReferenceEstimator(Estimator):
             self._gyr = tuple(float(c) for c in held[-1])
             self._acc_seen = bool(seen[-1])
         quat = np.full((n, 4), np.nan)
-        q = q_enu[seen]
-        if self.frame == "NED":
-            q = q[:, [0, 2, 1, 3]] * np.array([1.0, 1.0, 1.0, -1.0])
+        q = frames.frame_quat_from_enu_np(self.frame, q_enu[seen])
         quat[rows[seen]] = q
         ang = np.full((n, 4), np.nan)
         ang[rows[seen]] = frames.angles_from_quat_np(self.frame, q)
         off = None
         if self.has_gyro_offset:
             off = np.full((n, 3), np.nan)
-            o = offset[seen]
-            if self.frame == "NED":
-                o = o[:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
-            off[rows[seen]] = o
+            off[rows[seen]] = frames.device_vec_np(self.frame, offset[seen])
         return BatchResult(t_s, quat, ang, off)
 
     def _feed_batch(self, dt, acc, acc_ok, gyr, mag, mag_ok) -> tuple[np.ndarray, np.ndarray]:
