@@ -174,6 +174,19 @@ def test_device_axes_and_accelerometer_sign():
     assert frames.device_vec("NED", (1.0, 2.0, 3.0)) == (2.0, 1.0, -3.0)
 
 
+def test_row_wise_swaps_equal_the_one_sample_ones():
+    rng = np.random.default_rng(3)
+    qs, vs = rng.normal(size=(20, 4)), rng.normal(size=(20, 3))
+    qs[4], vs[7] = np.nan, np.nan  # a missing row stays missing
+    for frame in FRAMES:
+        want_q = [frames.frame_quat_from_enu(frame, tuple(q)) for q in qs]
+        np.testing.assert_array_equal(frames.frame_quat_from_enu_np(frame, qs), want_q)
+        np.testing.assert_array_equal(frames.enu_quat_from_frame_np(frame, np.array(want_q)), qs)
+        np.testing.assert_array_equal(frames.device_vec_np(frame, vs), [frames.device_vec(frame, tuple(v)) for v in vs])
+    assert frames.frame_quat_from_enu_np("NED", np.array([[1.0, 2.0, 3.0, 4.0]])).tolist() == [[1.0, 3.0, 2.0, -4.0]]
+    assert frames.device_vec_np("NED", np.array([[1.0, 2.0, 3.0]])).tolist() == [[2.0, 1.0, -3.0]]
+
+
 @pytest.mark.parametrize("pose", [rot("x", 33), rot("y", -50), then(rot("z", 70), rot("x", 20))])
 def test_ned_quaternion_is_the_enu_one_with_axes_mapped(pose):
     ned = run("kalman9", "NED", pose)

@@ -84,6 +84,91 @@ def test_angle_between_is_scipys_magnitude():
         assert q.quat_angle_between_deg(tuple(wxyz(ra)), tuple(wxyz(rb))) == pytest.approx(want, abs=1e-6)
 
 
+def test_angle_between_keeps_its_digits_near_zero_and_near_a_half_turn():
+    a = Rotation.from_euler("zyx", [40, -20, 75], degrees=True)
+    for angle in (1e-7, 1e-4, 0.5, 90.0, 179.9999, 180.0):
+        b = a * Rotation.from_rotvec(np.radians(angle) * np.array([0.36, 0.48, 0.8]))
+        qa, qb = tuple(wxyz(a)), tuple(wxyz(b))
+        # scipy's magnitude is the oracle; at 1e-7° its (and our) error is ~1e-22°, relative 1e-15
+        assert q.quat_angle_between_deg(qa, qb) == pytest.approx(angle_deg(qa, qb), rel=1e-9, abs=1e-12)
+        assert q.quat_angle_between_deg(qa, tuple(-c for c in qb)) == pytest.approx(angle, rel=1e-9)
+    # why not 2·acos|a·b|: near 1 the dot product moves in steps of 1.1e-16, which acos turns into
+    # 0° or at least 1.7e-6°, so at 1e-7° it is off by the whole angle or more
+    b = a * Rotation.from_rotvec(np.radians(1e-7) * np.array([0.0, 0.0, 1.0]))
+    acos_deg = math.degrees(2 * math.acos(min(1.0, abs(float(np.dot(wxyz(a), wxyz(b)))))))
+    assert abs(acos_deg - 1e-7) >= 0.99e-7
+    assert q.quat_angle_between_deg(tuple(wxyz(a)), tuple(wxyz(b))) == pytest.approx(1e-7, rel=1e-6)
+
+
+def _arc_checks(a, b, tol=1e-12):
+    """shortest_arc(a, b) turns a onto b, about an axis perpendicular to both, by the angle between them."""
+    got = rotation(q.shortest_arc(tuple(a), tuple(b)))
+    ua, ub = np.asarray(a) / np.linalg.norm(a), np.asarray(b) / np.linalg.norm(b)
+    np.testing.assert_allclose(got.apply(ua), ub, atol=tol)
+    between = math.atan2(np.linalg.norm(np.cross(ua, ub)), float(ua @ ub))
+    assert got.magnitude() == pytest.approx(between, abs=tol)
+    return got
+
+
+def test_shortest_arc_is_scipys_minimal_rotation():
+    rng = np.random.default_rng(11)
+    for a, b in rng.normal(size=(200, 2, 3)) * rng.uniform(0.01, 100.0, size=(200, 2, 1)):
+        got = _arc_checks(a, b)
+        want, _ = Rotation.align_vectors([b], [a])  # scipy's smallest rotation for one pair of vectors
+        assert (got.inv() * want).magnitude() < 1e-9
+
+
+def test_shortest_arc_for_identical_and_nearly_opposite_vectors():
+    rng = np.random.default_rng(12)
+    for a in rng.normal(size=(50, 3)):
+        assert q.shortest_arc(tuple(a), tuple(3.0 * a)) == pytest.approx(q.IDENTITY, abs=1e-15)
+        side = np.cross(a, rng.normal(size=3))
+        for eps in (1e-13, 1e-10, 1e-6, 1e-3):  # b a hair off −a: the one arc is still exact
+            b = -a / np.linalg.norm(a) * math.cos(eps) + side / np.linalg.norm(side) * math.sin(eps)
+            got = _arc_checks(a, b, tol=1e-14)
+            axis = got.as_rotvec() / got.magnitude()
+            assert abs(axis @ a) < 1e-12 * np.linalg.norm(a)  # perpendicular to a, not tipped by rounding
+
+
+def test_shortest_arc_for_exactly_opposite_vectors_turns_half_about_the_chosen_axis():
+    for a in ((0.0, 0.0, 1.0), (0.0, 0.0, -2.0), (1.0, 0.0, 0.0), (0.3, -0.2, 0.9)):
+        b = tuple(-2.0 * c for c in a)
+        got = _arc_checks(a, b)  # a half turn by default, about an axis perpendicular to a
+        assert got.magnitude() == pytest.approx(math.pi, abs=1e-12)
+        chosen = rotation(q.shortest_arc(a, b, opposite_axis=(0.0, 1.0, 0.0) if a[1] == 0 else (1.0, 0.0, 0.0)))
+        np.testing.assert_allclose(chosen.apply(a), b / np.linalg.norm(b) * np.linalg.norm(a), atol=1e-12)
+        assert chosen.magnitude() == pytest.approx(math.pi, abs=1e-12)
+    # +z to −z about x (the accelerometer's flat rotation) and about −y by default (the target pose's)
+    np.testing.assert_allclose(rotation(q.shortest_arc((0, 0, 1.0), (0, 0, -1.0), (1.0, 0, 0))).as_matrix(),
+                               np.diag([1.0, -1.0, -1.0]), atol=1e-15)
+    assert q.shortest_arc((0.0, 0.0, -1.0), (0.0, 0.0, 1.0)) == (0.0, 0.0, -1.0, 0.0)
+    # an axis with a part along a keeps only its perpendicular part
+    tilted = q.shortest_arc((0.0, 0.0, 1.0), (0.0, 0.0, -1.0), opposite_axis=(1.0, 0.0, 5.0))
+    assert tilted == pytest.approx((0.0, 1.0, 0.0, 0.0), abs=1e-15)
+    for bad in (((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), ((1.0, 0.0, 0.0), (math.nan, 0.0, 1.0)),
+                ((1.0, 0.0, 0.0), (math.inf, 0.0, 0.0))):
+        with pytest.raises(ValueError):
+            q.shortest_arc(*bad)
+    with pytest.raises(ValueError):
+        q.shortest_arc((0.0, 0.0, 1.0), (0.0, 0.0, -1.0), opposite_axis=(0.0, 0.0, 3.0))
+
+
+def test_slerp_is_scipys():
+    from scipy.spatial.transform import Slerp
+
+    for k, (ra, rb) in enumerate(zip(RANDOM[:40], RANDOM[40:80])):
+        qa, qb = tuple(wxyz(ra)), tuple(wxyz(rb) * (-1.0 if k % 2 else 1.0))  # either sign of q
+        oracle = Slerp([0.0, 1.0], Rotation.concatenate([ra, rb]))
+        for f in (0.0, 0.25, 0.5, 1.0):
+            assert angle_deg(q.slerp(qa, qb, f), wxyz(oracle([f])[0])) < 1e-9
+        assert angle_deg(q.slerp(qa, qb, 0.0), qa) < 1e-9 and angle_deg(q.slerp(qa, qb, 1.0), qb) < 1e-9
+        # the midpoint is as far from each end, half the way
+        mid = q.slerp(qa, qb, 0.5)
+        assert angle_deg(qa, mid) == pytest.approx(angle_deg(mid, qb), abs=1e-9)
+        assert angle_deg(qa, mid) == pytest.approx(angle_deg(qa, qb) / 2, abs=1e-9)
+    assert q.slerp(q.IDENTITY, q.IDENTITY, 0.3) == q.IDENTITY
+
+
 def test_normalisation_threshold():
     unit = wxyz(RANDOM[0])
     # a scaled quaternion normalises to the same rotation, with w >= 0, down to the corrupt threshold
