@@ -8,6 +8,10 @@ Two flavours of the same maths:
   3- and 4-vectors by an order of magnitude);
 - numpy rows (`*_np`, (N, 4) or (N, 3) arrays) for the batch paths and exports, with the same formulas.
 
+One of each helper, for the whole studio and its benchmarks: `shortest_arc` (the smallest rotation
+between two directions), `slerp`, and `quat_angle_between_deg` (atan2, exact near 0°). The frame swaps
+(NED ↔ board/ENU) are in `studio/fusion/frames.py`.
+
 Normalisation has one threshold, `CORRUPT_NORM` = 1e-3 (NXP's CORRUPTQUAT): a quaternion whose norm is
 below it, or not finite, gives the identity. Every caller handles near-unit quaternions (a product of
 unit ones, a low-pass step, a random 4-vector, a matrix conversion), whose norm never comes near 1e-3,
