@@ -34,8 +34,8 @@ from studio.calibration.accel import (  # noqa: E402
     polar_symmetric,
 )
 from studio.calibration.poses import PoseParams, detect_poses  # noqa: E402
-from studio.rotations import (quat_from_axis_angle, quat_from_matrix, quat_mul, quat_to_matrix, shortest_arc,  # noqa: E402
-                              slerp)
+from studio.rotations import (quat_from_axis_angle, quat_from_matrix, quat_mul, quat_to_matrix,  # noqa: E402
+                              shortest_arc, slerp)
 
 
 @dataclass(frozen=True)
