@@ -44,10 +44,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from studio.fusion import frames
 from studio.estimator_state import Flags, MagStatus, ReferenceState
+from studio.fusion import frames
 from studio.fusion.estimator import BatchResult, ClockParams, Estimator, MagStatusColumns
-from studio.rotations import mat_vec, quat_to_matrix
+from studio.rotations import quat_rotate
 from studio.samples import Orientation, Quat, Sample, Vec3
 
 log = logging.getLogger(__name__)
@@ -271,19 +271,14 @@ class ReferenceEstimator(Estimator):
             self._gyr = tuple(float(c) for c in held[-1])
             self._acc_seen = bool(seen[-1])
         quat = np.full((n, 4), np.nan)
-        q = q_enu[seen]
-        if self.frame == "NED":
-            q = q[:, [0, 2, 1, 3]] * np.array([1.0, 1.0, 1.0, -1.0])
+        q = frames.frame_quat_from_enu_np(self.frame, q_enu[seen])
         quat[rows[seen]] = q
         ang = np.full((n, 4), np.nan)
         ang[rows[seen]] = frames.angles_from_quat_np(self.frame, q)
         off = None
         if self.has_gyro_offset:
             off = np.full((n, 3), np.nan)
-            o = offset[seen]
-            if self.frame == "NED":
-                o = o[:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
-            off[rows[seen]] = o
+            off[rows[seen]] = frames.device_vec_np(self.frame, offset[seen])
         if flagged is None:
             return BatchResult(t_s, quat, ang, off)
         status = self._status_columns(t_s, rows[seen], t[seen], *(a[seen] for a in flagged))
@@ -561,7 +556,7 @@ def _field_and_dip(q_enu: Quat, mag: Vec3 | None) -> tuple[float, float]:
     norm = math.sqrt(mag[0] * mag[0] + mag[1] * mag[1] + mag[2] * mag[2])
     if norm == 0.0:
         return 0.0, math.nan
-    up = mat_vec(quat_to_matrix(q_enu), mag)[2]
+    up = quat_rotate(q_enu, mag)[2]
     return norm, -math.degrees(math.asin(max(-1.0, min(1.0, up / norm))))
 
 
