@@ -101,3 +101,26 @@ def test_fuse_mag_status_carries_the_reason_and_since_when(tmp_path, name):
     assert -0.03 <= float(rows[last]["mag_disturbed_since_s"]) - t[first] <= 0.05
     assert rows[first - 20]["mag_disturbed"] == "0"
     assert rows[first - 20]["mag_disturbed_reason"] == "" and rows[first - 20]["mag_disturbed_since_s"] == ""
+
+
+def test_the_csv_export_carries_the_reason_and_since_when_for_each_algorithm(tmp_path):
+    import io
+
+    from studio.export.csv_export import export_csv
+    from tests.test_export_rrd import _magnet_session
+
+    session, (t, _, _, _, n1, n2) = _magnet_session(tmp_path)
+    out = io.StringIO()
+    export_csv(session, out, ["kalman9", "fusion"], "NED", mag_status=True)
+    rows = list(csv.DictReader(io.StringIO(out.getvalue())))
+    header = list(rows[0])
+    # each algorithm's three columns, the flag last among them as in `studio fuse`; the marker column stays last
+    k9 = header.index("kalman9_mag_disturbed_since_s")
+    assert header[k9:k9 + 3] == ["kalman9_mag_disturbed_since_s", "kalman9_mag_disturbed_reason", "kalman9_mag_disturbed"]
+    assert "fusion_mag_disturbed_reason" in header and header[-1] == "marker"
+    held, clean = rows[n1 + n2 - 1], rows[n1 - 1]
+    assert held["kalman9_mag_disturbed"] == "1" and "|B| is 144.0 µT" in held["kalman9_mag_disturbed_reason"]
+    assert abs(float(held["kalman9_mag_disturbed_since_s"]) - t[n1]) <= 0.026
+    assert clean["kalman9_mag_disturbed"] == "0" and clean["kalman9_mag_disturbed_reason"] == ""
+    assert clean["kalman9_mag_disturbed_since_s"] == ""
+    assert float(held["kalman9_qw"]) == pytest.approx(float(clean["kalman9_qw"]), abs=0.01)  # columns stay aligned

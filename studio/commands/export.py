@@ -33,8 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="decode as this dialect (default: the recording header's, else auto-detect)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars even on a terminal")
     parser.add_argument("--mag-status", action="store_true",
-                        help="csv: add each algorithm's mag_disturbed column (kalman9; 1 while the heading coasts "
-                             "on the gyro)")
+                        help="csv: add each algorithm's mag_disturbed_since_s, mag_disturbed_reason and "
+                             "mag_disturbed columns (kalman9, vqf, fusion: since when and why the heading coasts on "
+                             "the gyro, and 1 while it does)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,8 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frame", "-f", default="NED", help=f"{', '.join(FRAMES)} (default NED)")
     parser.add_argument("-o", "--output", metavar="OUT.csv", help="output CSV (default, or '-': stdout)")
     parser.add_argument("--mag-status", action="store_true",
-                        help="add the column mag_disturbed (kalman9): 1 while a magnetic disturbance holds the "
-                             "heading on the gyro, 0 while the magnetometer corrects it")
+                        help="add the columns mag_disturbed_since_s, mag_disturbed_reason and mag_disturbed "
+                             "(kalman9, vqf, fusion): since when and why a magnetic disturbance holds the heading "
+                             "on the gyro, and 1 while it does, 0 while the magnetometer corrects it")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,11 +39,11 @@ def run(args: argparse.Namespace) -> int:
     if args.output and args.output != STDOUT:
         try:
             with OutputFile(args.output, binary=True) as f:
-                write_table(f, fused.header, fused.table)
+                write_table(f, fused.header, fused.table, fused.texts)
         except OSError as e:
             raise StudioError(f"cannot write {args.output}: {e}") from e
     else:
-        write_table(sys.stdout, fused.header, fused.table)
+        write_table(sys.stdout, fused.header, fused.table, fused.texts)
     if fused.skipped:
         print(f"studio fuse: {fused.skipped} non-finite readings dropped {fused.dropped}", file=sys.stderr)
     return 0

@@ -10,6 +10,8 @@ Layout (one row per decoded sample, DESIGN.md's contract):
   Kalman filters and the reference algorithms (vqf, fusion and their 6-D forms) and `altitude_m` for
   altitude (its filtered temperature is `altitude_temperature_c`, so as not to clash with the sample
   column);
+- with `mag_status`, after an algorithm's columns, for those that judge the field (kalman9, vqf, fusion):
+  `mag_disturbed_since_s`, `mag_disturbed_reason` (text) and `mag_disturbed` (studio.fusion.table);
 - with several algorithms: the same columns, each prefixed with the algorithm name (`kalman9_qw`, ...);
 - last, `marker`: text, empty except on the row nearest in host time to each marker added while
   recording (its text; several on one row are joined by " | "), and on the first row the recording's
@@ -21,13 +23,11 @@ shortest round-trip (studio.export.number_csv), so a reader gets back exactly th
 
 from __future__ import annotations
 
-import csv
-import io
 from typing import Sequence, TextIO
 
 import numpy as np
 
-from studio.export.number_csv import ROWS_PER_WRITE, rows_text
+from studio.export.number_csv import ROWS_PER_WRITE, rows_text, text_cell, with_texts
 from studio.export.progress import SILENT, Progress
 from studio.export.session import VECTORS, Session, fuse
 from studio.markers import marker_text, recording_note
@@ -43,25 +43,31 @@ NOTE_PREFIX = "note: "
 
 
 def fuse_columns(session: Session, algorithm: str, frame: str, prefix: str,
-                 mag_status: bool = False) -> tuple[list[str], np.ndarray]:
-    """(names, (N, k) table) of one algorithm's `studio fuse` columns without t_s, names prefixed."""
-    from studio.fusion.table import result_table
+                 mag_status: bool = False) -> tuple[list[str], np.ndarray, dict[int, np.ndarray]]:
+    """(names, (N, k) table, text cells by column) of one algorithm's `studio fuse` columns without t_s,
+    names prefixed."""
+    from studio.fusion.table import result_table, result_texts
 
     res, est = fuse(session, algorithm, frame)
     header, table = result_table(session.t_s, res, est, mag_status)
-    names, cols = [], []
+    texts = result_texts(res, header)
+    names, cols, out_texts = [], [], {}
     for i, name in enumerate(header):
         if name == "t_s":
             continue
         clash = not prefix and name in SAMPLE_COLUMNS
+        if i in texts:
+            out_texts[len(names)] = texts[i]
         names.append(f"{prefix}{name}" if not clash else f"{algorithm}_{name}")
         cols.append(table[:, i])
-    return names, np.column_stack(cols) if cols else np.zeros((len(session), 0))
+    return names, np.column_stack(cols) if cols else np.zeros((len(session), 0)), out_texts
 
 
 def csv_table(session: Session, algorithms: Sequence[str] = (), frame: str = "NED",
-              progress: Progress = SILENT, mag_status: bool = False) -> tuple[list[str], np.ndarray]:
-    """The export's header and its (N, k) float table (NaN = empty cell)."""
+              progress: Progress = SILENT,
+              mag_status: bool = False) -> tuple[list[str], np.ndarray, dict[int, np.ndarray]]:
+    """The export's header, its (N, k) float table (NaN = empty cell) and its text cells by column (the
+    magnetometer's reasons with `mag_status`)."""
     n = len(session)
     names = list(SAMPLE_COLUMNS) + list(RAW_COLUMNS)
     cols = [session.t_s[:, None]]
@@ -69,16 +75,18 @@ def csv_table(session: Session, algorithms: Sequence[str] = (), frame: str = "NE
     cols += [session.raw["pressure_pa"][:, None], session.raw["temperature_c"][:, None]]
     cols += [session.raw[k] for k in VECTORS]
     many = len(algorithms) > 1
+    texts: dict[int, np.ndarray] = {}
     if algorithms:
         task = progress.task("fusing", len(algorithms))
         for alg in algorithms:
-            fnames, ftable = fuse_columns(session, alg, frame, f"{alg}_" if many else "", mag_status)
+            fnames, ftable, ftexts = fuse_columns(session, alg, frame, f"{alg}_" if many else "", mag_status)
+            texts.update({len(names) + i: cells for i, cells in ftexts.items()})
             names += fnames
             cols.append(ftable)
             task.advance(1)
         task.done()
     table = np.hstack(cols) if n else np.zeros((0, len(names)))
-    return names, table
+    return names, table, texts
 
 
 def marker_cells(session: Session) -> dict[int, str]:
@@ -108,17 +116,10 @@ def marker_cells(session: Session) -> dict[int, str]:
     return {row: MARKER_SEPARATOR.join(parts) for row, parts in texts.items()}
 
 
-def _text_cell(text: str) -> str:
-    """One CSV cell holding `text`, quoted as the csv module reads it back (commas, quotes, line ends)."""
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="").writerow([text])
-    return buf.getvalue()
-
-
 def export_csv(session: Session, out: TextIO, algorithms: Sequence[str] = (), frame: str = "NED",
                progress: Progress = SILENT, mag_status: bool = False) -> int:
     """Writes the studio CSV export of `session` to the text stream `out`; returns the row count."""
-    names, table = csv_table(session, algorithms, frame, progress, mag_status)
+    names, table, texts = csv_table(session, algorithms, frame, progress, mag_status)
     cells = marker_cells(session)
     out.write(",".join([*names, MARKER_COLUMN]) + "\n")
     task = progress.task("writing CSV", len(table))
@@ -126,11 +127,13 @@ def export_csv(session: Session, out: TextIO, algorithms: Sequence[str] = (), fr
         block = table[start:start + ROWS_PER_WRITE]
         # an empty last column makes every line end in ","; the few marked rows get their text after it
         text = rows_text(np.hstack([block, np.full((len(block), 1), np.nan)])).decode("ascii")
+        if texts:
+            text = with_texts(text, texts, start)
         marked = [row - start for row in cells if start <= row < start + len(block)]
         if marked:
             lines = text.split("\n")
             for i in marked:
-                lines[i] += _text_cell(cells[start + i])
+                lines[i] += text_cell(cells[start + i])
             text = "\n".join(lines)
         out.write(text)
         task.advance(len(block))

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Mapping
 
 import numpy as np
 
@@ -20,7 +21,7 @@ class FuseOptions:
     frame: str = "NED"
     """Output frame: NED, Android or Win8 (default NED)."""
     mag_status: bool = False
-    """Add the estimator's status columns (`mag_disturbed`) to the table (default off)."""
+    """Add the magnetometer's status columns (`table.MAG_STATUS_COLUMNS`) to the table (default off)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,6 +35,8 @@ class FusedTable:
     """Non-finite readings the estimator dropped (0 for a clean input)."""
     dropped: dict[str, int]
     """Those per reading (time, accel, gyro, mag, pressure)."""
+    texts: Mapping[int, np.ndarray] = field(default_factory=dict)
+    """The text cells by column (the magnetometer's reason), for `number_csv.write_table`."""
 
 
 def fuse_input(options: FuseOptions) -> FusedTable:
@@ -41,7 +44,7 @@ def fuse_input(options: FuseOptions) -> FusedTable:
     algorithm, the frame or the input is unusable (an input without what the algorithm reads included)."""
     from studio.export.session import SENSORS_NEEDED
     from studio.fusion import canonical_algorithm, canonical_frame, make_estimator
-    from studio.fusion.table import fusion_arrays, result_table
+    from studio.fusion.table import fusion_arrays, result_table, result_texts
     from studio.sources import READING_WORDS, SourceError, load_sample_arrays, readings_problem, word_list
 
     try:
@@ -70,4 +73,4 @@ def fuse_input(options: FuseOptions) -> FusedTable:
     t_in, t, acc, gyr, mag, pres, temp = fusion_arrays(arrays)
     res = est.update_batch(t, acc, gyr, mag, pres, temp)
     header, table = result_table(t_in, res, est, mag_status=options.mag_status)
-    return FusedTable(header, table, est.skipped, est.dropped)
+    return FusedTable(header, table, est.skipped, est.dropped, result_texts(res, header))

@@ -8,6 +8,11 @@ import numpy as np
 
 ORIENTATION_COLUMNS = ("t_s", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "compass_deg")
 OFFSET_COLUMNS = ("gyro_offset_x_dps", "gyro_offset_y_dps", "gyro_offset_z_dps")
+MAG_STATUS_COLUMNS = ("mag_disturbed_since_s", "mag_disturbed_reason", "mag_disturbed")
+"""What `--mag-status` adds for the algorithms that judge the field (kalman9, vqf, fusion), from their
+`MagStatusColumns`: the sample time the disturbance began and its reason (text; both empty when not
+disturbed), then, last as it always was, the flag (1 while the heading coasts on the gyro, else 0)."""
+REASON_COLUMN = "mag_disturbed_reason"
 
 
 def samples_to_arrays(samples, nominal_dt_s: float = 0.01):
@@ -71,17 +76,26 @@ def _fusion_times(t_in: np.ndarray, has_t: np.ndarray, nominal_dt_s: float) -> n
 
 
 def result_table(t_in, res, est, mag_status: bool = False) -> tuple[tuple[str, ...], np.ndarray]:
-    """Header and (N, k) float table of the fuse output (NaN = empty cell); `mag_status` adds the
-    estimator's status columns (`mag_disturbed`: 1 while the heading coasts on the gyro), after the rest."""
+    """Header and (N, k) float table of the fuse output (NaN = empty cell); `mag_status` adds
+    MAG_STATUS_COLUMNS after the rest for an estimator that judges the field (the reason's cells are
+    empty here: `result_texts` gives them)."""
     header = list(ORIENTATION_COLUMNS)
     cols = [t_in[:, None], res.quat_wxyz, res.angles_deg]
     if res.gyro_offset_dps is not None:
         header += OFFSET_COLUMNS
         cols.append(res.gyro_offset_dps)
-    names = tuple(getattr(est, "extra_columns", ()))
-    if mag_status:
-        names += tuple(c for c in getattr(est, "status_columns", ()) if c in res.columns)
-    for name in names:
+    for name in getattr(est, "extra_columns", ()):
         header.append(name)
         cols.append(res.columns[name][:, None])
+    status = res.mag_status
+    if mag_status and status is not None:
+        header += MAG_STATUS_COLUMNS
+        cols += [status.since_s[:, None], np.full((len(t_in), 1), np.nan), status.disturbed[:, None]]
     return tuple(header), np.hstack(cols)
+
+
+def result_texts(res, header) -> dict[int, np.ndarray]:
+    """The text cells of a `result_table` by column (`number_csv.with_texts`): the reason, when it is there."""
+    if REASON_COLUMN not in header:
+        return {}
+    return {list(header).index(REASON_COLUMN): res.mag_status.reason}
