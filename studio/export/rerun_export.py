@@ -37,6 +37,7 @@ import numpy as np
 
 from studio.export.progress import SILENT, Progress
 from studio.export.session import VECTORS, Session, fuse
+from studio.fusion.estimator import MagStatusColumns
 
 APPLICATION_ID = "sensor_fusion_studio"
 BOARD_TIME, HOST_TIME, SAMPLE = "board_time", "host_time", "sample"
@@ -339,7 +340,7 @@ def _log_magnetics(rec: Any, send: ColumnSender, session: Session, times, limit:
     return len(rows)
 
 
-def send_mag_status(send: ColumnSender, name: str, times: Mapping[str, np.ndarray], status: Any,
+def send_mag_status(send: ColumnSender, name: str, times: Mapping[str, np.ndarray], status: MagStatusColumns,
                     reason_rows: np.ndarray) -> None:
     """One algorithm's `MagStatusColumns` (the file export's and the live listener's): the 1/0 flag on every
     row with an orientation, the disturbance's start time on its rows, its reason as text on `reason_rows`."""

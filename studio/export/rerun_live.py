@@ -20,10 +20,10 @@ from typing import Any, Mapping
 import numpy as np
 
 from studio.calibration.magnetic import MagCalibration
-from studio.export import rerun_export as rx
-from studio.pipeline import Listener
 from studio.estimator_state import MagStatus
+from studio.export import rerun_export as rx
 from studio.fusion.estimator import MagStatusColumns
+from studio.pipeline import Listener
 from studio.samples import Orientation, Sample
 
 _NAN3 = (math.nan, math.nan, math.nan)

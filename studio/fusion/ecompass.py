@@ -5,12 +5,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from studio.estimator_state import ECompassReading
 from studio.fusion import frames
 from studio.fusion.constructions import ecompass_matrix
 from studio.fusion.estimator import ClockParams, Estimator, finite_or_none
 from studio.fusion.lowpass import OrientationLowPass
 from studio.rotations import quat_from_nxp_matrix
-from studio.estimator_state import ECompassReading
 from studio.samples import Orientation, Sample
 
 

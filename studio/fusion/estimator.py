@@ -11,9 +11,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from studio.estimator_state import MagStatus
 from studio.fusion import frames
 from studio.rotations import Quat
-from studio.estimator_state import MagStatus
 from studio.samples import Orientation, Sample, Vec3
 
 

@@ -44,6 +44,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from studio.estimator_state import Flags, KalmanState, MagStatus
 from studio.fusion import frames, kalman_batch
 from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
@@ -52,7 +53,6 @@ from studio.fusion.kalman_mag import MagneticGate
 from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
-from studio.estimator_state import Flags, KalmanState, MagStatus
 from studio.samples import Orientation, Sample
 
 _RAD = math.pi / 180.0
