@@ -144,7 +144,7 @@ def test_calibration_file_overrides_header(tmp_path):
 def test_one_algorithm_keeps_the_design_layout_and_equals_studio_fuse(tmp_path):
     rec = make_recording(tmp_path / "s.sfr", reads=60)
     out, fused = tmp_path / "e.csv", tmp_path / "f.csv"
-    assert main(["export", str(rec), "--to", "csv", "-o", str(out), "--algorithm", "Q9"]) == 0
+    assert main(["export", str(rec), "--to", "csv", "-o", str(out), "--algorithm", "kalman9"]) == 0
     assert main(["fuse", str(rec), "--algorithm", "kalman9", "--frame", "NED", "-o", str(fused)]) == 0
     header, rows = read_csv(out)
     assert header == list(SAMPLE_COLUMNS) + RAW + FUSE + OFFS + MARKER

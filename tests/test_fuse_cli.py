@@ -39,7 +39,7 @@ def read(path):
         return list(csv.reader(f))
 
 
-@pytest.mark.parametrize("alg", ["kalman9", "Q6AG"])
+@pytest.mark.parametrize("alg", ["kalman9", "kalman6", "Q6AG"])
 def test_kalman_output_columns_and_rows(sample_csv, tmp_path, alg):
     path, samples = sample_csv
     out = tmp_path / "out.csv"

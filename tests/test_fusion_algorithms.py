@@ -64,12 +64,15 @@ def run_live(alg, d, frame="Android", **kw):
 
 
 def test_aliases_and_names():
-    assert canonical_algorithm("Q9") == "kalman9"
-    assert canonical_algorithm("q6ag") == "kalman6"
-    assert canonical_algorithm("Q6MA") == "ecompass"
-    assert canonical_algorithm("Q3") == "tilt" and canonical_algorithm("Q3M") == "compass2d"
-    assert canonical_algorithm("Q3G") == "gyro" and canonical_algorithm("1DOF_P_BASIC") == "altitude"
-    assert canonical_algorithm("9DOF_GBY_KALMAN") == "kalman9"
+    # the studio's filters go by their own names; NXP's names are NXP's algorithms (studio.fusion.nxp_v7), #31
+    assert canonical_algorithm("KALMAN9") == "kalman9"
+    assert canonical_algorithm("kalman6") == "kalman6"
+    assert canonical_algorithm("ecompass") == "ecompass"
+    assert canonical_algorithm("tilt") == "tilt" and canonical_algorithm("compass2d") == "compass2d"
+    assert canonical_algorithm("gyro") == "gyro" and canonical_algorithm("altitude") == "altitude"
+    for nxp_name in ("Q9", "q6ag", "Q6MA", "Q3", "Q3M", "Q3G", "9DOF_GBY_KALMAN"):
+        with pytest.raises(ValueError, match="NXP"):
+            canonical_algorithm(nxp_name)
     with pytest.raises(ValueError):
         canonical_algorithm("madgwick")
     with pytest.raises(ValueError):

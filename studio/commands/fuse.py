@@ -17,11 +17,16 @@ OFFSET_COLUMNS = ("gyro_offset_x_dps", "gyro_offset_y_dps", "gyro_offset_z_dps")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from studio.fusion import ALGORITHMS, FRAMES, NXP_CODES, REFERENCE_ALGORITHMS
+    from studio.fusion import ALGORITHMS, FRAMES, NXP_ALGORITHMS, REFERENCE_ALGORITHMS
 
+    studio_own = [a for a in ALGORITHMS if a not in REFERENCE_ALGORITHMS]
     parser.add_argument("input", metavar="INPUT", help="studio CSV, recording or raw byte file")
     parser.add_argument("--algorithm", "-a", required=True,
-                        help=f"{', '.join(ALGORITHMS)} (or NXP {', '.join(NXP_CODES.values())}). "
+                        help=f"NXP's algorithms as NXP V7.20's code computes them on the board: "
+                             f"{', '.join(NXP_ALGORITHMS)} (or {', '.join(NXP_ALGORITHMS.values())}; N = "
+                             "round(rate/40) samples per fusion step, NXP's stored calibration with "
+                             "--calibration, else NXP's live magnetic calibration). The studio's own filters: "
+                             f"{', '.join(studio_own)}. "
                              f"{', '.join(REFERENCE_ALGORITHMS)} are reference algorithms run as their authors' "
                              "code: VQF by Laidig & Seel (the vqf package; vqf = 9-D, vqf6d without the "
                              "magnetometer) and x-io Fusion by Madgwick (imufusion; fusion = with the "
@@ -29,6 +34,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "sample spacing (docs/fusion.md)")
     parser.add_argument("--frame", "-f", default="NED", help=f"{', '.join(FRAMES)} (default NED)")
     parser.add_argument("-o", "--output", metavar="OUT.csv", help="output CSV (default, or '-': stdout)")
+    parser.add_argument("--calibration", metavar="CAL.json",
+                        help="magnetic calibration (a `studio magcal --json` result or a board's stored file): "
+                             "NXP's stored calibration for the NXP algorithms (no live calibration), applied to "
+                             "the magnetometer first for the others")
+    parser.add_argument("--oversample", type=int, metavar="N",
+                        help="NXP algorithms: samples per fusion step (default round(rate/40))")
+    parser.add_argument("--magcal-out", metavar="EVENTS.csv",
+                        help="NXP algorithms without --calibration: write each of NXP's live magnetic "
+                             "calibration solver completions (t_s, model, V, invW, B, fit error, accepted)")
     parser.add_argument("--mag-status", action="store_true",
                         help="add the column mag_disturbed (kalman9): 1 while a magnetic disturbance holds the "
                              "heading on the gyro, 0 while the magnetometer corrects it")
@@ -119,11 +133,22 @@ def run(args) -> int:
     from studio.fusion import canonical_algorithm, canonical_frame, make_estimator
     from studio.sources import READING_WORDS, SourceError, load_sample_arrays, readings_problem, word_list
 
+    from studio.calibration.formats import load_calibration_file
+    from studio.fusion.nxp_v7 import nxp_code
+
+    nxp = nxp_code(args.algorithm)
     try:
-        algorithm = canonical_algorithm(args.algorithm)
+        algorithm = nxp or canonical_algorithm(args.algorithm)
         frame = canonical_frame(args.frame)
+        calibration = load_calibration_file(args.calibration).calibration if args.calibration else None
     except ValueError as e:
         return fail(str(e))
+    if not nxp and (args.oversample is not None or args.magcal_out):
+        return fail("--oversample and --magcal-out are for NXP's algorithms (Q3 ... Q9)")
+    if args.oversample is not None and args.oversample < 1:
+        return fail(f"--oversample must be at least 1, not {args.oversample}")
+    if args.magcal_out and calibration is not None:
+        return fail("--magcal-out needs NXP's live calibration: leave out --calibration")
     try:
         arrays = load_sample_arrays(args.input)
     except (SourceError, OSError, ValueError) as e:
@@ -133,7 +158,7 @@ def run(args) -> int:
     if not len(arrays):
         return fail(f"{args.input}: no samples")
     # every row would come out empty: an input without what the algorithm reads is unusable, not a result
-    needed = SENSORS_NEEDED[algorithm]
+    needed = _nxp_sensors(nxp) if nxp else SENSORS_NEEDED[algorithm]
     problem = readings_problem(args.input, arrays, needed)
     if problem:
         return fail(f"{problem}; {algorithm} reads the {word_list([READING_WORDS[n] for n in needed], 'and')}")
@@ -141,10 +166,25 @@ def run(args) -> int:
         problem = readings_problem(args.input, arrays, ("t_s",))
         if problem:
             return fail(problem)
-    est = make_estimator(algorithm, frame)
     t_in, t, acc, gyr, mag, pres, temp = fusion_arrays(arrays)
-    res = est.update_batch(t, acc, gyr, mag, pres, temp)
-    header, table = result_table(t_in, res, est, mag_status=args.mag_status)
+    est = None
+    if nxp:
+        from studio.fusion.nxp_v7.table import nxp_fuse_table
+
+        header, table, ev_header, events = nxp_fuse_table(nxp, t_in, acc, gyr, mag, frame, calibration,
+                                                          args.oversample)
+        if args.magcal_out:
+            try:
+                with OutputFile(args.magcal_out, binary=True) as f:
+                    write_table(f, ev_header, events)
+            except OSError as e:
+                return fail(f"cannot write {args.magcal_out}: {e}")
+    else:
+        if calibration is not None:
+            mag = calibration.apply_array(mag)
+        est = make_estimator(algorithm, frame)
+        res = est.update_batch(t, acc, gyr, mag, pres, temp)
+        header, table = result_table(t_in, res, est, mag_status=args.mag_status)
     if args.output and args.output != STDOUT:
         try:
             with OutputFile(args.output, binary=True) as f:
@@ -153,6 +193,12 @@ def run(args) -> int:
             return fail(f"cannot write {args.output}: {e}")
     else:
         write_table(sys.stdout, header, table)
-    if est.skipped:
+    if est is not None and est.skipped:
         print(f"studio fuse: {est.skipped} non-finite readings dropped {est.dropped}", file=sys.stderr)
     return 0
+
+
+def _nxp_sensors(code: str) -> tuple[str, ...]:
+    from studio.fusion.nxp_v7.table import SENSORS_READ
+
+    return SENSORS_READ[code]

@@ -1,12 +1,13 @@
-"""Orientation estimators (the NXP set; VQF and x-io Fusion as references) in the NED, Android and Win8 frames.
+"""Orientation estimators (the studio's own; VQF and x-io Fusion as references) in the NED, Android and Win8 frames.
 
 `make_estimator(name, frame)` returns an object with `name`, `frame`, `update(sample) -> Orientation |
 None` (None until it has what it needs), `update_batch(t_s, accel_g, gyro_dps, mag_ut, pressure_pa,
 temperature_c) -> BatchResult` (offline, same math) and `reset()`. Names are the studio's (altitude,
-tilt, compass2d, gyro, ecompass, kalman6, kalman9); NXP codes (1DOF_P_BASIC, Q3, Q3M, Q3G, Q6MA,
-Q6AG, Q9 and the V7 names such as 9DOF_GBY_KALMAN) are aliases. The reference algorithms vqf, vqf6d,
-fusion and fusion6d run the `vqf` and `imufusion` packages' own code (studio/fusion/reference.py); they
-have no NXP code. See docs/fusion.md.
+tilt, compass2d, gyro, ecompass, kalman6, kalman9): the studio's filters, NXP's structure with the
+studio's own handling and tuning. NXP's algorithms as NXP's code computes them (Q3, Q3M, Q3G, Q6MA,
+Q6AG, Q9 and the V7 names such as 9DOF_GBY_KALMAN) are studio.fusion.nxp_v7, run by `studio fuse`;
+no NXP name aliases a studio filter. The reference algorithms vqf, vqf6d, fusion and fusion6d run the
+`vqf` and `imufusion` packages' own code (studio/fusion/reference.py). See docs/fusion.md.
 """
 
 from __future__ import annotations
@@ -36,23 +37,17 @@ ALGORITHMS: dict[str, type] = {
     "fusion6d": Fusion6,
 }
 ALIASES: dict[str, str] = {
-    "1DOF_P_BASIC": "altitude", "Q1P": "altitude",
-    "Q3": "tilt", "3DOF_G_BASIC": "tilt",
-    "Q3M": "compass2d", "3DOF_B_BASIC": "compass2d",
-    "Q3G": "gyro", "3DOF_Y_BASIC": "gyro",
-    "Q6MA": "ecompass", "6DOF_GB_BASIC": "ecompass",
-    "Q6AG": "kalman6", "6DOF_GY_KALMAN": "kalman6",
-    "Q9": "kalman9", "9DOF_GBY_KALMAN": "kalman9",
     # the reference algorithms' other spellings (benchmarks/broad.py used the package names)
     "vqf9d": "vqf", "imufusion": "fusion", "imufusion9d": "fusion", "fusion9d": "fusion",
     "imufusion6d": "fusion6d",
 }
 REFERENCE_ALGORITHMS = ("vqf", "vqf6d", "fusion", "fusion6d")
-"""The algorithms that run another library's code (no NXP code, no entry in NXP_CODES)."""
-NXP_CODES: dict[str, str] = {"altitude": "1DOF_P_BASIC", "tilt": "Q3", "compass2d": "Q3M", "gyro": "Q3G",
-                             "ecompass": "Q6MA", "kalman6": "Q6AG", "kalman9": "Q9"}
+"""The algorithms that run another library's code."""
+NXP_ALGORITHMS: dict[str, str] = {"Q3": "3DOF_G_BASIC", "Q3M": "3DOF_B_BASIC", "Q3G": "3DOF_Y_BASIC",
+                                  "Q6MA": "6DOF_GB_BASIC", "Q6AG": "6DOF_GY_KALMAN", "Q9": "9DOF_GBY_KALMAN"}
+"""NXP V7.20's algorithms (packet code → V7 name), computed as NXP's code does (studio.fusion.nxp_v7)."""
 
-__all__ = ["ALGORITHMS", "ALIASES", "FRAMES", "NXP_CODES", "REFERENCE_ALGORITHMS", "BatchResult", "KalmanParams",
+__all__ = ["ALGORITHMS", "ALIASES", "FRAMES", "NXP_ALGORITHMS", "REFERENCE_ALGORITHMS", "BatchResult", "KalmanParams",
            "ReferenceParams", "canonical_algorithm", "canonical_frame", "make_estimator"]
 
 
@@ -65,8 +60,10 @@ def canonical_algorithm(name: str) -> str:
     for alias, target in ALIASES.items():
         if alias.lower() == low:
             return target
-    raise ValueError(f"unknown algorithm {name!r}; choose one of {', '.join(ALGORITHMS)} "
-                     f"(or an NXP code: {', '.join(NXP_CODES.values())})")
+    if low in {k.lower() for k in NXP_ALGORITHMS} | {v.lower() for v in NXP_ALGORITHMS.values()}:
+        raise ValueError(f"{name} is NXP's own algorithm (NXP V7, as on the board), which `studio fuse` runs; "
+                         f"here choose one of the studio's: {', '.join(ALGORITHMS)}")
+    raise ValueError(f"unknown algorithm {name!r}; choose one of {', '.join(ALGORITHMS)}")
 
 
 def canonical_frame(frame: str) -> str:
