@@ -127,7 +127,7 @@ def result_table(t_in, res, est, mag_status: bool = False) -> tuple[tuple[str, .
 
 def run(args) -> int:
     from studio.cli import fail
-    from studio.commands._output import STDOUT, OutputFile
+    from studio.commands._output import STDOUT
     from studio.export.number_csv import write_table
     from studio.export.session import SENSORS_NEEDED
     from studio.fusion import canonical_algorithm, canonical_frame, make_estimator
@@ -174,11 +174,9 @@ def run(args) -> int:
         header, table, ev_header, events = nxp_fuse_table(nxp, t_in, acc, gyr, mag, frame, calibration,
                                                           args.oversample)
         if args.magcal_out:
-            try:
-                with OutputFile(args.magcal_out, binary=True) as f:
-                    write_table(f, ev_header, events)
-            except OSError as e:
-                return fail(f"cannot write {args.magcal_out}: {e}")
+            problem = _write_file(args.magcal_out, ev_header, events)
+            if problem:
+                return fail(problem)
     else:
         if calibration is not None:
             mag = calibration.apply_array(mag)
@@ -186,11 +184,9 @@ def run(args) -> int:
         res = est.update_batch(t, acc, gyr, mag, pres, temp)
         header, table = result_table(t_in, res, est, mag_status=args.mag_status)
     if args.output and args.output != STDOUT:
-        try:
-            with OutputFile(args.output, binary=True) as f:
-                write_table(f, header, table)
-        except OSError as e:
-            return fail(f"cannot write {args.output}: {e}")
+        problem = _write_file(args.output, header, table)
+        if problem:
+            return fail(problem)
     else:
         write_table(sys.stdout, header, table)
     if est is not None and est.skipped:
@@ -202,3 +198,16 @@ def _nxp_sensors(code: str) -> tuple[str, ...]:
     from studio.fusion.nxp_v7.table import SENSORS_READ
 
     return SENSORS_READ[code]
+
+
+def _write_file(path: str, header, table) -> str | None:
+    """Write a table to `path` (all or nothing); the error sentence, or None."""
+    from studio.commands._output import OutputFile
+    from studio.export.number_csv import write_table
+
+    try:
+        with OutputFile(path, binary=True) as f:
+            write_table(f, header, table)
+    except OSError as e:
+        return f"cannot write {path}: {e}"
+    return None

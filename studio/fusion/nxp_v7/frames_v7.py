@@ -109,16 +109,20 @@ def compass2d(r, b, frame):
     r[0, 2] = ZERO
     r[1, 2] = ZERO
     r[2, 2] = ONE
-    if frame == NED:
-        r[0, 0] = b[0] / bxy
-        r[1, 1] = r[0, 0]
-        r[1, 0] = b[1] / bxy
-        r[0, 1] = -r[1, 0]
-    else:
-        r[0, 0] = b[1] / bxy
-        r[1, 1] = r[0, 0]
-        r[0, 1] = b[0] / bxy
-        r[1, 0] = -r[0, 1]
+    # NED: heading from x (north) towards y; Android/Win8: from y (north) towards x, the turn's sign flipped
+    cos_h, sin_h = (b[0], b[1]) if frame == NED else (b[1], b[0])
+    r[0, 0] = cos_h / bxy
+    r[1, 1] = r[0, 0]
+    r[1, 0] = sin_h / bxy if frame == NED else -(sin_h / bxy)
+    r[0, 1] = -r[1, 0]
+
+
+@jit
+def _cross_into(r, dst, a, b):
+    """Column dst of r = column a × column b."""
+    r[0, dst] = r[1, a] * r[2, b] - r[2, a] * r[1, b]
+    r[1, dst] = r[2, a] * r[0, b] - r[0, a] * r[2, b]
+    r[2, dst] = r[0, a] * r[1, b] - r[1, a] * r[0, b]
 
 
 @jit
@@ -139,19 +143,11 @@ def ecompass(r, b, g, frame, alias_moduli):
         else:
             r[i, 1] = b[i]
     if frame == NED:  # y = z × x, then x = y × z
-        r[0, 1] = r[1, 2] * r[2, 0] - r[2, 2] * r[1, 0]
-        r[1, 1] = r[2, 2] * r[0, 0] - r[0, 2] * r[2, 0]
-        r[2, 1] = r[0, 2] * r[1, 0] - r[1, 2] * r[0, 0]
-        r[0, 0] = r[1, 1] * r[2, 2] - r[2, 1] * r[1, 2]
-        r[1, 0] = r[2, 1] * r[0, 2] - r[0, 1] * r[2, 2]
-        r[2, 0] = r[0, 1] * r[1, 2] - r[1, 1] * r[0, 2]
+        _cross_into(r, 1, 2, 0)
+        _cross_into(r, 0, 1, 2)
     else:  # x = y × z, then y = z × x
-        r[0, 0] = r[1, 1] * r[2, 2] - r[2, 1] * r[1, 2]
-        r[1, 0] = r[2, 1] * r[0, 2] - r[0, 1] * r[2, 2]
-        r[2, 0] = r[0, 1] * r[1, 2] - r[1, 1] * r[0, 2]
-        r[0, 1] = r[1, 2] * r[2, 0] - r[2, 2] * r[1, 0]
-        r[1, 1] = r[2, 2] * r[0, 0] - r[0, 2] * r[2, 0]
-        r[2, 1] = r[0, 2] * r[1, 0] - r[1, 2] * r[0, 0]
+        _cross_into(r, 0, 1, 2)
+        _cross_into(r, 1, 2, 0)
     m0 = np.sqrt(r[0, 0] * r[0, 0] + r[1, 0] * r[1, 0] + r[2, 0] * r[2, 0])
     m1 = np.sqrt(r[0, 1] * r[0, 1] + r[1, 1] * r[1, 1] + r[2, 1] * r[2, 1])
     m2 = np.sqrt(r[0, 2] * r[0, 2] + r[1, 2] * r[1, 2] + r[2, 2] * r[2, 2])

@@ -95,6 +95,38 @@ def _update_offsets(st, maxdb, clamp):
 
 
 @jit
+def _gain(qw, rows, m, qv_g, qv_b, a2, qwct, s, gain):
+    """NXP's Kalman gain K = Qw·Cᵀ·(C·Qw·Cᵀ + Qv)⁻¹ for C = [I, −α/2·I] per measured 3-vector.
+
+    The state has `rows` entries, the last three the gyro offset; the measurement has `m` (3 or 6). C's
+    sparsity is NXP's: each measurement row j sees state j and gyro offset j mod 3. Qv is `qv_g` on the
+    gravity rows and `qv_b` on the geomagnetic ones. A singular innovation covariance gives K = 0.
+    """
+    b = rows - 3
+    for i in range(rows):
+        for j in range(m):
+            qwct[i, j] = qw[i, j] + qw[i, b + j % 3] * (-a2)
+    for i in range(m):
+        for j in range(i, m):
+            d = ZERO
+            if i == j:
+                d = qv_g if i < 3 else qv_b
+            s[i, j] = d + qwct[i, j] + (-a2) * qwct[b + i % 3, j]
+    for i in range(1, m):
+        for j in range(i):
+            s[i, j] = s[j, i]
+    idx = np.zeros((3, m), dtype=np.int64)
+    ok = invert_in_place(s, m, idx[0], idx[1], idx[2])
+    for i in range(rows):
+        for j in range(m):
+            acc = ZERO
+            if ok:
+                for k in range(m):
+                    acc += qwct[i, k] * s[k, j]
+            gain[i, j] = acc
+
+
+@jit
 def k6_init(st, g, gyro_mean, frame, r):
     """6DOF_GY_KALMAN's reset step: tilt orientation, offset from the step's mean gyro."""
     _initial_offsets(st, gyro_mean)
@@ -126,7 +158,7 @@ def k6_step(st, g, fifo, p, frame, work):
     for i in range(6):
         for j in range(6):
             qw[i, j] = ZERO
-    for i in range(3):
+    for i in range(3):  # NXP sums the tilt variance in another order here than in the 9-DOF filter: kept
         qw[3 + i, 3 + i] = st[B_ERR + i] * st[B_ERR + i]
         qw[i, i] = st[QG_ERR + i] * st[QG_ERR + i] + p[P_A2SQ_QV] + p[P_A2SQ] * qw[3 + i, 3 + i]
         qw[3 + i, 3 + i] += p[P_QWB3]
@@ -136,27 +168,8 @@ def k6_step(st, g, fifo, p, frame, work):
     if var_g < ACCEL_VAR_FLOOR:
         var_g = F(ACCEL_VAR_FLOOR)
     qv = ONE_OVER_12 * var_g + p[P_A2SQ_QV]
-    qwct = work[6:12, 0:3]
-    for i in range(6):
-        for j in range(3):
-            qwct[i, j] = qw[i, j] + qw[i, j + 3] * (-a2)
-    s = work[12:15, 0:3]
-    for i in range(3):
-        for j in range(i, 3):
-            s[i, j] = (qv if i == j else ZERO) + qwct[i, j] + (-a2) * qwct[i + 3, j]
-    s[1, 0] = s[0, 1]
-    s[2, 0] = s[0, 2]
-    s[2, 1] = s[1, 2]
-    idx = np.zeros((3, 3), dtype=np.int64)
-    ok = invert_in_place(s, 3, idx[0], idx[1], idx[2])
     gain = work[18:24, 0:3]
-    for i in range(6):
-        for j in range(3):
-            acc = ZERO
-            if ok:
-                for k in range(3):
-                    acc += qwct[i, k] * s[k, j]
-            gain[i, j] = acc
+    _gain(qw, 6, 3, qv, qv, a2, work[6:12, 0:3], work[12:15, 0:3], gain)
     for i in range(3):
         st[QG_ERR + i] = gain[i, 0] * z[0] + gain[i, 1] * z[1] + gain[i, 2] * z[2]
         st[B_ERR + i] = gain[i + 3, 0] * z[0] + gain[i + 3, 1] * z[1] + gain[i + 3, 2] * z[2]
@@ -251,30 +264,8 @@ def k9_step(st, b, g, fifo, p, frame, valid_cal, field_ut, field_sq, work):
         qw[6 + i, 3 + i] = qw[3 + i, 6 + i]
     qv_g = ONE_OVER_12 * var_g + p[P_A2SQ_QV]
     qv_b = ONE_OVER_12 * var_b / field_sq + p[P_A2SQ_QV]
-    qwct = work[16:25, 0:6]
-    for i in range(9):
-        for j in range(6):
-            qwct[i, j] = qw[i, j] + qw[i, 6 + j % 3] * (-a2)
-    s = work[25:31, 0:6]
-    for i in range(6):
-        for j in range(i, 6):
-            d = ZERO
-            if i == j:
-                d = qv_g if i < 3 else qv_b
-            s[i, j] = d + qwct[i, j] + (-a2) * qwct[6 + i % 3, j]
-    for i in range(1, 6):
-        for j in range(i):
-            s[i, j] = s[j, i]
-    idx = np.zeros((3, 6), dtype=np.int64)
-    ok = invert_in_place(s, 6, idx[0], idx[1], idx[2])
     gain = work[31:40, 0:6]
-    for i in range(9):
-        for j in range(6):
-            acc = ZERO
-            if ok:
-                for k in range(6):
-                    acc += qwct[i, k] * s[k, j]
-            gain[i, j] = acc
+    _gain(qw, 9, 6, qv_g, qv_b, a2, work[16:25, 0:6], work[25:31, 0:6], gain)
     for i in range(3):
         eg = ZERO
         em = ZERO
