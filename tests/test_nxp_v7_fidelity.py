@@ -71,15 +71,19 @@ def _fuse(tmp_path, inputs_dir, case, code, *extra):
     return table[0], table[1:]
 
 
-def _ours_at(header, rows, times: np.ndarray) -> np.ndarray:
+def _columns_at(header, rows, times: np.ndarray, names) -> np.ndarray:
+    """Our rows' `names` columns at the given times (NaN where no row has that time or the cell is empty)."""
     t = np.array([float(r[0]) for r in rows])
-    qi = [header.index(c) for c in ("qw", "qx", "qy", "qz")]
+    qi = [header.index(c) for c in names]
     q = np.array([[float(r[i]) if r[i] else np.nan for i in qi] for r in rows])
-    idx = np.searchsorted(t, times)
-    idx = np.clip(idx, 0, len(t) - 1)
+    idx = np.clip(np.searchsorted(t, times), 0, len(t) - 1)
     got = q[idx]
     got[np.abs(t[idx] - times) > 1e-9] = np.nan
     return got
+
+
+def _ours_at(header, rows, times: np.ndarray) -> np.ndarray:
+    return _columns_at(header, rows, times, ("qw", "qx", "qy", "qz"))
 
 
 @pytest.mark.parametrize("case", _cases(), ids=lambda c: c["case"])
@@ -99,13 +103,23 @@ def test_every_algorithm_matches_nxp(case, tmp_path, inputs_dir):
         med, p99 = float(np.median(d[keep])), float(np.percentile(d[keep], 99))
         if not (med <= 0.05 and p99 <= 0.5):
             failures.append(f"{code}: median {med:.4f}°, p99 {p99:.4f}°")
+        # the angles follow NXP's per-frame definitions (roll, pitch, yaw, compass; 0 at the reset step)
+        ang_ref = np.array([[float(x) for x in r[6:10]] for r in ref])
+        ang = _columns_at(header, ours, t, ("roll_deg", "pitch_deg", "yaw_deg", "compass_deg"))
+        diff = np.abs((ang - ang_ref + 180.0) % 360.0 - 180.0)
+        assert np.all(diff[0] == 0.0), (code, ang[0], ang_ref[0])
+        worst = np.nanpercentile(diff[keep], 99, axis=0)
+        if not np.all(worst <= 0.5):
+            failures.append(f"{code} angles: p99 {np.round(worst, 3)}°")
     assert not failures, f"{case['case']}: " + "; ".join(failures)
 
 
+@pytest.mark.parametrize("code", ["Q9", "Q3"])
 @pytest.mark.parametrize("case", [c for c in _cases() if c["mode"] == "live"], ids=lambda c: c["case"])
-def test_live_magcal_events_match_nxp(case, tmp_path, inputs_dir):
+def test_live_magcal_events_match_nxp(case, code, tmp_path, inputs_dir):
+    """NXP's live calibration runs whatever the algorithm; its solver completions match NXP's."""
     ev_path = tmp_path / "events.csv"
-    _fuse(tmp_path, inputs_dir, case, "Q9", "--magcal-out", str(ev_path))
+    _fuse(tmp_path, inputs_dir, case, code, "--magcal-out", str(ev_path))
     with open(ev_path, newline="") as f:
         ours = list(csv.DictReader(f))
     head, ref = _read_gz_csv(DATA / f"nxp/{case['case']}.magcal.csv.gz")
@@ -207,3 +221,14 @@ def test_magcal_out_needs_live_calibration(tmp_path, inputs_dir):
     assert main(args) != 0
     assert main(["fuse", str(inputs_dir / "static_poses.csv"), "--algorithm", "kalman9", "--oversample", "5",
                  "-o", str(tmp_path / "o.csv")]) != 0
+
+
+def test_fuse_help_names_the_three_kinds(capsys):
+    """`studio fuse --help` says which algorithms are NXP's, which the studio's, which references."""
+    with pytest.raises(SystemExit):
+        main(["fuse", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "NXP's algorithms as NXP V7.20's code computes them" in text
+    assert "Q3, Q3M, Q3G, Q6MA, Q6AG, Q9" in text and "9DOF_GBY_KALMAN" in text
+    assert "The studio's own filters: altitude, tilt, compass2d, gyro, ecompass, kalman6, kalman9" in text
+    assert "vqf, vqf6d, fusion, fusion6d are reference algorithms" in text

@@ -20,7 +20,6 @@ from studio.fusion.nxp_v7.steps import ALGORITHM_CODES, LOWPASS_TAU_S, Q6AG, Q9,
 V7_NAMES = {"3DOF_G_BASIC": "Q3", "3DOF_B_BASIC": "Q3M", "3DOF_Y_BASIC": "Q3G", "6DOF_GB_BASIC": "Q6MA",
             "6DOF_GY_KALMAN": "Q6AG", "9DOF_GBY_KALMAN": "Q9"}
 """NXP's V7 algorithm names → its packet codes (the studio's names for NXP's algorithms)."""
-USES_MAG = frozenset({"Q3M", "Q6MA", "Q9"})
 
 
 @dataclass(frozen=True)
@@ -73,13 +72,9 @@ def run_nxp_v7(code: str, rate_hz: float, accel_g, gyro_dps, mag_ut, frame: str,
         bc = apply_calibration(ins.mag_ut, v, w)
         valid = np.full(steps, 10, dtype=np.int32)
         field = np.full(steps, F(calibration.field_ut), dtype=np.float32)
-    elif code in USES_MAG:
+    else:  # NXP runs its live calibration whatever the algorithm (Q3, Q3G, Q6AG just never read it)
         live = magcal.run_live(ins.mag_counts, ins.mag_ut, int(round(float(fusion_hz))))
         bc, valid, field, events = live.mag_ut, live.valid, live.field_ut, live.events
-    else:  # NXP runs the live calibration regardless, but these algorithms never read its results
-        bc = ins.mag_ut
-        valid = np.zeros(steps, dtype=np.int32)
-        field = np.full(steps, F(50.0), dtype=np.float32)
     c = ALGORITHM_CODES[code]
     quats = np.zeros((steps, 4), dtype=np.float32)
     offsets = np.zeros((steps, 3), dtype=np.float32)
@@ -96,6 +91,8 @@ def run_nxp_v7(code: str, rate_hz: float, accel_g, gyro_dps, mag_ut, frame: str,
     ang_steps = angles_deg(quats.astype(np.float64), frame) if steps else np.zeros((0, 4))
     if code == "Q3":  # NXP forces the tilt's yaw and compass to zero
         ang_steps[:, 2:] = 0.0
+    if steps:  # the reset step returns before NXP computes any angle
+        ang_steps[0] = 0.0
     ang_rows = np.full((rows, 4), np.nan)
     ang_rows[have] = ang_steps[newest[have]]
     off_rows = None
