@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from studio.fusion.nxp_v7.batch import StoredCalibration, run_nxp_v7
+from studio.fusion.table import OFFSET_COLUMNS, ORIENTATION_COLUMNS
 
 SENSORS_READ = {"Q3": ("accel_g",), "Q3M": ("mag_ut",), "Q3G": ("gyro_dps",), "Q6MA": ("accel_g", "mag_ut"),
                 "Q6AG": ("accel_g", "gyro_dps"), "Q9": ("accel_g", "gyro_dps", "mag_ut")}
 """What each NXP algorithm reads (NXP fuses every sensor each step; these are the ones its output depends on)."""
-ORIENTATION_COLUMNS = ("t_s", "qw", "qx", "qy", "qz", "roll_deg", "pitch_deg", "yaw_deg", "compass_deg")
-OFFSET_COLUMNS = ("gyro_offset_x_dps", "gyro_offset_y_dps", "gyro_offset_z_dps")
 MAGCAL_COLUMNS = ("t_s", "model", "V_x", "V_y", "V_z", *(f"invW_{i}{j}" for i in range(3) for j in range(3)),
                   "B_ut", "fit_error_pct", "accepted")
 DEFAULT_RATE_HZ = 100.0
