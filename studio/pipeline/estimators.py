@@ -1,0 +1,78 @@
+"""The estimator bank: every fusion algorithm, built for one frame, run on each calibrated sample."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from studio import fusion
+from studio.samples import BoardInfo, Orientation, Sample
+
+BOARD_FUSION = "board"
+"""The name under which a board's own on-board fusion (Sample.quat_wxyz) appears among the orientations."""
+
+RELOCK_HARD_IRON_UT = 0.8
+"""A hard-iron change (µT) beyond which the fusion re-locks to the field (MotionCal resets its filter there)."""
+
+
+class EstimatorBank:
+    """One estimator per algorithm of `fusion.ALGORITHMS`, in one frame (used on the reader thread only)."""
+
+    def __init__(self, frame: str) -> None:
+        self.estimators: dict[str, Any] = {}
+        self.build(frame)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.estimators)
+
+    def build(self, frame: str) -> None:
+        """Fresh estimators for `frame`."""
+        self.estimators = {name: fusion.make_estimator(name, frame) for name in fusion.ALGORITHMS}
+        self._fusion_hard_iron_ut: tuple[float, float, float] | None = None
+        """Hard iron of the magnetic calibration the estimators last locked to (None: raw readings)."""
+
+    def reset(self) -> None:
+        for estimator in self.estimators.values():
+            estimator.reset()
+        self._fusion_hard_iron_ut = None
+
+    def magnetic_calibration_moved(self, mag: Any) -> bool:
+        """True when the magnetic calibration in use (`mag`, a MagCalibration or None) appears, goes, or
+        moves its hard iron by more than MotionCal's 0.8 µT: the moments the fusion must re-lock to the
+        field it now sees."""
+        v = mag.hard_iron_ut if mag is not None and mag.is_calibrated else None
+        last = self._fusion_hard_iron_ut
+        if v is None and last is None:
+            return False
+        if v is not None and last is not None and math.dist(v, last) <= RELOCK_HARD_IRON_UT:
+            return False
+        self._fusion_hard_iron_ut = v
+        return True
+
+    def update(self, sample: Sample, raw: Sample, board: BoardInfo | None, relock: bool) -> dict[str, Orientation]:
+        """Every estimator's orientation after the calibrated `sample` (those with none yet are left out),
+        and the board's own (BOARD_FUSION) when the raw sample carries one. relock: the magnetic
+        calibration changed (`magnetic_calibration_moved`)."""
+        orientations: dict[str, Orientation] = {}
+        for name, estimator in self.estimators.items():
+            if relock:
+                estimator.magnetic_calibration_changed()
+            result = estimator.update(sample)
+            if result is not None:
+                orientations[name] = result
+        if raw.quat_wxyz is not None:
+            orientations[BOARD_FUSION] = board_orientation(raw, board)
+        return orientations
+
+
+def board_orientation(sample: Sample, board: BoardInfo | None) -> Orientation:
+    """The board's own quaternion as an Orientation in the frame the board states (NED when it says none)."""
+    from studio.fusion.frames import angles_from_quat, check_frame
+
+    try:
+        frame = check_frame(board.frame) if board is not None and board.frame else "NED"
+    except ValueError:
+        frame = "NED"
+    roll, pitch, yaw, compass = angles_from_quat(frame, sample.quat_wxyz)
+    return Orientation(sample.t_s, BOARD_FUSION, frame, sample.quat_wxyz, roll, pitch, yaw, compass)

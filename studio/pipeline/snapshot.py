@@ -1,0 +1,101 @@
+"""The snapshots the web layer draws: `StudioSnapshot` (everything) and `PoseSnapshot` (the poses only)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from studio.calibration.history import BoardHistory, HardIronChange
+from studio.calibration.live_check import MagCheckView
+from studio.calibration.session import CalibrationView
+from studio.pipeline.notices import Notice
+from studio.pipeline.recorder import RecordingView
+from studio.pipeline.windows import no_angle_history
+from studio.samples import BoardInfo, Event, Orientation, Sample
+
+
+@dataclass(frozen=True, slots=True)
+class PoseSnapshot:
+    """The little a pose refresh draws (60 times a second, for every board), without copying chart windows.
+
+    Its fields are named as in StudioSnapshot, so whatever draws a pose takes either.
+    """
+
+    host_t_s: float
+    algorithm: str
+    frame: str
+    orientations: Mapping[str, Orientation]
+    samples_total: int = 0
+    """Samples fused so far: a pose refresh tells from it how many samples arrived since the last one."""
+    sample_host_t_s: float | None = None
+    """When the newest fused sample reached this computer (time.monotonic(), s); None before one, or when
+    its source gave no arrival time."""
+
+
+@dataclass(frozen=True, slots=True)
+class StudioSnapshot:
+    """What the web layer draws, copied out of the reader thread's state."""
+
+    host_t_s: float
+    status: str
+    device_url: str | None
+    dialect: str | None
+    board: BoardInfo | None
+    algorithm: str
+    frame: str
+    algorithms: tuple[str, ...]
+    samples_total: int
+    rate_hz: float
+    latest_sample: Sample | None
+    orientations: Mapping[str, Orientation]
+    chart: np.ndarray
+    """Rows of CHART_COLUMNS (read-only), oldest first, covering `chart_window_s`."""
+    mag_raw_ut: np.ndarray
+    """Recent raw magnetometer readings, N×3 (read-only)."""
+    link: Mapping[str, Any]
+    events: tuple[Event, ...]
+    """The most recent events (newest last)."""
+    errors_total: int
+    last_error: str | None
+    calibration: CalibrationView
+    replay: Mapping[str, Any] | None
+    """position_s, duration_s, fraction, speed (None: max), paused, waiting_for_page, at_end, file (its
+    name), note and markers (a tuple of Marker) — when the source is a recording."""
+    recording: str | None
+    """The file being recorded to, or None (`recording_view` has its figures)."""
+    mag_points_ut: np.ndarray
+    """The live calibrator's active raw points, N×3 (what the fit uses)."""
+    notices: tuple[Notice, ...] = ()
+    """The most recent notices (at most NOTICES_KEPT), oldest first."""
+    recording_view: RecordingView | None = None
+    """Elapsed time, size and markers of the recording in progress (None: not recording)."""
+    reader_alive: bool = True
+    """False once the reader thread has ended (stopped, or failed: the status then says why)."""
+    handled_host_t_s: float | None = None
+    """When the newest sample was decoded and fused (host monotonic s); see `behind_s`."""
+    angle_history: np.ndarray = field(default_factory=no_angle_history)
+    """Every algorithm's angles over the chart window (read-only): rows of ANGLE_HISTORY_COLUMNS — the chart
+    time t_s (s, as `chart`'s) then roll, pitch, yaw in degrees per ANGLE_HISTORY_ALGORITHMS name (NaN where
+    it gave none), oldest first, row for row with `chart`."""
+    mag_check: MagCheckView | None = None
+    """The live validity check of the magnetic calibration in use (None: none in use, or calibrating)."""
+    mag_history: BoardHistory | None = None
+    """This board's saved magnetic calibrations and their drift (None before the board is known)."""
+    mag_change: HardIronChange | None = None
+    """How far V of the calibration in use moved from the last saved one (None: nothing to compare)."""
+
+    @property
+    def behind_s(self) -> float:
+        """How long after it was read the newest sample was handled, s: above a second or so, this machine
+        cannot keep up with the boards and the page shows the past."""
+        latest = self.latest_sample
+        if self.handled_host_t_s is None or latest is None or latest.host_t_s is None:
+            return 0.0
+        return self.handled_host_t_s - latest.host_t_s
+
+    @property
+    def sample_host_t_s(self) -> float | None:
+        """When the newest fused sample reached this computer (as `PoseSnapshot.sample_host_t_s`)."""
+        return None if self.latest_sample is None else self.latest_sample.host_t_s
