@@ -8,8 +8,8 @@ from typing import Any, Callable
 from studio.calibration.history import BoardHistory
 from studio.calibration.live_check import LiveCheck, LiveCheckParams
 from studio.calibration.session import CalibrationSession
-from studio.pipeline.command_table import (BoardCapture, CalibrationStep, MagStart, MagUseAnyway, SendCalibration,
-                                           SetExpectedField)
+from studio.pipeline.command_table import (BoardCapture, CalibrationStep, MagUseAnyway, SendCalibration, SetExpectedField,
+                                           Step)
 from studio.ring import RingBuffer
 from studio.wording import reason
 
@@ -41,11 +41,11 @@ class CalibrationControl:
 
     def step(self, command: CalibrationStep) -> None:
         with self._lock:
-            result = getattr(self.session, command.session_method)()
-        if command.saved_notice is not None and result is not None:
-            self._notify("info", command.saved_notice.format(path=result))
+            result = getattr(self.session, command.step.session_method)()
+        if command.step.saved_notice is not None and result is not None:
+            self._notify("info", command.step.saved_notice.format(path=result))
             self.load_history()
-        if isinstance(command, MagStart):
+        if command.step is Step.MAG_START:
             self.check.reset()
 
     def use_anyway(self, command: MagUseAnyway) -> None:

@@ -9,6 +9,7 @@ there, on the reader thread, as a failed command: a notice, and streaming goes o
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any, ClassVar, Mapping
 
 from studio.calibration.earthfield import ExpectedField, expected_field_from_args
@@ -84,82 +85,51 @@ class Write(TypedCommand):
         return cls(bytes(args["data"]))
 
 
+class Step(Enum):
+    """The calibration steps that go straight to a CalibrationSession method, by their command names."""
+
+    MAG_START = "mag_start"
+    MAG_STOP = "mag_stop"
+    MAG_RESET = "mag_reset"
+    MAG_ACCEPT = "mag_accept"
+    MAG_SAVE = "mag_save"
+    ACCEL_START = "accel_start"
+    ACCEL_SKIP = "accel_skip"
+    ACCEL_CANCEL = "accel_cancel"
+    ACCEL_ACCEPT = "accel_accept"
+    GYRO_START = "gyro_start"
+    GYRO_ACCEPT = "gyro_accept"
+
+    @property
+    def session_method(self) -> str:
+        """The CalibrationSession method the step calls."""
+        return _SESSION_METHODS.get(self.value, self.value)
+
+    @property
+    def saved_notice(self) -> str | None:
+        """For a step that writes a file: the notice saying where ({path})."""
+        return _SAVED_NOTICES.get(self.value)
+
+
+_SESSION_METHODS = {"mag_start": "start", "mag_stop": "stop", "mag_reset": "reset", "mag_accept": "accept",
+                    "mag_save": "save"}
+"""Steps whose CalibrationSession method is not named as the step (the accelerometer and gyro ones are)."""
+_SAVED_NOTICES = {
+    "mag_save": "Calibration saved to {path}",
+    "accel_accept": "Accelerometer calibration saved to {path}",
+    "gyro_accept": "Gyro offset saved to {path}",
+}
+
+
 @dataclass(frozen=True, slots=True)
 class CalibrationStep(TypedCommand):
-    """A step that goes straight to the CalibrationSession method `session_method`."""
+    """A step of the magnetic, accelerometer or gyro calibration (`Step`); its name is the step's."""
 
-    session_method: ClassVar[str]
-    saved_notice: ClassVar[str | None] = None
-    """For a step that writes a file: the notice saying where ({path})."""
+    step: Step
 
-
-@dataclass(frozen=True, slots=True)
-class MagStart(CalibrationStep):
-    name: ClassVar[str] = "mag_start"
-    session_method: ClassVar[str] = "start"
-
-
-@dataclass(frozen=True, slots=True)
-class MagStop(CalibrationStep):
-    name: ClassVar[str] = "mag_stop"
-    session_method: ClassVar[str] = "stop"
-
-
-@dataclass(frozen=True, slots=True)
-class MagReset(CalibrationStep):
-    name: ClassVar[str] = "mag_reset"
-    session_method: ClassVar[str] = "reset"
-
-
-@dataclass(frozen=True, slots=True)
-class MagAccept(CalibrationStep):
-    name: ClassVar[str] = "mag_accept"
-    session_method: ClassVar[str] = "accept"
-
-
-@dataclass(frozen=True, slots=True)
-class MagSave(CalibrationStep):
-    name: ClassVar[str] = "mag_save"
-    session_method: ClassVar[str] = "save"
-    saved_notice: ClassVar[str | None] = "Calibration saved to {path}"
-
-
-@dataclass(frozen=True, slots=True)
-class AccelStart(CalibrationStep):
-    name: ClassVar[str] = "accel_start"
-    session_method: ClassVar[str] = "accel_start"
-
-
-@dataclass(frozen=True, slots=True)
-class AccelSkip(CalibrationStep):
-    name: ClassVar[str] = "accel_skip"
-    session_method: ClassVar[str] = "accel_skip"
-
-
-@dataclass(frozen=True, slots=True)
-class AccelCancel(CalibrationStep):
-    name: ClassVar[str] = "accel_cancel"
-    session_method: ClassVar[str] = "accel_cancel"
-
-
-@dataclass(frozen=True, slots=True)
-class AccelAccept(CalibrationStep):
-    name: ClassVar[str] = "accel_accept"
-    session_method: ClassVar[str] = "accel_accept"
-    saved_notice: ClassVar[str | None] = "Accelerometer calibration saved to {path}"
-
-
-@dataclass(frozen=True, slots=True)
-class GyroStart(CalibrationStep):
-    name: ClassVar[str] = "gyro_start"
-    session_method: ClassVar[str] = "gyro_start"
-
-
-@dataclass(frozen=True, slots=True)
-class GyroAccept(CalibrationStep):
-    name: ClassVar[str] = "gyro_accept"
-    session_method: ClassVar[str] = "gyro_accept"
-    saved_notice: ClassVar[str | None] = "Gyro offset saved to {path}"
+    @property
+    def name(self) -> str:
+        return self.step.value
 
 
 @dataclass(frozen=True, slots=True)
@@ -277,16 +247,14 @@ class AddMarker(TypedCommand):
         return cls(str(args.get("text", "")))
 
 
-COMMAND_TYPES: dict[str, type[TypedCommand]] = {cls.name: cls for cls in (
-    SelectAlgorithm, SelectFrame, Connect, Disconnect, Write,
-    MagStart, MagStop, MagReset, MagAccept, MagSave, AccelStart, AccelSkip, AccelCancel, AccelAccept,
-    GyroStart, GyroAccept, MagUseAnyway, SetExpectedField, BoardCapture, SendCalibration,
-    PageConnected, PauseReplay, PlayReplay, ReplaySpeed, Seek, OpenReplay,
-    StartRecording, StopRecording, AddMarker)}
-"""Every typed command, by the name `Command` gives it."""
-
-CALIBRATION_STEPS: tuple[type[CalibrationStep], ...] = tuple(
-    cls for cls in COMMAND_TYPES.values() if issubclass(cls, CalibrationStep))
+COMMAND_TYPES: dict[str, type[TypedCommand]] = {
+    **{cls.name: cls for cls in (
+        SelectAlgorithm, SelectFrame, Connect, Disconnect, Write, MagUseAnyway, SetExpectedField, BoardCapture,
+        SendCalibration, PageConnected, PauseReplay, PlayReplay, ReplaySpeed, Seek, OpenReplay,
+        StartRecording, StopRecording, AddMarker)},
+    **{step.value: CalibrationStep for step in Step},
+}
+"""The typed command of each name a `Command` may give."""
 
 
 def typed_command(command: Command | TypedCommand) -> TypedCommand:
@@ -297,6 +265,8 @@ def typed_command(command: Command | TypedCommand) -> TypedCommand:
     cls = COMMAND_TYPES.get(command.name)
     if cls is None:
         raise ValueError(f"unknown command {command.name!r}")
+    if cls is CalibrationStep:
+        return CalibrationStep(Step(command.name))
     return cls.from_args(command.args)
 
 

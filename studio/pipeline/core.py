@@ -75,7 +75,7 @@ class Pipeline:
     def _command_handlers(self) -> dict[type[TypedCommand], Callable[[Any], None]]:
         """The one handler of each command type."""
         reader, cal, replay, recording = self._reader, self._reader.calibration, self._replay, self._recording
-        handlers: dict[type[TypedCommand], Callable[[Any], None]] = {
+        return {
             ct.SelectAlgorithm: reader.select_algorithm, ct.SelectFrame: reader.select_frame,
             ct.Connect: reader.connect, ct.Disconnect: reader.disconnect, ct.Write: reader.write,
             ct.MagUseAnyway: cal.use_anyway, ct.SetExpectedField: cal.set_expected_field,
@@ -83,9 +83,8 @@ class Pipeline:
             ct.PageConnected: replay.page_connected, ct.PauseReplay: replay.pause, ct.PlayReplay: replay.play,
             ct.ReplaySpeed: replay.speed, ct.Seek: replay.seek, ct.OpenReplay: replay.open,
             ct.StartRecording: recording.start, ct.StopRecording: recording.stop, ct.AddMarker: recording.mark,
+            ct.CalibrationStep: cal.step,
         }
-        handlers.update({step: cal.step for step in ct.CALIBRATION_STEPS})
-        return handlers
 
     # ----------------------------------------------------------------- public API (any thread)
 
