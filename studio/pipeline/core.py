@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, BinaryIO, Callable, Iterable
 
 from studio.device import Device
-from studio.pipeline import command_table as ct
+import studio.pipeline.command_table as ct
 from studio.pipeline.command_table import EXPECTED_ERRORS, Command, TypedCommand, command_title, typed_command
 from studio.pipeline.listeners import Listener, ListenerSet, failure_text
 from studio.pipeline.notices import Notices
