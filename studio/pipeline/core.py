@@ -32,9 +32,9 @@ from studio.pipeline.listeners import Listener, ListenerSet, failure_text
 from studio.pipeline.notices import Notices
 from studio.pipeline.params import PipelineParams
 from studio.pipeline.reader import Reader
-from studio.pipeline.recorder import Recording, calibration_json
-from studio.pipeline.replay import ReplayControl, replay_state
-from studio.pipeline.snapshot import PoseSnapshot, StudioSnapshot
+from studio.pipeline.recorder import Recording
+from studio.pipeline.replay import ReplayControl
+from studio.pipeline.snapshot import PoseSnapshot, StudioSnapshot, pose_snapshot, studio_snapshot
 from studio.pipeline.windows import ChartWindows
 from studio.transports.base import TransportError
 from studio.wording import reason
@@ -65,7 +65,7 @@ class Pipeline:
         self._reader = Reader(params, opener, self._lock, self._stop, self.finished, self._notices.notify,
                               self._listeners, algorithm, frame, windows)
         self._recording = Recording(self._lock, self._listeners, self._notices.notify, params.recordings_dir,
-                                    self._recording_header, recording_opener)
+                                    self._reader.recording_header, recording_opener)
         self._replay = ReplayControl(self._reader, params.recordings_dir, lambda: self._recording_path(),
                                      self._notices.notify)
         self._reader.drain_commands = self._drain_commands
@@ -150,49 +150,13 @@ class Pipeline:
 
     def pose_snapshot(self) -> PoseSnapshot:
         """The current orientations only: what a pose refresh needs, at a fraction of `snapshot()`'s cost."""
-        r = self._reader
         with self._lock:
-            return PoseSnapshot(time.monotonic(), r.algorithm, r.frame, dict(r.orientations),
-                                r.samples_total, None if r.latest is None else r.latest.host_t_s)
+            return pose_snapshot(self._reader)
 
     def snapshot(self) -> StudioSnapshot:
-        r, cal, recorder = self._reader, self._reader.calibration, self._recording
-        windows = r.windows
         with self._lock:
-            device = r.device
-            return StudioSnapshot(
-                host_t_s=time.monotonic(),
-                status=r.status,
-                device_url=r.url,
-                dialect=device.dialect if device else None,
-                board=r.board,
-                algorithm=r.algorithm,
-                frame=r.frame,
-                algorithms=r.bank.names,
-                samples_total=r.samples_total,
-                rate_hz=windows.rate.rate_hz(),
-                latest_sample=r.latest,
-                orientations=dict(r.orientations),
-                chart=windows.chart.view(),
-                angle_history=windows.angles.view(),
-                mag_raw_ut=windows.mag_raw.view(),
-                link={**(device.stats() if device else {}), "reconnects": r.reconnects,
-                      "not_fused": r.shed_total, **r.throughput.rates(), **windows.rate.jitter()},
-                events=tuple(r.events[-20:]),
-                errors_total=r.errors_total,
-                last_error=r.last_error,
-                calibration=cal.session.view(),
-                recording=str(recorder.current.path) if recorder.current else None,
-                recording_view=recorder.view(),
-                replay=replay_state(device.transport) if device is not None else None,
-                mag_points_ut=cal.session.calibrator.points(),
-                mag_check=cal.check.view,
-                mag_history=cal.mag_history,
-                mag_change=cal.mag_change(),
-                notices=self._notices.items(),
-                reader_alive=self._thread is None or self._thread.is_alive(),
-                handled_host_t_s=r.handled_host_t_s,
-            )
+            return studio_snapshot(self._reader, self._recording, self._notices.items(),
+                                   reader_alive=self._thread is None or self._thread.is_alive())
 
     # ----------------------------------------------------------------- the reader thread
 
@@ -241,17 +205,6 @@ class Pipeline:
     def _recording_path(self) -> Path | None:
         current = self._recording.current
         return current.path if current is not None else None
-
-    def _recording_header(self, note: str) -> dict[str, Any]:
-        """The header of a recording started now: the source, the board and the calibrations in use."""
-        import studio
-
-        r, cal = self._reader, self._reader.calibration
-        return {"device": r.url, "dialect": r.device.dialect_name() if r.device else None,
-                "studio_version": studio.__version__, "notes": note,
-                "board": r.board.to_json() if r.board else None,
-                "calibration": calibration_json(cal.session.view()),
-                "magnetic_check": cal.check.view.to_json() if cal.check.view is not None else None}
 
 
 def stop_all(pipelines: Iterable[Pipeline], timeout_s: float = 3.0) -> bool:

@@ -24,6 +24,7 @@ from studio.pipeline.command_table import Connect, Disconnect, SelectAlgorithm, 
 from studio.pipeline.estimators import BOARD_FUSION, EstimatorBank
 from studio.pipeline.listeners import ListenerSet
 from studio.pipeline.params import PipelineParams
+from studio.pipeline.recorder import calibration_json
 from studio.pipeline.windows import ChartWindows, ThroughputMeter
 from studio.samples import BoardInfo, Event, Orientation, Sample
 from studio.transports.base import EndOfStream, TransportClosed, TransportError
@@ -170,6 +171,17 @@ class Reader:
                                     f"{self.params.max_behind_s:.0f} s old are dropped unfused and undrawn "
                                     "(counted under the link's \"not fused\"; a recording keeps them all). "
                                     "Fewer boards, or a lower rate, would help.")
+
+    def recording_header(self, note: str) -> dict[str, Any]:
+        """The header of a recording started now: the source, the board and the calibrations in use."""
+        import studio
+
+        cal = self.calibration
+        return {"device": self.url, "dialect": self.device.dialect_name() if self.device else None,
+                "studio_version": studio.__version__, "notes": note,
+                "board": self.board.to_json() if self.board else None,
+                "calibration": calibration_json(cal.session.view()),
+                "magnetic_check": cal.check.view.to_json() if cal.check.view is not None else None}
 
     # ----------------------------------------------------------------- the link
 

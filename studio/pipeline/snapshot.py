@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -11,7 +12,9 @@ from studio.calibration.history import BoardHistory, HardIronChange
 from studio.calibration.live_check import MagCheckView
 from studio.calibration.session import CalibrationView
 from studio.pipeline.notices import Notice
-from studio.pipeline.recorder import RecordingView
+from studio.pipeline.reader import Reader
+from studio.pipeline.recorder import Recording, RecordingView
+from studio.pipeline.replay import replay_state
 from studio.pipeline.windows import no_angle_history
 from studio.samples import BoardInfo, Event, Orientation, Sample
 
@@ -99,3 +102,47 @@ class StudioSnapshot:
     def sample_host_t_s(self) -> float | None:
         """When the newest fused sample reached this computer (as `PoseSnapshot.sample_host_t_s`)."""
         return None if self.latest_sample is None else self.latest_sample.host_t_s
+
+
+def pose_snapshot(r: Reader) -> PoseSnapshot:
+    """The poses of what `r` fused (the caller holds the pipeline's lock)."""
+    return PoseSnapshot(time.monotonic(), r.algorithm, r.frame, dict(r.orientations),
+                        r.samples_total, None if r.latest is None else r.latest.host_t_s)
+
+
+def studio_snapshot(r: Reader, recording: Recording, notices: tuple[Notice, ...], reader_alive: bool) -> StudioSnapshot:
+    """Everything the page draws, copied out of the reader's state (the caller holds the pipeline's lock)."""
+    cal, windows, device, recorder = r.calibration, r.windows, r.device, recording.current
+    return StudioSnapshot(
+        host_t_s=time.monotonic(),
+        status=r.status,
+        device_url=r.url,
+        dialect=device.dialect if device else None,
+        board=r.board,
+        algorithm=r.algorithm,
+        frame=r.frame,
+        algorithms=r.bank.names,
+        samples_total=r.samples_total,
+        rate_hz=windows.rate.rate_hz(),
+        latest_sample=r.latest,
+        orientations=dict(r.orientations),
+        chart=windows.chart.view(),
+        angle_history=windows.angles.view(),
+        mag_raw_ut=windows.mag_raw.view(),
+        link={**(device.stats() if device else {}), "reconnects": r.reconnects,
+              "not_fused": r.shed_total, **r.throughput.rates(), **windows.rate.jitter()},
+        events=tuple(r.events[-20:]),
+        errors_total=r.errors_total,
+        last_error=r.last_error,
+        calibration=cal.session.view(),
+        recording=str(recorder.path) if recorder else None,
+        recording_view=recorder.view() if recorder else None,
+        replay=replay_state(device.transport) if device is not None else None,
+        mag_points_ut=cal.session.calibrator.points(),
+        mag_check=cal.check.view,
+        mag_history=cal.mag_history,
+        mag_change=cal.mag_change(),
+        notices=notices,
+        reader_alive=reader_alive,
+        handled_host_t_s=r.handled_host_t_s,
+    )
