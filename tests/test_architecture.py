@@ -257,3 +257,13 @@ def test_every_module_states_its_job_in_its_first_docstring_line(package):
         if not doc or not doc.strip().splitlines()[0].strip():
             missing.append(str(path.relative_to(ROOT)))
     assert missing == []
+
+
+MAX_MODULE_LINES = 600
+"""A module past this many lines holds more than one job (issue 25): split it by job."""
+
+
+def test_no_studio_module_is_over_600_lines():
+    long = {p.relative_to(ROOT).as_posix(): n for p in sorted((ROOT / "studio").rglob("*.py"))
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert long == {}

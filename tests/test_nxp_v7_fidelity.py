@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from studio.cli import main
+from tests.rotation_oracle import angle_deg
 
 def _data_dir() -> Path:
     """../shared/data/nxp_v7 beside the repo root (a worktree sits one level deeper, so the nearest ancestor)."""
@@ -53,10 +54,9 @@ def inputs_dir(tmp_path_factory):
 
 
 def _angles_deg(q_ref: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """2·acos|⟨q_ref, q⟩| in degrees, 180 where ours is missing."""
-    dot = np.abs(np.sum(q_ref * q, axis=1))
-    d = 2 * np.degrees(np.arccos(np.clip(dot, 0.0, 1.0)))
-    return np.where(np.isfinite(d), d, 180.0)
+    """The angle between the rotations in degrees (scipy, on the normalised quaternions), 180 where ours is
+    missing. 2·acos|⟨q_ref, q⟩| on float32-printed quaternions would read about 0.05° for equal ones."""
+    return np.nan_to_num(angle_deg(q_ref, q), nan=180.0)
 
 
 def _fuse(tmp_path, inputs_dir, case, code, *extra):
@@ -175,7 +175,7 @@ def test_calibration_changes_the_nxp_compass(tmp_path, inputs_dir):
         r2 = list(csv.reader(f))[1:]
     q1 = np.array([float(x) for x in r1[500][1:5]])
     q2 = np.array([float(x) for x in r2[500][1:5]])
-    assert 2 * np.degrees(np.arccos(min(1.0, abs(q1 @ q2)))) > 1.0
+    assert angle_deg(q1, q2) > 1.0
 
 
 def test_studio_filter_takes_calibration_first(tmp_path, inputs_dir):

@@ -61,7 +61,7 @@ def test_every_headline_figure_names_an_existing_benchmark_that_docs_figures_exp
     figures_doc = (ROOT / "docs" / "figures.md").read_text(encoding="utf-8")
     assert len(rows) >= 5
     for row in rows:
-        command = re.search(r"`(python (benchmarks/[a-z_]+\.py)[^`]*)`", row)
+        command = re.search(r"`(python (benchmarks/[a-z0-9_]+\.py)[^`]*)`", row)
         assert command, f"a headline figure without its command: {row}"
         assert (ROOT / command.group(2)).is_file(), command.group(2)
         assert command.group(1) in figures_doc, f"docs/figures.md does not explain {command.group(1)}"
