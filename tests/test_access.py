@@ -44,39 +44,74 @@ def test_dns_rebinding_is_refused_on_loopback():
     assert not _ws(LOCAL, "127.0.0.1:9999").allowed  # the port is part of the name
 
 
-def test_lan_page_trades_the_token_for_a_cookie_and_a_clean_url():
+def test_lan_page_gets_a_page_key_cookie_never_the_token_and_no_redirect():
     d = decide(LAN, f"/?token={LAN.control_token}&x=1", {"Host": "192.168.1.5:8080"}, websocket=False)
-    assert d.status == 303 and not d.allowed
+    assert d.allowed and d.status == 200  # served here: the page's script moves the token (web.page)
     headers = dict(d.headers)
-    assert headers["Location"] == "/?x=1"
+    assert "Location" not in headers, "no redirect echoes the request path"
     cookie = headers["Set-Cookie"]
-    assert cookie.startswith(f"studio_token_8080={LAN.control_token};")
+    assert cookie.startswith(f"studio_page_8080={LAN.page_key};")
     assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
+    assert LAN.control_token not in cookie and LAN.viewer_token not in cookie, "no token in a cookie"
+    viewer = decide(LAN, f"/?token={LAN.viewer_token}", {"Host": "192.168.1.5:8080"}, websocket=False)
+    assert viewer.allowed and LAN.viewer_token not in dict(viewer.headers)["Set-Cookie"]
+    # a raw client's path is never echoed anywhere
+    raw = decide(LAN, f"/\\evil.example/?token={LAN.control_token}", {"Host": "192.168.1.5:8080"}, websocket=False)
+    assert all("evil" not in value for _, value in raw.headers)
 
 
 def test_lan_needs_the_token_for_the_page_and_the_websocket():
     page = decide(LAN, "/", {"Host": "192.168.1.5:8080"}, websocket=False)
     assert page.status == 403 and "token" in page.reason
     assert not _ws(LAN, "192.168.1.5:8080", "http://192.168.1.5:8080").allowed
-    wrong = _ws(LAN, "192.168.1.5:8080", "http://192.168.1.5:8080", cookie="studio_token_8080=guess")
+    wrong = _ws(LAN, "192.168.1.5:8080", "http://192.168.1.5:8080", path="/?token=guess")
     assert not wrong.allowed
-    ok = _ws(LAN, "192.168.1.5:8080", "http://192.168.1.5:8080", cookie=f"a=b; studio_token_8080={LAN.control_token}")
+    ok = _ws(LAN, "192.168.1.5:8080", "http://192.168.1.5:8080", path=f"/?token={LAN.control_token}")
     assert ok.allowed and ok.role == CONTROL
-    viewer = _ws(LAN, "192.168.1.5:8080", "http://192.168.1.5:8080", cookie=f"studio_token_8080={LAN.viewer_token}")
+    viewer = _ws(LAN, "192.168.1.5:8080", "http://192.168.1.5:8080", path=f"/?token={LAN.viewer_token}")
     assert viewer.allowed and viewer.role == VIEWER
-    # A non-browser client may present the token in the websocket URL itself.
+    # A non-browser client presents the token in the websocket URL too.
     assert _ws(LAN, "192.168.1.5:8080", path=f"/?token={LAN.viewer_token}").role == VIEWER
+    # The page key reloads the page and nothing else; a wrong token is refused even with it.
+    key = f"a=b; studio_page_8080={LAN.page_key}"
+    assert decide(LAN, "/", {"Host": "192.168.1.5:8080", "Cookie": key}, websocket=False).allowed
+    assert not decide(LAN, "/?token=guess", {"Host": "192.168.1.5:8080", "Cookie": key}, websocket=False).allowed
+
+
+def test_a_cookie_opens_no_websocket_whatever_it_holds():
+    """Browsers send a host's cookies to every port: a cookie another service received must open nothing."""
+    for cookie in (f"studio_token_8080={LAN.control_token}", f"studio_page_8080={LAN.page_key}",
+                   f"studio_page_8080={LAN.control_token}"):
+        d = _ws(LAN, "192.168.1.5:8080", "http://192.168.1.5:8080", cookie=cookie)
+        assert not d.allowed and d.status == 403, cookie
 
 
 def test_a_token_does_not_excuse_a_foreign_origin():
-    d = _ws(LAN, "192.168.1.5:8080", "http://evil.example", cookie=f"studio_token_8080={LAN.control_token}")
+    d = _ws(LAN, "192.168.1.5:8080", "http://evil.example", path=f"/?token={LAN.control_token}")
     assert not d.allowed
 
 
-def test_another_studios_cookie_on_the_same_machine_is_not_ours():
+def test_another_studios_page_key_on_the_same_machine_is_not_ours():
     other = AccessPolicy.for_host("0.0.0.0", 9090)
-    d = _ws(LAN, "192.168.1.5:8080", cookie=f"studio_token_9090={other.control_token}")
-    assert not d.allowed
+    assert not decide(LAN, "/", {"Host": "192.168.1.5:8080", "Cookie": f"studio_page_9090={other.page_key}"},
+                      websocket=False).allowed
+    assert not decide(LAN, "/", {"Host": "192.168.1.5:8080", "Cookie": f"studio_page_8080={other.page_key}"},
+                      websocket=False).allowed
+
+
+def test_host_is_parsed_strictly_no_userinfo_no_path():
+    for host in ("evil@127.0.0.1:8080", "evil.example@127.0.0.1:8080", "127.0.0.1:8080@evil.example",
+                 "127.0.0.1:8080/x", "127.0.0.1:8080?x", "127.0.0.1:8080#x", " 127.0.0.1:8080", "127.0.0.1:8080 ",
+                 "127.0.0.1:80:8080", "127.0.0.1:", "127.0.0.1:99999", "[::1", "::1:8080", "127.0.0.1\\@x:8080",
+                 "127.0.0.1:８０８０", ""):
+        for websocket in (True, False):
+            assert not decide(LOCAL, "/", {"Host": host}, websocket).allowed, (host, websocket)
+            assert not decide(LAN, f"/?token={LAN.control_token}", {"Host": host}, websocket).allowed, (host, websocket)
+    assert decide(LOCAL, "/", {"Host": "LOCALHOST:8080"}, True).allowed  # names are case-insensitive
+    assert decide(LOCAL, "/", {"Host": "[::1]:8080"}, False).allowed
+    assert not _ws(LAN, "192.168.1.5:9999", path=f"/?token={LAN.control_token}").allowed, "another port's name"
+    # the origin is parsed the same way
+    assert not _ws(LOCAL, "127.0.0.1:8080", "http://evil@127.0.0.1:8080").allowed
 
 
 def test_tokens_are_fresh_per_launch_and_long():
@@ -106,3 +141,7 @@ def test_fuzzed_requests_never_raise_and_never_let_a_foreign_origin_in(host, ori
         assert host.split(":")[0].strip("[]") in ("127.0.0.1", "localhost", "::1") or host.startswith("[::1]")
     if d.allowed and lan:
         assert LAN.control_token in (cookie or "") + path or LAN.viewer_token in (cookie or "") + path
+    if d.allowed and lan and websocket:
+        assert LAN.control_token in path or LAN.viewer_token in path, "a websocket opens by its URL's token only"
+    if d.allowed:
+        assert "@" not in host and "/" not in host

@@ -489,5 +489,7 @@ class StudioApp:
         self._stop.set()
         for pipe in self.pipelines:
             pipe.request_stop()
+        # viser's stop waits on each websocket's close; one whose page stopped reading never closes
+        self.gate.close_connections(min(0.5, timeout_s / 4))
         self.server.stop()
         return all([pipe.join(deadline) for pipe in self.pipelines])

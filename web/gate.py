@@ -13,12 +13,19 @@ its `_live_connections`. Two layers, so that neither alone must be perfect:
    client. Ours decides again from the same request and closes a refused connection there (code 1008),
    so even a connection that raced the probe never sees a GUI element. It also records each tab's role.
 
+Around the same two attributes the gate also puts `web.page`'s headers on every HTTP response (and
+the token script in the LAN page), bounds uploads by the bytes that arrive (`web.uploads`), refuses
+malformed GUI updates before viser applies them (`web.gui_updates`), and at shutdown closes every
+connection without waiting on a client that stopped reading.
+
 viser would also open a public share tunnel when any client asks (`ShareUrlRequest`); the studio
 never does.
 """
 
 from __future__ import annotations
 
+import asyncio
+import dataclasses
 import http
 import logging
 import secrets
@@ -31,6 +38,9 @@ from websockets.typing import Subprotocol
 from viser import _messages as viser_messages
 
 from web.access import CONTROL, VIEWER, AccessPolicy, Decision, decide
+from web.gui_updates import update_problem
+from web.page import FRAME_HEADERS, with_token_script_encoded
+from web.uploads import Refusal, UploadLedger
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +55,10 @@ VIEWER_REFUSED_MESSAGES = (
 """Everything a page sends to press, type or upload: a viewer's connection has no handler for any of them."""
 CLOSE_POLICY_VIOLATION = 1008
 """RFC 6455 close code for "the endpoint received a message that violates its policy"."""
+CLOSE_GOING_AWAY = 1001
+"""RFC 6455 close code for "the server is going down"."""
+DROPPED = "\0dropped by the studio"
+"""What a refused message's id is set to, so that none of viser's handlers finds its target."""
 
 
 class GateError(RuntimeError):
@@ -57,22 +71,44 @@ class Gate:
     def __init__(self, server: viser.ViserServer, policy: AccessPolicy, probe_host: str,
                  max_upload_bytes: int = MAX_UPLOAD_BYTES) -> None:
         self.policy = policy
-        self.max_upload_bytes = max_upload_bytes
         self.refused = 0
         """Requests and connections refused so far (HTTP and websocket)."""
         self._roles: dict[int, str] = {}
+        self.malformed = 0
+        """Messages refused as malformed so far (GUI updates, uploads that broke their announcement)."""
         self._refused_uploads: dict[tuple[int, str], int] = {}
+        self._uploads = UploadLedger(max_upload_bytes)
+        self._dropped: set[int] = set()
+        """Tabs whose connection is being closed for a broken upload: nothing more of theirs is kept."""
+        self._closing: set[asyncio.Task] = set()
+        self._page_cache: dict[tuple[bytes, str], bytes] = {}
         self._lock = threading.Lock()
         self._probe_secret = secrets.token_hex(16)
         self._installed = threading.Event()
+        self._server = server
+        self._ws_server = None
+        """The `websockets` server behind viser (found by the probe)."""
         self._websock = server._websock_server  # viser 1.1.1 internals: see the module docstring
         self._websock.on_client_connect(self._on_connection)
         self._websock.on_client_disconnect(self._on_disconnection)
-        # Server-level handlers run before a tab's own, so an oversized upload is cut before it is buffered.
-        self._websock.register_handler(viser_messages.FileTransferStartUpload, self._check_upload)
+        # Server-level handlers run before a tab's own (its task is created first), and ours first among
+        # them: an upload is cut, and a malformed update refused, before viser keeps or applies anything.
+        for message_cls, check in ((viser_messages.FileTransferStartUpload, self._check_upload),
+                                   (viser_messages.FileTransferPart, self._count_upload_part),
+                                   (viser_messages.GuiUpdateMessage, self._check_gui_update)):
+            self._websock._incoming_handlers.setdefault(message_cls, []).insert(0, check)
         # viser looks this method up when a ShareUrlRequest arrives: the studio never opens a public tunnel.
         server.request_share_url = self._refuse_share  # type: ignore[method-assign]
         self._probe(probe_host, server.get_port())
+
+    @property
+    def max_upload_bytes(self) -> int:
+        """Largest upload a tab may have in flight, bytes."""
+        return self._uploads.max_bytes
+
+    @max_upload_bytes.setter
+    def max_upload_bytes(self, value: int) -> None:
+        self._uploads.max_bytes = value
 
     def role(self, client_id: int) -> str | None:
         """CONTROL or VIEWER for a tab that passed the check; None for one that did not (or is gone)."""
@@ -104,6 +140,7 @@ class Gate:
 
     def _install(self, websockets_server) -> None:
         original = websockets_server.process_request
+        original_handler = websockets_server.handler
 
         def process_request(connection, request):
             websocket = request.headers.get("Upgrade", "").lower() == "websocket"
@@ -112,9 +149,29 @@ class Gate:
             decision = decide(self.policy, request.path, request.headers, websocket)
             if decision.status != 200:
                 return self._respond(connection, decision)
-            return original(connection, request) if original is not None else None
+            response = original(connection, request) if original is not None else None
+            return self._page(response, decision) if response is not None else None
+
+        def process_response(_connection, _request, response):
+            # Every HTTP response, refusals and the websocket's 101 included, forbids framing.
+            for name, value in FRAME_HEADERS:
+                _replace_header(response.headers, name, value)
+            return None
+
+        async def handler(connection) -> None:
+            # viser lets a message it cannot decode end its handler with an exception, which websockets
+            # logs with a traceback: one line here instead, and the connection is closed for it.
+            try:
+                await original_handler(connection)
+            except Exception as exc:
+                self._count_malformed(f"closed a websocket after a message viser could not read "
+                                      f"({type(exc).__name__}: {str(exc)[:120]})")
+                await _close_within(connection, CLOSE_POLICY_VIOLATION, "malformed message", 1.0)
 
         websockets_server.process_request = process_request
+        websockets_server.process_response = process_response
+        websockets_server.handler = handler
+        self._ws_server = websockets_server
         self._installed.set()
 
     def _respond(self, connection, decision: Decision):
@@ -124,9 +181,47 @@ class Gate:
         for name, value in decision.headers:
             response.headers[name] = value
         # The refusal page is plain text, never markup, and is not cached.
-        response.headers["Content-Type"] = "text/plain; charset=utf-8"
-        response.headers["Cache-Control"] = "no-store"
+        _replace_header(response.headers, "Content-Type", "text/plain; charset=utf-8")
+        _replace_header(response.headers, "Cache-Control", "no-store")
         return response
+
+    def _page(self, response, decision: Decision):
+        """viser's response to an allowed HTTP request, with the decision's headers; on a LAN its page
+        carries the token script (web.page)."""
+        for name, value in decision.headers:
+            response.headers[name] = value
+        if not (self.policy.lan and response.status_code == 200
+                and response.headers.get("Content-Type", "").startswith("text/html")):
+            return response
+        encoding = response.headers.get("Content-Encoding", "identity")
+        key = (response.body, encoding)
+        if key not in self._page_cache:  # viser sends the same cached bytes every time
+            self._page_cache[key] = with_token_script_encoded(response.body, encoding)
+        body = self._page_cache[key]
+        _replace_header(response.headers, "Content-Length", str(len(body)))
+        _replace_header(response.headers, "Cache-Control", "no-store")
+        return dataclasses.replace(response, body=body)
+
+    # ------------------------------------------------------------------ shutdown
+
+    def close_connections(self, timeout_s: float = 0.5) -> None:
+        """Closes every websocket within `timeout_s`: politely when the client reads, cut off when not.
+
+        websockets waits for a close frame to be written, without a bound, and viser's stop waits for
+        that: a page that stopped reading its socket held the studio's shutdown for seconds.
+        """
+        loop = self._websock._background_event_loop
+        if self._ws_server is None or loop is None or loop.is_closed():
+            return
+        connections = list(self._ws_server.handlers)
+
+        async def close_all() -> None:
+            await asyncio.gather(*(_close_within(c, CLOSE_GOING_AWAY, "the studio is stopping", timeout_s)
+                                   for c in connections))
+        try:
+            asyncio.run_coroutine_threadsafe(close_all(), loop).result(timeout_s + 0.5)
+        except Exception as exc:  # a loop already stopping: viser's own stop follows regardless
+            log.debug("closing the connections: %s", exc)
 
     # ------------------------------------------------------------------ per connection
 
@@ -164,16 +259,80 @@ class Gate:
             self._roles.pop(conn.client_id, None)
             for key in [k for k in self._refused_uploads if k[0] == conn.client_id]:
                 del self._refused_uploads[key]
+            self._uploads.forget(conn.client_id)
+            self._dropped.discard(conn.client_id)
+
+    # ------------------------------------------------------------------ what a tab sends (on viser's loop)
 
     def _check_upload(self, client_id: int, message) -> None:
-        if 0 <= message.size_bytes <= self.max_upload_bytes:
+        if client_id in self._dropped:
+            message.source_component_uuid = DROPPED  # viser starts no transfer for an unknown input
             return
-        # viser finishes a zero-part transfer at once, with no bytes, and ignores the parts that follow.
+        if not _ints(message.size_bytes, message.part_count) or not isinstance(message.transfer_uuid, str):
+            refusal = Refusal(False, "its size or part count is not a number")
+        else:
+            refusal = self._uploads.start(client_id, message.transfer_uuid, message.size_bytes, message.part_count)
+        if refusal is None:
+            return
+        if not refusal.too_large:
+            self._count_malformed(f"refused an upload from tab {client_id}: {refusal.reason}")
+            message.source_component_uuid = DROPPED
+            return
+        # The tab is told (TabView.load_model). viser finishes a zero-part transfer at once, with no
+        # bytes, and ignores the parts that follow.
         with self._lock:
             self._refused_uploads[(client_id, message.filename)] = int(message.size_bytes)
         log.warning("refused an upload of %d bytes (limit %d)", message.size_bytes, self.max_upload_bytes)
         message.part_count = 0
         message.size_bytes = 0
+
+    def _count_upload_part(self, client_id: int, message) -> None:
+        if client_id in self._dropped:
+            message.transfer_uuid = DROPPED
+            return
+        if not _ints(message.part_index) or not isinstance(message.content, bytes) \
+                or not isinstance(message.transfer_uuid, str):
+            problem = "a part that is not bytes at an index"
+        else:
+            problem = self._uploads.part(client_id, message.transfer_uuid, message.part_index, len(message.content))
+        if problem is None:
+            return
+        message.transfer_uuid = DROPPED  # viser keeps nothing of this part
+        self._drop(client_id, f"dropped an upload and its connection (tab {client_id}): {problem}")
+
+    def _check_gui_update(self, client_id: int, message) -> None:
+        handle = self._input_handle(client_id, message.uuid)
+        if handle is None:
+            return  # viser ignores an update for an input it does not know
+        problem = update_problem(handle._impl.value, message.updates)
+        if problem is not None:
+            self._count_malformed(f"dropped a GUI update from tab {client_id}: {problem}")
+            message.uuid = DROPPED
+
+    def _input_handle(self, client_id: int, uuid):
+        if not isinstance(uuid, str):
+            return None
+        client = self._server.get_clients().get(client_id)
+        for gui in ((client.gui,) if client is not None else ()) + (self._server.gui,):
+            handle = gui._gui_input_handle_from_uuid.get(uuid)  # viser 1.1.1 internals, as above
+            if handle is not None:
+                return handle
+        return None
+
+    def _drop(self, client_id: int, message: str) -> None:
+        self._count_malformed(message)
+        self._dropped.add(client_id)
+        raw = self._websock._live_connections.get(client_id)
+        if raw is not None:
+            task = asyncio.get_running_loop().create_task(
+                _close_within(raw, CLOSE_POLICY_VIOLATION, "upload larger than announced", 1.0))
+            self._closing.add(task)
+            task.add_done_callback(self._closing.discard)
+
+    def _count_malformed(self, message: str) -> None:
+        with self._lock:
+            self.malformed += 1
+        log.warning("%s", message)
 
     def _count_refusal(self, decision: Decision) -> None:
         with self._lock:
@@ -182,6 +341,29 @@ class Gate:
 
     def _refuse_share(self, *_args, **_kwargs) -> None:
         log.warning("a page asked for a public share link; the studio never opens one")
+
+
+async def _close_within(connection, code: int, reason: str, timeout_s: float) -> None:
+    """Closes `connection` with `code`, or cuts it off after `timeout_s` (a client that stopped reading
+    never takes the close frame)."""
+    try:
+        await asyncio.wait_for(connection.close(code, _close_reason(reason)), timeout_s)
+    except (TimeoutError, asyncio.TimeoutError):
+        pass
+    except Exception as exc:  # already closed or failed: nothing left to wait for
+        log.debug("closing a websocket: %s", exc)
+    connection.transport.abort()
+
+
+def _ints(*values) -> bool:
+    return all(isinstance(v, int) and not isinstance(v, bool) for v in values)
+
+
+def _replace_header(headers, name: str, value: str) -> None:
+    """Sets header `name` to `value` alone (websockets' Headers appends on assignment)."""
+    if name in headers:
+        del headers[name]
+    headers[name] = value
 
 
 def _close_reason(text: str) -> str:
