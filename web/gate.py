@@ -275,8 +275,8 @@ class Gate:
         if refusal is None:
             return
         if not refusal.too_large:
-            self._count_malformed(f"refused an upload from tab {client_id}: {refusal.reason}")
-            message.source_component_uuid = DROPPED
+            message.source_component_uuid = DROPPED  # viser starts no transfer for an unknown input
+            self._drop(client_id, f"dropped an upload and its connection (tab {client_id}): {refusal.reason}")
             return
         # The tab is told (TabView.load_model). viser finishes a zero-part transfer at once, with no
         # bytes, and ignores the parts that follow.
@@ -299,19 +299,21 @@ class Gate:
             return
         message.transfer_uuid = DROPPED  # viser keeps nothing of this part
         self._drop(client_id, f"dropped an upload and its connection (tab {client_id}): {problem}")
+        # what viser buffered of it goes with the connection (viser drops a closed tab's uploads)
 
     def _check_gui_update(self, client_id: int, message) -> None:
-        handle = self._input_handle(client_id, message.uuid)
-        if handle is None:
-            return  # viser ignores an update for an input it does not know
-        problem = update_problem(handle._impl.value, message.updates)
+        if not isinstance(message.uuid, str):
+            problem = "its input id is not a string"
+        else:
+            handle = self._input_handle(client_id, message.uuid)
+            if handle is None:
+                return  # viser ignores an update for an input it does not know
+            problem = update_problem(handle._impl.value, message.updates)
         if problem is not None:
             self._count_malformed(f"dropped a GUI update from tab {client_id}: {problem}")
             message.uuid = DROPPED
 
-    def _input_handle(self, client_id: int, uuid):
-        if not isinstance(uuid, str):
-            return None
+    def _input_handle(self, client_id: int, uuid: str):
         client = self._server.get_clients().get(client_id)
         for gui in ((client.gui,) if client is not None else ()) + (self._server.gui,):
             handle = gui._gui_input_handle_from_uuid.get(uuid)  # viser 1.1.1 internals, as above
@@ -325,7 +327,7 @@ class Gate:
         raw = self._websock._live_connections.get(client_id)
         if raw is not None:
             task = asyncio.get_running_loop().create_task(
-                _close_within(raw, CLOSE_POLICY_VIOLATION, "upload larger than announced", 1.0))
+                _close_within(raw, CLOSE_POLICY_VIOLATION, "an upload broke its announcement", 1.0))
             self._closing.add(task)
             task.add_done_callback(self._closing.discard)
 
