@@ -218,9 +218,9 @@ def test_an_upload_sending_more_than_it_announced_is_dropped_with_its_connection
             _send(ws, {"type": "FileTransferPart", "source_component_uuid": uuid, "transfer_uuid": "t1",
                        "part_index": index % part_count, "content": part})
             sent += len(part)
-        ws.recv(timeout=10)
-        while True:
-            ws.recv(timeout=10)
+        deadline = time.monotonic() + 15  # the close may trail the parts still in flight
+        while time.monotonic() < deadline:
+            ws.recv(timeout=deadline - time.monotonic())
     except websockets.exceptions.ConnectionClosed as exc:
         closed = exc
     except TimeoutError:
@@ -291,8 +291,9 @@ def test_malformed_gui_updates_leave_no_traceback_and_change_nothing(studio, por
         with _control_client(port) as bad:
             bad.send(junk)
             with pytest.raises(websockets.exceptions.ConnectionClosed):
-                while True:
-                    bad.recv(timeout=20)
+                deadline = time.monotonic() + 20
+                while time.monotonic() < deadline:
+                    bad.recv(timeout=max(0.01, deadline - time.monotonic()))
     assert wait_until(lambda: s.app.gate.malformed >= 10, 20), s.app.gate.malformed
     ws.close()
     time.sleep(1.0)
