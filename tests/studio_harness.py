@@ -33,3 +33,19 @@ class InProcessStudio:
         self.app.stop()
         self.thread.join(5)
         self.app.close()
+
+
+def sigterm_seconds(proc, wait_s: float = 15.0) -> float:
+    """Sends SIGTERM to the `studio` process `proc`; how long it took to exit, s (killed after `wait_s`)."""
+    import signal
+    import subprocess
+    import time
+
+    started = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=wait_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    return time.monotonic() - started

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import errno
 import http.client
-import http.server
 import io
 import signal
 import subprocess
@@ -26,8 +25,9 @@ from studio.rotations import quat_angle_between_deg
 from studio.pipeline import Pipeline
 from studio.recording import DATA, END, iter_records
 from tests.browser import board_quat, dismiss_notifications, open_studio
-from tests.studio_harness import InProcessStudio
+from tests.studio_harness import InProcessStudio, sigterm_seconds
 from tests.conftest import free_port
+from tests.other_site import other_site
 from tests.waiting import wait_until
 
 pytestmark = pytest.mark.browser
@@ -120,23 +120,10 @@ def test_a_foreign_web_page_in_chromium_gets_nothing(studio, port, page, tmp_pat
     """A real page on another origin opens a websocket to the studio, as a malicious site would."""
     studio()
     other = free_port()
-
-    class Evil(http.server.BaseHTTPRequestHandler):
-        def do_GET(self):
-            body = (f"<script>window.got=0;window.wsClosed=null;const ws=new WebSocket('ws://127.0.0.1:{port}/',"
-                    f"['{SUBPROTOCOL}']);ws.onmessage=()=>window.got++;ws.onclose=e=>window.wsClosed=e.code;"
-                    f"</script>evil").encode()
-            self.send_response(200)
-            self.send_header("Content-Type", "text/html")
-            self.send_header("Content-Length", str(len(body)))
-            self.end_headers()
-            self.wfile.write(body)
-
-        def log_message(self, *args):
-            pass
-
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", other), Evil)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
+    server, _cookies = other_site(
+        f"<script>window.got=0;window.wsClosed=null;const ws=new WebSocket('ws://127.0.0.1:{port}/',"
+        f"['{SUBPROTOCOL}']);ws.onmessage=()=>window.got++;ws.onclose=e=>window.wsClosed=e.code;"
+        f"</script>evil", other)
     try:
         page.goto(f"http://127.0.0.1:{other}/")
         page.wait_for_function("() => window.wsClosed !== null", timeout=30000)
@@ -159,7 +146,7 @@ def test_a_lan_session_needs_its_token_and_the_viewer_presses_nothing(studio, po
         ws_connect(f"ws://127.0.0.1:{port}/", subprotocols=[SUBPROTOCOL], open_timeout=5)
 
     open_studio(page, control)
-    assert "token" not in page.url, "the token leaves the address bar for a cookie"
+    assert "token" not in page.url, "the token leaves the address bar for the tab's sessionStorage"
     assert page.get_by_role("button", name="Connect", exact=True).count() == 1
     page.context.clear_cookies()
 
@@ -369,10 +356,7 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
             raise AssertionError(f"no recording after 60 s; the page said:\n{text[:2000]}\n"
                                  f"stderr:\n{err_path.read_text()[-3000:]}") from exc
         page.wait_for_timeout(1500)
-        started = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=10)
-        took = time.monotonic() - started
+        took = sigterm_seconds(proc, 10.0)
     finally:
         if proc.poll() is None:
             proc.kill()

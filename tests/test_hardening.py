@@ -7,14 +7,10 @@ sockets for the rest, as an attacker's client would.
 
 from __future__ import annotations
 
-import http.client
-import http.server
 import logging
-import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 
 import msgspec
@@ -25,8 +21,8 @@ from websockets.sync.client import connect as ws_connect
 
 from studio.recording import END, iter_records
 from tests.browser import decode_viser_frame, open_studio
-from tests.conftest import free_port
-from tests.studio_harness import InProcessStudio
+from tests.other_site import other_site
+from tests.studio_harness import InProcessStudio, sigterm_seconds
 from tests.waiting import wait_until
 
 SUBPROTOCOL = f"viser-v{viser.__version__}"
@@ -105,30 +101,9 @@ def _forbids_framing(headers: dict[str, list[str]]) -> bool:
         headers.get("x-frame-options") == ["DENY"]
 
 
-class _Recorder(http.server.BaseHTTPRequestHandler):
-    """Another service on the studio's host: records the Cookie header of every request; its page frames `target`."""
-
-    cookies: list[str]
-    target = ""
-
-    def do_GET(self):
-        type(self).cookies.append(self.headers.get("Cookie") or "")
-        body = (f"<p>another site</p><iframe id=f src='{type(self).target}' width=600 height=400></iframe>").encode()
-        self.send_response(200)
-        self.send_header("Content-Type", "text/html")
-        self.send_header("Content-Length", str(len(body)))
-        self.end_headers()
-        self.wfile.write(body)
-
-    def log_message(self, *args):
-        pass
-
-
 def _other_server(target: str = "about:blank"):
-    handler = type("Recorder", (_Recorder,), {"cookies": [], "target": target})
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", free_port()), handler)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    return server, handler
+    """Another service on the studio's host; its page frames `target`."""
+    return other_site(f"<p>another site</p><iframe id=f src='{target}' width=600 height=400></iframe>")
 
 
 # --------------------------------------------------------------------------- 1. no framing by other sites
@@ -156,7 +131,7 @@ def test_another_site_cannot_frame_the_studio(studio, port, page, lan):
     """An attacker's page frames the studio under the user's pointer: Chromium must refuse to show it."""
     s = studio(host="0.0.0.0" if lan else "127.0.0.1")
     target = s.app.lan_urls("127.0.0.1")[1] if lan else f"http://127.0.0.1:{port}/"
-    server, _ = _other_server(target)
+    server, _cookies = _other_server(target)
     blocked: list[str] = []
     page.on("console", lambda m: blocked.append(m.text) if "frame" in m.text.lower() else None)
     try:
@@ -176,7 +151,7 @@ def test_another_site_cannot_frame_the_studio(studio, port, page, lan):
 def test_other_ports_of_the_host_never_receive_a_token_and_what_they_get_opens_nothing(studio, port, page):
     s = studio(host="0.0.0.0")
     control, viewer = s.app.lan_urls("127.0.0.1")
-    server, recorder = _other_server()
+    server, cookies = _other_server()
     try:
         for link in (control, viewer):
             open_studio(page, link, timeout_ms=90000)
@@ -184,10 +159,10 @@ def test_other_ports_of_the_host_never_receive_a_token_and_what_they_get_opens_n
             page.reload()  # a reload keeps working: the tab's sessionStorage still has the token
             open_studio(page, page.url, timeout_ms=90000)
             page.goto(f"http://127.0.0.1:{server.server_port}/", timeout=60000)  # same host, another port
-        assert recorder.cookies, "the other service was visited"
-        for cookie in recorder.cookies:
+        assert cookies, "the other service was visited"
+        for cookie in cookies:
             assert s.app.policy.control_token not in cookie and s.app.policy.viewer_token not in cookie, cookie
-        received = recorder.cookies[-1]
+        received = cookies[-1]
         assert f"studio_page_{port}=" in received, "the page key does reach other ports: it must open nothing"
         # replayed to the studio as its own page would, what the other port got opens no websocket
         with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
@@ -336,10 +311,7 @@ def test_sigterm_with_a_client_that_stopped_reading_exits_0_within_3_s(tmp_path,
         ws = _stalled_client(port)
         assert wait_until(lambda: list((tmp_path / "recordings").glob("session-*.sfr")), 60), "recording started"
         time.sleep(4.0)  # the studio goes on sending; the client's buffers and then the studio's fill up
-        started = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=15)
-        took = time.monotonic() - started
+        took = sigterm_seconds(proc)
     finally:
         if proc.poll() is None:
             proc.kill()
