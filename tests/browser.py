@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import struct
+import time
+from typing import Callable
+
+from tests.waiting import wait_until
 
 BOARD_QUAT_JS = """(name) => {
   const m = window.__viserMutable; if (!m) return null;
@@ -36,6 +40,47 @@ def dismiss_notifications(page, wait_ms: int = 5000) -> int:
         except Exception:
             pass
     return closed
+
+
+PRESS_POINT_JS = """(el) => {
+  // Where a press would land on `el`, or null while it is hidden or something else covers its centre.
+  if (!el.isConnected || el.offsetParent === null) return null;
+  el.scrollIntoView({block: 'center'});
+  const r = el.getBoundingClientRect(), x = r.left + r.width / 2, y = r.top + r.height / 2;
+  const hit = document.elementFromPoint(x, y);
+  return r.width > 0 && r.height > 0 && hit !== null && el.contains(hit) ? [x, y] : null;
+}"""
+
+TAB_SELECTED_JS = """(name) => [...document.querySelectorAll('[role=tab]')].some(t => t.title === name
+  && t.getAttribute('aria-selected') === 'true')"""
+
+
+def press(page, target, done: Callable[[], object], timeout_ms: int = 60000, tries: int = 3) -> None:
+    """A real mouse press on `target` (a locator), repeated (at most `tries` times) until `done()` holds.
+
+    Not locator.click(): its wait for a still element counts animation frames, which software WebGL on a
+    loaded machine delivers one or two a second, and its wait for the page to take the press outlasts a
+    30 s timeout when the press opens a tab viser builds on its first visit. viser's tabs answer pointer
+    events only (no click handler), so the press is a real one, at the element's centre once nothing
+    covers it; on such a machine a press can also come to nothing, hence `done` and the retry."""
+    deadline = time.monotonic() + timeout_ms / 1000
+
+    def left_ms() -> float:
+        return max(1000.0, (deadline - time.monotonic()) * 1000)
+
+    for _ in range(tries):
+        element = target.element_handle(timeout=left_ms())
+        x, y = page.wait_for_function(f"(el) => ({PRESS_POINT_JS})(el)", arg=element, timeout=left_ms()).json_value()
+        page.mouse.click(x, y)
+        if wait_until(done, min(10.0, left_ms() / 1000), poll_s=0.05):
+            return
+    raise AssertionError(f"pressing {target} {tries} times did nothing")
+
+
+def open_tab(page, name: str, timeout_ms: int = 60000) -> None:
+    """Opens the control panel's tab `name` as a user does (a press on it) and waits until it is the open one."""
+    press(page, page.locator(f"[role=tab][title='{name}']"),
+          lambda: page.evaluate(TAB_SELECTED_JS, name), timeout_ms)
 
 
 def board_quat(page) -> list[float] | None:
@@ -72,8 +117,6 @@ def decode_viser_frame(data: bytes) -> tuple[float | None, list[dict]]:
 def record_orientations(page, name: str = "/board") -> list[tuple[float, tuple]]:
     """Starts collecting (arrival time.perf_counter(), wxyz) of every orientation of scene node `name` that
     the page receives (call before opening the page); the list grows while the page is open."""
-    import time
-
     received: list[tuple[float, tuple]] = []
 
     def on_ws(ws) -> None:

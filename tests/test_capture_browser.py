@@ -6,13 +6,14 @@ Set STUDIO_DOCS_SCREENSHOTS=1 to also write docs/img/capture_grid.png (the tab m
 from __future__ import annotations
 
 import os
+import re
 import time
 
 import numpy as np
 import pytest
 
 from studio.calibration.guided import Phase
-from tests.browser import LABEL_TEXT_JS, open_studio
+from tests.browser import LABEL_TEXT_JS, open_studio, open_tab, press
 from tests.conftest import ROOT
 from tests.rotation_oracle import rotation
 from tests.test_web_views import Studio
@@ -62,34 +63,9 @@ NODE_WXYZ_JS = """(name) => { const p = window.__viserMutable.nodePoseData[name]
 TOKENS = ("wrong_pose", "waiting:", "settling:", "averaging:", "Phase.")
 
 
-CENTRE_JS = """([selector, name]) => {
-  const el = [...document.querySelectorAll(selector)].find(e => e.offsetParent !== null
-    && (e.title === name || e.innerText.trim() === name));
-  if (!el) return null;
-  el.scrollIntoView({block: 'center'});
-  const r = el.getBoundingClientRect(); return [r.left + r.width / 2, r.top + r.height / 2];
-}"""
-
-
-def _press(page, selector: str, name: str, done) -> None:
-    """A real mouse click on the visible element named `name`, repeated (at most thrice) until `done()`.
-
-    Not locator.click(): its wait for a still element needs animation frames, which software WebGL on a
-    loaded machine can starve for longer than any timeout; and viser's tabs answer pointer events only.
-    On such a machine a press can also come to nothing, hence the check and the retry."""
-    for _ in range(3):
-        x, y = page.wait_for_function("(a) => (" + CENTRE_JS + ")(a)", arg=[selector, name], timeout=60000).json_value()
-        page.mouse.click(x, y)
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline:
-            if done():
-                return
-            time.sleep(0.1)
-    raise AssertionError(f"pressing {name!r} did nothing")
-
-
-TAB_OPEN_JS = """(name) => { const t = document.querySelector(`[role=tab][title="${name}"]`);
-  return !!t && t.getAttribute('aria-selected') === 'true'; }"""
+def _button(page, name: str):
+    """The shown button labelled `name`."""
+    return page.locator("button").filter(has_text=re.compile(f"^{re.escape(name)}$")).filter(visible=True)
 
 
 def _grid(page) -> dict:
@@ -121,7 +97,7 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
         page.set_viewport_size({"width": 1600, "height": 1000})
         open_studio(page, s.app.url)
         assert s.wait(lambda: len(s.app.tabs) == 1)
-        _press(page, "[role=tab]", "Accel/gyro", lambda: page.evaluate(TAB_OPEN_JS, "Accel/gyro"))
+        open_tab(page, "Accel/gyro")
         grid = _wait_grid(page, 0, 0)
         assert grid["left"] == 12 and grid["gyro"] == "left" and "Not measured" in grid["gyroText"]
         assert page.evaluate(NODE_JS, "/capture_target") is False
@@ -134,7 +110,7 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
           const cut = (""" + CUT_JS + """)(); label.innerText = was; return cut; }""")
         assert any("NXP board: capture this pose" in c for c in caught), caught
 
-        _press(page, "button", "Start 12-pose capture", lambda: cal().guided is not None)
+        press(page, _button(page, "Start 12-pose capture"), lambda: cal().guided is not None)
         grid = _wait_grid(page, 1, 1)  # flat captured, "+X up" asked for
         assert grid["left"] == 10 and grid["currentIndex"] == [1]
         page.wait_for_function(f"() => ({NODE_JS})('/capture_target')", timeout=10000)
@@ -148,7 +124,7 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
         assert Phase.WRONG_POSE.words in body and "1 captured · 1 asked now · 10 to do" in body
         assert not any(token in body for token in TOKENS), body
 
-        _press(page, "button", "Measure gyro offset", lambda: cal().gyro_measuring)
+        press(page, _button(page, "Measure gyro offset"), lambda: cal().gyro_measuring)
         page.wait_for_function(f"() => ({GRID_JS})().gyro === 'done'", timeout=15000)
         assert "Measured" in _grid(page)["gyroText"]
         _assert_nothing_cut(page, 1600, 1000)
@@ -161,7 +137,7 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
             page.screenshot(path=str(ROOT / "docs" / "img" / "capture_grid.png"), timeout=60000)
         _assert_nothing_cut(page, 1280, 720)
 
-        _press(page, "button", "Cancel capture", lambda: cal().guided is None)
+        press(page, _button(page, "Cancel capture"), lambda: cal().guided is None)
         page.wait_for_function(f"() => !({NODE_JS})('/capture_target') && !({NODE_JS})('/capture_target_label')",
                                timeout=10000)
         assert _wait_grid(page, 0, 0)["left"] == 12

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.browser import dismiss_notifications, open_studio
+from tests.browser import dismiss_notifications, open_studio, open_tab, press
 from tests.studio_harness import InProcessStudio
 from tests.waiting import wait_until
 from web.compare import ghost_colour
@@ -60,10 +60,11 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
     before = _chart(page, uuid)
     assert before["labels"] == ["t [s]", "yaw", "pitch", "roll"]
 
-    page.get_by_role("tab", name="Fusion").click()
-    page.get_by_text("Compare with", exact=True).click()
+    open_tab(page, "Fusion")
+    box = {n: page.locator(f"[id='{tab.panel.fusion.compare[n]._impl.uuid}']") for n in OVERLAID}
+    press(page, page.get_by_text("Compare with", exact=True), lambda: box[OVERLAID[0]].is_visible())
     for name in OVERLAID:
-        page.locator(f"[id='{tab.panel.fusion.compare[name]._impl.uuid}']").click()
+        press(page, box[name], lambda: tab.panel.fusion.compare[name].value)
     page.wait_for_function(f"(u) => {{ const c = ({ANGLES_UPLOT_JS})(u); return c && c.labels.length === 10; }}",
                            arg=uuid, timeout=30000)
     in_folder_order = sorted(OVERLAID, key=COMPARABLE.index)
@@ -77,7 +78,7 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
     page.screenshot(path=str(artifacts / "chart_overlay.png"), clip=page.evaluate(CHART_BOX_JS, uuid))
 
     for name in OVERLAID:
-        page.locator(f"[id='{tab.panel.fusion.compare[name]._impl.uuid}']").click()
+        press(page, box[name], lambda: not tab.panel.fusion.compare[name].value)
     page.wait_for_function(f"(u) => {{ const c = ({ANGLES_UPLOT_JS})(u); return c && c.labels.length === 4; }}",
                            arg=uuid, timeout=30000)
     after = _chart(page, uuid)

@@ -9,7 +9,7 @@ import pytest
 
 from studio import fusion
 from studio.pipeline import BOARD_FUSION
-from tests.browser import dismiss_notifications, open_studio
+from tests.browser import dismiss_notifications, open_studio, open_tab, press
 from tests.studio_harness import InProcessStudio
 from tests.waiting import wait_until
 from web.compare import ghost_colour
@@ -69,10 +69,11 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     dismiss_notifications(page)
     assert wait_until(lambda: len(studio.app.tabs) == 1, 10)
     panel = studio.app.tabs[0].panel
-    page.get_by_role("tab", name="Fusion").click()
-    page.get_by_text("Compare with", exact=True).click()
+    open_tab(page, "Fusion")
+    box = {n: page.locator(f"[id='{panel.fusion.compare[n]._impl.uuid}']") for n in COMPARED}
+    press(page, page.get_by_text("Compare with", exact=True), lambda: box[COMPARED[0]].is_visible())
     for name in COMPARED:  # as a user does: one box after another
-        page.locator(f"[id='{panel.fusion.compare[name]._impl.uuid}']").click()
+        press(page, box[name], lambda: panel.fusion.compare[name].value)
     assert wait_until(lambda: all(panel.fusion.compare[n].value for n in COMPARED), 20)
     for name in COMPARED:
         page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) !== null", arg=f"/ghost_labels/{name}/text",
@@ -111,16 +112,17 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     assert "compass = 360° − yaw" in body and "Android: yaw ψ is the heading of board y" in body
     assert selected == "kalman9"  # the default: it estimates a gyro offset, in the frame's axes
     assert "°/s in frame axes (NED x, y, z = board y, x, −z)" in body
-    page.get_by_text("Compare with", exact=True).click()  # folded again: the table and the notes in view
+    # folded again: the table and the notes in view
+    press(page, page.get_by_text("Compare with", exact=True), lambda: not box[COMPARED[0]].is_visible())
     dismiss_notifications(page)
     page.wait_for_timeout(500)
     page.screenshot(path=str(artifacts / "compare_ghosts.png"))
     assert panel.accelgyro.gyro_text.content.startswith("Gyro offset, board axes (x, y, z): ")  # the Accel/gyro tab's
 
-    page.get_by_text("Compare with", exact=True).click()
+    press(page, page.get_by_text("Compare with", exact=True), lambda: box["gyro"].is_visible())
 
     # unticking removes the ghost and its label
-    page.locator(f"[id='{panel.fusion.compare['gyro']._impl.uuid}']").click()
+    press(page, box["gyro"], lambda: not panel.fusion.compare["gyro"].value)
     page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) === null", arg="/ghost_labels/gyro/text",
                            timeout=30000)
     page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) === null", arg="/ghosts/gyro", timeout=30000)

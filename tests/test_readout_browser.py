@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.browser import dismiss_notifications, open_studio
+from tests.browser import dismiss_notifications, open_studio, open_tab
 from tests.test_web_views import Studio
 
 pytestmark = pytest.mark.browser
@@ -89,6 +89,30 @@ def test_the_panel_readout_shows_on_the_device_tab_the_page_opens_on_and_on_the_
     page.screenshot(path=str(artifacts / "panel_readout_1280x720.png"), timeout=120000)
     line_px = page.evaluate("() => document.querySelector('[data-readout-magnetic]').getBoundingClientRect().height")
     assert 0 < line_px < 2 * 11 * 1.35  # one line of the 11 px text, however long the reason
-    page.get_by_role("tab", name="Record").click()
+    open_tab(page, "Record")
     page.wait_for_function("() => document.body.innerText.includes('Start recording')", timeout=20000)
     _assert_clear(_cells(page), 1280, 720)
+
+
+TAB_TOP_JS = """(name) => [...document.querySelectorAll('[role=tab]')].find(t => t.title === name)
+  .getBoundingClientRect().top"""
+
+
+def test_the_tabs_stay_put_when_the_status_line_grows_to_three_lines(studio, page):
+    """A loaded machine flips the status between one line and three; the tab strip must not move under the
+    pointer each time (a press during the move lands on the wrong tab or on nothing)."""
+    s = studio(demo=False)
+    page.set_viewport_size({"width": 1280, "height": 800})
+    open_studio(page, s.app.url)
+    page.wait_for_function("() => document.querySelector('[data-studio-status]')?.dataset.studioStatus === 'ok'",
+                           timeout=30000)
+    one_line = page.evaluate("() => document.querySelector('[data-studio-status]').getBoundingClientRect().height")
+    top = page.evaluate(TAB_TOP_JS, "Fusion")
+    # the longest usual status, as the app words it when its refresh loop fails
+    s.app.display_error = ("the studio's display loop stopped: deque mutated during iteration (RuntimeError); "
+                           "restart the studio")
+    page.wait_for_function("() => document.querySelector('[data-studio-status]').dataset.studioStatus === 'error'",
+                           timeout=30000)
+    three_lines = page.evaluate("() => document.querySelector('[data-studio-status]').getBoundingClientRect().height")
+    assert three_lines >= 3 * 13 * 1.35 - 0.5  # it does fill three lines
+    assert page.evaluate(TAB_TOP_JS, "Fusion") == pytest.approx(top, abs=0.5) and three_lines == one_line

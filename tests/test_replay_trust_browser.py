@@ -9,7 +9,7 @@ import pytest
 
 from studio.pipeline import Command
 from studio.session_list import list_recordings
-from tests.browser import open_studio
+from tests.browser import open_studio, open_tab
 from tests.studio_harness import InProcessStudio
 from tests.test_faults import _fill
 from tests.test_replay_trust import _marked_recording
@@ -22,11 +22,6 @@ pytestmark = pytest.mark.browser
 def _select(page, handle, option: str) -> None:
     page.locator(f"[id='{handle._impl.uuid}']").click()
     page.get_by_role("option", name=option, exact=True).click()
-
-
-def _open_tab(page, name: str) -> None:
-    """A tab of the control panel; the page may be slow to take the click on a loaded machine."""
-    page.get_by_role("tab", name=name, exact=True).click(timeout=90000)
 
 
 def _has_text(page, text: str, timeout_ms: int = 30000) -> None:
@@ -47,7 +42,7 @@ def test_replay_waits_for_the_page_goes_to_a_marker_and_opens_another_recording(
         open_studio(page, s.app.url)
         assert wait_until(lambda: snap().samples_total > 0 and len(s.app.tabs) == 1, 30)
         panel = s.app.tabs[0].panel
-        _open_tab(page, "Replay")
+        open_tab(page, "Replay")
         _has_text(page, "tap <b>1</b>")  # the marker's text as typed, never markup
         _has_text(page, "bench")
         page.get_by_role("button", name="Pause").click()
@@ -73,7 +68,7 @@ def test_the_record_tab_shows_the_figures_and_confirms_a_marker(port, tmp_path, 
         assert wait_until(lambda: snap().samples_total > 0 and len(s.app.tabs) == 1, 30)
         s.pipeline.post(Command("record_start", {"name": "shown"}))
         assert wait_until(lambda: snap().recording_view is not None, 10)
-        _open_tab(page, "Record")
+        open_tab(page, "Record")
         _fill(page, s.app.tabs[0].panel.record.marker, "<i>lid</i> open")
         page.get_by_role("button", name="Add marker").click()
         assert wait_until(lambda: snap().recording_view.markers == 1, 10)

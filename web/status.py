@@ -17,6 +17,8 @@ STALE_PERIODS = 5
 """... or for this many of its sample periods, whichever is longer (default 5)."""
 ERROR_SHOWN_S = 30.0
 """How long a failed command stays in the status line after it happened, s (default 30)."""
+STATUS_LINES = 3
+"""Lines the status line keeps free whatever it says (its longest usual states fill three in the panel)."""
 
 COLOURS = {"ok": "#2b8a3e", "warning": "#e67700", "error": "#c92a2a", "idle": "#495057"}
 NOTICE_COLOURS = {"error": "red", "warning": "orange", "info": "teal"}
@@ -73,7 +75,9 @@ def status_html(snap: StudioSnapshot, display_error: str | None = None, now_s: f
         parts.append(f"<span style='color:{COLOURS['error']}'>{html.escape(error.text)}</span>")
     if snap.last_error:
         parts.append(f"<span style='color:#868e96'>last error: {html.escape(snap.last_error)}</span>")
-    # Two lines are kept for it whatever it says: a status that flips between "streaming" and a longer
-    # "no data" under load would otherwise move every button below it, and a press during the move is lost.
-    return (f"<div style='font-size:13px;line-height:1.35;min-height:2.7em' data-studio-status='{level}'>"
+    # Three lines are kept for it whatever it says: on a loaded machine it flips between "streaming" (one
+    # line) and "N s behind ..." or "no data ..." (three lines in the medium panel), and each flip would move
+    # the tab strip and every button below it, so a press during the move lands on the wrong tab or nothing.
+    return (f"<div style='font-size:13px;line-height:1.35;min-height:{1.35 * STATUS_LINES:.2f}em' "
+            f"data-studio-status='{level}'>"
             "<b>Status:</b> " + " · ".join(parts) + "</div>")
