@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 from studio.device import Device  # noqa: E402
 from studio.pipeline import Pipeline, PipelineParams  # noqa: E402
-from tests.browser import dismiss_notifications, open_studio  # noqa: E402
+from tests.browser import dismiss_notifications, open_studio, open_tab  # noqa: E402
 from tests.conftest import CHROMIUM, CHROMIUM_FLAGS  # noqa: E402
 
 TABS = [("Device", "tab_device.png"), ("Fusion", "tab_fusion.png"), ("Mag cal", "tab_magcal.png"),
@@ -114,7 +114,7 @@ def shoot_tabs(ctx, out: Path, state_dir: Path, fill_s: float) -> None:
         dismiss_notifications(page)
         page.wait_for_timeout(fill_s * 1000)  # the pose moves and the chart windows fill
         for name, filename in TABS:
-            page.get_by_role("tab", name=name, exact=True).click()
+            open_tab(page, name)
             page.wait_for_timeout(SETTLE_MS)
             still_screenshot(page, studio, out / filename)
     finally:

@@ -6,7 +6,6 @@ Set STUDIO_DOCS_SCREENSHOTS=1 to also write docs/img/capture_grid.png (the tab m
 from __future__ import annotations
 
 import os
-import re
 import time
 
 import numpy as np
@@ -65,7 +64,7 @@ TOKENS = ("wrong_pose", "waiting:", "settling:", "averaging:", "Phase.")
 
 def _button(page, name: str):
     """The shown button labelled `name`."""
-    return page.locator("button").filter(has_text=re.compile(f"^{re.escape(name)}$")).filter(visible=True)
+    return page.get_by_role("button", name=name, exact=True)
 
 
 def _grid(page) -> dict:

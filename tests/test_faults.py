@@ -25,7 +25,7 @@ from websockets.sync.client import connect as ws_connect
 from studio.rotations import quat_angle_between_deg
 from studio.pipeline import Pipeline
 from studio.recording import DATA, END, iter_records
-from tests.browser import board_quat, dismiss_notifications, open_studio
+from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab
 from tests.studio_harness import InProcessStudio
 from tests.conftest import free_port
 from tests.waiting import wait_until
@@ -180,7 +180,7 @@ def test_markup_typed_in_every_text_field_is_shown_as_text(studio, page, port, t
     s = studio()
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Record").click()
+    open_tab(page, "Record")
     panel = _panel(s)
     _fill(page, panel.record.record_name, MARKUP)
     _fill(page, panel.record.record_note, MARKUP)
@@ -234,7 +234,7 @@ def test_a_failing_calibration_save_is_shown_and_the_pose_keeps_moving(studio, p
     studio(cal_dir=blocker / "cal")
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Mag cal").click()
+    open_tab(page, "Mag cal")
     page.get_by_role("button", name="Save for this board").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not save')", timeout=30000)
     assert _pose_moves(page), "the reader thread survived the failed save"
@@ -248,7 +248,7 @@ def test_a_failing_recording_start_is_shown_and_the_pose_keeps_moving(studio, pa
     studio(recordings_dir=blocker)
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Record").click()
+    open_tab(page, "Record")
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not start the recording')",
                            timeout=30000)
@@ -297,7 +297,7 @@ def test_a_full_disk_stops_the_recording_with_a_message_and_keeps_what_was_recor
     s = studio(recording_opener=opener)
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Record").click()
+    open_tab(page, "Record")
     _fill(page, _panel(s).record.record_name, "full-disk")
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('disk is full')", timeout=30000)
@@ -353,7 +353,7 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
         # software WebGL on a loaded machine keep the layout busy (see the status line's fixed height)
         start = page.get_by_role("button", name="Start recording")
         for _ in range(10):  # the tab opens on a pointer click only; a press lost to a moving layout is pressed again
-            page.get_by_role("tab", name="Record").click()
+            open_tab(page, "Record")
             try:
                 start.wait_for(state="visible", timeout=3000)
                 break
@@ -441,7 +441,7 @@ def test_an_oversized_model_upload_is_refused_before_it_is_buffered(studio, page
     s.app.gate.max_upload_bytes = 2**20  # the same path with 1 MiB: the page need not push 20 MB through
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="View").click()
+    open_tab(page, "View")
     assert _wait(lambda: len(s.app.tabs) == 1)
     gui = s.app.tabs[0].client.gui
     model_before = s.app.tabs[0].pose

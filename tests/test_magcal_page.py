@@ -7,7 +7,7 @@ import pytest
 
 from studio.calibration import store
 from studio.calibration.magnetic import MagCalibration
-from tests.browser import dismiss_notifications, open_studio
+from tests.browser import dismiss_notifications, open_studio, open_tab
 from tests.studio_harness import InProcessStudio
 from tests.waiting import wait_until
 
@@ -36,7 +36,7 @@ def studio(port, tmp_path):
 def _open_magcal(page, port):
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Mag cal").click()
+    open_tab(page, "Mag cal")
 
 
 def _text(page) -> str:

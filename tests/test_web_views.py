@@ -12,7 +12,7 @@ import pytest
 
 from studio.device import Device
 from studio.pipeline import Pipeline, PipelineParams
-from tests.browser import board_quat, dismiss_notifications, open_studio, uplot_lengths, wait_for_label
+from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab, uplot_lengths, wait_for_label
 
 pytestmark = pytest.mark.browser
 
@@ -91,7 +91,7 @@ def test_selecting_frame_and_algorithm_in_the_panel_changes_the_page(studio, pag
     open_studio(page, s.app.url)
     assert s.wait(lambda: len(s.app.tabs) == 1)
     tab = s.app.tabs[0]
-    page.get_by_role("tab", name="Fusion").click()
+    open_tab(page, "Fusion")
     wait_for_label(page, "/board/axis_x", "x (NED)")
     _select(page, tab.panel.fusion.frame, "Android")
     wait_for_label(page, "/board/axis_x", "x (Android)")
@@ -106,7 +106,7 @@ def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, pag
     s = studio("sim://?seed=12&speed=4")
     open_studio(page, s.app.url)
     page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/raw') > 1", timeout=30000)  # before any calibration
-    page.get_by_role("tab", name="Mag cal").click()
+    open_tab(page, "Mag cal")
     page.get_by_role("button", name="Start / restart").click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.running, 10)
     page.wait_for_function(f"() => {{ const n = ({NODE_COUNT_JS})('/mag/raw'); return n > 1 && n < 400; }}",
@@ -212,7 +212,7 @@ def test_replay_tab_pauses_and_changes_speed(studio, page, tmp_path):
     open_studio(page, s.app.url)
     assert s.wait(lambda: s.pipeline.snapshot().replay is not None and len(s.app.tabs) == 1)
     tab = s.app.tabs[0]
-    page.get_by_role("tab", name="Replay").click()
+    open_tab(page, "Replay")
     page.get_by_role("button", name="Pause").click()
     assert s.wait(lambda: s.pipeline.snapshot().replay["paused"], 10)
     page.wait_for_function("() => document.body.innerText.includes('paused')", timeout=30000)
