@@ -96,6 +96,8 @@ class Reader:
         self.url: str | None = None
         self.dialect_request: str | None = None
         self.status = "idle"
+        self._awaiting_data = False
+        """The link was opened and no sample came through it yet: the first one says "streaming"."""
         self._identity: tuple[int, int | None, str | None] | None = None
         """USB VID/PID/serial of the board once opened, to find it again after a replug."""
         self.reconnects = 0
@@ -208,8 +210,11 @@ class Reader:
             self._identity = (info.vid, info.pid, info.serial_number)
         with self._lock:
             self.device = device
+            self._awaiting_data = True  # every connection, not the first only: a replugged board says so too
+            self._meters_restart()
+            self.status = f"waiting for data on {self.url}"
+        log.info("%s", self.status)
         self._decoder_fault_noticed = False
-        self.set_status(f"waiting for data on {self.url}")
         state = "reconnected" if self.reconnects else "open"
         self.handle(Event("link", fields={"state": state, "url": self.url, "dialect": device.dialect}))
         return True
@@ -238,9 +243,16 @@ class Reader:
             except Exception:  # closing a dead link may fail; it is gone either way
                 pass
 
+    def _meters_restart(self) -> None:
+        """The link is new or gone (the caller holds the lock): the rate and the throughput start again
+        from nothing rather than show what stopped arriving, or compare a new link's counters with the old's."""
+        self.windows.rate.clear()
+        self.throughput.clear()
+
     def _link_lost(self, why: str) -> None:
         with self._lock:
             self.reconnects += 1
+            self._meters_restart()
         self.set_status(f"reconnecting to {self.url}… ({why})")
         self.handle(Event("link", fields={"state": "lost", "reason": why, "url": self.url}))
 
@@ -285,7 +297,8 @@ class Reader:
         orientations = self.bank.update(sample, raw, self.board, relock)
         rows = self.windows.rows(sample, raw, orientations, self.algorithm, self.device)
         with self._lock:
-            if self.samples_total == 0:
+            if self._awaiting_data:
+                self._awaiting_data = False
                 self.status = f"streaming from {self.url}"
             self.samples_total += 1
             self.latest = sample
@@ -314,6 +327,7 @@ class Reader:
         self.close_device()
         with self._lock:
             self.url = None
+            self._meters_restart()
         self.set_status("disconnected")
 
     def write(self, command: Write) -> None:

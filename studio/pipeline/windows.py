@@ -107,11 +107,19 @@ class RateMeter:
 
     def tick(self, host_t_s: float, board_t_s: float | None) -> None:
         t = board_t_s if board_t_s is not None else host_t_s
+        if self._times and t < self._times[-1]:
+            # a clock that went back is a new one (a rebooted board, a replay's decoder after a seek):
+            # its times say nothing against the old clock's, which would hold the rate at 0 until it caught up
+            self._times.clear()
         self._times.append(t)
         cutoff = t - self.window_s
         if self._times[0] < cutoff:
             keep = next(i for i, v in enumerate(self._times) if v >= cutoff)
             del self._times[:keep]
+
+    def clear(self) -> None:
+        """Forgets every tick: no rate until samples arrive again."""
+        self._times.clear()
 
     def rate_hz(self) -> float:
         if len(self._times) < 2:
@@ -140,6 +148,10 @@ class ThroughputMeter:
         self._points.append((host_t_s, total_bytes, total_messages))
         while len(self._points) > 2 and host_t_s - self._points[0][0] > self.window_s:
             self._points.pop(0)
+
+    def clear(self) -> None:
+        """Forgets every point: a new link's counters start again at 0."""
+        self._points.clear()
 
     def rates(self) -> dict[str, float]:
         if len(self._points) < 2:
