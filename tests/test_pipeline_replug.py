@@ -3,14 +3,12 @@ rates say what happens (gone: no rate; back: streaming again at once, the rates 
 
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 
 import pytest
 
 from studio.pipeline import Pipeline, PipelineParams
-from studio.simulator.pty_bridge import PtyBridge
-from studio.transports.sim import SimTransport
+from tests.test_pty_roundtrip import Bridged
 from tests.waiting import wait_until
 
 RATE_HZ = 100.0
@@ -18,23 +16,9 @@ DEADLINE_S = 20.0
 """Generous: the test machine is shared and loaded; each wait ends as soon as its condition holds."""
 
 
-class PluggedBoard:
-    """A simulated 100 Hz board pumped onto a new pty behind `link` until `unplug()` (the node goes away)."""
-
-    def __init__(self, link: Path, seed: int) -> None:
-        self.bridge = PtyBridge(SimTransport(f"sim://?profile=tumble&seed={seed}&rate={RATE_HZ:g}"), link)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._pump, daemon=True)
-        self._thread.start()
-
-    def _pump(self) -> None:
-        while not self._stop.is_set():
-            self.bridge.pump(0.005)
-
-    def unplug(self) -> None:
-        self._stop.set()
-        self._thread.join(5)
-        self.bridge.close()
+def _plug(tmp_path: Path, seed: int) -> Bridged:
+    """A simulated 100 Hz board pumped onto a new pty behind the same path; `close()` unplugs it (the node goes)."""
+    return Bridged(tmp_path, f"sim://?profile=tumble&seed={seed}&rate={RATE_HZ:g}")
 
 
 def _streaming_at_rate(pipe: Pipeline) -> bool:
@@ -48,15 +32,14 @@ def _shows_no_data(snap) -> bool:
 
 
 def test_a_board_back_at_the_same_path_streams_again_and_its_rates_show_the_gap(tmp_path):
-    link = tmp_path / "ttyACM_board"
-    url = f"serial://{link}?baud=115200"
-    board = PluggedBoard(link, seed=3)
+    board = _plug(tmp_path, seed=3)
+    url = f"serial://{board.bridge.link}?baud=115200"
     pipe = Pipeline(PipelineParams())  # the studio's own reconnect delays
     pipe.start(url, "native")
     try:
         assert wait_until(lambda: _streaming_at_rate(pipe), DEADLINE_S), pipe.snapshot()
 
-        board.unplug()
+        board.close()
         assert wait_until(lambda: pipe.snapshot().link.get("reconnects", 0) >= 1, DEADLINE_S)
         gone = pipe.snapshot()
         before = gone.samples_total  # the old link's backlog is handled before it is declared lost
@@ -67,7 +50,7 @@ def test_a_board_back_at_the_same_path_streams_again_and_its_rates_show_the_gap(
         retrying = pipe.snapshot()
         assert _shows_no_data(retrying), (retrying.rate_hz, retrying.link)
 
-        board = PluggedBoard(link, seed=4)  # the board comes back (rebooted: its clock starts again)
+        board = _plug(tmp_path, seed=4)  # the board comes back (rebooted: its clock starts again)
         assert wait_until(lambda: pipe.snapshot().samples_total > before, DEADLINE_S)
         back = pipe.snapshot()
         assert back.status == f"streaming from {url}", back.status  # on the first sample, as on first connect
@@ -75,7 +58,7 @@ def test_a_board_back_at_the_same_path_streams_again_and_its_rates_show_the_gap(
         assert wait_until(lambda: _streaming_at_rate(pipe), DEADLINE_S), (pipe.snapshot().rate_hz, pipe.snapshot().link)
     finally:
         pipe.stop()
-        board.unplug()
+        board.close()
 
 
 def test_the_rate_follows_a_board_clock_that_starts_again():
