@@ -13,6 +13,8 @@ its `_live_connections`. Two layers, so that neither alone must be perfect:
    client. Ours decides again from the same request and closes a refused connection there (code 1008),
    so even a connection that raced the probe never sees a GUI element. It also records each tab's role.
 
+The gate also gives viser's message buffers an event that a thread other than the server's loop
+cannot corrupt (`LoopSafeEvent`, on `_broadcast_buffer` and each tab's `_client_state_from_id` buffer).
 Around the same two attributes the gate also puts `web.page`'s headers on every HTTP response (and
 the token script in the LAN page), bounds uploads by the bytes that arrive (`web.uploads`), refuses
 malformed GUI updates before viser applies them (`web.gui_updates`), and at shutdown closes every
@@ -61,6 +63,29 @@ DROPPED = "\0dropped by the studio"
 """What a refused message's id is set to, so that none of viser's handlers finds its target."""
 
 
+class LoopSafeEvent(asyncio.Event):
+    """An `asyncio.Event` whose `set()` from a thread other than its loop's wakes no waiter there.
+
+    viser 1.1.1's message buffer calls `message_event.set()` from whichever thread pushes a message (the
+    studio's refresh and tab threads), then `loop.call_soon_threadsafe(message_event.set)`. The first call
+    walks the event's waiter deque off the loop while the loop adds and removes waiters: under load that
+    raised `RuntimeError: deque mutated during iteration` in the pushing thread and killed the display
+    loop. Off the loop this `set()` does nothing; the thread-safe call that always follows it (at once, or
+    when an atomic block ends) sets the flag and wakes the waiters on the loop. viser reads the flag only
+    on the loop (`wait()`, `clear()`), so nothing reads it in between.
+    """
+
+    def set(self) -> None:
+        try:
+            running = asyncio.get_running_loop()
+        except RuntimeError:
+            return  # another thread: the loop's own set() follows through call_soon_threadsafe
+        loop = getattr(self, "_loop", None)
+        if loop is not None and running is not loop:
+            return
+        super().set()
+
+
 class GateError(RuntimeError):
     """The access check could not be installed; the studio must not run without it."""
 
@@ -89,6 +114,8 @@ class Gate:
         self._ws_server = None
         """The `websockets` server behind viser (found by the probe)."""
         self._websock = server._websock_server  # viser 1.1.1 internals: see the module docstring
+        # Before any tab connects, so that no producer waits on the event being replaced.
+        self._websock._broadcast_buffer.message_event = LoopSafeEvent()
         self._websock.on_client_connect(self._on_connection)
         self._websock.on_client_disconnect(self._on_disconnection)
         # Server-level handlers run before a tab's own (its task is created first), and ours first among
@@ -226,6 +253,9 @@ class Gate:
     # ------------------------------------------------------------------ per connection
 
     async def _on_connection(self, conn) -> None:
+        state = self._websock._client_state_from_id.get(conn.client_id)
+        if state is not None:  # connect callbacks run before the tab's producers start waiting
+            state.message_buffer.message_event = LoopSafeEvent()
         raw = self._websock._live_connections.get(conn.client_id)
         if raw is None:
             return
