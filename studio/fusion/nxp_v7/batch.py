@@ -15,7 +15,8 @@ from studio.fusion.nxp_v7.angles import angles_deg
 from studio.fusion.nxp_v7.data_path import (FRAME_CODES, apply_calibration, calibration_for_frame, oversample_for,
                                             step_inputs)
 from studio.fusion.nxp_v7.f32 import F
-from studio.fusion.nxp_v7.steps import ALGORITHM_CODES, LOWPASS_TAU_S, Q6AG, Q9, lowpass_factor, run_steps
+from studio.fusion.nxp_v7.steps import (ALGORITHM_CODES, LOWPASS_TAU_S, Q6AG, Q9, lowpass_factor, new_step_state,
+                                        run_steps)
 
 V7_NAMES = {"3DOF_G_BASIC": "Q3", "3DOF_B_BASIC": "Q3M", "3DOF_Y_BASIC": "Q3G", "6DOF_GB_BASIC": "Q6MA",
             "6DOF_GY_KALMAN": "Q6AG", "9DOF_GBY_KALMAN": "Q9"}
@@ -82,7 +83,7 @@ def run_nxp_v7(code: str, rate_hz: float, accel_g, gyro_dps, mag_ut, frame: str,
         run_steps(c, FRAME_CODES[frame], ins.accel_g, np.ascontiguousarray(bc, dtype=np.float32), ins.gyro_dps,
                   ins.gyro_counts, valid.astype(np.int32), field.astype(np.float32),
                   kalman.filter_constants(fdeltat, fusion_hz), lowpass_factor(fdeltat, LOWPASS_TAU_S.get(c, 1.0)),
-                  quats, offsets)
+                  quats, offsets, *new_step_state())
     newest = (np.arange(rows) + 1) // n - 1
     newest = np.minimum(newest, steps - 1)
     have = newest >= 0

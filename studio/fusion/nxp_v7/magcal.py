@@ -143,116 +143,128 @@ def update_buffer(bs, index, tan, count, ibs, ibc, loop):
     return count
 
 
+# istate: integer scalars of the calibration loop; fstate: its float32 scalars
+I_VALID, I_COUNT, I_IN_PROGRESS, I_READ_ONLY, I_TRIED = 0, 1, 2, 3, 4  # I_TRIED..+2: 4-, 7-, 10-element tried
+F_FIELD, F_FIT = 0, 1
+
+
+def new_live_state() -> tuple:
+    """The arrays NXP's calibration loop carries between steps (power-on: V = 0, invW = I, B = 50 µT, fit
+    100 %, an empty buffer), in `live_step`'s order after its first eight arguments."""
+    f = np.float32
+    fstate = np.array([DEFAULT_FIELD_UT, 100.0], dtype=f)
+    istate = np.zeros(8, dtype=np.int64)
+    return (np.zeros(3, dtype=f), np.eye(3, dtype=f), fstate, istate,
+            np.zeros((3, BINS_X, BINS_Y), dtype=np.int64), np.full((BINS_X, BINS_Y), -1, dtype=np.int64),
+            _tangents(), np.zeros((10, 10), dtype=f), np.zeros((10, 10), dtype=f), np.zeros(10, dtype=f),
+            np.zeros(4, dtype=f), np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64), np.zeros(3, dtype=f),
+            np.zeros(3, dtype=np.int64), np.zeros(3, dtype=f), np.eye(3, dtype=f), np.zeros((3, 3), dtype=f),
+            np.zeros((3, 3), dtype=f), np.zeros(3, dtype=np.int64), np.zeros(3, dtype=np.int64))
+
+
 @jit
-def run_live_kernel(mag_counts, mag_ut, loop_hz, bc_out, valid_out, field_out, events):
-    """NXP's calibration loop over steps; fills the per-step outputs and `events` rows, returns the event count."""
-    n_steps = mag_counts.shape[0]
-    v = np.zeros(3, dtype=np.float32)
-    w = np.eye(3, dtype=np.float32)
-    field = DEFAULT_FIELD_UT
-    fit = F(100.0)
-    valid = 0
-    bs = np.zeros((3, BINS_X, BINS_Y), dtype=np.int64)
-    index = np.full((BINS_X, BINS_Y), -1, dtype=np.int64)
-    tan = _tangents()
-    count = 0
-    a = np.zeros((10, 10), dtype=np.float32)
-    b = np.zeros((10, 10), dtype=np.float32)
-    va = np.zeros(10, dtype=np.float32)
-    vb = np.zeros(4, dtype=np.float32)
-    sums = np.zeros(3, dtype=np.int64)
-    means = np.zeros(3, dtype=np.int64)
-    fs = np.zeros(3, dtype=np.float32)
-    js = np.zeros(3, dtype=np.int64)
-    tr_v = np.zeros(3, dtype=np.float32)
-    tr_w = np.eye(3, dtype=np.float32)
-    fa = np.zeros((3, 3), dtype=np.float32)
-    finva = np.zeros((3, 3), dtype=np.float32)
-    ibc = np.zeros(3, dtype=np.int64)
-    ibs = np.zeros(3, dtype=np.int64)
-    tried = np.zeros(3, dtype=np.bool_)  # 4-, 7-, 10-element attempted
-    in_progress = 0
-    read_only = False
-    n_events = 0
-    interval = CAL_INTERVAL_S * loop_hz
-    ageing = ONE / (F(loop_hz) * FIT_AGEING_S)
-    for k in range(n_steps):
-        for i in range(3):
-            ibs[i] = mag_counts[k, i]
-        t0, t1, t2 = mag_ut[k, 0] - v[0], mag_ut[k, 1] - v[1], mag_ut[k, 2] - v[2]
-        for i in range(3):
-            c = w[i, 0] * t0 + w[i, 1] * t1 + w[i, 2] * t2
-            bc_out[k, i] = c
-            ibc[i] = int(c * COUNTS_PER_UT)
-        if not read_only:
-            count = update_buffer(bs, index, tan, count, ibs, ibc, k)
-        initiate = 0
-        if in_progress == 0:
+def live_step(k, mag_counts, mag_ut, interval, ageing, bc_out, event, v, w, fstate, istate, bs, index, tan, a, b,
+              va, vb, sums, means, fs, js, tr_v, tr_w, fa, finva, ibc, ibs):
+    """NXP's calibration at fusion step `k`: calibrate the step's mean (into `bc_out`), buffer it, run one
+    solver slice; True when a solver finished (its row in `event`). The model in force after the step is
+    istate[I_VALID], its field fstate[F_FIELD]."""
+    for i in range(3):
+        ibs[i] = mag_counts[i]
+    t0, t1, t2 = mag_ut[0] - v[0], mag_ut[1] - v[1], mag_ut[2] - v[2]
+    for i in range(3):
+        c = w[i, 0] * t0 + w[i, 1] * t1 + w[i, 2] * t2
+        bc_out[i] = c
+        ibc[i] = int(c * COUNTS_PER_UT)
+    count = istate[I_COUNT]
+    if istate[I_READ_ONLY] == 0:
+        count = update_buffer(bs, index, tan, count, ibs, ibc, k)
+    initiate = 0
+    if istate[I_IN_PROGRESS] == 0:
+        for m in (2, 1, 0):
+            if count >= MIN_MEASUREMENTS[m] and istate[I_TRIED + m] == 0:
+                istate[I_TRIED + m] = 1
+                initiate = (4, 7, 10)[m]
+                break
+        if initiate == 0 and k % interval == 0:
             for m in (2, 1, 0):
-                if count >= MIN_MEASUREMENTS[m] and not tried[m]:
-                    tried[m] = True
+                if count >= MIN_MEASUREMENTS[m]:
+                    istate[I_TRIED + m] = 1
                     initiate = (4, 7, 10)[m]
                     break
-            if initiate == 0 and k % interval == 0:
-                for m in (2, 1, 0):
-                    if count >= MIN_MEASUREMENTS[m]:
-                        tried[m] = True
-                        initiate = (4, 7, 10)[m]
-                        break
-            in_progress = initiate
-        if initiate:
-            js[JS_SLICE] = 0
-            read_only = True
-        done = False
-        released = False
-        js[2] = count
-        if in_progress == 4:
-            done, released = slice_4(bs, index, a, b, va, vb, sums, means, fs, js, tr_v, tr_w)
-        elif in_progress == 7 or in_progress == 10:
-            done, released = slice_eigen(bs, index, a, b, va, sums, means, fs, js, tr_v, tr_w, fa, finva,
-                                         in_progress)
-        if released:
-            read_only = False
-        if initiate:
-            count = js[1]  # slice 0 re-counts the buffer
-        if done:
-            model = in_progress
-            in_progress = 0
-            trb = fs[FS_TRB]
-            trfit = fs[FS_TRFIT]
-            accepted = False
-            if trb >= MIN_FIELD_UT and trb <= MAX_FIELD_UT and trfit <= F(15.0):
-                if trfit <= fit or (model > valid and trfit <= F(3.5)):
-                    accepted = True
-                    valid = model
-                    fit = trfit
-                    field = trb
-                    for i in range(3):
-                        v[i] = tr_v[i]
-                        for j in range(3):
-                            w[i, j] = tr_w[i, j]
-            elif tried[2]:
-                count = 0
-                for i in range(BINS_X):
-                    for j in range(BINS_Y):
-                        index[i, j] = -1
-                tried[0] = tried[1] = tried[2] = False
-            if n_events < events.shape[0]:
-                row = events[n_events]
-                row[0] = k
-                row[1] = model
+        istate[I_IN_PROGRESS] = initiate
+    if initiate:
+        js[JS_SLICE] = 0
+        istate[I_READ_ONLY] = 1
+    done = False
+    released = False
+    js[2] = count
+    in_progress = istate[I_IN_PROGRESS]
+    if in_progress == 4:
+        done, released = slice_4(bs, index, a, b, va, vb, sums, means, fs, js, tr_v, tr_w)
+    elif in_progress == 7 or in_progress == 10:
+        done, released = slice_eigen(bs, index, a, b, va, sums, means, fs, js, tr_v, tr_w, fa, finva, in_progress)
+    if released:
+        istate[I_READ_ONLY] = 0
+    if initiate:
+        count = js[1]  # slice 0 re-counts the buffer
+    if done:
+        model = in_progress
+        istate[I_IN_PROGRESS] = 0
+        trb = fs[FS_TRB]
+        trfit = fs[FS_TRFIT]
+        accepted = False
+        if trb >= MIN_FIELD_UT and trb <= MAX_FIELD_UT and trfit <= F(15.0):
+            if trfit <= fstate[F_FIT] or (model > istate[I_VALID] and trfit <= F(3.5)):
+                accepted = True
+                istate[I_VALID] = model
+                fstate[F_FIT] = trfit
+                fstate[F_FIELD] = trb
                 for i in range(3):
-                    row[2 + i] = tr_v[i]
+                    v[i] = tr_v[i]
                     for j in range(3):
-                        row[5 + 3 * i + j] = tr_w[i, j]
-                row[14] = trb
-                row[15] = trfit
-                row[16] = 1.0 if accepted else 0.0
+                        w[i, j] = tr_w[i, j]
+        elif istate[I_TRIED + 2] != 0:
+            count = 0
+            for i in range(BINS_X):
+                for j in range(BINS_Y):
+                    index[i, j] = -1
+            istate[I_TRIED] = istate[I_TRIED + 1] = istate[I_TRIED + 2] = 0
+        event[0] = k
+        event[1] = model
+        for i in range(3):
+            event[2 + i] = tr_v[i]
+            for j in range(3):
+                event[5 + 3 * i + j] = tr_w[i, j]
+        event[14] = trb
+        event[15] = trfit
+        event[16] = 1.0 if accepted else 0.0
+    if istate[I_VALID]:
+        fstate[F_FIT] += ageing
+    istate[I_COUNT] = count
+    return done
+
+
+def loop_constants(loop_hz: int) -> tuple[int, np.float32]:
+    """(steps between scheduled solver runs, the fit error's ageing per step) at `loop_hz` fusion steps/s."""
+    loop_hz = int(max(1, loop_hz))
+    return CAL_INTERVAL_S * loop_hz, ONE / (F(loop_hz) * FIT_AGEING_S)
+
+
+@jit
+def run_live_kernel(mag_counts, mag_ut, interval, ageing, bc_out, valid_out, field_out, events, v, w, fstate,
+                    istate, bs, index, tan, a, b, va, vb, sums, means, fs, js, tr_v, tr_w, fa, finva, ibc, ibs):
+    """NXP's calibration loop over steps; fills the per-step outputs and `events` rows, returns the event count."""
+    n_events = 0
+    event = np.zeros(EVENT_COLUMNS, dtype=np.float64)
+    for k in range(mag_counts.shape[0]):
+        if live_step(k, mag_counts[k], mag_ut[k], interval, ageing, bc_out[k], event, v, w, fstate, istate, bs,
+                     index, tan, a, b, va, vb, sums, means, fs, js, tr_v, tr_w, fa, finva, ibc, ibs):
+            if n_events < events.shape[0]:
+                for i in range(EVENT_COLUMNS):
+                    events[n_events, i] = event[i]
                 n_events += 1
-        if valid:
-            fit += ageing
-        valid_out[k] = valid
-        field_out[k] = field
+        valid_out[k] = istate[I_VALID]
+        field_out[k] = fstate[F_FIELD]
     return n_events
 
 
@@ -264,10 +276,12 @@ def run_live(mag_counts: np.ndarray, mag_ut: np.ndarray, loop_hz: int) -> LiveCa
     field = np.zeros(steps, dtype=np.float32)
     events = np.zeros((steps // 16 + 4, EVENT_COLUMNS), dtype=np.float64)
     n = run_live_kernel(np.ascontiguousarray(mag_counts, dtype=np.int64), np.ascontiguousarray(mag_ut, np.float32),
-                        int(max(1, loop_hz)), bc, valid, field, events)
-    out = []
-    for row in events[:n]:
-        out.append(MagcalEvent(step=int(row[0]), model=int(row[1]), hard_iron_ut=tuple(map(float, row[2:5])),
-                               soft_iron_inv=tuple(tuple(map(float, row[5 + 3 * i:8 + 3 * i])) for i in range(3)),
-                               field_ut=float(row[14]), fit_error_pct=float(row[15]), accepted=bool(row[16])))
-    return LiveCalibration(mag_ut=bc, valid=valid, field_ut=field, events=tuple(out))
+                        *loop_constants(loop_hz), bc, valid, field, events, *new_live_state())
+    return LiveCalibration(mag_ut=bc, valid=valid, field_ut=field, events=tuple(event_of(row) for row in events[:n]))
+
+
+def event_of(row: np.ndarray) -> MagcalEvent:
+    """The `MagcalEvent` of a solver completion's row (`live_step`'s `event`)."""
+    return MagcalEvent(step=int(row[0]), model=int(row[1]), hard_iron_ut=tuple(map(float, row[2:5])),
+                       soft_iron_inv=tuple(tuple(map(float, row[5 + 3 * i:8 + 3 * i])) for i in range(3)),
+                       field_ut=float(row[14]), fit_error_pct=float(row[15]), accepted=bool(row[16]))

@@ -14,7 +14,7 @@ import numpy as np
 from studio.fusion.nxp_v7 import kalman
 from studio.fusion.nxp_v7.f32 import ONE, ZERO, F, jit
 from studio.fusion.nxp_v7.frames_v7 import compass2d, ecompass, tilt
-from studio.fusion.nxp_v7.geometry import (IDENTITY_Q, lowpass, quat_from_matrix, quat_from_rotvec_deg, quat_mul,
+from studio.fusion.nxp_v7.geometry import (lowpass, quat_from_matrix, quat_from_rotvec_deg, quat_mul,
                                            quat_normalise)
 
 Q3, Q3M, Q3G, Q6MA, Q6AG, Q9 = range(6)
@@ -40,46 +40,58 @@ def _basic_matrix(code, r, g, b, frame, alias):
 
 
 @jit
-def run_steps(code, frame, accel_g, mag_ut, gyro_dps, gyro_counts, valid_cal, field_ut, params, flpf,
-              quat_out, offset_out):
-    """Fill quat_out (S, 4) and, for the Kalman filters, offset_out (S, 3) with each step's reported output."""
-    n_steps = accel_g.shape[0]
-    r = np.zeros((3, 3), dtype=np.float32)
-    work = np.zeros((kalman.WORK_ROWS, kalman.WORK_COLS), dtype=np.float32)
-    st = np.zeros(kalman.STATE_SIZE, dtype=np.float32)
-    q = IDENTITY_Q
-    dt = params[kalman.P_DT]
-    for k in range(n_steps):
-        g = accel_g[k]
-        b = mag_ut[k]
-        if code == Q3 or code == Q3M or code == Q6MA:
-            _basic_matrix(code, r, g, b, frame, k == 0)
-            inst = quat_from_matrix(r)
-            q = inst if k == 0 else lowpass(inst, q, flpf)
-        elif code == Q3G:
-            if k == 0:
-                q = (ONE, ZERO, ZERO, ZERO)
-            else:
-                w = gyro_dps[k]
-                q = quat_normalise(quat_mul(q, quat_from_rotvec_deg(w[0], w[1], w[2], dt)))
-        elif code == Q6AG:
-            if k == 0:
-                kalman.k6_init(st, g, gyro_dps[k], frame, r)
-            else:
-                kalman.k6_step(st, g, gyro_counts[k], params, frame, work)
-            q = (st[0], st[1], st[2], st[3])
+def fusion_step(code, frame, k, g, b, w_mean, fifo, valid_cal, field, params, flpf, r, work, st, q):
+    """NXP's fusion step `k` of algorithm `code` (step 0: its reset) on one step's means and gyro FIFO.
+
+    State: `st` (the Kalman filters' vector, `kalman.STATE_SIZE`) and `q` (4 float32: the reported
+    quaternion, which the basic algorithms low-pass); `r` and `work` are scratch. The batch loop and the
+    streaming estimator both call this, one step at a time.
+    """
+    if code == Q3 or code == Q3M or code == Q6MA:
+        _basic_matrix(code, r, g, b, frame, k == 0)
+        inst = quat_from_matrix(r)
+        out = inst if k == 0 else lowpass(inst, (q[0], q[1], q[2], q[3]), flpf)
+    elif code == Q3G:
+        if k == 0:
+            out = (ONE, ZERO, ZERO, ZERO)
         else:
-            if k == 0:
-                kalman.k9_init(st, b, g, gyro_dps[k], frame, r)
-            else:
-                field = field_ut[k]
-                kalman.k9_step(st, b, g, gyro_counts[k], params, frame, valid_cal[k] != 0, field, field * field,
-                               work)
-            q = (st[0], st[1], st[2], st[3])
-        quat_out[k, 0] = q[0]
-        quat_out[k, 1] = q[1]
-        quat_out[k, 2] = q[2]
-        quat_out[k, 3] = q[3]
+            out = quat_normalise(quat_mul((q[0], q[1], q[2], q[3]),
+                                          quat_from_rotvec_deg(w_mean[0], w_mean[1], w_mean[2], params[kalman.P_DT])))
+    elif code == Q6AG:
+        if k == 0:
+            kalman.k6_init(st, g, w_mean, frame, r)
+        else:
+            kalman.k6_step(st, g, fifo, params, frame, work)
+        out = (st[0], st[1], st[2], st[3])
+    else:
+        if k == 0:
+            kalman.k9_init(st, b, g, w_mean, frame, r)
+        else:
+            kalman.k9_step(st, b, g, fifo, params, frame, valid_cal != 0, field, field * field, work)
+        out = (st[0], st[1], st[2], st[3])
+    q[0] = out[0]
+    q[1] = out[1]
+    q[2] = out[2]
+    q[3] = out[3]
+
+
+def new_step_state():
+    """(r, work, st, q): the scratch and state arrays `fusion_step` carries from one step to the next."""
+    return (np.zeros((3, 3), dtype=np.float32), np.zeros((kalman.WORK_ROWS, kalman.WORK_COLS), dtype=np.float32),
+            np.zeros(kalman.STATE_SIZE, dtype=np.float32), np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+
+
+@jit
+def run_steps(code, frame, accel_g, mag_ut, gyro_dps, gyro_counts, valid_cal, field_ut, params, flpf,
+              quat_out, offset_out, r, work, st, q):
+    """Fill quat_out (S, 4) and, for the Kalman filters, offset_out (S, 3) with each step's reported output
+    (from a fresh `new_step_state()`: r, work, st, q)."""
+    n_steps = accel_g.shape[0]
+    for k in range(n_steps):
+        fusion_step(code, frame, k, accel_g[k], mag_ut[k], gyro_dps[k], gyro_counts[k], valid_cal[k], field_ut[k],
+                    params, flpf, r, work, st, q)
+        for i in range(4):
+            quat_out[k, i] = q[i]
         if code == Q6AG or code == Q9:
             offset_out[k, 0] = st[kalman.B]
             offset_out[k, 1] = st[kalman.B + 1]
