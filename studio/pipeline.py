@@ -524,7 +524,7 @@ class Pipeline:
         log.info("%s", text)
 
     def _build_estimators(self) -> None:
-        self._estimators = {name: fusion.make_estimator(name, self._frame) for name in fusion.ALGORITHMS}
+        self._estimators = {name: fusion.make_estimator(name, self._frame) for name in fusion.LIVE_ALGORITHMS}
         self._fusion_hard_iron_ut: tuple[float, float, float] | None = None
         """Hard iron of the magnetic calibration the estimators last locked to (None: raw readings)."""
 
@@ -859,11 +859,12 @@ class Pipeline:
         with self._lock:
             sample = self._cal.apply(raw)
             relock = self._magnetic_calibration_moved()
+            magnetic = self._cal.magnetic
         orientations: dict[str, Orientation] = {}
         for name, estimator in self._estimators.items():
             if relock:
                 estimator.magnetic_calibration_changed()
-            result = estimator.update(sample)
+            result = estimator.update_live(sample, raw, magnetic)
             if result is not None:
                 orientations[name] = result
         if raw.quat_wxyz is not None:
@@ -1120,7 +1121,7 @@ def chart_offset_s(replay_position_s: float | None, sample_clock_s: float) -> fl
 BOARD_FUSION = "board"
 """The name under which a board's own on-board fusion (Sample.quat_wxyz) appears among the orientations."""
 
-ANGLE_HISTORY_ALGORITHMS: tuple[str, ...] = (*fusion.ALGORITHMS, BOARD_FUSION)
+ANGLE_HISTORY_ALGORITHMS: tuple[str, ...] = (*fusion.LIVE_ALGORITHMS, BOARD_FUSION)
 """Whose angles `StudioSnapshot.angle_history` keeps, in its column order: every estimator, then the board's own."""
 ANGLE_HISTORY_COLUMNS: tuple[str, ...] = ("t_s", *(f"{angle}_deg:{name}" for name in ANGLE_HISTORY_ALGORITHMS
                                                    for angle in ("roll", "pitch", "yaw")))

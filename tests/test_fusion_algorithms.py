@@ -70,9 +70,9 @@ def test_aliases_and_names():
     assert canonical_algorithm("ecompass") == "ecompass"
     assert canonical_algorithm("tilt") == "tilt" and canonical_algorithm("compass2d") == "compass2d"
     assert canonical_algorithm("gyro") == "gyro" and canonical_algorithm("altitude") == "altitude"
-    for nxp_name in ("Q9", "q6ag", "Q6MA", "Q3", "Q3M", "Q3G", "9DOF_GBY_KALMAN"):
-        with pytest.raises(ValueError, match="NXP"):
-            canonical_algorithm(nxp_name)
+    for nxp_name, code in (("Q9", "Q9"), ("q6ag", "Q6AG"), ("Q6MA", "Q6MA"), ("Q3", "Q3"), ("Q3M", "Q3M"),
+                           ("Q3G", "Q3G"), ("9DOF_GBY_KALMAN", "Q9")):
+        assert canonical_algorithm(nxp_name) == code  # NXP's own algorithm, not a studio filter's alias
     with pytest.raises(ValueError):
         canonical_algorithm("madgwick")
     with pytest.raises(ValueError):

@@ -206,12 +206,13 @@ def test_studio_filter_takes_calibration_first(tmp_path, inputs_dir):
 
 
 def test_nxp_name_is_not_a_studio_filter():
-    """No NXP name aliases the studio's filters any more; the live estimator factory says where they are."""
-    from studio.fusion import canonical_algorithm
+    """No NXP name aliases the studio's filters any more: each names NXP's own algorithm (live: its stream estimator)."""
+    from studio.fusion import canonical_algorithm, make_estimator
+    from studio.fusion.kalman import KalmanEstimator
 
-    for name in ("Q9", "9DOF_GBY_KALMAN", "Q6AG", "Q3"):
-        with pytest.raises(ValueError, match="NXP"):
-            canonical_algorithm(name)
+    for name, code in (("Q9", "Q9"), ("9DOF_GBY_KALMAN", "Q9"), ("Q6AG", "Q6AG"), ("Q3", "Q3")):
+        assert canonical_algorithm(name) == code
+        assert not isinstance(make_estimator(name), KalmanEstimator)
     assert canonical_algorithm("kalman9") == "kalman9"
 
 

@@ -5,9 +5,9 @@ None` (None until it has what it needs), `update_batch(t_s, accel_g, gyro_dps, m
 temperature_c) -> BatchResult` (offline, same math) and `reset()`. Names are the studio's (altitude,
 tilt, compass2d, gyro, ecompass, kalman6, kalman9): the studio's filters, NXP's structure with the
 studio's own handling and tuning. NXP's algorithms as NXP's code computes them (Q3, Q3M, Q3G, Q6MA,
-Q6AG, Q9 and the V7 names such as 9DOF_GBY_KALMAN) are studio.fusion.nxp_v7, run by `studio fuse`;
-no NXP name aliases a studio filter. The reference algorithms vqf, vqf6d, fusion and fusion6d run the
-`vqf` and `imufusion` packages' own code (studio/fusion/reference.py). See docs/fusion.md.
+Q6AG, Q9 and the V7 names such as 9DOF_GBY_KALMAN) are studio.fusion.nxp_v7: `studio fuse` runs them
+as a batch, `make_estimator("Q9")` gives the live estimator (same steps); no NXP name aliases a studio
+filter. The reference algorithms vqf, vqf6d, fusion and fusion6d run the `vqf` and `imufusion` packages' own code (studio/fusion/reference.py). See docs/fusion.md.
 """
 
 from __future__ import annotations
@@ -47,12 +47,17 @@ NXP_ALGORITHMS: dict[str, str] = {"Q3": "3DOF_G_BASIC", "Q3M": "3DOF_B_BASIC", "
                                   "Q6MA": "6DOF_GB_BASIC", "Q6AG": "6DOF_GY_KALMAN", "Q9": "9DOF_GBY_KALMAN"}
 """NXP V7.20's algorithms (packet code → V7 name), computed as NXP's code does (studio.fusion.nxp_v7)."""
 
-__all__ = ["ALGORITHMS", "ALIASES", "FRAMES", "NXP_ALGORITHMS", "REFERENCE_ALGORITHMS", "BatchResult", "KalmanParams",
+LIVE_ALGORITHMS: tuple[str, ...] = (*NXP_ALGORITHMS, *ALGORITHMS)
+"""Every estimator the live pipeline runs: NXP's as on the board (studio.fusion.nxp_v7.stream), the studio's, the references."""
+
+__all__ = ["ALGORITHMS", "ALIASES", "FRAMES", "LIVE_ALGORITHMS", "NXP_ALGORITHMS", "REFERENCE_ALGORITHMS", "BatchResult", "KalmanParams",
            "ReferenceParams", "canonical_algorithm", "canonical_frame", "make_estimator"]
 
 
 def canonical_algorithm(name: str) -> str:
-    """The studio name for `name` (studio name or NXP alias, case-insensitive); ValueError if unknown."""
+    """The name of `name` (case-insensitive): a studio or reference name (or a reference's other spelling),
+    or NXP's packet code for an NXP name (Q3 … Q9, V7 names: NXP's own algorithm, never a studio
+    filter); ValueError if unknown."""
     low = str(name).lower()
     for k in ALGORITHMS:
         if k == low:
@@ -60,10 +65,10 @@ def canonical_algorithm(name: str) -> str:
     for alias, target in ALIASES.items():
         if alias.lower() == low:
             return target
-    if low in {k.lower() for k in NXP_ALGORITHMS} | {v.lower() for v in NXP_ALGORITHMS.values()}:
-        raise ValueError(f"{name} is NXP's own algorithm (NXP V7, as on the board), which `studio fuse` runs; "
-                         f"here choose one of the studio's: {', '.join(ALGORITHMS)}")
-    raise ValueError(f"unknown algorithm {name!r}; choose one of {', '.join(ALGORITHMS)}")
+    for code, v7 in NXP_ALGORITHMS.items():
+        if low in (code.lower(), v7.lower()):
+            return code
+    raise ValueError(f"unknown algorithm {name!r}; choose one of {', '.join(LIVE_ALGORITHMS)}")
 
 
 def canonical_frame(frame: str) -> str:
@@ -73,4 +78,9 @@ def canonical_frame(frame: str) -> str:
 
 def make_estimator(name: str, frame: str = "NED", **params):
     """A fresh estimator `name` presenting its output in `frame` (keyword params go to its constructor)."""
-    return ALGORITHMS[canonical_algorithm(name)](frame=check_frame(frame), **params)
+    name = canonical_algorithm(name)
+    if name in NXP_ALGORITHMS:
+        from studio.fusion.nxp_v7.stream import NxpV7Estimator  # numba's import waits until an NXP one is made
+
+        return NxpV7Estimator(name, frame=check_frame(frame), **params)
+    return ALGORITHMS[name](frame=check_frame(frame), **params)

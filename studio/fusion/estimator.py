@@ -175,6 +175,12 @@ class Estimator:
     def update(self, sample: Sample) -> Orientation | None:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def update_live(self, sample: Sample, raw: Sample, magnetic: Any = None) -> Orientation | None:
+        """The live pipeline's call: `sample` calibrated, `raw` as the board sent it, `magnetic` the magnetic
+        calibration in use (None: none). The studio's and the reference estimators read the calibrated
+        sample; NXP's (studio.fusion.nxp_v7.stream) read the raw field and take the calibration as NXP's stored one."""
+        return self.update(sample)
+
     def _screened(self, sample: Sample, use_mag: bool = True):
         """(t_s, dt_s, accel_g, gyro_dps, mag_ut) of a sample, non-finite readings dropped (None) and counted;
         None when the sample's time is not finite (counted under "time")."""

@@ -1,0 +1,118 @@
+"""NXP V7 live: the streaming estimator fed sample by sample gives the batch path's quaternions; the NXP names reach the live pipeline."""
+
+from __future__ import annotations
+
+import gzip
+import math
+
+import numpy as np
+import pytest
+
+from studio.calibration.formats import load_calibration_file
+from studio.fusion import LIVE_ALGORITHMS, NXP_ALGORITHMS, canonical_algorithm, make_estimator
+from studio.fusion.nxp_v7 import run_nxp_v7
+from studio.fusion.nxp_v7.stream import RATE_SAMPLES, NxpV7Estimator
+from studio.fusion.nxp_v7.table import sample_rate_hz, stored_calibration
+from studio.samples import Sample
+from tests.test_nxp_v7_fidelity import DATA
+
+
+@pytest.fixture(scope="module")
+def tumble():
+    """tumble_1's rows (t, accel, gyro, mag) and its fixed calibration as NXP's stored one."""
+    with gzip.open(DATA / "inputs" / "tumble_1.csv.gz", "rt") as f:
+        rows = np.loadtxt(f, delimiter=",", skiprows=1)
+    cal = stored_calibration(load_calibration_file(str(DATA / "cal" / "tumble_1.cal.json")).calibration)
+    return rows[:, 0], rows[:, 1:4], rows[:, 4:7], rows[:, 7:10], cal
+
+
+def _stream(est, t, acc, gyr, mag, start=0):
+    """Every row's quaternion, angles and offset from `update` (NaN where it answered None)."""
+    q = np.full((len(t), 4), np.nan)
+    ang = np.full((len(t), 4), np.nan)
+    off = np.full((len(t), 3), np.nan)
+    for i in range(len(t)):
+        o = est.update(Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]), mag_ut=tuple(mag[i])))
+        if o is None:
+            continue
+        assert o.t_s == t[i] and o.algorithm == est.name and o.frame == est.frame
+        q[i] = o.quat_wxyz
+        ang[i] = (o.roll_deg, o.pitch_deg, o.yaw_deg, o.compass_deg)
+        if o.gyro_offset_dps is not None:
+            off[i] = o.gyro_offset_dps
+    return q, ang, off
+
+
+@pytest.mark.parametrize("mode", ["fixed", "live"])
+@pytest.mark.parametrize("code", list(NXP_ALGORITHMS))
+def test_streaming_gives_the_batch_quaternions_sample_by_sample(tumble, code, mode):
+    t, acc, gyr, mag, cal = tumble
+    cal = cal if mode == "fixed" else None
+    rate = sample_rate_hz(t)
+    batch = run_nxp_v7(code, rate, acc, gyr, mag, "Android", cal)
+    est = make_estimator(code, "Android", rate_hz=rate, calibration=cal)
+    assert isinstance(est, NxpV7Estimator) and est.oversample == batch.oversample == 5
+    q, ang, off = _stream(est, t, acc, gyr, mag)
+    # one output per input from the first closed step on, none before (as the batch's empty rows)
+    assert np.array_equal(np.isnan(q[:, 0]), np.isnan(batch.quat_wxyz[:, 0]))
+    assert np.isnan(q[:4, 0]).all() and np.isfinite(q[4:, 0]).all()
+    assert np.allclose(q[4:], batch.quat_wxyz[4:], rtol=0, atol=1e-7)
+    assert np.allclose(ang[4:], batch.angles_deg[4:], rtol=0, atol=1e-6)
+    if batch.gyro_offset_dps is not None:
+        assert np.allclose(off[4:], batch.gyro_offset_dps[4:], rtol=0, atol=1e-7)
+    if mode == "live" and code in ("Q9", "Q6MA", "Q3M"):  # the live calibration ran, step for step
+        assert len(batch.magcal_events) >= 2
+        assert [(e.step, e.model, e.accepted) for e in est.magcal_events] == \
+               [(e.step, e.model, e.accepted) for e in batch.magcal_events]
+        assert np.allclose([e.hard_iron_ut for e in est.magcal_events],
+                           [e.hard_iron_ut for e in batch.magcal_events], atol=1e-6)
+    # reset starts the same run again
+    est.reset()
+    q2, _, _ = _stream(est, t[:200], acc[:200], gyr[:200], mag[:200])
+    assert np.allclose(q2[4:], batch.quat_wxyz[4:200], rtol=0, atol=1e-7)
+
+
+def test_without_a_rate_it_measures_one_and_then_matches_the_batch(tumble):
+    t, acc, gyr, mag, cal = tumble
+    n = 3000
+    batch = run_nxp_v7("Q9", sample_rate_hz(t), acc[:n], gyr[:n], mag[:n], "NED", cal)
+    est = NxpV7Estimator("Q9", "NED", calibration=cal)
+    q, _, _ = _stream(est, t[:n], acc[:n], gyr[:n], mag[:n])
+    assert np.isnan(q[:RATE_SAMPLES - 1, 0]).all()  # the first samples wait for the rate
+    assert est.oversample == 5
+    assert np.allclose(q[RATE_SAMPLES - 1:], batch.quat_wxyz[RATE_SAMPLES - 1:], rtol=0, atol=1e-7)
+
+
+def test_the_pipeline_hook_reads_the_raw_field_and_the_calibration_in_use(tumble):
+    """update_live: the page's calibration is NXP's stored one (applied by NXP's data path to the raw field)."""
+    from studio.calibration.magnetic import MagCalibration
+
+    t, acc, gyr, mag, cal = tumble
+    n = 1500
+    page_cal = MagCalibration(model=10, hard_iron_ut=cal.hard_iron_ut, soft_iron_inv=cal.soft_iron_inv,
+                              field_ut=cal.field_ut, fit_error_pct=1.0)
+    batch = run_nxp_v7("Q9", 200.0, acc[:n], gyr[:n], mag[:n], "Android", cal)
+    est = make_estimator("Q9", "Android", rate_hz=200.0)
+    last = None
+    for i in range(n):
+        raw = Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]), mag_ut=tuple(mag[i]))
+        calibrated = Sample(t_s=raw.t_s, accel_g=raw.accel_g, gyro_dps=raw.gyro_dps,
+                            mag_ut=page_cal.apply(raw.mag_ut))
+        last = est.update_live(calibrated, raw, page_cal)
+    assert np.allclose(last.quat_wxyz, batch.quat_wxyz[n - 1], rtol=0, atol=1e-7)
+    assert last.mag_status is not None and not last.mag_status.disturbed
+    assert last.mag_status.reference_field_ut == pytest.approx(cal.field_ut, rel=1e-6)
+    # a studio filter's hook is its update on the calibrated sample
+    k9 = make_estimator("kalman9", "Android")
+    assert k9.update_live(calibrated, raw, page_cal) == make_estimator("kalman9", "Android").update(calibrated)
+
+
+def test_nxp_names_are_nxps_own_estimators_in_the_live_set():
+    for name, code in (("Q9", "Q9"), ("9dof_gby_kalman", "Q9"), ("q6ag", "Q6AG"), ("3DOF_B_BASIC", "Q3M")):
+        assert canonical_algorithm(name) == code
+        est = make_estimator(name, "Win8")
+        assert isinstance(est, NxpV7Estimator) and est.name == code and est.frame == "Win8"
+    assert set(NXP_ALGORITHMS) <= set(LIVE_ALGORITHMS) and "kalman9" in LIVE_ALGORITHMS
+    assert not math.isnan(sample_rate_hz(np.arange(20) * 0.01))
+    with pytest.raises(ValueError, match="unknown NXP algorithm"):
+        NxpV7Estimator("Q7")
