@@ -116,3 +116,50 @@ def test_nxp_names_are_nxps_own_estimators_in_the_live_set():
     assert not math.isnan(sample_rate_hz(np.arange(20) * 0.01))
     with pytest.raises(ValueError, match="unknown NXP algorithm"):
         NxpV7Estimator("Q7")
+
+
+def _board_vs_q9(url: str, tmp_path, seconds: int = 4):
+    """The Compare table's Q9 row beside the board's own quaternion (selected), after `seconds` of an NXP board."""
+    from studio.device import Device
+    from studio.pipeline import BOARD_FUSION, Pipeline, PipelineParams
+    from tests.waiting import wait_until
+    from web.compare import compare_rows
+
+    pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), algorithm="Q9",
+                    opener=lambda u, d: Device.open(u, d))
+    pipe.start(url)
+    try:
+        assert wait_until(lambda: pipe.snapshot().samples_total > 40 * seconds, 90)
+        snap = pipe.snapshot()
+        assert snap.algorithm == "Q9" and {BOARD_FUSION, "Q9", "kalman9"} <= set(snap.orientations)
+        board, ours = snap.orientations[BOARD_FUSION], snap.orientations["Q9"]
+        assert board.t_s == ours.t_s  # the same sample: the board's quaternion and the studio's run on it
+        rows = compare_rows(snap.orientations, BOARD_FUSION, ["Q9", "kalman9"])
+        assert [r.name for r in rows] == [BOARD_FUSION, "Q9", "kalman9"]
+        return {r.name: r.difference_deg for r in rows}
+    finally:
+        pipe.stop()
+
+
+def test_an_nxp_board_running_nxps_library_matches_the_studios_nxp_v7_q9(tmp_path):
+    """A tumbling board whose firmware is NXP V7 (fusion=nxp_v7) agrees with the studio's NXP V7 Q9 run on the
+    samples it sent, to the wire's quantisation (the gyro travels at 20 counts per °/s, NXP fuses 16).
+
+    At 40 Hz the board sends every reading it fused (N = 1 on both sides); a faster board fuses readings it
+    never sends, which no host can reproduce."""
+    diff = _board_vs_q9("sim://?dialect=nxp&profile=tumble&seed=3&speed=2&rate=40&fusion=nxp_v7", tmp_path)
+    assert diff["Q9"] < 0.25, diff
+
+
+def test_the_simulated_board_fuses_with_the_studios_filter_unless_told_nxp_v7():
+    from studio.simulator.emulate_nxp import NxpBoardParams, NxpEmulator
+    from studio.transports.base import TransportError
+    from studio.transports.sim import SimTransport
+
+    assert type(NxpEmulator()._estimator).__name__ == "Kalman9"
+    assert isinstance(NxpEmulator(NxpBoardParams(fusion="nxp_v7"))._estimator, NxpV7Estimator)
+    assert SimTransport("sim://?dialect=nxp&fusion=nxp_v7").emulator.params.fusion == "nxp_v7"
+    with pytest.raises(TransportError, match="dialect=nxp"):
+        SimTransport("sim://?fusion=nxp_v7")
+    with pytest.raises(TransportError, match="unknown board fusion"):
+        SimTransport("sim://?dialect=nxp&fusion=madgwick")

@@ -29,9 +29,16 @@ GHOST_PALETTE: dict[str, RGB] = {
     "fusion": (188, 189, 34),
     "fusion6d": (23, 190, 207),
     BOARD_FUSION: (20, 20, 20),
+    # NXP V7 as on the board: Tableau 20's light tones, Q9 a deep orange to stand out beside the board's black
+    "Q3": (174, 199, 232),
+    "Q3M": (255, 187, 120),
+    "Q3G": (152, 223, 138),
+    "Q6MA": (255, 152, 150),
+    "Q6AG": (197, 176, 213),
+    "Q9": (217, 95, 2),
 }
-"""A fixed colour per comparable algorithm (Tableau 10 plus black), so a ghost looks the same in every
-tab and session. Its order is also each ghost's label slot."""
+"""A fixed colour per comparable algorithm (Tableau 10 plus black, then NXP's), so a ghost looks the same in
+every tab and session. Its order is also each ghost's label slot."""
 
 UNKNOWN_COLOUR: RGB = (90, 90, 90)
 
@@ -39,7 +46,7 @@ LABEL_RING_M = 0.75
 """Radius of the helix of ghost labels around the board (the PCB reaches 0.4 from its centre)."""
 LABEL_BASE_M, LABEL_RISE_M = 0.2, 0.08
 """The first label's height and how much higher each next slot's is."""
-_SLOTS = 12  # directions round the ring: one more than the palette's names
+_SLOTS = 12  # directions round the ring; a slot past them repeats a direction 0.96 m higher
 _STRIDE = 5  # consecutive slots 150° apart (5 and 12 coprime: every direction once)
 
 

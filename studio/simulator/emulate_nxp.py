@@ -1,8 +1,8 @@
 """The simulated board speaking the NXP Sensor Fusion Toolbox protocol (V7 layouts), obeying its commands.
 
-Like a V7 board it runs its own fusion (the studio estimator for the selected NXP algorithm, or the
-identity quaternion while none is available), throttles packets to at most 40 per second, keeps a
-magnetic buffer and a 4-element hard-iron calibration, and streams per iteration: type 1 always,
+Like a V7 board it runs its own fusion (the studio estimator for the selected NXP algorithm, with
+`fusion="nxp_v7"` NXP V7.20's own algorithm, or the identity quaternion while none is available),
+throttles packets to at most 40 per second, keeps a magnetic buffer and a 4-element hard-iron calibration, and streams per iteration: type 1 always,
 then 2 (DB+), 3 (VG+), 4 (RPC+), 5 (ALT+, when the reading has pressure), 6 (one multiplexed
 variable), 7 (Q6AG/Q9) and 8 (after reset and after a PAnn capture). Commands arrive through
 `on_host_bytes`: algorithm selection, packet on/off, RST, PAnn; save/erase and perturbations are
@@ -22,6 +22,7 @@ from studio.samples import Sample
 from studio.simulator.reading import SensorScales, SimReading
 
 _IDENTITY_COUNTS = (30000, 0, 0, 0)
+FUSIONS = ("studio", "nxp_v7")
 _MAX_PACKET_HZ = 40.0
 
 
@@ -48,6 +49,10 @@ class NxpBoardParams:
     """Packets between hard-iron fits (default 40 ≈ 1 s)."""
     min_fit_points: int = 24
     """Filled buffer bins needed before the first fit."""
+    fusion: str = "studio"
+    """Whose fusion the board runs: "studio" (the studio's filter for the NXP code, nxp.STUDIO_ALGORITHMS) or
+    "nxp_v7" (NXP V7.20's own algorithm, studio.fusion.nxp_v7, with NXP's live calibration on top of the field
+    the board sends: a board whose firmware is NXP's library)."""
 
 
 def _altitude_m(pressure_pa: float) -> float:
@@ -65,6 +70,8 @@ class NxpEmulator:
             raise ValueError(f"unknown NXP algorithm {params.algorithm!r}")
         if params.frame not in nxp.FRAME_FLAGS:
             raise ValueError(f"unknown frame {params.frame!r}; choose NED, Android or Win8")
+        if params.fusion not in FUSIONS:
+            raise ValueError(f"unknown board fusion {params.fusion!r}; choose {' or '.join(FUSIONS)}")
         self.params = params
         self.algorithm = params.algorithm
         self.frame = params.frame
@@ -130,6 +137,8 @@ class NxpEmulator:
         try:
             from studio.fusion import make_estimator
 
+            if self.params.fusion == "nxp_v7":
+                return make_estimator(self.algorithm, self.frame, rate_hz=self.rate_hz)
             return make_estimator(nxp.STUDIO_ALGORITHMS[self.algorithm], self.frame)
         except Exception:  # noqa: BLE001 - the fusion layer is optional here: fall back to identity
             return None

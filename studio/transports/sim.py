@@ -6,7 +6,8 @@ time, a number = that many times real time, max = as fast as read() is called), 
 board on the same rig: mount=YAW,PITCH,ROLL (degrees: this board turned about its z, then y, then
 x axis relative to the rig) and noise_seed=N (its own sensor noise). start=T (host monotonic
 seconds) pins the simulator's clock, so boards opened at different moments in one process still
-move as one rig.
+move as one rig. fusion=nxp_v7 (dialect=nxp): the board fuses with NXP V7.20's own algorithm instead of
+the studio's filter for its NXP code (a board whose firmware is NXP's library).
 """
 
 from __future__ import annotations
@@ -38,6 +39,18 @@ def make_emulator(dialect: str):
         raise TransportError(f"sim:// cannot speak {dialect!r}; choose one of {', '.join(EMULATORS)}") from None
     module_name, _, class_name = target.partition(":")
     return getattr(importlib.import_module(module_name), class_name)()
+
+
+def _nxp_board(dialect: str, fusion: str):
+    """The NXP emulator with the board fusion `fusion` (studio or nxp_v7)."""
+    from studio.simulator.emulate_nxp import NxpBoardParams, NxpEmulator
+
+    if dialect != "nxp":
+        raise TransportError("sim://: fusion= is the NXP board's (dialect=nxp)")
+    try:
+        return NxpEmulator(NxpBoardParams(fusion=fusion))
+    except ValueError as exc:
+        raise TransportError(f"sim://: {exc}") from None
 
 
 def mount_quat(yaw_deg: float, pitch_deg: float, roll_deg: float) -> tuple[float, float, float, float]:
@@ -88,6 +101,8 @@ class SimTransport:
             raise TransportError(f"sim://: {exc}") from None
         self.dialect = query.get("dialect", "native")
         self.emulator = make_emulator(self.dialect)
+        if "fusion" in query:  # an NXP board whose firmware runs NXP's library (fusion=nxp_v7)
+            self.emulator = _nxp_board(self.dialect, query["fusion"])
         if self.dialect == "native":
             self.emulator.board_id = sim_board_id(params)
         self.dialect_hint: str | None = self.dialect

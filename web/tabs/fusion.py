@@ -12,9 +12,35 @@ from web.compare import comparison_html, frame_axes_text, frame_notes_html
 from web.markup import esc
 from web.tabs.state import TabState
 
-COMPARABLE = tuple(name for name in (*fusion.ALGORITHMS, BOARD_FUSION) if name != "altitude")
+NXP_GROUP = "NXP V7 (as on the board)"
+GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("the studio's", tuple(a for a in fusion.ALGORITHMS if a not in fusion.REFERENCE_ALGORITHMS)),
+    ("references", fusion.REFERENCE_ALGORITHMS),
+    (NXP_GROUP, tuple(fusion.NXP_ALGORITHMS)),
+    ("the board's own", (BOARD_FUSION,)),
+)
+"""The algorithm choice's groups, in the panel's order: the studio's filters, the reference libraries, NXP
+V7.20's own code as the library on a board computes it, the board's on-board fusion."""
+CHOICES = tuple(name for _, names in GROUPS for name in names)
+COMPARABLE = tuple(name for name in CHOICES if name != "altitude")
 """What can be drawn as a ghost board: every orientation estimator (altitude gives none)."""
 COMPARE_HINT = "{name} as a ghost board, in the table, and dashed on the angles chart (in its colour)"
+ALGORITHM_HINT = ("The studio's filters go by their own names; '· reference' marks the reference libraries' code "
+                  f"(VQF, x-io Fusion); '· {NXP_GROUP}' NXP V7.20's algorithms as NXP's library computes them on "
+                  f"a board (compare one with '{BOARD_FUSION}', the board's own on-board fusion, to see whether "
+                  "its firmware matches NXP's library)")
+
+
+def choice_label(name: str) -> str:
+    """The algorithm choice's text for `name`: the studio's filters and the board plain, the others with their group."""
+    if name in fusion.NXP_ALGORITHMS:
+        return f"{name} · {NXP_GROUP}"
+    if name in fusion.REFERENCE_ALGORITHMS:
+        return f"{name} · reference"
+    return name
+
+
+_CHOICE_NAMES = {choice_label(name): name for name in CHOICES}
 
 
 class FusionTab:
@@ -23,16 +49,20 @@ class FusionTab:
     def __init__(self, gui, pipeline: Pipeline, view: TabState) -> None:
         self.view = view
         snap = pipeline.snapshot()
-        self.algorithm = gui.add_dropdown("Algorithm", options=tuple(fusion.ALGORITHMS) + (BOARD_FUSION,),
-                                          initial_value=snap.algorithm,
-                                          hint=f"'{BOARD_FUSION}' is the board's own on-board fusion, when it sends one")
+        self.algorithm = gui.add_dropdown("Algorithm", options=tuple(_CHOICE_NAMES),
+                                          initial_value=choice_label(snap.algorithm), hint=ALGORITHM_HINT)
         self.frame = gui.add_dropdown("Frame", options=fusion.FRAMES, initial_value=snap.frame)
         self.angles = gui.add_html("")
         self.comparison = gui.add_html("")
         with gui.add_folder("Compare with", expand_by_default=False):
             # one tick drives the ghost board, the table row and the angles chart's overlay alike
-            self.compare = {name: gui.add_checkbox(name, initial_value=False, hint=COMPARE_HINT.format(name=name))
-                            for name in COMPARABLE}
+            self.compare = {}
+            for group, names in GROUPS:
+                gui.add_html(f"<div style='font-size:11px;color:#495057'>{esc(group)}</div>")
+                for name in names:
+                    if name in COMPARABLE:
+                        self.compare[name] = gui.add_checkbox(name, initial_value=False,
+                                                              hint=COMPARE_HINT.format(name=choice_label(name)))
         align = gui.add_button("Align with display", icon=viser.Icon.ARROW_UP)
         unalign = gui.add_button("Reset alignment")
         self.estimator_state = gui.add_html("")
@@ -40,8 +70,9 @@ class FusionTab:
 
         @self.algorithm.on_update
         def _(_e) -> None:
-            if self.algorithm.value != view.algorithm_seen:
-                pipeline.post(Command("select_algorithm", {"name": self.algorithm.value}))
+            name = _CHOICE_NAMES.get(self.algorithm.value, self.algorithm.value)
+            if name != view.algorithm_seen:
+                pipeline.post(Command("select_algorithm", {"name": name}))
 
         @self.frame.on_update
         def _(_e) -> None:
@@ -63,7 +94,7 @@ class FusionTab:
         # between the user's pick and its callback must not put the old value back and lose the pick.
         if snap.algorithm != view.algorithm_seen:
             view.algorithm_seen = snap.algorithm
-            self.algorithm.value = snap.algorithm
+            self.algorithm.value = choice_label(snap.algorithm)
         if snap.frame != view.frame_seen:
             view.frame_seen = snap.frame
             self.frame.value = snap.frame
