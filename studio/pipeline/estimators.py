@@ -16,7 +16,7 @@ RELOCK_HARD_IRON_UT = 0.8
 
 
 class EstimatorBank:
-    """One estimator per algorithm of `fusion.ALGORITHMS`, in one frame (used on the reader thread only)."""
+    """One estimator per algorithm of `fusion.LIVE_ALGORITHMS`, in one frame (used on the reader thread only)."""
 
     def __init__(self, frame: str) -> None:
         self.estimators: dict[str, Any] = {}
@@ -28,7 +28,7 @@ class EstimatorBank:
 
     def build(self, frame: str) -> None:
         """Fresh estimators for `frame`."""
-        self.estimators = {name: fusion.make_estimator(name, frame) for name in fusion.ALGORITHMS}
+        self.estimators = {name: fusion.make_estimator(name, frame) for name in fusion.LIVE_ALGORITHMS}
         self._fusion_hard_iron_ut: tuple[float, float, float] | None = None
         """Hard iron of the magnetic calibration the estimators last locked to (None: raw readings)."""
 
@@ -50,15 +50,17 @@ class EstimatorBank:
         self._fusion_hard_iron_ut = v
         return True
 
-    def update(self, sample: Sample, raw: Sample, board: BoardInfo | None, relock: bool) -> dict[str, Orientation]:
+    def update(self, sample: Sample, raw: Sample, board: BoardInfo | None, relock: bool,
+               magnetic: Any = None) -> dict[str, Orientation]:
         """Every estimator's orientation after the calibrated `sample` (those with none yet are left out),
         and the board's own (BOARD_FUSION) when the raw sample carries one. relock: the magnetic
-        calibration changed (`magnetic_calibration_moved`)."""
+        calibration changed (`magnetic_calibration_moved`); magnetic: the calibration in use (NXP's
+        algorithms take it as NXP's stored calibration and read the raw field)."""
         orientations: dict[str, Orientation] = {}
         for name, estimator in self.estimators.items():
             if relock:
                 estimator.magnetic_calibration_changed()
-            result = estimator.update(sample)
+            result = estimator.update_live(sample, raw, magnetic)
             if result is not None:
                 orientations[name] = result
         if raw.quat_wxyz is not None:

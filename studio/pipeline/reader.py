@@ -293,8 +293,9 @@ class Reader:
         cal = self.calibration
         with self._lock:
             sample = cal.session.apply(raw)
-            relock = self.bank.magnetic_calibration_moved(cal.session.magnetic)
-        orientations = self.bank.update(sample, raw, self.board, relock)
+            magnetic = cal.session.magnetic
+            relock = self.bank.magnetic_calibration_moved(magnetic)
+        orientations = self.bank.update(sample, raw, self.board, relock, magnetic)
         rows = self.windows.rows(sample, raw, orientations, self.algorithm, self.device)
         with self._lock:
             if self._awaiting_data:

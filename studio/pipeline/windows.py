@@ -25,7 +25,7 @@ angles, then the raw values."""
 CHART_INDEX: dict[str, int] = {name: i for i, name in enumerate(CHART_COLUMNS)}
 """Column number of each CHART_COLUMNS name."""
 
-ANGLE_HISTORY_ALGORITHMS: tuple[str, ...] = (*fusion.ALGORITHMS, BOARD_FUSION)
+ANGLE_HISTORY_ALGORITHMS: tuple[str, ...] = (*fusion.LIVE_ALGORITHMS, BOARD_FUSION)
 """Whose angles `StudioSnapshot.angle_history` keeps, in its column order: every estimator, then the board's own."""
 ANGLE_HISTORY_COLUMNS: tuple[str, ...] = ("t_s", *(f"{angle}_deg:{name}" for name in ANGLE_HISTORY_ALGORITHMS
                                                    for angle in ("roll", "pitch", "yaw")))
