@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from tests.browser import dismiss_notifications, open_studio, open_tab
@@ -98,6 +100,21 @@ TAB_TOP_JS = """(name) => [...document.querySelectorAll('[role=tab]')].find(t =>
   .getBoundingClientRect().top"""
 
 
+def _settled_top(page, tab: str, still_s: float = 1.0, timeout_s: float = 60.0) -> float:
+    """The tab's top once the panel has settled (the same to 0.1 px for `still_s`): the readout above the
+    tabs takes its final height with the first samples, after the status already reads 'ok'."""
+    deadline = time.monotonic() + timeout_s
+    top, since = page.evaluate(TAB_TOP_JS, tab), time.monotonic()
+    while time.monotonic() < deadline:
+        page.wait_for_timeout(100)
+        now = page.evaluate(TAB_TOP_JS, tab)
+        if abs(now - top) > 0.1:
+            top, since = now, time.monotonic()
+        elif time.monotonic() - since >= still_s:
+            return top
+    raise AssertionError(f"the {tab} tab never stopped moving (last top {top} px)")
+
+
 def test_the_tabs_stay_put_when_the_status_line_grows_to_three_lines(studio, page):
     """A loaded machine flips the status between one line and three; the tab strip must not move under the
     pointer each time (a press during the move lands on the wrong tab or on nothing)."""
@@ -107,7 +124,7 @@ def test_the_tabs_stay_put_when_the_status_line_grows_to_three_lines(studio, pag
     page.wait_for_function("() => document.querySelector('[data-studio-status]')?.dataset.studioStatus === 'ok'",
                            timeout=30000)
     one_line = page.evaluate("() => document.querySelector('[data-studio-status]').getBoundingClientRect().height")
-    top = page.evaluate(TAB_TOP_JS, "Fusion")
+    top = _settled_top(page, "Fusion")
     # the longest usual status, as the app words it when its refresh loop fails
     s.app.display_error = ("the studio's display loop stopped: deque mutated during iteration (RuntimeError); "
                            "restart the studio")
