@@ -2,7 +2,9 @@
 
 A command module has NAME, HELP, `add_arguments(parser)` and `run(args) -> exit code`, and may name the
 options that are output files in OUTPUTS (argparse dests): those are checked before the command runs, so
-an unwritable path is a one-line error (exit 2) before any input is read. A `StudioError` raised by a
+an unwritable path is a one-line error (exit 2) before any input is read. Such a command also takes
+`--force`: an existing output file is replaced only with it, and a studio recording never
+(`studio.output_files.output_problem`). A `StudioError` raised by a
 command or the library below it is turned into its one-line message and exit code here, and only here.
 """
 
@@ -40,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     for module in _command_modules():
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
+        if getattr(module, "OUTPUTS", ()):
+            p.add_argument("--force", action="store_true",
+                           help="replace an existing output file (a studio recording is never replaced)")
         p.set_defaults(_run=module.run, _outputs=tuple(getattr(module, "OUTPUTS", ())))
     return parser
 
@@ -54,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         for dest in args._outputs:
-            problem = output_problem(getattr(args, dest, None))
+            problem = output_problem(getattr(args, dest, None), force=args.force)
             if problem:
                 return fail(problem)
         return int(args._run(args) or 0)

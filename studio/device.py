@@ -4,6 +4,7 @@
 Event, DecodeError). It has no threads and no timing policy: the pipeline calls it in a loop.
 A decoder that raises (a bug, not bad bytes: those are values already) costs only the chunk it was
 fed: the device returns a DecodeError for it, starts a fresh decoder and keeps the transport open.
+A replayed recording's container damage (stretches its reader skipped) is returned and counted the same way.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ log = logging.getLogger(__name__)
 
 DECODER_FAULT = "decoder_fault"
 """The DecodeError code of a chunk the decoder raised on (the decoder was restarted after it)."""
+
+RECORDING_DAMAGE = "recording_damage"
+"""The DecodeError code of a damaged stretch a recording's reader skipped (a replay's container damage)."""
 
 RawTap = Callable[[float, bytes], None]
 """Called with (host monotonic time in s, chunk) for every chunk read: the recorder's tap."""
@@ -65,6 +69,10 @@ class Device:
         """Chunks the decoder raised on (each one also counted in stats()["errors"])."""
         self._retired = {"bytes": 0, "messages": 0, "errors": 0}
         """Counters of the decoders replaced so far, so stats() never goes backwards."""
+        self._report = getattr(transport, "read_report", None)
+        """A replay's `ReadReport`: its damage is errors like the decoder's, as `studio decode` counts them."""
+        self._damage_due = list(_damage_errors(self._report))
+        """The damage not yet returned by `poll` (it comes first, once)."""
 
     @classmethod
     def open(cls, url: str, dialect: str | None = None) -> "Device":
@@ -95,8 +103,23 @@ class Device:
             return chosen.dialect
         return self.dialect
 
+    @property
+    def damage_notice(self) -> str | None:
+        """What the page should say of a damaged recording being replayed, or None (intact, or not a replay)."""
+        report = self._report
+        if report is None or not report.damaged_records:
+            return None
+        return (f"This recording is damaged: {report.damaged_records} damaged stretches ({report.damaged_bytes} "
+                "bytes) were skipped; they are counted in the errors.")
+
     def poll(self, timeout_s: float = 0.05, max_bytes: int = 65536) -> list[DecodedItem]:
-        """Decodes whatever arrives within `timeout_s`; raises TransportClosed when the link is gone."""
+        """Decodes whatever arrives within `timeout_s`; raises TransportClosed when the link is gone.
+
+        The first poll of a damaged recording's replay returns its damage (a DecodeError per stretch skipped).
+        """
+        if self._damage_due:
+            due, self._damage_due = self._damage_due, []
+            return due
         chunk = self.transport.read(max_bytes, timeout_s)
         if not chunk:
             return []
@@ -148,10 +171,24 @@ class Device:
         for key, retired in self._retired.items():
             stats[key] = stats.get(key, 0) + retired
         stats["decoder_faults"] = self.decoder_faults
+        if self._report is not None:
+            stats["errors"] = stats.get("errors", 0) + self._report.damaged_records
+            stats["damaged_records"] = self._report.damaged_records
+            stats["damaged_bytes"] = self._report.damaged_bytes
         return stats
 
     def close(self) -> None:
         self.transport.close()
+
+
+def _damage_errors(report) -> Iterator[DecodeError]:
+    """A DecodeError per damaged stretch of a recording's `ReadReport` (none without one)."""
+    if report is None:
+        return
+    for offset in report.damaged_at:
+        yield DecodeError(RECORDING_DAMAGE, f"the recording is damaged: a stretch at byte {offset} was skipped "
+                                            f"({report.damaged_bytes} damaged bytes in {report.damaged_records} "
+                                            "stretches in all)", offset)
 
 
 def decode_bytes_stream(chunks: Iterator[tuple[float | None, bytes]], dialect: str | None) -> Iterator[DecodedItem]:

@@ -10,11 +10,14 @@ STDOUT = "-"
 """The output name that means standard output (where a command offers it) rather than a file."""
 
 
-def output_problem(path: str | Path | None) -> str | None:
+def output_problem(path: str | Path | None, force: bool = False) -> str | None:
     """Why `path` cannot be written, in one line for people, or None when it can (or is None or "-").
 
     Checked before a command reads its input, so a long decode or fit is never lost to a typo:
     - a folder given as the output, a missing parent folder, a parent that is a file;
+    - an existing studio recording: never replaced, `force` or not (it is the raw data everything else is
+      made from, and cannot be made again);
+    - any other existing file, unless `force` (the commands' `--force`);
     - an existing file that cannot be opened for writing (it is opened to append, so nothing is changed);
     - a new file that cannot be created: it is created and removed again, since only the attempt tells a
       read-only or virtual file system (or root's bypass of permission bits) from a writable one.
@@ -37,6 +40,10 @@ def output_problem(path: str | Path | None) -> str | None:
             return f"cannot write {path}: it is a folder; give a file name"
         if not stat.S_ISREG(st.st_mode):
             return None if os.access(p, os.W_OK) else f"cannot write {path}: permission denied"
+        if _holds_recording(p):
+            return f"{path} is a studio recording, which is never overwritten: give another output name"
+        if not force:
+            return f"{path} already exists: give --force to replace it, or another output name"
         return _attempt(path, p, os.O_WRONLY | os.O_APPEND, remove=False)
     parent = p.parent
     try:
@@ -48,6 +55,16 @@ def output_problem(path: str | Path | None) -> str | None:
     if not stat.S_ISDIR(parent_mode):
         return f"cannot write {path}: {parent} is not a folder"
     return _attempt(path, p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, remove=True)
+
+
+def _holds_recording(p: Path) -> bool:
+    """True when the file at `p` is a studio recording (one with a damaged magic included)."""
+    from studio.recording import is_recording
+
+    try:
+        return is_recording(p)
+    except OSError:
+        return False  # unreadable: whether it can be written is `_attempt`'s to say
 
 
 def _attempt(name: str | Path, p: Path, flags: int, remove: bool) -> str | None:

@@ -566,6 +566,8 @@ class Pipeline:
         with self._lock:
             self._device = device
         self._decoder_fault_noticed = False
+        if notice := getattr(device, "damage_notice", None):  # a replay's container damage, counted in the errors
+            self._notify("warning", notice)
         self._set_status(f"waiting for data on {self._url}")
         state = "reconnected" if self._reconnects else "open"
         self._handle(Event("link", fields={"state": state, "url": self._url, "dialect": device.dialect}))

@@ -155,23 +155,46 @@ class RecordingWriter:
             pass
 
 
+MAGIC_BYTES_MAY_DIFFER = 2
+"""A start differing from MAGIC in at most this many bytes is a recording with a damaged magic (a raw
+stream matching 6 of its 8 bytes by chance is not to be expected)."""
+_FIRST_RECORD = RECORD_MARK + bytes([HEADER])
+"""What follows the magic of every recording: the header record's start."""
+
+
+def looks_like_recording(start: bytes) -> bool:
+    """True when `start` (a file's first bytes, at least `len(MAGIC) + 3` of them where the file has them)
+    begins a recording: the magic, or a damaged magic (a few bytes off, or followed by the header record)."""
+    head = start[:len(MAGIC)]
+    if head == MAGIC:
+        return True
+    if len(head) < len(MAGIC):
+        return False
+    differing = sum(a != b for a, b in zip(head, MAGIC))
+    return differing <= MAGIC_BYTES_MAY_DIFFER or start[len(MAGIC):len(MAGIC) + len(_FIRST_RECORD)] == _FIRST_RECORD
+
+
 def is_recording(path: str | Path) -> bool:
+    """True when the file is a studio recording, its magic damaged or not (`iter_records` counts that damage)."""
     with open(path, "rb") as f:
-        return f.read(len(MAGIC)) == MAGIC
+        return looks_like_recording(f.read(len(MAGIC) + len(_FIRST_RECORD)))
 
 
 def iter_records(path: str | Path, report: list | None = None) -> Iterator[Record]:
-    """Every intact record of a recording; damaged stretches are skipped.
+    """Every intact record of a recording; damaged stretches (a damaged magic included) are skipped.
 
     The `ReadReport` is appended to `report` when the iteration ends, or when it is closed early (then it
     covers the bytes read so far), so a reader that stops at a limit still knows the damage it went through.
     """
     data = Path(path).read_bytes()
-    if not data.startswith(MAGIC):
+    if not looks_like_recording(data[:len(MAGIC) + len(_FIRST_RECORD)]):
         raise ValueError(f"{path} is not a studio recording (no {MAGIC!r} at the start)")
     pos, n = len(MAGIC), 0
     damaged: list[int] = []
     damaged_bytes = 0
+    if not data.startswith(MAGIC):  # a damaged magic is damage like any other: counted, and read past
+        damaged.append(0)
+        damaged_bytes += len(MAGIC)
     clean_end = False
     end = len(data)
     try:

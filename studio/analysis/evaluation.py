@@ -76,6 +76,16 @@ class EvaluatedInput:
     timestamps)."""
     still: Any = None
     """The `StillSpan` detection over the recording (after --skip-s), None without a time base."""
+    time_order: Any = None
+    """The `TimeOrder` of the whole input's timestamps (backwards and repeated steps; None: not counted)."""
+
+    @property
+    def time_warning(self) -> str | None:
+        """The one-line warning of timestamps that go back or repeat, None when they all go forward."""
+        return None if self.time_order is None else self.time_order.warning(self.source)
+
+    source: str = ""
+    """The input's name, as the warning says it."""
 
 
 def parse_span(text: str) -> tuple[float, float] | str:
@@ -100,6 +110,7 @@ def evaluate_input(options: EvaluationOptions) -> EvaluatedInput | str:
     from studio.analysis.datasheets import parse_datasheet_items, part_figures
     from studio.analysis.session import SessionArrays
     from studio.analysis.span import evaluate_still_span
+    from studio.analysis.timing import time_order
     from studio.sources import load_samples_or_reason, readings_problem
 
     names = [n for item in options.parts for n in item.split(",")]
@@ -126,6 +137,7 @@ def evaluate_input(options: EvaluationOptions) -> EvaluatedInput | str:
     if problem:
         return f"{problem}: nothing to analyse"
     loaded = SessionArrays.from_samples(samples)
+    order = time_order(loaded.t_s)
     arrays = loaded.skip(options.skip_s)
     if len(arrays) == 0:
         return f"{options.input}: no samples left after --skip-s {options.skip_s:g}"
@@ -141,7 +153,10 @@ def evaluate_input(options: EvaluationOptions) -> EvaluatedInput | str:
     if not ev.sensors:
         why = "; ".join(ev.notes) or "no accelerometer, gyroscope, magnetometer or pressure readings"
         return f"{options.input}: nothing to analyse ({why})"
-    return EvaluatedInput(ev, result.arrays, notes + list(result.notes), result.span_s, result.still)
+    warning = order.warning(str(options.input))
+    notes = notes + ([warning] if warning else [])  # on the page and in the summary too, not only on stderr
+    return EvaluatedInput(ev, result.arrays, notes + list(result.notes), result.span_s, result.still, order,
+                          str(options.input))
 
 
 def evaluated(options: EvaluationOptions) -> EvaluatedInput:
@@ -157,5 +172,7 @@ def noise_json(result: EvaluatedInput, curves: bool = False) -> dict[str, Any]:
     period-histogram curves)."""
     out = clean_json(result.ev.to_json(curves=curves))
     out["timing"]["notes"] = result.notes + out["timing"]["notes"]
+    if result.time_order is not None:  # the whole input's, where out_of_order is the span's
+        out["timing"]["input_time_order"] = result.time_order.to_json()
     out["span_s"] = clean_json(list(result.span_s)) if result.span_s is not None else None
     return out

@@ -4,6 +4,7 @@ recorded with), and `studio noise --plot`'s sheet or page."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 from studio.analysis.evaluation import EvaluatedInput, EvaluationOptions, evaluated
 from studio.errors import StudioError
@@ -36,12 +37,16 @@ def report_page(input_path: str, result: EvaluatedInput, title: str, plots: bool
                        generated_utc=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
 
 
-def session_report(options: EvaluationOptions, title: str | None = None, plots: bool = True) -> str:
+def session_report(options: EvaluationOptions, title: str | None = None, plots: bool = True,
+                   on_warning: Callable[[str], None] | None = None) -> str:
     """The page of the session `options.input` (title by default from its file name); `StudioError` when it
-    cannot be evaluated, or plots are asked for without matplotlib."""
+    cannot be evaluated, or plots are asked for without matplotlib. `on_warning` is told what the page
+    warns of that its reader should hear at once (timestamps that go back or repeat)."""
     from studio.analysis.plots import PlotsUnavailable
 
     result = evaluated(options)
+    if on_warning is not None and result.time_warning:
+        on_warning(result.time_warning)
     try:
         return report_page(options.input, result, title or f"Board evaluation: {Path(options.input).name}",
                            plots=plots)

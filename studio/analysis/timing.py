@@ -120,6 +120,43 @@ class TimingHealth:
         }
 
 
+@dataclass(frozen=True, slots=True)
+class TimeOrder:
+    """How a stream's board timestamps step, in arrival order: `studio fuse`, `noise` and `report` say it."""
+
+    samples: int
+    """Samples with a finite timestamp (the others are no step)."""
+    backwards: int
+    """Timestamps earlier than the one before them."""
+    repeated: int
+    """Timestamps equal to the one before them."""
+
+    @property
+    def ordered(self) -> bool:
+        return not (self.backwards or self.repeated)
+
+    def warning(self, source: str) -> str | None:
+        """The one-line warning naming `source`, or None when every timestamp is later than the one before."""
+        if self.ordered:
+            return None
+        parts = [f"{n} {one if n == 1 else many}" for n, one, many in (
+            (self.backwards, "goes back in time", "go back in time"),
+            (self.repeated, "repeats the one before", "repeat the one before")) if n]
+        return (f"{source}: of {self.samples} timestamps, {' and '.join(parts)}; the samples are taken in the "
+                "order they came, so the results around them may be off")
+
+    def to_json(self) -> dict[str, int]:
+        return {"backwards": self.backwards, "repeated": self.repeated}
+
+
+def time_order(t_s) -> TimeOrder:
+    """The `TimeOrder` of board timestamps `t_s` (s, arrival order; NaN entries are left out)."""
+    t = np.asarray(t_s if t_s is not None else [], dtype=float).reshape(-1)
+    t = t[np.isfinite(t)]
+    step = np.diff(t)
+    return TimeOrder(len(t), int(np.count_nonzero(step < 0)), int(np.count_nonzero(step == 0)))
+
+
 def _finite_or_none(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
@@ -194,8 +231,7 @@ def _timing_health(t_s, seq, host_t_s, nominal_rate_hz: float | None, params: Ti
     t_arr = t_all[np.isfinite(t_all)]
     dropped, seq_ooo, seq_dup = _seq_figures(seq, params.seq_modulus)
     n = len(t_arr)
-    arrival = np.diff(t_arr)
-    out_of_order = int(np.sum(arrival < 0))
+    out_of_order = time_order(t_arr).backwards
     ts = np.sort(t_arr)
     d = np.diff(ts)
     duplicates = int(np.sum(d == 0))

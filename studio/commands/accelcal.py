@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 
+from studio.commands._values import positive_number
 from studio.calibration.accel import CONVENTION, AccelFitParams, calibrate_detection
 from studio.calibration.gyro import GyroOffsetParams, estimate_gyro_offset
 from studio.calibration.poses import PoseParams, detect_poses_in_samples
@@ -32,13 +33,6 @@ def _flat_pose(text: str) -> int | None:
     return value
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError("must be a positive number")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="INPUT", help="studio CSV or recording (accelerometer in g)")
     parser.add_argument("--json", action="store_true", help="print the machine-readable result")
@@ -46,13 +40,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="calibration model (default auto: by the number and spread of the poses)")
     parser.add_argument("--flat-pose", type=_flat_pose, default=0, metavar="N|none",
                         help="static pose used as the flat reference R0 (default 0, the first; none: no R0)")
-    parser.add_argument("--still-mg", type=_positive, default=PoseParams.accel_std_max_g * 1000,
+    parser.add_argument("--still-mg", type=positive_number, default=PoseParams.accel_std_max_g * 1000,
                         help="largest accelerometer std (mg) over the window that counts as still (default %(default)g)")
-    parser.add_argument("--min-pose-s", type=_positive, default=PoseParams.min_pose_s,
+    parser.add_argument("--min-pose-s", type=positive_number, default=PoseParams.min_pose_s,
                         help="shortest static pose kept, s (default %(default)g)")
-    parser.add_argument("--max-residual-mg", type=_positive, default=AccelFitParams.max_residual_mg,
+    parser.add_argument("--max-residual-mg", type=positive_number, default=AccelFitParams.max_residual_mg,
                         help="largest accepted rms residual, mg (default %(default)g)")
-    parser.add_argument("--rate-hz", type=_positive, default=PoseParams.rate_hz,
+    parser.add_argument("--rate-hz", type=positive_number, default=PoseParams.rate_hz,
                         help="sample rate assumed when the input has no time column (default %(default)g)")
 
 

@@ -29,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from studio.analysis.timing import time_order
     from studio.output_files import STDOUT, OutputFile
     from studio.errors import StudioError
     from studio.export.number_csv import write_table
@@ -43,6 +44,10 @@ def run(args: argparse.Namespace) -> int:
             raise StudioError(f"cannot write {args.output}: {e}") from e
     else:
         write_table(sys.stdout, fused.header, fused.table)
+    warning = time_order(fused.table[:, fused.header.index("t_s")]).warning(args.input) \
+        if "t_s" in fused.header else None
+    if warning:
+        print(f"studio fuse: warning: {warning}", file=sys.stderr)
     if fused.skipped:
         print(f"studio fuse: {fused.skipped} non-finite readings dropped {fused.dropped}", file=sys.stderr)
     return 0

@@ -68,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot and (problem := plot_path_problem(args.plot)):
         raise StudioError(problem)
     result = evaluated(evaluation_options(args, args.input))
+    if result.time_warning:
+        print(f"studio noise: warning: {result.time_warning}", file=sys.stderr)
     if args.json:
         print(json.dumps(noise_json(result, curves=args.curves)))
     else:

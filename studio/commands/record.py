@@ -7,6 +7,7 @@ import signal
 import sys
 import time
 
+from studio.commands._values import positive_number
 from studio.errors import StudioError
 
 NAME = "record"
@@ -17,7 +18,7 @@ OUTPUTS = ("output",)
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("device", help="device URL (see `studio ports`)")
     p.add_argument("-o", "--output", required=True, help="recording file to write (.sfr)")
-    p.add_argument("--duration", type=float, default=None, help="seconds to record (default: until Ctrl-C)")
+    p.add_argument("--duration", type=positive_number, default=None, help="seconds to record (default: until Ctrl-C)")
     p.add_argument("--dialect", default="auto", choices=("auto", "native", "nxp", "motioncal", "hid"))
     p.add_argument("--note", default="", help="a note stored in the recording header")
 

@@ -24,9 +24,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from studio.replay_check import replay_problem
+
     path = Path(args.file)
-    if not path.exists():
-        raise StudioError(f"{path}: no such recording")
+    problem = replay_problem(path, None if args.dialect == "auto" else args.dialect)
+    if problem:
+        raise StudioError(problem)  # before anything is served: a page that would never move
     if args.speed != "max":
         try:
             if float(args.speed) <= 0:

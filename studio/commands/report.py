@@ -88,7 +88,8 @@ def run_single(args: argparse.Namespace) -> int:
     from studio.analysis.report_page import session_report
     from studio.output_files import STDOUT
 
-    page = session_report(evaluation_options(args, args.input[0]), args.title, plots=not args.no_plots)
+    page = session_report(evaluation_options(args, args.input[0]), args.title, plots=not args.no_plots,
+                          on_warning=lambda text: print(f"studio report: warning: {text}", file=sys.stderr))
     _write(args.output, page)
     if args.output != STDOUT:
         print(f"wrote {args.output}")

@@ -10,6 +10,7 @@ import sys
 import threading
 import webbrowser
 
+from studio.commands._values import positive_number
 from studio.errors import StudioError
 
 NAME = "run"
@@ -46,7 +47,7 @@ def add_server_arguments(p: argparse.ArgumentParser) -> None:
                                                    "(default: the bundled PCB)")
     p.add_argument("--algorithm", default="kalman9", help="initial fusion algorithm (default kalman9; any of `studio fuse --help`)")
     p.add_argument("--frame", default="NED", help="initial frame: NED, Android or Win8 (default NED)")
-    p.add_argument("--duration", type=float, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--duration", type=positive_number, default=None, help=argparse.SUPPRESS)
 
 
 def _lan_address() -> str:
@@ -66,8 +67,13 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
 
     from web.app import MAX_BOARDS
 
+    from studio.serve_host import host_problem
+
     if not (0 <= args.port <= 65535):
         raise StudioError(f"port {args.port} is not between 0 and 65535")
+    problem = host_problem(args.host)
+    if problem:
+        raise StudioError(problem)  # within seconds, before any board or server starts
     urls = (url, *extra_urls)
     if len(urls) > MAX_BOARDS:
         raise StudioError(f"{len(urls)} devices given; the studio shows at most {MAX_BOARDS} boards at once")

@@ -6,6 +6,7 @@ import argparse
 import signal
 import sys
 
+from studio.commands._values import positive_number
 from studio.errors import StudioError
 
 NAME = "simulate"
@@ -15,7 +16,7 @@ HELP = "Put the simulated board on a serial pty (for the studio, MotionCal, the 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pty", required=True, metavar="PATH", help="symlink to create for the pty, e.g. /tmp/ttySIM")
     p.add_argument("--device", default="sim://", help="sim:// URL with options, e.g. sim://?dialect=nxp&profile=phone")
-    p.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
+    p.add_argument("--duration", type=positive_number, default=None, help="seconds to run (default: until Ctrl-C)")
 
 
 def run(args: argparse.Namespace) -> int:

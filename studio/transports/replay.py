@@ -3,7 +3,7 @@
 URL: replay://PATH?speed=1 (real time; 2 = twice as fast) or speed=max. A relative PATH is
 relative to the working directory (replay://session.sfr, replay:///abs/path.sfr). The end of the
 recording closes the transport (TransportClosed), as an unplugged board would; `loop=1` starts
-over instead, and `hold=1` pauses there. `wait=page` starts paused at 0 until the pipeline says a page
+over instead, and `hold=1` pauses there. The damage the recording reader skipped is `read_report`. `wait=page` starts paused at 0 until the pipeline says a page
 connected (`studio replay`: nothing is played before anyone can see it).
 """
 
@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from studio.markers import Marker, marker_text, recording_note
-from studio.recording import DATA, MARK, iter_records, read_header
+from studio.recording import DATA, MARK, ReadReport, iter_records, read_header
 from studio.transports import split_url
 from studio.transports.base import EndOfStream, TransportClosed, TransportError, TransportInfo
 
@@ -39,9 +39,12 @@ class ReplayTransport:
         """At the end, pause there (so the page can seek back) instead of ending the stream."""
         try:
             self.header = read_header(self.path)
-            records = [r for r in iter_records(self.path) if r.kind in (DATA, MARK)]
+            report: list = []
+            records = [r for r in iter_records(self.path, report) if r.kind in (DATA, MARK)]
         except ValueError as exc:
             raise TransportError(f"replay://: {exc}") from None
+        self.read_report: ReadReport = report[0]
+        """The recording reader's damage: what `studio decode` counts, the device layer reports as errors."""
         self._records = [r for r in records if r.kind == DATA]
         self.markers = _markers(records, self._records[0].host_t_s if self._records else 0.0)
         """The user's markers, on this replay's timeline (s from the first data record)."""
