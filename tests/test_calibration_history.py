@@ -169,7 +169,7 @@ def test_save_then_list_the_board(recordings, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("STUDIO_CAL_DIR", str(tmp_path / "cals"))
     code, out, err = _run(capsys, "magcal", one, "--json", "--save", "bench/1")
     first = json.loads(out)
-    assert code == 0 and first["accepted"] and str(tmp_path / "cals" / "bench_1.json") in err
+    assert code == 0 and first["accepted"] and str(tmp_path / "cals" / "bench%2F1.json") in err
     code, out, err = _run(capsys, "magcal", moved, "--save", "bench/1")
     assert code == 0 and "saved the" in out and "V moved" in out and "more than 5 µT" in out
     code, out, _ = _run(capsys, "magcal", moved, "--json")

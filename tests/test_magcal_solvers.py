@@ -265,7 +265,7 @@ def test_store_directory_from_env_and_bad_files(tmp_path, monkeypatch):
     monkeypatch.setenv("STUDIO_CAL_DIR", str(tmp_path / "cals"))
     assert store.default_store_dir() == tmp_path / "cals"
     store.save_magnetic("a/b", _cal())
-    assert (tmp_path / "cals" / "a_b.json").exists()
+    assert (tmp_path / "cals" / "a%2Fb.json").exists()  # one file per key: "a_b" has its own
     (tmp_path / "cals" / "broken.json").write_text("{not json", encoding="utf-8")
     cal, err = store.load_magnetic("broken")
     assert cal is None and "unreadable" in err

@@ -1,6 +1,7 @@
 """Per-board calibration files: one JSON file per board id, one section per calibration kind, with history.
 
-File layout (`<store>/<board_key>.json`, UTF-8):
+File layout (`<store>/<board_key>.json`, UTF-8; the key written as `studio.calibration.board_names.file_stem`
+says, one file per key; files named the older way still read):
 
     {
       "format": "sensor-fusion-studio calibration",
@@ -40,6 +41,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from studio.calibration.board_names import board_key_of, file_stem, legacy_name
 from studio.calibration.magnetic import UNITS, MagCalibration
 
 FORMAT = "sensor-fusion-studio calibration"
@@ -61,17 +63,43 @@ def default_store_dir() -> Path:
     return Path(base) / "sensor-fusion-studio" / "calibrations"
 
 
-def _safe_key(board_key: str) -> str:
-    key = "".join(c if c.isalnum() or c in "-_." else "_" for c in str(board_key)).strip(".")
-    return key or "board"
-
-
 def board_file(board_key: str, store_dir: str | Path | None = None) -> Path:
-    return Path(store_dir if store_dir is not None else default_store_dir()) / f"{_safe_key(board_key)}.json"
+    """The file of board `board_key`: its own name (`board_names.file_stem`: one key, one file), or the file an
+    earlier studio wrote for it under its legacy name, while only that one exists and names this board inside."""
+    folder = Path(store_dir if store_dir is not None else default_store_dir())
+    own = folder / f"{file_stem(board_key)}.json"
+    if not _exists(own):
+        legacy = folder / f"{legacy_name(board_key)}.json"
+        if legacy != own and _owner(legacy) == str(board_key):
+            return legacy
+    return own
+
+
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except OSError:  # a name too long for the file system: no such file, and saving says why
+        return False
+
+
+def _owner(path: Path) -> str | None:
+    """The board key a calibration file names inside (None: no such file, unreadable, or it names none)."""
+    doc, _ = _read(path)
+    board = doc.get("board") if doc is not None else None
+    return str(board) if board is not None else None
+
+
+def _read_board(board_key: str, store_dir: str | Path | None) -> tuple[dict[str, Any] | None, str | None]:
+    """`_read` of the board's file; (None, None) when that file belongs to another board (a legacy name that
+    two keys shared, e.g. `a_b.json` written for `a/b` is not board `a_b`'s)."""
+    doc, err = _read(board_file(board_key, store_dir))
+    if doc is not None and doc.get("board") is not None and str(doc["board"]) != str(board_key):
+        return None, None
+    return doc, err
 
 
 def _read(path: Path) -> tuple[dict[str, Any] | None, str | None]:
-    if not path.exists():
+    if not _exists(path):
         return None, None
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -85,7 +113,7 @@ def _read(path: Path) -> tuple[dict[str, Any] | None, str | None]:
 def load_section(board_key: str, section: str, store_dir: str | Path | None = None
                  ) -> tuple[dict[str, Any] | None, str | None]:
     """(the section's current object, error): (None, None) when nothing is stored for it."""
-    doc, err = _read(board_file(board_key, store_dir))
+    doc, err = _read_board(board_key, store_dir)
     if doc is None:
         return None, err
     sec = doc.get("sections", {}).get(section)
@@ -96,7 +124,7 @@ def load_section(board_key: str, section: str, store_dir: str | Path | None = No
 
 def load_history(board_key: str, section: str, store_dir: str | Path | None = None) -> list[dict[str, Any]]:
     """Earlier objects of a section, oldest first (empty when none or unreadable)."""
-    doc, _ = _read(board_file(board_key, store_dir))
+    doc, _ = _read_board(board_key, store_dir)
     if doc is None:
         return []
     sec = doc.get("sections", {}).get(section)
@@ -110,22 +138,26 @@ def load_entries(board_key: str, section: str, store_dir: str | Path | None = No
 
     An empty list when nothing is stored; the error is a one-line string for an unreadable file.
     """
-    return load_file_entries(board_file(board_key, store_dir), section)
+    doc, err = _read_board(board_key, store_dir)
+    return ([], err) if doc is None else (_entries(doc, section), None)
 
 
 def load_file_entries(path: str | Path, section: str) -> tuple[list[dict[str, Any]], str | None]:
     """`load_entries` of the board file at `path` (as `stored_boards` lists it)."""
     doc, err = _read(Path(path))
-    if doc is None:
-        return [], err
+    return ([], err) if doc is None else (_entries(doc, section), None)
+
+
+def _entries(doc: dict[str, Any], section: str) -> list[dict[str, Any]]:
+    """Every saved object of `section` in a calibration file's `doc`, oldest first and the current one last."""
     sec = doc.get("sections", {}).get(section)
     if not isinstance(sec, dict):
-        return [], None
+        return []
     hist = sec.get("history", [])
     out = [dict(h) for h in hist if isinstance(h, dict)] if isinstance(hist, list) else []
     if isinstance(sec.get("current"), dict):
         out.append(dict(sec["current"]))
-    return out, None
+    return out
 
 
 def stored_boards(store_dir: str | Path | None = None) -> list[tuple[str, Path]]:
@@ -140,16 +172,20 @@ def stored_boards(store_dir: str | Path | None = None) -> list[tuple[str, Path]]
         paths = sorted(p for p in folder.glob("*.json") if p.is_file() and not p.name.startswith("."))
     except OSError:
         return []
-    out = []
+    found: dict[str, Path] = {}
     for path in paths:
         doc, err = _read(path)
         if doc is None and err is None:
             continue
         if doc is not None and doc.get("format") != FORMAT:
             continue
-        key = str(doc.get("board")) if doc is not None and doc.get("board") else path.stem
-        out.append((key, path))
-    return sorted(out, key=lambda kp: kp[0])
+        named = doc.get("board") if doc is not None else None
+        key = str(named) if named is not None else board_key_of(path.stem)
+        key = path.stem if key is None else key
+        # a key with a legacy file and its own: its own is the one in use (as `board_file` picks)
+        if key not in found or path.stem == file_stem(key):
+            found[key] = path
+    return sorted(found.items(), key=lambda kp: kp[0])
 
 
 def _same(stored: dict[str, Any], value: dict[str, Any]) -> bool:
@@ -176,6 +212,7 @@ def save_section(board_key: str, section: str, value: dict[str, Any], store_dir:
         # mkdir would say "File exists", which reads as if all were well; say what is wrong
         raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(path.parent))
     path.parent.mkdir(parents=True, exist_ok=True)
+    path = _claim(board_key, path)
     doc, err = _read(path)
     if err is not None:
         os.replace(path, path.with_suffix(".json.bad"))
@@ -205,6 +242,21 @@ def save_section(board_key: str, section: str, value: dict[str, Any], store_dir:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def _claim(board_key: str, path: Path) -> Path:
+    """The board's own file, ready to be written: a legacy file of this board moves to its own name, and a
+    legacy file of another board found there moves to that board's own name (or aside, to `*.json.old`,
+    when that board already has one), so no save ever writes into another board's file."""
+    own = path.parent / f"{file_stem(board_key)}.json"
+    if path != own:
+        os.replace(path, own)  # this board's legacy file: its history goes on under the board's own name
+        return own
+    owner = _owner(own)
+    if owner is not None and owner != str(board_key):
+        theirs = own.parent / f"{file_stem(owner)}.json"
+        os.replace(own, theirs if not _exists(theirs) else own.with_suffix(".json.old"))
+    return own
 
 
 def save_magnetic(board_key: str, cal: MagCalibration, store_dir: str | Path | None = None) -> Path:
