@@ -41,7 +41,7 @@ def output_problem(path: str | Path | None, force: bool = False) -> str | None:
         if not stat.S_ISREG(st.st_mode):
             return None if os.access(p, os.W_OK) else f"cannot write {path}: permission denied"
         if _holds_recording(p):
-            return f"{path} is a studio recording, which is never overwritten: give another output name"
+            return f"{path} is a studio recording, and the studio never overwrites one: give another output name"
         if not force:
             return f"{path} already exists: give --force to replace it, or another output name"
         return _attempt(path, p, os.O_WRONLY | os.O_APPEND, remove=False)

@@ -87,7 +87,7 @@ def test_a_recording_is_never_overwritten(clean_recording, tmp_path, capsys, for
                  ["record", "sim://", "-o", target, "--duration", "0.2"]):
         code, stdout, err = run(capsys, *argv, *extra)
         line = one_error_line(err)
-        assert code == 2 and "is a studio recording, which is never overwritten" in line, argv
+        assert code == 2 and "is a studio recording, and the studio never overwrites one" in line, argv
         assert target.read_bytes() == bytes(data)
 
 
@@ -312,11 +312,23 @@ def test_time_order_counts_steps_in_arrival_order():
 
 # ------------------------------------------------------------------------------------ a damaged replay on the page
 
-def test_a_damaged_replay_shows_its_container_damage(tmp_path, capsys):
+def _replayed_to_the_end(path: Path):
+    """The pipeline's snapshot once it has replayed `path` at full speed (what the page draws from)."""
     from studio.device import Device
     from studio.pipeline import Pipeline
-    from tests.test_faults_cli import damage
     from tests.waiting import wait_until
+
+    pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
+    pipe.start(f"replay://{path}?speed=max&hold=1")
+    try:
+        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("at_end"), 30)
+        return pipe.snapshot()
+    finally:
+        pipe.stop()
+
+
+def test_a_damaged_replay_shows_its_container_damage(tmp_path, capsys):
+    from tests.test_faults_cli import damage
 
     clean = make_recording(tmp_path / "clean.sfr", reads=200, read_bytes=256)
     damaged = tmp_path / "damaged.sfr"
@@ -324,13 +336,7 @@ def test_a_damaged_replay_shows_its_container_damage(tmp_path, capsys):
     stats = stats_of(run(capsys, "decode", damaged)[1])
     assert stats["damaged_records"] > 0
 
-    pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
-    pipe.start(f"replay://{damaged}?speed=max&hold=1")
-    try:
-        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("at_end"), 30)
-        snap = pipe.snapshot()
-    finally:
-        pipe.stop()
+    snap = _replayed_to_the_end(damaged)
     # the page's link line says errors N (the device's count), the status the errors total, a notice why
     assert snap.link["damaged_records"] == stats["damaged_records"]
     assert snap.link["damaged_bytes"] == stats["damaged_bytes"]
@@ -338,11 +344,5 @@ def test_a_damaged_replay_shows_its_container_damage(tmp_path, capsys):
     notices = [n.text for n in snap.notices if n.level == "warning"]
     assert any(f"{stats['damaged_records']} damaged stretches ({stats['damaged_bytes']} bytes)" in t for t in notices)
 
-    pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
-    pipe.start(f"replay://{clean}?speed=max&hold=1")
-    try:
-        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("at_end"), 30)
-        snap = pipe.snapshot()
-    finally:
-        pipe.stop()
+    snap = _replayed_to_the_end(clean)
     assert snap.link["damaged_records"] == 0 and not any("damaged" in n.text for n in snap.notices)

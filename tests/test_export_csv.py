@@ -182,7 +182,7 @@ def test_all_and_altitude_names_do_not_clash(tmp_path):
     assert len(header) == len(set(header))
     assert "altitude_m" in header and "altitude_temperature_c" in header
     assert any(r["altitude_m"] for r in rows)
-    assert main(["export", str(rec), "--to", "csv", "-o", str(out), "-a", "all"]) == 0
+    assert main(["export", str(rec), "--to", "csv", "-o", str(out), "-a", "all", "--force"]) == 0
     header, _ = read_csv(out)
     assert {"kalman9_qw", "kalman6_qw", "tilt_qw", "altitude_altitude_m"} <= set(header)
 
@@ -336,5 +336,5 @@ def test_plain_raw_byte_files_export_too(tmp_path):
     _, rows = read_csv(out)
     direct = samples_of(rec)
     assert [cell(r, "t_s") for r in rows] == [s.t_s for s in direct]
-    assert main(["export", str(raw), "--to", "csv", "-o", str(out)]) == 0  # auto-detected dialect
+    assert main(["export", str(raw), "--to", "csv", "-o", str(out), "--force"]) == 0  # auto-detected dialect
     assert len(read_csv(out)[1]) == len(direct)

@@ -375,7 +375,7 @@ def test_every_export_format_takes_them(tmp_path):
     assert main(["export", str(rec), "--to", "rrd", "-o", str(rrd), "-a", "vqf,fusion"]) == 0
     data = read_rrd(rrd)
     assert {"/world/vqf", "/world/fusion", "/orientation/vqf/gyro_offset_dps"} <= set(data)
-    assert main(["export", str(rec), "--to", "rrd", "-o", str(rrd)]) == 0  # the default: the studio's own
+    assert main(["export", str(rec), "--to", "rrd", "-o", str(rrd), "--force"]) == 0  # the default: the studio's own
     data = read_rrd(rrd)
     assert "/world/kalman9" in data and not any(f"/world/{a}" in data for a in REFERENCE_ALGORITHMS)
 
