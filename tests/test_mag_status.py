@@ -13,8 +13,8 @@ from studio.fusion import make_estimator
 from studio.samples import Sample
 
 FIELD_UT, DIP_DEG = 48.0, 65.0
-"""A flat, still board facing north in a 48 µT field dipping 65° (NED: the field points down and north)."""
-EARTH = (FIELD_UT * math.cos(math.radians(DIP_DEG)), 0.0, FIELD_UT * math.sin(math.radians(DIP_DEG)))
+"""A flat, still board facing north in a 48 µT field dipping 65° (the board's z is up: the field points down and north)."""
+EARTH = (FIELD_UT * math.cos(math.radians(DIP_DEG)), 0.0, -FIELD_UT * math.sin(math.radians(DIP_DEG)))
 MAGNET = tuple(3.0 * v for v in EARTH)  # a magnet by the board: the field triples, the direction stays
 RATE_HZ = 100.0
 
@@ -57,7 +57,7 @@ def test_a_disturbance_is_one_value_with_figures_and_since_when():
     assert max(abs((o.yaw_deg - before + 180.0) % 360.0 - 180.0) for o in out[n1:n1 + n2]) < 0.5
 
 
-def test_the_6dof_filter_and_reference_algorithms_keep_no_mag_status():
+def test_the_6dof_filter_keeps_no_mag_status():
     t, acc, gyr, mag, _, _ = _arrays(1.0, 0.0, 0.0)
     est = make_estimator("kalman6", "NED")
     o = [est.update(Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]))) for i in range(len(t))][-1]
@@ -74,15 +74,20 @@ def test_the_batch_column_is_the_live_flag_row_for_row():
     assert col[n1 + 10:n1 + n2].min() == 1.0 and col[n1 - 1] == 0.0
 
 
-def test_fuse_adds_the_column_only_when_asked(tmp_path):
-    t, acc, gyr, mag, n1, n2 = _arrays()
-    src = tmp_path / "in.csv"
-    with open(src, "w", newline="") as f:
+def write_sample_csv(path, t, acc, gyr, mag) -> None:
+    """The arrays as a studio CSV of samples (every number round-trips)."""
+    with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t_s", "accel_x_g", "accel_y_g", "accel_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps",
                     "mag_x_ut", "mag_y_ut", "mag_z_ut"])
         for i in range(len(t)):
             w.writerow([repr(float(v)) for v in (t[i], *acc[i], *gyr[i], *mag[i])])
+
+
+def test_fuse_adds_the_column_only_when_asked(tmp_path):
+    t, acc, gyr, mag, n1, n2 = _arrays()
+    src = tmp_path / "in.csv"
+    write_sample_csv(src, t, acc, gyr, mag)
     plain, flagged = tmp_path / "plain.csv", tmp_path / "flagged.csv"
     assert main(["fuse", str(src), "-a", "kalman9", "-o", str(plain)]) == 0
     assert main(["fuse", str(src), "-a", "kalman9", "--mag-status", "-o", str(flagged)]) == 0
@@ -123,4 +128,4 @@ def test_the_page_says_the_board_turns_fast():
                               mag_ut=(20.0 * math.cos(yaw), -20.0 * math.sin(yaw), 40.0))) or o
     snap = replace(Pipeline().snapshot(), algorithm="kalman9", orientations={"kalman9": o})
     _, extras = angles_html(snap)
-    assert "turning fast (" in extras and o.extras["turn_rate_dps"] > 300  # 0.5 s low-pass, 1 s in: 86 %
+    assert "turning fast (" in extras and o.kalman.turn_rate_dps > 300  # 0.5 s low-pass, 1 s in: 86 %
