@@ -72,7 +72,9 @@ class Device:
         self._report = getattr(transport, "read_report", None)
         """A replay's `ReadReport`: its damage is errors like the decoder's, as `studio decode` counts them."""
         self._damage_due = list(_damage_errors(self._report))
-        """The damage not yet returned by `poll` (it comes first, once)."""
+        """The damage not yet returned by `poll`: it comes first, once a page watches (a replay waiting for
+        one holds it, so the page that starts the replay hears of it)."""
+        self._damage_noticed = False
 
     @classmethod
     def open(cls, url: str, dialect: str | None = None) -> "Device":
@@ -103,21 +105,23 @@ class Device:
             return chosen.dialect
         return self.dialect
 
-    @property
-    def damage_notice(self) -> str | None:
-        """What the page should say of a damaged recording being replayed, or None (intact, or not a replay)."""
+    def take_damage_notice(self) -> str | None:
+        """What the page should say of the damaged recording being replayed: once, after `poll` returned its
+        damage (None then, and for an intact recording or a board)."""
         report = self._report
-        if report is None or not report.damaged_records:
+        if report is None or not report.damaged_records or self._damage_due or self._damage_noticed:
             return None
+        self._damage_noticed = True
         return (f"This recording is damaged: {report.damaged_records} damaged stretches ({report.damaged_bytes} "
                 "bytes) were skipped; they are counted in the errors.")
 
     def poll(self, timeout_s: float = 0.05, max_bytes: int = 65536) -> list[DecodedItem]:
         """Decodes whatever arrives within `timeout_s`; raises TransportClosed when the link is gone.
 
-        The first poll of a damaged recording's replay returns its damage (a DecodeError per stretch skipped).
+        The first poll of a damaged recording's replay returns its damage (a DecodeError per stretch skipped)
+        instead of reading.
         """
-        if self._damage_due:
+        if self._damage_due and not getattr(self.transport, "waiting_for_page", False):
             due, self._damage_due = self._damage_due, []
             return due
         chunk = self.transport.read(max_bytes, timeout_s)

@@ -33,7 +33,7 @@ from studio import fusion
 from studio.calibration.session import CalibrationSession, CalibrationView
 from studio.calibration.history import BoardHistory, HardIronChange
 from studio.calibration.live_check import LiveCheck, LiveCheckParams, MagCheckView
-from studio.device import DECODER_FAULT, Device
+from studio.device import DECODER_FAULT, RECORDING_DAMAGE, Device
 from studio.markers import Marker
 from studio.ring import RingBuffer
 from studio.session_list import check_name, recording_in
@@ -566,8 +566,6 @@ class Pipeline:
         with self._lock:
             self._device = device
         self._decoder_fault_noticed = False
-        if notice := getattr(device, "damage_notice", None):  # a replay's container damage, counted in the errors
-            self._notify("warning", notice)
         self._set_status(f"waiting for data on {self._url}")
         state = "reconnected" if self._reconnects else "open"
         self._handle(Event("link", fields={"state": state, "url": self._url, "dialect": device.dialect}))
@@ -838,7 +836,9 @@ class Pipeline:
             with self._lock:
                 self._errors_total += 1
                 self._last_error = item.detail
-            if item.code == DECODER_FAULT and not self._decoder_fault_noticed:
+            if item.code == RECORDING_DAMAGE and (notice := self._device.take_damage_notice()):
+                self._notify("warning", notice)  # a replay's container damage: said once, counted in the errors
+            elif item.code == DECODER_FAULT and not self._decoder_fault_noticed:
                 # once per connection: a bug that fails on every chunk would push every other notice out
                 self._decoder_fault_noticed = True
                 self._notify("warning", f"Decoding hit a bug: {item.detail}. Decoding goes on from the next "

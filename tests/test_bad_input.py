@@ -313,14 +313,19 @@ def test_time_order_counts_steps_in_arrival_order():
 # ------------------------------------------------------------------------------------ a damaged replay on the page
 
 def _replayed_to_the_end(path: Path):
-    """The pipeline's snapshot once it has replayed `path` at full speed (what the page draws from)."""
+    """The pipeline's snapshot once it has replayed `path` at full speed (what the page draws from), started
+    as `studio replay` starts it: waiting for a page, which hears of the damage once it connects."""
     from studio.device import Device
     from studio.pipeline import Pipeline
     from tests.waiting import wait_until
 
     pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
-    pipe.start(f"replay://{path}?speed=max&hold=1")
+    pipe.start(f"replay://{path}?speed=max&hold=1&wait=page")
     try:
+        assert wait_until(lambda: pipe.snapshot().replay is not None, 10)
+        time.sleep(0.3)
+        assert not any("damaged" in n.text for n in pipe.snapshot().notices)  # nobody watching yet
+        pipe.page_connected()
         assert wait_until(lambda: (pipe.snapshot().replay or {}).get("at_end"), 30)
         return pipe.snapshot()
     finally:

@@ -1,0 +1,41 @@
+"""A damaged recording replayed in a real page says so (issue 30, item 6): the notice and the errors of the link."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from tests.browser import open_studio
+from tests.studio_harness import InProcessStudio
+from tests.test_export_csv import make_recording
+from tests.test_faults_cli import damage
+from tests.waiting import wait_until
+
+pytestmark = pytest.mark.browser
+
+
+def test_the_page_of_a_damaged_replay_shows_the_damage(port, tmp_path, page):
+    from studio.recording import iter_records
+
+    clean = make_recording(tmp_path / "clean.sfr", reads=300, read_bytes=256)
+    damaged = tmp_path / "damaged.sfr"
+    damaged.write_bytes(damage(clean.read_bytes(), seed=15))
+    report: list = []
+    for _ in iter_records(damaged, report):
+        pass
+    stretches = report[0].damaged_records
+    assert stretches > 0
+    # wait=page, as `studio replay` starts it: the page that connects is the one that must hear of the damage
+    s = InProcessStudio(port, tmp_path, url=f"replay://{damaged}?speed=0.5&hold=1&wait=page")
+    try:
+        open_studio(page, s.app.url)
+        page.wait_for_function("(t) => document.body.innerText.includes(t)",
+                               arg=f"This recording is damaged: {stretches} damaged stretches", timeout=30000)
+        assert wait_until(lambda: s.pipeline.snapshot().errors_total >= stretches, 10)
+        page.get_by_role("tab", name="Device", exact=True).click(timeout=90000)
+        page.wait_for_function("() => /errors [1-9]/.test(document.body.innerText)", timeout=30000)
+        shown = int(re.search(r"errors (\d+)", page.inner_text("body")).group(1))
+        assert shown >= stretches
+    finally:
+        s.close()
