@@ -232,7 +232,7 @@ def test_a_resolver_that_never_answers_is_refused_in_time(capsys, monkeypatch):
 
     from studio import serve_host
 
-    monkeypatch.setattr(socket, "getaddrinfo", lambda *a, **k: time.sleep(60))
+    monkeypatch.setattr(socket, "getaddrinfo", lambda *a, **k: time.sleep(8) or [])  # answers only after 8 s
     start = time.monotonic()
     code, _, err = run(capsys, "run", "--host", "slow.example", "--no-browser", "--port", "0")
     took_s = time.monotonic() - start
