@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import errno
 import http.client
-import http.server
 import io
 import signal
 import subprocess
@@ -24,9 +23,10 @@ from websockets.sync.client import connect as ws_connect
 
 from studio.pipeline import Pipeline
 from studio.recording import DATA, END, iter_records
-from tests.browser import board_quat, dismiss_notifications, open_studio
-from tests.studio_harness import InProcessStudio
+from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab
+from tests.studio_harness import InProcessStudio, sigterm_seconds
 from tests.conftest import free_port
+from tests.other_site import other_site
 from tests.rotation_oracle import angle_deg
 from tests.waiting import wait_until
 
@@ -120,23 +120,10 @@ def test_a_foreign_web_page_in_chromium_gets_nothing(studio, port, page, tmp_pat
     """A real page on another origin opens a websocket to the studio, as a malicious site would."""
     studio()
     other = free_port()
-
-    class Evil(http.server.BaseHTTPRequestHandler):
-        def do_GET(self):
-            body = (f"<script>window.got=0;window.wsClosed=null;const ws=new WebSocket('ws://127.0.0.1:{port}/',"
-                    f"['{SUBPROTOCOL}']);ws.onmessage=()=>window.got++;ws.onclose=e=>window.wsClosed=e.code;"
-                    f"</script>evil").encode()
-            self.send_response(200)
-            self.send_header("Content-Type", "text/html")
-            self.send_header("Content-Length", str(len(body)))
-            self.end_headers()
-            self.wfile.write(body)
-
-        def log_message(self, *args):
-            pass
-
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", other), Evil)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
+    server, _cookies = other_site(
+        f"<script>window.got=0;window.wsClosed=null;const ws=new WebSocket('ws://127.0.0.1:{port}/',"
+        f"['{SUBPROTOCOL}']);ws.onmessage=()=>window.got++;ws.onclose=e=>window.wsClosed=e.code;"
+        f"</script>evil", other)
     try:
         page.goto(f"http://127.0.0.1:{other}/")
         page.wait_for_function("() => window.wsClosed !== null", timeout=30000)
@@ -159,7 +146,7 @@ def test_a_lan_session_needs_its_token_and_the_viewer_presses_nothing(studio, po
         ws_connect(f"ws://127.0.0.1:{port}/", subprotocols=[SUBPROTOCOL], open_timeout=5)
 
     open_studio(page, control)
-    assert "token" not in page.url, "the token leaves the address bar for a cookie"
+    assert "token" not in page.url, "the token leaves the address bar for the tab's sessionStorage"
     assert page.get_by_role("button", name="Connect", exact=True).count() == 1
     page.context.clear_cookies()
 
@@ -180,7 +167,7 @@ def test_markup_typed_in_every_text_field_is_shown_as_text(studio, page, port, t
     s = studio()
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Record").click()
+    open_tab(page, "Record")
     panel = _panel(s)
     _fill(page, panel.record.record_name, MARKUP)
     _fill(page, panel.record.record_note, MARKUP)
@@ -234,7 +221,7 @@ def test_a_failing_calibration_save_is_shown_and_the_pose_keeps_moving(studio, p
     studio(cal_dir=blocker / "cal")
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Mag cal").click()
+    open_tab(page, "Mag cal")
     page.get_by_role("button", name="Save for this board").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not save')", timeout=30000)
     assert _pose_moves(page), "the reader thread survived the failed save"
@@ -248,7 +235,7 @@ def test_a_failing_recording_start_is_shown_and_the_pose_keeps_moving(studio, pa
     studio(recordings_dir=blocker)
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Record").click()
+    open_tab(page, "Record")
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not start the recording')",
                            timeout=30000)
@@ -297,7 +284,7 @@ def test_a_full_disk_stops_the_recording_with_a_message_and_keeps_what_was_recor
     s = studio(recording_opener=opener)
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="Record").click()
+    open_tab(page, "Record")
     _fill(page, _panel(s).record.record_name, "full-disk")
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('disk is full')", timeout=30000)
@@ -353,7 +340,7 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
         # software WebGL on a loaded machine keep the layout busy (see the status line's fixed height)
         start = page.get_by_role("button", name="Start recording")
         for _ in range(10):  # the tab opens on a pointer click only; a press lost to a moving layout is pressed again
-            page.get_by_role("tab", name="Record").click()
+            open_tab(page, "Record")
             try:
                 start.wait_for(state="visible", timeout=3000)
                 break
@@ -369,10 +356,7 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
             raise AssertionError(f"no recording after 60 s; the page said:\n{text[:2000]}\n"
                                  f"stderr:\n{err_path.read_text()[-3000:]}") from exc
         page.wait_for_timeout(1500)
-        started = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=10)
-        took = time.monotonic() - started
+        took = sigterm_seconds(proc, 10.0)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -441,7 +425,7 @@ def test_an_oversized_model_upload_is_refused_before_it_is_buffered(studio, page
     s.app.gate.max_upload_bytes = 2**20  # the same path with 1 MiB: the page need not push 20 MB through
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
-    page.get_by_role("tab", name="View").click()
+    open_tab(page, "View")
     assert _wait(lambda: len(s.app.tabs) == 1)
     gui = s.app.tabs[0].client.gui
     model_before = s.app.tabs[0].pose
