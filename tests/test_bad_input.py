@@ -61,7 +61,8 @@ def test_a_limit_of_0_is_a_stats_line_only(clean_recording, capsys):
 def test_an_existing_output_is_replaced_only_with_force(tmp_path, capsys, command):
     out = tmp_path / ("old.png" if command == "noise" else "old.out")
     out.write_text("keep me")
-    argv = [str(out) if a == "OUT" else a for a in _commands(tmp_path / "missing.sfr", tmp_path / "missing.csv")[command]]
+    commands = _commands(tmp_path / "missing.sfr", tmp_path / "missing.csv")
+    argv = [str(out) if a == "OUT" else a for a in commands[command]]
     code, stdout, err = run(capsys, *argv)
     line = one_error_line(err)
     assert code == 2 and stdout == "" and str(out) in line and "--force" in line
@@ -164,7 +165,8 @@ def _unplayable(tmp_path: Path) -> dict[str, tuple[Path, str]]:
         writer.write_data(i * 0.01, b"Uni:nan,nan,nan,nan,nan,nan,nan,nan,nan\r\n")
     writer.close()
     return {"folder": (folder, "is a folder"), "empty": (empty, "is empty"),
-            "garbage": (garbage, "is not a studio recording"), "NaN doubles": (nan_doubles, "is not a studio recording"),
+            "garbage": (garbage, "is not a studio recording"),
+            "NaN doubles": (nan_doubles, "is not a studio recording"),
             "NaN text": (nan_text, "is not a studio recording"), "header only": (header_only, "holds no recorded data"),
             "NaN readings": (nan_readings, "decodes to no samples")}
 

@@ -24,7 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="wire protocol (default: auto-detect; hid needs --hid-descriptor)")
     p.add_argument("--format", default="jsonl", choices=("jsonl", "csv"), help="output format (default jsonl)")
     p.add_argument("--limit", type=count, default=None, help="stop after N decoded messages")
-    p.add_argument("--duration", type=positive_number, default=10.0, help="seconds to read from a live device (default 10)")
+    p.add_argument("--duration", type=positive_number, default=10.0,
+                   help="seconds to read from a live device (default 10)")
     p.add_argument("--hid-descriptor", metavar="DESC",
                    help="HID report descriptor file (binary or hex): SOURCE is then hex text, one input report per "
                         "line (report ID first when the descriptor uses IDs). Recordings of hid:// carry their own.")

@@ -3,8 +3,9 @@
 URL: replay://PATH?speed=1 (real time; 2 = twice as fast) or speed=max. A relative PATH is
 relative to the working directory (replay://session.sfr, replay:///abs/path.sfr). The end of the
 recording closes the transport (TransportClosed), as an unplugged board would; `loop=1` starts
-over instead, and `hold=1` pauses there. The damage the recording reader skipped is `read_report`. `wait=page` starts paused at 0 until the pipeline says a page
-connected (`studio replay`: nothing is played before anyone can see it).
+over instead, and `hold=1` pauses there. `wait=page` starts paused at 0 until the pipeline says a page
+connected (`studio replay`: nothing is played before anyone can see it). What the recording reader
+skipped as damage is `read_report`.
 """
 
 from __future__ import annotations
