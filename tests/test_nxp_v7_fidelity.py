@@ -62,7 +62,7 @@ def _angles_deg(q_ref: np.ndarray, q: np.ndarray) -> np.ndarray:
 def _fuse(tmp_path, inputs_dir, case, code, *extra):
     out = tmp_path / f"{case['case']}.{code}.csv"
     args = ["fuse", str(inputs_dir / f"{case['input']}.csv"),
-            "--algorithm", code, "--frame", case["frame"], "-o", str(out), *extra]
+            "--algorithm", code, "--frame", case["frame"], "-o", str(out), "--force", *extra]  # a case runs twice
     if case["mode"] == "fixed":
         args += ["--calibration", str(DATA / case["calibration"])]
     assert main(args) == 0
