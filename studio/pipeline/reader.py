@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 from firmware_protocol.errors import DecodeError
 from studio import fusion
-from studio.device import DECODER_FAULT, Device
+from studio.device import DECODER_FAULT, RECORDING_DAMAGE, Device
 from studio.pipeline.calibration_control import CalibrationControl
 from studio.pipeline.command_table import Connect, Disconnect, SelectAlgorithm, SelectFrame, Write
 from studio.pipeline.estimators import BOARD_FUSION, EstimatorBank
@@ -270,7 +270,9 @@ class Reader:
             with self._lock:
                 self.errors_total += 1
                 self.last_error = item.detail
-            if item.code == DECODER_FAULT and not self._decoder_fault_noticed:
+            if item.code == RECORDING_DAMAGE and (notice := self.device.take_damage_notice()):
+                self._notify("warning", notice)  # a replay's container damage: said once, counted in the errors
+            elif item.code == DECODER_FAULT and not self._decoder_fault_noticed:
                 # once per connection: a bug that fails on every chunk would push every other notice out
                 self._decoder_fault_noticed = True
                 self._notify("warning", f"Decoding hit a bug: {item.detail}. Decoding goes on from the next "
