@@ -3,8 +3,8 @@
 A command module has NAME, HELP, `add_arguments(parser)` and `run(args) -> exit code`, and may name the
 options that are output files in OUTPUTS (argparse dests): those are checked before the command runs, so
 an unwritable path is a one-line error (exit 2) before any input is read. Such a command also takes
-`--force`: an existing output file is replaced only with it, and a studio recording never
-(`studio.output_files.output_problem`). A `StudioError` raised by a
+`--force`: an existing output file is replaced only with it, and a studio recording never, except by a
+command with REPLACES_RECORDINGS (`record`) (`studio.output_files.output_problem`). A `StudioError` raised by a
 command or the library below it is turned into its one-line message and exit code here, and only here.
 """
 
@@ -45,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
         if getattr(module, "OUTPUTS", ()):
             p.add_argument("--force", action="store_true",
                            help="replace an existing output file (a studio recording is never replaced)")
-        p.set_defaults(_run=module.run, _outputs=tuple(getattr(module, "OUTPUTS", ())))
+        p.set_defaults(_run=module.run, _outputs=tuple(getattr(module, "OUTPUTS", ())),
+                       _replaces_recordings=bool(getattr(module, "REPLACES_RECORDINGS", False)))
     return parser
 
 
@@ -59,7 +60,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         for dest in args._outputs:
-            problem = output_problem(getattr(args, dest, None), force=args.force)
+            problem = output_problem(getattr(args, dest, None), force=args.force,
+                                     replaces_recordings=args._replaces_recordings)
             if problem:
                 return fail(problem)
         return int(args._run(args) or 0)

@@ -10,13 +10,15 @@ STDOUT = "-"
 """The output name that means standard output (where a command offers it) rather than a file."""
 
 
-def output_problem(path: str | Path | None, force: bool = False) -> str | None:
+def output_problem(path: str | Path | None, force: bool = False, replaces_recordings: bool = False) -> str | None:
     """Why `path` cannot be written, in one line for people, or None when it can (or is None or "-").
 
     Checked before a command reads its input, so a long decode or fit is never lost to a typo:
     - a folder given as the output, a missing parent folder, a parent that is a file;
     - an existing studio recording: never replaced, `force` or not (it is the raw data everything else is
-      made from, and cannot be made again);
+      made from, and cannot be made again), except by a command that makes recordings
+      (`replaces_recordings`: `studio record`) and only with `force`: a new session in its place is what
+      the user asked for;
     - any other existing file, unless `force` (the commands' `--force`);
     - an existing file that cannot be opened for writing (it is opened to append, so nothing is changed);
     - a new file that cannot be created: it is created and removed again, since only the attempt tells a
@@ -40,7 +42,7 @@ def output_problem(path: str | Path | None, force: bool = False) -> str | None:
             return f"cannot write {path}: it is a folder; give a file name"
         if not stat.S_ISREG(st.st_mode):
             return None if os.access(p, os.W_OK) else f"cannot write {path}: permission denied"
-        if _holds_recording(p):
+        if _holds_recording(p) and not replaces_recordings:
             return f"{path} is a studio recording, and the studio never overwrites one: give another output name"
         if not force:
             return f"{path} already exists: give --force to replace it, or another output name"

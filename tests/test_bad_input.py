@@ -84,12 +84,18 @@ def test_a_recording_is_never_overwritten(clean_recording, tmp_path, capsys, for
     extra = ["--force"] if force else []
     for argv in (["export", clean_recording, "--to", "csv", "-o", target],
                  ["export", clean_recording, "--to", "rrd", "-o", target],
-                 ["decode", clean_recording, "-o", target],
-                 ["record", "sim://", "-o", target, "--duration", "0.2"]):
+                 ["decode", clean_recording, "-o", target]):
         code, stdout, err = run(capsys, *argv, *extra)
         line = one_error_line(err)
         assert code == 2 and "is a studio recording, and the studio never overwrites one" in line, argv
         assert target.read_bytes() == bytes(data)
+    # `record` onto an existing recording: refused unless --force, which puts the new session in its place
+    code, _, err = run(capsys, "record", "sim://", "-o", target, "--duration", "0.2", *extra)
+    if force:
+        assert code == 0 and recording.is_recording(target) and target.read_bytes() != bytes(data)
+    else:
+        line = one_error_line(err)
+        assert code == 2 and "--force" in line and target.read_bytes() == bytes(data)
 
 
 def test_devices_need_no_force(clean_recording, capsys):

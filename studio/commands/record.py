@@ -13,6 +13,8 @@ from studio.errors import StudioError
 NAME = "record"
 HELP = "Record the raw byte stream of a device to a studio recording (replays exactly; crash-safe)."
 OUTPUTS = ("output",)
+REPLACES_RECORDINGS = True
+"""`record --force` may put a new session in place of an existing recording; every other command never may."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
