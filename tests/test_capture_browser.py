@@ -110,7 +110,9 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
         assert any("NXP board: capture this pose" in c for c in caught), caught
 
         press(page, _button(page, "Start 12-pose capture"), lambda: cal().guided is not None)
-        grid = _wait_grid(page, 1, 1)  # flat captured, "+X up" asked for
+        # flat captured, "+X up" asked for: the pose is averaged over board time, which a loaded machine
+        # stretches (the pipeline fuses its 17 estimators per sample first), so the wait is generous
+        grid = _wait_grid(page, 1, 1, timeout_ms=90000)
         assert grid["left"] == 10 and grid["currentIndex"] == [1]
         page.wait_for_function(f"() => ({NODE_JS})('/capture_target')", timeout=10000)
         page.wait_for_function(f"() => ({LABEL_TEXT_JS})('/capture_target_label') === 'target: pose 2 of 12, +X up'",

@@ -61,19 +61,19 @@ def _lan_address() -> str:
 
 
 def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] = ()) -> int:
-    from studio import fusion
-    from studio.pipeline import Pipeline
-    from web.app import PortBusyError, StudioApp
-
-    from web.app import MAX_BOARDS
-
     from studio.serve_host import host_problem
 
+    # Before the page and the fusion are imported (seconds on a busy machine): a bad address is refused
+    # within seconds, before any board or server starts.
     if not (0 <= args.port <= 65535):
         raise StudioError(f"port {args.port} is not between 0 and 65535")
     problem = host_problem(args.host)
     if problem:
-        raise StudioError(problem)  # within seconds, before any board or server starts
+        raise StudioError(problem)
+
+    from studio import fusion
+    from studio.pipeline import Pipeline
+    from web.app import MAX_BOARDS, PortBusyError, StudioApp
     urls = (url, *extra_urls)
     if len(urls) > MAX_BOARDS:
         raise StudioError(f"{len(urls)} devices given; the studio shows at most {MAX_BOARDS} boards at once")
