@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from studio.device import Device
-from studio.pipeline import (ANGLE_HISTORY_ALGORITHMS, ANGLE_HISTORY_COLUMNS, BOARD_FUSION, CHART_COLUMNS,
+from studio.pipeline import (PipelineParams, ANGLE_HISTORY_ALGORITHMS, ANGLE_HISTORY_COLUMNS, BOARD_FUSION, CHART_COLUMNS,
                              CHART_INDEX, Command, Listener, Pipeline, PoseSnapshot, StudioSnapshot,
                              angle_history_index)
 from studio.samples import BoardInfo, Sample
@@ -69,12 +69,14 @@ def test_the_history_holds_what_each_estimator_returned_row_for_row_with_the_cha
     samples = _turning(600)
     device = ScriptedDevice([[BoardInfo("test", name="B1", rate_hz=100.0)], samples[:300], samples[300:]],
                             close_at_end=False)
-    pipe = Pipeline(opener=lambda url, dialect: device)
+    # Every sample must be fused to compare row for row: a loaded machine fusing 600 samples handed over at
+    # once would shed those past max_behind_s (the backlog's own tests cover shedding).
+    pipe = Pipeline(PipelineParams(max_behind_s=math.inf), opener=lambda url, dialect: device)
     seen = Deliveries()
     pipe.subscribe(seen)
     pipe.start("test://")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total == len(samples), 30)
+        assert wait_until(lambda: pipe.snapshot().samples_total == len(samples), 120)
     finally:
         pipe.stop()
     snap = pipe.snapshot()
