@@ -1,5 +1,6 @@
 """A reader that cannot keep up: commands are still taken, the recording still gets every byte, old samples are shed."""
 
+import math
 import time
 from dataclasses import replace
 
@@ -45,7 +46,9 @@ class ChattyDevice(ScriptedDevice):
 
 def test_record_is_heard_and_fed_while_a_long_read_is_still_being_fused(tmp_path):
     device = ChattyDevice([_samples(1500)], close_at_end=False)
-    pipe = Pipeline(PipelineParams(recordings_dir=str(tmp_path)), opener=lambda url, dialect: device)
+    # every sample is to be fused (a busy machine would shed those past max_behind_s: tested below)
+    pipe = Pipeline(PipelineParams(recordings_dir=str(tmp_path), max_behind_s=math.inf),
+                    opener=lambda url, dialect: device)
     slow = SlowFusion(pipe)
     pipe.subscribe(slow)
     pipe.start("test://")

@@ -65,7 +65,9 @@ def test_play_at_the_end_plays_it_again_from_the_start(tmp_path):
     pipe = _pipe()
     pipe.start(f"replay://{path}?speed=max&hold=1")
     try:
-        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("at_end"), 15)
+        # at_end can read true a sample before the reader has fused the last one it read (noted for #28)
+        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("at_end")
+                          and pipe.snapshot().samples_total == len(live), 15)
         first = pipe.snapshot().samples_total
         assert first == len(live) and pipe.snapshot().replay["paused"]
         pipe.post(Command("replay_speed", {"speed": "1"}))
