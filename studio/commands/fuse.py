@@ -37,6 +37,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--magcal-out", metavar="EVENTS.csv",
                         help="NXP algorithms without --calibration: write each of NXP's live magnetic "
                              "calibration solver completions (t_s, model, V, invW, B, fit error, accepted)")
+    parser.add_argument("--mag-calibration", choices=("live",),
+                        help="live: calibrate the raw magnetometer in the same pass with the studio's own live "
+                             "magnetic calibration, as the page does (fit as the readings come, accepted when the "
+                             "page calls it ready; the fusion re-locks when it changes); the outcome goes to "
+                             "standard error. Not for NXP's algorithms (their own live calibration) or with "
+                             "--calibration")
     parser.add_argument("--mag-status", action="store_true",
                         help="add the columns mag_disturbed_since_s, mag_disturbed_reason and mag_disturbed "
                              "(kalman9, vqf, fusion): since when and why a magnetic disturbance holds the heading "
@@ -50,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from studio.output_files import STDOUT
 
     fused = fuse_input(FuseOptions(args.input, args.algorithm, args.frame, args.mag_status, args.calibration,
-                                   args.oversample, bool(args.magcal_out)))
+                                   args.oversample, bool(args.magcal_out), args.mag_calibration))
     if args.magcal_out:
         _write_file(args.magcal_out, fused.magcal_header, fused.magcal_table)
     if args.output and args.output != STDOUT:
@@ -61,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
         if "t_s" in fused.header else None
     if warning:
         print(f"studio fuse: warning: {warning}", file=sys.stderr)
+    for note in fused.notes:
+        print(f"studio fuse: {note}", file=sys.stderr)
     if fused.skipped:
         print(f"studio fuse: {fused.skipped} non-finite readings dropped {fused.dropped}", file=sys.stderr)
     return 0

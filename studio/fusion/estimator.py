@@ -227,10 +227,14 @@ class Estimator:
                            android_get_orientation_deg=android, dropped=self.skipped, **state)
 
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
-                     temperature_c=None) -> BatchResult:
-        """Runs `update` over arrays (NaN rows = no reading) and collects the per-row outputs."""
+                     temperature_c=None, relock_rows=None) -> BatchResult:
+        """Runs `update` over arrays (NaN rows = no reading) and collects the per-row outputs; relock_rows:
+        rows before which the magnetic calibration changed (`magnetic_calibration_changed` is called)."""
         t_s = np.asarray(t_s, dtype=float)
         n = len(t_s)
+        relock = np.zeros(n + 1, bool)
+        if relock_rows is not None:
+            relock[np.asarray(relock_rows, int)] = True
         quat = np.full((n, 4), np.nan)
         ang = np.full((n, 4), np.nan)
         off = np.full((n, 3), np.nan) if self.has_gyro_offset else None
@@ -250,6 +254,8 @@ class Estimator:
             return float(a[i])
 
         for i in range(n):
+            if relock[i]:
+                self.magnetic_calibration_changed()
             o = self.update(Sample(t_s=float(t_s[i]), accel_g=vec(accel_g, i), gyro_dps=vec(gyro_dps, i),
                                    mag_ut=vec(mag_ut, i), pressure_pa=scal(pressure_pa, i),
                                    temperature_c=scal(temperature_c, i)))
@@ -262,4 +268,6 @@ class Estimator:
             for c in cols:
                 v = getattr(o, c)
                 cols[c][i] = np.nan if v is None else v
+        if relock[n]:
+            self.magnetic_calibration_changed()
         return BatchResult(t_s, quat, ang, off, cols)

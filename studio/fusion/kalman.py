@@ -37,7 +37,6 @@ Every output `Orientation` carries the state after the last period as typed valu
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import replace
 from typing import Any, NamedTuple
@@ -49,7 +48,7 @@ from studio.fusion import frames, kalman_batch
 from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
 from studio.fusion.estimator import BatchResult, ClockParams, Estimator, MagStatusColumns
-from studio.fusion.kalman_mag import MagneticGate
+from studio.fusion.kalman_mag import GATE_FIGURES, MagneticGate, disturbance_reason
 from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
@@ -57,6 +56,11 @@ from studio.samples import Orientation, Sample
 
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
+_HELD, _SINCE = GATE_FIGURES.index("held"), GATE_FIGURES.index("since_s")
+
+COMPILED_MIN_PERIODS = 8000
+"""Fusion periods (200 s at 40 Hz) from which `update_batch` runs them compiled: loading the cached kernel
+costs about as much as `close_block` on this many (docs/fusion.md, "Speed")."""
 
 
 class Block(NamedTuple):
@@ -382,8 +386,11 @@ class KalmanEstimator(Estimator):
     use_mag = True
 
     def __init__(self, frame: str = "NED", params: KalmanParams | None = None,
-                 clock: ClockParams | None = None) -> None:
+                 clock: ClockParams | None = None, compiled: bool | None = None) -> None:
         self.params = params or KalmanParams()
+        self.compiled = compiled
+        """Whether `update_batch` runs the fusion periods in the compiled kernel: True always (when numba is
+        installed), False never (`close_block` for each), None from `COMPILED_MIN_PERIODS` periods on."""
         self.core = KalmanCore(self.use_mag, self.params)
         super().__init__(frame, clock)
         self._reset_live()
@@ -482,12 +489,15 @@ class KalmanEstimator(Estimator):
         return self._orientation(t, frames.frame_quat_from_enu(self.frame, q), **self._state)
 
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
-                     temperature_c=None) -> BatchResult:
+                     temperature_c=None, relock_rows=None) -> BatchResult:
         """`update` over arrays (NaN rows = no reading), with the per-sample work vectorised (`kalman_batch`).
 
-        The same `KalmanCore.close_block` runs once per fusion period, in one Python loop; the live state
-        is left where the batch ended, so `update()` continues from there. Continuing a live run takes
-        the per-sample path itself.
+        `KalmanCore.close_block` runs once per fusion period until the filter has started, at each lock to
+        the eCompass and everywhere when `compiled` says so; the periods in between run in the compiled
+        kernel (`kalman_compiled.run_periods`), which computes the same. The live state is left where
+        the batch ended, so `update()` continues from there. Continuing a live run takes the per-sample
+        path itself. relock_rows: rows before which the magnetic calibration changed (as if
+        `magnetic_calibration_changed` were called before `update` of each).
         """
         t_all = np.asarray(t_s, dtype=float)
         n_all = len(t_all)
@@ -498,7 +508,7 @@ class KalmanEstimator(Estimator):
             return BatchResult(t_all, quat_out, ang_out, off_out)
         mag_ut = mag_ut if self.use_mag else None
         if self.clock.t_s is not None or self.core.initialised:
-            return super().update_batch(t_all, accel_g, gyro_dps, mag_ut)
+            return super().update_batch(t_all, accel_g, gyro_dps, mag_ut, relock_rows=relock_rows)
         valid = np.isfinite(t_all)
         self.dropped["time"] += int(n_all - valid.sum())
         rows = np.nonzero(valid)[0]
@@ -509,38 +519,77 @@ class KalmanEstimator(Estimator):
         for key, a in (("accel", accel_g), ("mag", mag_ut), ("gyro", gyro_dps)):
             values, ok = self._screened_arrays(a, key, n_all)
             readings[key] = (values[rows], ok[rows])
-        per = kalman_batch.fusion_periods(t, self._batch_steps(t), readings, self.params.fusion_hz)
-
-        core = self.core
-        close_block = core.close_block
-        q_close: list = []
-        b_close: list = []
-        gate = core.mag
-        disturbed_close: list = []
-        since_close: list = []
-        reason_close: list = []
-        for blk in itertools.starmap(Block, zip(*per.closed)):
-            close_block(blk)
-            ok = core.initialised
-            q_close.append(core.q if ok else None)
-            b_close.append(core.b if ok else None)
-            # the reason is worded only for the periods that have one
-            held = ok and gate.rejected
-            disturbed_close.append(held if ok else math.nan)
-            since_close.append(gate.since_s if held else math.nan)
-            reason_close.append(gate.reason(core.turn_rate_dps()) if held else "")
+        # a change before a row without a time takes effect at the next timed row; after the last, at the end
+        relock = np.unique(np.searchsorted(rows, np.asarray(relock_rows if relock_rows is not None else [], int)))
+        late = len(relock) and relock[-1] == len(t)
+        relock = relock[relock < len(t)]
+        per = kalman_batch.fusion_periods(t, self._batch_steps(t), readings, self.params.fusion_hz, relock)
+        q_close, b_close, gate_out = self._close_periods(per)
         q, ang, off = kalman_batch.row_outputs(per, q_close, b_close, self.frame)
         quat_out[rows], ang_out[rows], off_out[rows] = q, ang, off
         columns = {}
         status = None
         if self.use_mag:
             status = MagStatusColumns(np.full(n_all, np.nan), np.full(n_all, np.nan), np.full(n_all, "", dtype=object))
-            status.disturbed[rows] = kalman_batch.row_states(per, disturbed_close)
-            status.since_s[rows] = kalman_batch.row_states(per, since_close)
-            status.reason[rows] = kalman_batch.row_states(per, reason_close, "")
+            held = gate_out[:, _HELD]
+            status.disturbed[rows] = kalman_batch.row_states(per, held)
+            status.since_s[rows] = kalman_batch.row_states(per, gate_out[:, _SINCE])
+            status.reason[rows] = kalman_batch.row_states(per, self._reasons(gate_out), "")
             columns["mag_disturbed"] = status.disturbed
         self._resume_after_batch(float(t[0]), per)
+        if late:
+            self.magnetic_calibration_changed()
         return BatchResult(t_all, quat_out, ang_out, off_out, columns, status)
+
+    def _close_periods(self, per: kalman_batch.Periods):
+        """Runs every closed period of `per`: (orientation (k, 4), gyro offset (k, 3), the magnetic gate's
+        figures (k, `GATE_FIGURES`)) after each close, NaN rows before the filter has started."""
+        core = self.core
+        kc = len(per.close_idx)
+        q_close = np.full((kc, 4), np.nan)
+        b_close = np.full((kc, 3), np.nan)
+        gate_out = np.full((kc, len(GATE_FIGURES)), np.nan)
+        relock = set(per.relock_periods.tolist())
+        locks = sorted(relock)
+        compiled = kc >= COMPILED_MIN_PERIODS if self.compiled is None else self.compiled
+        if compiled:
+            from studio.fusion import kalman_compiled  # numba and its cached kernel load only for long inputs
+
+            compiled = kalman_compiled.HAS_NUMBA
+        cols = None if compiled else per.closed_columns()
+        gate = core.mag
+        j = 0
+        while j < kc:
+            if j in relock:
+                core.lock_to_ecompass()
+            if compiled and core.initialised and not core.lock_pending:
+                j1 = next((k for k in locks if k > j), kc)
+                state, P = kalman_compiled.pack(core)
+                prm, q_rate = kalman_compiled.params_vector(self.params, self.use_mag)
+                t_c, tau_c, acc_c, mag_c, gyr_c, _, d_c = per.closed
+                kalman_compiled.run_periods(j, j1, t_c, tau_c, acc_c, mag_c, gyr_c, d_c, self.use_mag, prm, q_rate,
+                                            state, P, q_close, b_close, gate_out)
+                kalman_compiled.unpack(core, state, P)
+                j = j1
+                continue
+            c = cols if cols is not None else per.closed_columns(j, j + 1)
+            i = j if cols is not None else 0
+            core.close_block(Block(c[0][i], c[1][i], c[2][i], c[3][i], c[4][i], c[5][i], c[6][i]))
+            if core.initialised:
+                q_close[j] = core.q
+                b_close[j] = core.b
+                gate_out[j] = gate.figures(core.turn_rate_dps())
+            j += 1
+        return q_close, b_close, gate_out
+
+    def _reasons(self, gate_out: np.ndarray) -> list[str]:
+        """Each close's disturbance reason ("" where the heading was corrected), from the gate's figures."""
+        out = [""] * len(gate_out)
+        p = self.params
+        for j in np.flatnonzero(gate_out[:, _HELD] == 1.0).tolist():
+            _, _, norm, dip, field, ref_dip, cand_s, turn = gate_out[j].tolist()
+            out[j] = disturbance_reason(p, norm, dip, field, ref_dip, None if math.isnan(cand_s) else cand_s, turn)
+        return out
 
     def _resume_after_batch(self, t0_s: float, per: kalman_batch.Periods) -> None:
         """The live per-sample state as if `update()` had seen the batch: `update()` continues from it."""

@@ -57,6 +57,14 @@ def _tuples(a: np.ndarray) -> list[tuple]:
     return list(zip(*a.T.tolist()))
 
 
+def _means(a: np.ndarray) -> list:
+    """Mean readings as tuples, None for a NaN row (a period without a reading: what Block holds)."""
+    out = _tuples(a)
+    for j in np.flatnonzero(np.isnan(a[:, 0])).tolist():
+        out[j] = None
+    return out
+
+
 @dataclass(frozen=True)
 class Periods:
     """A batch's fusion periods: row arrays over the batch's valid rows, and the closed periods' inputs.
@@ -64,10 +72,12 @@ class Periods:
     seg: period index of each row; seg_start: first row of each period; close_idx: the rows that close
     one (each belongs to the period it closes); gyro_delta: (n, 4) rotation of the held gyro rates from
     the period's start through each row; tau_s: (n,) time from the period's start through each row;
-    closed: the closed periods' inputs as columns of Python values, in the order of `Block`'s fields
-    (t_s, tau_s, accel_g, mag_ut, gyro_dps, gyro_seen, gyro_delta); grid_index: the last row's fusion
+    closed: the closed periods' inputs as arrays, one row per closed period, in the order of `Block`'s
+    fields (t_s, tau_s, accel_g, mag_ut, gyro_dps (k, 3), NaN rows where the period had no such
+    reading, gyro_seen, gyro_delta (k, 4)); `closed_columns` gives them as Python values; grid_index: the last row's fusion
     grid line count (⌊(t − t₀)·fusion_hz⌋); rate_rad_s: the gyro rate held at the last row, None before
-    any; open_sums: the readings after the last close, {"accel"|"mag"|"gyro": ([sum x, y, z], count)}.
+    any; open_sums: the readings after the last close, {"accel"|"mag"|"gyro": ([sum x, y, z], count)};
+    relock_periods: the period of each relock row (`fusion_periods`), in order.
     """
 
     seg: np.ndarray
@@ -79,6 +89,14 @@ class Periods:
     grid_index: int
     rate_rad_s: tuple[float, float, float] | None
     open_sums: dict[str, tuple[list[float], int]]
+    relock_periods: np.ndarray
+
+    def closed_columns(self, j0: int = 0, j1: int | None = None) -> tuple[list, ...]:
+        """Closed periods j0 … j1 − 1 as columns of Python values, in `Block`'s order (None: no reading):
+        built in C loops, since the Python loop over them must see no numpy scalars or per-item conversions."""
+        sl = slice(j0, j1)
+        t, tau, acc, mag, gyr, seen, D = (c[sl] for c in self.closed)
+        return (t.tolist(), tau.tolist(), _means(acc), _means(mag), _means(gyr), seen.tolist(), _tuples(D))
 
     @property
     def n_rows(self) -> int:
@@ -91,12 +109,14 @@ class Periods:
 
 
 def fusion_periods(t_s: np.ndarray, dt_s: np.ndarray, readings: dict[str, tuple[np.ndarray, np.ndarray]],
-                   fusion_hz: float) -> Periods:
+                   fusion_hz: float, relock_rows: np.ndarray | None = None) -> Periods:
     """The fusion periods of finite, ordered-as-received sample times t_s with integration steps dt_s.
 
     readings: {"accel": (accel_g, ok), "mag": (mag_ut, ok), "gyro": (gyro_dps, ok)}, (n, 3) arrays and
     the rows where each is a reading. A sample crossing a 1/fusion_hz grid line closes the period it
-    belongs to, as in `update()`.
+    belongs to, as in `update()`. relock_rows: sorted rows before which the magnetic calibration changed
+    (`magnetic_calibration_changed`): the magnetometer readings of their period before them are
+    dropped, as `update()` drops them, and `relock_periods` names their periods.
     """
     n = len(t_s)
     gyr, gyr_ok = readings["gyro"]
@@ -121,6 +141,13 @@ def fusion_periods(t_s: np.ndarray, dt_s: np.ndarray, readings: dict[str, tuple[
     start_of_row = seg_start[seg]
     tau = cum - cum[start_of_row] + dt_s[start_of_row]
 
+    relock = np.zeros(0, int) if relock_rows is None else np.asarray(relock_rows, int)
+    if len(relock):
+        mag, mag_ok = readings["mag"]
+        mag_ok = mag_ok.copy()
+        for r in relock.tolist():
+            mag_ok[seg_start[seg[r]]:r] = False
+        readings = dict(readings, mag=(mag, mag_ok))
     close_idx = np.nonzero(close)[0]
     nclose = len(close_idx)
     end = int(close_idx[-1]) + 1 if nclose else 0
@@ -133,23 +160,19 @@ def fusion_periods(t_s: np.ndarray, dt_s: np.ndarray, readings: dict[str, tuple[
         readings[key] = (turned, m)
 
     def means(a, m):
-        """Each closed period's mean reading as a tuple, None when it had none (what Block holds)."""
+        """Each closed period's mean reading, a NaN row when it had none."""
         if not nclose:
-            return []
+            return np.empty((0, 3))
         v = np.where(m[:end, None], a[:end], 0.0)
         s = np.add.reduceat(v, seg_start[:nclose], axis=0)
         c = np.add.reduceat(m[:end].astype(int), seg_start[:nclose])
         # s / c is Python's s[i] / c (one IEEE division each)
-        out = _tuples((s / np.maximum(c, 1)[:, None]))
-        for j in np.flatnonzero(c == 0).tolist():
-            out[j] = None
+        out = s / np.maximum(c, 1)[:, None]
+        out[c == 0] = np.nan
         return out
 
-    # the periods' inputs as plain Python values, built in C loops: the sequential loop over them is
-    # the only per-period Python, so keep numpy scalars and per-item conversions out of it
-    closed = (t_s[close_idx].tolist(), tau[close_idx].tolist(), means(*readings["accel"]),
-              means(*readings["mag"]), means(gyr, gyr_ok), seen[close_idx].tolist(),
-              _tuples(D[close_idx]))
+    closed = (t_s[close_idx], tau[close_idx], means(*readings["accel"]), means(*readings["mag"]),
+              means(gyr, gyr_ok), seen[close_idx], D[close_idx])
     open_sums = {}
     for key, (a, m) in readings.items():
         s = [0.0, 0.0, 0.0]
@@ -158,7 +181,7 @@ def fusion_periods(t_s: np.ndarray, dt_s: np.ndarray, readings: dict[str, tuple[
             s[0] += row[0]; s[1] += row[1]; s[2] += row[2]
         open_sums[key] = (s, len(rows))
     return Periods(seg, seg_start, close_idx, D, tau, closed, int(k[-1]) if n else 0,
-                   tuple(rate[-1].tolist()) if n and seen[-1] else None, open_sums)
+                   tuple(rate[-1].tolist()) if n and seen[-1] else None, open_sums, seg[relock])
 
 
 def row_states(per: Periods, after_close: list, before=math.nan) -> np.ndarray:
@@ -175,21 +198,18 @@ def row_states(per: Periods, after_close: list, before=math.nan) -> np.ndarray:
 def row_outputs(per: Periods, q_close: list, b_close: list, frame: str):
     """(quat_wxyz (n, 4), angles_deg (n, 4), gyro_offset_dps (n, 3)) of every row, in `frame`.
 
-    q_close, b_close: the core's orientation (board → ENU) and gyro offset (rad/s, board axes) after
-    each close, None where the filter had not started; rows before the first start are NaN.
+    q_close, b_close: (k, 4) and (k, 3) arrays, the core's orientation (board → ENU) and gyro offset
+    (rad/s, board axes) after each close, NaN rows where the filter had not started; rows before the
+    first start are NaN.
     """
     n, close_idx = per.n_rows, per.close_idx
     nseg = len(per.seg_start)
     q_start = np.full((nseg, 4), np.nan)  # state each period starts from
     b_start = np.zeros((nseg, 3))
-    q_at_close = np.full((len(close_idx), 4), np.nan)
-    # rows written per close in one pass (per-row numpy assignment cost more than the filter math)
-    done = [j for j, q in enumerate(q_close) if q is not None]
-    if done:
-        q_at_close[done] = [q_close[j] for j in done]
-        nxt = [j + 1 for j in done]
-        q_start[nxt] = q_at_close[done]
-        b_start[nxt] = [b_close[j] for j in done]
+    q_at_close = np.asarray(q_close, dtype=float).reshape(-1, 4)
+    done = ~np.isnan(q_at_close[:, 0])
+    q_start[1:][done] = q_at_close[done]
+    b_start[1:][done] = np.asarray(b_close, dtype=float).reshape(-1, 3)[done]
 
     qs = q_start[per.seg]
     bs = b_start[per.seg]

@@ -19,6 +19,9 @@ from studio.fusion.kalman_params import KalmanParams
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
 
+GATE_FIGURES = ("held", "since_s", "norm_ut", "dip_rad", "field_ut", "ref_dip_rad", "candidate_s", "turn_rate_dps")
+"""What `MagneticGate.figures` gives after a period, in this order (the batch paths' per-close record)."""
+
 
 class MagneticGate:
     """The learned field and the disturbance state of one filter; `judge` runs once per fusion period."""
@@ -88,26 +91,19 @@ class MagneticGate:
         self._rejected_at = (norm, dip)  # the reason is worded only when someone reads the state
         return None
 
+    def figures(self, turn_rate_dps: float) -> tuple[float, ...]:
+        """The state after a period as `GATE_FIGURES`: 1.0 when the heading is held (else 0.0), since when
+        (NaN when not held), the last rejected |B| and dip, the learned ones, the time a candidate field has
+        held (NaN: none) and the turn rate; `disturbance_reason` words them."""
+        held = bool(self.rejected)
+        return (float(held), self.since_s if held else math.nan, *self._rejected_at, self.field_ut, self.dip_rad,
+                self._cand_s if self._cand is not None else math.nan, turn_rate_dps)
+
     def reason(self, turn_rate_dps: float) -> str:
         """Why the magnetometer is not used for the heading now, in plain words (|B| and dip against the learned field)."""
         norm, dip = self._rejected_at
-        p = self.p
-        parts = []
-        if not abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut:
-            parts.append(f"|B| is {norm:.1f} µT where the field learned is {self.field_ut:.1f} µT "
-                         f"(more than {100 * p.mag_norm_tol:.0f} % off)")
-        if not abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD:
-            parts.append(f"the field dips {dip * _DEG:.1f}° where the field learned dips {self.dip_rad * _DEG:.1f}° "
-                         f"(more than {p.mag_dip_tol_deg:g}° off)")
-        text = " and ".join(parts) or "the field changed"
-        if turn_rate_dps >= p.fast_rotation_dps:
-            text += f", while the board turns fast ({turn_rate_dps:.0f} °/s)"
-        # what brings the heading back: the old field returning, or this one holding while the board turns
-        turned = "" if self._cand is None else f", {self._cand_s:.0f} s so far"
-        return (f"magnetometer ignored for the heading: {text}; a magnetic disturbance, or a calibration that "
-                f"does not fit this board. If the board has moved to a new place, turn it: a field that keeps "
-                f"its strength and dip for {p.mag_new_field_s:g} s of turning faster than "
-                f"{p.mag_new_field_min_dps:g} °/s becomes the new reference{turned}")
+        return disturbance_reason(self.p, norm, dip, self.field_ut, self.dip_rad,
+                                  None if self._cand is None else self._cand_s, turn_rate_dps)
 
     def status(self, turn_rate_dps: float) -> MagStatus:
         """The outcome of the last period's judgement, with the figures and (when disturbed) the reason."""
@@ -116,3 +112,25 @@ class MagneticGate:
                          reference_field_ut=self.field_ut, reference_dip_deg=self.dip_rad * _DEG,
                          since_s=self.since_s if self.rejected else None,
                          reason=self.reason(turn_rate_dps) if self.rejected else "", disturbed_s=self.disturbed_s)
+
+
+def disturbance_reason(p: KalmanParams, norm_ut: float, dip_rad: float, field_ut: float, ref_dip_rad: float,
+                       candidate_s: float | None, turn_rate_dps: float) -> str:
+    """`MagneticGate.reason` from its figures: the rejected field (|B| µT, dip rad), the learned one, the
+    time a candidate new field has held while turning (None: no candidate) and the turn rate (°/s)."""
+    parts = []
+    if not abs(norm_ut - field_ut) < p.mag_norm_tol * field_ut:
+        parts.append(f"|B| is {norm_ut:.1f} µT where the field learned is {field_ut:.1f} µT "
+                     f"(more than {100 * p.mag_norm_tol:.0f} % off)")
+    if not abs(dip_rad - ref_dip_rad) < p.mag_dip_tol_deg * _RAD:
+        parts.append(f"the field dips {dip_rad * _DEG:.1f}° where the field learned dips {ref_dip_rad * _DEG:.1f}° "
+                     f"(more than {p.mag_dip_tol_deg:g}° off)")
+    text = " and ".join(parts) or "the field changed"
+    if turn_rate_dps >= p.fast_rotation_dps:
+        text += f", while the board turns fast ({turn_rate_dps:.0f} °/s)"
+    # what brings the heading back: the old field returning, or this one holding while the board turns
+    turned = "" if candidate_s is None else f", {candidate_s:.0f} s so far"
+    return (f"magnetometer ignored for the heading: {text}; a magnetic disturbance, or a calibration that "
+            f"does not fit this board. If the board has moved to a new place, turn it: a field that keeps "
+            f"its strength and dip for {p.mag_new_field_s:g} s of turning faster than "
+            f"{p.mag_new_field_min_dps:g} °/s becomes the new reference{turned}")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -29,6 +29,10 @@ class FuseOptions:
     """NXP's algorithms: samples per fusion step (None: round(rate / 40))."""
     magcal_events: bool = False
     """NXP's algorithms without a calibration: also return the live calibration's solver completions."""
+    mag_calibration: str | None = None
+    """"live": the studio's own live magnetic calibration (the page's, with its ready rules:
+    `studio.calibration.live_pass`) on the raw magnetometer in the same pass; None: none (the readings
+    as they are, or `calibration`)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,6 +51,10 @@ class FusedTable:
     magcal_header: tuple[str, ...] = ()
     magcal_table: np.ndarray | None = None
     """NXP's live calibration's solver completions (with `magcal_events`), one row each."""
+    notes: tuple[str, ...] = ()
+    """Lines for the standard error (the live magnetic calibration's outcome)."""
+    live_calibration: Any = None
+    """With `mag_calibration` "live": its `studio.calibration.live_pass.LivePass` (None otherwise)."""
 
 
 def fuse_input(options: FuseOptions) -> FusedTable:
@@ -95,20 +103,36 @@ def fuse_input(options: FuseOptions) -> FusedTable:
         return FusedTable(header, table, 0, {}, magcal_header=ev_header, magcal_table=events)
     if calibration is not None:
         mag = calibration.apply_array(mag)
+    relock, notes, live = None, (), None
+    if options.mag_calibration is not None:
+        from studio.calibration.live_pass import live_calibration_pass
+
+        live = live_calibration_pass(t, acc, mag)
+        mag, relock, notes = live.mag_ut, live.relock_rows, (live.summary(),)
     est = make_estimator(algorithm, frame)
-    res = est.update_batch(t, acc, gyr, mag, pres, temp)
+    res = est.update_batch(t, acc, gyr, mag, pres, temp, relock_rows=relock)
     header, table = result_table(t_in, res, est, mag_status=options.mag_status)
-    return FusedTable(header, table, est.skipped, est.dropped, result_texts(res, header))
+    return FusedTable(header, table, est.skipped, est.dropped, result_texts(res, header), notes=notes,
+                      live_calibration=live)
 
 
 def _check_nxp_options(options: FuseOptions, nxp: str | None, calibration) -> None:
-    """`StudioError` for options that only NXP's algorithms, or only their live calibration, have."""
+    """`StudioError` for options that only NXP's algorithms, or only their live calibration, have, and for
+    a live magnetic calibration beside another one."""
     if not nxp and (options.oversample is not None or options.magcal_events):
         raise StudioError("--oversample and --magcal-out are for NXP's algorithms (Q3 ... Q9)")
     if options.oversample is not None and options.oversample < 1:
         raise StudioError(f"--oversample must be at least 1, not {options.oversample}")
     if options.magcal_events and calibration is not None:
         raise StudioError("--magcal-out needs NXP's live calibration: leave out --calibration")
+    if options.mag_calibration is not None:
+        if options.mag_calibration != "live":
+            raise StudioError(f"--mag-calibration takes 'live', not {options.mag_calibration!r}")
+        if nxp:
+            raise StudioError("--mag-calibration live is for the studio's and the reference algorithms: NXP's "
+                              "algorithms run NXP's own live calibration when --calibration is left out")
+        if calibration is not None:
+            raise StudioError("--mag-calibration live calibrates the raw magnetometer: leave out --calibration")
 
 
 def _nxp_sensors(code: str) -> tuple[str, ...]:

@@ -229,10 +229,12 @@ class ReferenceEstimator(Estimator):
 
     # -------------------------------------------------------------- batch path
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
-                     temperature_c=None) -> BatchResult:
+                     temperature_c=None, relock_rows=None) -> BatchResult:
         """The live path over arrays (NaN rows = no reading), in one pass through the library.
 
         Without a given rate the library is made with the median dt of `t_s` (if it does not exist yet).
+        relock_rows is accepted and ignored: the authors' filters are not re-locked when the magnetic
+        calibration changes (`magnetic_calibration_changed` does nothing for them either).
         """
         t_s = np.asarray(t_s, dtype=float)
         n = len(t_s)

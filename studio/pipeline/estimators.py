@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from studio import fusion
+from studio.calibration.live_pass import RELOCK_HARD_IRON_UT, relock_needed  # noqa: F401 (the pipeline's name)
 from studio.samples import BoardInfo, Orientation, Sample
 
 BOARD_FUSION = "board"
 """The name under which a board's own on-board fusion (Sample.quat_wxyz) appears among the orientations."""
 
-RELOCK_HARD_IRON_UT = 0.8
-"""A hard-iron change (µT) beyond which the fusion re-locks to the field (MotionCal resets its filter there)."""
 
 
 class EstimatorBank:
@@ -41,14 +39,8 @@ class EstimatorBank:
         """True when the magnetic calibration in use (`mag`, a MagCalibration or None) appears, goes, or
         moves its hard iron by more than MotionCal's 0.8 µT: the moments the fusion must re-lock to the
         field it now sees."""
-        v = mag.hard_iron_ut if mag is not None and mag.is_calibrated else None
-        last = self._fusion_hard_iron_ut
-        if v is None and last is None:
-            return False
-        if v is not None and last is not None and math.dist(v, last) <= RELOCK_HARD_IRON_UT:
-            return False
-        self._fusion_hard_iron_ut = v
-        return True
+        moved, self._fusion_hard_iron_ut = relock_needed(mag, self._fusion_hard_iron_ut)
+        return moved
 
     def update(self, sample: Sample, raw: Sample, board: BoardInfo | None, relock: bool,
                magnetic: Any = None) -> dict[str, Orientation]:

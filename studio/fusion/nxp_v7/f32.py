@@ -14,10 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-try:  # numba is a dependency (speed); without it the kernels still run, as plain Python
-    import numba as _numba
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    _numba = None
+from studio.fusion.compiled import HAS_NUMBA, jit  # noqa: F401 (the kernels import them from here)
 
 F = np.float32
 ZERO = F(0.0)
@@ -38,11 +35,3 @@ CORRUPT_QUAT = F(0.001)
 SMALL_ANGLE_SQ_3RD = F(0.02)
 SMALL_ANGLE_SQ_5TH = F(0.06)
 
-HAS_NUMBA = _numba is not None
-
-
-def jit(fn):
-    """`fn` compiled in nopython mode with an on-disk cache, or `fn` itself without numba."""
-    if _numba is None:
-        return fn
-    return _numba.njit(cache=True, fastmath=False, nogil=True)(fn)
