@@ -71,7 +71,9 @@ class KalmanState:
     non-finite result; the last finite state was kept); tilt_innovation_deg: angle between the measured
     and the predicted "up"; heading_innovation_deg: the last heading measurement (NaN for kalman6);
     accel_rejected_s: how long the accelerometer has been rejected; turn_rate_dps: the 0.5 s low-passed
-    gyro rate, offset removed; orientation_locks: times the orientation was re-locked to the eCompass.
+    gyro rate, offset removed; orientation_locks: times the orientation was re-locked to the eCompass;
+    offset_limit_reason: plain words when the gyro-offset estimate was held at its bound
+    (KalmanParams.gyro_offset_max_dps) in the last period, which axes and why; empty otherwise.
     """
 
     error_deg: _Vec3
@@ -83,6 +85,7 @@ class KalmanState:
     accel_rejected_s: float
     turn_rate_dps: float
     orientation_locks: int = 0
+    offset_limit_reason: str = ""
 
 
 @dataclass(frozen=True, slots=True)

@@ -64,8 +64,9 @@ class ErrorStateFilter:
         self.P = P
         self.singular_updates = 0
 
-    def step(self, F: np.ndarray, Q: np.ndarray, idx: tuple[int, ...], z: list[float], r_var: list[float]) -> bool:
-        """One fusion period: `predict(F, Q)`, then `update(idx, z, r_var)` when idx is not empty.
+    def step(self, F: np.ndarray, Q: np.ndarray, idx: tuple[int, ...], z: list[float], r_var: list[float],
+             gain_map: tuple[tuple[int, ...], np.ndarray] | None = None) -> bool:
+        """One fusion period: `predict(F, Q)`, then `update(idx, z, r_var, gain_map)` when idx is not empty.
 
         False when the period is refused (counted in `singular_updates`): S not positive definite, or a
         non-finite result. The predicted state is then kept if it is finite, else the state before.
@@ -84,7 +85,10 @@ class ErrorStateFilter:
         try:
             if not math.isfinite(sum(z)):  # (a non-finite variance fails S's positivity test)
                 raise LinAlgError("measurement not finite")
-            self.update(idx, z, r_var)
+            if gain_map is None:
+                self.update(idx, z, r_var)
+            else:
+                self.update(idx, z, r_var, gain_map)
             if _finite(self.P):
                 return True
         except LinAlgError:
@@ -99,10 +103,14 @@ class ErrorStateFilter:
             self.x = F.dot(self.x)
         self.P = F.dot(self.P).dot(F.T) + Q
 
-    def update(self, idx: tuple[int, ...], z: list[float], r_var: list[float]) -> None:
+    def update(self, idx: tuple[int, ...], z: list[float], r_var: list[float],
+               gain_map: tuple[tuple[int, ...], np.ndarray] | None = None) -> None:
         """Rows reading state components `idx` (H = I[idx]), values z, variances r_var (R diagonal).
 
         filterpy's `update(z, R, H)`; LinAlgError when S = H·P·Hᵀ + R is not positive definite.
+        gain_map = (rows, M): the gain columns of those measurement rows (positions in idx) are replaced
+        by M·K, so that those rows do not correct what M removes (e.g. a state they cannot observe). The
+        Joseph form keeps P right for any gain, so P then says what the state still does not know.
         """
         rows = self._rows.get(idx)
         if rows is None:
@@ -117,6 +125,9 @@ class ErrorStateFilter:
             s[i][i] += r  # + R: its zeros off the diagonal add nothing
         SI = np.array(spd_inverse(s)).reshape(k, k)
         K = PHT.dot(SI)
+        if gain_map is not None:
+            cols, M = gain_map
+            K[:, cols] = M.dot(K[:, cols])
         if self.x is self._zero:
             self.x = K.dot(z)
         else:

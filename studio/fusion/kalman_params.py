@@ -51,7 +51,9 @@ class KalmanParams:
       period's mean from its 0.5 s low-pass), defaults 2 °/s and 0.04 g.
     rest_time_s: stillness needed before the gyro offset is measured directly, default 1.5 s.
     rest_offset_noise_dps: noise of that offset measurement, default 0.05 °/s.
-    gyro_offset_max_dps: clamp on the offset estimate, default 7 °/s (NXP).
+    gyro_offset_max_dps: bound on the offset estimate, per board axis, default 7 °/s (NXP's clamp; the
+      zero-rate offset a MEMS gyro is specified for is of that order, e.g. ±5 °/s for InvenSense's
+      MPU-6500 family). While it holds the estimate, `KalmanState.offset_limit_reason` says so.
     init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.5 °/s.
     """
 

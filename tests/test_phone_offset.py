@@ -1,0 +1,81 @@
+"""kalman6's gyro offset on a real phone walk (tyrex): it stays near the true ≈ 0, the heading holds, the bound is reported."""
+
+from __future__ import annotations
+
+import math
+import tarfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import tyrex
+from studio.fusion import KalmanParams, make_estimator
+from studio.samples import Sample
+
+ARCHIVE = tyrex.DEFAULT_DATA / "tyrex_nexus5.tar.xz"
+SEQUENCE = "Jakob_Nexus5_NoDist_Texting"
+
+
+@pytest.fixture(scope="module")
+def texting(tmp_path_factory) -> dict:
+    if not ARCHIVE.exists():
+        pytest.skip("shared tyrex data not present")
+    out = tmp_path_factory.mktemp("tyrex")
+    with tarfile.open(ARCHIVE, "r:xz") as tf:
+        members = [m for m in tf.getmembers() if f"/{SEQUENCE}/" in f"/{m.name}"]
+        tf.extractall(out, members=members, filter="data")
+    folder = next(p.parent.parent for p in out.rglob("imu.csv"))
+    return tyrex.load_sequence(folder, SEQUENCE)
+
+
+def test_kalman6_offset_stays_near_zero_and_heading_holds_on_a_walk(texting):
+    # the input is Android's bias-compensated gyro: the true offset is about 0. The offset about z is
+    # the one tilt barely sees (the phone is held within ~10° of flat), and it used to walk to 2 °/s
+    q, offset_dps = tyrex.run_studio("kalman6", texting)
+    assert np.nanmax(np.abs(offset_dps)) < 1.0
+    mine = tyrex.score(q, texting, six_d=True)
+    vqf = tyrex.score(tyrex.run_vqf(texting, None)["vqf6d"], texting, six_d=True)  # the independent oracle
+    # one heading offset fitted over the window for both; before the fix kalman6 scored 63.5° to VQF's 2.8°
+    assert mine["error"] < 1.5 * vqf["error"]
+    assert mine["tilt"] < 1.5 * vqf["tilt"]
+
+
+def test_the_offset_bound_holds_and_says_why():
+    # a board standing still on its edge (z horizontal, where tilt sees it) whose gyro reads 10 °/s about
+    # z: the tilt corrections drive the estimate to the ±7 °/s bound, where it is held, and the state
+    # says so; a 2 °/s offset is learnt within the bound
+    for reading_dps, held in ((10.0, True), (2.0, False)):
+        est = make_estimator("kalman6", "Android", params=KalmanParams(init_offset_dps=5.0))
+        last = None
+        for k in range(40 * 60):
+            last = est.update(Sample(t_s=k / 40.0, accel_g=(1.0, 0.0, 0.0), gyro_dps=(0.0, 0.0, reading_dps))) or last
+        reason = last.kalman.offset_limit_reason
+        if held:
+            assert math.isclose(last.gyro_offset_dps[2], 7.0) and "±7 °/s" in reason and "axis z" in reason
+        else:
+            assert reason == "" and abs(last.gyro_offset_dps[2] - 2.0) < 0.1
+
+
+def test_a_mapped_gain_leaves_the_unobservable_part_alone_and_keeps_the_joseph_covariance():
+    # the derivation: K' = M·K with K = P·Hᵀ·S⁻¹, x = K'·z, P = (I − K'H)·P·(I − K'H)ᵀ + K'·R·K'ᵀ (numpy)
+    from studio.fusion.error_state import ErrorStateFilter
+
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(6, 6))
+    P0 = A @ A.T * 1e-4 + np.eye(6) * 1e-6
+    v = rng.normal(size=3)
+    v /= np.linalg.norm(v)
+    M = np.eye(6)
+    M[2, 2] = 0.0
+    M[3:6, 3:6] -= np.outer(v, v)
+    z, r_var = [0.01, -0.02], [1e-4, 2e-4]
+    kf = ErrorStateFilter(6)
+    kf.reset(P0.copy())
+    kf.update((0, 1), z, r_var, ((0, 1), M))
+    H = np.eye(6)[:2]
+    K = M @ P0 @ H.T @ np.linalg.inv(H @ P0 @ H.T + np.diag(r_var))
+    I_KH = np.eye(6) - K @ H
+    assert np.allclose(kf.x, K @ z, rtol=1e-12, atol=1e-18)
+    assert np.allclose(kf.P, I_KH @ P0 @ I_KH.T + K @ np.diag(r_var) @ K.T, rtol=1e-12, atol=1e-20)
+    assert kf.x[2] == 0.0 and abs(kf.x[3:6] @ v) < 1e-18
