@@ -1,5 +1,8 @@
-"""Fusion throughput: `studio fuse --algorithm kalman9` end to end and its batch core, imufusion's Python loop
-on the same samples, and the cost of running every algorithm live at 200 Hz (% of one core).
+"""Fusion throughput: `studio fuse --algorithm kalman9` end to end and its batch core (compiled and Python), VQF and imufusion on the same samples, and the live cost.
+
+Also: the compiled kernel's start-up (compiling it without a cache, loading it from the cache), VQF's
+batch and `studio fuse --algorithm vqf` in the same process, and the cost of running every algorithm
+live at 200 Hz (% of one core).
 
 Usage: python benchmarks/fusion_throughput.py [--samples 200000] [--repeat 3] [--no-subprocess]
 Input is a synthetic 200 Hz tumbling stream (accel, gyro, mag every sample) written as studio CSV.
@@ -67,6 +70,45 @@ def median_times(fn, repeat):
     return statistics.median(walls), statistics.median(cpus)
 
 
+def jit_costs(n: int) -> None:
+    """The compiled kernel's start-up: compiling it (a fresh cache directory, in a subprocess) and loading
+    it from the on-disk cache (the first call in this process), on a 2 s input."""
+    from studio.fusion.kalman import Kalman9
+
+    code = ("import time, numpy as np; from studio.fusion.kalman import Kalman9; t = np.arange(400) / 200.0; "
+            "a = np.tile([0, 0, 1.0], (400, 1)); m = np.tile([0, 20, -40.0], (400, 1)); "
+            "c = time.process_time(); w = time.perf_counter(); "
+            "Kalman9('NED', compiled=True).update_batch(t, a, np.zeros((400, 3)), m); "
+            "print(time.perf_counter() - w, time.process_time() - c)")
+    root = str(Path(__file__).resolve().parents[1])
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        wall, cpu = map(float, subprocess.run([sys.executable, "-c", code], check=True, cwd=root, env=env,
+                                              capture_output=True, text=True).stdout.split())
+    print(f"compiled kernel, first call without a cache (numba compiles it): {wall:.1f} s ({cpu:.1f} s CPU)")
+    t = np.arange(400) / 200.0
+    c0, w0 = time.process_time(), time.perf_counter()
+    Kalman9("NED", compiled=True).update_batch(t, np.tile([0, 0, 1.0], (400, 1)), np.zeros((400, 3)),
+                                               np.tile([0, 20, -40.0], (400, 1)))
+    print(f"compiled kernel, first call from the cache (this process): {time.perf_counter() - w0:.2f} s "
+          f"({time.process_time() - c0:.2f} s CPU)")
+
+
+def reference_batches(t, acc, gyr, mag, repeat) -> None:
+    """VQF's own C++ batch and the studio's vqf estimator on the same arrays, for the same process's figures."""
+    n = len(t)
+    try:
+        from vqf import VQF
+    except ImportError:
+        print("vqf not installed: no reference")
+        return
+    g, a, m = (np.ascontiguousarray(x) for x in (np.radians(gyr), acc * 9.80665, mag))
+    el, cpu = median_times(lambda: VQF(1 / 200.0).updateBatch(g, a, m), repeat)
+    print(f"vqf package updateBatch (C++ loop, arrays in memory):   {n / el:10,.0f} samples/s  (CPU time: {n / cpu:,.0f}/s)")
+    el, cpu = median_times(lambda: make_estimator("vqf", "NED").update_batch(t, acc, gyr, mag), repeat)
+    print(f"the studio's vqf update_batch (arrays in memory):        {n / el:10,.0f} samples/s  (CPU time: {n / cpu:,.0f}/s)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=200_000)
@@ -77,8 +119,17 @@ def main(argv=None) -> int:
     n = args.samples
     t, acc, gyr, mag = stream(n)
 
-    core = median_time(lambda: make_estimator("kalman9", "NED").update_batch(t, acc, gyr, mag), args.repeat)
-    print(f"kalman9 update_batch (core, arrays in memory, 200 Hz): {n / core:10,.0f} samples/s")
+    print(f"{n:,} samples at 200 Hz; medians of {args.repeat}; CPU time counts this process only, wall time "
+          "also what other work on the machine takes")
+    jit_costs(n)
+    from studio.fusion.kalman import Kalman9
+
+    for label, compiled in (("compiled kernel", True), ("Python close_block", False)):
+        core, core_cpu = median_times(lambda: Kalman9("NED", compiled=compiled).update_batch(t, acc, gyr, mag),
+                                      args.repeat)
+        print(f"kalman9 update_batch ({label}, arrays in memory): {n / core:10,.0f} samples/s"
+              f"  (CPU time: {n / core_cpu:,.0f}/s)")
+    reference_batches(t, acc, gyr, mag, args.repeat)
     if args.broad:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         from broad import load_trial
@@ -99,6 +150,10 @@ def main(argv=None) -> int:
         e2e, e2e_cpu = median_times(lambda: studio_main(argv), args.repeat)
         print(f"studio fuse --algorithm kalman9, CSV in/out, in process: {n / e2e:10,.0f} samples/s"
               f"  (CPU time: {n / e2e_cpu:,.0f}/s)")
+        vqf_e2e, vqf_cpu = median_times(lambda: studio_main(["fuse", src, "--algorithm", "vqf", "-o", out]),
+                                        args.repeat)
+        print(f"studio fuse --algorithm vqf, the same:                  {n / vqf_e2e:10,.0f} samples/s"
+              f"  (CPU time: {n / vqf_cpu:,.0f}/s; kalman9 / vqf: {vqf_cpu / e2e_cpu:.2f}x in CPU time)")
         if not args.no_subprocess:
             root = str(Path(__file__).resolve().parents[1])
             env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -141,7 +196,8 @@ def main(argv=None) -> int:
         imu, imu_cpu = median_times(imu_loop, args.repeat)
         print(f"imufusion Ahrs Python loop (same samples):             {n / imu:10,.0f} samples/s"
               f"  (CPU time: {n / imu_cpu:,.0f}/s)")
-        print(f"studio fuse end to end / imufusion Python loop:        {imu / e2e:10.2f} x")
+        print(f"studio fuse end to end / imufusion Python loop:        {imu / e2e:10.2f} x"
+              f"  (CPU time: {imu_cpu / e2e_cpu:.2f} x)")
     except ImportError:
         print("imufusion not installed: no reference")
 

@@ -46,7 +46,8 @@ _UPDATES, _SINGULAR = 43, 44
 # the magnetic gate
 _G_FIELD, _G_DIP, _G_REJ, _G_DIST_S, _G_SINCE_SET, _G_SINCE = 45, 46, 47, 48, 49, 50
 _G_SEEN, _G_REJ_AT, _G_CAND_SET, _G_CAND, _G_CAND_S = 51, 53, 55, 56, 58
-_N_STATE = 59
+_HELD_XYZ = 59                     # the axes the offset bound held in the last period (3 flags)
+_N_STATE = 62
 
 # ---------------------------------------------------------------- parameter layout (float64 vector)
 _PARAM_NAMES = ("accel_lpf_s", "accel_reject_g", "accel_gate_deg", "accel_recovery_s", "accel_noise_g",
@@ -96,6 +97,7 @@ def pack(core) -> tuple[np.ndarray, np.ndarray]:
     if g._cand is not None:
         s[_G_CAND_SET], s[_G_CAND:_G_CAND + 2] = 1.0, g._cand
     s[_G_CAND_S] = g._cand_s
+    s[_HELD_XYZ:_HELD_XYZ + 3] = [a in core.offset_held for a in "xyz"]
     return s, np.array(core.kf.P, dtype=float)
 
 
@@ -126,6 +128,7 @@ def unpack(core, s: np.ndarray, P: np.ndarray) -> None:
     g.seen, g._rejected_at = vec(_G_SEEN, 2), vec(_G_REJ_AT, 2)
     g._cand = opt(_G_CAND_SET, _G_CAND, 2)
     g._cand_s = v[_G_CAND_S]
+    core.offset_held = "".join(a for a, h in zip("xyz", v[_HELD_XYZ:_HELD_XYZ + 3]) if h)
 
 
 # ---------------------------------------------------------------- the kernel's pieces
@@ -350,10 +353,11 @@ def _mm_t(A, B, out, n, m, k):
 
 
 @jit
-def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w):
+def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w, map_row, M):
     """`ErrorStateFilter.step` from a zero error state: P in place, x the error (zero when refused);
-    False for a refused period (counted in S). w: (9, 6, 6) work matrices."""
-    P0, FP, P1, Sm, SI, K, IKH, T1, P2 = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
+    False for a refused period (counted in S). w: (10, 6, 6) work matrices; map_row ≥ 0: the gain
+    columns map_row and map_row + 1 become M·K (`ErrorStateFilter.update`'s gain_map)."""
+    P0, FP, P1, Sm, SI, K, IKH, T1, P2, KM = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9]
     P0[:, :] = P
     # predict: P = F·P·Fᵀ + Q
     _mm(F, P, FP, 6, 6, 6)
@@ -383,6 +387,15 @@ def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w):
                     for r in range(k):
                         v += P1[i, idx[r]] * SI[r, j]
                     K[i, j] = v
+            if map_row >= 0:
+                for c in (map_row, map_row + 1):
+                    for i in range(6):
+                        v = 0.0
+                        for r in range(6):
+                            v += M[i, r] * K[r, c]
+                        KM[i, 0] = v
+                    for i in range(6):
+                        K[i, c] = KM[i, 0]
             for i in range(6):
                 v = 0.0
                 for j in range(k):
@@ -425,7 +438,9 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
     z = np.empty(6)
     rvar = np.empty(6)
     x = np.zeros(6)
-    work = np.zeros((9, 6, 6))
+    work = np.zeros((10, 6, 6))
+    M = np.eye(6)  # kalman6's tilt-gain map (`KalmanCore._tilt_gain_map`): heading row zero
+    M[2, 2] = 0.0
     lim = prm[_OFF_MAX] * _RAD
     for j in range(j0, j1):
         T = tau[j]
@@ -452,6 +467,7 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                 z[k] = g[i] * _RAD - b[i]
                 rvar[k] = v
                 k += 1
+        map_row = -1
         if a_in:
             ag = _mv(m, av)
             if prm[_LPF] > 0.0:
@@ -474,6 +490,12 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                     v = prm[_ACC_NOISE] ** 2 + prm[_ACC_INFL] * dev * dev
                     idx[k], z[k], rvar[k] = 0, u[1] * kk, v
                     idx[k + 1], z[k + 1], rvar[k + 1] = 1, -u[0] * kk, v
+                    if not use_mag:
+                        # the tilt rows correct neither the heading nor the offset about the vertical
+                        map_row = k
+                        for r in range(3):
+                            for c in range(3):
+                                M[3 + r, 3 + c] = (1.0 if r == c else 0.0) - m[2][r] * m[2][c]
                     k += 2
         if m_in:
             norm = math.sqrt(_dot(mv, mv))
@@ -495,7 +517,7 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                 F[r, 3 + c] = nt * m[r][c]
         for i in range(6):
             Qd[i] = Qrate[i] * T
-        if _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, work) and k > 0:
+        if _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, work, map_row, M) and k > 0:
             s[_UPDATES] += 1.0
         # feedback
         e = (x[0], x[1], x[2])
@@ -509,7 +531,9 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
         for i in range(4):
             s[_Q + i] = q[i]
         for i in range(3):
-            s[_B + i] = max(-lim, min(lim, b[i] + x[3 + i]))
+            raw = b[i] + x[3 + i]
+            s[_B + i] = max(-lim, min(lim, raw))
+            s[_HELD_XYZ + i] = 0.0 if -lim <= raw <= lim else 1.0
         for i in range(6):
             s[_ERR + i] = x[i]
         for i in range(4):
