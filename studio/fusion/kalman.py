@@ -8,7 +8,9 @@ averaged over the fusion period measure the *error* of that orientation, the err
 
 One core for both drivers: `KalmanCore.close_block` runs every fusion period, whether `update()` built
 it sample by sample or `update_batch()` (and so `studio fuse`) built all periods at once with numpy
-(`kalman_batch`); only the per-sample sums and products are vectorised there.
+(`kalman_batch`); only the per-sample sums and products are vectorised there. Long batches run the
+periods between the start and the locks in `kalman_compiled`, numba's copy of `close_block`'s steps,
+checked against it to 1e-9.
 
 Internally the filter works in board axes and ENU (the Android/Win8 device axes and global frame);
 the output is converted to the requested frame at the end, since the physics does not depend on it.
@@ -43,16 +45,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
 from studio.estimator_state import Flags, KalmanState, MagStatus
-from studio.fusion import frames, kalman_batch
+from studio.fusion import frames, kalman_batch, kalman_periods
 from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
-from studio.fusion.estimator import BatchResult, ClockParams, Estimator, MagStatusColumns
-from studio.fusion.kalman_mag import GATE_FIGURES, MagneticGate, disturbance_reason
+from studio.fusion.estimator import BatchResult, ClockParams, Estimator
+from studio.fusion.kalman_mag import MagneticGate
+from studio.fusion.kalman_periods import COMPILED_MIN_PERIODS, Block  # noqa: F401 (importable from here)
 from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
@@ -60,31 +63,7 @@ from studio.samples import Orientation, Sample
 
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
-_HELD, _SINCE = GATE_FIGURES.index("held"), GATE_FIGURES.index("since_s")
 
-COMPILED_MIN_PERIODS = 8000
-"""Fusion periods (200 s at 40 Hz) from which `update_batch` runs them compiled: loading the cached kernel
-costs about as much as `close_block` on this many (docs/fusion.md, "Speed")."""
-
-
-class Block(NamedTuple):
-    """One fusion period's readings, as both the live and the batch paths build them.
-
-    t_s: time of the sample that closes the period (s); tau_s: the period's length (s); accel_g,
-    mag_ut: the mean readings over the period in the board's attitude at the period's start (each
-    reading turned by the gyro rotation from the start to its sample), None when it had none; gyro_dps:
-    the mean gyro reading (board axes), None when it had none; gyro_seen: whether any
-    gyro reading has arrived yet (the integration starts with the first one); gyro_delta: the rotation
-    the held gyro rates integrate to over the period (board axes, offset not yet subtracted).
-    """
-
-    t_s: float
-    tau_s: float
-    accel_g: tuple[float, float, float] | None
-    mag_ut: tuple[float, float, float] | None
-    gyro_dps: tuple[float, float, float] | None
-    gyro_seen: bool
-    gyro_delta: Quat
 
 
 class KalmanCore:
@@ -115,12 +94,12 @@ class KalmanCore:
         self.mag.reset()
         self.t_s = math.nan  # time of the last period's close
         self.at_rest = False
-        self._rest_s = 0.0
-        self._lp_gyr: tuple[float, float, float] | None = None
-        self._lp_acc: tuple[float, float, float] | None = None
-        self._acc_glob: tuple[float, float, float] | None = None  # the low-pass output, None before its first input
-        self._lp_z1 = self._lp_z2 = (0.0, 0.0, 0.0)
-        self._lp_coeffs: tuple[float, ...] | None = None
+        self.rest_s = 0.0
+        self.lp_gyr: tuple[float, float, float] | None = None
+        self.lp_acc: tuple[float, float, float] | None = None
+        self.acc_glob: tuple[float, float, float] | None = None  # the low-pass output, None before its first input
+        self.lp_z1 = self.lp_z2 = (0.0, 0.0, 0.0)
+        self.lp_coeffs: tuple[float, ...] | None = None
         self.tilt_err_rad = 0.0
         self.heading_err_rad = math.nan if not self.use_mag else 0.0
         self.last_error: tuple[float, ...] = (0.0,) * 6
@@ -171,7 +150,7 @@ class KalmanCore:
             return
         self.kf.P[3:, 3:] = P_offset
         self.b = b
-        self._acc_glob = None
+        self.acc_glob = None
         self.accel_rejected, self.accel_rejected_s = False, 0.0
         self.lock_pending = False
         self.locks += 1
@@ -293,29 +272,29 @@ class KalmanCore:
         """
         if T <= 0.0:
             # a period without time (the clock went backwards): nothing to filter over, the output stays
-            return x if self._acc_glob is None else self._acc_glob
+            return x if self.acc_glob is None else self.acc_glob
         fc_t = T * math.sqrt(2.0) / (2.0 * math.pi * self.p.accel_lpf_s)  # cut-off × period
         if not fc_t < 0.45:
             # the cut-off is at or past the period's Nyquist rate (a tiny τ or a long period): the filter
             # would be unstable there, and it could not remove anything anyway. Pass the reading through;
             # the next period starts the filter afresh, in the steady state of its input
-            self._acc_glob = None
+            self.acc_glob = None
             return x
-        c = self._lp_coeffs
+        c = self.lp_coeffs
         if c is None or c[0] != T:
             C = math.tan(math.pi * fc_t)
             D = C * C + math.sqrt(2.0) * C + 1.0
             b0 = C * C / D
-            c = self._lp_coeffs = (T, b0, 2.0 * b0, 2.0 * (C * C - 1.0) / D, (1.0 - math.sqrt(2.0) * C + C * C) / D)
+            c = self.lp_coeffs = (T, b0, 2.0 * b0, 2.0 * (C * C - 1.0) / D, (1.0 - math.sqrt(2.0) * C + C * C) / D)
         _, b0, b1, a1, a2 = c  # b2 = b0
-        if self._acc_glob is None:
-            self._lp_z1 = (x[0] * (1.0 - b0), x[1] * (1.0 - b0), x[2] * (1.0 - b0))
-            self._lp_z2 = (x[0] * (b0 - a2), x[1] * (b0 - a2), x[2] * (b0 - a2))
-        z1, z2 = self._lp_z1, self._lp_z2
+        if self.acc_glob is None:
+            self.lp_z1 = (x[0] * (1.0 - b0), x[1] * (1.0 - b0), x[2] * (1.0 - b0))
+            self.lp_z2 = (x[0] * (b0 - a2), x[1] * (b0 - a2), x[2] * (b0 - a2))
+        z1, z2 = self.lp_z1, self.lp_z2
         y = (b0 * x[0] + z1[0], b0 * x[1] + z1[1], b0 * x[2] + z1[2])
-        self._lp_z1 = (b1 * x[0] - a1 * y[0] + z2[0], b1 * x[1] - a1 * y[1] + z2[1], b1 * x[2] - a1 * y[2] + z2[2])
-        self._lp_z2 = (b0 * x[0] - a2 * y[0], b0 * x[1] - a2 * y[1], b0 * x[2] - a2 * y[2])
-        self._acc_glob = y
+        self.lp_z1 = (b1 * x[0] - a1 * y[0] + z2[0], b1 * x[1] - a1 * y[1] + z2[1], b1 * x[2] - a1 * y[2] + z2[2])
+        self.lp_z2 = (b0 * x[0] - a2 * y[0], b0 * x[1] - a2 * y[1], b0 * x[2] - a2 * y[2])
+        self.acc_glob = y
         return y
 
     def _mag_rows(self, mag, m, T):
@@ -341,7 +320,7 @@ class KalmanCore:
 
     def turn_rate_dps(self) -> float:
         """The board's turn rate (°/s): the 0.5 s low-passed gyro rate of the rest detector, offset removed."""
-        lg = self._lp_gyr
+        lg = self.lp_gyr
         if lg is None:
             return 0.0
         b = self.b
@@ -354,34 +333,34 @@ class KalmanCore:
         g = blk.gyro_dps
         if g is None or acc is None:
             self.at_rest = False
-            self._rest_s = 0.0
+            self.rest_s = 0.0
             return
-        if self._lp_gyr is None:
-            self._lp_gyr, self._lp_acc = g, acc
+        if self.lp_gyr is None:
+            self.lp_gyr, self.lp_acc = g, acc
         a = min(1.0, T / 0.5)
-        lg, la = self._lp_gyr, self._lp_acc
+        lg, la = self.lp_gyr, self.lp_acc
         # written out per axis: generator expressions over range(3) cost more than the arithmetic
-        self._lp_gyr = lg = (lg[0] + a * (g[0] - lg[0]), lg[1] + a * (g[1] - lg[1]), lg[2] + a * (g[2] - lg[2]))
-        self._lp_acc = la = (la[0] + a * (acc[0] - la[0]), la[1] + a * (acc[1] - la[1]),
+        self.lp_gyr = lg = (lg[0] + a * (g[0] - lg[0]), lg[1] + a * (g[1] - lg[1]), lg[2] + a * (g[2] - lg[2]))
+        self.lp_acc = la = (la[0] + a * (acc[0] - la[0]), la[1] + a * (acc[1] - la[1]),
                              la[2] + a * (acc[2] - la[2]))
         # products, not ** 2: a finite but absurd reading (1e200) then gives inf, where float ** raises
         dg = _sq_dist(g, lg)
         da = _sq_dist(acc, la)
         still = (dg < p.rest_gyro_dps ** 2 and da < p.rest_accel_g ** 2
                  and dot3(g, g) < p.gyro_offset_max_dps ** 2)
-        self._rest_s = self._rest_s + T if still else 0.0
-        self.at_rest = self._rest_s >= p.rest_time_s
+        self.rest_s = self.rest_s + T if still else 0.0
+        self.at_rest = self.rest_s >= p.rest_time_s
 
     def _feedback(self) -> None:
         e = self.kf.take_error()  # and the error state is zero again
         dq = quat_from_rotvec(e[0], e[1], e[2])
         self.q = quat_normalise(quat_mul(dq, self.q))
-        if self._acc_glob is not None:
+        if self.acc_glob is not None:
             # the low-passed global vector was expressed with the old estimate: move it with the correction
             # the filter's state vectors too: they are sums of past inputs and outputs, all in that frame
             r = quat_to_matrix(dq)
-            self._acc_glob = mat_vec(r, self._acc_glob)
-            self._lp_z1, self._lp_z2 = mat_vec(r, self._lp_z1), mat_vec(r, self._lp_z2)
+            self.acc_glob = mat_vec(r, self.acc_glob)
+            self.lp_z1, self.lp_z2 = mat_vec(r, self.lp_z1), mat_vec(r, self.lp_z2)
         lim = self.p.gyro_offset_max_dps * _RAD
         b = self.b
         raw = (b[0] + e[3], b[1] + e[4], b[2] + e[5])
@@ -534,14 +513,10 @@ class KalmanEstimator(Estimator):
 
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
                      temperature_c=None, relock_rows=None) -> BatchResult:
-        """`update` over arrays (NaN rows = no reading), with the per-sample work vectorised (`kalman_batch`).
-
-        `KalmanCore.close_block` runs once per fusion period until the filter has started, at each lock to
-        the eCompass and everywhere when `compiled` says so; the periods in between run in the compiled
-        kernel (`kalman_compiled.run_periods`), which computes the same. The live state is left where
-        the batch ended, so `update()` continues from there. Continuing a live run takes the per-sample
-        path itself. relock_rows: rows before which the magnetic calibration changed (as if
-        `magnetic_calibration_changed` were called before `update` of each).
+        """`update` over arrays (NaN rows = no reading), the per-sample work vectorised (`kalman_batch`), the
+        periods run by `kalman_periods.close_periods`. The live state is left where the batch ended, so
+        `update()` continues from there; continuing a live run takes the per-sample path itself.
+        relock_rows: rows before which the magnetic calibration changed (`magnetic_calibration_changed`).
         """
         t_all = np.asarray(t_s, dtype=float)
         n_all = len(t_all)
@@ -563,77 +538,17 @@ class KalmanEstimator(Estimator):
         for key, a in (("accel", accel_g), ("mag", mag_ut), ("gyro", gyro_dps)):
             values, ok = self._screened_arrays(a, key, n_all)
             readings[key] = (values[rows], ok[rows])
-        # a change before a row without a time takes effect at the next timed row; after the last, at the end
-        relock = np.unique(np.searchsorted(rows, np.asarray(relock_rows if relock_rows is not None else [], int)))
-        late = len(relock) and relock[-1] == len(t)
-        relock = relock[relock < len(t)]
+        relock, late = kalman_batch.timed_rows(rows, relock_rows)
         per = kalman_batch.fusion_periods(t, self._batch_steps(t), readings, self.params.fusion_hz, relock)
-        q_close, b_close, gate_out = self._close_periods(per)
+        q_close, b_close, gate_out = kalman_periods.close_periods(self.core, per, self.compiled)
         q, ang, off = kalman_batch.row_outputs(per, q_close, b_close, self.frame)
         quat_out[rows], ang_out[rows], off_out[rows] = q, ang, off
-        columns = {}
-        status = None
-        if self.use_mag:
-            status = MagStatusColumns(np.full(n_all, np.nan), np.full(n_all, np.nan), np.full(n_all, "", dtype=object))
-            held = gate_out[:, _HELD]
-            status.disturbed[rows] = kalman_batch.row_states(per, held)
-            status.since_s[rows] = kalman_batch.row_states(per, gate_out[:, _SINCE])
-            status.reason[rows] = kalman_batch.row_states(per, self._reasons(gate_out), "")
-            columns["mag_disturbed"] = status.disturbed
+        status = kalman_periods.status_columns(per, gate_out, self.params, rows, n_all) if self.use_mag else None
+        columns = {"mag_disturbed": status.disturbed} if status is not None else {}
         self._resume_after_batch(float(t[0]), per)
         if late:
             self.magnetic_calibration_changed()
         return BatchResult(t_all, quat_out, ang_out, off_out, columns, status)
-
-    def _close_periods(self, per: kalman_batch.Periods):
-        """Runs every closed period of `per`: (orientation (k, 4), gyro offset (k, 3), the magnetic gate's
-        figures (k, `GATE_FIGURES`)) after each close, NaN rows before the filter has started."""
-        core = self.core
-        kc = len(per.close_idx)
-        q_close = np.full((kc, 4), np.nan)
-        b_close = np.full((kc, 3), np.nan)
-        gate_out = np.full((kc, len(GATE_FIGURES)), np.nan)
-        relock = set(per.relock_periods.tolist())
-        locks = sorted(relock)
-        compiled = kc >= COMPILED_MIN_PERIODS if self.compiled is None else self.compiled
-        if compiled:
-            from studio.fusion import kalman_compiled  # numba and its cached kernel load only for long inputs
-
-            compiled = kalman_compiled.HAS_NUMBA
-        cols = None if compiled else per.closed_columns()
-        gate = core.mag
-        j = 0
-        while j < kc:
-            if j in relock:
-                core.lock_to_ecompass()
-            if compiled and core.initialised and not core.lock_pending:
-                j1 = next((k for k in locks if k > j), kc)
-                state, P = kalman_compiled.pack(core)
-                prm, q_rate = kalman_compiled.params_vector(self.params, self.use_mag)
-                t_c, tau_c, acc_c, mag_c, gyr_c, _, d_c = per.closed
-                kalman_compiled.run_periods(j, j1, t_c, tau_c, acc_c, mag_c, gyr_c, d_c, self.use_mag, prm, q_rate,
-                                            state, P, q_close, b_close, gate_out)
-                kalman_compiled.unpack(core, state, P)
-                j = j1
-                continue
-            c = cols if cols is not None else per.closed_columns(j, j + 1)
-            i = j if cols is not None else 0
-            core.close_block(Block(c[0][i], c[1][i], c[2][i], c[3][i], c[4][i], c[5][i], c[6][i]))
-            if core.initialised:
-                q_close[j] = core.q
-                b_close[j] = core.b
-                gate_out[j] = gate.figures(core.turn_rate_dps())
-            j += 1
-        return q_close, b_close, gate_out
-
-    def _reasons(self, gate_out: np.ndarray) -> list[str]:
-        """Each close's disturbance reason ("" where the heading was corrected), from the gate's figures."""
-        out = [""] * len(gate_out)
-        p = self.params
-        for j in np.flatnonzero(gate_out[:, _HELD] == 1.0).tolist():
-            _, _, norm, dip, field, ref_dip, cand_s, turn = gate_out[j].tolist()
-            out[j] = disturbance_reason(p, norm, dip, field, ref_dip, None if math.isnan(cand_s) else cand_s, turn)
-        return out
 
     def _resume_after_batch(self, t0_s: float, per: kalman_batch.Periods) -> None:
         """The live per-sample state as if `update()` had seen the batch: `update()` continues from it."""

@@ -184,6 +184,13 @@ def fusion_periods(t_s: np.ndarray, dt_s: np.ndarray, readings: dict[str, tuple[
                    tuple(rate[-1].tolist()) if n and seen[-1] else None, open_sums, seg[relock])
 
 
+def timed_rows(rows: np.ndarray, at_rows) -> tuple[np.ndarray, bool]:
+    """(positions among the timed `rows` of the rows `at_rows` (None: none), whether one falls after the
+    last): a change before a row without a time takes effect at the next timed row."""
+    pos = np.unique(np.searchsorted(rows, np.asarray(at_rows if at_rows is not None else [], int)))
+    return pos[pos < len(rows)], bool(len(pos) and pos[-1] == len(rows))
+
+
 def row_states(per: Periods, after_close: list, before=math.nan) -> np.ndarray:
     """(n,) per-row value of a state recorded after each close: a row sees the state its period started
     from (after the previous close), a close row the state after its own close; `before` (NaN) before any

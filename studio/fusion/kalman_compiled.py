@@ -1,7 +1,7 @@
 """The Kalman filters' once-per-period step compiled with numba: `KalmanCore.close_block` over a run of fusion periods, for `update_batch`.
 
 `update_batch` (and so `studio fuse`) spends most of its time in the sequential loop over fusion periods
-(40 Hz): in Python each `close_block` costs ≈ 60 µs of tuple arithmetic and small numpy products. Here
+(40 Hz): in Python each `close_block` costs 45–100 µs of tuple arithmetic and small numpy products. Here
 the same steps, in the same order and with the same formulas, run over arrays in one compiled call:
 gyro propagation, the rest detector, the accelerometer's low-pass and gate, `MagneticGate.judge`, the
 error-state predict and Joseph-form update (`error_state`), the feedback. The quaternion and matrix
@@ -10,8 +10,9 @@ the reference and the live path (`update()`), and handles what only happens once
 and the locks to the eCompass; `pack`/`unpack` move its state in and out of the arrays.
 tests/test_kalman_compiled.py checks that both give the same outputs and state on recordings.
 
-Start-up: numba compiles `run_periods` on the first call (≈ 5–10 s) and caches the machine code on
-disk (`cache=True`, in `__pycache__`); later processes load it in ≈ 0.1–0.3 s (docs/fusion.md).
+Start-up: numba compiles `run_periods` on its first call after an install or a change (≈ 15 s of CPU)
+and caches the machine code on disk (`cache=True`, in `__pycache__`); a later process loads it in
+≈ 0.7 s of CPU, most of it numba's own start-up (docs/fusion.md).
 """
 
 from __future__ import annotations
@@ -80,23 +81,23 @@ def pack(core) -> tuple[np.ndarray, np.ndarray]:
     s[_Q:_Q + 4] = core.q
     s[_B:_B + 3] = core.b
     s[_ACC_REJ], s[_ACC_REJ_S], s[_T] = core.accel_rejected, core.accel_rejected_s, core.t_s
-    s[_AT_REST], s[_REST_S] = core.at_rest, core._rest_s
-    s[_LPG_SET:_LPG + 3] = _opt3(core._lp_gyr)
-    if core._lp_acc is not None:
-        s[_LPA:_LPA + 3] = core._lp_acc
-    s[_AG_SET:_AG + 3] = _opt3(core._acc_glob)
-    s[_Z1:_Z1 + 3], s[_Z2:_Z2 + 3] = core._lp_z1, core._lp_z2
-    if core._lp_coeffs is not None:
-        s[_LPC_SET], s[_LPC:_LPC + 5] = 1.0, core._lp_coeffs
+    s[_AT_REST], s[_REST_S] = core.at_rest, core.rest_s
+    s[_LPG_SET:_LPG + 3] = _opt3(core.lp_gyr)
+    if core.lp_acc is not None:
+        s[_LPA:_LPA + 3] = core.lp_acc
+    s[_AG_SET:_AG + 3] = _opt3(core.acc_glob)
+    s[_Z1:_Z1 + 3], s[_Z2:_Z2 + 3] = core.lp_z1, core.lp_z2
+    if core.lp_coeffs is not None:
+        s[_LPC_SET], s[_LPC:_LPC + 5] = 1.0, core.lp_coeffs
     s[_TILT], s[_HEAD], s[_ERR:_ERR + 6] = core.tilt_err_rad, core.heading_err_rad, core.last_error
     s[_UPDATES], s[_SINGULAR] = core.updates, core.kf.singular_updates
     g = core.mag
     s[_G_FIELD], s[_G_DIP], s[_G_REJ], s[_G_DIST_S] = g.field_ut, g.dip_rad, g.rejected, g.disturbed_s
     s[_G_SINCE_SET], s[_G_SINCE] = (0.0, 0.0) if g.since_s is None else (1.0, g.since_s)
-    s[_G_SEEN:_G_SEEN + 2], s[_G_REJ_AT:_G_REJ_AT + 2] = g.seen, g._rejected_at
-    if g._cand is not None:
-        s[_G_CAND_SET], s[_G_CAND:_G_CAND + 2] = 1.0, g._cand
-    s[_G_CAND_S] = g._cand_s
+    s[_G_SEEN:_G_SEEN + 2], s[_G_REJ_AT:_G_REJ_AT + 2] = g.seen, g.rejected_at
+    if g.cand is not None:
+        s[_G_CAND_SET], s[_G_CAND:_G_CAND + 2] = 1.0, g.cand
+    s[_G_CAND_S] = g.cand_s
     s[_HELD_XYZ:_HELD_XYZ + 3] = [a in core.offset_held for a in "xyz"]
     return s, np.array(core.kf.P, dtype=float)
 
@@ -113,21 +114,21 @@ def unpack(core, s: np.ndarray, P: np.ndarray) -> None:
 
     core.q, core.b = vec(_Q, 4), vec(_B)
     core.accel_rejected, core.accel_rejected_s, core.t_s = bool(v[_ACC_REJ]), v[_ACC_REJ_S], v[_T]
-    core.at_rest, core._rest_s = bool(v[_AT_REST]), v[_REST_S]
-    core._lp_gyr = opt(_LPG_SET, _LPG)
-    core._lp_acc = vec(_LPA) if v[_LPG_SET] else None
-    core._acc_glob = opt(_AG_SET, _AG)
-    core._lp_z1, core._lp_z2 = vec(_Z1), vec(_Z2)
-    core._lp_coeffs = opt(_LPC_SET, _LPC, 5)
+    core.at_rest, core.rest_s = bool(v[_AT_REST]), v[_REST_S]
+    core.lp_gyr = opt(_LPG_SET, _LPG)
+    core.lp_acc = vec(_LPA) if v[_LPG_SET] else None
+    core.acc_glob = opt(_AG_SET, _AG)
+    core.lp_z1, core.lp_z2 = vec(_Z1), vec(_Z2)
+    core.lp_coeffs = opt(_LPC_SET, _LPC, 5)
     core.tilt_err_rad, core.heading_err_rad, core.last_error = v[_TILT], v[_HEAD], vec(_ERR, 6)
     core.updates, core.kf.singular_updates = int(v[_UPDATES]), int(v[_SINGULAR])
     core.kf.P = P.copy()
     g = core.mag
     g.field_ut, g.dip_rad, g.rejected, g.disturbed_s = v[_G_FIELD], v[_G_DIP], bool(v[_G_REJ]), v[_G_DIST_S]
     g.since_s = v[_G_SINCE] if v[_G_SINCE_SET] else None
-    g.seen, g._rejected_at = vec(_G_SEEN, 2), vec(_G_REJ_AT, 2)
-    g._cand = opt(_G_CAND_SET, _G_CAND, 2)
-    g._cand_s = v[_G_CAND_S]
+    g.seen, g.rejected_at = vec(_G_SEEN, 2), vec(_G_REJ_AT, 2)
+    g.cand = opt(_G_CAND_SET, _G_CAND, 2)
+    g.cand_s = v[_G_CAND_S]
     core.offset_held = "".join(a for a, h in zip("xyz", v[_HELD_XYZ:_HELD_XYZ + 3]) if h)
 
 
@@ -342,17 +343,6 @@ def _mm(A, B, out, n, m, k):
 
 
 @jit
-def _mm_t(A, B, out, n, m, k):
-    """out[:n, :k] = A[:n, :m] · B[:k, :m]ᵀ."""
-    for i in range(n):
-        for j in range(k):
-            v = 0.0
-            for r in range(m):
-                v += A[i, r] * B[j, r]
-            out[i, j] = v
-
-
-@jit
 def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w, map_row, M):
     """`ErrorStateFilter.step` from a zero error state: P in place, x the error (zero when refused);
     False for a refused period (counted in S). w: (10, 6, 6) work matrices; map_row ≥ 0: the gain
@@ -361,7 +351,7 @@ def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w, map_row, M):
     P0[:, :] = P
     # predict: P = F·P·Fᵀ + Q
     _mm(F, P, FP, 6, 6, 6)
-    _mm_t(FP, F, P1, 6, 6, 6)
+    _mm(FP, F.T, P1, 6, 6, 6)
     for i in range(6):
         P1[i, i] += Qd[i]
         x[i] = 0.0
@@ -407,7 +397,7 @@ def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w, map_row, M):
                 for j in range(k):
                     IKH[i, idx[j]] -= K[i, j]
             _mm(IKH, P1, T1, 6, 6, 6)
-            _mm_t(T1, IKH, P2, 6, 6, 6)
+            _mm(T1, IKH.T, P2, 6, 6, 6)
             for i in range(6):
                 for j in range(6):
                     v = 0.0

@@ -37,14 +37,14 @@ class MagneticGate:
         self.disturbed_s = 0.0  # how long the field has been off the reference
         self.since_s: float | None = None  # sample time the current disturbance began
         self.seen: tuple[float, float] = (math.nan, math.nan)  # the last period's |B| (µT) and dip (rad)
-        self._rejected_at = (math.nan, math.nan)
-        self._cand: tuple[float, float] | None = None
-        self._cand_s = 0.0
+        self.rejected_at = (math.nan, math.nan)
+        self.cand: tuple[float, float] | None = None
+        self.cand_s = 0.0
 
     def learn(self, field_ut: float, dip_rad: float) -> None:
         """Takes this field as the reference and forgets any disturbance (start-up, a lock to the eCompass)."""
         self.field_ut, self.dip_rad = field_ut, dip_rad
-        self._cand, self._cand_s, self.disturbed_s = None, 0.0, 0.0
+        self.cand, self.cand_s, self.disturbed_s = None, 0.0, 0.0
         self.rejected, self.since_s = False, None
 
     def judge(self, norm: float, dip: float, T: float, t_s: float, turn_rate_dps: Callable[[], float]) -> bool | None:
@@ -57,27 +57,27 @@ class MagneticGate:
         forced = False
         if ok:
             self.disturbed_s = 0.0
-            self._cand = None
+            self.cand = None
             a = min(1.0, T / p.mag_ref_tau_s)
             self.field_ut += a * (norm - self.field_ut)
             self.dip_rad += a * (dip - self.dip_rad)
         else:
             self.disturbed_s += T
-            c = self._cand
+            c = self.cand
             if c is not None and abs(norm - c[0]) < p.mag_norm_tol * c[0] and abs(dip - c[1]) < p.mag_dip_tol_deg * _RAD:
                 # only a field that stays the same while the board turns is a new homogeneous field; one
                 # that stays the same while the board is still may be a magnet resting beside it (VQF)
                 if turn_rate_dps() >= p.mag_new_field_min_dps:
-                    self._cand_s += T
+                    self.cand_s += T
                 a = min(1.0, T / 2.0)
-                self._cand = (c[0] + a * (norm - c[0]), c[1] + a * (dip - c[1]))
+                self.cand = (c[0] + a * (norm - c[0]), c[1] + a * (dip - c[1]))
             else:
-                self._cand = (norm, dip)
-                self._cand_s = 0.0
-            if self._cand_s >= p.mag_new_field_s:
+                self.cand = (norm, dip)
+                self.cand_s = 0.0
+            if self.cand_s >= p.mag_new_field_s:
                 # a new field that stayed steady: adopt it as the reference and correct again
-                self.field_ut, self.dip_rad = self._cand
-                self._cand = None
+                self.field_ut, self.dip_rad = self.cand
+                self.cand = None
                 self.disturbed_s = 0.0
                 ok = True
             elif self.disturbed_s >= p.mag_max_coast_s:
@@ -88,7 +88,7 @@ class MagneticGate:
             return forced
         if self.since_s is None:
             self.since_s = t_s - self.disturbed_s  # the start of the first period it was off
-        self._rejected_at = (norm, dip)  # the reason is worded only when someone reads the state
+        self.rejected_at = (norm, dip)  # the reason is worded only when someone reads the state
         return None
 
     def figures(self, turn_rate_dps: float) -> tuple[float, ...]:
@@ -96,14 +96,14 @@ class MagneticGate:
         (NaN when not held), the last rejected |B| and dip, the learned ones, the time a candidate field has
         held (NaN: none) and the turn rate; `disturbance_reason` words them."""
         held = bool(self.rejected)
-        return (float(held), self.since_s if held else math.nan, *self._rejected_at, self.field_ut, self.dip_rad,
-                self._cand_s if self._cand is not None else math.nan, turn_rate_dps)
+        return (float(held), self.since_s if held else math.nan, *self.rejected_at, self.field_ut, self.dip_rad,
+                self.cand_s if self.cand is not None else math.nan, turn_rate_dps)
 
     def reason(self, turn_rate_dps: float) -> str:
         """Why the magnetometer is not used for the heading now, in plain words (|B| and dip against the learned field)."""
-        norm, dip = self._rejected_at
+        norm, dip = self.rejected_at
         return disturbance_reason(self.p, norm, dip, self.field_ut, self.dip_rad,
-                                  None if self._cand is None else self._cand_s, turn_rate_dps)
+                                  None if self.cand is None else self.cand_s, turn_rate_dps)
 
     def status(self, turn_rate_dps: float) -> MagStatus:
         """The outcome of the last period's judgement, with the figures and (when disturbed) the reason."""
