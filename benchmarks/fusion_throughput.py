@@ -147,18 +147,27 @@ def main(argv=None) -> int:
                                       mag_ut=tuple(mag[i])) for i in range(n)), f)
         out = os.path.join(d, "out.csv")
         argv = ["fuse", src, "--algorithm", "kalman9", "-o", out]
-        e2e, e2e_cpu = median_times(lambda: studio_main(argv), args.repeat)
+
+        def fuse(algorithm):
+            """`studio fuse` once (the output is removed first: the command never overwrites a file)."""
+            Path(out).unlink(missing_ok=True)
+            if studio_main(["fuse", src, "--algorithm", algorithm, "-o", out]) != 0:
+                raise SystemExit(f"studio fuse --algorithm {algorithm} failed")
+
+        e2e, e2e_cpu = median_times(lambda: fuse("kalman9"), args.repeat)
         print(f"studio fuse --algorithm kalman9, CSV in/out, in process: {n / e2e:10,.0f} samples/s"
               f"  (CPU time: {n / e2e_cpu:,.0f}/s)")
-        vqf_e2e, vqf_cpu = median_times(lambda: studio_main(["fuse", src, "--algorithm", "vqf", "-o", out]),
-                                        args.repeat)
+        vqf_e2e, vqf_cpu = median_times(lambda: fuse("vqf"), args.repeat)
         print(f"studio fuse --algorithm vqf, the same:                  {n / vqf_e2e:10,.0f} samples/s"
               f"  (CPU time: {n / vqf_cpu:,.0f}/s; kalman9 / vqf: {vqf_cpu / e2e_cpu:.2f}x in CPU time)")
         if not args.no_subprocess:
             root = str(Path(__file__).resolve().parents[1])
             env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-            sub, sub_cpu = median_times(lambda: subprocess.run([sys.executable, "-m", "studio", *argv],
-                                                               check=True, cwd=root, env=env), args.repeat)
+            def command():
+                Path(out).unlink(missing_ok=True)
+                subprocess.run([sys.executable, "-m", "studio", *argv], check=True, cwd=root, env=env)
+
+            sub, sub_cpu = median_times(command, args.repeat)
             print(f"  the same as a subprocess (start-up and imports in): {n / sub:10,.0f} samples/s"
                   f"  (CPU time: {n / sub_cpu:,.0f}/s)")
         from studio.fusion.table import fusion_arrays, result_table
