@@ -1,16 +1,22 @@
-"""NXP V7 algorithms' speed: start-up (numba import, loading the cached compiled kernels), steady throughput of each algorithm, `studio fuse` end to end, beside imufusion in the same process.
+"""NXP V7 algorithms' speed: start-up (numba import, loading the cached compiled kernels), steady throughput of each algorithm, `studio fuse` end to end, beside imufusion in the same process; the live per-sample cost.
 
-Usage: python benchmarks/nxp_v7.py [--samples 300000]
+Usage: python benchmarks/nxp_v7.py [--samples 300000] [--live-only] [--live-samples 6000]
 Input: BROAD trial 01 from ../shared/data/nxp_v7 repeated to --samples rows (285.7 Hz, N = 7). The first
 figure is what one `studio fuse` process pays once: importing numba and loading the kernels numba
 compiled and cached on disk (`cache=True`; the very first run after installing or changing the code
 compiles them instead, measured with --cold). Throughput figures are best of three.
+The live figures (also alone, --live-only) are CPU time per sample (process time, best of three, steady
+state after a warm-up run) of the live pipeline's calls on the same rows at 200 Hz (N = 5), live
+calibration: NXP's six algorithms as six estimators each with its own data path and live calibration (the
+live pipeline's way before they shared one), as one `NxpV7Set` (one data path and calibration for all
+six, the live pipeline's way now), Q9 alone, and the whole estimator bank with and without NXP's six.
 """
 
 from __future__ import annotations
 
 import argparse
 import gzip
+import math
 import sys
 import tempfile
 import time
@@ -48,7 +54,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=300_000)
     ap.add_argument("--cold", action="store_true", help="drop numba's on-disk cache first (measures the JIT)")
+    ap.add_argument("--live-only", action="store_true", help="only the live per-sample figures")
+    ap.add_argument("--live-samples", type=int, default=6000)
     args = ap.parse_args()
+    if args.live_only:
+        return _live(args.live_samples)
     if args.cold:
         for d in (Path(__file__).resolve().parents[1] / "studio" / "fusion" / "nxp_v7").glob("__pycache__"):
             for f in list(d.glob("*.nbi")) + list(d.glob("*.nbc")):
@@ -105,6 +115,62 @@ def main() -> int:
 
     el = _best(imu, repeat=1)
     print(f"reference: imufusion Ahrs, Python loop, same samples, same process {n / el:12,.0f} samples/s")
+    return _live(args.live_samples)
+
+
+def _live(rows: int) -> int:
+    """The live pipeline's per-sample cost of NXP's six algorithms, shared data path or not (see the docstring)."""
+    from studio.fusion.nxp_v7.stream import NxpV7Estimator, NxpV7Set
+    from studio.pipeline.estimators import EstimatorBank
+    from studio.samples import Sample
+
+    a = _input(rows)
+    a[:, 0] = np.arange(rows) / 200.0
+    samples = [Sample(t_s=float(r[0]), accel_g=tuple(r[1:4].tolist()), gyro_dps=tuple(r[4:7].tolist()),
+                      mag_ut=tuple(r[7:10].tolist())) for r in a]
+    codes = ("Q3", "Q3M", "Q3G", "Q6MA", "Q6AG", "Q9")
+
+    def six_own():
+        estimators = [NxpV7Estimator(code, "NED") for code in codes]
+        for s in samples:
+            for e in estimators:
+                e.update_live(s, s, None)
+
+    def six_shared():
+        nxp = NxpV7Set("NED", codes)
+        for s in samples:
+            nxp.update_live(s, s, None)
+
+    def q9_alone():
+        e = NxpV7Estimator("Q9", "NED")
+        for s in samples:
+            e.update_live(s, s, None)
+
+    def bank(with_nxp: bool):
+        def run():
+            b = EstimatorBank("NED")
+            if not with_nxp:
+                b.nxp = NxpV7Set("NED", ())
+            for s in samples:
+                b.update(s, s, None, False, None)
+        return run
+
+    runs = {"six, each its own data path and calibration": six_own, "six, one shared NxpV7Set": six_shared,
+            "Q9 alone": q9_alone, "whole bank (17 estimators)": bank(True), "bank without NXP's six": bank(False)}
+    cost = {}
+    for name, fn in runs.items():
+        fn()  # warm-up: kernels loaded, caches filled
+    for _ in range(3):  # interleaved, so that a burst of load elsewhere hits every figure alike
+        for name, fn in runs.items():
+            t = time.process_time()
+            fn()
+            cost[name] = min(cost.get(name, math.inf), (time.process_time() - t) / rows * 1e6)
+    print(f"live, CPU µs per sample ({rows:,} samples at 200 Hz, NED, live calibration, best of 3):")
+    for name, us in cost.items():
+        print(f"  {name:46s} {us:8.1f}")
+    own, shared, q9, full, rest = cost.values()
+    print(f"  NXP's six shared cost {shared / own:.2f}x of six on their own, {shared / q9:.2f}x one engine (Q9); "
+          f"the bank with them {full / rest:.2f}x without")
     return 0
 
 

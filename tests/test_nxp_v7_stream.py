@@ -163,3 +163,46 @@ def test_the_simulated_board_fuses_with_the_studios_filter_unless_told_nxp_v7():
         SimTransport("sim://?fusion=nxp_v7")
     with pytest.raises(TransportError, match="unknown board fusion"):
         SimTransport("sim://?dialect=nxp&fusion=madgwick")
+
+
+def test_the_shared_set_gives_each_algorithm_what_its_own_estimator_gives(tumble):
+    """NxpV7Set (one data path and live calibration for all six, what the live pipeline runs) answers every
+    sample as six separate estimators do, field for field: through NXP's live calibration, a stored one
+    coming and going, non-finite readings dropped, and a reset; and it costs about one engine, not six."""
+    import time
+
+    from studio.calibration.magnetic import MagCalibration
+    from studio.fusion.nxp_v7.stream import NxpV7Set
+
+    t, acc, gyr, mag, cal = tumble
+    n = 4600  # NXP's live calibration's first solver finishes at sample 3435
+    page_cal = MagCalibration(model=10, hard_iron_ut=cal.hard_iron_ut, soft_iron_inv=cal.soft_iron_inv,
+                              field_ut=cal.field_ut, fit_error_pct=1.0)
+    codes = tuple(NXP_ALGORITHMS)
+    shared = NxpV7Set("Win8", codes)
+    own = {code: NxpV7Estimator(code, "Win8") for code in codes}
+    spent = {"shared": 0.0, "own": 0.0}
+    events = 0
+    for i in range(n):
+        m = tuple(mag[i]) if i % 401 != 9 else (math.nan, 0.0, 0.0)
+        raw = Sample(t_s=float(t[i]), accel_g=tuple(acc[i]), gyro_dps=tuple(gyr[i]), mag_ut=m)
+        magnetic = page_cal if 3600 <= i < 4000 else None  # a stored calibration for a while, then NXP's own again
+        if i == 4300:
+            shared.reset()
+            for e in own.values():
+                e.reset()
+        t0 = time.process_time()
+        got = shared.update_live(raw, raw, magnetic)
+        t1 = time.process_time()
+        want = {code: o for code, e in own.items() if (o := e.update_live(raw, raw, magnetic)) is not None}
+        spent["shared"] += t1 - t0
+        spent["own"] += time.process_time() - t1
+        assert repr(got) == repr(want), i  # repr: the same digits, NaN fields included
+        events = max(events, len(own["Q9"].magcal_events))
+    assert set(got) == set(codes) and events >= 1  # every algorithm answered; NXP's live calibration ran
+    assert shared.estimators["Q9"].magcal_events == own["Q9"].magcal_events
+    assert all(e.dropped == own["Q9"].dropped for e in shared.estimators.values()) and own["Q9"].dropped["mag"] > 0
+    with pytest.raises(RuntimeError, match="shares its data path"):
+        shared.estimators["Q9"].update(raw)
+    # the six on their own run six data paths and three live calibrations: the shared set far fewer
+    assert spent["shared"] < 0.6 * spent["own"], spent

@@ -16,7 +16,8 @@ RELOCK_HARD_IRON_UT = 0.8
 
 
 class EstimatorBank:
-    """One estimator per algorithm of `fusion.LIVE_ALGORITHMS`, in one frame (used on the reader thread only)."""
+    """One estimator per algorithm of `fusion.LIVE_ALGORITHMS`, in one frame (used on the reader thread only).
+    NXP's six share one data path and magnetic calibration (`NxpV7Set`): six cost about one."""
 
     def __init__(self, frame: str) -> None:
         self.estimators: dict[str, Any] = {}
@@ -24,15 +25,21 @@ class EstimatorBank:
 
     @property
     def names(self) -> tuple[str, ...]:
-        return tuple(self.estimators)
+        return (*self.nxp.estimators, *self.estimators)
 
     def build(self, frame: str) -> None:
         """Fresh estimators for `frame`."""
-        self.estimators = {name: fusion.make_estimator(name, frame) for name in fusion.LIVE_ALGORITHMS}
+        from studio.fusion.nxp_v7.stream import NxpV7Set  # numba's import waits until a bank is built
+
+        self.nxp = NxpV7Set(fusion.canonical_frame(frame), tuple(fusion.NXP_ALGORITHMS))
+        """NXP's algorithms (the first of `names`, as in LIVE_ALGORITHMS)."""
+        self.estimators = {name: fusion.make_estimator(name, frame) for name in fusion.LIVE_ALGORITHMS
+                           if name not in fusion.NXP_ALGORITHMS}
         self._fusion_hard_iron_ut: tuple[float, float, float] | None = None
         """Hard iron of the magnetic calibration the estimators last locked to (None: raw readings)."""
 
     def reset(self) -> None:
+        self.nxp.reset()
         for estimator in self.estimators.values():
             estimator.reset()
         self._fusion_hard_iron_ut = None
@@ -56,7 +63,7 @@ class EstimatorBank:
         and the board's own (BOARD_FUSION) when the raw sample carries one. relock: the magnetic
         calibration changed (`magnetic_calibration_moved`); magnetic: the calibration in use (NXP's
         algorithms take it as NXP's stored calibration and read the raw field)."""
-        orientations: dict[str, Orientation] = {}
+        orientations = self.nxp.update_live(sample, raw, magnetic)  # NXP's take no relock: NXP never re-locks
         for name, estimator in self.estimators.items():
             if relock:
                 estimator.magnetic_calibration_changed()

@@ -78,9 +78,14 @@ def stored_for_frame(calibration: StoredCalibration, frame: str) -> tuple[np.nda
 def reported_angles(code: str, quats: np.ndarray, frame: str, first_step: int) -> np.ndarray:
     """(S, 4) roll, pitch, yaw, compass NXP reports for steps `first_step`… of (S, 4) quaternions."""
     ang = angles_deg(quats.astype(np.float64), frame) if len(quats) else np.zeros((0, 4))
+    return as_reported(code, ang, first_step)
+
+
+def as_reported(code: str, ang: np.ndarray, first_step: int) -> np.ndarray:
+    """(S, 4) angles of `code`'s steps `first_step`… (`angles_deg` of its quaternions) as NXP reports them, in place."""
     if code == "Q3":  # NXP forces the tilt's yaw and compass to zero
         ang[:, 2:] = 0.0
-    if len(quats) and first_step == 0:  # the reset step returns before NXP computes any angle
+    if len(ang) and first_step == 0:  # the reset step returns before NXP computes any angle
         ang[0] = 0.0
     return ang
 
