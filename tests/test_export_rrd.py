@@ -200,7 +200,7 @@ def test_live_listener_on_a_running_pipeline(tmp_path):
     pipeline.subscribe(listener)
     pipeline.subscribe(Tap())
     pipeline.start("sim://?seed=4&speed=5")
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 60  # a loaded machine takes seconds to load numba's kernels before the first pose
     while len(seen) < 150 and time.monotonic() < deadline:
         time.sleep(0.05)
     pipeline.stop()  # stops the listeners too

@@ -305,7 +305,9 @@ def test_a_full_disk_stops_the_recording_keeps_what_was_written_and_streaming_go
         disks.append(FullDisk(path, capacity=8000))
         return disks[-1]
 
-    pipe = _sim_pipeline(PipelineParams(recordings_dir=str(tmp_path)), recording_opener=opener)
+    # reads of at most 1000 bytes: the 8000 the disk takes hold several records however seldom a loaded
+    # machine's reader gets to read (each read is one record; unbounded, 2 reads filled it)
+    pipe = _sim_pipeline(PipelineParams(recordings_dir=str(tmp_path), read_max_bytes=1000), recording_opener=opener)
     pipe.start(SIM)
     try:
         assert _wait(lambda: pipe.snapshot().samples_total > 5)

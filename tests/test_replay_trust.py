@@ -59,6 +59,38 @@ def test_a_page_connecting_to_a_live_board_is_no_error():
         pipe.stop()
 
 
+def test_a_replay_is_at_its_end_only_once_its_last_sample_is_fused_and_shown(tmp_path):
+    """The transport is at its end as soon as it hands over its last bytes; a reader that is slow to decode
+    and fuse them (here: held 0.4 s right after that read) must not let the snapshot say "at the end" before
+    the last sample is counted and its pose is in the snapshot."""
+    path = tmp_path / "s.sfr"
+    live = _record(path, 1.0)
+
+    def slow_at_the_end(url, dialect):
+        device = Device.open(url, dialect)
+        device.taps.append(lambda host_t_s, chunk: time.sleep(0.4) if device.transport.at_end else None)
+        return device
+
+    pipe = Pipeline(PipelineParams(max_behind_s=float("inf")), opener=slow_at_the_end)
+    pipe.start(f"replay://{path}?speed=max&hold=1")
+    try:
+        deadline, snap, window = time.monotonic() + 60, None, False
+        while time.monotonic() < deadline:
+            snap = pipe.snapshot()
+            # the window: the whole recording read, its last sample not fused yet
+            window = window or (snap.replay is not None and snap.replay["fraction"] == 1.0
+                                and snap.samples_total < len(live))
+            if snap.replay is not None and snap.replay["at_end"]:
+                break
+            time.sleep(0.001)
+        assert snap.replay["at_end"]
+        assert snap.samples_total == len(live) and snap.latest_sample.t_s == live[-1].t_s
+        assert snap.orientations[snap.algorithm].t_s == live[-1].t_s
+        assert window
+    finally:
+        pipe.stop()
+
+
 def test_play_at_the_end_plays_it_again_from_the_start(tmp_path):
     path = tmp_path / "s.sfr"
     live = _record(path, 2.0)

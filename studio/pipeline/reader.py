@@ -105,6 +105,11 @@ class Reader:
         self.latest: Sample | None = None
         self.handled_host_t_s: float | None = None
         self.shed_total = 0  # samples dropped unfused because this machine could not keep up
+        self.fused_to_end = False
+        """The replay was read to its end and everything it gave was fused (set on the reader thread between
+        slices of work): a replay is only "at the end" once its last sample is in the snapshot."""
+        self._restarted = False
+        """The source moved (a seek): what the backlog holds from the old position is dropped, unfused."""
         self.orientations: dict[str, Orientation] = {}
         self.events: list[Event] = []
         self.samples_total = 0
@@ -121,6 +126,9 @@ class Reader:
         while not self._stop.is_set():
             self.drain_commands()
             backlog.keep_for(self.device)
+            if self._restarted:
+                self._restarted = False
+                backlog.pending.clear()
             if self.url is None:
                 self._stop.wait(self.params.poll_timeout_s)
                 continue
@@ -157,8 +165,10 @@ class Reader:
             backlog.work_through(self.handle, self._stop, time.monotonic() + self.params.command_interval_s)
             if self.device is not None:
                 stats = self.device.stats()
+                at_end = getattr(self.device.transport, "at_end", False)  # read here, where nothing else moves it
                 with self._lock:
                     self.throughput.tick(time.monotonic(), stats.get("bytes", 0), stats.get("messages", 0))
+                    self.fused_to_end = bool(at_end) and not backlog.pending
 
     def _shed(self, backlog: Backlog) -> None:
         """Drops samples read more than `max_behind_s` ago: the page must not drift ever further into the past."""
@@ -322,6 +332,7 @@ class Reader:
             self.samples_total = 0
             self.handled_host_t_s = None
             self.shed_total = 0
+            self.fused_to_end = False
             self.windows.clear()
             self.calibration.renew()
             self.bank.reset()
@@ -361,3 +372,5 @@ class Reader:
             self.bank.reset()
             self.windows.clear_chart()
             self.orientations.clear()
+            self.fused_to_end = False
+            self._restarted = True

@@ -9,12 +9,14 @@ from studio.pipeline.command_table import (Connect, OpenReplay, PageConnected, P
 from studio.session_list import recording_in
 
 
-def replay_state(transport) -> dict[str, Any] | None:
-    """What `StudioSnapshot.replay` says about a recording being replayed (None: the source is no recording)."""
+def replay_state(transport, fused_to_end: bool) -> dict[str, Any] | None:
+    """What `StudioSnapshot.replay` says about a recording being replayed (None: the source is no recording).
+    fused_to_end: the reader fused all it read and had read to the end (`Reader.fused_to_end`): the transport
+    is at its end as soon as it hands over its last bytes, before their samples are fused."""
     if not hasattr(transport, "seek"):
         return None
     return {"position_s": transport.position_s, "duration_s": transport.duration_s, "fraction": transport.position,
-            "speed": transport.speed, "paused": transport.paused, "at_end": transport.at_end,
+            "speed": transport.speed, "paused": transport.paused, "at_end": transport.at_end and fused_to_end,
             "waiting_for_page": transport.waiting_for_page, "file": transport.path.name, "note": transport.note,
             "markers": transport.markers}
 

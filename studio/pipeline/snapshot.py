@@ -137,7 +137,7 @@ def studio_snapshot(r: Reader, recording: Recording, notices: tuple[Notice, ...]
         calibration=cal.session.view(),
         recording=str(recorder.path) if recorder else None,
         recording_view=recorder.view() if recorder else None,
-        replay=replay_state(device.transport) if device is not None else None,
+        replay=replay_state(device.transport, r.fused_to_end) if device is not None else None,
         mag_points_ut=cal.session.calibrator.points(),
         mag_check=cal.check.view,
         mag_history=cal.mag_history,
