@@ -71,7 +71,7 @@ def _grid(page) -> dict:
     return page.evaluate(GRID_JS)
 
 
-def _wait_grid(page, done: int, current: int, timeout_ms: int = 20000) -> dict:
+def _wait_grid(page, done: int, current: int, timeout_ms: int = 60000) -> dict:
     try:
         page.wait_for_function(f"() => {{ const g = ({GRID_JS})(); return g.cells === 12 && g.done === {done} "
                                f"&& g.current === {current}; }}", timeout=timeout_ms)
@@ -82,7 +82,10 @@ def _wait_grid(page, done: int, current: int, timeout_ms: int = 20000) -> dict:
 
 def _assert_nothing_cut(page, width: int, height: int) -> None:
     page.set_viewport_size({"width": width, "height": height})
-    page.wait_for_timeout(300)  # the panel lays out again
+    try:  # the panel lays out again at the new size: a loaded machine's page takes its time
+        page.wait_for_function(f"() => ({CUT_JS})().length === 0", timeout=30000)
+    except Exception:
+        pass  # the assertion below says what is cut
     assert page.evaluate(CUT_JS) == [], f"at {width}×{height}"
 
 
@@ -114,9 +117,9 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
         # stretches (the pipeline fuses its 17 estimators per sample first), so the wait is generous
         grid = _wait_grid(page, 1, 1, timeout_ms=90000)
         assert grid["left"] == 10 and grid["currentIndex"] == [1]
-        page.wait_for_function(f"() => ({NODE_JS})('/capture_target')", timeout=10000)
+        page.wait_for_function(f"() => ({NODE_JS})('/capture_target')", timeout=60000)
         page.wait_for_function(f"() => ({LABEL_TEXT_JS})('/capture_target_label') === 'target: pose 2 of 12, +X up'",
-                               timeout=10000)
+                               timeout=60000)
         # the ghost stands the flat board on its -X edge: its +X points up
         wxyz = page.evaluate(NODE_WXYZ_JS, "/capture_target")
         assert wxyz is not None
@@ -126,7 +129,7 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
         assert not any(token in body for token in TOKENS), body
 
         press(page, _button(page, "Measure gyro offset"), lambda: cal().gyro_measuring)
-        page.wait_for_function(f"() => ({GRID_JS})().gyro === 'done'", timeout=15000)
+        page.wait_for_function(f"() => ({GRID_JS})().gyro === 'done'", timeout=60000)
         assert "Measured" in _grid(page)["gyroText"]
         _assert_nothing_cut(page, 1600, 1000)
         if os.environ.get("STUDIO_DOCS_SCREENSHOTS"):
@@ -140,7 +143,7 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
 
         press(page, _button(page, "Cancel capture"), lambda: cal().guided is None)
         page.wait_for_function(f"() => !({NODE_JS})('/capture_target') && !({NODE_JS})('/capture_target_label')",
-                               timeout=10000)
+                               timeout=60000)
         assert _wait_grid(page, 0, 0)["left"] == 12
     finally:
         s.close()

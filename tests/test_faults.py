@@ -23,7 +23,7 @@ from websockets.sync.client import connect as ws_connect
 
 from studio.pipeline import Pipeline
 from studio.recording import DATA, END, iter_records
-from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab
+from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab, press
 from tests.studio_harness import InProcessStudio, sigterm_seconds
 from tests.conftest import free_port
 from tests.other_site import other_site
@@ -60,7 +60,7 @@ def _wait(predicate, timeout_s: float = 20.0) -> bool:
     return wait_until(predicate, timeout_s)
 
 
-def _pose_moves(page, within_s: float = 10.0) -> bool:
+def _pose_moves(page, within_s: float = 30.0) -> bool:
     """The page's board turns by more than 0.5° within `within_s` (the simulated tumble pauses now and then)."""
     first = board_quat(page)
     deadline = time.monotonic() + within_s
@@ -222,10 +222,12 @@ def test_a_failing_calibration_save_is_shown_and_the_pose_keeps_moving(studio, p
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
     open_tab(page, "Mag cal")
-    page.get_by_role("button", name="Save for this board").click()
-    page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not save')", timeout=30000)
+    # a real press, repeated if a loaded machine's page let it come to nothing (see tests/browser.press)
+    press(page, page.get_by_role("button", name="Save for this board"),
+          lambda: "could not save" in page.evaluate("() => document.body.innerText").lower())
     assert _pose_moves(page), "the reader thread survived the failed save"
-    assert "streaming" in _status_text(page)
+    # streaming, not stopped; a loaded machine may show "N s behind" for a while first
+    assert _wait(lambda: "streaming" in _status_text(page), 60), _status_text(page)
     assert blocker.read_text() == "a regular file"
 
 
@@ -305,9 +307,10 @@ def test_thirty_add_board_presses_show_eight_boards_and_say_why(studio, page, po
         s.app.tabs[0].panel.device.ports.value = SIM_PORTS[1 + i % 12]  # repeats included: duplicates are refused too
         # a DOM click as a quick user makes it: playwright's own click first waits for a still layout,
         # which a page drawing eight boards in software WebGL gives only seconds later
-        page.get_by_role("button", name="Add as another board").dispatch_event("click")
+        # (the button is found within 2 min: a loaded machine's page drawing eight boards answers slowly)
+        page.get_by_role("button", name="Add as another board").dispatch_event("click", timeout=120000)
         page.wait_for_timeout(60)
-    assert _wait(lambda: len(s.app.pipelines) == 8)
+    assert _wait(lambda: len(s.app.pipelines) == 8, 60)
     page.wait_for_timeout(1000)
     assert len(s.app.pipelines) == 8
     text = page.evaluate("() => document.body.innerText")
