@@ -1,6 +1,15 @@
 """Web view performance: pose updates reaching the page, websocket latency, sample to pixel, server CPU, many tabs.
 
     python benchmarks/web.py [--seconds 8] [--rate 200] [--clients 1,5,10] [--breakdown]
+    python benchmarks/web.py --no-render --clients 10 --viewers 50 [--seconds 8] [--rate 200]
+
+`--no-render` measures the studio alone, many tabs at once: headless websocket clients
+(tests/headless_clients.py, in a process of their own) open `--clients` control tabs and `--viewers`
+read-only viewer tabs from the studio's own Origin and read every message, with no rendering. It prints
+each role's pose updates per second (median and slowest tab), the panel delay (websocket open to the
+status line) of the tabs and of one more tab opened while the others stream, and the studio's CPU
+(this whole process, which runs nothing else). Viewers need the LAN viewer link: with `--viewers` the
+studio serves on 127.0.0.2, a loopback address that is not a loopback name, so it runs the LAN policy.
 
 Runs the studio in this process on the simulated board at `--rate` Hz and opens headless Chromium
 tabs (Debian's /usr/bin/chromium through playwright). It decodes the websocket frames each tab
@@ -180,9 +189,9 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
         with sent_lock:
             sent.append((time.monotonic(), getattr(self, "bench_sample_host_t_s", None), tuple(self.shown)))
 
-    def refresh_pose(self, snap):
+    def refresh_pose(self, snap, *args):
         self.pose.bench_sample_host_t_s = snap.sample_host_t_s
-        original_refresh_pose(self, snap)
+        original_refresh_pose(self, snap, *args)
 
     pose_module.PoseView.show = show
     app_module.TabView.refresh_pose = refresh_pose
@@ -307,6 +316,100 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
     }
 
 
+def thread_cpu_s() -> dict[str, float]:
+    """CPU time of each live thread of this process, s, by thread name (numbered names merged: `Thread-3 (serve)`
+    -> `serve`), for where the studio's CPU goes."""
+    out: dict[str, float] = {}
+    for t in threading.enumerate():
+        try:
+            cpu_s = time.clock_gettime(time.pthread_getcpuclockid(t.ident))
+        except (OSError, TypeError):
+            continue  # ended meanwhile
+        name = t.name.split("(")[-1].rstrip(")") if "(" in t.name else t.name.rstrip("0123456789_-")
+        out[name] = out.get(name, 0.0) + cpu_s
+    return out
+
+
+HEADLESS_HOST = "127.0.0.2"
+"""Where --no-render serves when it opens viewers: loopback, but not a loopback name (the LAN policy, tokens)."""
+
+
+def run_headless(seconds: float, rate_hz: float, clients: int, viewers: int) -> dict:
+    """The studio at `rate_hz` with `clients` control and `viewers` viewer tabs (tests.headless_clients)."""
+    import json
+    import subprocess
+
+    from web.app import StudioApp
+
+    pipeline = Pipeline(opener=lambda u, d: Device.open(u, d))
+    app = StudioApp(pipeline, host=HEADLESS_HOST if viewers else "127.0.0.1", port=free_port())
+    pipeline.start(f"sim://?rate={rate_hz}&seed=1")
+    serve = threading.Thread(target=app.serve, daemon=True)
+    serve.start()
+    control_url, viewer_url = app.lan_urls(HEADLESS_HOST) if viewers else (app.url, app.url)
+    root = Path(__file__).resolve().parent.parent
+    cmd = [sys.executable, "-m", "tests.headless_clients", control_url, "--control", str(clients),
+           "--viewer-url", viewer_url, "--viewers", str(viewers), "--seconds", str(seconds)]
+    rates_in = []
+    try:
+        proc = subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, text=True,
+                                env={**os.environ, "PYTHONPATH": str(root)})
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        if line.strip() != "start":
+            raise RuntimeError(f"the headless clients did not start: {line!r}")
+        cpu0, wall0, threads0 = time.process_time(), time.perf_counter(), thread_cpu_s()
+        load0 = os.getloadavg()[0]
+        while time.perf_counter() < wall0 + seconds:
+            time.sleep(0.5)
+            rates_in.append(pipeline.snapshot().rate_hz)
+        wall_s = time.perf_counter() - wall0
+        cpu = (time.process_time() - cpu0) / wall_s * 100
+        by_thread = {name: (t - threads0.get(name, 0.0)) / wall_s * 100 for name, t in thread_cpu_s().items()}
+        result = json.loads(proc.stdout.readline())
+        proc.wait(60)
+    finally:
+        app.stop()
+        serve.join(5)
+        pipeline.stop()
+        app.close()
+    tabs = result["tabs"]
+
+    def role(name: str) -> tuple[float, float]:
+        rates = [t["rate_hz"] for t in tabs if t["role"] == name]
+        return (float(np.median(rates)), float(min(rates))) if rates else (float("nan"), float("nan"))
+
+    delays = [t["panel_delay_s"] for t in tabs if t["panel_delay_s"] is not None]
+    return {"clients": clients, "viewers": viewers, "control_hz": role("control"), "viewer_hz": role("viewer"),
+            "panel_p50_s": float(np.median(delays)) if delays else float("nan"),
+            "panel_max_s": max(delays) if len(delays) == len(tabs) else float("inf"),
+            "new_tab_panel_s": result["new_tab_panel_delay_s"], "server_cpu_pct": cpu,
+            "client_cpu_pct": result["client_cpu_pct"], "cpu_by_thread_pct": by_thread,
+            "input_rate_hz": float(np.median(rates_in)), "errors": [t["error"] for t in tabs if t["error"]],
+            "load_average": (load0, os.getloadavg()[0])}
+
+
+def main_headless(args) -> int:
+    print(f"input {args.rate:.0f} Hz, no rendering; goal: control tabs ≥ 50 pose updates/s, viewers ≥ 30/s, a new "
+          "tab's panel ≤ 1 s, the studio ≤ 100 % of a core")
+    print(f"{'control':>7} {'viewers':>7} {'control/s':>9} {'min/s':>6} {'viewer/s':>8} {'min/s':>6} "
+          f"{'panel p50 s':>11} {'max s':>6} {'new tab s':>9} {'CPU %':>6} {'input Hz':>8} {'load':>10} {'clients CPU %':>13}")
+    for n in (int(c) for c in args.clients.split(",")):
+        r = run_headless(args.seconds, args.rate, n, args.viewers)
+        new_tab = r["new_tab_panel_s"]
+        print(f"{n:>7} {args.viewers:>7} {r['control_hz'][0]:>9.1f} {r['control_hz'][1]:>6.1f} "
+              f"{r['viewer_hz'][0]:>8.1f} {r['viewer_hz'][1]:>6.1f} {r['panel_p50_s']:>11.2f} "
+              f"{r['panel_max_s']:>6.2f} {new_tab if new_tab is not None else float('nan'):>9.2f} "
+              f"{r['server_cpu_pct']:>6.1f} {r['input_rate_hz']:>8.1f} "
+              f"{r['load_average'][0]:>4.1f}/{r['load_average'][1]:<4.1f} {r['client_cpu_pct']:>13.1f}", flush=True)
+        if args.breakdown:
+            busy = sorted(r["cpu_by_thread_pct"].items(), key=lambda kv: -kv[1])[:6]
+            print("  CPU % by thread: " + ", ".join(f"{name} {pct:.1f}" for name, pct in busy))
+        for error in r["errors"]:
+            print(f"  a tab failed: {error}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=8.0)
@@ -314,7 +417,15 @@ def main() -> int:
     ap.add_argument("--clients", default="1,5,10")
     ap.add_argument("--breakdown", action="store_true",
                     help="also print where sample-to-pixel time goes, and the clock mapping's error bound")
+    ap.add_argument("--viewers", type=int, default=0, help="read-only viewer tabs beside the control tabs "
+                    "(with --no-render)")
+    ap.add_argument("--no-render", action="store_true",
+                    help="headless websocket tabs that read every message, no browser: the studio's side alone")
     args = ap.parse_args()
+    if args.no_render:
+        return main_headless(args)
+    if args.viewers:
+        ap.error("--viewers needs --no-render")
     if not os.path.exists(CHROMIUM):
         print(f"{CHROMIUM} is missing (apt-get install -y chromium)", file=sys.stderr)
         return 2

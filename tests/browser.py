@@ -20,10 +20,17 @@ UPLOT_LENGTHS_JS = """() => {
 }"""
 
 
+PANEL_BUILT_JS = ("() => document.body.innerText.includes('Status:') || "
+                  "document.querySelector('[data-demo-keys]') !== null")
+"""True once the tab's own panel is on the page (web.panel's status line, or the demo's key hint)."""
+
+
 def open_studio(page, url: str, timeout_ms: int = 30000) -> None:
     page.goto(url)
     page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=timeout_ms)
     page.wait_for_function(f"() => ({BOARD_QUAT_JS})('/board') !== null", timeout=timeout_ms)
+    # the shared scene's board comes first: the tab's own panel (its status line, or the demo's readout) after it
+    page.wait_for_function(PANEL_BUILT_JS, timeout=timeout_ms)
 
 
 def dismiss_notifications(page, wait_ms: int = 5000) -> int:

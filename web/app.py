@@ -1,15 +1,18 @@
 """The studio web app: a viser server on 127.0.0.1 that draws pipeline snapshots for every open tab.
 
-Each tab (browser client) gets its own view state: its own `/board` pose node (with its heading
-offset and ghosts), panel and charts. The magnetometer sphere is shared. `StudioApp.serve()` runs
-the refresh loop in the calling thread: pose at ~30 Hz, charts at ~15 Hz, panel and sphere at
-~4 Hz. It never calls the device: it reads `pipeline.snapshot()` and posts commands.
+Each control tab (browser client) gets its own view state: its own `/board` pose node (with its heading
+offset and ghosts), panel and charts. Read-only viewers (the LAN viewer link) all watch one broadcast
+scene (`server.scene`), whose `/board` a control tab's own shadows; each viewer has its own read-only
+panel and charts. The magnetometer sphere is shared. `StudioApp.serve()` runs the refresh loop in the
+calling thread: pose at ~60 Hz (computed once per frame for every tab), charts at ~10 Hz, panel and
+sphere at ~4 Hz. It never calls the device: it reads `pipeline.snapshot()` and posts commands.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+from dataclasses import dataclass, field
 import time
 from typing import Callable
 
@@ -30,6 +33,7 @@ from web.pose import PoseView, board_to_enu
 from web.target_pose import TargetPoseView
 from web.smooth import PoseSmoother
 from web.dial import heading_dial_svg
+from studio.samples import Quat
 from web.readout import DEMO, readout_html
 from web.share import share_html
 from web.status import notice_colour, status_html, status_level
@@ -69,6 +73,18 @@ def _default_ports() -> list[str]:
     return [d.url for d in list_devices()]
 
 
+@dataclass(frozen=True, slots=True)
+class FramePose:
+    """What one display frame shows of the board, computed once for every tab (each adds its heading offset)."""
+
+    frame: str
+    """The frame whose device axes are drawn."""
+    board: Quat | None
+    """The board-to-ENU pose to draw now (web.smooth), None before the first pose."""
+    ghosts: dict[str, Quat] = field(default_factory=dict)
+    """Board-to-ENU pose of each algorithm some tab shows as a ghost."""
+
+
 class TabView(TabState):
     """Everything one browser tab shows."""
 
@@ -78,13 +94,14 @@ class TabView(TabState):
         self.app = app
         self.read_only = read_only
         """A viewer's tab (the LAN viewer link): everything is shown, nothing can be pressed."""
-        self.pose = PoseView(client.scene)
+        if read_only:
+            self.pose = app.viewer_pose  # every viewer watches the one broadcast scene
+        else:
+            self.pose = PoseView(client.scene)
+            if app.model is not None:
+                self.pose.set_model(app.model)
         self.target = TargetPoseView(client.scene)
         """The ghost of the pose a guided accelerometer capture asks for (web.target_pose)."""
-        if app.model is not None:
-            self.pose.set_model(app.model)
-        self.smoother = PoseSmoother()
-        """The board's pose between samples, at the display rate (web.smooth)."""
         self.ghost_names: list[str] = []
         self.boards_tab: BoardsTab | None = None
         self.shown_model = app.model
@@ -220,16 +237,10 @@ class TabView(TabState):
         if "panel" in parts:
             boards.refresh_panel(primary, snaps)
 
-    def refresh_pose(self, snap: StudioSnapshot | PoseSnapshot) -> None:
-        o = snap.orientations.get(snap.algorithm)
-        self.pose.show_axes(snap.frame)
-        if o is not None:
-            self.pose.show(self.smoother.pose(board_to_enu(o), snap.samples_total, o.t_s, snap.sample_host_t_s,
-                                              time.monotonic()))
-        for name in self.ghost_names:
-            g = snap.orientations.get(name)
-            if g is not None:
-                self.pose.show_ghost(name, board_to_enu(g))
+    def refresh_pose(self, snap: StudioSnapshot | PoseSnapshot, shown: FramePose) -> None:
+        """This tab's pose at `shown` (a viewer's is the broadcast scene's, drawn once for all of them)."""
+        if not self.read_only:
+            show_frame_pose(self.pose, shown, self.ghost_names)
         self.target.follow(self.pose.shown)  # re-sent only when the target moved (60 Hz here)
 
     def refresh_charts(self, snap: StudioSnapshot) -> None:
@@ -272,6 +283,17 @@ class TabView(TabState):
                 continue
             self.client.add_notification(notice.level.capitalize(), notice.text, color=notice_colour(notice.level),
                                          auto_close_seconds=None if notice.level == "error" else 8.0)
+
+
+def show_frame_pose(view: PoseView, shown: FramePose, ghost_names: list[str]) -> None:
+    """Draws `shown` in `view`: the device axes, the board and the ghosts named."""
+    view.show_axes(shown.frame)
+    if shown.board is not None:
+        view.show(shown.board)
+    for name in ghost_names:
+        q = shown.ghosts.get(name)
+        if q is not None:
+            view.show_ghost(name, q)
 
 
 def demo_readout(snap: StudioSnapshot, status: str, display_error: str | None = None,
@@ -328,6 +350,12 @@ class StudioApp:
         self.server.scene.set_up_direction("+z")
         self.server.scene.configure_default_lights(cast_shadow=False)
         self.sphere = MagSphereView(self.server)
+        self.viewer_pose = PoseView(self.server.scene)
+        """The broadcast scene's board, which every viewer watches (a control tab's own `/board` shadows it)."""
+        if model is not None:
+            self.viewer_pose.set_model(model)
+        self.smoother = PoseSmoother()
+        """The board's pose between samples, at the display rate (web.smooth), once for every tab."""
         if demo:
             self.sphere.root.visible = False
             # along the foot of the page, below the board (the camera frames it above), all four cells in a row
@@ -338,6 +366,10 @@ class StudioApp:
         self._tabs: dict[int, TabView] = {}
         self._tabs_lock = threading.Lock()
         self.refreshes = 0
+        self._queued: dict[int, tuple[TabView, set[str]]] = {}
+        """Tabs whose charts or panel are due, in turn (client id -> tab, parts); the refresh loop's alone."""
+        self._latest: tuple[StudioSnapshot, list[StudioSnapshot]] | None = None
+        """The newest full snapshots (the primary board's, the further boards'), for the queued tabs."""
         self.display_error: str | None = None
         """Set when the refresh loop itself failed; every tab's status line says so in red."""
         self._logged_errors: set[str] = set()
@@ -396,7 +428,10 @@ class StudioApp:
         self.boards.add(pipe)
         return pipe
 
-    def refresh(self, parts: set[str]) -> None:
+    def refresh(self, parts: set[str], deadline_s: float | None = None) -> None:
+        """Refreshes `parts` of every tab: the pose of all of them at once, then their charts and panels in
+        turn until `deadline_s` (time.monotonic(); None: all now). The rest wait for the next call, so that
+        sixty tabs' panels never hold back the pose of any (the pose is computed once per frame for all)."""
         # Most refreshes are pose-only (60 Hz against the panel's 4): those copy no chart windows, so
         # eight boards leave the reader threads their share of the interpreter.
         full = bool(parts - {"pose"})
@@ -407,31 +442,76 @@ class StudioApp:
         if "pose" in parts and extra:
             self.boards.update(snap, extra)
         connected = set(self.server.get_clients())
-        for tab in self.tabs:
-            if tab.client.client_id not in connected:
-                continue  # closed since the last refresh: its disconnect handler drops it next
-            try:
-                if extra:
-                    tab.refresh_boards(extra, snap, parts)
-                if "pose" in parts:
-                    tab.refresh_pose(snap)
-                    tab.client.flush()  # send the pose now rather than at viser's next 1/60 s window
-                if "chart" in parts:
-                    tab.refresh_charts(snap)
-                if "panel" in parts:
-                    tab.refresh_panel(snap)
-                    tab.refresh_error = None
-                if parts - {"pose"}:
-                    # charts and panel right behind the pose, not at viser's next send window: the page's
-                    # worker paces batches to the server's send rhythm, and a stray late batch held the
-                    # next pose back (sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
-                    tab.client.flush()
-            except Exception as exc:  # one tab's failure must not stop the others
-                if tab.client.client_id not in set(self.server.get_clients()):
-                    continue  # it closed mid-update: nothing to report
-                tab.refresh_error = f"the display of this tab failed: {reason(exc, expected=())}"
-                self._log_once(tab.refresh_error)
+        tabs = [tab for tab in self.tabs if tab.client.client_id in connected]  # the others closed since
+        if "pose" in parts:
+            shown = self.frame_pose(snap, tabs)
+            show_frame_pose(self.viewer_pose, shown, [])
+            self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
+            for tab in tabs:
+                self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
+        slow = parts - {"pose"}
+        if slow:
+            self._latest = (snap, extra)
+            for tab in tabs:  # a tab still waiting keeps its turn, with both parts
+                _, waiting = self._queued.get(tab.client.client_id, (tab, set()))
+                self._queued[tab.client.client_id] = (tab, waiting | slow)
+        self.work_through(deadline_s)
         self.refreshes += 1
+
+    def _refresh_tab_pose(self, tab: TabView, snap, extra: list, shown: FramePose) -> None:
+        if extra:
+            tab.refresh_boards(extra, snap, {"pose"})
+        tab.refresh_pose(snap, shown)
+        if not tab.read_only:
+            tab.client.flush()  # its own pose now, as the viewers' above
+
+    def work_through(self, deadline_s: float | None = None) -> None:
+        """The queued tabs' charts and panels from the newest full snapshot, oldest first, until `deadline_s`
+        (at least one tab per call, so that every tab gets its turn)."""
+        if not self._queued:
+            return
+        snap, extra = self._latest
+        connected = set(self.server.get_clients())
+        while self._queued:
+            client_id = next(iter(self._queued))
+            tab, parts = self._queued.pop(client_id)
+            if client_id in connected:
+                self._guarded(tab, lambda: self._refresh_tab_slow(tab, snap, extra, parts))
+            if deadline_s is not None and time.monotonic() >= deadline_s:
+                break
+
+    @staticmethod
+    def _refresh_tab_slow(tab: TabView, snap: StudioSnapshot, extra: list, parts: set[str]) -> None:
+        if extra:
+            tab.refresh_boards(extra, snap, parts)
+        if "chart" in parts:
+            tab.refresh_charts(snap)
+        if "panel" in parts:
+            tab.refresh_panel(snap)
+            tab.refresh_error = None
+        # charts and panel right behind the pose, not at viser's next send window: the page's
+        # worker paces batches to the server's send rhythm, and a stray late batch held the
+        # next pose back (sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
+        tab.client.flush()
+
+    def _guarded(self, tab: TabView, refresh: Callable[[], None]) -> None:
+        """Runs one tab's refresh; its failure is said in its status line and must not stop the others."""
+        try:
+            refresh()
+        except Exception as exc:
+            if tab.client.client_id not in set(self.server.get_clients()):
+                return  # it closed mid-update: nothing to report
+            tab.refresh_error = f"the display of this tab failed: {reason(exc, expected=())}"
+            self._log_once(tab.refresh_error)
+
+    def frame_pose(self, snap: StudioSnapshot | PoseSnapshot, tabs: list[TabView]) -> FramePose:
+        """This frame's poses, once for every tab: the board's between samples, and the ghosts some tab shows."""
+        o = snap.orientations.get(snap.algorithm)
+        board = None if o is None else self.smoother.pose(board_to_enu(o), snap.samples_total, o.t_s,
+                                                          snap.sample_host_t_s, time.monotonic())
+        names = {name for tab in tabs for name in tab.ghost_names}
+        return FramePose(snap.frame, board, {name: board_to_enu(snap.orientations[name]) for name in names
+                                             if name in snap.orientations})
 
     def _log_once(self, message: str) -> None:
         """Logs a refresh failure with its traceback the first time it happens (it may repeat at 60 Hz)."""
@@ -449,10 +529,12 @@ class StudioApp:
                 if duration_s is not None and now - start >= duration_s:
                     break
                 parts = {name for name, t in due.items() if now >= t}
+                for name in parts:
+                    due[name] = now + self.periods_s[name]
                 if parts:
-                    self.refresh(parts)
-                    for name in parts:
-                        due[name] = now + self.periods_s[name]
+                    self.refresh(parts, deadline_s=due["pose"])
+                else:
+                    self.work_through(deadline_s=due["pose"])
                 (stop or self._stop).wait(max(0.0, min(due.values()) - time.monotonic()))
         except Exception as exc:
             # The page must not keep saying "streaming" over a pose nobody updates any more.
