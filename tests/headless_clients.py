@@ -71,8 +71,8 @@ class TabRecord:
             elif kind == "GuiHtmlMessage" and self.panel_s is None \
                     and STATUS_MARK in str(m.get("props", {}).get("content", "")):
                 self.panel_s = now_s
-            elif kind == "NotificationMessage":
-                props = m.get("props", m)
+            elif kind == "NotificationShowMessage":
+                props = m.get("props", {})
                 self.notifications.append(f"{props.get('title', '')}: {props.get('body', '')}")
 
 

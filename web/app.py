@@ -58,6 +58,12 @@ DEMO_SHARE_WIDTH_PX = 300
 """Width of the demo's QR code panel (Q), CSS px: the code (web.share) and its margins."""
 
 
+BUILD_ATTEMPTS = 3
+"""Times a tab's view is built before the tab is told to reload."""
+BUILD_RETRY_DELAY_S = 0.5
+"""Wait before the second build of a tab, s; the third waits twice as long."""
+
+
 class PortBusyError(RuntimeError):
     """The port asked for is taken (viser would silently move to the next one)."""
 
@@ -366,6 +372,8 @@ class StudioApp:
         self._tabs: dict[int, TabView] = {}
         self._tabs_lock = threading.Lock()
         self.refreshes = 0
+        self.build_failures = 0
+        """Tab builds that failed so far (each was logged, told in its tab and tried again)."""
         self._queued: dict[int, tuple[TabView, set[str]]] = {}
         """Tabs whose charts or panel are due, in turn (client id -> tab, parts); the refresh loop's alone."""
         self._latest: tuple[StudioSnapshot, list[StudioSnapshot]] | None = None
@@ -379,10 +387,9 @@ class StudioApp:
             role = self.gate.role(client.client_id)
             if role is None:
                 return  # refused by the gate (it closes the connection); never given a panel
-            # Built as one message batch: on a loaded machine building takes seconds, and a button the
-            # page shows before its callback is attached would swallow the press without a word.
-            with client.atomic():
-                tab = TabView(client, pipeline, self, read_only=role == VIEWER)
+            tab = self._build_tab(client, role)
+            if tab is None:
+                return  # gone meanwhile, or every attempt failed (the tab was told)
             with self._tabs_lock:
                 self._tabs[client.client_id] = tab
             pipeline.page_connected()  # a replay waiting for its page (studio replay) starts now
@@ -391,6 +398,37 @@ class StudioApp:
         def _(client: viser.ClientHandle) -> None:
             with self._tabs_lock:
                 self._tabs.pop(client.client_id, None)
+
+    def _build_tab(self, client: viser.ClientHandle, role: str) -> TabView | None:
+        """The tab's view, built on the thread viser runs sync connect callbacks on (its pushes are made safe by
+        web.gate.LoopSafeEvent). A failed build is logged and said in the tab, its half-built panel and
+        scene are cleared and it is built again, up to BUILD_ATTEMPTS times."""
+        for attempt in range(1, BUILD_ATTEMPTS + 1):
+            try:
+                # Built as one message batch: on a loaded machine building takes seconds, and a button the
+                # page shows before its callback is attached would swallow the press without a word.
+                with client.atomic():
+                    return TabView(client, self.pipeline, self, read_only=role == VIEWER)
+            except Exception as exc:
+                if client.client_id not in self.server.get_clients():
+                    return None  # closed while it was built: nothing to tell
+                self.build_failures += 1
+                last = attempt == BUILD_ATTEMPTS
+                why = reason(exc, expected=())
+                log.warning("the panel of tab %d failed to build (attempt %d of %d): %s", client.client_id,
+                            attempt, BUILD_ATTEMPTS, why, exc_info=True)
+                try:
+                    client.gui.reset()
+                    client.scene.reset()
+                    client.add_notification(
+                        "This tab's panel did not build", f"{why}. " + (
+                            "Reload the page to try again." if last else "Building it again…"),
+                        color="red" if last else "yellow", auto_close_seconds=None if last else 8.0)
+                except Exception:  # the tab is going away or broken: the log above has said it
+                    log.debug("could not clear tab %d after a failed build", client.client_id, exc_info=True)
+                if last or self._stop.wait(BUILD_RETRY_DELAY_S * attempt):
+                    return None
+        return None
 
     @property
     def url(self) -> str:
