@@ -254,18 +254,25 @@ class TabView(TabState):
             self.refresh_demo(snap)
         if self.angles is None:
             return
-        self.angles.update(snap.chart, snap.angle_history, self.ghost_names, snap.algorithm)
+        shared = self.app.shared_for(snap)
+        self.angles.update(snap.chart, snap.angle_history, self.ghost_names, snap.algorithm, shared)
         for chart in self.sensors:
-            chart.update(snap.chart)
+            chart.update(snap.chart, shared=shared)
 
     def refresh_panel(self, snap: StudioSnapshot) -> None:
-        status = status_html(snap, self.refresh_error or self.app.display_error)
+        shared = self.app.shared_for(snap)
+        error = self.refresh_error or self.app.display_error
+        if ("status", error) not in shared:
+            shared[("status", error)] = status_html(snap, error)
+        status = shared[("status", error)]
         if self.panel is not None:
             self.panel.update(snap, status)
         if self.evaluate is not None:
             self.evaluate.refresh()
         if self.viewer_panel is not None:
-            self.viewer_panel.update(snap, status)
+            if "viewer panel" not in shared:  # the same for every viewer
+                shared["viewer panel"] = ViewerPanel.contents(snap)
+            self.viewer_panel.show(status, shared["viewer panel"])
         if self.rate_chart is not None:
             self.rate_chart.update(snap.host_t_s, snap.rate_hz, snap.errors_total)
         self.target.ask(snap.calibration)
@@ -376,6 +383,8 @@ class StudioApp:
         """Tab builds that failed so far (each was logged, told in its tab and tried again)."""
         self._queued: dict[int, tuple[TabView, set[str]]] = {}
         """Tabs whose charts or panel are due, in turn (client id -> tab, parts); the refresh loop's alone."""
+        self._shared: tuple[StudioSnapshot | None, dict] = (None, {})
+        """The snapshot the tabs draw now and what they share of it (shared_for)."""
         self._latest: tuple[StudioSnapshot, list[StudioSnapshot]] | None = None
         """The newest full snapshots (the primary board's, the further boards'), for the queued tabs."""
         self.display_error: str | None = None
@@ -550,6 +559,13 @@ class StudioApp:
         names = {name for tab in tabs for name in tab.ghost_names}
         return FramePose(snap.frame, board, {name: board_to_enu(snap.orientations[name]) for name in names
                                              if name in snap.orientations})
+
+    def shared_for(self, snap: StudioSnapshot) -> dict:
+        """What the tabs drawing `snap` can share (chart arrays, panel texts): computed by the first, lent to the
+        rest. One dict per snapshot; the refresh loop's alone."""
+        if self._shared[0] is not snap:
+            self._shared = (snap, {})
+        return self._shared[1]
 
     def _log_once(self, message: str) -> None:
         """Logs a refresh failure with its traceback the first time it happens (it may repeat at 60 Hz)."""

@@ -87,10 +87,22 @@ class _Chart:
                                     legend=viser.uplot.Legend(show=True), aspect=2.0, title=title)
         self.points = 0
 
-    def update(self, chart: np.ndarray, columns: tuple[str, ...] | None = None) -> None:
-        data = self._data(chart, columns or self.columns)
+    def update(self, chart: np.ndarray, columns: tuple[str, ...] | None = None, shared: dict | None = None) -> None:
+        """Draws `columns` of `chart`; `shared` (one dict per snapshot) lends the arrays another tab's chart of
+        the same columns already computed from it, so that sixty tabs compute them once."""
+        columns = columns or self.columns
+        data = self._shared_data(shared, (type(self).__name__, columns), lambda: self._data(chart, columns))
         if data is not None:
             self.handle.data = data
+
+    def _shared_data(self, shared: dict | None, key: tuple, compute):
+        if shared is None:
+            return compute()
+        if key not in shared:
+            shared[key] = compute()
+        data = shared[key]
+        self.points = 0 if data is None else len(data[0])
+        return data
 
     def _data(self, chart: np.ndarray, columns: tuple[str, ...], more=None) -> tuple | None:
         """x, then each of `columns` as drawn, on the rows where the first is drawable, thinned; then the
@@ -147,9 +159,9 @@ class AnglesChart(_Chart):
         return continuous_angle_deg(values, DRAWN_RANGES_DEG[column])
 
     def update(self, chart: np.ndarray, history: np.ndarray | None = None, overlay=(),
-               selected: str | None = None) -> None:
+               selected: str | None = None, shared: dict | None = None) -> None:
         """Draws the selected algorithm's angles from `chart` and, from `history` (StudioSnapshot.angle_history,
-        row for row with `chart`), those of each `overlay` name but `selected`."""
+        row for row with `chart`), those of each `overlay` name but `selected`; `shared` as in _Chart.update."""
         names = () if history is None else tuple(
             n for n in dict.fromkeys(overlay) if n != selected and n in ANGLE_HISTORY_ALGORITHMS)
         wanted = [(name, c) for name in names for c in self.columns]
@@ -160,7 +172,8 @@ class AnglesChart(_Chart):
                                 len(chart))[drawable]
             return [self.drawn(c, past[:, i]) for i, (_name, c) in enumerate(wanted)]
 
-        data = self._data(chart, self.columns, overlaid if names else None)
+        data = self._shared_data(shared, ("angles", names),
+                                 lambda: self._data(chart, self.columns, overlaid if names else None))
         if names != self.overlaid:
             self._change_series(names, data)
         elif data is not None:
@@ -206,9 +219,9 @@ class SensorChart(_Chart):
         self.base = tuple(pattern.format(a) for a in "xyz") + ((norm,) if norm else ())
         self.raw = False
 
-    def update(self, chart: np.ndarray, columns=None) -> None:
+    def update(self, chart: np.ndarray, columns=None, shared: dict | None = None) -> None:
         cols = tuple(("raw_" + c) if self.raw else c for c in self.base)
-        super().update(chart, cols)
+        super().update(chart, cols, shared)
 
 
 class RateChart:

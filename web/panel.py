@@ -69,13 +69,22 @@ class ViewerPanel:
         self.recording = gui.add_html("")
 
     def update(self, snap: StudioSnapshot, status_html: str) -> None:
-        self.status.content = status_html
-        self.readout.content = readout_html(snap, PANEL)
+        self.show(status_html, self.contents(snap))
+
+    @staticmethod
+    def contents(snap: StudioSnapshot) -> tuple[str, ...]:
+        """What the panel shows of `snap` below its status line (the same for every viewer), escaped HTML."""
         name = board_text(snap.board) if snap.board else ""
-        self.device.content = (f"<code>{esc(snap.device_url or '')}</code> · {esc(snap.dialect or '')} · "
-                               f"{esc(name)} · {snap.rate_hz:.1f} Hz")
         angles, state = angles_html(snap)
-        self.angles.content = angles + (f"<br>{state}" if state else "")
-        self.quality.content = quality_html(snap.calibration)
-        self.link.content = link_html(snap.link)
-        self.recording.content = recording_html(snap)
+        return (readout_html(snap, PANEL),
+                f"<code>{esc(snap.device_url or '')}</code> · {esc(snap.dialect or '')} · {esc(name)} · "
+                f"{snap.rate_hz:.1f} Hz",
+                angles + (f"<br>{state}" if state else ""), quality_html(snap.calibration), link_html(snap.link),
+                recording_html(snap))
+
+    def show(self, status_html: str, contents: tuple[str, ...]) -> None:
+        """Shows the status line and `contents` (from `contents`)."""
+        self.status.content = status_html
+        for handle, content in zip((self.readout, self.device, self.angles, self.quality, self.link, self.recording),
+                                   contents, strict=True):
+            handle.content = content
