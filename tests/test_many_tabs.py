@@ -19,15 +19,11 @@ LAN_LOOPBACK = "127.0.0.2"
 
 @pytest.fixture
 def studio(port, tmp_path):
-    made: list[InProcessStudio] = []
-
-    def make(**kwargs):
-        made.append(InProcessStudio(port, tmp_path, **kwargs))
-        return made[-1]
-
-    yield make
-    for s in made:
-        s.close()
+    """Makes the one studio of a test (closed after it)."""
+    made: dict[str, InProcessStudio] = {}
+    yield lambda **kwargs: made.setdefault("studio", InProcessStudio(port, tmp_path, **kwargs))
+    if made:
+        made["studio"].close()
 
 
 def _poses_after(tabs: HeadlessTabs, from_s: float) -> list[int]:
