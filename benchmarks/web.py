@@ -183,8 +183,13 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
     original_show = pose_module.PoseView.show
     original_refresh_pose = app_module.TabView.refresh_pose
 
+    shared_views: list = []
+    """The viewers' broadcast board (StudioApp.viewer_pose): no tab here draws it."""
+
     def show(self, q):
         original_show(self, q)
+        if self in shared_views:
+            return
         assigned.setdefault(tuple(round(c, 5) for c in self.shown), []).append(time.perf_counter())
         with sent_lock:
             sent.append((time.monotonic(), getattr(self, "bench_sample_host_t_s", None), tuple(self.shown)))
@@ -197,6 +202,7 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
     app_module.TabView.refresh_pose = refresh_pose
     pipeline = Pipeline(opener=lambda u, d: Device.open(u, d))
     app = StudioApp(pipeline, port=free_port())
+    shared_views.append(app.viewer_pose)
     pipeline.start(f"sim://?rate={rate_hz}&seed=1")
     serve = threading.Thread(target=app.serve, daemon=True)
     serve.start()

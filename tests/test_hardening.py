@@ -253,6 +253,8 @@ def test_malformed_gui_updates_leave_no_traceback_and_change_nothing(studio, por
     uuid = _find_element(ws, "GuiNumberMessage", "Rate [Hz]")
     assert wait_until(lambda: len(s.app.tabs) == 1, 30)
     handle = s.app.tabs[0].client.gui._gui_input_handle_from_uuid[uuid]
+    # the value the panel refresh keeps showing: read once it shows the simulator's steady rate
+    assert wait_until(lambda: handle._impl.value > 0, 30)
     value_before = handle._impl.value
     for updates in ({"value": "not a number"}, {"value": [1, 2]}, {"update_cb": 5}, {"removed": True},
                     {"nonexistent": 1}, 7, None):
