@@ -20,9 +20,9 @@ UPLOT_LENGTHS_JS = """() => {
 }"""
 
 
-PANEL_BUILT_JS = ("() => document.body.innerText.includes('Status:') || "
-                  "document.querySelector('[data-demo-keys]') !== null")
-"""True once the tab's own panel is on the page (web.panel's status line, or the demo's key hint)."""
+PANEL_BUILT_JS = ("() => document.body.textContent.includes('Status:') || "
+                  "document.querySelector('[data-readout], [data-demo-keys]') !== null")
+"""True once the tab's own panel is on the page (web.panel's status line, or the demo's readout), shown or not."""
 
 
 def open_studio(page, url: str, timeout_ms: int = 30000) -> None:
