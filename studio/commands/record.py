@@ -15,6 +15,8 @@ HELP = "Record the raw byte stream of a device to a studio recording (replays ex
 OUTPUTS = ("output",)
 REPLACES_RECORDINGS = True
 """`record --force` may put a new session in place of an existing recording; every other command never may."""
+CLOSE_WAIT_S = 60.0
+"""How long `record` waits, after stopping, for the recording to be closed on the disk, s."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -70,13 +72,26 @@ def run(args: argparse.Namespace) -> int:
                 last_status = status
     finally:
         pipeline.stop()
-    snap = pipeline.snapshot()
+        # A loaded disk may still be writing after the pipeline's own wait: the count below is of the
+        # closed file, so wait for it (the writer only drains its queue and closes, it never blocks for long).
+        recorder.join(time.monotonic() + CLOSE_WAIT_S)
     if recorder.error is not None:
         # The recording stopped itself (a full disk, a failing write); what was flushed before is kept.
         from studio.wording import reason, size_text
 
         raise StudioError(f"recording stopped: {reason(recorder.error)}; {size_text(recorder.writer.bytes_recorded)} "
                           f"recorded so far are kept in {args.output}", exit_code=1)
-    print(f"recorded {recorder.writer.bytes_recorded} bytes ({snap.samples_total} samples) to {args.output}",
-          file=sys.stderr)
+    print(f"recorded {recorder.writer.bytes_recorded} bytes ({written_samples(args.output, dialect)} samples) "
+          f"to {args.output}", file=sys.stderr)
     return 0
+
+
+def written_samples(path, dialect: str | None) -> int:
+    """The samples the closed recording decodes to (what `studio decode` will find in it).
+
+    Counted from the file rather than from the live decoder: under load the live view may shed samples
+    or stop before the writer has drained its queue, and the two counts then disagree."""
+    from studio.device import decode_file
+    from studio.samples import Sample
+
+    return sum(isinstance(item, Sample) for item in decode_file(path, dialect))
