@@ -86,6 +86,8 @@ class EvaluatedInput:
 
     source: str = ""
     """The input's name, as the warning says it."""
+    unreliable: tuple[str, ...] = ()
+    """Figure keys the span is too short to measure (`studio.analysis.still.unreliable_figures`)."""
 
 
 def parse_span(text: str) -> tuple[float, float] | str:
@@ -156,7 +158,7 @@ def evaluate_input(options: EvaluationOptions) -> EvaluatedInput | str:
     warning = order.warning(str(options.input))
     notes = notes + ([warning] if warning else [])  # on the page and in the summary too, not only on stderr
     return EvaluatedInput(ev, result.arrays, notes + list(result.notes), result.span_s, result.still, order,
-                          str(options.input))
+                          str(options.input), result.unreliable)
 
 
 def evaluated(options: EvaluationOptions) -> EvaluatedInput:
@@ -175,4 +177,6 @@ def noise_json(result: EvaluatedInput, curves: bool = False) -> dict[str, Any]:
     if result.time_order is not None:  # the whole input's, where out_of_order is the span's
         out["timing"]["input_time_order"] = result.time_order.to_json()
     out["span_s"] = clean_json(list(result.span_s)) if result.span_s is not None else None
+    for name in result.ev.sensors:  # what the span is too short for: the figure is given, but not to be trusted
+        out[name]["unreliable"] = [k for k in result.unreliable if k in out[name]]
     return out

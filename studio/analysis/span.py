@@ -16,7 +16,7 @@ import numpy as np
 from studio.analysis.datasheets import DEFAULT_TOLERANCE_PCT, DatasheetFigure
 from studio.analysis.noise import NoiseParams
 from studio.analysis.session import BoardEvaluation, SessionArrays, evaluate
-from studio.analysis.still import StillParams, StillSpan, span_warnings, still_span
+from studio.analysis.still import StillParams, StillSpan, span_warnings, still_span, unreliable_figures
 from studio.analysis.timing import TimingParams
 
 
@@ -34,6 +34,8 @@ class SpanEvaluation:
     """First and last sample evaluated, s from the origin; None without a time base."""
     notes: tuple[str, ...] = ()
     """Which span was evaluated (first), then what it is too short for, in plain words."""
+    unreliable: tuple[str, ...] = ()
+    """The figure keys (`studio noise --json`) the span is too short to measure (`unreliable_figures`)."""
     error: str | None = None
     """Why nothing was evaluated (the board moved and was never still long enough; a span with no samples)."""
 
@@ -55,7 +57,7 @@ def evaluate_still_span(arrays: SessionArrays, datasheet: Iterable[DatasheetFigu
         return SpanEvaluation(ev, arrays, None, None)
     origin = float(np.nanmin(t)) if origin_s is None else float(origin_s)
     rel = t - origin
-    found = still_span(rel, arrays.accel_g, arrays.gyro_dps, still_params)
+    found = still_span(rel, arrays.accel_g, arrays.gyro_dps, still_params, mag_ut=arrays.mag_ut)
     notes: list[str] = []
     if span_s is not None:
         start, end = span_s
@@ -85,4 +87,5 @@ def evaluate_still_span(arrays: SessionArrays, datasheet: Iterable[DatasheetFigu
     minima = tuple(a.allan.bias_instability_tau_s for s in ev.sensors.values() for a in s.axes
                    if a.allan.bias_instability_tau_s is not None and not a.allan.bias_instability_at_edge)
     notes += span_warnings(last - first, params.allan, minima)
-    return SpanEvaluation(ev, cut, found, (first, last), tuple(notes))
+    return SpanEvaluation(ev, cut, found, (first, last), tuple(notes),
+                          unreliable_figures(last - first, params.allan))

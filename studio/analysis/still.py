@@ -2,23 +2,27 @@
 
 A noise evaluation assumes the board did not move: a phone picked up at the end of a recording turns
 its gyro "noise" into hundreds of times the datasheet figure. The rule, per sensor that can see motion
-(gyroscope, accelerometer):
+(gyroscope, accelerometer; the magnetometer when the record has neither):
 
-1. Over a centred moving window of `window_s`, the standard deviation of every axis
+1. Over a centred moving window of `window_s` and at least `window_samples` samples (so that a 1 Hz
+   record's window holds enough readings to have a deviation), the standard deviation of every axis
    (`studio.analysis.windows.moving_stats`).
 2. The white-noise floor of each axis is the `floor_quantile` quantile of those windowed deviations
    (the quietest windows), never below the axis's resolution (its smallest step between samples).
    Robust as long as at least that fraction of the record is still.
 3. A window is still when every axis's deviation is at most `std_factor` × its floor and, for the
-   gyroscope, the window mean is within `rate_factor` × the floor of the rest offset (the median mean
-   of the still windows): a steady turn has a small deviation but a mean away from the offset.
+   gyroscope, the window mean is within `rate_factor` × the floor of the rest offset: a steady turn
+   has a small deviation but a mean away from the offset. The offset is local, the median mean of the
+   still windows within `offset_window_s`, so a bias that wanders slowly over hours (temperature,
+   flicker, an oscillator's drift) is followed rather than taken for a turn.
 4. A sample is still when every sensor judges its window still. Runs of still samples are cut at time
    gaps longer than `max_gap_s` (the board may have moved unseen), trimmed by `trim_s` where they meet
    motion or a gap, and the longest one is the still span.
 
 It refuses (`StillSpan.reason`) when the quietest windows are already louder than any MEMS part at rest
 (`gyro_floor_max_mdps_rthz`, `accel_floor_max_ug_rthz`: the board may never have been still), or when
-the board moved and no still span lasts `min_span_s`. A record that never moved is used whole, however
+the board moved and no still span lasts `min_span_s`. A span shorter than `reliable_span_s` is
+evaluated with a warning (`span_warnings`, `unreliable_figures`): its σ is valid, its random walks are not. A record that never moved is used whole, however
 short (`span_warnings` says which figures it is too short for); so is one with neither gyroscope nor
 accelerometer, or too short for one window, with a note saying stillness was not judged.
 """
@@ -26,6 +30,7 @@ accelerometer, or too short for one window, with a note saying stillness was not
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -40,6 +45,8 @@ RRW_TAU_S = 3.0
 """…and the rate random walk at τ = 3 s."""
 MOVES_LISTED = 5
 """Moves named one by one in a summary; the rest are counted."""
+MIN_SPAN_SAMPLES = 16
+"""The fewest samples a still span is evaluated on (the noise figures' own minimum)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +57,16 @@ class StillParams:
     """Moving window for the deviation and mean, s (default 1.0). Motion reaches half a window into the
     still data on each side of it. Longer: a steadier floor and verdict, but more still data lost around
     each move; shorter: noisier verdicts, brief jolts may hide in the deviation of a slow turn."""
+    window_samples: int = 25
+    """A window also holds at least this many samples (default 25), whatever `window_s` says: the
+    deviation of k samples scatters by about 1/√(2k), ±14 % at 25, so a 1 Hz record is judged on 25 s
+    windows rather than on one sample each. Raising steadies the verdict of slow records; lowering lets
+    their short moves show."""
+    offset_window_s: float = 120.0
+    """Gyroscope only: the rest offset a window mean is compared with is the median mean of the still
+    windows within this span around it, s (default 120; at least 9 windows). Raising lets a steady turn
+    of up to half of it show, but a bias wandering faster than it may look like a turn; lowering follows a
+    faster wander but hides turns longer than half of it."""
     floor_quantile: float = 0.1
     """Quantile of the windowed deviations taken as the white-noise floor (default 0.1, the quietest
     tenth). Raising it tolerates records that are mostly moving less well; lowering it below the
@@ -70,10 +87,16 @@ class StillParams:
     accel_floor_max_ug_rthz: float | None = 1000.0
     """Largest plausible accelerometer noise density at rest, µg/√Hz (default 1000: eight times the
     FXOS8700's 126). None: no bound."""
-    min_span_s: float = 10.0
-    """Shortest still span evaluated when the board moved, s (default 10: the ARW at τ = 1 s needs τ up
-    to a tenth of the span). Below it the evaluation is refused. Lowering accepts figures read off a
-    shorter Allan curve; raising demands longer still recordings."""
+    mag_floor_max_nt_rthz: float | None = None
+    """Largest plausible magnetometer noise density at rest, nT/√Hz, for a record judged on its
+    magnetometer alone (default None: no bound, the parts and their filters differ too widely)."""
+    reliable_span_s: float = 10.0
+    """A still span shorter than this is evaluated with a warning, s (default 10: the ARW at τ = 1 s needs
+    τ up to a tenth of the span): σ and the density are valid, the random walks are marked unreliable."""
+    min_span_s: float = 5.0
+    """Shortest still span evaluated when the board moved, s (default 5). Below it the evaluation is
+    refused: a few seconds between moves are mostly settling, and σ over them misses the noise below
+    1/(span) Hz. Lowering accepts σ of shorter pauses; raising demands longer still recordings."""
     trim_s: float = 0.5
     """Dropped from an end of the span that meets motion or a gap, s (default 0.5), on top of the half
     window: the settling before a pick-up and after a put-down. Not applied at the record's own ends."""
@@ -104,7 +127,7 @@ class StillSpan:
     reason: str | None = None
     """Why no span may be evaluated, in plain words; None when the span is usable."""
     floors: dict[str, tuple[float, ...]] = field(default_factory=dict)
-    """The white-noise floor per axis of each judged sensor (its own unit: g, °/s)."""
+    """The white-noise floor per axis of each judged sensor (its own unit: g, °/s, µT)."""
 
     @property
     def usable(self) -> bool:
@@ -161,12 +184,32 @@ def span_warnings(duration_s: float, allan: AllanParams = AllanParams(),
         need = tau / allan.max_tau_frac
         if duration_s < need:
             out.append(f"the span is {duration_s:.1f} s: {what}, needs at least {need:g} s of still data "
-                       f"(τ reaches {allan.max_tau_frac:g} × the span), so it is extrapolated or missing")
+                       f"(τ reaches {allan.max_tau_frac:g} × the span), so it is marked unreliable "
+                       "(extrapolated or missing); σ and the noise density are valid")
     near = [t for t in bias_instability_taus_s if t * math.sqrt(10) > longest]
     if near:
         out.append(f"the bias-instability minimum (τ = {max(near):.3g} s) is close to the longest τ the "
                    f"{duration_s:.1f} s span allows ({longest:.3g} s): a longer still span may find it lower")
     return tuple(out)
+
+
+RANDOM_WALK_FIGURES = ("arw_deg_rthr", "vrw_mps_rthr")
+"""The figures read at τ = `ARW_TAU_S` (`studio noise --json` keys)."""
+RATE_RANDOM_WALK_FIGURES = ("rrw_dph_rthr",)
+"""The figures read at τ = `RRW_TAU_S`."""
+
+
+def unreliable_figures(duration_s: float, allan: AllanParams = AllanParams()) -> tuple[str, ...]:
+    """The `studio noise --json` figure keys a span of `duration_s` is too short to measure (see
+    `span_warnings`): the random walks when the Allan curve does not reach τ = 1 s, the rate random walk
+    when it does not reach 3 s."""
+    longest = duration_s * allan.max_tau_frac if math.isfinite(duration_s) else 0.0
+    out: tuple[str, ...] = ()
+    if not longest >= ARW_TAU_S:
+        out += RANDOM_WALK_FIGURES
+    if not longest >= RRW_TAU_S:
+        out += RATE_RANDOM_WALK_FIGURES
+    return out
 
 
 def _axis_resolution(x: np.ndarray) -> np.ndarray:
@@ -202,30 +245,57 @@ def _judge(name: str, t: np.ndarray, x: np.ndarray, params: StillParams) -> _Ver
     rate = _rate_hz(t[idx])
     if rate is None or len(idx) < 3:
         return _Verdict(None, problem=f"{name}: too few timed readings to judge stillness")
-    w = max(3, int(round(params.window_s * rate)))
+    w = window_samples(rate, params)
     if len(idx) < 0.5 * w:
-        return _Verdict(None, problem=f"{name}: {len(idx)} readings is shorter than the {params.window_s:g} s "
+        return _Verdict(None, problem=f"{name}: {len(idx)} readings is shorter than the {w}-sample "
                                       f"stillness window, so stillness was not judged")
     mean, std = moving_stats(x[idx], w)
     ok = np.isfinite(std).all(axis=1)
     if not ok.any():
         return _Verdict(None, problem=f"{name}: no complete stillness window, so stillness was not judged")
     floor = np.maximum(np.quantile(std[ok], params.floor_quantile, axis=0), _axis_resolution(x[idx]))
-    bound, scale, unit = ((params.gyro_floor_max_mdps_rthz, 1e3, "mdps/√Hz") if name == "gyro"
-                          else (params.accel_floor_max_ug_rthz, 1e6, "µg/√Hz"))
+    bound, scale, unit, label = {
+        "gyro": (params.gyro_floor_max_mdps_rthz, 1e3, "mdps/√Hz", "gyroscope"),
+        "accel": (params.accel_floor_max_ug_rthz, 1e6, "µg/√Hz", "accelerometer"),
+        "mag": (params.mag_floor_max_nt_rthz, 1e3, "nT/√Hz", "magnetometer")}[name]
     density = float(floor.max()) * scale / math.sqrt(rate / 2)
     if bound is not None and density > bound:
-        label = "gyroscope" if name == "gyro" else "accelerometer"
         return _Verdict(None, floor, refuse=True, problem=(
             f"the board may never have been still: even the quietest {params.window_s:g} s of the {label} "
             f"show {density:.0f} {unit}, more than the {bound:g} {unit} of a resting MEMS part"))
     still = ok & (std <= params.std_factor * floor).all(axis=1)
     if name == "gyro" and still.any():
-        offset = np.median(mean[still], axis=0)
+        offset = local_offset(mean, still, w, max(9 * w, int(round(params.offset_window_s * rate))))
         still &= (np.abs(mean - offset) <= params.rate_factor * floor).all(axis=1)
     # A row between two readings of a slower sensor takes the verdict of the reading before it.
     pos = np.clip(np.searchsorted(idx, np.arange(len(t)), side="right") - 1, 0, len(idx) - 1)
     return _Verdict(still[pos], floor)
+
+
+def window_samples(rate_hz: float, params: StillParams = StillParams()) -> int:
+    """Samples per stillness window at `rate_hz`: `window_s` of them, but at least `window_samples` (and 3)."""
+    return max(3, int(params.window_samples), int(round(params.window_s * rate_hz)))
+
+
+def local_offset(mean: np.ndarray, still: np.ndarray, w: int, span: int) -> np.ndarray:
+    """Per row, the median of the window means `mean` (N×k) of the `still` rows within ±`span`/2 rows.
+
+    Computed on means half a window apart (neighbouring rows share almost all their samples) and held
+    in between; a row with no still window within reach takes the overall median."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    n, k = mean.shape
+    step = max(1, w // 2)
+    picks = np.arange(0, n, step)
+    m = np.where(still[picks, None], mean[picks], np.nan)
+    reach = max(1, span // (2 * step))
+    pad = np.full((reach, k), np.nan)
+    windows = sliding_window_view(np.concatenate([pad, m, pad]), 2 * reach + 1, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN neighbourhoods: filled below
+        local = np.nanmedian(windows, axis=-1)
+    local = np.where(np.isfinite(local), local, np.median(mean[still], axis=0))
+    return local[np.minimum(np.arange(n) // step, len(picks) - 1)]
 
 
 def _split_at_gaps(a: int, b: int, gap_after: np.ndarray) -> list[tuple[int, int]]:
@@ -234,9 +304,10 @@ def _split_at_gaps(a: int, b: int, gap_after: np.ndarray) -> list[tuple[int, int
     return list(zip(edges[:-1], edges[1:]))
 
 
-def still_span(t_s, accel_g=None, gyro_dps=None, params: StillParams = StillParams()) -> StillSpan:
-    """The longest still span of a recording: t_s (N, s, NaN where unknown), accel_g and gyro_dps (N×3 or
-    None, NaN where a sample has no reading).
+def still_span(t_s, accel_g=None, gyro_dps=None, params: StillParams = StillParams(), mag_ut=None) -> StillSpan:
+    """The longest still span of a recording: t_s (N, s, NaN where unknown), accel_g, gyro_dps and mag_ut
+    (N×3 or None, NaN where a sample has no reading). The magnetometer is judged only in a record with
+    neither gyroscope nor accelerometer readings (where they can tell, a magnetic disturbance is no move).
 
     Never raises on bad data; an empty, untimed or all-moving record gives a `reason`.
     """
@@ -259,8 +330,8 @@ def still_span(t_s, accel_g=None, gyro_dps=None, params: StillParams = StillPara
         return StillSpan(rec0, rec1, rec0, rec1, int(orig[0]), int(orig[-1]) + 1, notes=(*notes, note))
 
     sensors = []
-    for name, values in (("gyro", gyro_dps), ("accel", accel_g)):
-        if values is None:
+    for name, values in (("gyro", gyro_dps), ("accel", accel_g), ("mag", mag_ut)):
+        if values is None or (name == "mag" and sensors):
             continue
         v = np.asarray(values, dtype=float)
         if v.ndim != 2 or v.shape != (n, 3):
@@ -269,8 +340,8 @@ def still_span(t_s, accel_g=None, gyro_dps=None, params: StillParams = StillPara
         if np.isfinite(v[timed]).all(axis=1).any():
             sensors.append((name, v[timed]))
     if not sensors:
-        return whole("no gyroscope or accelerometer readings, so whether the board moved cannot be told: "
-                     "the whole record is evaluated")
+        return whole("no gyroscope or accelerometer readings (nor magnetometer ones), so whether the board "
+                     "moved cannot be told: the whole record is evaluated")
     still = np.ones(len(t), dtype=bool)
     judged: list[str] = []
     floors: dict[str, tuple[float, ...]] = {}
@@ -310,8 +381,10 @@ def still_span(t_s, accel_g=None, gyro_dps=None, params: StillParams = StillPara
     duration, a, b = best
     span = StillSpan(float(t[a:b].min()), float(t[a:b].max()), start_index=int(orig[a]),
                      stop_index=int(orig[b - 1]) + 1, notes=tuple(notes), **common)
-    if moved and duration < params.min_span_s:
+    if moved and (duration < params.min_span_s or b - a < MIN_SPAN_SAMPLES):
         return replace(span, reason=(f"the board moved ({span.moves_text()}) and was never still for "
-                                     f"{params.min_span_s:g} s: the longest still span is {span.start_s:.1f}–"
-                                     f"{span.end_s:.1f} s ({duration:.1f} s), too short to evaluate noise"))
+                                     f"{params.reliable_span_s:g} s: the longest still span is {span.start_s:.1f}–"
+                                     f"{span.end_s:.1f} s ({duration:.1f} s), too short to evaluate noise (even "
+                                     f"its standard deviation needs {params.min_span_s:g} s and "
+                                     f"{MIN_SPAN_SAMPLES} samples)"))
     return span
