@@ -1,10 +1,15 @@
 """Noise figures of a still sensor, axis by axis: mean, std, PSD noise density, Allan figures, temperature drift.
 
 Noise density is read from the one-sided Welch PSD (Hann window, linear detrend per segment) as the
-root of the mean PSD over a white-noise band, by default 10–80 % of Nyquist: above the bias-walk and
-flicker rise at low frequency and below the roll-off of a sensor's own anti-alias filter. White noise
-of std σ sampled at fs has a one-sided density σ/√(fs/2); that is what the simulator injects and what
-datasheets quote.
+root of the mean PSD over the band where the noise is white: the frequencies 1/(2τ) of the τ range
+over which the Allan deviation follows its −1/2 line (the same range the random walk is fitted on), so
+that the density and the ARW/VRW of one run describe the same noise (N = D/√2). A real part's spectrum
+is rarely flat: a phone gyro's falls by 3× from 10 Hz to its anti-alias roll-off, and a fixed band of
+10–80 % of Nyquist then reports half its white level. The band is one per sensor (the overlap of its
+axes' white ranges) and is capped at `band_hi_frac` of Nyquist; without a white region it falls back to
+`band_lo_frac`…`band_hi_frac` of Nyquist, with a note. Its confidence interval is the χ² law of the
+averaged PSD (`density_dof`). White noise of std σ sampled at fs has a one-sided density σ/√(fs/2);
+that is what the simulator injects and what datasheets quote.
 
 Everything here is a pure function of numpy arrays (the web view calls it on a ring buffer). Units
 stay the sensor's own (g, °/s, µT, Pa); `SensorNoise.to_json` scales to the `studio noise --json`
@@ -14,7 +19,7 @@ contract (µg/√Hz, mdps/√Hz, nT/√Hz, °/√h, °/h).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -38,11 +43,14 @@ class NoiseParams:
     segments fit in the record). Raising gives finer frequency
     resolution (the white band starts lower) but fewer averaged segments, so a noisier PSD."""
     band_lo_frac: float = 0.1
-    """Lower edge of the white-noise band as a fraction of Nyquist (default 0.1). Lowering lets bias
-    walk and flicker (which rise towards DC) inflate the density."""
+    """Lower edge of the fallback band (no white region in the Allan curve) as a fraction of Nyquist
+    (default 0.1). Lowering lets bias walk and flicker (which rise towards DC) inflate the density."""
     band_hi_frac: float = 0.8
-    """Upper edge of the band as a fraction of Nyquist (default 0.8). Raising lets a sensor's anti-alias
-    roll-off pull the density down."""
+    """Upper edge of the band as a fraction of Nyquist, the white band's cap too (default 0.8). Raising
+    lets a sensor's anti-alias roll-off pull the density down."""
+    white_band: bool = True
+    """Read the density over the Allan curve's white-noise range (default True); False: always over
+    `band_lo_frac`…`band_hi_frac` of Nyquist."""
     min_temperature_span_c: float = 0.5
     """Temperature drift is fitted only when the temperature spans at least this much, °C (default 0.5).
     Lowering fits slopes to quantisation steps of the temperature sensor."""
@@ -64,7 +72,16 @@ class AxisNoise:
     mean: float
     std: float
     noise_density: float
-    """unit/√Hz from the one-sided PSD (NaN when the record is too short)."""
+    """unit/√Hz from the one-sided PSD over `density_band_hz` (NaN when the record is too short)."""
+    noise_density_lo: float
+    noise_density_hi: float
+    """Confidence bounds of `noise_density` at `NoiseParams.confidence` (NaN without a band)."""
+    density_band_hz: tuple[float, float] | None
+    """The band the density was averaged over, Hz."""
+    density_dof: float
+    """Degrees of freedom of the band's mean PSD (χ²), for bounds at another confidence."""
+    density_white: bool
+    """True when the band is the Allan curve's white-noise range; False: the fallback band."""
     psd_freqs_hz: np.ndarray
     psd: np.ndarray
     """One-sided PSD, unit²/Hz."""
@@ -75,6 +92,8 @@ class AxisNoise:
     adev_hi: np.ndarray
     """Confidence bounds of `adev` (68.3 % by default: Greenhall's EDF and the χ² law), unit; NaN where
     no noise type could be identified."""
+    edf: np.ndarray
+    """Greenhall's equivalent degrees of freedom of `adev` at each τ (NaN without a noise type)."""
     alpha: np.ndarray
     """Noise type at each τ, the exponent α of S(f) ∝ f^α: a float array of the integers −2…2 (0 white
     rate noise, −1 flicker, −2 rate random walk), NaN where none could be identified."""
@@ -120,6 +139,69 @@ def psd_welch(values, rate_hz: float, segment_s: float = 10.0) -> tuple[np.ndarr
     freqs, pxx = welch(x, fs=rate_hz, window="hann", nperseg=min(nperseg, len(x)), detrend="linear",
                        scaling="density")
     return freqs, pxx
+
+
+HANN_BIN_SPREAD = 1.0 + 2.0 * (4.0 / 9.0) + 2.0 * (1.0 / 36.0)
+"""How many Hann-windowed PSD bins one independent one is worth: white noise's periodogram ordinates one
+bin apart correlate by |−¼ / ⅜|² = 4/9, two apart by |⅛·½ / ⅜|² = 1/36 (the window's squared Fourier
+coefficients), so a mean of B bins has the variance of B/1.94 independent ones."""
+HANN_OVERLAP_50 = 1.0 + 2.0 * 0.167 ** 2
+"""Welch's variance factor of half-overlapping Hann segments (correlation 0.167 between neighbours)."""
+
+
+def welch_segments(n_samples: int, nperseg: int) -> int:
+    """Segments `psd_welch` averages over a record of `n_samples` (half-overlapping, `nperseg` each)."""
+    if nperseg < 1 or n_samples < nperseg:
+        return 0
+    return (n_samples - nperseg) // max(1, nperseg // 2) + 1
+
+
+def band_dof(bins: int, segments: int) -> float:
+    """χ² degrees of freedom of the mean of `bins` neighbouring Welch bins over `segments` segments."""
+    if bins < 1 or segments < 1:
+        return math.nan
+    per_bin = 2.0 * segments / (HANN_OVERLAP_50 if segments > 1 else 1.0)
+    return per_bin * max(1.0, bins / HANN_BIN_SPREAD)
+
+
+def white_band_hz(fit_s: tuple[float, float] | None, rate_hz: float,
+                  params: NoiseParams = NoiseParams()) -> tuple[float, float] | None:
+    """The frequencies 1/(2τ) of the Allan curve's white-noise τ range `fit_s` (the random-walk fit),
+    capped at `band_hi_frac` of Nyquist; None without a range. (The Allan variance at τ weighs the
+    spectrum around f ≈ 0.37/τ–0.5/τ: its filter sin⁴(πfτ)/(πfτ)² peaks at πfτ = 1.17.)"""
+    if fit_s is None or not rate_hz > 0:
+        return None
+    lo_tau, hi_tau = fit_s
+    top = params.band_hi_frac * rate_hz / 2.0
+    lo, hi = 1.0 / (2.0 * hi_tau), min(top, 1.0 / (2.0 * lo_tau))
+    return (lo, hi) if lo < hi else None
+
+
+def fallback_band_hz(rate_hz: float, params: NoiseParams = NoiseParams()) -> tuple[float, float]:
+    """`band_lo_frac`…`band_hi_frac` of Nyquist, Hz."""
+    return params.band_lo_frac * rate_hz / 2.0, params.band_hi_frac * rate_hz / 2.0
+
+
+def band_density(freqs_hz, psd, band_hz: tuple[float, float], segments: int,
+                 confidence: float) -> tuple[float, float, float, float]:
+    """(density, lo, hi, dof): √(mean PSD) over `band_hz` and its χ² bounds. DC and the first bin (which
+    the per-segment detrend empties) never count; a band holding no bin takes the nearest one."""
+    from studio.analysis.allan_confidence import chi2_bounds
+
+    f = np.asarray(freqs_hz, dtype=float)
+    p = np.asarray(psd, dtype=float)
+    if len(f) < 3:
+        return math.nan, math.nan, math.nan, math.nan
+    usable = np.arange(len(f)) >= 2
+    inside = usable & (f >= band_hz[0]) & (f <= band_hz[1])
+    if not inside.any():
+        centre = math.sqrt(max(band_hz[0], f[2]) * max(band_hz[1], f[2]))
+        inside = np.zeros(len(f), dtype=bool)
+        inside[2 + int(np.argmin(np.abs(f[2:] - centre)))] = True
+    density = float(math.sqrt(np.mean(p[inside])))
+    dof = band_dof(int(inside.sum()), segments)
+    lo, hi = chi2_bounds(density, dof, confidence)
+    return density, float(lo), float(hi), dof
 
 
 def density_from_psd(freqs_hz, psd, rate_hz: float, params: NoiseParams = NoiseParams()) -> float:
@@ -176,6 +258,7 @@ def noise_figures(t_s, values, unit: str, temperature_c=None, rate_hz: float | N
         taus, adev = allan_deviation(yk, rate_hz, params=params.allan)
         conf = allan_confidence(yk, rate_hz, taus, adev, params.confidence)
         mean, std = float(np.mean(yk)), float(np.std(yk, ddof=1))
+        figures = allan_figures(taus, adev, params.allan, conf.adev_lo, conf.adev_hi)
     slope = None
     if temps is not None and len(temps) == len(y):
         slope = temperature_slope(yk, temps[ok], params.min_temperature_span_c)
@@ -186,17 +269,54 @@ def noise_figures(t_s, values, unit: str, temperature_c=None, rate_hz: float | N
         rate_hz=float(rate_hz),
         mean=mean,
         std=std,
-        noise_density=density_from_psd(freqs, pxx, rate_hz, params),
+        **_density_fields(freqs, pxx, len(yk), rate_hz, white_band_hz(figures.random_walk_fit_s, rate_hz, params),
+                          params),
         psd_freqs_hz=freqs,
         psd=pxx,
         taus_s=taus,
         adev=adev,
         adev_lo=conf.adev_lo,
         adev_hi=conf.adev_hi,
+        edf=conf.edf,
         alpha=conf.alpha,
-        allan=allan_figures(taus, adev, params.allan, conf.adev_lo, conf.adev_hi),
+        allan=figures,
         temp_slope_per_c=slope,
     )
+
+
+def _density_fields(freqs, pxx, n_samples: int, rate_hz: float, white: tuple[float, float] | None,
+                    params: NoiseParams) -> dict[str, Any]:
+    """AxisNoise's density fields over the white band `white` (the fallback band when None or not wanted)."""
+    use_white = params.white_band and white is not None
+    band = white if use_white else fallback_band_hz(rate_hz, params)
+    segments = welch_segments(n_samples, 2 * (len(freqs) - 1)) if len(freqs) > 1 else 0
+    density, lo, hi, dof = band_density(freqs, pxx, band, segments, params.confidence.confidence)
+    return dict(noise_density=density, noise_density_lo=lo, noise_density_hi=hi,
+                density_band_hz=(float(band[0]), float(band[1])) if math.isfinite(density) else None,
+                density_dof=dof, density_white=bool(use_white))
+
+
+def common_white_band(axes: tuple[AxisNoise, ...], params: NoiseParams = NoiseParams()) -> tuple[float, float] | None:
+    """One white band for all the axes of a sensor: the overlap of their white ranges, else the median
+    of their edges; None when no axis has one."""
+    bands = [white_band_hz(a.allan.random_walk_fit_s, a.rate_hz, params) for a in axes]
+    bands = [b for b in bands if b is not None]
+    if not bands:
+        return None
+    lo, hi = max(b[0] for b in bands), min(b[1] for b in bands)
+    if lo < hi:
+        return lo, hi
+    lo, hi = float(np.median([b[0] for b in bands])), float(np.median([b[1] for b in bands]))
+    return (lo, hi) if lo < hi else bands[0]
+
+
+def on_common_band(axes: tuple[AxisNoise, ...], params: NoiseParams = NoiseParams()) -> tuple[AxisNoise, ...]:
+    """The axes with their densities re-read over the sensor's `common_white_band`."""
+    band = common_white_band(axes, params)
+    if len(axes) < 2 or band is None or not params.white_band:
+        return axes
+    return tuple(replace(a, **_density_fields(a.psd_freqs_hz, a.psd, a.samples, a.rate_hz, band, params))
+                 for a in axes)
 
 
 # (json key, AxisNoise → value in the sensor's unit, scale to the contract unit)
@@ -230,21 +350,47 @@ def sensor_fields(sensor: str) -> tuple[str, ...]:
     return tuple(name for name, _, _ in _fields(sensor))
 
 
-# (json key of the figure, AllanFigures → its (lo, hi) in the sensor's unit); scaled like the figure
+def _density_interval(a: AxisNoise) -> tuple[float, float] | None:
+    return None if a.density_band_hz is None else (a.noise_density_lo, a.noise_density_hi)
+
+
+# (json key of the figure, AxisNoise → its (lo, hi) in the sensor's unit); scaled like the figure
 _INTERVALS = {
-    "arw_deg_rthr": lambda f: f.random_walk_interval,
-    "vrw_mps_rthr": lambda f: f.random_walk_interval,
-    "bias_instability_dph": lambda f: f.bias_instability_interval,
-    "bias_instability_ug": lambda f: f.bias_instability_interval,
-    "bias_instability_nt": lambda f: f.bias_instability_interval,
-    "bias_instability_pa": lambda f: f.bias_instability_interval,
-    "rrw_dph_rthr": lambda f: f.rate_random_walk_interval,
+    "noise_density_ug_rthz": _density_interval,
+    "noise_density_mdps_rthz": _density_interval,
+    "noise_density_nt_rthz": _density_interval,
+    "noise_density_pa_rthz": _density_interval,
+    "arw_deg_rthr": lambda a: a.allan.random_walk_interval,
+    "vrw_mps_rthr": lambda a: a.allan.random_walk_interval,
+    "bias_instability_dph": lambda a: a.allan.bias_instability_interval,
+    "bias_instability_ug": lambda a: a.allan.bias_instability_interval,
+    "bias_instability_nt": lambda a: a.allan.bias_instability_interval,
+    "bias_instability_pa": lambda a: a.allan.bias_instability_interval,
+    "rrw_dph_rthr": lambda a: a.allan.rate_random_walk_interval,
 }
 
 
+def figure_interval(sensor: str, key: str, axis: AxisNoise) -> tuple[float, float] | None:
+    """(lo, hi) of figure `key` of one axis, in the contract's unit (None: the figure has no interval)."""
+    get = _INTERVALS.get(key)
+    scale = next((sc for name, _, sc in _fields(sensor) if name == key), None)
+    iv = None if get is None or scale is None else get(axis)
+    if iv is None:
+        return None
+    lo, hi = _num(iv[0], scale), _num(iv[1], scale)
+    return None if lo is None or hi is None else (lo, hi)
+
+
 def interval_fields(sensor: str) -> tuple[str, ...]:
-    """The `<figure>_lo`/`<figure>_hi` keys `SensorNoise.to_json` adds; never datasheet keys."""
-    return tuple(f"{name}_{end}" for name, _, _ in _fields(sensor) if name in _INTERVALS for end in ("lo", "hi"))
+    """The Allan figures' `<figure>_lo`/`<figure>_hi` keys `SensorNoise.to_json` adds; never datasheet keys."""
+    return tuple(f"{name}_{end}" for name, _, _ in _fields(sensor)
+                 if name in _INTERVALS and not name.startswith("noise_density") for end in ("lo", "hi"))
+
+
+def density_interval_fields(sensor: str) -> tuple[str, ...]:
+    """The noise density's `_lo`/`_hi` keys (never datasheet keys either)."""
+    return tuple(f"{name}_{end}" for name, _, _ in _fields(sensor) if name.startswith("noise_density")
+                 for end in ("lo", "hi"))
 
 
 def _json_alpha(v: float) -> int | None:
@@ -289,6 +435,10 @@ class SensorNoise:
         if no_white:
             out.append(f"{label(no_white)}: no −1/2-slope (white-noise) region in the Allan curve; "
                        "no random walk figure")
+        band = self.axes[0].density_band_hz
+        if band is not None and not self.axes[0].density_white:
+            out.append(f"{self.sensor}: the noise density is the mean over {band[0]:.3g}–{band[1]:.3g} Hz "
+                       "(a fixed share of Nyquist), since no white-noise band could be told")
         for name, a in zip(names, self.axes):
             if a.rejected:
                 out.append(f"{label([name])}: {a.rejected} non-finite samples dropped")
@@ -311,8 +461,10 @@ class SensorNoise:
             if interval is None:
                 continue
             for end, i in (("lo", 0), ("hi", 1)):
-                vals = [None if (iv := interval(a.allan)) is None else _num(iv[i], scale) for a in self.axes]
+                vals = [None if (iv := interval(a)) is None else _num(iv[i], scale) for a in self.axes]
                 out[f"{name}_{end}"] = vals if vector else vals[0]
+        band = self.axes[0].density_band_hz
+        out["density_band_hz"] = None if band is None else [float(band[0]), float(band[1])]
         out["rate_hz"] = self.rate_hz
         out["samples"] = self.samples
         out["notes"] = self.notes()
@@ -338,4 +490,5 @@ def sensor_noise(sensor: str, t_s, values, temperature_c=None, rate_hz: float | 
     cols = [v] if v.ndim == 1 else [v[:, i] for i in range(v.shape[1])]
     if rate_hz is None and t_s is not None:
         rate_hz = estimate_rate_hz(t_s)
-    return SensorNoise(sensor, tuple(noise_figures(t_s, c, unit, temperature_c, rate_hz, params) for c in cols))
+    axes = tuple(noise_figures(t_s, c, unit, temperature_c, rate_hz, params) for c in cols)
+    return SensorNoise(sensor, on_common_band(axes, params))
