@@ -161,17 +161,31 @@ def test_the_verdict_table_shows_limit_margin_and_tolerance(tmp_path, capsys):
     limit = round(worst / 1.014, 3)  # the worst axis 1.4 % over the limit, as 101.4 against 100
     code, out, _ = run_cli(capsys, "noise", str(path), "--datasheet", f"gyro.noise_density_mdps_rthz={limit}")
     (line,) = [ln for ln in out.splitlines() if "[gyro.noise_density_mdps_rthz]" in ln]
-    assert code == 0 and line.split()[0] == "FAIL"
+    # issue 27, item 3: 1.4 % over is within the 12 s record's uncertainty, so the call is not FAIL
+    # but inconclusive, with the record length that would decide it on the next line
+    assert code == 0 and line.split()[0] == "inconclusive"
     assert "gyroscope noise density (mdps/√Hz)" in line and f"limit {limit:.4g}" in line
     assert f"margin {limit - worst:.4g} ({100 * (limit - worst) / limit:+.1f} %)" in line
     assert "tolerance 0 %" in line and "datasheet (tolerance 0 %" in out
+    decide = out.splitlines()[out.splitlines().index(line) + 1]
+    assert "would decide it" in decide and "this one: 12" in decide
+    over = round(worst / 1.3, 3)  # 30 % over: far outside the interval, a FAIL
+    code, out, _ = run_cli(capsys, "noise", str(path), "--datasheet", f"gyro.noise_density_mdps_rthz={over}")
+    (line,) = [ln for ln in out.splitlines() if "[gyro.noise_density_mdps_rthz]" in ln]
+    assert code == 0 and line.split()[0] == "FAIL"
 
     out_path = tmp_path / "r.html"
     code, _, _ = run_cli(capsys, "report", str(path), "-o", str(out_path), "--no-plots", "--tolerance-pct", "2",
                          "--datasheet", f"gyro.noise_density_mdps_rthz={limit}")
     page = out_path.read_text(encoding="utf-8")
     assert "Tolerance used: <b>2 %</b>" in page and "<td>2 %</td>" in page
-    assert f"<td>{limit - worst:.4g}</td>" in page and '<span class="pass">PASS</span>' in page
+    # 0.6 % under the tolerated limit, inside the interval: inconclusive, and the page says for how long
+    assert f"<td>{limit - worst:.4g}</td>" in page and '<span class="inc">inconclusive (needs a longer record)' in page
+    assert "would decide it" in page
+    code, _, _ = run_cli(capsys, "report", str(path), "-o", str(out_path), "--no-plots", "--tolerance-pct", "20",
+                         "--datasheet", f"gyro.noise_density_mdps_rthz={limit}", "--force")
+    page = out_path.read_text(encoding="utf-8")
+    assert "Tolerance used: <b>20 %</b>" in page and '<span class="pass">PASS</span>' in page
 
 
 def test_the_tolerance_defaults_to_zero_everywhere():

@@ -43,12 +43,14 @@ def figures_html(ev) -> str:
         rows.append(f"<tr><td>gyro ARW</td><td>{arw} °/√h</td></tr><tr><td>gyro bias inst.</td><td>{bi} °/h</td></tr>")
     def describe(c) -> str:
         measured = ", ".join("–" if m is None else f"{m:.3g}" for m in c.measured)
-        verdict = {True: "pass", False: "FAIL", None: "not measured"}[c.passed]
+        verdict = {"pass": "pass", "fail": "FAIL", "inconclusive": "inconclusive (needs a longer record)",
+                   None: "not measured"}[c.verdict]
         return f"{c.key}: {measured} vs {c.limit:.3g} ({c.source}) {verdict}"
 
+    colour = {"pass": "#2b8a3e", "fail": "#c92a2a", "inconclusive": "#8a5a00"}
     checks = "".join(
-        f"<li style='color:{'#2b8a3e' if c.passed else '#c92a2a'}'>{html.escape(describe(c))}</li>"
-        for c in ev.checks if c.passed is not None)
+        f"<li style='color:{colour[c.verdict]}'>{html.escape(describe(c))}</li>"
+        for c in ev.checks if c.verdict is not None)
     notes = "".join(f"<li>{html.escape(n)}</li>" for n in ev.notes)
     return (f"<table style='font-size:12px;width:100%'>{''.join(rows)}</table>"
             + (f"<ul style='margin:2px 0 0 14px;padding:0;font-size:12px'>{checks}</ul>" if checks else "")

@@ -235,28 +235,40 @@ def lot_spread(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def _call(check: Mapping[str, Any]) -> bool | None:
+    """True for a pass, False for a fail, None for inconclusive or unmeasured (`verdict`; `passed` for a
+    check judged before verdicts had intervals)."""
+    if "verdict" in check:
+        return {"pass": True, "fail": False}.get(check["verdict"])
+    return check["passed"]
+
+
 def pass_rates(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Per datasheet check: `{"key", "limit", "tolerance_pct", "source", "passed", "failed", "checked",
-    "unmeasured", "rate", "failed_units"}`. `checked` = passed + failed; `unmeasured` counts the units
-    without a verdict (the figure could not be measured, or the recording not read), so the three add up
-    to the lot's units; `rate` = passed / checked (None when nothing was checked)."""
+    "inconclusive", "unmeasured", "rate", "failed_units", "inconclusive_units"}`. `checked` = passed +
+    failed; `inconclusive` counts the units whose interval straddles the limit (neither passed nor failed);
+    `unmeasured` the units without a verdict (the figure could not be measured, or the recording not read),
+    so checked, inconclusive and unmeasured add up to the lot's units; `rate` = passed / checked (None when
+    nothing was checked)."""
     first: dict[str, Mapping[str, Any]] = {}
     verdicts: dict[str, list[tuple[str, bool | None]]] = {}
     for row in rows:
         for c in row["checks"]:
             first.setdefault(c["key"], c)
     for key in first:
-        verdicts[key] = [(r["unit"], next((c["passed"] for c in r["checks"] if c["key"] == key), None))
+        verdicts[key] = [(r["unit"], next((_call(c) for c in r["checks"] if c["key"] == key), None))
                          for r in rows]
     out = []
     for key, c in first.items():
         passed = sum(v is True for _, v in verdicts[key])
         failed = [u for u, v in verdicts[key] if v is False]
         checked = passed + len(failed)
+        unsure = [r["unit"] for r in rows for c in r["checks"] if c["key"] == key and c.get("verdict") == "inconclusive"]
         out.append({"key": key, "limit": c["limit"], "tolerance_pct": c["tolerance_pct"], "source": c["source"],
                     "passed": passed, "failed": len(failed), "checked": checked,
-                    "unmeasured": len(rows) - checked, "rate": passed / checked if checked else None,
-                    "failed_units": failed})
+                    "inconclusive": len(unsure), "unmeasured": len(rows) - checked - len(unsure),
+                    "rate": passed / checked if checked else None, "failed_units": failed,
+                    "inconclusive_units": unsure})
     return out
 
 

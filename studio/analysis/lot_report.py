@@ -12,7 +12,7 @@ from typing import Any, Mapping
 
 from studio.analysis.lot import Lot
 from studio.analysis.noise import AXES
-from studio.analysis.report import _STYLE, FIELD_LABELS, _fmt
+from studio.analysis.report import _STYLE, FIELD_LABELS, _fmt, check_verdict, verdict_html
 
 KEY_FIGURES: tuple[tuple[str, str], ...] = (
     ("accel", "noise_density_ug_rthz"), ("accel", "std_g"),
@@ -43,12 +43,6 @@ _LOT_STYLE = ".wide{overflow-x:auto}table.units td{white-space:nowrap;vertical-a
 
 def _e(text: Any) -> str:
     return html.escape(str(text))
-
-
-def _verdict(passed: bool | None) -> str:
-    if passed is None:
-        return '<span class="na">n/a</span>'
-    return '<span class="pass">PASS</span>' if passed else '<span class="fail">FAIL</span>'
 
 
 def _values(raw: Any, scale: float = 1.0) -> str:
@@ -85,8 +79,8 @@ def _unit_table(lot: Lot) -> str:
             cells.append(f"<td>{_fmt(span[0])}–{_fmt(span[1])}</td>" if span else "<td>–</td>")
             cells += [f"<td>{_values(r['figures'].get(s, {}).get(f))}</td>" for s, f in figures]
             cells += [f"<td>{_values(r['figures'].get('timing', {}).get(k), scale)}</td>" for k, _, scale in timing]
-            verdicts = {c["key"]: c["passed"] for c in r["checks"]}
-            cells += [f"<td>{_verdict(verdicts.get(key))}</td>" for key in checks]
+            verdicts = {c["key"]: check_verdict(c) for c in r["checks"]}
+            cells += [f"<td>{verdict_html(verdicts.get(key))}</td>" for key in checks]
         rows.append("<tr>" + "".join(cells) + "</tr>")
     return "".join(rows) + "</table></div>"
 
@@ -118,11 +112,11 @@ def _spread_table(spread: Mapping[str, Any]) -> str:
 
 def _pass_table(lot: Lot) -> str:
     rows = ['<table><tr><th class="k">figure</th><th>limit</th><th>passed / checked</th><th>pass rate</th>'
-            '<th>not measured</th><th class="k">failed units</th><th class="k">source</th></tr>']
+            '<th>inconclusive</th><th>not measured</th><th class="k">failed units</th><th class="k">source</th></tr>']
     for p in lot.pass_rates:
         rate = "–" if p["rate"] is None else f"{100 * p['rate']:.0f} %"
         rows.append(f'<tr><td class="k">{_e(_figure_label(*p["key"].partition(".")[::2]))}</td><td>{_fmt(p["limit"])} (+{_fmt(p["tolerance_pct"])} %)'
-                    f'</td><td>{p["passed"]} / {p["checked"]}</td><td>{rate}</td><td>{p["unmeasured"]}</td>'
+                    f'</td><td>{p["passed"]} / {p["checked"]}</td><td>{rate}</td><td>{p.get("inconclusive", 0)}</td><td>{p["unmeasured"]}</td>'
                     f'<td class="k">{_e(", ".join(p["failed_units"]) or "–")}</td><td class="k">{_e(p["source"])}'
                     "</td></tr>")
     return "".join(rows) + "</table>"

@@ -47,6 +47,8 @@ def summary_lines(ev, notes: list[str]) -> list[str]:
             rows.append([x["verdict"], f"{figure_label(c.key)} [{c.key}]", f"limit {x['limit']}",
                          f"measured {x['measured']}", f"margin {x['margin']} ({x['margin_pct']})",
                          f"tolerance {x['tolerance']}", c.source])
+            if x["decided_by"]:
+                rows.append(["", f"  interval {x['interval']}: {x['decided_by']}"])
         lines += _aligned(rows, left=(0, 1, 2, 3, 4, 5, 6))
     lines += [f"note: {n}" for n in notes + [n for name in ev.sensors for n in out[name]["notes"]] + t["notes"]]
     return lines

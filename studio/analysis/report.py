@@ -30,7 +30,7 @@ body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:2em auto;max
 h1{font-size:1.5em}h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #ddd}
 table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}
 th{background:#f3f3f3}td.k,th.k{text-align:left}.pass{color:#186a1e;font-weight:600}
-.fail{color:#b00020;font-weight:600}.na{color:#777}img{max-width:100%;border:1px solid #eee}
+.fail{color:#b00020;font-weight:600}.inc{color:#8a5a00;font-weight:600}.na{color:#777}img{max-width:100%;border:1px solid #eee}
 ul.notes li{color:#8a5a00}.ci{color:#555;font-size:.85em}.user{white-space:pre-wrap;background:#fafafa;
 border-left:3px solid #ccc;padding:.3em .8em}
 @media print{body{margin:0;max-width:none}h2{break-after:avoid}table,img{break-inside:avoid}}
@@ -106,10 +106,47 @@ def interval_text(obj: Mapping[str, Any], key: str, axis: int | None) -> str | N
     return "–" if lo is None or hi is None else f"{_fmt(float(lo))}–{_fmt(float(hi))}"
 
 
+VERDICT_TEXTS = {"pass": "PASS", "fail": "FAIL", "inconclusive": "inconclusive (needs a longer record)", None: "n/a"}
+
+
+def check_verdict(c: Any) -> str | None:
+    """A check's verdict ("pass", "fail", "inconclusive", None), from a `Check` or its JSON object (older
+    objects without `verdict` from `passed`)."""
+    get = c.get if isinstance(c, Mapping) else (lambda k, d=None: getattr(c, k, d))
+    v = get("verdict")
+    if v is None and get("passed") is not None:
+        v = "pass" if get("passed") else "fail"
+    return v
+
+
+def decided_by_text(c: Any) -> str:
+    """How long a record would decide an inconclusive check, in words ("" when it is decided)."""
+    if check_verdict(c) != "inconclusive":
+        return ""
+    if getattr(c, "needed_s", None) is None:
+        return "the still span is too short for this figure" if "too short" in str(getattr(c, "note", "")) else ""
+    need = c.needed_s
+    if not math.isfinite(need):
+        return "the figure sits on its limit: no record length decides it"
+    return f"a still record of about {_duration(need)} would decide it (this one: {_duration(c.record_s)})"
+
+
+def interval_of_check(c: Any) -> str:
+    """The worst axis's |figure| interval the verdict was judged on, "lo–hi" ("–" when judged on the value)."""
+    ivs = [iv for iv in getattr(c, "intervals", ()) if iv is not None]
+    if not ivs:
+        return "–"
+    lo, hi = max(ivs, key=lambda iv: iv[1])
+    return f"{_fmt(float(lo))}–{_fmt(float(hi))}"
+
+
 def check_texts(c: Any) -> dict[str, str]:
-    """A datasheet check's cells as plain text: verdict, limit, measured, worst, margin, tolerance."""
+    """A datasheet check's cells as plain text: verdict, limit, measured, worst, margin, tolerance, the
+    interval judged on and how long a record would decide an inconclusive one."""
     return {
-        "verdict": {True: "PASS", False: "FAIL", None: "n/a"}[c.passed],
+        "verdict": VERDICT_TEXTS[check_verdict(c)],
+        "interval": interval_of_check(c),
+        "decided_by": decided_by_text(c),
         "limit": _fmt(c.limit),
         "measured": ", ".join(_fmt(v) for v in c.measured),
         "worst": _fmt(c.worst),
@@ -124,10 +161,10 @@ def _img(png: bytes, alt: str) -> str:
     return f'<p><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"></p>'
 
 
-def _verdict(passed: bool | None) -> str:
-    if passed is None:
-        return '<span class="na">n/a</span>'
-    return '<span class="pass">PASS</span>' if passed else '<span class="fail">FAIL</span>'
+def verdict_html(verdict: str | None) -> str:
+    """A verdict as a coloured HTML cell text."""
+    cls = {"pass": "pass", "fail": "fail", "inconclusive": "inc"}.get(verdict or "", "na")
+    return f'<span class="{cls}">{_esc(VERDICT_TEXTS[verdict])}</span>'
 
 
 def _esc(text: str) -> str:
@@ -296,18 +333,24 @@ def _checks_section(ev: BoardEvaluation) -> str:
     tolerances = sorted({c.tolerance_pct for c in ev.checks})
     rule = ("every axis is at or below its limit" if tolerances == [0.0] else
             "every axis is at or below its limit + the tolerance")
+    level = sorted({c.confidence for c in ev.checks})
     parts.append(f"<p>Tolerance used: <b>{_esc(', '.join(f'{t:g} %' for t in tolerances))}</b>. A figure passes "
-                 f"when {rule}; the margin is the limit − the worst axis (|value|), negative when it is over."
-                 "</p>")
+                 f"when {rule}; the margin is the limit − the worst axis (|value|), negative when it is over. "
+                 f"Where a figure has a confidence interval ({_esc(', '.join(f'{100 * v:g} %' for v in level))} "
+                 "for all axes together), it passes only when the whole interval is at or below the limit, fails "
+                 "when it is wholly above, and is <i>inconclusive (needs a longer record)</i> when it straddles "
+                 "the limit; the last column says how long a record would decide it.</p>")
     parts.append('<table><tr><th class="k">figure</th><th class="k">key</th><th>limit</th><th>measured (x, y, z)'
-                 '</th><th>worst</th><th>margin</th><th>margin (% of limit)</th><th>tolerance</th>'
-                 '<th>verdict</th><th class="k">source</th></tr>')
+                 '</th><th>worst</th><th>interval (worst axis)</th><th>margin</th><th>margin (% of limit)</th>'
+                 '<th>tolerance</th><th>verdict</th><th class="k">source</th><th class="k">to decide it</th></tr>')
     for c in ev.checks:
         t = check_texts(c)
         parts.append(f'<tr><td class="k">{_esc(figure_label(c.key))}</td><td class="k"><code>{_esc(c.key)}</code>'
                      f'</td><td>{t["limit"]}</td><td>{t["measured"]}</td><td>{t["worst"]}</td>'
+                     f'<td>{_esc(t["interval"])}</td>'
                      f'<td>{t["margin"]}</td><td>{_esc(t["margin_pct"])}</td><td>{_esc(t["tolerance"])}</td>'
-                     f'<td>{_verdict(c.passed)}</td><td class="k">{_esc(c.source)}: {_esc(c.note)}</td></tr>')
+                     f'<td>{verdict_html(check_verdict(c))}</td><td class="k">{_esc(c.source)}: {_esc(c.note)}</td>'
+                     f'<td class="k">{_esc(t["decided_by"] or "–")}</td></tr>')
     parts.append("</table>")
     return "".join(parts)
 

@@ -12,9 +12,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from studio.analysis.datasheets import DEFAULT_TOLERANCE_PCT, Check, DatasheetFigure, compare
+from studio.analysis.datasheets import DEFAULT_TOLERANCE_PCT, VERDICT_CONFIDENCE, Check, DatasheetFigure, compare
 from studio.analysis.noise import NoiseParams, SensorNoise, estimate_rate_hz, sensor_noise
 from studio.analysis.timing import TimingHealth, TimingParams, timing_health
+from studio.analysis.uncertainty import verdict_intervals
 from studio.samples import Sample
 
 VECTOR_SENSORS = (("accel", "accel_g"), ("gyro", "gyro_dps"), ("mag", "mag_ut"))
@@ -129,11 +130,12 @@ class BoardEvaluation:
 def evaluate(arrays: SessionArrays, datasheet: Iterable[DatasheetFigure] = (),
              tolerance_pct: float = DEFAULT_TOLERANCE_PCT,
              rate_hz: float | None = None, params: NoiseParams = NoiseParams(),
-             timing_params: TimingParams = TimingParams()) -> BoardEvaluation:
+             timing_params: TimingParams = TimingParams(), unreliable: Iterable[str] = ()) -> BoardEvaluation:
     """Noise of every sensor present, timing of the stream and of each sensor, and the datasheet checks.
 
     `rate_hz` overrides the sample rate (needed when the source has no board timestamps). A sensor with
-    too few readings is left out with a note, never an exception.
+    too few readings is left out with a note, never an exception. The checks are judged on the figures'
+    intervals (`studio.analysis.uncertainty`); `unreliable` figure keys are inconclusive.
     """
     notes: list[str] = []
     has_time = np.isfinite(arrays.t_s).sum() >= 2
@@ -165,7 +167,13 @@ def evaluate(arrays: SessionArrays, datasheet: Iterable[DatasheetFigure] = (),
         except ValueError as exc:
             notes.append(f"{name}: {exc}")
     ev = BoardEvaluation(sensors, timing, sensor_timing, (), tuple(notes), tolerance_pct)
-    checks = tuple(compare(ev.figures_json(), datasheet, tolerance_pct))
+    intervals: dict = {}
+    for noise in sensors.values():
+        intervals.update(verdict_intervals(noise, VERDICT_CONFIDENCE, params.allan))
+    t = arrays.board_time_s(rate_hz)
+    record_s = float(np.nanmax(t) - np.nanmin(t)) if np.isfinite(t).sum() >= 2 else None
+    checks = tuple(compare(ev.figures_json(), datasheet, tolerance_pct, intervals=intervals, record_s=record_s,
+                           unreliable=unreliable))
     return BoardEvaluation(sensors, timing, sensor_timing, checks, tuple(notes), tolerance_pct)
 
 

@@ -83,9 +83,9 @@ def evaluate_still_span(arrays: SessionArrays, datasheet: Iterable[DatasheetFigu
         notes.append(found.summary())
     notes += found.notes
     cut = arrays.span(first, last, rate_hz, origin)
-    ev = evaluate(cut, datasheet, tolerance_pct, rate_hz, params, timing_params)
+    unreliable = unreliable_figures(last - first, params.allan)
+    ev = evaluate(cut, datasheet, tolerance_pct, rate_hz, params, timing_params, unreliable)
     minima = tuple(a.allan.bias_instability_tau_s for s in ev.sensors.values() for a in s.axes
                    if a.allan.bias_instability_tau_s is not None and not a.allan.bias_instability_at_edge)
     notes += span_warnings(last - first, params.allan, minima)
-    return SpanEvaluation(ev, cut, found, (first, last), tuple(notes),
-                          unreliable_figures(last - first, params.allan))
+    return SpanEvaluation(ev, cut, found, (first, last), tuple(notes), unreliable)
