@@ -85,3 +85,46 @@ def test_the_lot_report_fits_the_window_and_lists_every_unit(page, tmp_path, art
         assert unit in text, unit
     assert page.evaluate(FITS_JS), "the lot report is wider than a 1280 px window"
     page.screenshot(path=str(artifacts / "lot_report.png"), full_page=True)
+
+
+A4_CONTENT_PX = round((210 - 2 * 12) / 25.4 * 96)
+"""The width of an A4 page inside the lot report's 12 mm print margins, CSS px (96 per inch)."""
+OVERFLOW_JS = """(limit) => {
+  const cut = [];
+  for (const el of document.querySelectorAll('table, th, td')) {
+    const r = el.getBoundingClientRect();
+    if (r.right > limit + 1) cut.push(el.tagName + ': ' + el.innerText.slice(0, 40));
+  }
+  for (const w of document.querySelectorAll('.wide')) if (w.scrollWidth > w.clientWidth + 1) cut.push('scrolls');
+  return cut;
+}"""
+
+
+def test_the_lot_report_prints_to_a4_without_losing_columns(page, tmp_path, capsys):
+    import re
+
+    folder = tmp_path / "lot"
+    folder.mkdir()
+    for seed, density in enumerate((12.0, 20.0, 28.0)):
+        _still_csv(folder / f"unit-with-a-long-serial-number-{seed + 1}.csv", density, seed, seconds=20.0)
+    limits = ["gyro.noise_density_mdps_rthz=25", "gyro.arw_deg_rthr=1", "gyro.bias_instability_dph=50",
+              "gyro.std_dps=0.5", "gyro.mean_dps=3", "accel.noise_density_ug_rthz=126", "accel.std_g=0.01",
+              "mag.noise_density_nt_rthz=100", "mag.std_ut=2"]
+    out = tmp_path / "lot.html"
+    assert main(["report", str(folder), "-o", str(out), "--jobs", "1",
+                 *[a for lim in limits for a in ("--datasheet", lim)]]) == 0
+    capsys.readouterr()
+    page.goto(out.resolve().as_uri())
+    page.wait_for_load_state("load")
+    page.emulate_media(media="print")
+    page.set_viewport_size({"width": A4_CONTENT_PX, "height": 1000})
+    assert page.evaluate(OVERFLOW_JS, A4_CONTENT_PX) == []
+    text = page.inner_text("body")
+    headers = page.evaluate("() => [...document.querySelectorAll('table.units th')].map(t => t.innerText)")
+    assert len([h for h in headers if "≤" in h]) == len(limits)  # a verdict column per limit, none lost
+    assert all(h.split("\n")[0] in text for h in headers)
+    pdf = page.pdf(format="A4", prefer_css_page_size=True)
+    boxes = re.findall(rb"/MediaBox\s*\[\s*0 0 ([\d.]+) ([\d.]+)\s*\]", pdf)
+    pages = len(re.findall(rb"/Type\s*/Page\b", pdf))
+    assert boxes and pages >= 1
+    assert all(abs(float(w) - 595.28) < 1.0 and abs(float(h) - 841.89) < 1.0 for w, h in boxes)  # A4 portrait

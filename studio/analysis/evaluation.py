@@ -177,6 +177,9 @@ def noise_json(result: EvaluatedInput, curves: bool = False) -> dict[str, Any]:
     if result.time_order is not None:  # the whole input's, where out_of_order is the span's
         out["timing"]["input_time_order"] = result.time_order.to_json()
     out["span_s"] = clean_json(list(result.span_s)) if result.span_s is not None else None
+    from studio.analysis.report import conditions
+
+    out["conditions"] = clean_json(conditions(result.arrays))
     for name in result.ev.sensors:  # what the span is too short for: the figure is given, but not to be trusted
         out[name]["unreliable"] = [k for k in result.unreliable if k in out[name]]
     return out

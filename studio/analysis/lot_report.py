@@ -8,7 +8,7 @@ escaped. There are no plots: a lot is read as tables.
 from __future__ import annotations
 
 import html
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from studio.analysis.lot import Lot
 from studio.analysis.noise import AXES
@@ -38,7 +38,15 @@ _ROW_TIMING = ("rate_hz", "gaps")
 """The timing figures the per-unit table shows (the spread table shows all of TIMING_COLUMNS)."""
 
 
-_LOT_STYLE = ".wide{overflow-x:auto}table.units td{white-space:nowrap;vertical-align:top}table.units td.fail{white-space:normal}"
+_LOT_STYLE = (".wide{overflow-x:auto}table.units td{white-space:nowrap;vertical-align:top}"
+              "table.units td.fail,table.units td.v{white-space:normal}table.units th{max-width:9em}"
+              "@page{size:A4;margin:12mm}@media print{.wide{overflow:visible}body{font-size:10pt}"
+              "table.units td.k{white-space:normal;overflow-wrap:anywhere;max-width:10em}}")
+"""Printed, a lot report is A4 portrait: its per-unit columns come in groups (`COLUMNS_PER_TABLE`) that fit."""
+
+COLUMNS_PER_TABLE = 6
+"""Figure, timing and verdict columns per per-unit table (each repeats the unit column): six columns of
+three-line values fit the 186 mm of an A4 page with 12 mm margins, however many figures a lot has."""
 
 
 def _e(text: Any) -> str:
@@ -55,34 +63,52 @@ def _figure_label(sensor: str, field: str) -> str:
     return f"{sensor} {FIELD_LABELS.get(field, field)}"
 
 
-def _unit_table(lot: Lot) -> str:
+def _unit_columns(lot: Lot) -> list[tuple[str, Callable[[Mapping[str, Any]], str]]]:
+    """The per-unit table's columns after the unit's name: (header HTML, row → cell HTML)."""
     good = [r for r in lot.rows if r["error"] is None]
     figures = [(s, f) for s, f in KEY_FIGURES if any(f in r["figures"].get(s, {}) for r in good)]
     timing = [t for t in TIMING_COLUMNS if t[0] in _ROW_TIMING]
-    checks = [p["key"] for p in lot.pass_rates]
     limits = {p["key"]: p["limit"] for p in lot.pass_rates}
-    head = ['<th class="k">unit</th>', "<th>span evaluated (s)</th>"]
-    head += [f"<th>{_e(_figure_label(s, f))}<br><span class=\"na\">x, y, z</span></th>"
-             if s != "pressure" else f"<th>{_e(_figure_label(s, f))}</th>" for s, f in figures]
-    head += [f"<th>{_e(label)}</th>" for _, label, _ in timing]
-    head += [f"<th>{_e(_figure_label(*key.partition('.')[::2]))} ≤ {_fmt(limits[key])}</th>" for key in checks]
-    # a lot checked against many figures can still be wide: it scrolls in its own box, the page does not
-    rows = ['<div class="wide"><table class="units"><tr>' + "".join(head) + "</tr>"]
-    width = len(head) - 1
-    for r in lot.rows:
-        cells = [f'<td class="k">{_e(r["unit"])}</td>']
-        if r["error"] is not None:
-            cells.append(f'<td class="k fail" colspan="{max(width, 1)}">could not be evaluated: '
-                         f'{_e(r["error"])}</td>')
-        else:
-            span = r.get("span_s")
-            cells.append(f"<td>{_fmt(span[0])}–{_fmt(span[1])}</td>" if span else "<td>–</td>")
-            cells += [f"<td>{_values(r['figures'].get(s, {}).get(f))}</td>" for s, f in figures]
-            cells += [f"<td>{_values(r['figures'].get('timing', {}).get(k), scale)}</td>" for k, _, scale in timing]
-            verdicts = {c["key"]: check_verdict(c) for c in r["checks"]}
-            cells += [f"<td>{verdict_html(verdicts.get(key))}</td>" for key in checks]
-        rows.append("<tr>" + "".join(cells) + "</tr>")
-    return "".join(rows) + "</table></div>"
+
+    def span(r: Mapping[str, Any]) -> str:
+        s = r.get("span_s")
+        return f"<td>{_fmt(s[0])}–{_fmt(s[1])}</td>" if s else "<td>–</td>"
+
+    def verdict(r: Mapping[str, Any], key: str) -> str:
+        v = next((check_verdict(c) for c in r["checks"] if c["key"] == key), None)
+        return f'<td class="v">{verdict_html(v)}</td>'
+
+    cols: list[tuple[str, Callable[[Mapping[str, Any]], str]]] = [("<th>span evaluated (s)</th>", span)]
+    cols += [(f"<th>{_e(_figure_label(s, f))}<br><span class=\"na\">x, y, z</span></th>"
+              if s != "pressure" else f"<th>{_e(_figure_label(s, f))}</th>",
+              lambda r, s=s, f=f: f"<td>{_values(r['figures'].get(s, {}).get(f))}</td>") for s, f in figures]
+    cols += [(f"<th>{_e(label)}</th>",
+              lambda r, k=k, scale=scale: f"<td>{_values(r['figures'].get('timing', {}).get(k), scale)}</td>")
+             for k, label, scale in timing]
+    cols += [(f"<th>{_e(_figure_label(*key.partition('.')[::2]))} ≤ {_fmt(limits[key])}</th>",
+              lambda r, key=key: verdict(r, key)) for key in limits]
+    return cols
+
+
+def _unit_table(lot: Lot) -> str:
+    """The per-unit tables: the columns in groups of `COLUMNS_PER_TABLE`, each table led by the unit's name,
+    so that a lot checked against many figures keeps every column on a printed page (on screen a group
+    that is still too wide scrolls in its own box)."""
+    columns = _unit_columns(lot)
+    groups = [columns[i:i + COLUMNS_PER_TABLE] for i in range(0, len(columns), COLUMNS_PER_TABLE)]
+    out = []
+    for group in groups:
+        rows = ['<div class="wide"><table class="units"><tr><th class="k">unit</th>'
+                + "".join(head for head, _ in group) + "</tr>"]
+        for r in lot.rows:
+            cells = [f'<td class="k">{_e(r["unit"])}</td>']
+            if r["error"] is not None:
+                cells.append(f'<td class="k fail" colspan="{len(group)}">could not be evaluated: {_e(r["error"])}</td>')
+            else:
+                cells += [cell(r) for _, cell in group]
+            rows.append("<tr>" + "".join(cells) + "</tr>")
+        out.append("".join(rows) + "</table></div>")
+    return "".join(out)
 
 
 def _spread_rows(label: str, stats: Mapping[str, Any], scale: float = 1.0) -> list[str]:

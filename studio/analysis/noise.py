@@ -474,7 +474,8 @@ class SensorNoise:
                             f"adev_{unit}": [[float(v) for v in a.adev] for a in self.axes],
                             f"adev_lo_{unit}": [[_num(v, 1.0) for v in a.adev_lo] for a in self.axes],
                             f"adev_hi_{unit}": [[_num(v, 1.0) for v in a.adev_hi] for a in self.axes],
-                            "alpha": [[_json_alpha(v) for v in a.alpha] for a in self.axes]}
+                            "alpha": [[_json_alpha(v) for v in a.alpha] for a in self.axes],
+                            "edf": [[_num(v, 1.0) for v in a.edf] for a in self.axes]}
             out["psd"] = {"freqs_hz": [float(v) for v in self.axes[0].psd_freqs_hz],
                           f"psd_{unit}2_per_hz": [[float(v) for v in a.psd] for a in self.axes]}
         return out

@@ -29,7 +29,7 @@ _STYLE = """
 body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:2em auto;max-width:1100px;color:#222}
 h1{font-size:1.5em}h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #ddd}
 table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}
-th{background:#f3f3f3}td.k,th.k{text-align:left}.pass{color:#186a1e;font-weight:600}
+th{background:#f3f3f3}td.k,th.k{text-align:left}table.allan{font-size:.75em}.allans{display:flex;flex-wrap:wrap;gap:0 .8em}.pass{color:#186a1e;font-weight:600}
 .fail{color:#b00020;font-weight:600}.inc{color:#8a5a00;font-weight:600}.na{color:#777}img{max-width:100%;border:1px solid #eee}
 ul.notes li{color:#8a5a00}.ci{color:#555;font-size:.85em}.user{white-space:pre-wrap;background:#fafafa;
 border-left:3px solid #ccc;padding:.3em .8em}
@@ -183,7 +183,7 @@ def figure_cells(obj: dict[str, Any], key: str, vector: bool) -> list[tuple[str,
     return [(_fmt(v), interval_text(obj, key, i if vector else None)) for i, v in enumerate(vals)]
 
 
-def _sensor_table(name: str, obj: dict[str, Any]) -> str:
+def _sensor_table(name: str, obj: dict[str, Any], unreliable: tuple[str, ...] = ()) -> str:
     vector = isinstance(obj.get(next(iter(obj))), list)
     head = "".join(f"<th>{a}</th>" for a in (AXES if vector else ("value",)))
     rows = [f'<tr><th class="k">{_esc(SENSOR_NAMES.get(name, name))}</th>{head}</tr>']
@@ -192,7 +192,12 @@ def _sensor_table(name: str, obj: dict[str, Any]) -> str:
             continue
         cells = [f"<td>{value}" + ("" if interval is None else f'<br><span class="ci">{_esc(interval)}</span>')
                  + "</td>" for value, interval in figure_cells(obj, key, vector)]
-        rows.append(f'<tr><td class="k">{_esc(label)}</td>' + "".join(cells) + "</tr>")
+        flag = ' <span class="fail">(unreliable: the still span is too short)</span>' if key in unreliable else ""
+        rows.append(f'<tr><td class="k">{_esc(label)}{flag}</td>' + "".join(cells) + "</tr>")
+    band = obj.get("density_band_hz")
+    if isinstance(band, list) and len(band) == 2:
+        rows.append(f'<tr><td class="k">noise density band (Hz)</td><td colspan="{3 if vector else 1}">'
+                    f"{_fmt(band[0])}–{_fmt(band[1])}</td></tr>")
     rows.append(f'<tr><td class="k">rate (Hz) / samples</td><td colspan="{3 if vector else 1}">'
                 f'{_fmt(obj.get("rate_hz"))} / {_fmt(obj.get("samples"))}</td></tr>')
     return "<table>" + "".join(rows) + "</table>"
@@ -308,7 +313,7 @@ def _calibration_section(review: Any) -> str:
                                           f"{_fmt(mag.get('fit_error_pct'))} %")))
         else:
             rows.append(("magnetic", "none (raw readings)"))
-        rows.append(("accelerometer", "in use" if review.accel is not None else "none"))
+        rows.append(("accelerometer", _esc(accel_text(review.accel))))
         rows.append(("gyroscope", "in use" if review.gyro is not None else "none"))
         parts.append(_kv_table(rows))
     c = review.check
@@ -323,6 +328,86 @@ def _calibration_section(review: Any) -> str:
     cls = {True: "pass", False: "fail", None: "na"}[review.fits]
     parts.append(f'<p class="{cls}">{_esc(review.verdict)}</p>')
     return "".join(parts)
+
+
+def accel_text(accel: Mapping[str, Any] | None) -> str:
+    """The accelerometer calibration in use, with its fit residuals in-sample and leave-one-out when the
+    recording carries them (plain text)."""
+    if accel is None:
+        return "none"
+    text = f"in use ({accel.get('model', '?')}-element)"
+    res, loo = accel.get("residual_mg"), accel.get("residual_loo_mg")
+    if isinstance(res, (int, float)):
+        text += (f", fit residual {_fmt(float(res))} mg rms in-sample, "
+                 f"{_fmt(float(loo)) + ' mg' if isinstance(loo, (int, float)) else '–'} leave-one-out")
+    else:
+        text += "; its fit residuals were not recorded"
+    return text
+
+
+NOISE_TYPES = {2: "white PM", 1: "flicker PM", 0: "white (random walk)", -1: "flicker (bias instability)",
+               -2: "random walk (rate random walk)"}
+"""The power-law noise types by α (S(f) ∝ f^α of the rate): for a gyro, white is angle random walk."""
+
+
+def allan_table(name: str, noise: Any) -> str:
+    """One sensor's Allan deviation per τ: σ, its bounds, Greenhall's EDF and the noise type, a table per
+    axis (side by side where the page is wide enough, one under the other where it is not)."""
+    unit = {"g": "g", "dps": "°/s", "ut": "µT", "pa": "Pa"}.get(noise.axes[0].unit, noise.axes[0].unit)
+    labels = AXES if len(noise.axes) == 3 else ("",)
+    tables = []
+    for label, a in zip(labels, noise.axes):
+        rows = [f'<table class="allan"><tr><th colspan="5" class="k">{_esc(SENSOR_NAMES.get(name, name))} '
+                f"{label}</th></tr><tr><th>τ (s)</th><th>σ ({_esc(unit)})</th><th>bounds</th><th>EDF</th>"
+                '<th class="k">noise type</th></tr>']
+        for i, tau in enumerate(a.taus_s):
+            alpha = a.alpha[i]
+            kind = NOISE_TYPES.get(int(alpha), "–") if math.isfinite(alpha) else "–"
+            rows.append(f"<tr><td>{_fmt(float(tau))}</td><td>{_fmt(float(a.adev[i]))}</td>"
+                        f"<td>{_fmt(float(a.adev_lo[i]))}–{_fmt(float(a.adev_hi[i]))}</td>"
+                        f'<td>{_fmt(float(a.edf[i]))}</td><td class="k">{_esc(kind)}</td></tr>')
+        tables.append("".join(rows) + "</table>")
+    return '<div class="allans">' + "".join(tables) + "</div>"
+
+
+def _allan_section(ev: BoardEvaluation) -> str:
+    from studio.analysis.noise import NoiseParams
+
+    with_curve = [(n, s) for n, s in ev.sensors.items() if len(s.axes[0].taus_s)]
+    if not with_curve:
+        return ""
+    level = NoiseParams().confidence.confidence
+    return ("<h2>Allan deviation</h2>"
+            f"<p class=\"na\">Overlapping Allan deviation; bounds at {100 * level:.0f} % from Greenhall's "
+            "equivalent degrees of freedom (EDF) and the χ² law; the noise type is the lag-1 autocorrelation "
+            "identification at each τ (carried from the nearest τ where too few blocks remain).</p>"
+            + "".join(allan_table(n, s) for n, s in with_curve))
+
+
+def conditions(arrays: SessionArrays) -> dict[str, Any]:
+    """The test conditions of the evaluated span: temperature (mean, min, max °C) and pressure (mean Pa),
+    None where not recorded."""
+    import numpy as np
+
+    def stats(v: Any) -> dict[str, float] | None:
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        return None if not len(v) else {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+
+    return {"temperature_c": stats(arrays.temperature_c), "pressure_pa": stats(arrays.pressure_pa)}
+
+
+def _conditions_section(arrays: SessionArrays, span_s: tuple[float, float] | None) -> str:
+    c = conditions(arrays)
+    t = c["temperature_c"]
+    temp = (f"{_fmt(t['mean'])} °C (from {_fmt(t['min'])} to {_fmt(t['max'])} °C over the span)" if t
+            else "not recorded (the board sent no temperature)")
+    p = c["pressure_pa"]
+    rows = [("temperature", _esc(temp)),
+            ("pressure", _esc(f"{_fmt(p['mean'])} Pa" if p else "not recorded"))]
+    if span_s is not None:
+        rows.append(("lying still", _esc(f"{span_s[0]:.1f}–{span_s[1]:.1f} s ({_duration(span_s[1] - span_s[0])})")))
+    return "<h2>Test conditions</h2>" + _kv_table(rows)
 
 
 def _checks_section(ev: BoardEvaluation) -> str:
@@ -340,13 +425,14 @@ def _checks_section(ev: BoardEvaluation) -> str:
                  "for all axes together), it passes only when the whole interval is at or below the limit, fails "
                  "when it is wholly above, and is <i>inconclusive (needs a longer record)</i> when it straddles "
                  "the limit; the last column says how long a record would decide it.</p>")
-    parts.append('<table><tr><th class="k">figure</th><th class="k">key</th><th>limit</th><th>measured (x, y, z)'
+    parts.append('<table><tr><th class="k">figure (key)</th><th>limit</th><th>measured (x, y, z)'
                  '</th><th>worst</th><th>interval (worst axis)</th><th>margin</th><th>margin (% of limit)</th>'
                  '<th>tolerance</th><th>verdict</th><th class="k">source</th><th class="k">to decide it</th></tr>')
     for c in ev.checks:
         t = check_texts(c)
-        parts.append(f'<tr><td class="k">{_esc(figure_label(c.key))}</td><td class="k"><code>{_esc(c.key)}</code>'
-                     f'</td><td>{t["limit"]}</td><td>{t["measured"]}</td><td>{t["worst"]}</td>'
+        measured = "<br>".join(_fmt(v) for v in c.measured)
+        parts.append(f'<tr><td class="k">{_esc(figure_label(c.key))}<br><code>{_esc(c.key)}</code>'
+                     f'</td><td>{t["limit"]}</td><td>{measured}</td><td>{t["worst"]}</td>'
                      f'<td>{_esc(t["interval"])}</td>'
                      f'<td>{t["margin"]}</td><td>{_esc(t["margin_pct"])}</td><td>{_esc(t["tolerance"])}</td>'
                      f'<td>{verdict_html(check_verdict(c))}</td><td class="k">{_esc(c.source)}: {_esc(c.note)}</td>'
@@ -391,14 +477,14 @@ def _plots_section(ev: BoardEvaluation, arrays: SessionArrays) -> str:
 def render_html(ev: BoardEvaluation, arrays: SessionArrays, title: str = "Board evaluation",
                 plots: bool = True, notes: tuple[str, ...] = (), provenance: Any = None, calibration: Any = None,
                 span_s: tuple[float, float] | None = None, record_s: tuple[float, float] | None = None,
-                generated_utc: str | None = None) -> str:
+                generated_utc: str | None = None, unreliable: tuple[str, ...] = ()) -> str:
     """The report page.
 
     `plots=False` leaves out the figures (no matplotlib needed); `notes` are shown with the evaluation's
     own caveats. `provenance` (a `Provenance`) and `calibration` (a `CalibrationReview`) fill the session
     and calibration sections, which otherwise say they are unknown; `span_s` is the span evaluated and
     `record_s` the whole record's first and last board time, s from its first sample; `generated_utc`
-    is stated as the date of the report.
+    is stated as the date of the report; `unreliable` figure keys are flagged (a span too short for them).
     """
     out = ev.to_json()
     summary = session_summary(arrays)
@@ -407,15 +493,17 @@ def render_html(ev: BoardEvaluation, arrays: SessionArrays, title: str = "Board 
     if generated_utc:
         parts.append(f"<p class=\"na\">Report generated {_esc(generated_utc)}.</p>")
     parts.append(_session_section(provenance, summary, span_s, record_s))
+    parts.append(_conditions_section(arrays, span_s))
     parts.append(_notes_and_markers(provenance))
     parts.append(_calibration_section(calibration))
     parts.append(_checks_section(ev))
 
     parts.append("<h2>Noise</h2>")
     for name in ev.sensors:
-        parts.append(_sensor_table(name, out[name]))
+        parts.append(_sensor_table(name, out[name], tuple(unreliable)))
     if any(k.endswith("_lo") for name in ev.sensors for k in out[name]):
         parts.append(_interval_note())
+    parts.append(_allan_section(ev))
     notes = list(notes) + [n for name in ev.sensors for n in out[name]["notes"]] + list(out["timing"]["notes"])
 
     parts.append("<h2>Timing</h2><table>")
@@ -435,7 +523,8 @@ def render_html(ev: BoardEvaluation, arrays: SessionArrays, title: str = "Board 
     if plots:
         parts.append(_plots_section(ev, arrays))
     parts.append("<p class=\"na\">Noise density: one-sided Welch PSD (Hann window, half-overlapping segments of "
-                 "10 s or 2/9 of the record, whichever is shorter, so that at least 8 are averaged) over 10–80 % "
-                 "of Nyquist. Random walk: the −1/2-slope Allan line at τ = 1 s; bias instability: Allan minimum / "
+                 "10 s or 2/9 of the record, whichever is shorter, so that at least 8 are averaged) over the band "
+                 "where the noise is white (1/(2τ) of the Allan curve's −1/2 range, capped at 80 % of Nyquist; "
+                 "10–80 % of Nyquist when there is none). Random walk: the −1/2-slope Allan line at τ = 1 s; bias instability: Allan minimum / "
                  "0.664 (IEEE Std 952). See docs/board-evaluation.md.</p></body></html>")
     return "".join(parts)

@@ -33,6 +33,7 @@ def report_page(input_path: str, result: EvaluatedInput, title: str, plots: bool
     if still is not None and still.record_start_s is not None and still.record_end_s is not None:
         record_s = (still.record_start_s, still.record_end_s)
     return render_html(result.ev, result.arrays, title, plots=plots, notes=tuple(result.notes),
+                       unreliable=tuple(getattr(result, "unreliable", ())),
                        provenance=provenance, calibration=calibration, span_s=result.span_s, record_s=record_s,
                        generated_utc=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
 

@@ -174,6 +174,10 @@ class AccelFit:
     """mg of parameter error per mg of pose error for the chosen model (see AccelFitParams.max_dilution)."""
     pose_indices: tuple[int, ...] = ()
     """Which poses (indices into the detection or the input list) were fitted."""
+    residual_loo_mg: float | None = None
+    """Leave-one-out: rms over the poses of (|pose mean calibrated by a fit without it| − 1 g), mg. The
+    in-sample residual shrinks as parameters are added (10 parameters on 10 poses fit anything); this one
+    is the error to expect on a pose the fit has not seen. None with one pose too few to refit."""
 
     @property
     def model(self) -> int | None:
@@ -192,6 +196,22 @@ class AccelFit:
             "residual_mg": self.residual_mg,
             "reasons": list(self.reasons),
         }
+
+
+def leave_one_out_mg(points_g: np.ndarray, model: int, refine: bool = True) -> float | None:
+    """rms of each pose's |calibrated| − 1 g under the `model` fit of the other poses, mg (None when the
+    others are too few for the model, or a refit fails)."""
+    pts = np.asarray(points_g, dtype=float).reshape(-1, 3)
+    if len(pts) - 1 < MIN_POSES[model]:
+        return None
+    errors = []
+    for i in range(len(pts)):
+        try:
+            fit = fit_sphere(np.delete(pts, i, axis=0), model, refine=refine)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+        errors.append(float(np.linalg.norm(fit.gain_inv @ (pts[i] - fit.offset))) - 1.0)
+    return float(math.sqrt(np.mean(np.square(errors)))) * 1000.0
 
 
 def flat_rotation_for(calibrated_flat_g: Sequence[float]) -> np.ndarray:
@@ -344,7 +364,8 @@ def calibrate_poses(
             f"gains {gains.min():.3f}-{gains.max():.3f} outside {lo:g}-{hi:g}: not a plausible accelerometer "
             "(input not in g?)"
         )
-    return AccelFit(accepted, cal, n, rms, tuple(float(v) for v in res_mg), tuple(reasons), chosen_dil, tuple(idx))
+    return AccelFit(accepted, cal, n, rms, tuple(float(v) for v in res_mg), tuple(reasons), chosen_dil, tuple(idx),
+                    leave_one_out_mg(pts, chosen.model, params.refine))
 
 
 def calibrate_detection(detection: PoseDetection, params: AccelFitParams = AccelFitParams()) -> AccelFit:
@@ -457,8 +478,8 @@ def save_accel(board_key: str, cal: AccelCalibration, fit: AccelFit | None = Non
     value = cal.to_json()
     value["units"] = {"offset_g": "g", "gain_inv": "dimensionless", "flat_rotation": "dimensionless"}
     if fit is not None:
-        value.update(residual_mg=fit.residual_mg, positions_used=fit.positions_used,
-                     accepted=fit.accepted, reasons=list(fit.reasons))
+        value.update(residual_mg=fit.residual_mg, residual_loo_mg=fit.residual_loo_mg,
+                     positions_used=fit.positions_used, accepted=fit.accepted, reasons=list(fit.reasons))
     return save_section(board_key, STORE_SECTION, value, store_dir)
 
 

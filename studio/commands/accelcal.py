@@ -85,6 +85,8 @@ def _print_summary(path, samples, detection, fit, pose_params, args_flat) -> Non
     print(f"{verdict}: {model}, {fit.positions_used} poses used", file=out)
     if fit.residual_mg is not None:
         print(f"  residual:        {fit.residual_mg:.3f} mg rms (|calibrated pose| - 1 g)", file=out)
+        loo = "–" if fit.residual_loo_mg is None else f"{fit.residual_loo_mg:.3f} mg rms"
+        print(f"  leave-one-out:   {loo} (each pose under a fit of the others: the error on a new pose)", file=out)
         print(f"  offset V:        {_fmt_vec(cal.offset_g, 1000.0, '{:+.2f}')} mg", file=out)
         g = np.array(cal.gain_inv)
         for i, row in enumerate(g):
