@@ -8,7 +8,9 @@ Prints, side by side with the truth:
 2. timing figures on a synthetic stream with injected drops, a reordered sample, jitter and host latency;
 3. the measured rate, jitter and gaps of the x-io Fusion example recording (and its noise on the still
    stretch it starts with);
-4. how long the analysis takes (median of 3 runs).
+4. how long the analysis takes (median of 3 runs);
+5. noise density against the ARW of the same run (N = D/√2) on BROAD's resting gyros (real), the white band
+   against the old fixed 10–80 % of Nyquist, and the verdicts of a simulated part built at its datasheet values.
 """
 
 from __future__ import annotations
@@ -194,6 +196,47 @@ def speed() -> None:
           f"one axis's Allan curve + figures: {statistics.median(adev_runs) * 1e3:.0f} ms")
 
 
+def density_against_arw(broad: Path = ROOT.parent / "shared" / "data" / "broad") -> None:
+    import scipy.io
+
+    from studio.analysis.datasheets import part_figures
+    from studio.analysis.noise import density_from_psd
+
+    rests = (("01_undisturbed_slow_rotation_A", 1, 30), ("03_undisturbed_slow_rotation_C", 1, 44),
+             ("10_undisturbed_slow_translation_A", 1, 34), ("21_undisturbed_fast_combined", 1, 34))
+    print("5. gyro noise density / (√2·ARW), x/y/z, on BROAD's first rest: white band | 10–80 % of Nyquist")
+    for name, a, b in rests:
+        path = broad / f"{name}.mat"
+        if not path.exists():
+            print(f"  skipped: {path} not found")
+            return
+        trial = scipy.io.loadmat(path)
+        fs = float(np.ravel(trial["sampling_rate"])[0])
+        gyro = np.degrees(trial["imu_gyr"][int(a * fs):int(b * fs)])
+        noise = sensor_noise("gyro", np.arange(len(gyro)) / fs, gyro)
+        out = noise.to_json()
+        implied = np.array(out["arw_deg_rthr"]) / 60.0 * math.sqrt(2.0) * 1e3
+        fixed = np.array([density_from_psd(x.psd_freqs_hz, x.psd, fs) for x in noise.axes]) * 1e3
+        band = out["density_band_hz"]
+        print(f"  {name[:2]} ({b - a} s, band {band[0]:.2f}–{band[1]:.0f} Hz): "
+              f"{fmt3(list(np.array(out['noise_density_mdps_rthz']) / implied))} | {fmt3(list(fixed / implied))}")
+    figures, _, _ = part_figures(["fxos8700", "fxas21002"])
+    tally: dict[str, int] = {}
+    plain = 0
+    for seed in range(1, 11):
+        board = SimBoard(BoardParams(profile="still", seed=seed, sensors=SensorModelParams(gyro_bias_dps=(3.0, -3.0, 3.0))))
+        r = board.readings(board.duration_samples(30.0))
+        nan = np.full(len(r), np.nan)
+        col = lambda k: np.array([getattr(x, k) for x in r], dtype=float)  # noqa: E731
+        ev = evaluate(SessionArrays(col("t_s"), nan, nan, col("accel_g"), col("gyro_dps"), col("mag_ut"), nan, nan),
+                      figures)
+        for c in ev.checks:
+            tally[c.verdict] = tally.get(c.verdict, 0) + 1
+            plain += c.passed is False
+    print(f"  a part at its datasheet values, 10 × 30 s, 4 checks: verdicts {tally}; "
+          f"the value alone against the limit fails {plain} of 40")
+
+
 def main(argv: list[str]) -> int:
     path = Path(argv[1]) if len(argv) > 1 else DEFAULT_XIO
     simulator_densities()
@@ -204,6 +247,7 @@ def main(argv: list[str]) -> int:
     else:
         print(f"3. skipped: {path} not found (give the x-io sensor_data.csv path)")
     speed()
+    density_against_arw()
     return 0
 
 
