@@ -45,7 +45,7 @@ def test_the_report_has_the_allan_table_and_the_test_conditions(tmp_path, capsys
     capsys.readouterr()
     assert main(["noise", str(csv), "--json", "--curves"]) == 0
     obj = json.loads(capsys.readouterr().out)
-    assert obj["conditions"]["temperature_c"] == pytest.approx({"mean": 24.25, "min": 24.0, "max": 24.5}, abs=0.01)
+    assert obj["timing"]["conditions"]["temperature_c"] == pytest.approx({"mean": 24.25, "min": 24.0, "max": 24.5}, abs=0.01)
     edf = obj["gyro"]["allan"]["edf"]
     assert len(edf) == 3 and len(edf[0]) == len(obj["gyro"]["allan"]["taus_s"])
     assert all(e is None or e > 0 for e in edf[0]) and edf[0][0] > edf[0][-1]  # fewer degrees at long τ

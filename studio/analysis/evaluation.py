@@ -179,7 +179,8 @@ def noise_json(result: EvaluatedInput, curves: bool = False) -> dict[str, Any]:
     out["span_s"] = clean_json(list(result.span_s)) if result.span_s is not None else None
     from studio.analysis.report import conditions
 
-    out["conditions"] = clean_json(conditions(result.arrays))
+    # session-level extras live under `timing` (the top level's keys are the contract's)
+    out["timing"]["conditions"] = clean_json(conditions(result.arrays))
     for name in result.ev.sensors:  # what the span is too short for: the figure is given, but not to be trusted
         out[name]["unreliable"] = [k for k in result.unreliable if k in out[name]]
     return out
