@@ -55,8 +55,11 @@ def test_ardupilot_param_file_applied_as_correct_field(phone):
             continue
         name, value = line.split(",")
         params[name] = np.float32(float(value))
-    assert set(params) == {f"COMPASS_{k}_{a}" for k in ("OFS", "DIA", "ODI") for a in "XYZ"}
+    assert set(params) == {f"COMPASS_{k}_{a}" for k in ("OFS", "DIA", "ODI") for a in "XYZ"} | {"COMPASS_SCALE"}
     p = params
+    # current ArduPilot (AP_Compass_Backend::correct_field) multiplies by COMPASS_SCALE between the offsets and
+    # the matrix; 1 is neutral and inside its documented range 0..1.3
+    assert p["COMPASS_SCALE"] == 1.0
     offsets = np.array([p["COMPASS_OFS_X"], p["COMPASS_OFS_Y"], p["COMPASS_OFS_Z"]], dtype=np.float32)
     mat = np.array([[p["COMPASS_DIA_X"], p["COMPASS_ODI_X"], p["COMPASS_ODI_Y"]],
                     [p["COMPASS_ODI_X"], p["COMPASS_DIA_Y"], p["COMPASS_ODI_Z"]],
@@ -132,7 +135,9 @@ def test_json_export_is_the_magcal_json_object(phone):
     """DESIGN.md `studio magcal --json`: mag_cal = invW · (mag_raw − V)."""
     cal, raw = phone
     obj = json.loads(formats.magcal_json(cal, ["a reason"]))
-    assert set(obj) == KEYS and obj["accepted"] is True and obj["reasons"] == ["a reason"]
+    # DESIGN.md (third round): the result carries inclination_deg when the input had an accelerometer
+    assert set(obj) == KEYS | {"inclination_deg"} and obj["accepted"] is True and obj["reasons"] == ["a reason"]
+    assert obj["inclination_deg"] == cal.inclination_deg
     w, v = np.array(obj["soft_iron_inv"]), np.array(obj["hard_iron_ut"])
     out = np.einsum("ij,nj->ni", w, raw - v)
     assert np.max(np.abs(out - studio_calibrated(cal, raw))) < 1e-9

@@ -121,6 +121,9 @@ def history_html(history: Sequence[Mapping[str, Any]], drift: Mapping[str, Any] 
     if drift is not None and drift.get("hard_iron_ut_per_day") is not None:
         parts.append(f"<div style='font-size:12px;color:{GREY}'>hard-iron drift "
                      f"{drift['hard_iron_ut_per_day']:.2f} µT/day · largest step {_num(drift.get('max_step_ut'))} µT</div>")
+    elif drift is not None and len(history) >= 2:
+        parts.append(f"<div style='font-size:12px;color:{GREY}'>hard-iron drift: too recent to say (less than a "
+                     f"day of calibrations) · largest step {_num(drift.get('max_step_ut'))} µT</div>")
     return "".join(parts)
 
 

@@ -1,4 +1,4 @@
-"""Does a magnetic calibration fit these readings? |B|, dip angle and sphere residual against the calibration's.
+"""Does a magnetic calibration fit these readings? Its heading error, |B|, dip angle and sphere residual.
 
 A calibration (mag_cal = invW · (mag_raw − V), fitted in a field of B = `field_ut`) belongs to one board in
 one magnetic environment. Applied to readings of that board, the calibrated points lie on a sphere of
@@ -26,6 +26,15 @@ of the cloud, judged without any fit), so a passing magnet or a glitch does not 
 about 1 ms for 800 points on this machine), and it never raises: degenerate input gives `fits=False` with a
 reason, and every number is finite or None, so `to_json()` is always valid JSON.
 
+- `heading_error_deg` (studio/calibration/heading_error.py): how wrong the headings would be, the 95th
+  percentile of the heading difference against a fresh fit of the same readings, with that fit's own
+  `heading_uncertainty_deg`. It needs an accelerometer and enough of the sphere: `can_judge` says whether
+  the readings were enough. With an accelerometer but too little coverage (or a fresh fit too uncertain),
+  `fits` is False and a reason says the readings cannot judge the calibration, rather than calling it
+  fitting. Without accelerometer readings near rest no heading exists; `can_judge` is False, `heading_note`
+  says why, and the other figures decide. `CheckParams.heading = None` turns the estimate off (the live
+  check does: 3 s of readings seldom cover the sphere).
+
 `fits` is True only when there are at least `min_points` usable readings and every figure that can be
 computed is within its limit; `reasons` then is empty. Otherwise `reasons` says why, in sentences for
 people. A small patch of the sphere (the board held in one attitude) checks |B| and the dip well, the
@@ -39,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from studio.calibration.heading_error import DEFAULT_HEADING_PARAMS, HeadingEstimate, HeadingParams, estimate_heading_error
 from studio.calibration.magcal import inclination_deg
 from studio.calibration.magnetic import MagCalibration, gross_outlier_mask
 
@@ -68,15 +78,21 @@ class CheckParams:
     min_points: usable readings needed before any verdict (count, default 50). Fewer give figures that
         swing with every new reading (and `fits` is False with a reason). Raise it for steadier verdicts;
         lowering it gives an earlier but jumpier one.
+    heading: the heading-error estimate's limits (`heading_error.HeadingParams`: 2° error, judged with its uncertainty);
+        None leaves the estimate out (the live check, whose few seconds of readings cannot judge it).
     """
 
     max_field_error_pct: float = 10.0
     max_inclination_error_deg: float = 8.0
     max_residual_fit_error_pct: float = 6.0
     min_points: int = 50
+    heading: HeadingParams | None = DEFAULT_HEADING_PARAMS
 
 
 DEFAULT_CHECK_PARAMS = CheckParams()
+
+CANNOT_JUDGE = "These readings cannot judge the calibration's heading error."
+"""How the reason starts when the readings are too few or too one-sided to judge the heading."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,6 +116,16 @@ class CalibrationCheck:
     """Why it does not fit, one sentence each for people; empty when it fits."""
     points_used: int
     """Readings the figures were computed from (finite, not gross outliers)."""
+    heading_error_deg: float | None = None
+    """95th percentile of the heading difference against a fresh fit of the readings (°); None when not computed."""
+    heading_uncertainty_deg: float | None = None
+    """The fresh fit's own heading uncertainty (95th percentile over bootstrap refits, °)."""
+    can_judge: bool = False
+    """True when the readings were enough to estimate the heading error (accelerometer, coverage, uncertainty)."""
+    gaps_pct: float | None = None
+    """The readings' coverage after the fresh fit (MotionCal gaps, %); None without a fit."""
+    heading_note: str | None = None
+    """Why the heading error was not judged (a sentence), None when it was."""
 
     def to_json(self) -> dict:
         return {
@@ -112,6 +138,11 @@ class CalibrationCheck:
             "cal_inclination_deg": self.cal_inclination_deg,
             "reasons": list(self.reasons),
             "points_used": int(self.points_used),
+            "heading_error_deg": self.heading_error_deg,
+            "heading_uncertainty_deg": self.heading_uncertainty_deg,
+            "can_judge": bool(self.can_judge),
+            "gaps_pct": self.gaps_pct,
+            "heading_note": self.heading_note,
         }
 
 
@@ -182,6 +213,11 @@ def check_calibration(cal: MagCalibration, mag_ut, accel_g=None,
     n = int(len(radius))
 
     field = residual = field_err = incl = None
+    estimate: HeadingEstimate | None = None
+    if n and params.heading is not None and n >= params.min_points:
+        idx_h = np.flatnonzero(keep)[ok][ok_r]
+        with np.errstate(all="ignore"):
+            estimate = estimate_heading_error(w, v, mag[idx_h], None if acc is None else acc[idx_h], params.heading)
     if n:
         with np.errstate(all="ignore"):
             field = _finite(np.median(radius))
@@ -221,6 +257,26 @@ def check_calibration(cal: MagCalibration, mag_ut, accel_g=None,
             reasons.append(f"The field dips {incl:.1f}° after calibration, but {cal_incl:.1f}° when this "
                            f"calibration was made ({d:.1f}° apart, the limit is {p.max_inclination_error_deg:g}°): "
                            "the soft iron has changed, this is another place, or steel nearby bends the field.")
+    note = None
+    if estimate is not None:
+        if estimate.can_judge and estimate.heading_error_deg is not None:
+            limit = params.heading.max_heading_error_deg  # type: ignore[union-attr]
+            if estimate.heading_error_deg > limit:
+                reasons.append(f"With this calibration headings would be off by up to {estimate.heading_error_deg:.1f}° "
+                               f"(95th percentile, against a fresh fit of these readings that is good to "
+                               f"±{estimate.heading_uncertainty_deg:.1f}°; the limit is {limit:g}°): the hard or soft "
+                               "iron is not this calibration's any more, so calibrate again.")
+        elif estimate.for_coverage:
+            # an accelerometer was there: what is missing is coverage, so no verdict rather than "fits"
+            reasons.append(f"{CANNOT_JUDGE} " + (estimate.reason or ""))
+        else:
+            note = estimate.reason
+    elif params.heading is not None and n < params.min_points:
+        note = "Too few readings to estimate the heading error."
     return CalibrationCheck(fits=not reasons, field_ut=field, cal_field_ut=cal_field, field_error_pct=field_err,
                             residual_fit_error_pct=residual, inclination_deg=incl, cal_inclination_deg=cal_incl,
-                            reasons=tuple(reasons), points_used=n)
+                            reasons=tuple(reasons), points_used=n,
+                            heading_error_deg=None if estimate is None else _finite(estimate.heading_error_deg),
+                            heading_uncertainty_deg=None if estimate is None else _finite(estimate.heading_uncertainty_deg),
+                            can_judge=bool(estimate is not None and estimate.can_judge),
+                            gaps_pct=None if estimate is None else _finite(estimate.gaps_pct), heading_note=note)

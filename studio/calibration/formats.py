@@ -8,16 +8,28 @@ call the same ones:
 - `ardupilot_params(cal)`: a Mission Planner `.param` file, `NAME,VALUE` lines. ArduPilot
   (libraries/AP_Compass/AP_Compass.cpp, Compass::correct_field) adds the offsets, then multiplies by the
   symmetric matrix [[DIA_X, ODI_X, ODI_Y], [ODI_X, DIA_Y, ODI_Z], [ODI_Y, ODI_Z, DIA_Z]], in mGauss:
-  COMPASS_OFS = −V·10, the matrix = invW (dimensionless). A non-symmetric invW is written as its
-  symmetric part (the file says so, and `export_notes` too).
-- `fusion_c(cal)`: C for x-io Fusion, `const FusionMatrix softIronMatrix = {...};` (row-major) and
-  `const FusionVector hardIronOffset = {...};`, applied by FusionCalibrationMagnetic (Fusion/
-  FusionCalibration.h) as softIronMatrix · (uncalibrated − hardIronOffset): softIronMatrix = invW,
-  hardIronOffset = V, µT.
+  COMPASS_OFS = −V·10, the matrix = invW (dimensionless). Between the two, current ArduPilot multiplies
+  by COMPASS_SCALE when it is set (0 < scale, documented range 0–1.3): the file sets it to 1, so a scale
+  left from an earlier ArduPilot calibration does not rescale this one. A non-symmetric invW is written as
+  its symmetric part (the file says so, and `export_notes` too). COMPASS_OFFS_MAX (default 1800 mGauss,
+  documented range 500–3000) bounds |COMPASS_OFS| at arming: the advice stays inside that range.
+- `fusion_c(cal)`: C for x-io Fusion 1.2 and later, `const FusionMatrix softIronMatrix = {...};`
+  (row-major) and `const FusionVector hardIronOffset = {...};`, applied as softIronMatrix · (uncalibrated −
+  hardIronOffset): softIronMatrix = invW, hardIronOffset = V, µT. The function that applies them is
+  FusionModelMagnetic (Fusion/FusionModel.h) from v1.3, FusionCalibrationMagnetic (FusionCalibration.h) in
+  v1.2.x; the Python package imufusion (1.3.x) has it as `imufusion.model_magnetic`.
+- `fusion_c(cal, FUSION_1_1)`: the same for Fusion up to 1.1.2, whose FusionCalibrationMagnetic applied
+  softIronMatrix · uncalibrated − hardIronOffset (the hard iron subtracted after the soft iron; Fusion
+  issue #103, changed by pull request #121 for 1.2). There hardIronOffset = invW · V: writing V would leave
+  the field off by (invW − I) · V, 12 µT for a phone's 400 µT hard iron and 3 % soft iron.
 - `adafruit_c(cal)`: C assignments for Adafruit_Sensor_Calibration, `cal.mag_hardiron[i]` (µT),
   `cal.mag_softiron[i]` (row-major, 9) and `cal.mag_field` (µT), applied by
   Adafruit_Sensor_Calibration::calibrate(sensors_event_t&) as x = m.x − mag_hardiron[0] (y, z alike), then
-  row i of mag_softiron times (x, y, z): mag_hardiron = V, mag_softiron = invW, mag_field = B.
+  row i of mag_softiron times (x, y, z): mag_hardiron = V, mag_softiron = invW, mag_field = B. What
+  saveCalibration() keeps depends on the backend: the EEPROM one (Adafruit_Sensor_Calibration_EEPROM) stores
+  the diagonal and the upper triangle (mag_softiron[0], [4], [8], [1], [2], [5]) and mirrors them on load, so
+  a non-symmetric invW comes back with its lower triangle replaced; the SDFat one (JSON on a card) keeps
+  all 9.
 - `magcal_json(cal, reasons)`: the DESIGN.md `studio magcal --json` object of an accepted calibration
   (`result_object` builds the dict; `studio magcal --json` prints the same).
 
@@ -42,6 +54,12 @@ MGAUSS_PER_UT = 10.0
 """1 µT = 10 mGauss (1 gauss = 100 µT)."""
 ARDUPILOT_OFFSETS_MAX_MGAUSS = 1800.0
 """ArduPilot's default COMPASS_OFFS_MAX: a longer offset vector fails its pre-arm check."""
+ARDUPILOT_OFFSETS_MAX_RANGE_MGAUSS = (500.0, 3000.0)
+"""COMPASS_OFFS_MAX's documented range (AP_Compass.cpp, @Range: 500 3000)."""
+FUSION_1_2 = "1.2"
+"""x-io Fusion 1.2 and later: calibrated = softIronMatrix · (uncalibrated − hardIronOffset)."""
+FUSION_1_1 = "1.1"
+"""x-io Fusion up to 1.1.2: calibrated = softIronMatrix · uncalibrated − hardIronOffset."""
 SYMMETRY_TOLERANCE = 1e-9
 """Largest |invW[i][j] − invW[j][i]| still called symmetric (the NXP solvers give exact symmetry)."""
 
@@ -113,32 +131,63 @@ def ardupilot_params(cal: MagCalibration) -> str:
         "# ..., compass 3: COMPASS_OFS3_X ...). The axes are the board's as the studio read them: ArduPilot applies",
         "# the parameters after rotating the sensor into its body frame, which must be those axes.",
     ]
+    lines.append("# COMPASS_SCALE is set to 1 (no scaling): ArduPilot multiplies the offset field by it before the")
+    lines.append("# matrix, and a scale left from an earlier calibration would rescale this one.")
     if not is_symmetric(cal):
         lines.append("# invW is not symmetric: ArduPilot's matrix is, so its symmetric part (invW + invW^T)/2 is written.")
-    length = math.sqrt(sum(o * o for o in ofs))
-    if length > ARDUPILOT_OFFSETS_MAX_MGAUSS:
-        lines.append(f"# The offsets are {length:.0f} mGauss long: ArduPilot's default COMPASS_OFFS_MAX "
-                     f"({ARDUPILOT_OFFSETS_MAX_MGAUSS:.0f}) fails its pre-arm check above that.")
+    advice = _offsets_max_advice(math.sqrt(sum(o * o for o in ofs)))
+    if advice:
+        lines.append(f"# {advice}")
     values = [
         ("COMPASS_OFS_X", ofs[0]), ("COMPASS_OFS_Y", ofs[1]), ("COMPASS_OFS_Z", ofs[2]),
         ("COMPASS_DIA_X", w[0][0]), ("COMPASS_DIA_Y", w[1][1]), ("COMPASS_DIA_Z", w[2][2]),
         ("COMPASS_ODI_X", w[0][1]), ("COMPASS_ODI_Y", w[0][2]), ("COMPASS_ODI_Z", w[1][2]),
+        ("COMPASS_SCALE", 1.0),
     ]
     lines += [f"{name},{_num(v)}" for name, v in values]
     return "\n".join(lines) + "\n"
 
 
-def fusion_c(cal: MagCalibration) -> str:
-    """C initialisers for x-io Fusion: softIronMatrix (row-major invW) and hardIronOffset (V, µT)."""
+def _offsets_max_advice(length_mgauss: float) -> str | None:
+    """What to do about COMPASS_OFFS_MAX for offsets this long (mGauss), inside its documented range; None
+    when the default passes."""
+    low, high = ARDUPILOT_OFFSETS_MAX_RANGE_MGAUSS
+    if not length_mgauss > ARDUPILOT_OFFSETS_MAX_MGAUSS:
+        return None
+    if length_mgauss <= high:
+        need = min(high, math.ceil(length_mgauss / 100.0) * 100.0)
+        return (f"The offsets are {length_mgauss:.0f} mGauss long, above ArduPilot's default COMPASS_OFFS_MAX "
+                f"({ARDUPILOT_OFFSETS_MAX_MGAUSS:.0f}), which fails its pre-arm check: set COMPASS_OFFS_MAX to "
+                f"{need:.0f} (its range is {low:.0f}-{high:.0f}).")
+    return (f"The offsets are {length_mgauss:.0f} mGauss long, beyond the largest COMPASS_OFFS_MAX ArduPilot "
+            f"documents ({high:.0f}; range {low:.0f}-{high:.0f}): no setting passes its pre-arm check, so mount the "
+            "compass away from the magnetised part (or use an external compass).")
+
+
+def fusion_c(cal: MagCalibration, version: str = FUSION_1_2) -> str:
+    """C initialisers for x-io Fusion: softIronMatrix (row-major invW) and hardIronOffset (µT): V for
+    Fusion 1.2 and later (`FUSION_1_2`), invW·V for Fusion up to 1.1.2 (`FUSION_1_1`)."""
     _check_finite(cal)
+    if version not in (FUSION_1_2, FUSION_1_1):
+        raise ValueError(f"unknown Fusion version {version!r}: use {FUSION_1_2} (1.2 and later) or {FUSION_1_1}")
     w = _matrix(cal)
     v = [float(c) for c in cal.hard_iron_ut]
+    if version == FUSION_1_1:
+        v = [sum(w[i][j] * v[j] for j in range(3)) for i in range(3)]
+        how = (" * For x-io Fusion up to v1.1.2, whose FusionCalibrationMagnetic(uncalibrated, softIronMatrix,\n"
+               " * hardIronOffset) = softIronMatrix * uncalibrated - hardIronOffset (hard iron after the soft iron):\n"
+               " * so hardIronOffset = invW * V here. For Fusion 1.2 and later use --export fusion instead.\n")
+    else:
+        how = (" * For x-io Fusion v1.2 and later: apply with FusionModelMagnetic(uncalibrated, softIronMatrix,\n"
+               " * hardIronOffset) (Fusion/FusionModel.h, v1.3+; imufusion.model_magnetic in Python) or, in v1.2.x,\n"
+               " * FusionCalibrationMagnetic (Fusion/FusionCalibration.h); both give\n"
+               " *   softIronMatrix * (uncalibrated - hardIronOffset).\n"
+               " * Fusion up to v1.1.2 subtracted the hard iron after the soft iron: use --export fusion-1.1 there.\n")
     rows = ",\n".join("    " + ", ".join(_c_float(c) for c in row) for row in w)
     return (
         "/* Sensor Fusion Studio magnetic calibration for x-io Fusion\n"
         f" * {_about(cal)}\n"
-        " * Apply with FusionCalibrationMagnetic(uncalibrated, softIronMatrix, hardIronOffset)\n"
-        " *   = softIronMatrix * (uncalibrated - hardIronOffset)   (Fusion/FusionCalibration.h)\n"
+        + how +
         " * Units: uT (feed the magnetometer in uT, or scale hardIronOffset to its unit; 1 uT = 0.01 gauss).\n"
         " * softIronMatrix is row-major (xx, xy, xz, yx, ...). Axes: the board's, as the studio read them. */\n"
         f"const FusionMatrix softIronMatrix = {{\n{rows}\n}};\n"
@@ -160,16 +209,24 @@ def adafruit_c(cal: MagCalibration, name: str = "cal") -> str:
         f"// {name}.saveCalibration() keeps them.",
     ]
     if not is_symmetric(cal):
-        lines.append("// invW is not symmetric: saveCalibration() stores 6 values and rebuilds a symmetric matrix on load.")
+        lines.append("// invW is not symmetric: the EEPROM backend's saveCalibration() keeps the diagonal and the upper")
+        lines.append("// triangle ([1], [2], [5]) and mirrors them on load (the lower triangle is lost); the SDFat")
+        lines.append("// backend keeps all 9.")
     lines += [f"{name}.mag_hardiron[{i}] = {_c_float(v[i])};" for i in range(3)]
     lines += [f"{name}.mag_softiron[{i}] = {_c_float(w[i])};" for i in range(9)]
     lines.append(f"{name}.mag_field = {_c_float(cal.field_ut)};")
     return "\n".join(lines) + "\n"
 
 
-def result_object(cal: MagCalibration, accepted: bool = True, reasons: Sequence[str] = ()) -> dict:
-    """The DESIGN.md `studio magcal --json` object for `cal` (keys `RESULT_KEYS`, in order)."""
-    return {
+def result_object(cal: MagCalibration, accepted: bool = True, reasons: Sequence[str] = (),
+                  ready_reasons: Sequence[str] | None = None) -> dict:
+    """The DESIGN.md `studio magcal --json` object for `cal` (keys `RESULT_KEYS`, in order).
+
+    Added keys: `inclination_deg` when the calibration has one (the input had an accelerometer), and, when
+    `ready_reasons` is given (the calibrator's ready rule, the page's: `MagCalProgress.ready_reasons`),
+    `ready` (no reason left) and `ready_reasons`.
+    """
+    obj = {
         "accepted": bool(accepted),
         "model": int(cal.model),
         "hard_iron_ut": [float(v) for v in cal.hard_iron_ut],
@@ -182,30 +239,53 @@ def result_object(cal: MagCalibration, accepted: bool = True, reasons: Sequence[
         "points_used": int(cal.points_used),
         "reasons": [str(r) for r in reasons],
     }
+    if cal.inclination_deg is not None and math.isfinite(float(cal.inclination_deg)):
+        obj["inclination_deg"] = float(cal.inclination_deg)
+    if ready_reasons is not None:
+        obj["ready"] = bool(accepted) and not ready_reasons
+        obj["ready_reasons"] = [str(r) for r in ready_reasons]
+    return obj
 
 
-def magcal_json(cal: MagCalibration, reasons: Sequence[str] = ()) -> str:
+def magcal_json(cal: MagCalibration, reasons: Sequence[str] = (), ready_reasons: Sequence[str] | None = None) -> str:
     """The `studio magcal --json` line of an accepted calibration (one JSON object and a newline)."""
     _check_finite(cal)
-    return json.dumps(result_object(cal, True, reasons)) + "\n"
+    return json.dumps(result_object(cal, True, reasons, ready_reasons)) + "\n"
 
 
 FORMATS: dict[str, Callable[[MagCalibration], str]] = {
     "ardupilot": ardupilot_params,
     "fusion": fusion_c,
+    "fusion-1.1": lambda cal: fusion_c(cal, FUSION_1_1),
     "adafruit": adafruit_c,
     "json": magcal_json,
 }
 """`studio magcal --export` names → formatter."""
 
 
-def export_text(cal: MagCalibration, fmt: str, reasons: Sequence[str] = ()) -> str:
-    """`cal` in format `fmt` (a key of FORMATS); ValueError for an unknown format or non-finite values."""
+_COMMENT = {"ardupilot": "# ", "fusion": " * ", "fusion-1.1": " * ", "adafruit": "// "}
+"""How each text format continues its opening comment (the Fusion files open with a /* block)."""
+
+
+def export_text(cal: MagCalibration, fmt: str, reasons: Sequence[str] = (),
+                ready_reasons: Sequence[str] | None = None) -> str:
+    """`cal` in format `fmt` (a key of FORMATS); ValueError for an unknown format or non-finite values.
+
+    With `ready_reasons` that are not empty (the page's ready rule is not met), the text says so right under
+    its title line: a comment line per reason, or `ready: false` and the reasons in the JSON object.
+    """
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}: use {', '.join(FORMATS)}")
     if fmt == "json":
-        return magcal_json(cal, reasons)
-    return FORMATS[fmt](cal)
+        return magcal_json(cal, reasons, ready_reasons)
+    text = FORMATS[fmt](cal)
+    if not ready_reasons:
+        return text
+    c = _COMMENT[fmt]
+    flag = [f"{c}NOT READY: the page would not call this calibration ready yet; calibrate again before relying on it."]
+    flag += [f"{c}  {r.encode('ascii', 'replace').decode('ascii')}" for r in ready_reasons]
+    title, rest = text.split("\n", 1)
+    return title + "\n" + "\n".join(flag) + "\n" + rest
 
 
 def export_notes(cal: MagCalibration, fmt: str) -> tuple[str, ...]:
@@ -214,12 +294,12 @@ def export_notes(cal: MagCalibration, fmt: str) -> tuple[str, ...]:
     if fmt == "ardupilot":
         if not is_symmetric(cal):
             notes.append("invW is not symmetric; ArduPilot's matrix is, so its symmetric part was written")
-        length = MGAUSS_PER_UT * math.sqrt(sum(float(v) ** 2 for v in cal.hard_iron_ut))
-        if length > ARDUPILOT_OFFSETS_MAX_MGAUSS:
-            notes.append(f"the offsets are {length:.0f} mGauss long, above ArduPilot's default COMPASS_OFFS_MAX "
-                         f"of {ARDUPILOT_OFFSETS_MAX_MGAUSS:.0f}: raise it, or ArduPilot refuses to arm")
+        advice = _offsets_max_advice(MGAUSS_PER_UT * math.sqrt(sum(float(v) ** 2 for v in cal.hard_iron_ut)))
+        if advice:
+            notes.append(advice[0].lower() + advice[1:].rstrip("."))
     if fmt == "adafruit" and not is_symmetric(cal):
-        notes.append("invW is not symmetric; Adafruit's saveCalibration() keeps only its symmetric part")
+        notes.append("invW is not symmetric; Adafruit's EEPROM backend keeps only the diagonal and the upper triangle "
+                     "(mirrored on load), the SDFat backend all 9 values")
     return tuple(notes)
 
 

@@ -10,7 +10,9 @@ Every calibration saved for a board (by the page's Save or `studio magcal --save
     than two;
   - `hard_iron_ut_per_day`: the least-squares slope (with intercept) of |V_i − V_first| against the save
     time in days, over every calibration with a readable time (V_first: the oldest of those). None with
-    fewer than two, or when they span less than `DriftParams.min_span_s`. Least squares rather than the
+    fewer than two, or when they span less than `DriftParams.min_span_s` (a day): "too recent to say"
+    (`drift_text`), since a rate per day from calibrations minutes apart is their noise times a hundred.
+    Least squares rather than the
     end-to-end rate, so that one poor calibration at either end does not set the figure alone. |V − V_first|
     is a distance, so noise alone gives a small positive slope; a steady drift of r µT/day gives r.
 - `previous_change(calibrations, new)` → `HardIronChange`: how far V moved since the last calibration, with
@@ -43,13 +45,14 @@ class DriftParams:
         which a heading error becomes visible (≈ asin(5/(48·cos 65°)) ≈ 14° at 65° dip in the worst
         direction) and the size `check.CheckParams.max_residual_fit_error_pct` notices. Lowering it warns about
         smaller changes (and about noisy refits); raising it lets a moved magnet or a new case pass quietly.
-    min_span_s: calibrations closer together in time than this give no drift rate (s, default 60): a rate
-        over seconds is noise divided by almost nothing. Raising it needs a longer history before a rate
-        is shown.
+    min_span_s: calibrations closer together in time than this give no drift rate (s, default 86400, a
+        day): a rate per day needs at least a day to stand on. Two refits 10 minutes apart that differ by
+        their 0.5 µT of noise would otherwise read as 72 µT/day. Raising it needs a longer history before
+        a rate is shown; lowering it shows rates that are mostly noise.
     """
 
     max_step_ut: float = 5.0
-    min_span_s: float = 60.0
+    min_span_s: float = 86400.0
 
 
 DEFAULT_DRIFT_PARAMS = DriftParams()
@@ -207,6 +210,16 @@ def drift(calibrations: Sequence[SavedCalibration], params: DriftParams = DEFAUL
             slope = sxy / sxx if sxx > 0.0 else math.nan
             rate = slope if math.isfinite(slope) else None
     return Drift(hard_iron_ut_per_day=rate, max_step_ut=max_step)
+
+
+def drift_text(d: Drift, count: int, params: DriftParams = DEFAULT_DRIFT_PARAMS) -> str:
+    """The drift rate in words: the figure, or why there is none ("too recent to say")."""
+    if d.hard_iron_ut_per_day is not None:
+        return f"|V − V_first| grows {d.hard_iron_ut_per_day:+.3f} µT/day (least squares)"
+    if count < 2:
+        return "no rate (fewer than two calibrations)"
+    return (f"too recent to say (the calibrations span less than {params.min_span_s / 3600.0:g} h, or have no "
+            "save times)")
 
 
 def previous_change(calibrations: Sequence[SavedCalibration], new: MagCalibration | None = None,

@@ -7,6 +7,7 @@ use, so `offline_reason` rewords them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ import numpy as np
 from studio.calibration import formats
 from studio.calibration.check import CalibrationCheck, check_calibration
 from studio.calibration.history import HardIronChange
-from studio.calibration.magcal import MagCalibrator, MagCalParams
+from studio.calibration.magcal import MagCalibrator, MagCalParams, inclination_deg
 from studio.calibration.magnetic import MODELS, MagCalibration
 from studio.calibration.quality import quality_of
 from studio.errors import StudioError
@@ -42,12 +43,42 @@ def calibrate_samples(samples, model: str = "auto", params: MagCalParams | None 
     return cal
 
 
-def result_json(cal: MagCalibrator, model: str = "auto") -> dict:
-    """The `studio magcal --json` object for a calibrator's state (reasons worded for an offline run)."""
+def file_calibration(cal: MagCalibrator, samples) -> MagCalibration | None:
+    """The calibrator's accepted calibration, with the dip angle of the whole file (None when none accepted).
+
+    The calibrator's own inclination comes from its buffer, which keeps directions rather than time: on a
+    fast sweep that favours the moments of fastest motion, when the accelerometer is furthest from gravity
+    (20° off on BROAD's fast trial). Offline every reading is at hand, so the dip is the median over the
+    readings near rest with the final calibration: the same estimate `magcal --check` makes
+    (`magcal.inclination_deg`), so a calibration checked on its own file agrees with itself.
+    """
+    c = cal.calibration
+    if c is None:
+        return None
+    mag, accel = _mag_and_accel(samples)
+    if not np.any(np.all(np.isfinite(accel), axis=1)):
+        return c
+    with np.errstate(all="ignore"):
+        incl = inclination_deg(c.apply_array(mag), accel)
+    return dataclasses.replace(c, inclination_deg=incl if incl is not None else c.inclination_deg)
+
+
+def _mag_and_accel(samples) -> tuple[np.ndarray, np.ndarray]:
+    """(N×3 magnetometer readings, N×3 accelerometer beside them, NaN rows where there is none)."""
+    mag = np.array([s.mag_ut for s in samples if s.mag_ut is not None], dtype=float).reshape(-1, 3)
+    nan3 = (math.nan, math.nan, math.nan)
+    accel = np.array([s.accel_g if s.accel_g is not None else nan3 for s in samples if s.mag_ut is not None],
+                     dtype=float).reshape(-1, 3)
+    return mag, accel
+
+
+def result_json(cal: MagCalibrator, model: str = "auto", calibration: MagCalibration | None = None) -> dict:
+    """The `studio magcal --json` object for a calibrator's state (reasons worded for an offline run);
+    `calibration` stands for the accepted one when given (`file_calibration`)."""
     accepted = cal.calibration is not None
     progress = cal.progress
     if accepted:
-        c = cal.calibration
+        c = calibration if calibration is not None else cal.calibration
     else:
         trial = cal.last_trial
         if trial is not None:
@@ -59,7 +90,20 @@ def result_json(cal: MagCalibrator, model: str = "auto") -> dict:
             c = MagCalibration(model=int(model) if model != "auto" else MODELS[0], gaps_pct=progress.gaps_pct,
                                variance_pct=progress.variance_pct, wobble_pct=progress.wobble_pct,
                                points_used=progress.points)
-    return formats.result_object(c, accepted, [offline_reason(r) for r in progress.reasons])
+    return formats.result_object(c, accepted, [offline_reason(r) for r in progress.reasons],
+                                 ready_reasons(cal))
+
+
+def ready_reasons(cal: MagCalibrator) -> list[str]:
+    """What the page's ready rule still misses for the calibrator's result (empty: ready), worded for a file.
+
+    The rule is the calibrator's own (`MagCalProgress.ready`/`ready_reasons`, the function the page's cue
+    uses), so a file and a live session are judged alike: the first seconds of a sweep are not ready.
+    """
+    progress = cal.progress
+    if progress.ready:
+        return []
+    return [offline_reason(r) for r in progress.ready_reasons] or ["The calibration is not ready."]
 
 
 _OFFLINE_WORDING = (
@@ -71,6 +115,8 @@ _OFFLINE_WORDING = (
     (re.compile(r"\bthe (\d+-element )?calibration in use\b", re.IGNORECASE), r"the \1fit accepted earlier in this file"),
     (re.compile(r"\bcalibration in use\b", re.IGNORECASE), "fit accepted earlier in this file"),
     (re.compile(r":\s*keeping it\.?$", re.IGNORECASE), ", so that fit is the result."),
+    (re.compile(r"turn the board to fill the red regions", re.IGNORECASE),
+     "the readings leave that much of the sphere empty; record the board turned through more orientations"),
 )
 
 
@@ -85,10 +131,7 @@ def offline_reason(reason: str) -> str:
 def check_on_samples(calibration: MagCalibration, samples) -> tuple[CalibrationCheck, bool]:
     """(the check of `calibration` on the samples' magnetometer readings, whether there were accelerometer
     readings beside them to compare the inclination with)."""
-    mag = np.array([s.mag_ut for s in samples if s.mag_ut is not None], dtype=float).reshape(-1, 3)
-    nan3 = (math.nan, math.nan, math.nan)
-    accel = np.array([s.accel_g if s.accel_g is not None else nan3 for s in samples if s.mag_ut is not None],
-                     dtype=float).reshape(-1, 3)
+    mag, accel = _mag_and_accel(samples)
     has_accel = bool(np.any(np.all(np.isfinite(accel), axis=1)))
     return check_calibration(calibration, mag, accel if has_accel else None), has_accel
 
@@ -111,12 +154,17 @@ class SaveOutcome:
     """Calibrations in the board's history, this one included."""
     change: HardIronChange | None
     """How far V moved since the one before (None for the first)."""
+    already: bool = False
+    """It was the board's current calibration already (the same numbers): nothing new was recorded."""
 
 
 def save_calibration(key: str, calibration: MagCalibration) -> SaveOutcome:
     """Appends `calibration` to board `key`'s history in the store; `StudioError` when it cannot be written."""
     from studio.calibration import history, store
 
+    before, _ = history.board_calibrations(key)
+    if before and store.same_magnetic(before[-1].calibration, calibration):
+        return SaveOutcome(store.board_file(key), len(before), history.previous_change(before), already=True)
     try:
         path = store.save_magnetic(key, calibration)
     except OSError as exc:

@@ -188,21 +188,23 @@ def stored_boards(store_dir: str | Path | None = None) -> list[tuple[str, Path]]
     return sorted(found.items(), key=lambda kp: kp[0])
 
 
-def _same(stored: dict[str, Any], value: dict[str, Any]) -> bool:
-    """True when `value`, as it would be stored, equals the stored object (the save times aside)."""
+def _same(stored: dict[str, Any], value: dict[str, Any], ignore: tuple[str, ...] = ()) -> bool:
+    """True when `value`, as it would be stored, equals the stored object (the save times and `ignore` aside)."""
     try:
         as_stored = json.loads(json.dumps(value))
     except (TypeError, ValueError):
         return False
-    strip = lambda d: {k: v for k, v in d.items() if k not in SAVED_KEYS}  # noqa: E731
+    skip = set(SAVED_KEYS) | set(ignore)
+    strip = lambda d: {k: v for k, v in d.items() if k not in skip}  # noqa: E731
     return strip(stored) == strip(as_stored)
 
 
 def save_section(board_key: str, section: str, value: dict[str, Any], store_dir: str | Path | None = None,
-                 history_limit: int | None = HISTORY_LIMIT) -> Path:
+                 history_limit: int | None = HISTORY_LIMIT, same_ignoring: tuple[str, ...] = ()) -> Path:
     """Stores `value` as the section's current object; the previous one moves to the end of the history.
 
-    Saving a value equal to the current object (save times aside) leaves the file as it is. Other sections
+    Saving a value equal to the current object (save times and the keys `same_ignoring` aside) leaves the
+    file as it is. Other sections
     are kept as they are. An unreadable existing file is moved aside to `*.bad` rather than overwritten
     silently. Raises OSError only when the directory cannot be written (NotADirectoryError when the store
     path, or a folder above it, is a file).
@@ -221,7 +223,7 @@ def save_section(board_key: str, section: str, value: dict[str, Any], store_dir:
     doc.update({"format": FORMAT, "version": VERSION, "board": str(board_key)})
     sections = doc.setdefault("sections", {})
     sec = sections.get(section) if isinstance(sections.get(section), dict) else {}
-    if isinstance(sec.get("current"), dict) and _same(sec["current"], value):
+    if isinstance(sec.get("current"), dict) and _same(sec["current"], value, same_ignoring):
         return path
     old_history = sec.get("history", [])
     history = [h for h in old_history if isinstance(h, dict)] if isinstance(old_history, list) else []
@@ -259,11 +261,22 @@ def _claim(board_key: str, path: Path) -> Path:
     return own
 
 
+SAME_CALIBRATION_IGNORES = ("created_utc",)
+"""What two saves of one calibration may differ in: when the fit was made. `studio magcal FILE --save KEY`
+run twice fits the same file twice, giving the same numbers at two times; that is one calibration."""
+
+
 def save_magnetic(board_key: str, cal: MagCalibration, store_dir: str | Path | None = None) -> Path:
-    """Saves an accepted magnetic calibration (call on accept)."""
+    """Saves an accepted magnetic calibration (call on accept); the same numbers as the current one again
+    are recorded once (`SAME_CALIBRATION_IGNORES`)."""
     value = cal.to_json()
     value["units"] = dict(UNITS)
-    return save_section(board_key, MAGNETIC, value, store_dir)
+    return save_section(board_key, MAGNETIC, value, store_dir, same_ignoring=SAME_CALIBRATION_IGNORES)
+
+
+def same_magnetic(a: MagCalibration, b: MagCalibration) -> bool:
+    """True when saving `b` over `a` records nothing new (the rule `save_magnetic` applies)."""
+    return _same(a.to_json(), b.to_json(), SAME_CALIBRATION_IGNORES)
 
 
 def load_magnetic(board_key: str, store_dir: str | Path | None = None) -> tuple[MagCalibration | None, str | None]:

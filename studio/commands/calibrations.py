@@ -85,9 +85,7 @@ def _print_table(boards: list[history.BoardHistory]) -> None:
                   f"{c.fit_error_pct:6.2f}  {c.gaps_pct:6.1f}")
             prev = s
         d = b.drift
-        rate = ("no rate (fewer than two calibrations, or less than a minute apart)"
-                if d.hard_iron_ut_per_day is None else
-                f"|V − V_first| grows {d.hard_iron_ut_per_day:+.3f} µT/day (least squares)")
+        rate = history.drift_text(d, len(b.calibrations))
         print(f"  drift: largest step between consecutive calibrations {_opt(d.max_step_ut, '{:.2f} µT')}; {rate}")
         change = history.previous_change(list(b.calibrations))
         if change is not None and change.warning:

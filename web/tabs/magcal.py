@@ -12,7 +12,8 @@ from web.magcal_view import cue_html, history_html, quality_html, warning_html
 from web.magsphere import legend_html
 from web.markup import esc
 
-EXPORT_FILES = {"fusion": "mag_calibration_fusion.h", "adafruit": "mag_calibration_adafruit.h",
+EXPORT_FILES = {"fusion": "mag_calibration_fusion.h", "fusion-1.1": "mag_calibration_fusion_1_1.h",
+                "adafruit": "mag_calibration_adafruit.h",
                 "ardupilot": "mag_calibration.param", "json": "mag_calibration.json"}
 """The file name the page downloads for each of `studio magcal --export`'s formats."""
 
