@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from studio.calibration.check import check_calibration
+from studio.calibration.check import SWEEP_CHECK_PARAMS, check_calibration
 from studio.calibration.magnetic import MagCalibration, MagFit, fit_robust
 from studio.calibration.offline import calibrate_samples, file_calibration
 from studio.sample_input import load_samples_needing
@@ -32,7 +32,7 @@ def _moved(cal: MagCalibration, dv=(0.0, 0.0, 0.0), rot: np.ndarray | None = Non
 
 
 def _line(label: str, cal: MagCalibration, mag, accel) -> str:
-    c = check_calibration(cal, mag, accel)
+    c = check_calibration(cal, mag, accel, SWEEP_CHECK_PARAMS)
     verdict = "fits" if c.fits else "does not fit" if c.can_judge else "cannot judge"
     return (f"  {label:<28} {c.heading_error_deg:6.1f}° ± {c.heading_uncertainty_deg:.1f}°  {verdict}"
             f"  (gaps {c.gaps_pct:.0f} %)")

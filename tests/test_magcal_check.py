@@ -18,7 +18,6 @@ from hypothesis.extra import numpy as hnp
 
 from studio.calibration import store
 from studio.calibration.check import CalibrationCheck, CheckParams, check_calibration
-from studio.calibration.live_check import LiveCheckParams
 from studio.calibration.magnetic import MagCalibration
 from studio.cli import main
 from studio.calibration.offline import calibrate_samples
@@ -28,7 +27,7 @@ from tests.magdata import fibonacci_sphere, sim_readings, write_csv
 
 CONTRACT = {"fits", "field_ut", "cal_field_ut", "field_error_pct", "residual_fit_error_pct", "inclination_deg",
             "cal_inclination_deg", "reasons", "points_used", "heading_error_deg", "heading_uncertainty_deg", "can_judge",
-            "gaps_pct", "heading_note"}
+            "gaps_pct", "heading_note"}  # the last five: issue 27 (DESIGN.md, third round)
 TRUTH = SensorModelParams()
 EYE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
@@ -53,8 +52,7 @@ def phone_cal():
 
 
 def test_a_calibration_fits_another_recording_of_its_own_board(board_cal):
-    # another motion, the same board and place (60 s: enough of the sphere to judge the heading, issue 27)
-    _, accel, mag = sim_readings("tumble", 60.0, seed=5)
+    _, accel, mag = sim_readings("tumble", 40.0, seed=7)  # another motion, the same board and place
     c = check_calibration(board_cal, mag, accel)
     assert isinstance(c, CalibrationCheck) and c.fits is True and c.reasons == ()
     assert c.points_used == len(mag)
@@ -105,7 +103,7 @@ def test_a_hard_iron_off_by_d_gives_the_closed_form_figures():
 
 def test_a_changed_dip_is_named(board_cal):
     """The same board where the field dips 40° instead of 65°: only the inclination is off."""
-    _, accel, mag = sim_readings("tumble", 60.0, seed=5, inclination_deg=40.0)
+    _, accel, mag = sim_readings("tumble", 40.0, seed=5, inclination_deg=40.0)
     c = check_calibration(board_cal, mag, accel)
     assert c.fits is False
     assert c.inclination_deg == pytest.approx(40.0, abs=3.0)
@@ -116,7 +114,7 @@ def test_a_changed_dip_is_named(board_cal):
 
 
 def test_without_an_accelerometer_or_a_calibration_inclination_the_dip_is_not_compared(board_cal):
-    _, accel, mag = sim_readings("tumble", 60.0, seed=5, inclination_deg=40.0)
+    _, accel, mag = sim_readings("tumble", 20.0, seed=5, inclination_deg=40.0)
     no_accel = check_calibration(board_cal, mag)
     assert no_accel.inclination_deg is None and no_accel.fits is True
     no_cal_dip = MagCalibration(board_cal.model, board_cal.hard_iron_ut, board_cal.soft_iron_inv, board_cal.field_ut,
@@ -162,12 +160,11 @@ def test_it_is_cheap_enough_to_run_every_second():
     mag = fibonacci_sphere(800) * 48.0 + rng.normal(0, 0.5, (800, 3))
     accel = rng.normal(0, 1, (800, 3))
     cal = MagCalibration(10, (0.0, 0.0, 0.0), EYE, 48.0, 1.0, inclination_deg=60.0)
-    live = LiveCheckParams().check  # what runs every second: the live check, without the heading estimate
-    check_calibration(cal, mag, accel, live)
+    check_calibration(cal, mag, accel)
     times = []
     for _ in range(5):
         t0 = time.perf_counter()
-        check_calibration(cal, mag, accel, live)
+        check_calibration(cal, mag, accel)
         times.append(time.perf_counter() - t0)
     assert sorted(times)[2] < 0.05  # the median of five; about 1 ms on an idle core
 
@@ -199,6 +196,8 @@ def test_the_check_never_raises_and_always_gives_valid_json(mag, accel, v, w, fi
 def inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("check")
     board = write_csv(d / "board.csv", *sim_readings("tumble", 60.0, seed=1))
+    # 60 s: enough of the sphere for `--check` to judge the heading error (issue 27); 30 s (seed 9) left 59 %
+    # of it empty, and the check now says it cannot judge rather than "fits"
     again = write_csv(d / "again.csv", *sim_readings("tumble", 60.0, seed=5))
     phone = write_csv(d / "phone.csv", *sim_readings("phone", 60.0, seed=3))
     return d, board, again, phone
@@ -220,9 +219,10 @@ def test_check_against_a_magcal_json_result(inputs, capsys):
     obj = json.loads(out)
     assert code == 0 and set(obj) == CONTRACT and obj["fits"] is True and obj["reasons"] == []
     assert obj["cal_field_ut"] == json.loads(cal_json.read_text())["field_ut"]
-    assert obj["cal_inclination_deg"] is None  # the --json object carries no inclination
+    # the --json result carries the inclination since issue 27 (it had none before)
+    assert obj["cal_inclination_deg"] == pytest.approx(TRUTH.inclination_deg, abs=3.0)
     assert obj["inclination_deg"] == pytest.approx(TRUTH.inclination_deg, abs=3.0)
-    assert obj["points_used"] == 6000
+    assert obj["points_used"] == 6000  # every reading of again.csv
     code, out, _ = _json_of(capsys, "magcal", phone, "--check", cal_json, "--json")
     obj = json.loads(out)
     assert code == 0 and obj["fits"] is False and obj["field_error_pct"] > 1000

@@ -12,7 +12,8 @@ from firmware_protocol.motioncal import crc16_a001
 from studio.cli import main
 
 KEYS = {"accepted", "model", "hard_iron_ut", "soft_iron_inv", "field_ut", "fit_error_pct", "gaps_pct",
-        "variance_pct", "wobble_pct", "points_used", "reasons"}
+        "variance_pct", "wobble_pct", "points_used", "reasons",
+        "ready", "ready_reasons"}  # the page's ready rule, issue 27 (no accelerometer here: no inclination_deg)
 V_TRUE = np.array([310.0, -120.0, 640.0])
 
 

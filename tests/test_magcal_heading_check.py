@@ -18,9 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 from scipy.spatial.transform import Rotation
 
-from studio.calibration.check import check_calibration
+from studio.calibration.check import SWEEP_CHECK_PARAMS, check_calibration
 from studio.calibration.magnetic import MagCalibration, fit_robust
 from studio.calibration.offline import calibrate_samples, file_calibration
 from studio.cli import main
@@ -83,9 +86,9 @@ def recording(request):
 
 def test_a_wrong_calibration_is_flagged_with_its_heading_error(recording):
     name, _, true, mag, accel = recording
-    own = check_calibration(true, mag, accel)
+    own = check_calibration(true, mag, accel, SWEEP_CHECK_PARAMS)
     for label, wrong in _wrong_ones(true):
-        c = check_calibration(wrong, mag, accel)
+        c = check_calibration(wrong, mag, accel, SWEEP_CHECK_PARAMS)
         oracle = _oracle_p95_deg(true, wrong, mag, accel)
         assert oracle > 2.0, label  # the premise: each of these is a real heading error
         assert c.fits is False and c.can_judge is True, (name, label, c.heading_error_deg, c.heading_uncertainty_deg)
@@ -106,13 +109,13 @@ def _least_squares_fits(mag) -> list[MagCalibration]:
 
 def test_the_true_calibration_passes_where_the_sweep_can_judge_it_and_is_not_called_fitting_where_not(recording):
     name, _, true, mag, accel = recording
-    c = check_calibration(true, mag, accel)
+    c = check_calibration(true, mag, accel, SWEEP_CHECK_PARAMS)
     assert c.heading_error_deg is not None and c.heading_uncertainty_deg is not None
     assert c.heading_error_deg < 2.0  # the studio's own result from these readings is never called wrong
     assert not any(r.startswith("With this calibration headings would be off") for r in c.reasons)
     if name == "sweep":  # every orientation: the fresh fit pins the heading to < 1°
         for best in _least_squares_fits(mag):
-            b = check_calibration(best, mag, accel)
+            b = check_calibration(best, mag, accel, SWEEP_CHECK_PARAMS)
             assert b.fits is True and b.can_judge is True and b.reasons == (), best.model
             assert b.heading_error_deg + b.heading_uncertainty_deg <= 2.0 and b.gaps_pct < 15.0
     else:  # a walk with the phone held up: ~40 % of the sphere empty, the heading known to ±2–3° only
@@ -128,7 +131,7 @@ def test_too_little_coverage_says_so_rather_than_fits():
     samples = load_samples_needing(str(SWEEP), ("mag_ut",))
     true = file_calibration(calibrate_samples(samples), samples)
     n = int(np.searchsorted(np.loadtxt(SWEEP, delimiter=",", skiprows=1, usecols=0), 10.0))
-    c = check_calibration(true, mag[:n], accel[:n])
+    c = check_calibration(true, mag[:n], accel[:n], SWEEP_CHECK_PARAMS)
     assert c.fits is False and c.can_judge is False
     assert any("cannot judge" in r for r in c.reasons)
 
@@ -170,3 +173,25 @@ def test_the_first_seconds_of_a_sweep_are_flagged_not_ready_by_the_pages_rule(tm
     assert "NOT READY" in captured.err and captured.err.count("warning:") >= 2  # the export and the save
     assert main(["magcal", str(short)]) == 0
     assert "NOT READY" in capsys.readouterr().out
+
+
+finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)
+rows = hnp.arrays(np.float64, st.tuples(st.integers(0, 200), st.just(3)), elements=finite_or_not)
+numbers = st.floats(-1e6, 1e6, allow_nan=False)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mag=rows, accel=st.one_of(st.none(), rows), v=st.tuples(numbers, numbers, numbers),
+       w=st.lists(numbers, min_size=9, max_size=9), sphere=st.booleans())
+def test_the_sweep_check_never_raises_and_always_gives_valid_json(mag, accel, v, w, sphere):
+    if sphere:  # a real sphere with accelerometer rows near 1 g, so the estimate runs to the end
+        rng = np.random.default_rng(len(mag))
+        d = rng.normal(size=(200, 3))
+        mag = 48.0 * d / np.linalg.norm(d, axis=1, keepdims=True) + rng.normal(0, 0.3, (200, 3))
+        accel = d / np.linalg.norm(d, axis=1, keepdims=True)
+    cal = MagCalibration(10, v, (tuple(w[0:3]), tuple(w[3:6]), tuple(w[6:9])), 48.0, 1.0)
+    c = check_calibration(cal, mag, accel, SWEEP_CHECK_PARAMS)
+    assert c.fits == (not c.reasons) and isinstance(c.can_judge, bool)
+    if c.fits:
+        assert c.can_judge or c.heading_note
+    json.dumps(c.to_json(), allow_nan=False)

@@ -32,8 +32,10 @@ reason, and every number is finite or None, so `to_json()` is always valid JSON.
   the readings were enough. With an accelerometer but too little coverage (or a fresh fit too uncertain),
   `fits` is False and a reason says the readings cannot judge the calibration, rather than calling it
   fitting. Without accelerometer readings near rest no heading exists; `can_judge` is False, `heading_note`
-  says why, and the other figures decide. `CheckParams.heading = None` turns the estimate off (the live
-  check does: 3 s of readings seldom cover the sphere).
+  says why, and the other figures decide. The estimate runs when `CheckParams.heading` is set
+  (`SWEEP_CHECK_PARAMS`, what `studio magcal --check` uses); the default leaves it out, for the callers
+  that check a few seconds or a still board (the live check, the report, `studio export`'s note), whose
+  readings seldom cover the sphere and which would call every calibration unjudgeable.
 
 `fits` is True only when there are at least `min_points` usable readings and every figure that can be
 computed is within its limit; `reasons` then is empty. Otherwise `reasons` says why, in sentences for
@@ -78,18 +80,20 @@ class CheckParams:
     min_points: usable readings needed before any verdict (count, default 50). Fewer give figures that
         swing with every new reading (and `fits` is False with a reason). Raise it for steadier verdicts;
         lowering it gives an earlier but jumpier one.
-    heading: the heading-error estimate's limits (`heading_error.HeadingParams`: 2° error, judged with its uncertainty);
-        None leaves the estimate out (the live check, whose few seconds of readings cannot judge it).
+    heading: the heading-error estimate's limits (`heading_error.HeadingParams`: 2° error, judged with its
+        uncertainty); None (the default) leaves the estimate out. `SWEEP_CHECK_PARAMS` sets it.
     """
 
     max_field_error_pct: float = 10.0
     max_inclination_error_deg: float = 8.0
     max_residual_fit_error_pct: float = 6.0
     min_points: int = 50
-    heading: HeadingParams | None = DEFAULT_HEADING_PARAMS
+    heading: HeadingParams | None = None
 
 
 DEFAULT_CHECK_PARAMS = CheckParams()
+SWEEP_CHECK_PARAMS = CheckParams(heading=DEFAULT_HEADING_PARAMS)
+"""The check of a sweep (`studio magcal --check`): with the heading-error estimate."""
 
 CANNOT_JUDGE = "These readings cannot judge the calibration's heading error."
 """How the reason starts when the readings are too few or too one-sided to judge the heading."""

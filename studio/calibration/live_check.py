@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from studio.calibration.check import CalibrationCheck, CheckParams, check_calibration
+from studio.calibration.check import DEFAULT_CHECK_PARAMS, CalibrationCheck, CheckParams, check_calibration
 from studio.calibration.magnetic import MagCalibration
 
 
@@ -29,10 +29,8 @@ class LiveCheckParams:
     points: int = 300
     """Newest raw readings each check uses (default 300: 3 s at 100 Hz). More smooths a noisy verdict but
     reacts later to a change."""
-    check: CheckParams = CheckParams(heading=None)
-    """The limits of the verdict (studio.calibration.check). The heading-error estimate is off: it needs
-    readings over much of the sphere, and 3 s of them seldom are (it would call every calibration
-    unjudgeable); `studio magcal --check` on a sweep gives it."""
+    check: CheckParams = DEFAULT_CHECK_PARAMS
+    """The limits of the verdict (studio.calibration.check)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from studio.calibration import formats
-from studio.calibration.check import CalibrationCheck, check_calibration
+from studio.calibration.check import SWEEP_CHECK_PARAMS, CalibrationCheck, check_calibration
 from studio.calibration.history import HardIronChange
 from studio.calibration.magcal import MagCalibrator, MagCalParams, inclination_deg
 from studio.calibration.magnetic import MODELS, MagCalibration
@@ -133,7 +133,7 @@ def check_on_samples(calibration: MagCalibration, samples) -> tuple[CalibrationC
     readings beside them to compare the inclination with)."""
     mag, accel = _mag_and_accel(samples)
     has_accel = bool(np.any(np.all(np.isfinite(accel), axis=1)))
-    return check_calibration(calibration, mag, accel if has_accel else None), has_accel
+    return check_calibration(calibration, mag, accel if has_accel else None, SWEEP_CHECK_PARAMS), has_accel
 
 
 def load_calibration(path: str) -> formats.LoadedCalibration:
