@@ -37,11 +37,13 @@ class MagneticGate:
         self._rejected_at = (math.nan, math.nan)
         self._cand: tuple[float, float] | None = None
         self._cand_s = 0.0
+        self.fitted_s = 0.0  # how long the field has fitted the reference since it was learnt
 
     def learn(self, field_ut: float, dip_rad: float) -> None:
         """Takes this field as the reference and forgets any disturbance (start-up, a lock to the eCompass)."""
         self.field_ut, self.dip_rad = field_ut, dip_rad
         self._cand, self._cand_s, self.disturbed_s = None, 0.0, 0.0
+        self.fitted_s = 0.0
         self.rejected, self.since_s = False, None
 
     def judge(self, norm: float, dip: float, T: float, t_s: float, turn_rate_dps: Callable[[], float]) -> bool | None:
@@ -53,6 +55,7 @@ class MagneticGate:
               and abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD)
         forced = False
         if ok:
+            self.fitted_s += T
             self.disturbed_s = 0.0
             self._cand = None
             a = min(1.0, T / p.mag_ref_tau_s)
@@ -71,7 +74,10 @@ class MagneticGate:
             else:
                 self._cand = (norm, dip)
                 self._cand_s = 0.0
-            if self._cand_s >= p.mag_new_field_s:
+            # a reference learnt from one reading at the start (or a lock) that has not fitted for
+            # mag_first_field_s yet may itself be the disturbed one: a steady field replaces it sooner
+            new_s = p.mag_new_field_s if self.fitted_s >= p.mag_first_field_s else p.mag_first_field_s
+            if self._cand_s >= new_s:
                 # a new field that stayed steady: adopt it as the reference and correct again
                 self.field_ut, self.dip_rad = self._cand
                 self._cand = None

@@ -41,6 +41,10 @@ class KalmanParams:
     mag_new_field_min_dps: that time counts only while the board turns at least this fast
       (`turn_rate_dps`), default 20 °/s (VQF's magNewMinGyr): a field that keeps its |B| and dip
       through rotation is homogeneous, one seen only at rest may be a magnet beside the board.
+    mag_first_field_s: until the field has fitted the reference for this long since it was learnt (from
+      one reading, at the start or a lock), a steady new field replaces it after this long of turning
+      instead of mag_new_field_s, default 5 s (VQF's magNewFirstTime): the first reading may itself be
+      disturbed (tyrex's Guillaume_Nexus5_Dist_Phoning starts so: the heading coasted for 88 s).
     mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
     mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
     fast_rotation_dps: turn rate (0.5 s low-passed, offset removed) from which the state reports fast
@@ -72,6 +76,7 @@ class KalmanParams:
     mag_dip_tol_deg: float = 8.0
     mag_ref_tau_s: float = 20.0
     mag_new_field_s: float = 20.0
+    mag_first_field_s: float = 5.0
     mag_new_field_min_dps: float = 20.0
     mag_max_coast_s: float = 60.0
     mag_coast_inflation: float = 3.0
