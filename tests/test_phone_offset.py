@@ -29,10 +29,12 @@ def texting(tmp_path_factory) -> dict:
     return tyrex.load_sequence(folder, SEQUENCE)
 
 
-def test_kalman6_offset_stays_near_zero_and_heading_holds_on_a_walk(texting):
+@pytest.mark.parametrize("params", [KalmanParams(), KalmanParams(init_offset_dps=0.5)], ids=["defaults", "wide prior"])
+def test_kalman6_offset_stays_near_zero_and_heading_holds_on_a_walk(texting, params):
     # the input is Android's bias-compensated gyro: the true offset is about 0. The offset about z is
-    # the one tilt barely sees (the phone is held within ~10° of flat), and it used to walk to 2 °/s
-    q, offset_dps = tyrex.run_studio("kalman6", texting)
+    # the one tilt barely sees (the phone is held within ~10° of flat), and it used to walk to 2 °/s;
+    # the tilt rows' gain map holds it even with the former, ten times wider prior on the offset
+    q, offset_dps = tyrex.run_studio("kalman6", texting, params)
     assert np.nanmax(np.abs(offset_dps)) < 1.0
     mine = tyrex.score(q, texting, six_d=True)
     vqf = tyrex.score(tyrex.run_vqf(texting, None)["vqf6d"], texting, six_d=True)  # the independent oracle
