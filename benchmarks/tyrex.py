@@ -195,11 +195,14 @@ def table(rows: dict[str, dict[str, dict]], algs: list[str]) -> str:
     groups: dict[str, list[str]] = {}
     for n in names:
         d = describe(n)
-        groups.setdefault(f"mean {d['area']}", []).append(n)
-        groups.setdefault(f"mean {d['area']}, {d['subject']}", []).append(n)
-        groups.setdefault(f"mean {d['mode']}", []).append(n)
-    groups["mean all"] = names
-    for g, ns in groups.items():
+        for g in (f"mean {d['area']}", f"mean {d['area']}, {d['subject']}", f"mean {d['mode']}"):
+            groups.setdefault(g, []).append(n)
+    def rank(g: str) -> tuple:  # areas, then areas by subject, then carrying modes
+        area = g.split()[1].rstrip(",") in ("clean", "disturbed")
+        return (g.count(",") if area else 2, g)
+
+    order = sorted(groups, key=rank)
+    for g, ns in [(g, groups[g]) for g in order] + [("mean all", names)]:
         cells = [f"{np.mean([rows[a][n]['error'] for n in ns]):.2f} ({np.mean([rows[a][n]['tilt'] for n in ns]):.2f})"
                  for a in algs]
         lines.append(f"| **{g}** ({len(ns)}) | " + " | ".join(cells) + " |")

@@ -20,7 +20,7 @@ so (`KalmanState.offset_limit_reason`).
 Measurements (each used only when accepted):
   * tilt (2 rows, H = [I₂ 0]): the rotation taking the measured up direction R·a/|a| to +z. In the
     6-DOF filter these rows correct neither the heading nor the offset about the vertical, which tilt
-    cannot observe (`KalmanCore._tilt_gain_map`);
+    cannot observe (`kalman_offset.tilt_gain_map`);
   * heading (1 row, 9-DOF only, H = [0 0 1 0]): the angle of the horizontal part of R·m from north.
     The magnetometer corrects heading only, so a magnetic disturbance never tilts the estimate;
   * gyro offset at rest (3 rows, H = [0 I]): the mean gyro reading when the board is still.
@@ -54,6 +54,7 @@ from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
 from studio.fusion.estimator import BatchResult, ClockParams, Estimator, MagStatusColumns
 from studio.fusion.kalman_mag import MagneticGate
+from studio.fusion.kalman_offset import bounded, limit_reason, new_tilt_gain_map, tilt_gain_map
 from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
@@ -97,8 +98,7 @@ class KalmanCore:
         sq = (params.gyro_noise_dps_rthz * _RAD) ** 2
         sb = (params.gyro_offset_rw_dps_rts * _RAD) ** 2
         self._q_rate = np.diag([sq, sq, sq, sb, sb, sb])  # Q = q_rate·T: the zeros stay exact zeros
-        self._tilt_map = np.eye(6)  # kalman6's tilt-gain map: heading row zero, offset block rewritten each period
-        self._tilt_map[2, 2] = 0.0
+        self._tilt_map = new_tilt_gain_map()
         self.reset()
 
     def reset(self) -> None:
@@ -214,8 +214,8 @@ class KalmanCore:
             rvar += (v, v, v)
         tilt_rows = self._accel_rows(acc, m, T) if acc is not None else None
         gain_map = None
-        if tilt_rows is not None:
-            gain_map = self._tilt_gain_map(len(idx), m)
+        if tilt_rows is not None and not self.use_mag:  # kalman6: tilt leaves what it cannot see alone
+            gain_map = ((len(idx), len(idx) + 1), tilt_gain_map(self._tilt_map, m[2]))
         for r in (tilt_rows, self._mag_rows(mag, m, T) if mag is not None else None):
             if r is not None:
                 idx += r[0]
@@ -231,27 +231,6 @@ class KalmanCore:
         if self.kf.step(F, self._q_rate * T, tuple(idx), z, rvar, gain_map) and idx:
             self.updates += 1
         self._feedback()
-
-    def _tilt_gain_map(self, first_row: int, m):
-        """kalman6: the tilt rows (at first_row, first_row + 1 of the update) correct neither the heading
-        nor the gyro offset about the global vertical (board axes: m's last row), which tilt cannot see.
-
-        Without this, the tilt rows corrected both through the cross-covariances that the offset's
-        coupling −R·T builds as the board turns; on a phone carried walking, whose tilt readings are
-        off by a degree or two for seconds at a time (steps, swings), that turned tilt errors into a
-        vertical offset (1/sin of the board's few degrees of tilt amplify them): on
-        Jakob_Nexus5_NoDist_Texting (tyrex) the offset about z walked to 2 °/s, from a true ≈ 0, and
-        the heading spun (63.5° mean error). Each board axis is still learnt whenever it lies off the
-        vertical, and P keeps the vertical part's uncertainty (the Joseph form holds for this gain).
-        With a magnetometer (kalman9) the heading rows observe both, so the gain is left as it is.
-        """
-        if self.use_mag:
-            return None
-        v0, v1, v2 = m[2]
-        M = self._tilt_map
-        M[3:6, 3:6] = ((1.0 - v0 * v0, -v0 * v1, -v0 * v2), (-v1 * v0, 1.0 - v1 * v1, -v1 * v2),
-                       (-v2 * v0, -v2 * v1, 1.0 - v2 * v2))
-        return ((first_row, first_row + 1), M)
 
     def _accel_rows(self, acc, m, T):
         p = self.p
@@ -380,21 +359,8 @@ class KalmanCore:
             self._lp_z1, self._lp_z2 = mat_vec(r, self._lp_z1), mat_vec(r, self._lp_z2)
         lim = self.p.gyro_offset_max_dps * _RAD
         b = self.b
-        raw = (b[0] + e[3], b[1] + e[4], b[2] + e[5])
-        self.b = (max(-lim, min(lim, raw[0])), max(-lim, min(lim, raw[1])), max(-lim, min(lim, raw[2])))
-        # the axes whose estimate the bound holds this period (board axes, as the offset is)
-        self.offset_held = "".join(a for a, r in zip("xyz", raw) if not -lim <= r <= lim)
+        self.b, self.offset_held = bounded((b[0] + e[3], b[1] + e[4], b[2] + e[5]), lim)
         self.last_error = tuple(e)
-
-    def offset_limit_reason(self) -> str:
-        """Why the gyro-offset estimate is held at its bound now, in plain words ("" while it is inside)."""
-        if not self.offset_held:
-            return ""
-        return (f"gyro offset estimate held at the ±{self.p.gyro_offset_max_dps:g} °/s limit on board axis "
-                f"{', '.join(self.offset_held)} (gyro_offset_max_dps, a gyro's zero-rate offset bound): the "
-                f"corrections push it further than a gyro's offset can be, so the accelerometer or "
-                f"magnetometer readings disagree with the gyro (motion, a disturbance, or an offset beyond "
-                f"the gyro's specification)")
 
     def mag_status(self) -> MagStatus | None:
         """The magnetometer's use for the heading after the last period (None for the 6-DOF filter)."""
@@ -416,7 +382,7 @@ class KalmanCore:
             refused_steps=self.kf.singular_updates, tilt_innovation_deg=self.tilt_err_rad * _DEG,
             heading_innovation_deg=self.heading_err_rad * _DEG, accel_rejected_s=self.accel_rejected_s,
             turn_rate_dps=turn_rate_dps, orientation_locks=self.locks,
-            offset_limit_reason=self.offset_limit_reason())
+            offset_limit_reason=limit_reason(self.offset_held, self.p.gyro_offset_max_dps))
 
 
 class KalmanEstimator(Estimator):
