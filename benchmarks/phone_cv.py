@@ -152,8 +152,7 @@ def cross_validate(scores: dict, broad_dir: Path, alg: str) -> dict:
         picks.append({"fold": fold, "pick": scores["grids"][alg][pick]})
         for kind, names in (("tyrex", ty), ("broad", br)):
             for n in names:
-                held[kind][n] = {alg: scores[kind][alg][n][pick], VQF_OF[alg]: scores[kind][VQF_OF[alg]][n][0],
-                                 "defaults": _default_score(scores, kind, alg, n)}
+                held[kind][n] = {alg: scores[kind][alg][n][pick], VQF_OF[alg]: scores[kind][VQF_OF[alg]][n][0]}
     return {"held_out": held, "picks": picks}
 
 
@@ -164,31 +163,39 @@ def _default_score(scores: dict, kind: str, alg: str, name: str) -> float:
 
 
 def render(report: dict) -> str:
-    """Markdown: held-out figures per recording and per category, the studio's filter beside VQF."""
-    lines = []
-    for alg, res in report["cv"].items():
-        ref = VQF_OF[alg]
-        held = res["held_out"]
-        lines.append(f"\n#### {alg} held out, beside {ref} (mean error °; shipped defaults in brackets)\n")
-        lines.append(f"| recording | {alg} | ({alg} defaults) | {ref} |\n|---|---:|---:|---:|")
-        for kind in ("tyrex", "broad"):
-            for n, r in sorted(held[kind].items()):
-                lines.append(f"| {n} | {r[alg]:.2f} | ({r['defaults']:.2f}) | {r[ref]:.2f} |")
-        cats: dict[str, list] = {}
-        for n, r in held["tyrex"].items():
-            d = tyrex.describe(n)
-            for c in (f"tyrex {d['area']}", f"tyrex {d['area']}, {d['subject']}", f"tyrex {d['mode']}"):
-                cats.setdefault(c, []).append(r)
-        groups, _ = broad_cv.load_meta(Path(report["broad_dir"]))
-        for n, r in held["broad"].items():
-            cats.setdefault(f"BROAD {broad_cv.category_of(groups[n])}", []).append(r)
-            cats.setdefault("BROAD all trials", []).append(r)
-        for c in sorted(cats):
-            rs = cats[c]
-            lines.append(f"| **{c}** ({len(rs)}) | **{np.mean([r[alg] for r in rs]):.2f}** | "
-                         f"({np.mean([r['defaults'] for r in rs]):.2f}) | **{np.mean([r[ref] for r in rs]):.2f}** |")
-        lines.append("\nPicks per fold: " + "; ".join(
-            f"{p['fold']}: {', '.join(f'{k}={v:g}' for k, v in p['pick'].items()) or 'defaults'}" for p in res["picks"]))
+    """Markdown: held-out error per recording and per category, each filter beside VQF and its shipped
+    defaults (the defaults are a grid point, so their column is not held out), then the picks."""
+    algs = list(report["cv"])
+    held = {a: report["cv"][a]["held_out"] for a in algs}
+    cols = [(a, k) for a in algs for k in (a, "defaults", VQF_OF[a])]
+    label = {a: f"{a} held out" for a in algs} | {VQF_OF[a]: VQF_OF[a] for a in algs}
+    head = "| recording | " + " | ".join(label[k] if k != "defaults" else f"{a} shipped" for a, k in cols) + " |"
+    lines = [head, "|---|" + "---:|" * len(cols)]
+    groups, _ = broad_cv.load_meta(Path(report["broad_dir"]))
+
+    def cell(a: str, kind: str, n: str, k: str) -> float:
+        # the shipped defaults are looked up now, so a saved run renders against today's KalmanParams
+        return _default_score(report["scores"], kind, a, n) if k == "defaults" else held[a][kind][n][k]
+
+    cats: dict[str, list[tuple[str, str]]] = {}
+    for kind in ("tyrex", "broad"):
+        for n in sorted(held[algs[0]][kind]):
+            lines.append(f"| {n} | " + " | ".join(f"{cell(a, kind, n, k):.2f}" for a, k in cols) + " |")
+            if kind == "tyrex":
+                d = tyrex.describe(n)
+                keys = (f"tyrex {d['area']}", f"tyrex {d['area']}, {d['subject']}", f"tyrex {d['mode']}")
+            else:
+                keys = (f"BROAD {broad_cv.category_of(groups[n])}", "BROAD all 15 trials")
+            for c in keys:
+                cats.setdefault(c, []).append((kind, n))
+    for c in sorted(cats, key=lambda c: (c.split()[0] == "BROAD", "," in c, c)):
+        rs = cats[c]
+        lines.append(f"| **{c}** ({len(rs)}) | " + " | ".join(
+            f"**{np.mean([cell(a, kind, n, k) for kind, n in rs]):.2f}**" for a, k in cols) + " |")
+    for a in algs:
+        lines.append(f"\nPicks of {a} per fold: " + "; ".join(
+            f"{p['fold']}: {', '.join(f'{k}={v:g}' for k, v in p['pick'].items()) or 'defaults'}"
+            for p in report["cv"][a]["picks"]))
     return "\n".join(lines) + "\n"
 
 

@@ -61,6 +61,7 @@ def test_folds_hold_out_a_subject_or_a_family_and_the_pick_never_sees_it(tmp_pat
     held = phone_cv.cross_validate(scores, tmp_path, "kalman6")["held_out"]
     assert sorted(held["tyrex"]) == sorted(seqs) and sorted(held["broad"]) == sorted(TRIALS)
     assert held["tyrex"][seqs[0]]["vqf6d"] == 4.0
-    report = {"broad_dir": str(tmp_path), "cv": {"kalman6": phone_cv.cross_validate(scores, tmp_path, "kalman6")}}
+    report = {"broad_dir": str(tmp_path), "scores": scores,
+              "cv": {"kalman6": phone_cv.cross_validate(scores, tmp_path, "kalman6")}}
     md = phone_cv.render(json.loads(json.dumps(report)))
     assert "tyrex clean, Jakob" in md and "BROAD stationary magnet" in md
