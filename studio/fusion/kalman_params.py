@@ -58,12 +58,12 @@ class KalmanParams:
     gyro_offset_max_dps: bound on the offset estimate, per board axis, default 7 °/s (NXP's clamp; the
       zero-rate offset a MEMS gyro is specified for is of that order, e.g. ±5 °/s for InvenSense's
       MPU-6500 family). While it holds the estimate, `KalmanState.offset_limit_reason` says so.
-    init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.05 °/s. The
+    init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.5 °/s. The
       offset's is the prior of how far a board's offset may be from 0 before the filter has seen it at
-      rest (where it is measured directly, to rest_offset_noise_dps, the same 0.05 °/s): a wider prior
-      lets motion's tilt and heading errors drive the offset (tyrex's walks never rest: 0.5 °/s cost
-      kalman6 13.9° against 4.7° on the clean walks, kalman9 6.0° against 4.8°; BROAD's trials, which
-      start at rest, score the same with both). Chosen in every fold of benchmarks/phone_cv.py.
+      rest (where it is measured directly). On walks that never rest (tyrex) a wide prior lets motion's
+      tilt and heading errors drive the offset, and benchmarks/phone_cv.py picks 0.05 °/s in every fold;
+      but a board with an uncompensated 1 °/s offset that never rests then needs far longer than 12 s to
+      learn it (tests/test_broad_cv.py's end-to-end trial needs ≥ 0.2 °/s), so 0.5 stays (docs/fusion.md).
     """
 
     fusion_hz: float = 40.0
@@ -93,4 +93,4 @@ class KalmanParams:
     gyro_offset_max_dps: float = 7.0
     init_tilt_deg: float = 5.0
     init_heading_deg: float = 10.0
-    init_offset_dps: float = 0.05
+    init_offset_dps: float = 0.5
