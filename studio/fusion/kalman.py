@@ -15,8 +15,12 @@ the output is converted to the requested frame at the end, since the physics doe
 
 Error state x (6): δθ (3, rad, the orientation error in the global frame: q_true = exp(δθ) ⊗ q) and
 δb (3, rad/s, the gyro offset error in board axes). F = [[I, −R·T], [0, I]], Q = diag(σ_θ²T, σ_b²T).
+The offset estimate is held within ±gyro_offset_max_dps per axis; while the bound acts, the state says
+so (`KalmanState.offset_limit_reason`).
 Measurements (each used only when accepted):
-  * tilt (2 rows, H = [I₂ 0]): the rotation taking the measured up direction R·a/|a| to +z;
+  * tilt (2 rows, H = [I₂ 0]): the rotation taking the measured up direction R·a/|a| to +z. In the
+    6-DOF filter these rows correct neither the heading nor the offset about the vertical, which tilt
+    cannot observe (`kalman_offset.tilt_gain_map`);
   * heading (1 row, 9-DOF only, H = [0 0 1 0]): the angle of the horizontal part of R·m from north.
     The magnetometer corrects heading only, so a magnetic disturbance never tilts the estimate;
   * gyro offset at rest (3 rows, H = [0 I]): the mean gyro reading when the board is still.
@@ -50,6 +54,7 @@ from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
 from studio.fusion.estimator import BatchResult, ClockParams, Estimator, MagStatusColumns
 from studio.fusion.kalman_mag import MagneticGate
+from studio.fusion.kalman_offset import bounded, limit_reason, new_tilt_gain_map, tilt_gain_map
 from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
@@ -93,6 +98,7 @@ class KalmanCore:
         sq = (params.gyro_noise_dps_rthz * _RAD) ** 2
         sb = (params.gyro_offset_rw_dps_rts * _RAD) ** 2
         self._q_rate = np.diag([sq, sq, sq, sb, sb, sb])  # Q = q_rate·T: the zeros stay exact zeros
+        self._tilt_map = new_tilt_gain_map()
         self.reset()
 
     def reset(self) -> None:
@@ -114,6 +120,7 @@ class KalmanCore:
         self.tilt_err_rad = 0.0
         self.heading_err_rad = math.nan if not self.use_mag else 0.0
         self.last_error: tuple[float, ...] = (0.0,) * 6
+        self.offset_held = ""  # board axes whose offset estimate the bound held in the last period
         self.updates = 0
         self.lock_pending = False
         self.locks = 0
@@ -205,8 +212,11 @@ class KalmanCore:
             idx += (3, 4, 5)
             z += (g[0] * _RAD - b[0], g[1] * _RAD - b[1], g[2] * _RAD - b[2])
             rvar += (v, v, v)
-        for r in (self._accel_rows(acc, m, T) if acc is not None else None,
-                  self._mag_rows(mag, m, T) if mag is not None else None):
+        tilt_rows = self._accel_rows(acc, m, T) if acc is not None else None
+        gain_map = None
+        if tilt_rows is not None and not self.use_mag:  # kalman6: tilt leaves what it cannot see alone
+            gain_map = ((len(idx), len(idx) + 1), tilt_gain_map(self._tilt_map, m[2]))
+        for r in (tilt_rows, self._mag_rows(mag, m, T) if mag is not None else None):
             if r is not None:
                 idx += r[0]
                 z += r[1]
@@ -218,7 +228,7 @@ class KalmanCore:
         F[0:3, 3:6] = ((nt * m0[0], nt * m0[1], nt * m0[2]), (nt * m1[0], nt * m1[1], nt * m1[2]),
                        (nt * m2[0], nt * m2[1], nt * m2[2]))
         # a refused (singular) period is counted by the filter, which keeps its last finite state
-        if self.kf.step(F, self._q_rate * T, tuple(idx), z, rvar) and idx:
+        if self.kf.step(F, self._q_rate * T, tuple(idx), z, rvar, gain_map) and idx:
             self.updates += 1
         self._feedback()
 
@@ -349,8 +359,7 @@ class KalmanCore:
             self._lp_z1, self._lp_z2 = mat_vec(r, self._lp_z1), mat_vec(r, self._lp_z2)
         lim = self.p.gyro_offset_max_dps * _RAD
         b = self.b
-        self.b = (max(-lim, min(lim, b[0] + e[3])), max(-lim, min(lim, b[1] + e[4])),
-                  max(-lim, min(lim, b[2] + e[5])))
+        self.b, self.offset_held = bounded((b[0] + e[3], b[1] + e[4], b[2] + e[5]), lim)
         self.last_error = tuple(e)
 
     def mag_status(self) -> MagStatus | None:
@@ -372,7 +381,8 @@ class KalmanCore:
             sigma_deg=tuple(math.sqrt(max(0.0, P[i, i])) * _DEG for i in range(3)),
             refused_steps=self.kf.singular_updates, tilt_innovation_deg=self.tilt_err_rad * _DEG,
             heading_innovation_deg=self.heading_err_rad * _DEG, accel_rejected_s=self.accel_rejected_s,
-            turn_rate_dps=turn_rate_dps, orientation_locks=self.locks)
+            turn_rate_dps=turn_rate_dps, orientation_locks=self.locks,
+            offset_limit_reason=limit_reason(self.offset_held, self.p.gyro_offset_max_dps))
 
 
 class KalmanEstimator(Estimator):

@@ -41,6 +41,10 @@ class KalmanParams:
     mag_new_field_min_dps: that time counts only while the board turns at least this fast
       (`turn_rate_dps`), default 20 °/s (VQF's magNewMinGyr): a field that keeps its |B| and dip
       through rotation is homogeneous, one seen only at rest may be a magnet beside the board.
+    mag_first_field_s: until the field has fitted the reference for this long since it was learnt (from
+      one reading, at the start or a lock), a steady new field replaces it after this long of turning
+      instead of mag_new_field_s, default 5 s (VQF's magNewFirstTime): the first reading may itself be
+      disturbed (tyrex's Guillaume_Nexus5_Dist_Phoning starts so: the heading coasted for 88 s).
     mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
     mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
     fast_rotation_dps: turn rate (0.5 s low-passed, offset removed) from which the state reports fast
@@ -51,8 +55,15 @@ class KalmanParams:
       period's mean from its 0.5 s low-pass), defaults 2 °/s and 0.04 g.
     rest_time_s: stillness needed before the gyro offset is measured directly, default 1.5 s.
     rest_offset_noise_dps: noise of that offset measurement, default 0.05 °/s.
-    gyro_offset_max_dps: clamp on the offset estimate, default 7 °/s (NXP).
-    init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.5 °/s.
+    gyro_offset_max_dps: bound on the offset estimate, per board axis, default 7 °/s (NXP's clamp; the
+      zero-rate offset a MEMS gyro is specified for is of that order, e.g. ±5 °/s for InvenSense's
+      MPU-6500 family). While it holds the estimate, `KalmanState.offset_limit_reason` says so.
+    init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.5 °/s. The
+      offset's is the prior of how far a board's offset may be from 0 before the filter has seen it at
+      rest (where it is measured directly). On walks that never rest (tyrex) a wide prior lets motion's
+      tilt and heading errors drive the offset, and benchmarks/phone_cv.py picks 0.05 °/s in every fold;
+      but a board with an uncompensated 1 °/s offset that never rests then needs far longer than 12 s to
+      learn it (tests/test_broad_cv.py's end-to-end trial needs ≥ 0.2 °/s), so 0.5 stays (docs/fusion.md).
     """
 
     fusion_hz: float = 40.0
@@ -70,6 +81,7 @@ class KalmanParams:
     mag_dip_tol_deg: float = 8.0
     mag_ref_tau_s: float = 20.0
     mag_new_field_s: float = 20.0
+    mag_first_field_s: float = 5.0
     mag_new_field_min_dps: float = 20.0
     mag_max_coast_s: float = 60.0
     mag_coast_inflation: float = 3.0
