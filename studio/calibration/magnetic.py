@@ -161,10 +161,12 @@ def _hard_iron_sigma(u: np.ndarray, v: np.ndarray, a: np.ndarray, residual: np.n
     if not np.all(norms > 0.0):
         return math.inf
     jn = j / norms
-    sv = np.linalg.svd(jn, compute_uv=False)
+    _, sv, vt = np.linalg.svd(jn, full_matrices=False)
     if sv[-1] <= 1e-10 * sv[0]:
         return math.inf
-    cov = np.linalg.inv(jn.T @ jn) / np.outer(norms, norms)
+    # (JᵀJ)⁻¹ from the SVD itself: forming JᵀJ squares the condition number, and a J that passed the test
+    # above could still make it singular in floating point (the fuzz test found one).
+    cov = (vt.T / sv ** 2) @ vt / np.outer(norms, norms)
     var_v = np.diag(cov)[:3] * s2
     if not np.all(np.isfinite(var_v)):
         return math.inf
