@@ -54,6 +54,13 @@ DEMO_SHARE_WIDTH_PX = 300
 """Width of the demo's QR code panel (Q), CSS px: the code (web.share) and its margins."""
 
 
+DEMO_CAMERA_M = (0.0, -1.09, 1.30)
+"""The demo camera, m: 1.7 m from the board, 50° above its horizon, on the south side."""
+DEMO_LOOK_AT_M = (0.0, 0.0, -0.85)
+"""Where the demo camera looks, m: below the board, so that at viser's 75° field of view the board stands
+in the upper half of the page (y 95–386 px of 720), clear of the readout along its foot."""
+
+
 class PortBusyError(RuntimeError):
     """The port asked for is taken (viser would silently move to the next one)."""
 
@@ -114,11 +121,14 @@ class TabView(TabState):
                 self.rate_chart = RateChart(client.gui)
             if not read_only:
                 self.evaluate = EvaluateTab(client.gui, pipeline)
-        if app.demo:  # the board fills the view above the readout; north points away from the viewer
-            client.camera.position = (0.0, -1.45, 0.55)
-            client.camera.look_at = (0.0, 0.0, -0.3)
+        # Set in the tab's first message batch, so the first frame is framed: the cameras are chosen so
+        # that the board's bounding sphere stays clear of the demo's readout and of the compass letters
+        # (tests/test_demo_calm_browser.py measures both through the page's own camera).
+        if app.demo:  # the board in the upper half, above the readout; north points away from the viewer
+            client.camera.position = DEMO_CAMERA_M
+            client.camera.look_at = DEMO_LOOK_AT_M
         else:  # the board and the magnetometer sphere beside it
-            client.camera.position = (-0.9, -2.4, 1.6)
+            client.camera.position = (-0.9, -2.4, 2.2)
             client.camera.look_at = (-0.6, 0.2, 0.0)
 
     def _build_demo(self, client: viser.ClientHandle, pipeline: Pipeline, read_only: bool) -> None:
@@ -130,7 +140,7 @@ class TabView(TabState):
         if not read_only:
             self.controls = gui.add_panel(visible=False)
             with self.controls.add_tab("Controls", icon=viser.Icon.ADJUSTMENTS):
-                self.panel = Panel(gui, pipeline, self, self.app.list_ports)
+                self.panel = Panel(gui, pipeline, self, self.app.list_ports, readout=False)
             # short enough to leave the readout at the foot of a 720 px window in view (it scrolls)
             self.controls.float(x=16, y=16, width=DEMO_CONTROLS_WIDTH_PX, height=DEMO_CONTROLS_HEIGHT_PX)
         self.dial_panel = gui.add_panel(visible=self.app.dial)

@@ -12,7 +12,9 @@ from studio.calibration.history import HardIronChange
 from studio.calibration.live_check import MagCheckView
 from studio.calibration.quality import READY_LIMITS
 from studio.calibration.session import CalibrationView, state_label
+from studio.magnetic_state import MagneticState
 from web.markup import esc
+from web.readout import magnetic_line_html
 
 GREEN, RED, AMBER, GREY = "#2b8a3e", "#c92a2a", "#e67700", "#868e96"
 
@@ -28,8 +30,9 @@ def _figure(name: str, value: float | None, unit: str, passes: bool | None, limi
     return f"<tr><td>{name}</td><td style='color:{colour};font-weight:600'>{value:.1f} {unit}{mark}{target}</td></tr>"
 
 
-def cue_html(view: CalibrationView, check: MagCheckView | None) -> str:
-    """The one obvious cue at the top of the tab: ready, not yet, in use, foreign, or none."""
+def cue_html(view: CalibrationView, check: MagCheckView | None, magnetic: MagneticState | None = None) -> str:
+    """The one obvious cue at the top of the tab: ready, not yet, in use, foreign, or none; under it the
+    readout's own magnetic line (`magnetic`, the snapshot's), so that the tab and the readout agree."""
     p = view.progress
     if check is not None and check.warn:
         colour, text = RED, "This calibration does not fit this board now"
@@ -42,7 +45,8 @@ def cue_html(view: CalibrationView, check: MagCheckView | None) -> str:
     else:
         colour, text = GREY, "Not calibrated: press Start and turn the board through every orientation"
     return (f"<div data-studio-magcal='{esc(text.split(':')[0].lower())}' style='border-radius:6px;padding:8px 10px;"
-            f"background:{colour};color:white;font-size:16px;font-weight:700'>{esc(text)}</div>")
+            f"background:{colour};color:white;font-size:16px;font-weight:700'>{esc(text)}</div>"
+            + ("" if magnetic is None else magnetic_line_html(magnetic, "font-size:13px;padding:2px 2px 0", "magcal")))
 
 
 def quality_html(view: CalibrationView) -> str:

@@ -27,9 +27,11 @@ from web.tabs.view import ViewTab
 class Panel:
     """One browser tab's control panel: the status line, the readout (in view whichever tab is open), the tabs."""
 
-    def __init__(self, gui, pipeline: Pipeline, view: TabState, list_ports: Callable[[], list[str]]) -> None:
+    def __init__(self, gui, pipeline: Pipeline, view: TabState, list_ports: Callable[[], list[str]],
+                 readout: bool = True) -> None:
         self.status = gui.add_html("<b>Status:</b> starting…")
-        self.readout = gui.add_html("")
+        # the demo's controls (H) have none: its large readout is the one readout on the page
+        self.readout = gui.add_html("") if readout else None
         tabs = gui.add_tab_group()
         with tabs.add_tab("Device", icon=viser.Icon.CPU):
             self.device = DeviceTab(gui, pipeline, view, list_ports)
@@ -50,7 +52,8 @@ class Panel:
     def update(self, snap: StudioSnapshot, status_html: str) -> None:
         """Shows `snap`; `status_html` is the tab's status line (web.status), already escaped."""
         self.status.content = status_html
-        self.readout.content = readout_html(snap, PANEL)
+        if self.readout is not None:
+            self.readout.content = readout_html(snap, PANEL)
         for tab in self.tabs:
             tab.update(snap)
 

@@ -25,6 +25,10 @@ DEVICE_AXES: dict[str, dict[str, tuple[float, float, float]]] = {
 }
 """Each frame's device axes, as directions in board axes (DESIGN.md)."""
 
+COMPASS_LABEL_M = 2.2
+"""How far out N, E, S and W stand on the grid, m: far enough that from either tab camera (web.app) no
+letter falls on the board (its bounding sphere is 0.47 m), whichever way it turns."""
+
 GHOST_COLOURS = [(230, 120, 40), (150, 80, 220), (40, 170, 200), (200, 60, 110), (120, 160, 40), (90, 90, 90)]
 """The further boards' colours (web.multiboard); algorithm ghosts take web.compare.GHOST_PALETTE's."""
 
@@ -51,9 +55,9 @@ class PoseView:
 
     def __init__(self, scene) -> None:
         self.scene = scene
-        scene.add_grid("/world/grid", width=3.0, height=3.0, cell_size=0.25, position=(0.0, 0.0, -0.5))
-        for text, pos in (("N", (0, 1.45, -0.5)), ("E", (1.45, 0, -0.5)), ("S", (0, -1.45, -0.5)),
-                          ("W", (-1.45, 0, -0.5))):
+        r = COMPASS_LABEL_M
+        scene.add_grid("/world/grid", width=2 * r + 0.1, height=2 * r + 0.1, cell_size=0.25, position=(0.0, 0.0, -0.5))
+        for text, pos in (("N", (0, r, -0.5)), ("E", (r, 0, -0.5)), ("S", (0, -r, -0.5)), ("W", (-r, 0, -0.5))):
             scene.add_label(f"/world/compass/{text}", text=text, position=pos, anchor="center-center",
                             font_screen_scale=1.6)
         self.board = scene.add_frame("/board", axes_length=0.0001, axes_radius=0.0001, show_axes=False)

@@ -1,4 +1,4 @@
-"""The pose readout as HTML: yaw, pitch, roll and compass in fixed cells, |B|, |g| and the magnetic status.
+"""The pose readout as HTML: yaw, pitch, roll and compass in fixed cells, |B|, |g| and the magnetic line.
 
 One function draws it at any size: the panel's (above the tabs, so every tab shows it) and the demo's
 large one. Everything here is pure (snapshot in, HTML out), so it is tested without a browser.
@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from studio.magnetic_state import MagneticState, magnetic_state
 from studio.pipeline import CHART_INDEX, StudioSnapshot
 from web.status import status_level
 
@@ -26,28 +27,16 @@ class ReadoutSize:
     """Font size of the labels above them and of the |B|, |g| and magnetic lines, CSS px."""
     gap_px: int
     """Space between cells, CSS px (the cells wrap onto a second row rather than clip)."""
-    reason_lines: int = 1
-    """Lines the magnetic status may take: a longer reason ends in "…" (all of it in the tooltip). The
-    space is kept even when the reason is short, so the cells never move when it comes and goes."""
 
 
 PANEL = ReadoutSize(value_px=16, label_px=11, gap_px=4)
 """Above the panel's tabs: the four cells fit one row of viser's "medium" control width."""
-DEMO = ReadoutSize(value_px=56, label_px=18, gap_px=16, reason_lines=2)
+DEMO = ReadoutSize(value_px=56, label_px=18, gap_px=16)
 """The demo's numerals, legible across a room (four cells in a row along the foot of the page, web.app)."""
 
 CELL_WIDTH_CH = 8.0
 """Width of one angle cell in `ch` of its own font: the widest value, '-179.9°', is seven glyphs, none
 wider than a tabular digit, and the spare ch absorbs the bold weight, so it never reaches the next cell."""
-
-
-@dataclass(frozen=True, slots=True)
-class MagneticStatus:
-    """Whether the heading can be trusted, in plain words: `state` is "calibrated", "uncalibrated",
-    "disturbed" or "not used"; `reason` says why (may be empty when calibrated)."""
-
-    state: str
-    reason: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +51,7 @@ class ReadoutValues:
     """|B| of the newest calibrated magnetometer reading, µT (NaN: none yet)."""
     accel_g: float
     """|g| of the newest calibrated accelerometer reading, g (NaN: none yet)."""
-    magnetic: MagneticStatus
+    magnetic: MagneticState
     waiting: str = ""
     """Why there is no pose yet (the studio's status, plain text); empty once there is one."""
 
@@ -75,33 +64,12 @@ def _latest_finite(snap: StudioSnapshot, column: str) -> float:
     return float(finite[-1]) if len(finite) else math.nan
 
 
-HEADING_WITHOUT_MAG = ("altitude", "tilt", "gyro", "kalman6", "vqf6d", "fusion6d")
-"""Algorithms whose heading never uses the magnetometer (docs/fusion.md): no calibration makes it right."""
-
-
-def magnetic_status(snap: StudioSnapshot) -> MagneticStatus:
-    """The magnetometer's part in the heading of the selected algorithm, for people."""
-    if snap.algorithm in HEADING_WITHOUT_MAG:
-        return MagneticStatus("not used", f"{snap.algorithm} keeps its heading without the magnetometer")
-    o = snap.orientations.get(snap.algorithm)
-    ms = o.mag_status if o is not None else None
-    cal = snap.calibration
-    # an uncalibrated magnetometer is the likeliest cause of a disturbance: say so first
-    unfitted = "no magnetic calibration in use; " if cal.magnetic is None or not cal.magnetic.is_calibrated else ""
-    if ms is not None and ms.disturbed:
-        since = f"since t = {ms.since_s:.1f} s: " if ms.since_s is not None else ""
-        return MagneticStatus("disturbed", unfitted + since + (ms.reason or "the heading runs on the gyro alone"))
-    if cal.running:
-        return MagneticStatus("uncalibrated",
-                              f"calibration in progress ({cal.progress.coverage_pct:.0f} % of directions covered)")
-    mag = cal.magnetic
-    if mag is None or not mag.is_calibrated:
-        return MagneticStatus("uncalibrated", "no magnetic calibration in use, so the heading may be off")
-    check = snap.mag_check
-    if check is not None and check.warn:
-        why = "; ".join(check.check.reasons) or "the readings do not fit it"
-        return MagneticStatus("uncalibrated", f"the calibration in use does not fit this board: {why}")
-    return MagneticStatus("calibrated", f"{mag.model}-element fit" if mag.model else "")
+def magnetic_status(snap: StudioSnapshot) -> MagneticState:
+    """The magnetic state of `snap`: the pipeline's, held against flicker; worded here, unheld, only
+    before a pose (nothing to hold yet) or for a snapshot made without a reader."""
+    if snap.magnetic is not None:
+        return snap.magnetic
+    return magnetic_state(snap.algorithm, snap.orientations.get(snap.algorithm), snap.calibration, snap.mag_check)
 
 
 def readout_values(snap: StudioSnapshot, display_error: str | None = None) -> ReadoutValues:
@@ -114,7 +82,8 @@ def readout_values(snap: StudioSnapshot, display_error: str | None = None) -> Re
     return ReadoutValues(o.yaw_deg, o.pitch_deg, o.roll_deg, o.compass_deg, field_ut, accel_g, magnetic_status(snap))
 
 
-MAG_COLOURS = {"calibrated": "#2b8a3e", "uncalibrated": "#e67700", "disturbed": "#c92a2a", "not used": "#868e96"}
+MAG_COLOURS = {"calibrated": "#2b8a3e", "uncalibrated": "#868e96", "disturbed": "#c92a2a", "not used": "#868e96"}
+"""Uncalibrated is grey, not a warning: a board fresh out of the box is not at fault."""
 
 
 def _cell(label: str, value: str, size: ReadoutSize) -> str:
@@ -146,20 +115,21 @@ def values_html(v: ReadoutValues, size: ReadoutSize) -> str:
                f"gap:{size.gap_px}px'>{cells}</div>")
     norms = (f"<div style='{small};text-align:center;font-variant-numeric:tabular-nums'>"
              f"|B| {_norm(v.field_ut, 'µT', 1)} · |g| {_norm(v.accel_g, 'g', 3)}</div>")
-    m = v.magnetic
-    # One line, so the cells above never move down when a long reason comes and goes; the whole reason
-    # is the line's tooltip (and stays in the Fusion tab's text).
-    line = f"magnetic: {m.state}" + (f" ({m.reason})" if m.reason else "")
-    if size.reason_lines == 1:
-        fit = "white-space:nowrap;overflow:hidden;text-overflow:ellipsis"
-    else:
-        fit = (f"display:-webkit-box;-webkit-box-orient:vertical;-webkit-line-clamp:{size.reason_lines};"
-               f"overflow:hidden;min-height:{1.35 * size.reason_lines:.2f}em")
-    mag = (f"<div data-readout-magnetic='{html.escape(m.state)}' title='{html.escape(line)}' "
-           f"style='{small};text-align:center;{fit}'>"
-           f"magnetic: <b style='color:{MAG_COLOURS.get(m.state, '#868e96')}'>{html.escape(m.state)}</b>"
-           + (f" ({html.escape(m.reason)})" if m.reason else "") + "</div>")
+    mag = magnetic_line_html(v.magnetic, f"{small};text-align:center")
     return f"<div data-readout style='padding:4px 0'>{top}{norms}{mag}</div>"
+
+
+def magnetic_line_html(m: MagneticState, style: str, where: str = "readout") -> str:
+    """The magnetic line, on one line whatever it says ("…" when it is too long; all of it, the whole
+    reason included, in its tooltip): the state in its colour, the dip (positive down) and a few words.
+    The readout and the Mag cal banner both draw it (`where`: its data attribute's name), so they say the same."""
+    tooltip = f"magnetic: {m.state}" + (f" ({m.reason})" if m.reason else "")
+    dip = f" · dip {m.dip_deg:.1f}°" if math.isfinite(m.dip_deg) else ""
+    return (f"<div data-{where}-magnetic='{html.escape(m.state)}' title='{html.escape(tooltip)}' "
+            f"style='{style};white-space:nowrap;overflow:hidden;text-overflow:ellipsis'>"
+            f"magnetic: <b style='color:{MAG_COLOURS.get(m.state, '#868e96')}'>{html.escape(m.state)}</b>"
+            f"<span data-magnetic-dip>{html.escape(dip)}</span>"
+            + (f" ({html.escape(m.short)})" if m.short else "") + "</div>")
 
 
 def readout_html(snap: StudioSnapshot, size: ReadoutSize, display_error: str | None = None) -> str:

@@ -172,11 +172,12 @@ class CalibrationSession:
         self.calibrator.set_expected_field(expected)
         self._progress = self.calibrator.progress
 
-    def on_board(self, board: BoardInfo, link: Any = None) -> None:
+    def on_board(self, board: BoardInfo, link: Any = None, known: MagCalibration | None = None) -> None:
         """Loads the board's stored calibrations the first time it says who it is.
 
         link: the transport's `TransportInfo` (its kind, USB serial number, VID/PID, port), which names
-        the board when the board itself reports no id; None when unknown.
+        the board when the board itself reports no id; None when unknown. known: the magnetic calibration
+        the board is known to need (a simulated board's own iron), in use when none is stored for it.
         """
         self.board_frame = board.frame
         identity = board.identity(link)
@@ -191,6 +192,10 @@ class CalibrationSession:
             self.calibrator = MagCalibrator(self.params, initial=mag)
             self._progress = self.calibrator.progress
             self.notes.append(f"Loaded the stored magnetic calibration of {key} ({mag.created_utc}).")
+        elif known is not None:
+            self.calibrator = MagCalibrator(self.params, initial=known)
+            self._progress = self.calibrator.progress
+            self.notes.append("The simulated board's own hard and soft iron are in use as its magnetic calibration.")
         elif board.key != key:
             old, _ = store.load_magnetic(board.key, self.store_dir)
             if old is not None:

@@ -72,7 +72,7 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
         raise StudioError(problem)
 
     from studio import fusion
-    from studio.pipeline import Pipeline
+    from studio.pipeline import Pipeline, PipelineParams
     from web.app import MAX_BOARDS, PortBusyError, StudioApp
     urls = (url, *extra_urls)
     if len(urls) > MAX_BOARDS:
@@ -98,8 +98,10 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
     # Installed before anything starts, so a Ctrl-C or SIGTERM at any moment ends the studio cleanly.
     signal.signal(signal.SIGTERM, _stop_handler(stop))
     signal.signal(signal.SIGINT, _stop_handler(stop))
-    pipeline = Pipeline(algorithm=algorithm, frame=args.frame)
-    extra = tuple(Pipeline(algorithm=algorithm, frame=args.frame) for _ in extra_urls)
+    # a simulated board is calibrated from its first sample: it knows its own iron
+    params = PipelineParams(simulator_knows_its_iron=True)
+    pipeline = Pipeline(params, algorithm=algorithm, frame=args.frame)
+    extra = tuple(Pipeline(params, algorithm=algorithm, frame=args.frame) for _ in extra_urls)
     if args.rerun:
         from studio.export.rerun_live import RerunLiveListener
 

@@ -39,6 +39,10 @@ class PipelineParams:
     command_interval_s: float = 0.05
     """While a long read is worked through, commands are taken and the link is read again this often, s
     (default 0.05): a machine that cannot keep up must not also ignore Stop or Record, or record late."""
+    simulator_knows_its_iron: bool = False
+    """A simulated board (sim://) starts with its own hard and soft iron as its magnetic calibration when
+    none is stored for it, so it is calibrated from its first sample (`studio run` sets it; tests that
+    calibrate a simulated board leave it off)."""
     max_behind_s: float = 5.0
     """Samples still unfused this long after they were read are dropped and counted, s (default 5): the
     page shows at most this much of the past, and the backlog of a too-slow machine stays bounded."""

@@ -23,6 +23,7 @@ from studio.pipeline.calibration_control import CalibrationControl
 from studio.pipeline.command_table import Connect, Disconnect, SelectAlgorithm, SelectFrame, Write
 from studio.pipeline.estimators import BOARD_FUSION, EstimatorBank
 from studio.pipeline.listeners import ListenerSet
+from studio.magnetic_state import MagneticHold
 from studio.pipeline.params import PipelineParams
 from studio.pipeline.recorder import calibration_json
 from studio.pipeline.windows import ChartWindows, ThroughputMeter
@@ -90,6 +91,8 @@ class Reader:
                                               lambda: self.device)
         self.algorithm = fusion.canonical_algorithm(algorithm)
         self.frame = frame
+        self.magnetic_hold = MagneticHold()
+        """The magnetic state the snapshots show, held against flicker (updated under the lock)."""
         self.bank = EstimatorBank(frame)
         self.throughput = ThroughputMeter()
         self.device: Device | None = None
@@ -279,10 +282,12 @@ class Reader:
                                         "bytes; further failures are counted in the errors.")
         elif isinstance(item, BoardInfo):
             # the link names boards that do not name themselves (USB serial, VID/PID and port, sim profile)
-            link = getattr(getattr(self.device, "transport", None), "info", None)
+            transport = getattr(self.device, "transport", None)
+            link = getattr(transport, "info", None)
+            own = getattr(transport, "magnetic_calibration", None) if self.params.simulator_knows_its_iron else None
             with self._lock:
                 self.board = item
-                cal.session.on_board(item, link)
+                cal.session.on_board(item, link, own() if own is not None else None)
             cal.load_history()
         elif isinstance(item, Event):
             with self._lock:
@@ -325,6 +330,7 @@ class Reader:
             self.windows.clear()
             self.calibration.renew()
             self.bank.reset()
+            self.magnetic_hold.reset()
 
     def disconnect(self, command: Disconnect) -> None:
         self.close_device()

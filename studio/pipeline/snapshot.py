@@ -11,6 +11,7 @@ import numpy as np
 from studio.calibration.history import BoardHistory, HardIronChange
 from studio.calibration.live_check import MagCheckView
 from studio.calibration.session import CalibrationView
+from studio.magnetic_state import MagneticState
 from studio.pipeline.notices import Notice
 from studio.pipeline.reader import Reader
 from studio.pipeline.recorder import Recording, RecordingView
@@ -88,6 +89,9 @@ class StudioSnapshot:
     """This board's saved magnetic calibrations and their drift (None before the board is known)."""
     mag_change: HardIronChange | None = None
     """How far V of the calibration in use moved from the last saved one (None: nothing to compare)."""
+    magnetic: MagneticState | None = None
+    """The magnetic state every place shows, held against flicker (studio.magnetic_state); None before
+    the selected algorithm has a pose (the page then words it from the calibration alone, unheld)."""
 
     @property
     def behind_s(self) -> float:
@@ -113,6 +117,7 @@ def pose_snapshot(r: Reader) -> PoseSnapshot:
 def studio_snapshot(r: Reader, recording: Recording, notices: tuple[Notice, ...], reader_alive: bool) -> StudioSnapshot:
     """Everything the page draws, copied out of the reader's state (the caller holds the pipeline's lock)."""
     cal, windows, device, recorder = r.calibration, r.windows, r.device, recording.current
+    view, check = cal.session.view(), cal.check.view
     return StudioSnapshot(
         host_t_s=time.monotonic(),
         status=r.status,
@@ -134,12 +139,13 @@ def studio_snapshot(r: Reader, recording: Recording, notices: tuple[Notice, ...]
         events=tuple(r.events[-20:]),
         errors_total=r.errors_total,
         last_error=r.last_error,
-        calibration=cal.session.view(),
+        calibration=view,
         recording=str(recorder.path) if recorder else None,
         recording_view=recorder.view() if recorder else None,
         replay=replay_state(device.transport) if device is not None else None,
         mag_points_ut=cal.session.calibrator.points(),
-        mag_check=cal.check.view,
+        mag_check=check,
+        magnetic=r.magnetic_hold.update(r.algorithm, r.orientations, view, check),
         mag_history=cal.mag_history,
         mag_change=cal.mag_change(),
         notices=notices,

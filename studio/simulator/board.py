@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from studio.calibration.magnetic import MagCalibration
 from studio.rotations import quat_conj, quat_mul, quat_normalise, quat_rotate
 from studio.simulator.motion import MotionState, Spin, Still, Tumble, TumbleParams
 from studio.simulator.reading import SimReading
@@ -107,6 +108,18 @@ class SimBoard:
         reading = self.sensors.read(self.truth, self._seq, t_us)
         self._seq += 1
         return reading
+
+    def magnetic_calibration(self) -> MagCalibration:
+        """The magnetometer calibration this board needs, from its own iron: invW = W⁻¹ scaled to unit
+        determinant and B = |B_earth| / ∛det(W⁻¹), so invW·(raw − V) is the earth's field up to noise."""
+        s = self.sensor_params
+        inv_w = np.linalg.inv(np.asarray(s.soft_iron, dtype=float))
+        scale = float(np.cbrt(np.linalg.det(inv_w)))
+        unit = inv_w / scale
+        return MagCalibration(model=10, hard_iron_ut=tuple(float(v) for v in s.hard_iron_ut),
+                              soft_iron_inv=tuple(tuple(float(c) for c in row) for row in unit),
+                              field_ut=s.field_ut / scale, fit_error_pct=0.0, gaps_pct=0.0, variance_pct=0.0,
+                              wobble_pct=0.0, inclination_deg=s.inclination_deg)
 
     def readings(self, n: int) -> list[SimReading]:
         return [self.step() for _ in range(n)]

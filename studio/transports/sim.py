@@ -122,6 +122,10 @@ class SimTransport:
         self.truth_history: collections.deque = collections.deque(maxlen=int(10 * self.board.params.rate_hz))
         """(host monotonic s, board-to-ENU truth quaternion) of the last 10 s of readings, for checking views."""
 
+    def magnetic_calibration(self):
+        """The magnetic calibration this board needs, from the iron it simulates (a MagCalibration)."""
+        return self.board.magnetic_calibration()
+
     def _hello(self) -> bytes:
         return self.emulator.hello(self.board.params.name, self.board.params.rate_hz, self.board.sensor_params.scales)
 

@@ -11,6 +11,7 @@ from studio.pipeline import Command, Pipeline, StudioSnapshot
 from web.magcal_view import cue_html, history_html, quality_html, warning_html
 from web.magsphere import legend_html
 from web.markup import esc
+from web.readout import magnetic_status
 
 EXPORT_FILES = {"fusion": "mag_calibration_fusion.h", "adafruit": "mag_calibration_adafruit.h",
                 "ardupilot": "mag_calibration.param", "json": "mag_calibration.json"}
@@ -95,7 +96,7 @@ class MagCalTab:
         self.send_status.content = f"Send: {esc(cal.send.message)}" if cal.send.state != "idle" else ""
         self._ready = bool(cal.running and cal.progress.ready)
         self._ready_reasons = tuple(cal.progress.ready_reasons)
-        self.mag_cue.content = cue_html(cal, check)
+        self.mag_cue.content = cue_html(cal, check, magnetic_status(snap))
         self.mag_warning.content = warning_html(check)
         warn = check is not None and check.warn
         self.recalibrate.visible = self.use_anyway.visible = warn
