@@ -100,3 +100,37 @@ def test_the_demo_opens_calm_framed_and_with_one_readout(demo, page):
                            "'Refresh ports' && e.checkVisibility())", timeout=30000)
     shown = page.evaluate("() => [...document.querySelectorAll('[data-readout]')].filter(e => e.checkVisibility()).length")
     assert shown == 1  # the controls carry no readout of their own
+
+
+LINES_JS = """() => [...document.querySelectorAll('[data-readout-magnetic], [data-magcal-magnetic]')]
+  .filter(e => e.checkVisibility()).map(e => [e.dataset.readoutMagnetic ? 'readout' : 'magcal',
+                                              e.dataset.readoutMagnetic || e.dataset.magcalMagnetic, e.innerText])"""
+
+
+def test_after_accept_the_readout_and_the_mag_cal_banner_say_the_same(port, tmp_path, page):
+    from studio.pipeline import Command
+    from tests.browser import open_tab
+    from tests.waiting import wait_until
+
+    s = InProcessStudio(port, tmp_path, "sim://?seed=11", knows_iron=True)
+    try:
+        page.set_viewport_size({"width": 1280, "height": 800})
+        open_studio(page, s.app.url)
+        dismiss_notifications(page)
+        open_tab(page, "Mag cal")
+        assert wait_until(lambda: s.pipeline.snapshot().magnetic is not None, 30)
+        s.pipeline.post(Command("mag_accept"))
+        page.wait_for_function("() => document.body.innerText.includes('Calibrated (accepted)')", timeout=60000)
+        page.wait_for_function(f"() => ({LINES_JS})().length === 2 && ({LINES_JS})().every(l => l[2].includes('dip'))",
+                               timeout=30000)
+        lines = page.evaluate(LINES_JS)
+        (_, state_a, text_a), (_, state_b, text_b) = sorted(lines)
+        assert state_a == state_b == "calibrated" and text_a == text_b, lines  # one truth, in the same words
+        dip = float(text_a.split("dip ")[1].split("°")[0])
+        # the simulated field dips 65° below the horizon; every dip on the page is positive down
+        assert 55.0 < dip < 75.0, text_a
+        body = page.inner_text("body")
+        for part in body.split("dip now ")[1:]:
+            assert float(part.split("°")[0]) > 0, part[:40]
+    finally:
+        s.close()

@@ -75,7 +75,8 @@ class LiveCheck:
 
     def run(self, cal: MagCalibration | None, mag_raw_ut: np.ndarray, accel_raw_g: np.ndarray | None,
             now_s: float) -> MagCheckView | None:
-        """Checks `cal` on the given newest raw readings (N×3, NaN rows allowed); None without a calibration."""
+        """Checks `cal` on the given newest raw readings (N×3, NaN rows allowed); None without a calibration
+        or before there are the check's `min_points` usable readings (no verdict yet)."""
         self._last_s = now_s
         if cal is None or not cal.is_calibrated:
             self._view = self._checked = None
@@ -85,6 +86,11 @@ class LiveCheck:
         check = check_calibration(cal, mag_raw_ut[-n:], None if accel_raw_g is None else accel_raw_g[-n:],
                                   self.params.check)
         self._checked = identity
+        if check.points_used < self.params.check.min_points:
+            # too few readings is no verdict: just after a connect the page must not call a calibration
+            # that fits "not fitting this board" for a second
+            self._view = None
+            return None
         self._view = MagCheckView(check, self._ignored == identity, cal.created_utc)
         return self._view
 
