@@ -59,6 +59,14 @@ def unpack(data: Path, cache: Path) -> Path:
     return out
 
 
+def extract_sequence(archive: Path, name: str, out: Path) -> Path:
+    """Unpacks only sequence `name` of the tyrex archive into `out`; the folder holding it (tests: one walk)."""
+    with tarfile.open(archive, "r:xz") as tf:
+        members = [m for m in tf.getmembers() if f"/{name}/" in f"/{m.name}"]
+        tf.extractall(out, members=members, filter="data")
+    return next(p.parent.parent for p in out.rglob("imu.csv"))
+
+
 def sequence_names(folder: Path) -> list[str]:
     return sorted(p.parent.name for p in folder.glob("*_Nexus5_*/imu.csv"))
 
@@ -195,11 +203,14 @@ def table(rows: dict[str, dict[str, dict]], algs: list[str]) -> str:
     groups: dict[str, list[str]] = {}
     for n in names:
         d = describe(n)
-        groups.setdefault(f"mean {d['area']}", []).append(n)
-        groups.setdefault(f"mean {d['area']}, {d['subject']}", []).append(n)
-        groups.setdefault(f"mean {d['mode']}", []).append(n)
-    groups["mean all"] = names
-    for g, ns in groups.items():
+        for g in (f"mean {d['area']}", f"mean {d['area']}, {d['subject']}", f"mean {d['mode']}"):
+            groups.setdefault(g, []).append(n)
+    def rank(g: str) -> tuple:  # areas, then areas by subject, then carrying modes
+        area = g.split()[1].rstrip(",") in ("clean", "disturbed")
+        return (g.count(",") if area else 2, g)
+
+    order = sorted(groups, key=rank)
+    for g, ns in [(g, groups[g]) for g in order] + [("mean all", names)]:
         cells = [f"{np.mean([rows[a][n]['error'] for n in ns]):.2f} ({np.mean([rows[a][n]['tilt'] for n in ns]):.2f})"
                  for a in algs]
         lines.append(f"| **{g}** ({len(ns)}) | " + " | ".join(cells) + " |")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import tarfile
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from studio.cli import main
 from studio.fusion import kalman_compiled
 from studio.fusion.kalman import Kalman6, Kalman9
 from studio.samples import Sample
+from tests.test_fusion_algorithms import synth
 
 ARCHIVE = tyrex.DEFAULT_DATA / "tyrex_nexus5.tar.xz"
 SEQUENCE = "Jakob_Nexus5_NoDist_BackPocket"  # a walk the live calibration fits early (≈ 7 s)
@@ -28,10 +28,7 @@ def walk(tmp_path_factory) -> dict:
     if not ARCHIVE.exists():
         pytest.skip("shared tyrex data not present")
     out = tmp_path_factory.mktemp("tyrex")
-    with tarfile.open(ARCHIVE, "r:xz") as tf:
-        members = [m for m in tf.getmembers() if f"/{SEQUENCE}/" in f"/{m.name}"]
-        tf.extractall(out, members=members, filter="data")
-    folder = next(p.parent.parent for p in out.rglob("imu.csv"))
+    folder = tyrex.extract_sequence(ARCHIVE, SEQUENCE, out)
     seq = tyrex.load_sequence(folder, SEQUENCE)
     keep = seq["t_s"] < seq["t_s"][0] + CUT_S
     for k in ("t_s", "accel_g", "gyro_dps", "mag_raw_ut", "mag_ut"):
@@ -65,6 +62,20 @@ def test_compiled_periods_equal_close_block_on_a_phone_walk(walk, cls):
     s = Sample(t_s=float(walk["t_s"][-1]) + 0.005, accel_g=tuple(walk["accel_g"][-1]),
                gyro_dps=tuple(walk["gyro_dps"][-1]), mag_ut=tuple(walk["mag_ut"][-1]))
     assert fast.update(s).quat_wxyz == pytest.approx(slow.update(s).quat_wxyz, abs=1e-9)
+
+
+def test_the_first_field_rule_runs_compiled_as_in_python():
+    # the reference is learnt from a disturbed first reading; the kernel must replace it after
+    # mag_first_field_s of turning, as MagneticGate.judge does (tests/test_mag_first_field.py)
+    d = synth(16.0, seed=7, rest_s=0.0)
+    d["mag"][d["t"] < 0.3] *= 1.4
+    fast, slow = Kalman9("Android", compiled=True), Kalman9("Android", compiled=False)
+    rf, rs = (e.update_batch(d["t"], d["acc"], d["gyr"], d["mag"]) for e in (fast, slow))
+    np.testing.assert_allclose(rf.quat_wxyz, rs.quat_wxyz, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(rf.mag_status.disturbed, rs.mag_status.disturbed)
+    _same_state(fast, slow)
+    assert fast.core.mag.field_ut == pytest.approx(math.hypot(20, 40), rel=0.05)  # replaced well before 20 s
+    assert not rf.mag_status.disturbed[-1] and rf.mag_status.disturbed.any()
 
 
 def test_relocks_in_the_batch_equal_the_live_path(walk):

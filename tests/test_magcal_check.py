@@ -26,7 +26,8 @@ from studio.simulator.sensors import SensorModelParams
 from tests.magdata import fibonacci_sphere, sim_readings, write_csv
 
 CONTRACT = {"fits", "field_ut", "cal_field_ut", "field_error_pct", "residual_fit_error_pct", "inclination_deg",
-            "cal_inclination_deg", "reasons", "points_used"}
+            "cal_inclination_deg", "reasons", "points_used", "heading_error_deg", "heading_uncertainty_deg", "can_judge",
+            "gaps_pct", "heading_note"}  # the last five: issue 27 (DESIGN.md, third round)
 TRUTH = SensorModelParams()
 EYE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
@@ -195,7 +196,9 @@ def test_the_check_never_raises_and_always_gives_valid_json(mag, accel, v, w, fi
 def inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("check")
     board = write_csv(d / "board.csv", *sim_readings("tumble", 60.0, seed=1))
-    again = write_csv(d / "again.csv", *sim_readings("tumble", 30.0, seed=9))
+    # 60 s: enough of the sphere for `--check` to judge the heading error (issue 27); 30 s (seed 9) left 59 %
+    # of it empty, and the check now says it cannot judge rather than "fits"
+    again = write_csv(d / "again.csv", *sim_readings("tumble", 60.0, seed=5))
     phone = write_csv(d / "phone.csv", *sim_readings("phone", 60.0, seed=3))
     return d, board, again, phone
 
@@ -216,9 +219,10 @@ def test_check_against_a_magcal_json_result(inputs, capsys):
     obj = json.loads(out)
     assert code == 0 and set(obj) == CONTRACT and obj["fits"] is True and obj["reasons"] == []
     assert obj["cal_field_ut"] == json.loads(cal_json.read_text())["field_ut"]
-    assert obj["cal_inclination_deg"] is None  # the --json object carries no inclination
+    # the --json result carries the inclination since issue 27 (it had none before)
+    assert obj["cal_inclination_deg"] == pytest.approx(TRUTH.inclination_deg, abs=3.0)
     assert obj["inclination_deg"] == pytest.approx(TRUTH.inclination_deg, abs=3.0)
-    assert obj["points_used"] == 3000
+    assert obj["points_used"] == 6000  # every reading of again.csv
     code, out, _ = _json_of(capsys, "magcal", phone, "--check", cal_json, "--json")
     obj = json.loads(out)
     assert code == 0 and obj["fits"] is False and obj["field_error_pct"] > 1000

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import tarfile
 from pathlib import Path
 
 import numpy as np
@@ -22,17 +21,16 @@ def texting(tmp_path_factory) -> dict:
     if not ARCHIVE.exists():
         pytest.skip("shared tyrex data not present")
     out = tmp_path_factory.mktemp("tyrex")
-    with tarfile.open(ARCHIVE, "r:xz") as tf:
-        members = [m for m in tf.getmembers() if f"/{SEQUENCE}/" in f"/{m.name}"]
-        tf.extractall(out, members=members, filter="data")
-    folder = next(p.parent.parent for p in out.rglob("imu.csv"))
+    folder = tyrex.extract_sequence(ARCHIVE, SEQUENCE, out)
     return tyrex.load_sequence(folder, SEQUENCE)
 
 
-def test_kalman6_offset_stays_near_zero_and_heading_holds_on_a_walk(texting):
+@pytest.mark.parametrize("params", [KalmanParams(), KalmanParams(init_offset_dps=0.05)], ids=["defaults", "narrow prior"])
+def test_kalman6_offset_stays_near_zero_and_heading_holds_on_a_walk(texting, params):
     # the input is Android's bias-compensated gyro: the true offset is about 0. The offset about z is
-    # the one tilt barely sees (the phone is held within ~10° of flat), and it used to walk to 2 °/s
-    q, offset_dps = tyrex.run_studio("kalman6", texting)
+    # the one tilt barely sees (the phone is held within ~10° of flat), and it used to walk to 2 °/s;
+    # the tilt rows' gain map holds it with the shipped prior on the offset, as with the phone protocol's pick
+    q, offset_dps = tyrex.run_studio("kalman6", texting, params)
     assert np.nanmax(np.abs(offset_dps)) < 1.0
     mine = tyrex.score(q, texting, six_d=True)
     vqf = tyrex.score(tyrex.run_vqf(texting, None)["vqf6d"], texting, six_d=True)  # the independent oracle

@@ -1,15 +1,18 @@
 """The studio web app: a viser server on 127.0.0.1 that draws pipeline snapshots for every open tab.
 
-Each tab (browser client) gets its own view state: its own `/board` pose node (with its heading
-offset and ghosts), panel and charts. The magnetometer sphere is shared. `StudioApp.serve()` runs
-the refresh loop in the calling thread: pose at ~30 Hz, charts at ~15 Hz, panel and sphere at
-~4 Hz. It never calls the device: it reads `pipeline.snapshot()` and posts commands.
+Each control tab (browser client) gets its own view state: its own `/board` pose node (with its heading
+offset and ghosts), panel and charts. Read-only viewers (the LAN viewer link) all watch one broadcast
+scene (`server.scene`), whose `/board` a control tab's own shadows; each viewer has its own read-only
+panel and charts. The magnetometer sphere is shared. `StudioApp.serve()` runs the refresh loop in the
+calling thread: pose at ~60 Hz (computed once per frame for every tab), charts at ~10 Hz, panel and
+sphere at ~4 Hz. It never calls the device: it reads `pipeline.snapshot()` and posts commands.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+from dataclasses import dataclass, field
 import time
 from typing import Callable
 
@@ -30,6 +33,7 @@ from web.pose import PoseView, board_to_enu
 from web.target_pose import TargetPoseView
 from web.smooth import PoseSmoother
 from web.dial import heading_dial_svg
+from studio.samples import Quat
 from web.readout import DEMO, readout_html
 from web.share import share_html
 from web.status import notice_colour, status_html, status_level
@@ -54,6 +58,17 @@ DEMO_SHARE_WIDTH_PX = 300
 """Width of the demo's QR code panel (Q), CSS px: the code (web.share) and its margins."""
 
 
+BUILD_ATTEMPTS = 3
+"""Times a tab's view is built before the tab is told to reload."""
+BUILD_RETRY_DELAY_S = 0.5
+"""Wait before the second build of a tab, s; the third waits twice as long."""
+DEMO_CAMERA_M = (0.0, -1.09, 1.30)
+"""The demo camera, m: 1.7 m from the board, 50° above its horizon, on the south side."""
+DEMO_LOOK_AT_M = (0.0, 0.0, -0.85)
+"""Where the demo camera looks, m: below the board, so that at viser's 75° field of view the board stands
+in the upper half of the page (y 95–386 px of 720), clear of the readout along its foot."""
+
+
 class PortBusyError(RuntimeError):
     """The port asked for is taken (viser would silently move to the next one)."""
 
@@ -69,6 +84,18 @@ def _default_ports() -> list[str]:
     return [d.url for d in list_devices()]
 
 
+@dataclass(frozen=True, slots=True)
+class FramePose:
+    """What one display frame shows of the board, computed once for every tab (each adds its heading offset)."""
+
+    frame: str
+    """The frame whose device axes are drawn."""
+    board: Quat | None
+    """The board-to-ENU pose to draw now (web.smooth), None before the first pose."""
+    ghosts: dict[str, Quat] = field(default_factory=dict)
+    """Board-to-ENU pose of each algorithm some tab shows as a ghost."""
+
+
 class TabView(TabState):
     """Everything one browser tab shows."""
 
@@ -78,13 +105,14 @@ class TabView(TabState):
         self.app = app
         self.read_only = read_only
         """A viewer's tab (the LAN viewer link): everything is shown, nothing can be pressed."""
-        self.pose = PoseView(client.scene)
+        if read_only:
+            self.pose = app.viewer_pose  # every viewer watches the one broadcast scene
+        else:
+            self.pose = PoseView(client.scene)
+            if app.model is not None:
+                self.pose.set_model(app.model)
         self.target = TargetPoseView(client.scene)
         """The ghost of the pose a guided accelerometer capture asks for (web.target_pose)."""
-        if app.model is not None:
-            self.pose.set_model(app.model)
-        self.smoother = PoseSmoother()
-        """The board's pose between samples, at the display rate (web.smooth)."""
         self.ghost_names: list[str] = []
         self.boards_tab: BoardsTab | None = None
         self.shown_model = app.model
@@ -114,11 +142,14 @@ class TabView(TabState):
                 self.rate_chart = RateChart(client.gui)
             if not read_only:
                 self.evaluate = EvaluateTab(client.gui, pipeline)
-        if app.demo:  # the board fills the view above the readout; north points away from the viewer
-            client.camera.position = (0.0, -1.45, 0.55)
-            client.camera.look_at = (0.0, 0.0, -0.3)
+        # Set in the tab's first message batch, so the first frame is framed: the cameras are chosen so
+        # that the board's bounding sphere stays clear of the demo's readout and of the compass letters
+        # (tests/test_demo_calm_browser.py measures both through the page's own camera).
+        if app.demo:  # the board in the upper half, above the readout; north points away from the viewer
+            client.camera.position = DEMO_CAMERA_M
+            client.camera.look_at = DEMO_LOOK_AT_M
         else:  # the board and the magnetometer sphere beside it
-            client.camera.position = (-0.9, -2.4, 1.6)
+            client.camera.position = (-0.9, -2.4, 2.2)
             client.camera.look_at = (-0.6, 0.2, 0.0)
 
     def _build_demo(self, client: viser.ClientHandle, pipeline: Pipeline, read_only: bool) -> None:
@@ -130,7 +161,7 @@ class TabView(TabState):
         if not read_only:
             self.controls = gui.add_panel(visible=False)
             with self.controls.add_tab("Controls", icon=viser.Icon.ADJUSTMENTS):
-                self.panel = Panel(gui, pipeline, self, self.app.list_ports)
+                self.panel = Panel(gui, pipeline, self, self.app.list_ports, readout=False)
             # short enough to leave the readout at the foot of a 720 px window in view (it scrolls)
             self.controls.float(x=16, y=16, width=DEMO_CONTROLS_WIDTH_PX, height=DEMO_CONTROLS_HEIGHT_PX)
         self.dial_panel = gui.add_panel(visible=self.app.dial)
@@ -220,16 +251,10 @@ class TabView(TabState):
         if "panel" in parts:
             boards.refresh_panel(primary, snaps)
 
-    def refresh_pose(self, snap: StudioSnapshot | PoseSnapshot) -> None:
-        o = snap.orientations.get(snap.algorithm)
-        self.pose.show_axes(snap.frame)
-        if o is not None:
-            self.pose.show(self.smoother.pose(board_to_enu(o), snap.samples_total, o.t_s, snap.sample_host_t_s,
-                                              time.monotonic()))
-        for name in self.ghost_names:
-            g = snap.orientations.get(name)
-            if g is not None:
-                self.pose.show_ghost(name, board_to_enu(g))
+    def refresh_pose(self, snap: StudioSnapshot | PoseSnapshot, shown: FramePose) -> None:
+        """This tab's pose at `shown` (a viewer's is the broadcast scene's, drawn once for all of them)."""
+        if not self.read_only:
+            show_frame_pose(self.pose, shown, self.ghost_names)
         self.target.follow(self.pose.shown)  # re-sent only when the target moved (60 Hz here)
 
     def refresh_charts(self, snap: StudioSnapshot) -> None:
@@ -237,18 +262,25 @@ class TabView(TabState):
             self.refresh_demo(snap)
         if self.angles is None:
             return
-        self.angles.update(snap.chart, snap.angle_history, self.ghost_names, snap.algorithm)
+        shared = self.app.shared_for(snap)
+        self.angles.update(snap.chart, snap.angle_history, self.ghost_names, snap.algorithm, shared)
         for chart in self.sensors:
-            chart.update(snap.chart)
+            chart.update(snap.chart, shared=shared)
 
     def refresh_panel(self, snap: StudioSnapshot) -> None:
-        status = status_html(snap, self.refresh_error or self.app.display_error)
+        shared = self.app.shared_for(snap)
+        error = self.refresh_error or self.app.display_error
+        if ("status", error) not in shared:
+            shared[("status", error)] = status_html(snap, error)
+        status = shared[("status", error)]
         if self.panel is not None:
             self.panel.update(snap, status)
         if self.evaluate is not None:
             self.evaluate.refresh()
         if self.viewer_panel is not None:
-            self.viewer_panel.update(snap, status)
+            if "viewer panel" not in shared:  # the same for every viewer
+                shared["viewer panel"] = ViewerPanel.contents(snap)
+            self.viewer_panel.show(status, shared["viewer panel"])
         if self.rate_chart is not None:
             self.rate_chart.update(snap.host_t_s, snap.rate_hz, snap.errors_total)
         self.target.ask(snap.calibration)
@@ -272,6 +304,17 @@ class TabView(TabState):
                 continue
             self.client.add_notification(notice.level.capitalize(), notice.text, color=notice_colour(notice.level),
                                          auto_close_seconds=None if notice.level == "error" else 8.0)
+
+
+def show_frame_pose(view: PoseView, shown: FramePose, ghost_names: list[str]) -> None:
+    """Draws `shown` in `view`: the device axes, the board and the ghosts named."""
+    view.show_axes(shown.frame)
+    if shown.board is not None:
+        view.show(shown.board)
+    for name in ghost_names:
+        q = shown.ghosts.get(name)
+        if q is not None:
+            view.show_ghost(name, q)
 
 
 def demo_readout(snap: StudioSnapshot, status: str, display_error: str | None = None,
@@ -328,6 +371,12 @@ class StudioApp:
         self.server.scene.set_up_direction("+z")
         self.server.scene.configure_default_lights(cast_shadow=False)
         self.sphere = MagSphereView(self.server)
+        self.viewer_pose = PoseView(self.server.scene)
+        """The broadcast scene's board, which every viewer watches (a control tab's own `/board` shadows it)."""
+        if model is not None:
+            self.viewer_pose.set_model(model)
+        self.smoother = PoseSmoother()
+        """The board's pose between samples, at the display rate (web.smooth), once for every tab."""
         if demo:
             self.sphere.root.visible = False
             # along the foot of the page, below the board (the camera frames it above), all four cells in a row
@@ -338,6 +387,14 @@ class StudioApp:
         self._tabs: dict[int, TabView] = {}
         self._tabs_lock = threading.Lock()
         self.refreshes = 0
+        self.build_failures = 0
+        """Tab builds that failed so far (each was logged, told in its tab and tried again)."""
+        self._queued: dict[int, tuple[TabView, set[str]]] = {}
+        """Tabs whose charts or panel are due, in turn (client id -> tab, parts); the refresh loop's alone."""
+        self._shared: tuple[StudioSnapshot | None, dict] = (None, {})
+        """The snapshot the tabs draw now and what they share of it (shared_for)."""
+        self._latest: tuple[StudioSnapshot, list[StudioSnapshot]] | None = None
+        """The newest full snapshots (the primary board's, the further boards'), for the queued tabs."""
         self.display_error: str | None = None
         """Set when the refresh loop itself failed; every tab's status line says so in red."""
         self._logged_errors: set[str] = set()
@@ -347,10 +404,9 @@ class StudioApp:
             role = self.gate.role(client.client_id)
             if role is None:
                 return  # refused by the gate (it closes the connection); never given a panel
-            # Built as one message batch: on a loaded machine building takes seconds, and a button the
-            # page shows before its callback is attached would swallow the press without a word.
-            with client.atomic():
-                tab = TabView(client, pipeline, self, read_only=role == VIEWER)
+            tab = self._build_tab(client, role)
+            if tab is None:
+                return  # gone meanwhile, or every attempt failed (the tab was told)
             with self._tabs_lock:
                 self._tabs[client.client_id] = tab
             pipeline.page_connected()  # a replay waiting for its page (studio replay) starts now
@@ -359,6 +415,37 @@ class StudioApp:
         def _(client: viser.ClientHandle) -> None:
             with self._tabs_lock:
                 self._tabs.pop(client.client_id, None)
+
+    def _build_tab(self, client: viser.ClientHandle, role: str) -> TabView | None:
+        """The tab's view, built on the thread viser runs sync connect callbacks on (its pushes are made safe by
+        web.gate.LoopSafeEvent). A failed build is logged and said in the tab, its half-built panel and
+        scene are cleared and it is built again, up to BUILD_ATTEMPTS times."""
+        for attempt in range(1, BUILD_ATTEMPTS + 1):
+            try:
+                # Built as one message batch: on a loaded machine building takes seconds, and a button the
+                # page shows before its callback is attached would swallow the press without a word.
+                with client.atomic():
+                    return TabView(client, self.pipeline, self, read_only=role == VIEWER)
+            except Exception as exc:
+                if client.client_id not in self.server.get_clients():
+                    return None  # closed while it was built: nothing to tell
+                self.build_failures += 1
+                last = attempt == BUILD_ATTEMPTS
+                why = reason(exc, expected=())
+                log.warning("the panel of tab %d failed to build (attempt %d of %d): %s", client.client_id,
+                            attempt, BUILD_ATTEMPTS, why, exc_info=True)
+                try:
+                    client.gui.reset()
+                    client.scene.reset()
+                    client.add_notification(
+                        "This tab's panel did not build", f"{why}. " + (
+                            "Reload the page to try again." if last else "Building it again…"),
+                        color="red" if last else "yellow", auto_close_seconds=None if last else 8.0)
+                except Exception:  # the tab is going away or broken: the log above has said it
+                    log.debug("could not clear tab %d after a failed build", client.client_id, exc_info=True)
+                if last or self._stop.wait(BUILD_RETRY_DELAY_S * attempt):
+                    return None
+        return None
 
     @property
     def url(self) -> str:
@@ -396,7 +483,10 @@ class StudioApp:
         self.boards.add(pipe)
         return pipe
 
-    def refresh(self, parts: set[str]) -> None:
+    def refresh(self, parts: set[str], deadline_s: float | None = None) -> None:
+        """Refreshes `parts` of every tab: the pose of all of them at once, then their charts and panels in
+        turn until `deadline_s` (time.monotonic(); None: all now). The rest wait for the next call, so that
+        sixty tabs' panels never hold back the pose of any (the pose is computed once per frame for all)."""
         # Most refreshes are pose-only (60 Hz against the panel's 4): those copy no chart windows, so
         # eight boards leave the reader threads their share of the interpreter.
         full = bool(parts - {"pose"})
@@ -407,31 +497,83 @@ class StudioApp:
         if "pose" in parts and extra:
             self.boards.update(snap, extra)
         connected = set(self.server.get_clients())
-        for tab in self.tabs:
-            if tab.client.client_id not in connected:
-                continue  # closed since the last refresh: its disconnect handler drops it next
-            try:
-                if extra:
-                    tab.refresh_boards(extra, snap, parts)
-                if "pose" in parts:
-                    tab.refresh_pose(snap)
-                    tab.client.flush()  # send the pose now rather than at viser's next 1/60 s window
-                if "chart" in parts:
-                    tab.refresh_charts(snap)
-                if "panel" in parts:
-                    tab.refresh_panel(snap)
-                    tab.refresh_error = None
-                if parts - {"pose"}:
-                    # charts and panel right behind the pose, not at viser's next send window: the page's
-                    # worker paces batches to the server's send rhythm, and a stray late batch held the
-                    # next pose back (sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
-                    tab.client.flush()
-            except Exception as exc:  # one tab's failure must not stop the others
-                if tab.client.client_id not in set(self.server.get_clients()):
-                    continue  # it closed mid-update: nothing to report
-                tab.refresh_error = f"the display of this tab failed: {reason(exc, expected=())}"
-                self._log_once(tab.refresh_error)
+        tabs = [tab for tab in self.tabs if tab.client.client_id in connected]  # the others closed since
+        if "pose" in parts:
+            shown = self.frame_pose(snap, tabs)
+            show_frame_pose(self.viewer_pose, shown, [])
+            self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
+            for tab in tabs:
+                self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
+        slow = parts - {"pose"}
+        if slow:
+            self._latest = (snap, extra)
+            for tab in tabs:  # a tab still waiting keeps its turn, with both parts
+                _, waiting = self._queued.get(tab.client.client_id, (tab, set()))
+                self._queued[tab.client.client_id] = (tab, waiting | slow)
+        self.work_through(deadline_s)
         self.refreshes += 1
+
+    def _refresh_tab_pose(self, tab: TabView, snap, extra: list, shown: FramePose) -> None:
+        if extra:
+            tab.refresh_boards(extra, snap, {"pose"})
+        tab.refresh_pose(snap, shown)
+        if not tab.read_only:
+            tab.client.flush()  # its own pose now, as the viewers' above
+
+    def work_through(self, deadline_s: float | None = None) -> None:
+        """The queued tabs' charts and panels from the newest full snapshot, oldest first, until `deadline_s`
+        (at least one tab per call, so that every tab gets its turn)."""
+        if not self._queued:
+            return
+        snap, extra = self._latest
+        connected = set(self.server.get_clients())
+        while self._queued:
+            client_id = next(iter(self._queued))
+            tab, parts = self._queued.pop(client_id)
+            if client_id in connected:
+                self._guarded(tab, lambda: self._refresh_tab_slow(tab, snap, extra, parts))
+            if deadline_s is not None and time.monotonic() >= deadline_s:
+                break
+
+    @staticmethod
+    def _refresh_tab_slow(tab: TabView, snap: StudioSnapshot, extra: list, parts: set[str]) -> None:
+        if extra:
+            tab.refresh_boards(extra, snap, parts)
+        if "chart" in parts:
+            tab.refresh_charts(snap)
+        if "panel" in parts:
+            tab.refresh_panel(snap)
+            tab.refresh_error = None
+        # charts and panel right behind the pose, not at viser's next send window: the page's
+        # worker paces batches to the server's send rhythm, and a stray late batch held the
+        # next pose back (sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
+        tab.client.flush()
+
+    def _guarded(self, tab: TabView, refresh: Callable[[], None]) -> None:
+        """Runs one tab's refresh; its failure is said in its status line and must not stop the others."""
+        try:
+            refresh()
+        except Exception as exc:
+            if tab.client.client_id not in set(self.server.get_clients()):
+                return  # it closed mid-update: nothing to report
+            tab.refresh_error = f"the display of this tab failed: {reason(exc, expected=())}"
+            self._log_once(tab.refresh_error)
+
+    def frame_pose(self, snap: StudioSnapshot | PoseSnapshot, tabs: list[TabView]) -> FramePose:
+        """This frame's poses, once for every tab: the board's between samples, and the ghosts some tab shows."""
+        o = snap.orientations.get(snap.algorithm)
+        board = None if o is None else self.smoother.pose(board_to_enu(o), snap.samples_total, o.t_s,
+                                                          snap.sample_host_t_s, time.monotonic())
+        names = {name for tab in tabs for name in tab.ghost_names}
+        return FramePose(snap.frame, board, {name: board_to_enu(snap.orientations[name]) for name in names
+                                             if name in snap.orientations})
+
+    def shared_for(self, snap: StudioSnapshot) -> dict:
+        """What the tabs drawing `snap` can share (chart arrays, panel texts): computed by the first, lent to the
+        rest. One dict per snapshot; the refresh loop's alone."""
+        if self._shared[0] is not snap:
+            self._shared = (snap, {})
+        return self._shared[1]
 
     def _log_once(self, message: str) -> None:
         """Logs a refresh failure with its traceback the first time it happens (it may repeat at 60 Hz)."""
@@ -449,10 +591,12 @@ class StudioApp:
                 if duration_s is not None and now - start >= duration_s:
                     break
                 parts = {name for name, t in due.items() if now >= t}
+                for name in parts:
+                    due[name] = now + self.periods_s[name]
                 if parts:
-                    self.refresh(parts)
-                    for name in parts:
-                        due[name] = now + self.periods_s[name]
+                    self.refresh(parts, deadline_s=due["pose"])
+                else:
+                    self.work_through(deadline_s=due["pose"])
                 (stop or self._stop).wait(max(0.0, min(due.values()) - time.monotonic()))
         except Exception as exc:
             # The page must not keep saying "streaming" over a pose nobody updates any more.

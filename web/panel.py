@@ -27,9 +27,11 @@ from web.tabs.view import ViewTab
 class Panel:
     """One browser tab's control panel: the status line, the readout (in view whichever tab is open), the tabs."""
 
-    def __init__(self, gui, pipeline: Pipeline, view: TabState, list_ports: Callable[[], list[str]]) -> None:
+    def __init__(self, gui, pipeline: Pipeline, view: TabState, list_ports: Callable[[], list[str]],
+                 readout: bool = True) -> None:
         self.status = gui.add_html("<b>Status:</b> starting…")
-        self.readout = gui.add_html("")
+        # the demo's controls (H) have none: its large readout is the one readout on the page
+        self.readout = gui.add_html("") if readout else None
         tabs = gui.add_tab_group()
         with tabs.add_tab("Device", icon=viser.Icon.CPU):
             self.device = DeviceTab(gui, pipeline, view, list_ports)
@@ -50,7 +52,8 @@ class Panel:
     def update(self, snap: StudioSnapshot, status_html: str) -> None:
         """Shows `snap`; `status_html` is the tab's status line (web.status), already escaped."""
         self.status.content = status_html
-        self.readout.content = readout_html(snap, PANEL)
+        if self.readout is not None:
+            self.readout.content = readout_html(snap, PANEL)
         for tab in self.tabs:
             tab.update(snap)
 
@@ -69,13 +72,22 @@ class ViewerPanel:
         self.recording = gui.add_html("")
 
     def update(self, snap: StudioSnapshot, status_html: str) -> None:
-        self.status.content = status_html
-        self.readout.content = readout_html(snap, PANEL)
+        self.show(status_html, self.contents(snap))
+
+    @staticmethod
+    def contents(snap: StudioSnapshot) -> tuple[str, ...]:
+        """What the panel shows of `snap` below its status line (the same for every viewer), escaped HTML."""
         name = board_text(snap.board) if snap.board else ""
-        self.device.content = (f"<code>{esc(snap.device_url or '')}</code> · {esc(snap.dialect or '')} · "
-                               f"{esc(name)} · {snap.rate_hz:.1f} Hz")
         angles, state = angles_html(snap)
-        self.angles.content = angles + (f"<br>{state}" if state else "")
-        self.quality.content = quality_html(snap.calibration)
-        self.link.content = link_html(snap.link)
-        self.recording.content = recording_html(snap)
+        return (readout_html(snap, PANEL),
+                f"<code>{esc(snap.device_url or '')}</code> · {esc(snap.dialect or '')} · {esc(name)} · "
+                f"{snap.rate_hz:.1f} Hz",
+                angles + (f"<br>{state}" if state else ""), quality_html(snap.calibration), link_html(snap.link),
+                recording_html(snap))
+
+    def show(self, status_html: str, contents: tuple[str, ...]) -> None:
+        """Shows the status line and `contents` (from `contents`)."""
+        self.status.content = status_html
+        for handle, content in zip((self.readout, self.device, self.angles, self.quality, self.link, self.recording),
+                                   contents, strict=True):
+            handle.content = content

@@ -48,17 +48,18 @@ _UPDATES, _SINGULAR = 43, 44
 _G_FIELD, _G_DIP, _G_REJ, _G_DIST_S, _G_SINCE_SET, _G_SINCE = 45, 46, 47, 48, 49, 50
 _G_SEEN, _G_REJ_AT, _G_CAND_SET, _G_CAND, _G_CAND_S = 51, 53, 55, 56, 58
 _HELD_XYZ = 59                     # the axes the offset bound held in the last period (3 flags)
-_N_STATE = 62
+_G_FITTED_S = 62                   # how long the field has fitted the reference since it was learnt
+_N_STATE = 63
 
 # ---------------------------------------------------------------- parameter layout (float64 vector)
 _PARAM_NAMES = ("accel_lpf_s", "accel_reject_g", "accel_gate_deg", "accel_recovery_s", "accel_noise_g",
                 "accel_inflation", "mag_noise_deg", "mag_inflation", "mag_coast_inflation",
                 "rest_offset_noise_dps", "rest_gyro_dps", "rest_accel_g", "gyro_offset_max_dps", "rest_time_s",
                 "mag_norm_tol", "mag_dip_tol_deg", "mag_ref_tau_s", "mag_new_field_min_dps", "mag_new_field_s",
-                "mag_max_coast_s")
+                "mag_max_coast_s", "mag_first_field_s")
 (_LPF, _REJ_G, _GATE_DEG, _RECOV, _ACC_NOISE, _ACC_INFL, _MAG_NOISE, _MAG_INFL, _COAST_INFL, _REST_NOISE,
  _REST_GYR, _REST_ACC, _OFF_MAX, _REST_TIME, _NORM_TOL, _DIP_TOL, _REF_TAU, _NEW_MIN_DPS, _NEW_S,
- _MAX_COAST) = range(len(_PARAM_NAMES))
+ _MAX_COAST, _FIRST_S) = range(len(_PARAM_NAMES))
 # the per-close magnetic status figures (`MagneticGate.figures`' layout)
 (_O_HELD, _O_SINCE, _O_NORM, _O_DIP, _O_FIELD, _O_REF_DIP, _O_CAND_S, _O_TURN) = range(len(GATE_FIGURES))
 
@@ -97,7 +98,7 @@ def pack(core) -> tuple[np.ndarray, np.ndarray]:
     s[_G_SEEN:_G_SEEN + 2], s[_G_REJ_AT:_G_REJ_AT + 2] = g.seen, g.rejected_at
     if g.cand is not None:
         s[_G_CAND_SET], s[_G_CAND:_G_CAND + 2] = 1.0, g.cand
-    s[_G_CAND_S] = g.cand_s
+    s[_G_CAND_S], s[_G_FITTED_S] = g.cand_s, g.fitted_s
     s[_HELD_XYZ:_HELD_XYZ + 3] = [a in core.offset_held for a in "xyz"]
     return s, np.array(core.kf.P, dtype=float)
 
@@ -128,7 +129,7 @@ def unpack(core, s: np.ndarray, P: np.ndarray) -> None:
     g.since_s = v[_G_SINCE] if v[_G_SINCE_SET] else None
     g.seen, g.rejected_at = vec(_G_SEEN, 2), vec(_G_REJ_AT, 2)
     g.cand = opt(_G_CAND_SET, _G_CAND, 2)
-    g.cand_s = v[_G_CAND_S]
+    g.cand_s, g.fitted_s = v[_G_CAND_S], v[_G_FITTED_S]
     core.offset_held = "".join(a for a, h in zip("xyz", v[_HELD_XYZ:_HELD_XYZ + 3]) if h)
 
 
@@ -219,6 +220,7 @@ def _judge(s, prm, norm, dip, T, t_s):
     ok = abs(norm - s[_G_FIELD]) < tol * s[_G_FIELD] and abs(dip - s[_G_DIP]) < dtol
     forced = False
     if ok:
+        s[_G_FITTED_S] += T
         s[_G_DIST_S] = 0.0
         s[_G_CAND_SET] = 0.0
         a = min(1.0, T / prm[_REF_TAU])
@@ -238,7 +240,9 @@ def _judge(s, prm, norm, dip, T, t_s):
             s[_G_CAND] = norm
             s[_G_CAND + 1] = dip
             s[_G_CAND_S] = 0.0
-        if s[_G_CAND_S] >= prm[_NEW_S]:
+        # a reference learnt from one reading that has not fitted for mag_first_field_s yet is replaced sooner
+        new_s = prm[_NEW_S] if s[_G_FITTED_S] >= prm[_FIRST_S] else prm[_FIRST_S]
+        if s[_G_CAND_S] >= new_s:
             s[_G_FIELD] = s[_G_CAND]
             s[_G_DIP] = s[_G_CAND + 1]
             s[_G_CAND_SET] = 0.0
@@ -429,7 +433,7 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
     rvar = np.empty(6)
     x = np.zeros(6)
     work = np.zeros((10, 6, 6))
-    M = np.eye(6)  # kalman6's tilt-gain map (`KalmanCore._tilt_gain_map`): heading row zero
+    M = np.eye(6)  # kalman6's tilt-gain map (`kalman_offset.tilt_gain_map`): heading row zero
     M[2, 2] = 0.0
     lim = prm[_OFF_MAX] * _RAD
     for j in range(j0, j1):

@@ -23,6 +23,7 @@ from studio.pipeline.calibration_control import CalibrationControl
 from studio.pipeline.command_table import Connect, Disconnect, SelectAlgorithm, SelectFrame, Write
 from studio.pipeline.estimators import BOARD_FUSION, EstimatorBank
 from studio.pipeline.listeners import ListenerSet
+from studio.magnetic_state import MagneticHold
 from studio.pipeline.params import PipelineParams
 from studio.pipeline.recorder import calibration_json
 from studio.pipeline.windows import ChartWindows, ThroughputMeter
@@ -90,6 +91,8 @@ class Reader:
                                               lambda: self.device)
         self.algorithm = fusion.canonical_algorithm(algorithm)
         self.frame = frame
+        self.magnetic_hold = MagneticHold()
+        """The magnetic state the snapshots show, held against flicker (updated under the lock)."""
         self.bank = EstimatorBank(frame)
         self.throughput = ThroughputMeter()
         self.device: Device | None = None
@@ -105,6 +108,11 @@ class Reader:
         self.latest: Sample | None = None
         self.handled_host_t_s: float | None = None
         self.shed_total = 0  # samples dropped unfused because this machine could not keep up
+        self.fused_to_end = False
+        """The replay was read to its end and everything it gave was fused (set on the reader thread between
+        slices of work): a replay is only "at the end" once its last sample is in the snapshot."""
+        self._restarted = False
+        """The source moved (a seek): what the backlog holds from the old position is dropped, unfused."""
         self.orientations: dict[str, Orientation] = {}
         self.events: list[Event] = []
         self.samples_total = 0
@@ -121,6 +129,9 @@ class Reader:
         while not self._stop.is_set():
             self.drain_commands()
             backlog.keep_for(self.device)
+            if self._restarted:
+                self._restarted = False
+                backlog.pending.clear()
             if self.url is None:
                 self._stop.wait(self.params.poll_timeout_s)
                 continue
@@ -157,8 +168,10 @@ class Reader:
             backlog.work_through(self.handle, self._stop, time.monotonic() + self.params.command_interval_s)
             if self.device is not None:
                 stats = self.device.stats()
+                at_end = getattr(self.device.transport, "at_end", False)  # read here, where nothing else moves it
                 with self._lock:
                     self.throughput.tick(time.monotonic(), stats.get("bytes", 0), stats.get("messages", 0))
+                    self.fused_to_end = bool(at_end) and not backlog.pending
 
     def _shed(self, backlog: Backlog) -> None:
         """Drops samples read more than `max_behind_s` ago: the page must not drift ever further into the past."""
@@ -279,10 +292,12 @@ class Reader:
                                         "bytes; further failures are counted in the errors.")
         elif isinstance(item, BoardInfo):
             # the link names boards that do not name themselves (USB serial, VID/PID and port, sim profile)
-            link = getattr(getattr(self.device, "transport", None), "info", None)
+            transport = getattr(self.device, "transport", None)
+            link = getattr(transport, "info", None)
+            own = getattr(transport, "magnetic_calibration", None) if self.params.simulator_knows_its_iron else None
             with self._lock:
                 self.board = item
-                cal.session.on_board(item, link)
+                cal.session.on_board(item, link, own() if own is not None else None)
             cal.load_history()
         elif isinstance(item, Event):
             with self._lock:
@@ -322,9 +337,11 @@ class Reader:
             self.samples_total = 0
             self.handled_host_t_s = None
             self.shed_total = 0
+            self.fused_to_end = False
             self.windows.clear()
             self.calibration.renew()
             self.bank.reset()
+            self.magnetic_hold.reset()
 
     def disconnect(self, command: Disconnect) -> None:
         self.close_device()
@@ -361,3 +378,5 @@ class Reader:
             self.bank.reset()
             self.windows.clear_chart()
             self.orientations.clear()
+            self.fused_to_end = False
+            self._restarted = True
