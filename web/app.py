@@ -41,6 +41,9 @@ MAX_BOARDS = 8
 """Boards shown at once, the first included: each costs a reader thread and about 9 MB."""
 
 
+CONTROL_PANEL_WIDTH_PX = 600
+"""Width of the control panel, CSS px: its seven tabs (with their icons, 70-100 px each) in one row, so that
+none moves to a second row under the pointer."""
 DEMO_READOUT_WIDTH_PX = 1180
 """Width of the demo's readout along the foot of the page, CSS px: its four large cells (8 ch of 56 px
 each) and their gaps in one row, inside a 1280 px wide window."""
@@ -117,9 +120,9 @@ class TabView(TabState):
         if app.demo:  # the board fills the view above the readout; north points away from the viewer
             client.camera.position = (0.0, -1.45, 0.55)
             client.camera.look_at = (0.0, 0.0, -0.3)
-        else:  # the board and the magnetometer sphere beside it
-            client.camera.position = (-0.9, -2.4, 1.6)
-            client.camera.look_at = (-0.6, 0.2, 0.0)
+        else:  # the board and the magnetometer sphere beside it, left of the control panel
+            client.camera.position = (0.5, -2.9, 1.9)
+            client.camera.look_at = (1.3, 0.2, 0.0)
 
     def _build_demo(self, client: viser.ClientHandle, pipeline: Pipeline, read_only: bool) -> None:
         """The demo: the 3D view fills the page, the large readout (the main panel) runs along its foot,
@@ -323,11 +326,13 @@ class StudioApp:
         except Exception:
             self.server.stop()
             raise
-        self.server.gui.configure_theme(control_width="large" if demo else "medium", show_share_button=False,
+        self.server.gui.configure_theme(control_width="large", show_share_button=False,
                                         dark_mode=demo)
         self.server.scene.set_up_direction("+z")
         self.server.scene.configure_default_lights(cast_shadow=False)
         self.sphere = MagSphereView(self.server)
+        if not demo:  # wide enough for the control panel's seven tabs in one row (24 em, "large", holds four)
+            self.server.gui.main_panel.set_width(CONTROL_PANEL_WIDTH_PX)
         if demo:
             self.sphere.root.visible = False
             # along the foot of the page, below the board (the camera frames it above), all four cells in a row

@@ -360,4 +360,5 @@ class Reader:
         with self._lock:
             self.bank.reset()
             self.windows.clear_chart()
+            self.windows.rate.clear()  # the new position's periods say nothing against the old one's
             self.orientations.clear()

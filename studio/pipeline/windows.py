@@ -111,6 +111,10 @@ class RateMeter:
             # a clock that went back is a new one (a rebooted board, a replay's decoder after a seek):
             # its times say nothing against the old clock's, which would hold the rate at 0 until it caught up
             self._times.clear()
+        elif self._times and t - self._times[-1] > self.window_s:
+            # a gap longer than the whole window is a new link or a restarted session (a reconnect, a replay
+            # moved on), not jitter: measured against the old ticks it read "period jitter 35655.69 ms"
+            self._times.clear()
         self._times.append(t)
         cutoff = t - self.window_s
         if self._times[0] < cutoff:
@@ -185,8 +189,9 @@ class ChartWindows:
         self.angles.clear()
 
     def clear(self) -> None:
-        """Empties every window (a new source)."""
+        """Empties every window (a new source), the sample rate and its jitter included."""
         self.clear_chart()
+        self.rate.clear()
         self.mag_raw.clear()
         self.history.clear()
 

@@ -4,8 +4,9 @@ URL: replay://PATH?speed=1 (real time; 2 = twice as fast) or speed=max. A relati
 relative to the working directory (replay://session.sfr, replay:///abs/path.sfr). The end of the
 recording closes the transport (TransportClosed), as an unplugged board would; `loop=1` starts
 over instead, and `hold=1` pauses there. `wait=page` starts paused at 0 until the pipeline says a page
-connected (`studio replay`: nothing is played before anyone can see it). What the recording reader
-skipped as damage is `read_report`.
+connected (`studio replay`: nothing is played before anyone can see it). A seek plays the SEEK_LEAD_S
+before its position at once, paused or not, so that fusion and the charts have the moment sought at
+once (not "No pose yet" until Play). What the recording reader skipped as damage is `read_report`.
 """
 
 from __future__ import annotations
@@ -18,6 +19,10 @@ from studio.markers import Marker, marker_text, recording_note
 from studio.recording import DATA, MARK, ReadReport, iter_records, read_header
 from studio.transports import split_url
 from studio.transports.base import EndOfStream, TransportClosed, TransportError, TransportInfo
+
+SEEK_LEAD_S = 1.0
+"""Recording time played at once before a seek's position, s: the estimators settle on the moment sought
+and the charts show the second before it (default 1)."""
 
 
 class ReplayTransport:
@@ -53,6 +58,8 @@ class ReplayTransport:
         self.dialect_hint = self.header.get("dialect") or _dialect_from_marks(records)
         self.info = TransportInfo(url=url, kind="replay", description=f"Replay of {self.path.name}")
         self._index = 0
+        self._lead_until = 0
+        """Records before this index are played at once, paused or not (a seek's lead-in)."""
         self._start: float | None = None
         self._pending = b""
         self._closed = False
@@ -65,9 +72,14 @@ class ReplayTransport:
         return self._records[-1].host_t_s - self._records[0].host_t_s if self._records else 0.0
 
     @property
+    def _shown_index(self) -> int:
+        # during a seek's lead-in the position is the one sought, not the lead-in's
+        return max(self._index, self._lead_until)
+
+    @property
     def position(self) -> float:
         """Fraction of the data records played (0..1)."""
-        return self._index / len(self._records) if self._records else 1.0
+        return self._shown_index / len(self._records) if self._records else 1.0
 
     def set_speed(self, speed: float | None) -> None:
         """Changes the pace from the current position on (None: as fast as possible)."""
@@ -85,7 +97,7 @@ class ReplayTransport:
     def position_s(self) -> float:
         if not self._records:
             return 0.0
-        i = min(self._index, len(self._records) - 1)
+        i = min(self._shown_index, len(self._records) - 1)
         return self._records[i].host_t_s - self._records[0].host_t_s
 
     @property
@@ -108,7 +120,12 @@ class ReplayTransport:
         self._go_to(bisect.bisect_left(self._records, at_s + t0 - 1e-9, key=lambda r: r.host_t_s))
 
     def _go_to(self, index: int) -> None:
-        self._index = max(0, min(len(self._records), index))
+        index = max(0, min(len(self._records), index))
+        self._lead_until = index
+        if self._records:  # the end too: its last second is shown
+            lead_from_s = self._records[min(index, len(self._records) - 1)].host_t_s - SEEK_LEAD_S
+            index = bisect.bisect_left(self._records, lead_from_s, hi=index, key=lambda r: r.host_t_s)
+        self._index = index
         self.waiting_for_page = False
         self._start = None
         self._pending = b""
@@ -125,7 +142,7 @@ class ReplayTransport:
         if self._closed:
             raise TransportClosed("replay closed")
         deadline = time.monotonic() + timeout_s
-        if self.paused:
+        if self.paused and self._index >= self._lead_until:
             time.sleep(timeout_s)
             return b""
         while not self._pending:
@@ -138,7 +155,7 @@ class ReplayTransport:
                     return b""
                 raise EndOfStream(f"end of recording {self.path.name}")
             record = self._records[self._index]
-            if self._due(record):
+            if self._index < self._lead_until or self._due(record):  # a lead-in is not paced
                 self._pending = record.payload
                 self._index += 1
                 break

@@ -26,17 +26,18 @@ class AccelGyroTab:
         self.accel_skip = accel_skip = gui.add_button("Skip this pose", disabled=True, hint="leave this pose empty and go to the next one")
         self.accel_accept = accel_accept = gui.add_button("Accept accel fit", icon=viser.Icon.CHECK, disabled=True,
                                       hint="apply the fit over the captured poses and save it for this board")
-        board_capture = gui.add_button("Capture on the NXP board",
-                                       hint="NXP Sensor Fusion boards: the board averages this pose for 2 s itself "
-                                            "(PAnn) and reports its result (type 8)")
+        self.board_capture = board_capture = gui.add_button(
+            "Capture on the NXP board", disabled=True,
+            hint="NXP Sensor Fusion boards, during a 12-pose capture: the board averages this pose for 2 s "
+                 "itself (PAnn) and reports its result (type 8)")
         self.accel_cancel = accel_cancel = gui.add_button("Cancel capture", disabled=True, hint="forget the poses captured; nothing is applied")
         self.accel_progress = gui.add_progress_bar(0.0)
         self.accel_text = gui.add_html("")
         self.grid = gui.add_html("")
         gyro_start = gui.add_button("Measure gyro offset", icon=viser.Icon.PLAYER_PLAY,
                                     hint="keep the board still on a table while it averages")
-        gyro_accept = gui.add_button("Accept gyro offset", icon=viser.Icon.CHECK,
-                                     hint="apply the measured offset and save it for this board")
+        self.gyro_accept = gyro_accept = gui.add_button("Accept gyro offset", icon=viser.Icon.CHECK, disabled=True,
+                                                        hint="apply the measured offset and save it for this board")
         self.gyro_cell = gui.add_html("")
         self.gyro_text = gui.add_html("")
         accel_start.on_click(lambda _e: post(Command("accel_start")))
@@ -54,12 +55,16 @@ class AccelGyroTab:
         # its offset is in the frame's axes: shown in board axes, beside the calibration's
         self._show(snap.calibration,
                    None if kalman is None else device_vec(kalman.frame, kalman.gyro_offset_dps))
+        # the board averages a pose only when it is an NXP board and a capture says which pose
+        nxp = "nxp" in (snap.dialect, snap.board.dialect if snap.board else None)  # "auto" until detected
+        self.board_capture.disabled = not nxp or snap.calibration.guided is None
 
     def _show(self, cal: CalibrationView, kalman_offset_dps=None) -> None:
         g = cal.guided
         # what acts on a capture is pressable only while there is one
         self.accel_skip.disabled = self.accel_cancel.disabled = g is None
         self.accel_accept.disabled = g is None or g.fit is None
+        self.gyro_accept.disabled = cal.gyro_measured is None
         if g is None:
             self.accel_text.content = "in use: " + (f"{cal.accel.model}-element" if cal.accel else "none")
             self.accel_progress.value = 0.0

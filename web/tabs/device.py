@@ -7,6 +7,7 @@ from typing import Callable
 import viser
 
 from studio.pipeline import Command, Pipeline, StudioSnapshot
+from web.markup import esc
 from web.tabs.state import TabState
 
 
@@ -30,10 +31,18 @@ class DeviceTab:
         def _(_e) -> None:
             self.ports.options = tuple(list_ports()) or ("sim://",)
 
+        self._connected_to: str | None = None
+        """The source the studio reads (from the last snapshot shown), None when it reads none."""
+
         @connect.on_click
-        def _(_e) -> None:
-            if self.listed_port():
-                pipeline.post(Command("connect", {"url": self.listed_port()}))
+        def _(event) -> None:
+            url = self.listed_port()
+            if not url:
+                return
+            if self._connected_to is None:
+                pipeline.post(Command("connect", {"url": url}))
+            else:  # connecting again ends this session: its fit, chart and pose start over
+                self._confirm_connect(event.client, pipeline, url)
 
         disconnect.on_click(lambda _e: pipeline.post(Command("disconnect")))
 
@@ -42,6 +51,21 @@ class DeviceTab:
             if self.listed_port():
                 view.add_board(self.listed_port())
 
+    def _confirm_connect(self, client, pipeline: Pipeline, url: str) -> None:
+        with client.gui.add_modal("Restart the session?") as modal:
+            client.gui.add_html(f"<div style='font-size:13px'>The studio is reading <code>{esc(self._connected_to)}"
+                                f"</code>. Connecting to <code>{esc(url)}</code> starts the session again: the "
+                                "live calibration fit, the charts and the pose begin from nothing.</div>")
+            go = client.gui.add_button("Connect and restart", color="red")
+            cancel = client.gui.add_button("Keep this session")
+
+            @go.on_click
+            def _(_e) -> None:
+                pipeline.post(Command("connect", {"url": url}))
+                modal.close()
+
+            cancel.on_click(lambda _e: modal.close())
+
     def listed_port(self) -> str | None:
         """The chosen port, if the studio listed it: the page may pick nothing else."""
         url = self.ports.value
@@ -49,6 +73,7 @@ class DeviceTab:
 
     def update(self, snap: StudioSnapshot) -> None:
         self.device.value = snap.device_url or ""
+        self._connected_to = snap.device_url or None
         self.dialect.value = snap.dialect or ""
         if snap.board is not None:
             self.board.value = board_text(snap.board)

@@ -34,8 +34,9 @@ class MagCalTab:
         self.coverage = gui.add_progress_bar(0.0, animated=False, color="teal")
         self.quality = gui.add_html("")
         gui.add_html(legend_html())
-        self.accept = gui.add_button("Accept", icon=viser.Icon.CHECK, color="gray",
-                                     hint="keep this calibration in use and stop refitting")
+        self.accept = gui.add_button("Accept", icon=viser.Icon.CHECK, color="gray", disabled=True,
+                                     hint="keep this calibration in use and stop refitting (pressable once "
+                                          "there is a fit that is not accepted yet)")
         save = gui.add_button("Save for this board", icon=viser.Icon.DEVICE_FLOPPY,
                               hint="store it; it is loaded again whenever this board connects")
         send = gui.add_button("Send to board", icon=viser.Icon.UPLOAD)
@@ -100,6 +101,8 @@ class MagCalTab:
         warn = check is not None and check.warn
         self.recalibrate.visible = self.use_anyway.visible = warn
         self.accept.color = "green" if self._ready else "gray"
+        # nothing to accept: no fit yet, or the one in use is accepted already
+        self.accept.disabled = cal.locked or cal.magnetic is None or not cal.magnetic.is_calibrated
         key = cal.board_key
         self.board_key.content = ("" if not key else
                                   f"<div style='font-size:11px;color:#868e96'>Stored for this board as <code>{esc(key)}</code>"

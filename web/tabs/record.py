@@ -17,9 +17,11 @@ class RecordTab:
         self.record_name = gui.add_text("File name", initial_value="")
         self.record_note = gui.add_text("Notes", initial_value="")
         record_start = gui.add_button("Start recording", icon=viser.Icon.PLAYER_RECORD, color="red")
-        record_stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP)
+        # pressable only while recording: there is nothing to stop or to mark otherwise
+        self.record_stop = record_stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP, disabled=True)
         self.marker = gui.add_text("Marker", initial_value="")
-        add_marker = gui.add_button("Add marker")
+        self.add_marker = add_marker = gui.add_button("Add marker", disabled=True,
+                                                      hint="a note at this moment of the recording")
         self.record_status = gui.add_html("")
         record_start.on_click(lambda _e: post(Command("record_start", {"name": self.record_name.value,
                                                                         "note": self.record_note.value})))
@@ -32,6 +34,7 @@ class RecordTab:
 
     def update(self, snap: StudioSnapshot) -> None:
         self.record_status.content = recording_html(snap)
+        self.record_stop.disabled = self.add_marker.disabled = not snap.recording
 
 
 def recording_html(snap: StudioSnapshot) -> str:

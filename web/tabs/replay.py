@@ -12,6 +12,8 @@ from web.markup import esc
 REPLAY_SPEEDS = ("0.25", "0.5", "1", "2", "5", "10", "max")
 NO_MARKERS = "(no markers)"
 NO_RECORDINGS = "(no recordings)"
+POSITION_STEP_S = 0.1
+"""The position slider's step, s."""
 
 
 class ReplayTab:
@@ -23,8 +25,9 @@ class ReplayTab:
         self.replay_info = gui.add_html("not replaying a recording (see <code>studio replay FILE</code>)")
         self.replay_toggle = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE, disabled=True)
         self.replay_speed = gui.add_dropdown("Speed", options=REPLAY_SPEEDS, initial_value="1", disabled=True)
-        self.replay_position = gui.add_slider("Position", min=0.0, max=1.0, step=0.001, initial_value=0.0,
-                                              disabled=True)
+        # in seconds of the recording: its maximum becomes the recording's length once one is open
+        self.replay_position = gui.add_slider("Position [s]", min=0.0, max=1.0, step=POSITION_STEP_S,
+                                              initial_value=0.0, disabled=True)
         self.replay_markers = gui.add_html("")
         self.replay_marker_pick = gui.add_dropdown("Jump to", options=(NO_MARKERS,), disabled=True)
         self.replay_go = gui.add_button("Go to marker", icon=viser.Icon.FLAG, disabled=True)
@@ -33,6 +36,7 @@ class ReplayTab:
         session_open = gui.add_button("Open recording", icon=viser.Icon.FOLDER_OPEN)
         session_refresh = gui.add_button("Refresh list", icon=viser.Icon.REFRESH)
         self._shown_position = 0.0
+        """The position last shown on the slider, s."""
         self._paused = False
         self._markers_shown: tuple | None = None
         self._marker_times: dict[str, float] = {}
@@ -53,8 +57,9 @@ class ReplayTab:
         @self.replay_position.on_update
         def _(_e) -> None:
             # Our own refreshes also land here: only a move by the user (away from what we showed) seeks.
-            if abs(self.replay_position.value - self._shown_position) > 0.002:
-                post(Command("replay_seek", {"fraction": float(self.replay_position.value)}))
+            at_s = float(self.replay_position.value)
+            if abs(at_s - self._shown_position) > POSITION_STEP_S / 2:
+                post(Command("replay_seek", {"at_s": min(max(at_s, 0.0), float(self.replay_position.max))}))
 
         @self.replay_go.on_click
         def _(_e) -> None:
@@ -79,9 +84,14 @@ class ReplayTab:
         if r is None:
             return
         self._paused = bool(r["paused"])
+        # the button shows what a press does: its own glyph for each
         self.replay_toggle.label = "Play" if r["paused"] else "Pause"
+        self.replay_toggle.icon = viser.Icon.PLAYER_PLAY if r["paused"] else viser.Icon.PLAYER_PAUSE
         self.replay_info.content = replay_info_html(r)
-        self._shown_position = round(float(r["fraction"]), 3)
+        duration_s = max(round(float(r["duration_s"]), 1), POSITION_STEP_S)
+        if self.replay_position.max != duration_s:
+            self.replay_position.max = duration_s
+        self._shown_position = min(round(float(r["position_s"]), 1), duration_s)
         self.replay_position.value = self._shown_position
         shown = (r["file"], r["note"], markers)
         if shown != self._markers_shown:  # once per recording, not at every refresh
