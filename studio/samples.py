@@ -70,7 +70,7 @@ class Sample:
 
 
 KEY_SOURCES = ("board id", "USB serial number", "USB VID/PID and port", "simulator profile and seed",
-               "board name only")
+               "board name only", "the recording's board")
 """How a board's calibration key was chosen (`BoardIdentity.source`), in words for people."""
 
 
@@ -127,6 +127,9 @@ class BoardInfo:
 
         link: the transport's `TransportInfo` (or anything with `kind`, `url`, `vid`, `pid`,
         `serial_number` and `extra`), or None. In order of preference:
+        - a replay:// link of a recording that names its board (`board_key` in its header): that key ("the
+          recording's board"), so a session recorded calibrated replays with the same calibrations; an
+          older recording of the simulator: the key its sim:// URL gives, as below;
         - a sim:// link: the simulator's profile and seed (and noise seed, when given), e.g.
           `native-SimBoard-tumble-seed7` ("simulator profile and seed"): every simulated board reports the
           same ids, so the board id would put every profile and seed under one key;
@@ -137,7 +140,10 @@ class BoardInfo:
         - else `key` ("board name only": every board of that name and dialect shares it).
         """
         extra = getattr(link, "extra", None) or {}
-        if getattr(link, "kind", None) == "sim" and "sim_profile" in extra:
+        if getattr(link, "kind", None) == "replay" and extra.get("recorded_board_key"):
+            # a replay is the recorded board again: its calibrations, not a key of the replayed stream's own
+            return BoardIdentity(str(extra["recorded_board_key"]), "the recording's board")
+        if getattr(link, "kind", None) in ("sim", "replay") and "sim_profile" in extra:
             return BoardIdentity(_key(self.dialect, extra.get("sim_name") or "SimBoard", extra["sim_profile"],
                                       f"seed{extra.get('sim_seed', 0)}",
                                       f"noise{extra['sim_noise_seed']}" if extra.get("sim_noise_seed") is not None

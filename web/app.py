@@ -111,18 +111,22 @@ class TabView(TabState):
                 self.viewer_panel = ViewerPanel(client.gui)
             else:
                 self.panel = Panel(client.gui, pipeline, self, app.list_ports)
-            with client.gui.add_folder("Charts", expand_by_default=True):
+            # a control tab's charts and evaluation are tabs of its panel (not under every tab); a viewer's
+            # read-only panel has no tabs
+            charts = self.panel.tab("Charts") if self.panel else client.gui.add_folder("Charts", expand_by_default=True)
+            with charts:
                 self.angles = AnglesChart(client.gui)
                 self.sensors = [SensorChart(client.gui, s) for s in ("accel", "gyro", "mag")]
                 self.rate_chart = RateChart(client.gui)
             if not read_only:
-                self.evaluate = EvaluateTab(client.gui, pipeline)
+                with self.panel.tab("Evaluate"):
+                    self.evaluate = EvaluateTab(client.gui, pipeline)
         if app.demo:  # the board fills the view above the readout; north points away from the viewer
             client.camera.position = (0.0, -1.45, 0.55)
             client.camera.look_at = (0.0, 0.0, -0.3)
         else:  # the board and the magnetometer sphere beside it, left of the control panel
-            client.camera.position = (0.5, -2.9, 1.9)
-            client.camera.look_at = (1.3, 0.2, 0.0)
+            client.camera.position = (0.3, -3.3, 2.2)
+            client.camera.look_at = (1.1, 0.2, 0.0)
 
     def _build_demo(self, client: viser.ClientHandle, pipeline: Pipeline, read_only: bool) -> None:
         """The demo: the 3D view fills the page, the large readout (the main panel) runs along its foot,

@@ -76,26 +76,25 @@ def _band_series(colours: tuple[str, ...]) -> tuple:
 
 
 class EvaluateTab:
-    """The Evaluate folder of one browser tab."""
+    """The Evaluate tab of one browser tab's control panel (built inside it: web.panel.Panel.tab)."""
 
     def __init__(self, gui, pipeline: Pipeline) -> None:
         self.pipeline = pipeline
-        with gui.add_folder("Evaluate", expand_by_default=False):
-            run = gui.add_button("Analyse noise (keep the board still)")
-            self.figures = gui.add_html("<i>Collects up to 5 minutes of raw data; press to analyse it.</i>")
-            self.allan = gui.add_uplot(
-                data=(np.array([0.1, 1.0]), *(np.ones(2) for _ in range(9))),
-                series=_series(("gyro x", "gyro y", "gyro z"), _XYZ) + _band_series(_XYZ),
-                bands=tuple(viser.uplot.Band(series=(4 + 2 * i + 1, 4 + 2 * i), fill=f"{c}33")
-                            for i, c in enumerate(_XYZ)),
-                scales={"x": viser.uplot.Scale(time=False, distr=3), "y": viser.uplot.Scale(distr=3)},
-                legend=viser.uplot.Legend(show=True), aspect=1.6,
-                title="Gyro Allan deviation [°/s] vs τ [s], 68 % band")
-            self.timing = gui.add_markdown("")
-            self.histogram = gui.add_uplot(
-                data=(np.zeros(2), np.zeros(2)), series=_series(("periods",), ("#1971c2",)),
-                scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-                legend=viser.uplot.Legend(show=False), aspect=2.5, title="Sample periods [ms]")
+        run = gui.add_button("Analyse noise (keep the board still)")
+        self.figures = gui.add_html("<i>Collects up to 5 minutes of raw data; press to analyse it.</i>")
+        self.allan = gui.add_uplot(
+            data=(np.array([0.1, 1.0]), *(np.ones(2) for _ in range(9))),
+            series=_series(("gyro x", "gyro y", "gyro z"), _XYZ) + _band_series(_XYZ),
+            bands=tuple(viser.uplot.Band(series=(4 + 2 * i + 1, 4 + 2 * i), fill=f"{c}33")
+                        for i, c in enumerate(_XYZ)),
+            scales={"x": viser.uplot.Scale(time=False, distr=3), "y": viser.uplot.Scale(distr=3)},
+            legend=viser.uplot.Legend(show=True), aspect=1.6,
+            title="Gyro Allan deviation [°/s] vs τ [s], 68 % band")
+        self.timing = gui.add_markdown("")
+        self.histogram = gui.add_uplot(
+            data=(np.zeros(2), np.zeros(2)), series=_series(("periods",), ("#1971c2",)),
+            scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
+            legend=viser.uplot.Legend(show=False), aspect=2.5, title="Sample periods [ms]")
         run.on_click(lambda _e: self.analyse())
         self._last_refresh_s = 0.0
 

@@ -197,12 +197,15 @@ class BoardsModel:
 
 # -- the figures table -----------------------------------------------------------------------------------------------
 
-TABLE_STYLE = ("font-size:10px;width:100%;table-layout:fixed;border-collapse:collapse;"
+TABLE_STYLE = ("font-size:12px;width:100%;table-layout:fixed;border-collapse:collapse;"
                "font-variant-numeric:tabular-nums")
-"""Fixed layout: the columns share the panel's width and the device name wraps, so nothing is cut off."""
+"""Fixed layout: the columns share the panel's width and the device name wraps, so nothing is cut off; the
+panel is wide enough (web.app) for the panel's own size of text, not a 10 px one."""
+BOARD_ROW_STYLE = "border-top:1px solid #dee2e6"
+"""Each board's two lines (figures, then its device) begin with a rule: which device is whose reads at a glance."""
 
-_COLUMNS = (("#", "4%"), ("alg", "21%"), ("Hz", "9%"), ("model", "13%"), ("fit %", "11%"),
-            ("gap %", "13%"), ("B µT", "12%"), ("mount °", "17%"))
+_COLUMNS = (("#", "5%"), ("alg", "19%"), ("Hz", "8%"), ("model", "13%"), ("fit %", "11%"),
+            ("gap %", "12%"), ("B µT", "14%"), ("mount °", "18%"))
 """(header, width) of the figures row; the device goes on a line of its own under it (URLs are long)."""
 
 
@@ -217,7 +220,8 @@ def figures_table(snaps: list[StudioSnapshot], model: BoardsModel) -> str:
         mount = model.mounts.get(i)
         mnt = f"{mount.angle_deg:.1f}" if mount is not None else ("ref" if i == 0 else "–")
         values = (str(i + 1), s.algorithm, f"{s.rate_hz:.0f}", p.model or "–", fit, f"{p.gaps_pct:.0f}", field, mnt)
-        rows.append("<tr>" + "".join(f"<td style='{cell}'>{esc(v)}</td>" for v in values) + "</tr>")
+        rows.append(f"<tr style='{BOARD_ROW_STYLE}'>" + "".join(f"<td style='{cell};padding-top:3px'>{esc(v)}</td>"
+                                                              for v in values) + "</tr>")
         rows.append(f"<tr><td></td><td colspan='{len(_COLUMNS) - 1}' style='padding:0 2px 3px;color:#868e96;"
                     f"overflow-wrap:anywhere;word-break:break-all'>{esc(s.device_url or '–')}</td></tr>")
     cols = "".join(f"<col style='width:{w}'>" for _, w in _COLUMNS)

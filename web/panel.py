@@ -1,5 +1,8 @@
 """The control panel of one browser tab: the status line and readout above a tab group, one module per tab.
 
+The tabs stand in one row (the panel's width, web.app, is chosen for that, hence no icons on them); the
+app adds the Charts and Evaluate tabs (`Panel.tab`), so that those are not repeated under every tab.
+
 Each tab (web.tabs.*) owns its controls, their callbacks and its part of the snapshot. The read-only
 viewer's panel (the LAN viewer link) shows the same figures with no controls.
 """
@@ -7,8 +10,6 @@ viewer's panel (the LAN viewer link) shows the same figures with no controls.
 from __future__ import annotations
 
 from typing import Callable
-
-import viser
 
 from studio.pipeline import Pipeline, StudioSnapshot
 from web.magcal_view import quality_html
@@ -30,22 +31,26 @@ class Panel:
     def __init__(self, gui, pipeline: Pipeline, view: TabState, list_ports: Callable[[], list[str]]) -> None:
         self.status = gui.add_html("<b>Status:</b> starting…")
         self.readout = gui.add_html("")
-        tabs = gui.add_tab_group()
-        with tabs.add_tab("Device", icon=viser.Icon.CPU):
+        self._tab_group = tabs = gui.add_tab_group()
+        with tabs.add_tab("Device"):
             self.device = DeviceTab(gui, pipeline, view, list_ports)
-        with tabs.add_tab("Fusion", icon=viser.Icon.COMPASS):
+        with tabs.add_tab("Fusion"):
             self.fusion = FusionTab(gui, pipeline, view)
-        with tabs.add_tab("Mag cal", icon=viser.Icon.MAGNET):
+        with tabs.add_tab("Mag cal"):
             self.magcal = MagCalTab(gui, pipeline)
-        with tabs.add_tab("Accel/gyro", icon=viser.Icon.CUBE):
+        with tabs.add_tab("Accel/gyro"):
             self.accelgyro = AccelGyroTab(gui, pipeline)
-        with tabs.add_tab("Record", icon=viser.Icon.PLAYER_RECORD):
+        with tabs.add_tab("Record"):
             self.record = RecordTab(gui, pipeline)
-        with tabs.add_tab("Replay", icon=viser.Icon.PLAYER_PLAY):
+        with tabs.add_tab("Replay"):
             self.replay = ReplayTab(gui, pipeline)
-        with tabs.add_tab("View", icon=viser.Icon.EYE):
+        with tabs.add_tab("View"):
             self.view = ViewTab(gui, view)
         self.tabs = (self.device, self.fusion, self.magcal, self.accelgyro, self.record, self.replay, self.view)
+
+    def tab(self, label: str):
+        """One more tab after the panel's own, for the app's parts (Charts, Evaluate); enter it to fill it."""
+        return self._tab_group.add_tab(label)
 
     def update(self, snap: StudioSnapshot, status_html: str) -> None:
         """Shows `snap`; `status_html` is the tab's status line (web.status), already escaped."""

@@ -223,6 +223,16 @@ class CalibrationSession:
         self.running = self.locked = False
         self.send = SendStatus("idle", "")
 
+    def use_other_board(self, board_key: str) -> None:
+        """Puts the magnetic calibration stored for `board_key` (another board) in use, as a stored one is."""
+        mag, err = store.load_magnetic(board_key, self.store_dir)
+        if mag is None or not mag.is_calibrated:
+            raise ValueError(err or f"no magnetic calibration is stored for {board_key}")
+        self.calibrator = MagCalibrator(self.params, initial=mag)
+        self._progress = self.calibrator.progress
+        self.running = self.locked = False
+        self.notes.append(f"Using the magnetic calibration stored for {board_key} ({mag.created_utc}).")
+
     def accept(self) -> None:
         """Keeps the current calibration in use: no more refits until the next start."""
         mag = self.magnetic

@@ -247,11 +247,23 @@ class AddMarker(TypedCommand):
         return cls(str(args.get("text", "")))
 
 
+@dataclass(frozen=True, slots=True)
+class UseOtherBoardCalibration(TypedCommand):
+    """Use the magnetic calibration stored for another board (one offered as fitting this one)."""
+
+    name: ClassVar[str] = "mag_use_other"
+    board_key: str
+
+    @classmethod
+    def from_args(cls, args):
+        return cls(str(args["name"]))  # the board key, named as `replay_open` names its file
+
+
 COMMAND_TYPES: dict[str, type[TypedCommand]] = {
     **{cls.name: cls for cls in (
         SelectAlgorithm, SelectFrame, Connect, Disconnect, Write, MagUseAnyway, SetExpectedField, BoardCapture,
         SendCalibration, PageConnected, PauseReplay, PlayReplay, ReplaySpeed, Seek, OpenReplay,
-        StartRecording, StopRecording, AddMarker)},
+        StartRecording, StopRecording, AddMarker, UseOtherBoardCalibration)},
     **{step.value: CalibrationStep for step in Step},
 }
 """The typed command of each name a `Command` may give."""
@@ -281,6 +293,7 @@ COMMAND_TITLES = {
     "mag_save": "save the calibration", "mag_send": "send the calibration to the board",
     "mag_expected": "set the expected magnetic field",
     "mag_use_anyway": "use the calibration anyway",
+    "mag_use_other": "use the other board's calibration",
     "accel_start": "start the accelerometer capture", "accel_skip": "skip the pose",
     "accel_cancel": "cancel the accelerometer capture", "accel_accept": "save the accelerometer calibration",
     "accel_board_capture": "capture the pose on the board",

@@ -79,6 +79,7 @@ class Pipeline:
             ct.SelectAlgorithm: reader.select_algorithm, ct.SelectFrame: reader.select_frame,
             ct.Connect: reader.connect, ct.Disconnect: reader.disconnect, ct.Write: reader.write,
             ct.MagUseAnyway: cal.use_anyway, ct.SetExpectedField: cal.set_expected_field,
+            ct.UseOtherBoardCalibration: cal.use_other_board,
             ct.BoardCapture: cal.board_capture, ct.SendCalibration: cal.send,
             ct.PageConnected: replay.page_connected, ct.PauseReplay: replay.pause, ct.PlayReplay: replay.play,
             ct.ReplaySpeed: replay.speed, ct.Seek: replay.seek, ct.OpenReplay: replay.open,

@@ -179,9 +179,12 @@ class Reader:
         import studio
 
         cal = self.calibration
+        session = cal.session
         return {"device": self.url, "dialect": self.device.dialect_name() if self.device else None,
                 "studio_version": studio.__version__, "notes": note,
                 "board": self.board.to_json() if self.board else None,
+                # the key the board's calibrations are stored under: its replay loads the same ones
+                "board_key": session.board_key, "board_key_source": session.board_key_source,
                 "calibration": calibration_json(cal.session.view()),
                 "magnetic_check": cal.check.view.to_json() if cal.check.view is not None else None}
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from studio.calibration.history import BoardHistory, HardIronChange
 from studio.calibration.live_check import MagCheckView
+from studio.calibration.other_board import OtherBoardFit
 from studio.calibration.session import CalibrationView
 from studio.pipeline.notices import Notice
 from studio.pipeline.reader import Reader
@@ -88,6 +89,8 @@ class StudioSnapshot:
     """This board's saved magnetic calibrations and their drift (None before the board is known)."""
     mag_change: HardIronChange | None = None
     """How far V of the calibration in use moved from the last saved one (None: nothing to compare)."""
+    mag_other_fit: OtherBoardFit | None = None
+    """A stored calibration of another board that fits this board, which has none in use (offered by name)."""
 
     @property
     def behind_s(self) -> float:
@@ -142,6 +145,7 @@ def studio_snapshot(r: Reader, recording: Recording, notices: tuple[Notice, ...]
         mag_check=cal.check.view,
         mag_history=cal.mag_history,
         mag_change=cal.mag_change(),
+        mag_other_fit=cal.other_fit,
         notices=notices,
         reader_alive=reader_alive,
         handled_host_t_s=r.handled_host_t_s,

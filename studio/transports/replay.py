@@ -56,7 +56,8 @@ class ReplayTransport:
         """The user's markers, on this replay's timeline (s from the first data record)."""
         self.note = recording_note(self.header)
         self.dialect_hint = self.header.get("dialect") or _dialect_from_marks(records)
-        self.info = TransportInfo(url=url, kind="replay", description=f"Replay of {self.path.name}")
+        self.info = TransportInfo(url=url, kind="replay", description=f"Replay of {self.path.name}",
+                                  extra=recorded_board(self.header))
         self._index = 0
         self._lead_until = 0
         """Records before this index are played at once, paused or not (a seek's lead-in)."""
@@ -171,6 +172,22 @@ class ReplayTransport:
 
     def close(self) -> None:
         self._closed = True
+
+
+def recorded_board(header: dict) -> dict[str, str]:
+    """The recorded board's calibration key, for `BoardInfo.identity` (empty when the header cannot say):
+    the header's `board_key` (recordings made by the studio's pipeline), else, for an older recording of the
+    simulator, the key its `sim://` URL gives (profile and seed, as `studio.transports.sim` names it)."""
+    key = header.get("board_key")
+    if isinstance(key, str) and key:
+        return {"recorded_board_key": key, "recorded_board_key_source": str(header.get("board_key_source") or "")}
+    device = header.get("device")
+    if isinstance(device, str) and device.startswith("sim://"):
+        from studio.transports.sim import sim_link_extra
+
+        extra = sim_link_extra(device)
+        return extra or {}
+    return {}
 
 
 def _markers(records, t0_s: float) -> tuple[Marker, ...]:

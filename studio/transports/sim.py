@@ -68,6 +68,17 @@ def _number(query: dict[str, str], key: str, default: float, cast=float):
         raise TransportError(f"sim://: {key}={query[key]!r} is not a number") from None
 
 
+def sim_link_extra(url: str) -> dict | None:
+    """What a `sim://` link tells `BoardInfo.identity` (its `TransportInfo.extra`), from the URL alone;
+    None for a URL the simulator refuses."""
+    _, query = split_url(url)
+    try:
+        return {"sim_name": query.get("name", "SimBoard"), "sim_profile": query.get("profile", "tumble"),
+                "sim_seed": _number(query, "seed", 0, int), "sim_noise_seed": _number(query, "noise_seed", None, int)}
+    except TransportError:
+        return None
+
+
 CATCH_UP_SAMPLES = 64
 """Most readings one read generates (default 64, 0.64 s of a 100 Hz board); the rest follow in the next reads."""
 
@@ -109,8 +120,7 @@ class SimTransport:
         # The board's identity for its calibrations (studio.samples.BoardInfo.identity): NXP and MotionCal
         # streams cannot say which simulated board they come from, the link can.
         self.info = TransportInfo(url=url, kind="sim", description=f"Simulated board ({profile}, {self.dialect})",
-                                  extra={"sim_name": params.name, "sim_profile": profile, "sim_seed": params.seed,
-                                         "sim_noise_seed": params.noise_seed})
+                                  extra=sim_link_extra(url) or {})
         self._lock = threading.Lock()
         self._pending = bytearray()
         self._closed = False

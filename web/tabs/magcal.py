@@ -29,6 +29,11 @@ class MagCalTab:
                                           hint="forget this calibration and start a new one")
         self.use_anyway = gui.add_button("Use it anyway", visible=False,
                                          hint="keep applying it: you know why the field differs")
+        # a stored calibration of another board that fits this one, which has none: offered by name
+        self.other_text = gui.add_html("")
+        self.use_other = gui.add_button("Use that calibration", icon=viser.Icon.CHECK, color="teal", visible=False,
+                                        hint="put it in use for this board; Save for this board stores it here too")
+        self._other_key: str | None = None
         start = gui.add_button("Start / restart", icon=viser.Icon.PLAYER_PLAY, color="teal")
         reset = gui.add_button("Reset (raw data)", icon=viser.Icon.TRASH)
         self.coverage = gui.add_progress_bar(0.0, animated=False, color="teal")
@@ -73,6 +78,11 @@ class MagCalTab:
         def _(_e) -> None:
             post(Command("mag_expected", expected_field_args(self.location.value, self.expected_ut.value)))
 
+        @self.use_other.on_click
+        def _(_e) -> None:
+            if self._other_key is not None:
+                post(Command("mag_use_other", {"name": self._other_key}))
+
         self.recalibrate.on_click(lambda _e: post(Command("mag_start")))
         self.use_anyway.on_click(lambda _e: post(Command("mag_use_anyway")))
         save.on_click(lambda _e: post(Command("mag_save")))
@@ -99,6 +109,11 @@ class MagCalTab:
         self.mag_cue.content = cue_html(cal, check)
         self.mag_warning.content = warning_html(check)
         warn = check is not None and check.warn
+        other = snap.mag_other_fit
+        self._other_key = other.board_key if other is not None else None
+        self.other_text.content = ("" if other is None else
+                                   f"<div style='font-size:12px' data-other-board>{esc(other.text())}</div>")
+        self.use_other.visible = other is not None
         self.recalibrate.visible = self.use_anyway.visible = warn
         self.accept.color = "green" if self._ready else "gray"
         # nothing to accept: no fit yet, or the one in use is accepted already
