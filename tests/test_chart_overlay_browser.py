@@ -55,6 +55,7 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
     assert wait_until(lambda: len(studio.app.tabs) == 1, 10)
     tab = studio.app.tabs[0]
     uuid = tab.angles.handle._impl.uuid
+    open_tab(page, "Charts")  # the charts are a tab of the panel (#29): drawn once it has been opened
     page.wait_for_function(f"(u) => {{ const c = ({ANGLES_UPLOT_JS})(u); return c && c.rows > 10; }}", arg=uuid,
                            timeout=30000)
     before = _chart(page, uuid)

@@ -174,8 +174,9 @@ def test_markup_typed_in_every_text_field_is_shown_as_text(studio, page, port, t
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.includes('recording name')", timeout=30000)
     _fill(page, panel.record.marker, MARKUP)
-    page.get_by_role("button", name="Add marker").click()
+    # not recording (the name was refused): Add marker cannot act, so it is not pressable (#29)
     page.wait_for_function("() => document.body.innerText.includes('not recording')", timeout=30000)
+    assert page.get_by_role("button", name="Add marker").is_disabled()
     text = page.evaluate("() => document.body.innerText")
     assert "<b id=\"pwn-b\">" in text or "**bold**" in text, "the typed text is shown literally"
     _no_injected_markup(page)

@@ -14,7 +14,7 @@ import pytest
 
 from studio.device import Device
 from studio.pipeline import Pipeline
-from tests.browser import board_quat, dismiss_notifications, open_studio, uplot_lengths
+from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab, uplot_lengths
 from tests.rotation_oracle import angle_deg
 
 pytestmark = pytest.mark.browser
@@ -56,6 +56,7 @@ def test_studio_run_serves_a_moving_board_and_a_live_chart(page, port, artifacts
         assert first is not None and second is not None
         assert abs(np.linalg.norm(second) - 1.0) < 1e-3
         assert angle_deg(tuple(first), tuple(second)) > 1.0, "the board must move"
+        open_tab(page, "Charts")  # the charts are a tab of the panel (#29)
         page.wait_for_function("() => window.__viserTestpoints && Object.keys(window.__viserTestpoints.uplots||{}).length > 0",
                                timeout=30000)
         page.wait_for_function(

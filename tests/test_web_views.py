@@ -131,6 +131,7 @@ def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, pag
 def test_charts_hold_data_and_a_screenshot_is_saved(studio, page, artifacts):
     s = studio()
     open_studio(page, s.app.url)
+    open_tab(page, "Charts")  # the charts are a tab of the panel (#29), not a folder under every tab
     page.wait_for_function(
         "() => window.__viserTestpoints && Object.values(window.__viserTestpoints.uplots || {}).filter("
         "u => u.chart && u.chart.data[0].length > 50).length >= 4", timeout=30000)
@@ -189,7 +190,7 @@ def test_the_evaluate_folder_analyses_a_still_board_and_shows_timing(studio, pag
     s = studio("sim://?profile=still&seed=2&speed=20")
     open_studio(page, s.app.url)
     assert s.wait(lambda: s.pipeline.snapshot().samples_total > 6000 and len(s.app.tabs) == 1, 60)
-    page.get_by_text("Evaluate", exact=True).click()
+    open_tab(page, "Evaluate")  # a tab of the panel (#29), no longer a folder
     page.get_by_role("button", name="Analyse noise (keep the board still)").click()
     page.wait_for_function("() => document.body.innerText.includes('gyro ARW')", timeout=30000)
     body = page.inner_text("body")
