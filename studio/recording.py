@@ -7,7 +7,8 @@ File layout (all integers little-endian):
     ...
 
 The first record is the header (type H: JSON with device URL, dialect, software versions,
-calibration, notes; the writer adds the wall-clock start `started_utc` and the `host` name). Then
+calibration, notes and, from the studio's pipeline, the board's calibration key `board_key` and
+`board_key_source`; the writer adds the wall-clock start `started_utc` and the `host` name). Then
 data records (type D: raw bytes exactly as read), marks (type M: JSON, e.g. {"gap": "link lost"} or
 a user's marker) and a closing record (type E) on a clean stop.
 Each record carries a CRC-32 over everything before it, so damage costs only that record: a

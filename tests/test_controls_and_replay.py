@@ -42,13 +42,18 @@ def test_a_failed_command_is_said_once_in_words_and_no_internal_name_sticks(tmp_
     assert f"height:{1.35 * STATUS_LINES:.2f}em;overflow:hidden" in line  # fixed, whatever it says
 
 
-def test_the_status_names_a_replay_by_its_file_not_its_url(tmp_path):
-    path = tmp_path / "bench run.sfr"
-    _record(path, 2.0)
+def _waiting_replay(path, seconds: float) -> Pipeline:
+    """A pipeline replaying a recording of `seconds` made at `path`, waiting at 0 for a page."""
+    _record(path, seconds)
     pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
     pipe.start(f"replay://{path}?speed=1&wait=page&hold=1")
+    assert wait_until(lambda: pipe.snapshot().replay is not None, 15)
+    return pipe
+
+
+def test_the_status_names_a_replay_by_its_file_not_its_url(tmp_path):
+    pipe = _waiting_replay(tmp_path / "bench run.sfr", 2.0)
     try:
-        assert wait_until(lambda: pipe.snapshot().replay is not None, 15)
         pipe.post(Command("replay_play"))
         assert wait_until(lambda: pipe.snapshot().status.startswith("streaming"), 15)
         _level, text = status_level(pipe.snapshot())
@@ -76,12 +81,8 @@ def test_a_seek_while_paused_plays_its_lead_in_and_stays_paused(tmp_path):
 
 
 def test_a_paused_replay_shows_the_pose_and_charts_of_the_moment_sought(tmp_path):
-    path = tmp_path / "r.sfr"
-    _record(path, 6.0)
-    pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
-    pipe.start(f"replay://{path}?speed=1&hold=1&wait=page")
+    pipe = _waiting_replay(tmp_path / "r.sfr", 6.0)
     try:
-        assert wait_until(lambda: pipe.snapshot().replay is not None, 15)
         pipe.post(Command("replay_seek", {"at_s": 4.0}))
         assert wait_until(lambda: pipe.snapshot().algorithm in pipe.snapshot().orientations, 15), "No pose yet"
         snap = pipe.snapshot()

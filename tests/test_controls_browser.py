@@ -24,6 +24,14 @@ def _has_text(page, text: str, timeout_ms: int = 30000) -> None:
     page.wait_for_function("(t) => document.body.innerText.includes(t)", arg=text, timeout=timeout_ms)
 
 
+def _open(page, s: InProcessStudio) -> None:
+    """Opens the studio `s` in `page` (1280×800) once it streams, its notifications closed."""
+    page.set_viewport_size({"width": 1280, "height": 800})
+    open_studio(page, s.app.url, timeout_ms=90000)
+    assert wait_until(lambda: s.pipeline.snapshot().samples_total > 0 and len(s.app.tabs) == 1, 60)
+    dismiss_notifications(page)
+
+
 def _disabled(page, name: str) -> bool:
     return page.get_by_role("button", name=name, exact=True).is_disabled()
 
@@ -32,10 +40,7 @@ def test_controls_that_cannot_act_are_disabled_connect_asks_and_the_panel_reads(
     s = InProcessStudio(port, tmp_path)
     snap = s.pipeline.snapshot
     try:
-        page.set_viewport_size({"width": 1280, "height": 800})
-        open_studio(page, s.app.url, timeout_ms=90000)
-        assert wait_until(lambda: snap().samples_total > 0 and len(s.app.tabs) == 1, 60)
-        dismiss_notifications(page)
+        _open(page, s)
 
         # every tab in one row, Charts and Evaluate among them
         tabs = page.evaluate(TABS_JS)
@@ -101,10 +106,7 @@ def test_a_replay_is_steered_in_seconds_and_shows_the_moment_sought(port, tmp_pa
     s = InProcessStudio(port, tmp_path, url=f"replay://{path}?speed=0.2&hold=1&wait=page")
     snap = s.pipeline.snapshot
     try:
-        page.set_viewport_size({"width": 1280, "height": 800})
-        open_studio(page, s.app.url, timeout_ms=90000)
-        assert wait_until(lambda: snap().samples_total > 0 and len(s.app.tabs) == 1, 60)
-        dismiss_notifications(page)
+        _open(page, s)
         replay = s.app.tabs[0].panel.replay
         status = page.locator("[data-studio-status]")
         page.wait_for_function("() => document.querySelector('[data-studio-status]').innerText"
