@@ -47,8 +47,8 @@ none moves to a second row under the pointer."""
 DEMO_READOUT_WIDTH_PX = 1180
 """Width of the demo's readout along the foot of the page, CSS px: its four large cells (8 ch of 56 px
 each) and their gaps in one row, inside a 1280 px wide window."""
-DEMO_CONTROLS_WIDTH_PX = 440
-"""Width of the demo's control panel (H), CSS px."""
+DEMO_CONTROLS_WIDTH_PX = 480
+"""Width of the demo's control panel (H), CSS px: its seven tabs (no icons, 50-85 px each) in one row."""
 DEMO_CONTROLS_HEIGHT_PX = 430
 """Height of the demo's control panel (H), CSS px: it ends above the readout in a 1280×720 window."""
 DEMO_DIAL_WIDTH_PX = 280
