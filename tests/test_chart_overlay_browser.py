@@ -66,6 +66,7 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
     press(page, page.get_by_text("Compare with", exact=True), lambda: box[OVERLAID[0]].is_visible())
     for name in OVERLAID:
         press(page, box[name], lambda: tab.panel.fusion.compare[name].value)
+    open_tab(page, "Charts")  # where the overlay is seen (#29: the charts are a tab of their own)
     page.wait_for_function(f"(u) => {{ const c = ({ANGLES_UPLOT_JS})(u); return c && c.labels.length === 10; }}",
                            arg=uuid, timeout=30000)
     in_folder_order = sorted(OVERLAID, key=COMPARABLE.index)
@@ -78,6 +79,7 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
     assert shown["strokes"][4:] == ["#%02x%02x%02x" % ghost_colour(n) for n in in_folder_order for _ in range(3)]
     page.screenshot(path=str(artifacts / "chart_overlay.png"), clip=page.evaluate(CHART_BOX_JS, uuid))
 
+    open_tab(page, "Fusion")
     for name in OVERLAID:
         press(page, box[name], lambda: not tab.panel.fusion.compare[name].value)
     page.wait_for_function(f"(u) => {{ const c = ({ANGLES_UPLOT_JS})(u); return c && c.labels.length === 4; }}",
