@@ -80,17 +80,18 @@ def test_a_seek_while_paused_plays_its_lead_in_and_stays_paused(tmp_path):
     assert played == b"".join(lead) and abs(len(lead) - 100) <= 1
 
 
-def test_a_paused_replay_shows_the_pose_and_charts_of_the_moment_sought(tmp_path):
+def test_a_paused_replay_shows_the_pose_of_the_moment_sought(tmp_path):
     pipe = _waiting_replay(tmp_path / "r.sfr", 6.0)
     try:
         pipe.post(Command("replay_seek", {"at_s": 4.0}))
         assert wait_until(lambda: pipe.snapshot().algorithm in pipe.snapshot().orientations, 15), "No pose yet"
         snap = pipe.snapshot()
         assert snap.replay["paused"] and snap.replay["position_s"] == pytest.approx(4.0, abs=0.011)
-        # the lead-in's second of samples (100 Hz) is fused and charted, and then nothing more: still paused
+        # the lead-in's second of samples (100 Hz) is fused, and then nothing more: still paused; the chart
+        # begins at the position sought
         assert wait_until(lambda: pipe.snapshot().samples_total >= 99, 15)
         time.sleep(0.5)
         snap = pipe.snapshot()
-        assert 99 <= snap.samples_total <= 101 and len(snap.chart) >= 99 and snap.replay["paused"]
+        assert 99 <= snap.samples_total <= 101 and snap.replay["paused"] and len(snap.chart) <= 2
     finally:
         pipe.stop()

@@ -310,7 +310,8 @@ class Reader:
             self.latest = sample
             self.handled_host_t_s = time.monotonic()
             self.orientations.update(orientations)
-            self.windows.append(rows, sample, raw, time.monotonic())
+            transport = getattr(self.device, "transport", None)
+            self.windows.append(rows, sample, raw, time.monotonic(), not getattr(transport, "in_lead_in", False))
         cal.check_due(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), self.windows.history)
         self._listeners.deliver("on_sample", sample, orientations)
 

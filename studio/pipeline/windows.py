@@ -203,10 +203,13 @@ class ChartWindows:
         return row, _angle_row(row[0], orientations), _history_row(raw)
 
     def append(self, rows: tuple[list[float], list[float], list[float]], sample: Sample, raw: Sample,
-               now_s: float) -> None:
+               now_s: float, charted: bool = True) -> None:
+        """Appends one sample's rows; `charted` False keeps it off the chart (a replay seek's lead-in: the
+        chart begins at the position sought, the estimators have settled on it)."""
         chart, angles, history = rows
-        self.chart.append(chart)
-        self.angles.append(angles)
+        if charted:
+            self.chart.append(chart)
+            self.angles.append(angles)
         self.history.append(history)
         if raw.mag_ut is not None:
             self.mag_raw.append(raw.mag_ut)
@@ -222,7 +225,8 @@ class ChartWindows:
             self._chart_decoder = decoder
             self._chart_anchor_clock_s = clock_s
             transport = getattr(device, "transport", None)
-            position = getattr(transport, "position_s", None) if hasattr(transport, "seek") else None
+            # what is played now, not the position a seek's lead-in is heading for
+            position = getattr(transport, "played_s", None) if hasattr(transport, "seek") else None
             self._chart_offset_s = chart_offset_s(position, clock_s)
         return self._chart_offset_s
 

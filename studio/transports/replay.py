@@ -5,8 +5,8 @@ relative to the working directory (replay://session.sfr, replay:///abs/path.sfr)
 recording closes the transport (TransportClosed), as an unplugged board would; `loop=1` starts
 over instead, and `hold=1` pauses there. `wait=page` starts paused at 0 until the pipeline says a page
 connected (`studio replay`: nothing is played before anyone can see it). A seek plays the SEEK_LEAD_S
-before its position at once, paused or not, so that fusion and the charts have the moment sought at
-once (not "No pose yet" until Play). What the recording reader skipped as damage is `read_report`.
+before its position at once, paused or not, so that fusion has settled on the moment sought at once
+(not "No pose yet" until Play); the chart begins at the position sought (`in_lead_in`). What the recording reader skipped as damage is `read_report`.
 """
 
 from __future__ import annotations
@@ -96,9 +96,24 @@ class ReplayTransport:
 
     @property
     def position_s(self) -> float:
+        """Where the replay is, s from its first data record (during a seek's lead-in: the position sought)."""
+        return self._time_at(self._shown_index)
+
+    @property
+    def in_lead_in(self) -> bool:
+        """True while a seek's lead-in is played (what it decodes is fused, not charted)."""
+        return self._index < self._lead_until
+
+    @property
+    def played_s(self) -> float:
+        """The time of the data being played now, s (as `position_s`, but in a lead-in too): what the
+        chart's time axis anchors on."""
+        return self._time_at(self._index)
+
+    def _time_at(self, index: int) -> float:
         if not self._records:
             return 0.0
-        i = min(self._shown_index, len(self._records) - 1)
+        i = min(index, len(self._records) - 1)
         return self._records[i].host_t_s - self._records[0].host_t_s
 
     @property
