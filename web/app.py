@@ -45,11 +45,14 @@ MAX_BOARDS = 8
 """Boards shown at once, the first included: each costs a reader thread and about 9 MB."""
 
 
+CONTROL_PANEL_WIDTH_PX = 600
+"""Width of the control panel, CSS px: its seven tabs (with their icons, 70-100 px each) in one row, so that
+none moves to a second row under the pointer."""
 DEMO_READOUT_WIDTH_PX = 1180
 """Width of the demo's readout along the foot of the page, CSS px: its four large cells (8 ch of 56 px
 each) and their gaps in one row, inside a 1280 px wide window."""
-DEMO_CONTROLS_WIDTH_PX = 440
-"""Width of the demo's control panel (H), CSS px."""
+DEMO_CONTROLS_WIDTH_PX = 480
+"""Width of the demo's control panel (H), CSS px: its seven tabs (no icons, 50-85 px each) in one row."""
 DEMO_CONTROLS_HEIGHT_PX = 430
 """Height of the demo's control panel (H), CSS px: it ends above the readout in a 1280×720 window."""
 DEMO_DIAL_WIDTH_PX = 280
@@ -136,21 +139,25 @@ class TabView(TabState):
                 self.viewer_panel = ViewerPanel(client.gui)
             else:
                 self.panel = Panel(client.gui, pipeline, self, app.list_ports)
-            with client.gui.add_folder("Charts", expand_by_default=True):
+            # a control tab's charts and evaluation are tabs of its panel (not under every tab); a viewer's
+            # read-only panel has no tabs
+            charts = self.panel.tab("Charts") if self.panel else client.gui.add_folder("Charts", expand_by_default=True)
+            with charts:
                 self.angles = AnglesChart(client.gui)
                 self.sensors = [SensorChart(client.gui, s) for s in ("accel", "gyro", "mag")]
                 self.rate_chart = RateChart(client.gui)
             if not read_only:
-                self.evaluate = EvaluateTab(client.gui, pipeline)
+                with self.panel.tab("Evaluate"):
+                    self.evaluate = EvaluateTab(client.gui, pipeline)
         # Set in the tab's first message batch, so the first frame is framed: the cameras are chosen so
         # that the board's bounding sphere stays clear of the demo's readout and of the compass letters
         # (tests/test_demo_calm_browser.py measures both through the page's own camera).
         if app.demo:  # the board in the upper half, above the readout; north points away from the viewer
             client.camera.position = DEMO_CAMERA_M
             client.camera.look_at = DEMO_LOOK_AT_M
-        else:  # the board and the magnetometer sphere beside it
-            client.camera.position = (-0.9, -2.4, 2.2)
-            client.camera.look_at = (-0.6, 0.2, 0.0)
+        else:  # the board and the magnetometer sphere beside it, left of the (wide) control panel
+            client.camera.position = (0.3, -3.3, 2.2)
+            client.camera.look_at = (1.1, 0.2, 0.0)
 
     def _build_demo(self, client: viser.ClientHandle, pipeline: Pipeline, read_only: bool) -> None:
         """The demo: the 3D view fills the page, the large readout (the main panel) runs along its foot,
@@ -366,7 +373,7 @@ class StudioApp:
         except Exception:
             self.server.stop()
             raise
-        self.server.gui.configure_theme(control_width="large" if demo else "medium", show_share_button=False,
+        self.server.gui.configure_theme(control_width="large", show_share_button=False,
                                         dark_mode=demo)
         self.server.scene.set_up_direction("+z")
         self.server.scene.configure_default_lights(cast_shadow=False)
@@ -377,6 +384,8 @@ class StudioApp:
             self.viewer_pose.set_model(model)
         self.smoother = PoseSmoother()
         """The board's pose between samples, at the display rate (web.smooth), once for every tab."""
+        if not demo:  # wide enough for the control panel's seven tabs in one row (24 em, "large", holds four)
+            self.server.gui.main_panel.set_width(CONTROL_PANEL_WIDTH_PX)
         if demo:
             self.sphere.root.visible = False
             # along the foot of the page, below the board (the camera frames it above), all four cells in a row

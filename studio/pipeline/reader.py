@@ -192,9 +192,12 @@ class Reader:
         import studio
 
         cal = self.calibration
+        session = cal.session
         return {"device": self.url, "dialect": self.device.dialect_name() if self.device else None,
                 "studio_version": studio.__version__, "notes": note,
                 "board": self.board.to_json() if self.board else None,
+                # the key the board's calibrations are stored under: its replay loads the same ones
+                "board_key": session.board_key, "board_key_source": session.board_key_source,
                 "calibration": calibration_json(cal.session.view()),
                 "magnetic_check": cal.check.view.to_json() if cal.check.view is not None else None}
 
@@ -322,7 +325,8 @@ class Reader:
             self.latest = sample
             self.handled_host_t_s = time.monotonic()
             self.orientations.update(orientations)
-            self.windows.append(rows, sample, raw, time.monotonic())
+            transport = getattr(self.device, "transport", None)
+            self.windows.append(rows, sample, raw, time.monotonic(), not getattr(transport, "in_lead_in", False))
         cal.check_due(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), self.windows.history)
         self._listeners.deliver("on_sample", sample, orientations)
 
@@ -377,6 +381,7 @@ class Reader:
         with self._lock:
             self.bank.reset()
             self.windows.clear_chart()
+            self.windows.rate.clear()  # the new position's periods say nothing against the old one's
             self.orientations.clear()
             self.fused_to_end = False
             self._restarted = True

@@ -10,6 +10,7 @@ import numpy as np
 
 from studio.calibration.history import BoardHistory, HardIronChange
 from studio.calibration.live_check import MagCheckView
+from studio.calibration.other_board import OtherBoardFit
 from studio.calibration.session import CalibrationView
 from studio.magnetic_state import MagneticState
 from studio.pipeline.notices import Notice
@@ -92,6 +93,8 @@ class StudioSnapshot:
     magnetic: MagneticState | None = None
     """The magnetic state every place shows, held against flicker (studio.magnetic_state); None before
     the selected algorithm has a pose (the page then words it from the calibration alone, unheld)."""
+    mag_other_fit: OtherBoardFit | None = None
+    """A stored calibration of another board that fits this board, which has none in use (offered by name)."""
 
     @property
     def behind_s(self) -> float:
@@ -148,6 +151,7 @@ def studio_snapshot(r: Reader, recording: Recording, notices: tuple[Notice, ...]
         magnetic=r.magnetic_hold.update(r.algorithm, r.orientations, view, check),
         mag_history=cal.mag_history,
         mag_change=cal.mag_change(),
+        mag_other_fit=cal.other_fit,
         notices=notices,
         reader_alive=reader_alive,
         handled_host_t_s=r.handled_host_t_s,
