@@ -111,6 +111,10 @@ class RateMeter:
             # a clock that went back is a new one (a rebooted board, a replay's decoder after a seek):
             # its times say nothing against the old clock's, which would hold the rate at 0 until it caught up
             self._times.clear()
+        elif self._times and t - self._times[-1] > self.window_s:
+            # a gap longer than the whole window is a new link or a restarted session (a reconnect, a replay
+            # moved on), not jitter: measured against the old ticks it read "period jitter 35655.69 ms"
+            self._times.clear()
         self._times.append(t)
         cutoff = t - self.window_s
         if self._times[0] < cutoff:
@@ -185,8 +189,9 @@ class ChartWindows:
         self.angles.clear()
 
     def clear(self) -> None:
-        """Empties every window (a new source)."""
+        """Empties every window (a new source), the sample rate and its jitter included."""
         self.clear_chart()
+        self.rate.clear()
         self.mag_raw.clear()
         self.history.clear()
 
@@ -198,10 +203,13 @@ class ChartWindows:
         return row, _angle_row(row[0], orientations), _history_row(raw)
 
     def append(self, rows: tuple[list[float], list[float], list[float]], sample: Sample, raw: Sample,
-               now_s: float) -> None:
+               now_s: float, charted: bool = True) -> None:
+        """Appends one sample's rows; `charted` False keeps it off the chart (a replay seek's lead-in: the
+        chart begins at the position sought, the estimators have settled on it)."""
         chart, angles, history = rows
-        self.chart.append(chart)
-        self.angles.append(angles)
+        if charted:
+            self.chart.append(chart)
+            self.angles.append(angles)
         self.history.append(history)
         if raw.mag_ut is not None:
             self.mag_raw.append(raw.mag_ut)
@@ -217,7 +225,8 @@ class ChartWindows:
             self._chart_decoder = decoder
             self._chart_anchor_clock_s = clock_s
             transport = getattr(device, "transport", None)
-            position = getattr(transport, "position_s", None) if hasattr(transport, "seek") else None
+            # what is played now, not the position a seek's lead-in is heading for
+            position = getattr(transport, "played_s", None) if hasattr(transport, "seek") else None
             self._chart_offset_s = chart_offset_s(position, clock_s)
         return self._chart_offset_s
 

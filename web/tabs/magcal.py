@@ -31,13 +31,19 @@ class MagCalTab:
                                           hint="forget this calibration and start a new one")
         self.use_anyway = gui.add_button("Use it anyway", visible=False,
                                          hint="keep applying it: you know why the field differs")
+        # a stored calibration of another board that fits this one, which has none: offered by name
+        self.other_text = gui.add_html("")
+        self.use_other = gui.add_button("Use that calibration", icon=viser.Icon.CHECK, color="teal", visible=False,
+                                        hint="put it in use for this board; Save for this board stores it here too")
+        self._other_key: str | None = None
         start = gui.add_button("Start / restart", icon=viser.Icon.PLAYER_PLAY, color="teal")
         reset = gui.add_button("Reset (raw data)", icon=viser.Icon.TRASH)
         self.coverage = gui.add_progress_bar(0.0, animated=False, color="teal")
         self.quality = gui.add_html("")
         gui.add_html(legend_html())
-        self.accept = gui.add_button("Accept", icon=viser.Icon.CHECK, color="gray",
-                                     hint="keep this calibration in use and stop refitting")
+        self.accept = gui.add_button("Accept", icon=viser.Icon.CHECK, color="gray", disabled=True,
+                                     hint="keep this calibration in use and stop refitting (pressable once "
+                                          "there is a fit that is not accepted yet)")
         save = gui.add_button("Save for this board", icon=viser.Icon.DEVICE_FLOPPY,
                               hint="store it; it is loaded again whenever this board connects")
         send = gui.add_button("Send to board", icon=viser.Icon.UPLOAD)
@@ -74,6 +80,11 @@ class MagCalTab:
         def _(_e) -> None:
             post(Command("mag_expected", expected_field_args(self.location.value, self.expected_ut.value)))
 
+        @self.use_other.on_click
+        def _(_e) -> None:
+            if self._other_key is not None:
+                post(Command("mag_use_other", {"name": self._other_key}))
+
         self.recalibrate.on_click(lambda _e: post(Command("mag_start")))
         self.use_anyway.on_click(lambda _e: post(Command("mag_use_anyway")))
         save.on_click(lambda _e: post(Command("mag_save")))
@@ -100,8 +111,15 @@ class MagCalTab:
         self.mag_cue.content = cue_html(cal, check, magnetic_status(snap))
         self.mag_warning.content = warning_html(check)
         warn = check is not None and check.warn
+        other = snap.mag_other_fit
+        self._other_key = other.board_key if other is not None else None
+        self.other_text.content = ("" if other is None else
+                                   f"<div style='font-size:12px' data-other-board>{esc(other.text())}</div>")
+        self.use_other.visible = other is not None
         self.recalibrate.visible = self.use_anyway.visible = warn
         self.accept.color = "green" if self._ready else "gray"
+        # nothing to accept: no fit yet, or the one in use is accepted already
+        self.accept.disabled = cal.locked or cal.magnetic is None or not cal.magnetic.is_calibrated
         key = cal.board_key
         self.board_key.content = ("" if not key else
                                   f"<div style='font-size:11px;color:#868e96'>Stored for this board as <code>{esc(key)}</code>"
