@@ -108,7 +108,8 @@ def test_guided_capture_shows_pictures_a_target_ghost_and_no_cut_label(port, tmp
         caught = page.evaluate("""() => { const b = [...document.querySelectorAll('button')]
           .find(b => b.offsetParent !== null && b.innerText.includes('NXP'));
           const label = b.querySelector('.mantine-Button-label') || b, was = label.innerText;
-          label.innerText = 'NXP board: capture this pose on the board (PAnn)';
+          // long enough to be cut in the wide (600 px) panel too
+          label.innerText = 'NXP board: capture this pose on the board (PAnn) '.repeat(4);
           const cut = (""" + CUT_JS + """)(); label.innerText = was; return cut; }""")
         assert any("NXP board: capture this pose" in c for c in caught), caught
 

@@ -412,7 +412,7 @@ def test_a_refresh_loop_that_dies_turns_every_tab_red(studio, page, port, monkey
     open_studio(page, f"http://127.0.0.1:{port}/")
     assert _wait(lambda: len(s.app.tabs) == 1)
 
-    def broken(parts):
+    def broken(parts, deadline_s=None):
         raise RuntimeError("a bug in the display")
 
     monkeypatch.setattr(s.app, "refresh", broken)

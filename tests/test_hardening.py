@@ -275,7 +275,10 @@ def test_malformed_gui_updates_leave_no_traceback_and_change_nothing(studio, por
     ws.close()
     time.sleep(1.0)
     out, err = capfd.readouterr()
-    logged = caplog.text + out + err
+    # the studio's own log: the test's websocket client (websockets.client) may log its own close timing out
+    fmt = logging.Formatter()
+    studio_log = "\n".join(fmt.format(r) for r in caplog.records if not r.name.startswith("websockets.client"))
+    logged = studio_log + out + err
     assert "Traceback" not in logged, logged[-3000:]
     assert logged.count("dropped a GUI update") >= 8
     with _control_client(port) as again:  # the studio serves on

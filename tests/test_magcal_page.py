@@ -73,11 +73,18 @@ def test_ready_is_one_obvious_cue_and_accept_then_needs_no_confirmation(studio, 
     page.get_by_role("button", name="Start / restart").click()
     page.wait_for_function("() => document.body.innerText.includes('Calibrating: keep turning')", timeout=30000)
     page.screenshot(path=str(artifacts / "magcal_calibrating.png"))
-    assert wait_until(lambda: s.pipeline.snapshot().calibration.progress.ready, 120), \
-        s.pipeline.snapshot().calibration.progress.ready_reasons
+    at_ready = []  # the progress at the moment it said ready: the board keeps turning, and so do its figures
+
+    def ready() -> bool:
+        p = s.pipeline.snapshot().calibration.progress
+        if p.ready and not at_ready:
+            at_ready.append(p)
+        return p.ready
+
+    assert wait_until(ready, 120), s.pipeline.snapshot().calibration.progress.ready_reasons
     page.wait_for_function("() => document.body.innerText.includes('Ready: accept it')", timeout=30000)
     page.screenshot(path=str(artifacts / "magcal_ready.png"))
-    progress = s.pipeline.snapshot().calibration.progress
+    progress = at_ready[0]
     assert 15.0 <= progress.field_ut <= 80.0 and all(progress.figure_passes.values())
     page.get_by_role("button", name="Accept", exact=True).click()
     assert wait_until(lambda: s.pipeline.snapshot().calibration.locked, 10), "accepted at once: it was ready"
