@@ -54,9 +54,15 @@ PRESS_POINT_JS = """(el) => {
   if (!el.isConnected || el.offsetParent === null) return null;
   el.scrollIntoView({block: 'center'});
   const r = el.getBoundingClientRect(), x = r.left + r.width / 2, y = r.top + r.height / 2;
+  // still where the previous poll saw it: the panel's layout jumps while viser fills it (its own block of
+  // scene controls stands above the status line for a moment), and a press at a stale point misses
+  const key = [r.left, r.top, r.width, r.height].join(','), settled = el.__studioPressRect === key;
+  el.__studioPressRect = key;
   const hit = document.elementFromPoint(x, y);
-  return r.width > 0 && r.height > 0 && hit !== null && el.contains(hit) ? [x, y] : null;
+  return settled && r.width > 0 && r.height > 0 && hit !== null && el.contains(hit) ? [x, y] : null;
 }"""
+PRESS_POLL_MS = 250
+"""Between the polls of PRESS_POINT_JS, ms: an element pressed has stood still for at least this long."""
 
 TAB_SELECTED_JS = """(name) => [...document.querySelectorAll('[role=tab]')].some(t => t.title === name
   && t.getAttribute('aria-selected') === 'true')"""
@@ -77,7 +83,8 @@ def press(page, target, done: Callable[[], object], timeout_ms: int = 60000, tri
 
     for _ in range(tries):
         element = target.element_handle(timeout=left_ms())
-        x, y = page.wait_for_function(f"(el) => ({PRESS_POINT_JS})(el)", arg=element, timeout=left_ms()).json_value()
+        x, y = page.wait_for_function(f"(el) => ({PRESS_POINT_JS})(el)", arg=element, polling=PRESS_POLL_MS,
+                                      timeout=left_ms()).json_value()
         page.mouse.click(x, y)
         if wait_until(done, min(10.0, left_ms() / 1000), poll_s=0.05):
             return
