@@ -304,13 +304,27 @@ def test_thirty_add_board_presses_show_eight_boards_and_say_why(studio, page, po
     s = studio()
     open_studio(page, f"http://127.0.0.1:{port}/")
     dismiss_notifications(page)
+    tab = s.app.tabs[0]
+    pressed: list[str] = []
+    add_board = tab.add_board
+
+    def counted(url: str) -> None:
+        pressed.append(url)
+        add_board(url)
+
+    tab.add_board = counted
     for i in range(30):
-        s.app.tabs[0].panel.device.ports.value = SIM_PORTS[1 + i % 12]  # repeats included: duplicates are refused too
+        tab.panel.device.ports.value = SIM_PORTS[1 + i % 12]  # repeats included: duplicates are refused too
         # a DOM click as a quick user makes it: playwright's own click first waits for a still layout,
         # which a page drawing eight boards in software WebGL gives only seconds later
         # (the button is found within 2 min: a loaded machine's page drawing eight boards answers slowly)
         page.get_by_role("button", name="Add as another board").dispatch_event("click", timeout=120000)
+        # The press reads the port when its handler runs: a user's pick reaches the studio before the
+        # click, but this test sets the port on the server, so the next one waits until this press took
+        # its port (the board it adds may still be starting: presses still overlap board starts)
+        assert _wait(lambda: len(pressed) == i + 1, 60)
         page.wait_for_timeout(60)
+    assert pressed == [SIM_PORTS[1 + i % 12] for i in range(30)]
     assert _wait(lambda: len(s.app.pipelines) == 8, 60)
     page.wait_for_timeout(1000)
     assert len(s.app.pipelines) == 8
@@ -321,6 +335,28 @@ def test_thirty_add_board_presses_show_eight_boards_and_say_why(studio, page, po
     started = time.monotonic()
     assert s.app.close(2.5)
     assert time.monotonic() - started < 3.0
+
+
+def test_presses_handled_at_once_add_each_port_once_and_never_a_ninth_board(studio):
+    s = studio()
+    gate = threading.Barrier(12)
+    refused: list[str] = []
+
+    def press(url: str) -> None:  # viser runs every press on its own pool thread
+        gate.wait()
+        try:
+            s.app.add_board(url)
+        except ValueError as exc:
+            refused.append(str(exc))
+
+    presses = [threading.Thread(target=press, args=(SIM_PORTS[1 + i % 9],)) for i in range(12)]
+    for t in presses:
+        t.start()
+    for t in presses:
+        t.join(30)
+    urls = [p.snapshot().device_url for p in s.app.pipelines]
+    assert len(urls) == 8 and len(set(urls)) == 8
+    assert len(refused) == 5
 
 
 # --------------------------------------------------------------------------- bounded shutdown of the real command
@@ -412,7 +448,7 @@ def test_a_refresh_loop_that_dies_turns_every_tab_red(studio, page, port, monkey
     open_studio(page, f"http://127.0.0.1:{port}/")
     assert _wait(lambda: len(s.app.tabs) == 1)
 
-    def broken(parts):
+    def broken(parts, deadline_s=None):
         raise RuntimeError("a bug in the display")
 
     monkeypatch.setattr(s.app, "refresh", broken)

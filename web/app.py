@@ -395,6 +395,8 @@ class StudioApp:
         self._stop = threading.Event()
         self._tabs: dict[int, TabView] = {}
         self._tabs_lock = threading.Lock()
+        self._boards_lock = threading.Lock()
+        """viser runs each press on a pool thread: two quick presses must not both pass the limit or add one port twice."""
         self.refreshes = 0
         self.build_failures = 0
         """Tab builds that failed so far (each was logged, told in its tab and tried again)."""
@@ -481,16 +483,17 @@ class StudioApp:
 
         ValueError when MAX_BOARDS are shown already or `url` is one of them.
         """
-        pipelines = [self.pipeline, *self.boards.extra]
-        if len(pipelines) >= MAX_BOARDS:
-            raise ValueError(f"{MAX_BOARDS} boards are shown already; that is the limit")
-        if url in {p.snapshot().device_url for p in pipelines}:
-            raise ValueError(f"{url} is shown already")
-        pipe = Pipeline(self.pipeline.params, algorithm=self.pipeline.snapshot().algorithm,
-                        frame=self.pipeline.snapshot().frame, opener=self.pipeline.opener)
-        pipe.start(url)
-        self.boards.add(pipe)
-        return pipe
+        with self._boards_lock:
+            pipelines = [self.pipeline, *self.boards.extra]
+            if len(pipelines) >= MAX_BOARDS:
+                raise ValueError(f"{MAX_BOARDS} boards are shown already; that is the limit")
+            if url in {p.snapshot().device_url for p in pipelines}:
+                raise ValueError(f"{url} is shown already")
+            pipe = Pipeline(self.pipeline.params, algorithm=self.pipeline.snapshot().algorithm,
+                            frame=self.pipeline.snapshot().frame, opener=self.pipeline.opener)
+            pipe.start(url)
+            self.boards.add(pipe)
+            return pipe
 
     def refresh(self, parts: set[str], deadline_s: float | None = None) -> None:
         """Refreshes `parts` of every tab: the pose of all of them at once, then their charts and panels in
