@@ -62,3 +62,29 @@ def page(browser_context):
     page = browser_context.new_page()
     yield page
     page.close()
+
+
+def pytest_sessionstart(session) -> None:
+    """Compiles the fusion's numba kernels (or loads them from numba's on-disk cache) before any test runs.
+
+    On a fresh clone the first pipeline compiles NXP V7's kernels, which takes from seconds to minutes on a
+    loaded machine; without this, that time lands inside whichever test starts a pipeline first and eats its
+    wait. A simulated board runs until NXP's Q9 (the last of them to answer) has a pose; subprocesses that
+    start `studio run` later load the same cache.
+    """
+    import time
+
+    from studio.device import Device
+    from studio.pipeline import Pipeline
+
+    pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
+    pipe.start("sim://?speed=4")
+    try:
+        deadline = time.monotonic() + 900
+        while time.monotonic() < deadline:
+            snap = pipe.snapshot()
+            if snap.orientations.get("Q9") is not None and snap.samples_total > 400:
+                break
+            time.sleep(0.2)
+    finally:
+        pipe.stop()
