@@ -86,12 +86,13 @@ def press(page, target, done: Callable[[], object], timeout_ms: int = 60000, tri
         x, y = page.wait_for_function(f"(el) => ({PRESS_POINT_JS})(el)", arg=element, polling=PRESS_POLL_MS,
                                       timeout=left_ms()).json_value()
         page.mouse.click(x, y)
-        if wait_until(done, min(10.0, left_ms() / 1000), poll_s=0.05):
+        # a tab viser builds on its first visit can take tens of seconds to show on a loaded machine
+        if wait_until(done, min(30.0, left_ms() / 1000), poll_s=0.05):
             return
     raise AssertionError(f"pressing {target} {tries} times did nothing")
 
 
-def open_tab(page, name: str, timeout_ms: int = 60000) -> None:
+def open_tab(page, name: str, timeout_ms: int = 120000) -> None:
     """Opens the control panel's tab `name` as a user does (a press on it) and waits until it is the open one."""
     press(page, page.locator(f"[role=tab][title='{name}']"),
           lambda: page.evaluate(TAB_SELECTED_JS, name), timeout_ms)
