@@ -193,6 +193,10 @@ def test_an_upload_sending_more_than_it_announced_is_dropped_with_its_connection
             _send(ws, {"type": "FileTransferPart", "source_component_uuid": uuid, "transfer_uuid": "t1",
                        "part_index": index % part_count, "content": part})
             sent += len(part)
+            try:  # give a loaded server its turn to read and drop, else loopback buffers take the whole 60 MiB
+                ws.recv(timeout=0.2)
+            except TimeoutError:
+                pass
         deadline = time.monotonic() + 15  # the close may trail the parts still in flight
         while time.monotonic() < deadline:
             ws.recv(timeout=deadline - time.monotonic())
