@@ -7,9 +7,10 @@ import pytest
 
 from studio.calibration import store
 from studio.calibration.magnetic import MagCalibration
-from tests.browser import dismiss_notifications, open_studio, open_tab
+from tests.browser import dismiss_notifications, open_studio, open_tab, press
 from tests.studio_harness import InProcessStudio
 from tests.waiting import wait_until
+from web.tabs.magcal import ReadyLatch
 
 pytestmark = pytest.mark.browser
 
@@ -86,8 +87,9 @@ def test_ready_is_one_obvious_cue_and_accept_then_needs_no_confirmation(studio, 
     page.screenshot(path=str(artifacts / "magcal_ready.png"))
     progress = at_ready[0]
     assert 15.0 <= progress.field_ut <= 80.0 and all(progress.figure_passes.values())
-    page.get_by_role("button", name="Accept", exact=True).click()
-    assert wait_until(lambda: s.pipeline.snapshot().calibration.locked, 10), "accepted at once: it was ready"
+    # a press, retried if a loaded page let it come to nothing; a modal asking first would cover the button
+    press(page, page.get_by_role("button", name="Accept", exact=True),
+          lambda: s.pipeline.snapshot().calibration.locked)
     assert page.get_by_text("Accept before it is ready?").count() == 0
 
 
@@ -125,3 +127,14 @@ def test_the_calibration_in_use_downloads_for_x_io_fusion(studio, page, port):
     assert download.suggested_filename == "mag_calibration_fusion.h"
     text = open(download.path(), encoding="utf-8").read()
     assert "FusionVector hardIronOffset" in text and "410" in text, text
+
+
+def test_ready_a_moment_ago_still_accepts_without_asking():
+    latch = ReadyLatch(grace_s=5.0)
+    assert not latch.update(running=True, ready=False, now_s=0.0), "never ready: ask first"
+    assert latch.update(running=True, ready=True, now_s=1.0)
+    assert latch.update(running=True, ready=False, now_s=5.9), "a figure dipped 4.9 s after ready"
+    assert not latch.update(running=True, ready=False, now_s=6.1), "5.1 s after the last ready: ask"
+    assert latch.update(running=True, ready=True, now_s=7.0)
+    assert not latch.update(running=False, ready=True, now_s=7.5), "stopped: nothing running to accept"
+    assert not latch.update(running=True, ready=False, now_s=8.0), "a restart starts unready"

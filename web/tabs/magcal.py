@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import viser
 
@@ -17,6 +18,26 @@ EXPORT_FILES = {"fusion": "mag_calibration_fusion.h", "fusion-1.1": "mag_calibra
                 "adafruit": "mag_calibration_adafruit.h",
                 "ardupilot": "mag_calibration.param", "json": "mag_calibration.json"}
 """The file name the page downloads for each of `studio magcal --export`'s formats."""
+
+READY_GRACE_S = 5.0
+"""How long after the figures last said "ready" Accept still takes it without asking [s]. "Ready" is
+"every figure passes now" and the board keeps turning, so a figure can dip just over its limit between
+the user reading "Ready: accept it" and the press; asking "before it is ready?" then would be wrong."""
+
+
+class ReadyLatch:
+    """Whether the running fit was ready within the last `grace_s` seconds (stopping forgets it)."""
+
+    def __init__(self, grace_s: float = READY_GRACE_S) -> None:
+        self.grace_s = grace_s
+        self._seen_s = -math.inf
+
+    def update(self, running: bool, ready: bool, now_s: float) -> bool:
+        if not running:
+            self._seen_s = -math.inf
+        elif ready:
+            self._seen_s = now_s
+        return now_s - self._seen_s <= self.grace_s
 
 
 class MagCalTab:
@@ -62,6 +83,7 @@ class MagCalTab:
             self.export_format = gui.add_dropdown("Format", options=tuple(EXPORT_FILES), initial_value="fusion")
             download = gui.add_button("Download", icon=viser.Icon.DOWNLOAD)
         self._ready = False
+        self._latch = ReadyLatch()
         self._ready_reasons: tuple[str, ...] = ()
 
         start.on_click(lambda _e: post(Command("mag_start")))
@@ -106,7 +128,7 @@ class MagCalTab:
         self.coverage.value = float(cal.progress.coverage_pct)
         self.quality.content = quality_html(cal)
         self.send_status.content = f"Send: {esc(cal.send.message)}" if cal.send.state != "idle" else ""
-        self._ready = bool(cal.running and cal.progress.ready)
+        self._ready = self._latch.update(cal.running, cal.progress.ready, time.monotonic())
         self._ready_reasons = tuple(cal.progress.ready_reasons)
         self.mag_cue.content = cue_html(cal, check, magnetic_status(snap))
         self.mag_warning.content = warning_html(check)
