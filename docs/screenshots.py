@@ -5,7 +5,7 @@
 Runs the studio in this process on the simulated board (as benchmarks/web.py does) and photographs
 it in headless Chromium (Debian's /usr/bin/chromium through playwright): docs/img/tab_device.png,
 tab_fusion.png, tab_magcal.png, tab_accelgyro.png, tab_record.png, tab_replay.png, tab_view.png,
-demo_1280x720.png, demo_panels_1280x720.png (with the dial and the QR code) and demo_1920x1080.png
+tab_charts.png, tab_evaluate.png, demo_1280x720.png, demo_panels_1280x720.png (with the dial and the QR code) and demo_1920x1080.png
 (overwritten). Calibrations and recordings go to a
 throwaway folder, so the pictures show a fresh install and nothing of this machine's saved state.
 """
@@ -32,7 +32,7 @@ from tests.conftest import CHROMIUM, CHROMIUM_FLAGS  # noqa: E402
 
 TABS = [("Device", "tab_device.png"), ("Fusion", "tab_fusion.png"), ("Mag cal", "tab_magcal.png"),
         ("Accel/gyro", "tab_accelgyro.png"), ("Record", "tab_record.png"), ("Replay", "tab_replay.png"),
-        ("View", "tab_view.png")]
+        ("View", "tab_view.png"), ("Charts", "tab_charts.png"), ("Evaluate", "tab_evaluate.png")]
 """Each control-panel tab's name (as the page shows it) and its picture's file name."""
 
 TAB_VIEWPORT = {"width": 1600, "height": 1000}
@@ -59,7 +59,8 @@ class Studio:
         from web.app import StudioApp
 
         params = PipelineParams(calibration_dir=str(state_dir / "calibrations"),
-                                recordings_dir=str(state_dir / "recordings"))
+                                recordings_dir=str(state_dir / "recordings"),
+                                simulator_knows_its_iron=True)  # as `studio run` does: what a new user sees
         self.pipeline = Pipeline(params, opener=lambda u, d: Device.open(u, d))
         self.app = StudioApp(self.pipeline, port=free_port(), demo=demo, list_ports=lambda: ["sim://", SIM_URL])
         self.pipeline.start(SIM_URL)

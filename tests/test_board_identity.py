@@ -227,3 +227,23 @@ def test_the_pipeline_hands_the_link_to_the_calibration(tmp_path):
         assert c.board_key_source == "USB serial number" and c.magnetic.hard_iron_ut == (5.0, 6.0, 7.0)
     finally:
         pipe.stop()
+
+
+def test_a_calibration_not_fitted_here_shows_its_own_figures_and_where_it_came_from(tmp_path):
+    from web.magcal_view import quality_html
+
+    board, link = announced("sim://?profile=tumble&seed=4&speed=max")
+    own = MagCalibration(model=10, hard_iron_ut=(22.0, -31.0, 45.0), field_ut=48.3, fit_error_pct=0.0,
+                         gaps_pct=0.0, variance_pct=0.0, wobble_pct=0.0, inclination_deg=65.0)
+    known = CalibrationSession(store_dir=tmp_path)
+    known.on_board(board, link, known=own)
+    html = quality_html(known.view())
+    # the empty live buffer read "Gaps 100.0 %" beside a calibration that is right: its own figures instead
+    assert "in use (the simulator&#x27;s own iron)" in html or "in use (the simulator's own iron)" in html
+    assert "100.0" not in html and "0 points" not in html and "figures from when it was fitted" in html
+    store.save_magnetic(known.board_key, cal(v=(610.0, -520.0, 590.0)), tmp_path)
+    stored = CalibrationSession(store_dir=tmp_path)
+    stored.on_board(board, link, known=own)
+    assert "in use (stored)" in quality_html(stored.view())
+    stored.start()  # a live fit of this session: the live buffer's figures, judged against the limits
+    assert "calibrating" in quality_html(stored.view()) and "points" in quality_html(stored.view())

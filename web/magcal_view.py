@@ -49,6 +49,13 @@ def cue_html(view: CalibrationView, check: MagCheckView | None, magnetic: Magnet
             + ("" if magnetic is None else magnetic_line_html(magnetic, "font-size:13px;padding:2px 2px 0", "magcal")))
 
 
+def _shows_own_figures(view: CalibrationView) -> bool:
+    """True for a calibration in use that no live fit of this session made (stored, the simulator's own)."""
+    cal = view.magnetic
+    return (not view.running and cal is not None and cal.is_calibrated
+            and view.magnetic_origin not in (None, "live fit"))
+
+
 def quality_html(view: CalibrationView) -> str:
     """The live quality figures against MotionCal's limits, and what is missing in plain sentences.
 
@@ -56,6 +63,20 @@ def quality_html(view: CalibrationView) -> str:
     gaps exceed 50 % no figure gets a tick at all.
     """
     p = view.progress
+    cal = view.magnetic
+    if _shows_own_figures(view):
+        # a stored (or the simulator's own) calibration: the empty live buffer's 100 % gaps would say nothing
+        # of it; its own figures from when it was fitted do, without ticks (they are not judged again here)
+        rows = [_figure("Fit error", cal.fit_error_pct, "%", None, None),
+                _figure("Gaps", cal.gaps_pct, "%", None, None),
+                _figure("Variance", cal.variance_pct, "%", None, None),
+                _figure("Wobble", cal.wobble_pct, "%", None, None),
+                _figure("Field B", cal.field_ut, "µT", None, None),
+                _figure("Inclination", cal.inclination_deg, "°", None, None)]
+        hard = (f"<div style='font-size:12px'>V = ({', '.join(f'{v:.1f}' for v in cal.hard_iron_ut)}) µT"
+                " · figures from when it was fitted</div>")
+        return (f"<div style='font-size:13px'><b>{esc(state_label(view))}</b> · model {cal.model}-element"
+                f"<table style='width:100%'>{''.join(rows)}</table>{hard}</div>")
     # An untrusted fit (B implausible, gaps over 50 %) gets no tick either way: its figures mean nothing yet.
     passes: Mapping[str, bool] = p.figure_passes if p.figures_trusted else {}
     rows = [
@@ -69,7 +90,6 @@ def quality_html(view: CalibrationView) -> str:
     model = f"{p.model}-element" if p.model else "none yet"
     missing = p.ready_reasons if view.running else ()
     reasons = "".join(f"<li>{esc(r)}</li>" for r in (*missing, *(r for r in p.reasons if r not in missing)))
-    cal = view.magnetic
     hard = "" if cal is None else (f"<div style='font-size:12px'>V = ({', '.join(f'{v:.1f}' for v in cal.hard_iron_ut)}) µT"
                                    f" · {p.points} points</div>")
     return (f"<div style='font-size:13px'><b>{esc(state_label(view))}</b> · model {model}"

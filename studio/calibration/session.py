@@ -83,6 +83,9 @@ class CalibrationView:
     say "Calibrations for this board are stored as KEY (from its USB serial number)"."""
     expected_field: ExpectedField | None = None
     """The expected earth field "ready" is judged by (None: not given)."""
+    magnetic_origin: str | None = None
+    """Where the magnetic calibration in use came from, in words: "stored", "the simulator's own iron",
+    "stored for <another board>", "live fit"; None while there is none."""
 
 
 class CalibrationSession:
@@ -102,6 +105,7 @@ class CalibrationSession:
         self.gyro: GyroOffset | None = None
         self.board_key: str | None = None
         self.board_key_source: str | None = None
+        self.magnetic_origin: str | None = None
         self.send = SendStatus("idle", "")
         self.saved_to: str | None = None
         self.notes: list[str] = []
@@ -153,7 +157,8 @@ class CalibrationSession:
                                self.board_key, self.send, self.saved_to, tuple(self.notes[-5:]),
                                self._guided_state, self.board_accel_cal, est is not None, est.progress if est else 0.0,
                                self.gyro_measured, est.reason if est else "", self.board_key_source,
-                               self.params.expected_field)
+                               self.params.expected_field,
+                               self.magnetic_origin if self.magnetic is not None else None)
 
     # ------------------------------------------------------------------ board identity and store
 
@@ -191,10 +196,12 @@ class CalibrationSession:
         if mag is not None:
             self.calibrator = MagCalibrator(self.params, initial=mag)
             self._progress = self.calibrator.progress
+            self.magnetic_origin = "stored"
             self.notes.append(f"Loaded the stored magnetic calibration of {key} ({mag.created_utc}).")
         elif known is not None:
             self.calibrator = MagCalibrator(self.params, initial=known)
             self._progress = self.calibrator.progress
+            self.magnetic_origin = "the simulator's own iron"
             self.notes.append("The simulated board's own hard and soft iron are in use as its magnetic calibration.")
         elif board.key != key:
             old, _ = store.load_magnetic(board.key, self.store_dir)
@@ -215,6 +222,7 @@ class CalibrationSession:
         """Starts (or restarts) the live magnetic calibration from an empty buffer."""
         self.calibrator.reset()
         self.running, self.locked = True, False
+        self.magnetic_origin = "live fit"
         self._since_step = 0
         self._progress = self.calibrator.step(force=True)
 
@@ -236,6 +244,7 @@ class CalibrationSession:
         self.calibrator = MagCalibrator(self.params, initial=mag)
         self._progress = self.calibrator.progress
         self.running = self.locked = False
+        self.magnetic_origin = f"stored for {board_key}"
         self.notes.append(f"Using the magnetic calibration stored for {board_key} ({mag.created_utc}).")
 
     def accept(self) -> None:
@@ -379,7 +388,9 @@ def state_label(view: CalibrationView) -> str:
     if view.locked:
         return f"accepted ({p.model}-element), in use"
     if not view.running:
-        return "in use (stored)" if view.magnetic is not None and view.magnetic.is_calibrated else "not calibrated"
+        if view.magnetic is None or not view.magnetic.is_calibrated:
+            return "not calibrated"
+        return f"in use ({view.magnetic_origin or 'stored'})"
     if p.ready:
         return "ready: accept it"
     if p.state is MagCalState.VALID:
