@@ -1,4 +1,4 @@
-"""The one magnetic state every place on the page shows: calibrated, uncalibrated, disturbed or not used, held against flicker.
+"""The one magnetic state every place on the page shows: calibrated, calibrating, uncalibrated, disturbed or not used, held against flicker.
 
 `magnetic_state` words the selected algorithm's view of the magnetometer from a snapshot's parts;
 `MagneticHold` (owned by the pipeline's reader, updated under its lock whenever a snapshot is taken)
@@ -28,7 +28,8 @@ LEAVE_S = 2.0
 class MagneticState:
     """Whether the heading can be trusted, in plain words.
 
-    state: "calibrated", "uncalibrated", "disturbed" or "not used"; short: a few words that fit one
+    state: "calibrated", "calibrating" (a live fit in use, growing), "uncalibrated", "disturbed" or
+    "not used"; short: a few words that fit one
     line after the state; reason: the whole story (the line's tooltip); dip_deg: the field's dip now,
     degrees below the horizon, positive down (NaN: unknown); field_ut: |B| now as the estimator saw it.
     """
@@ -58,9 +59,14 @@ def magnetic_state(algorithm: str, orientation: Any, calibration: Any, mag_check
         return MagneticState("disturbed", unfitted + since + (ms.reason or "the heading runs on the gyro alone"),
                              "heading on the gyro alone", dip, field)
     if calibration.running:
-        pct = calibration.progress.coverage_pct
-        return MagneticState("uncalibrated", f"calibration in progress ({pct:.0f} % of directions covered)",
-                             f"calibrating, {pct:.0f} % covered", dip, field)
+        # the live fit is in use while it grows: neither "uncalibrated" (beside a green "Ready") nor done
+        p = calibration.progress
+        pct = p.coverage_pct
+        if p.ready:
+            return MagneticState("calibrating", f"the live fit is ready ({pct:.0f} % of directions covered): "
+                                 "accept it in Mag cal to keep it", "ready: accept it in Mag cal", dip, field)
+        return MagneticState("calibrating", f"calibration in progress ({pct:.0f} % of directions covered)",
+                             f"{pct:.0f} % covered", dip, field)
     if not fitted:
         return MagneticState("uncalibrated", "no magnetic calibration in use, so the heading may be off",
                              "calibrate it in Mag cal", dip, field)

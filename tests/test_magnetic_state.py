@@ -114,3 +114,16 @@ def test_studio_run_calibrates_a_simulated_board_from_its_first_pose(tmp_path, k
             assert abs(dip - DIP_DEG) < 5.0, dip  # positive down, as the simulator's field dips
     finally:
         pipe.stop()
+
+
+def test_a_live_fit_in_use_reads_calibrating_and_ready_when_its_figures_are(idle_snap):
+    from studio.magnetic_state import magnetic_state
+
+    running = dataclasses.replace(idle_snap.calibration, running=True)
+    growing = magnetic_state("kalman9", _at(1.0, False), running, None)
+    # beside the Mag cal tab's green "Ready: accept it" the readout said "uncalibrated"
+    ready = magnetic_state("kalman9", _at(1.0, False),
+                           dataclasses.replace(running, progress=dataclasses.replace(running.progress, ready=True)), None)
+    assert growing.state == ready.state == "calibrating"
+    assert "covered" in growing.short and ready.short == "ready: accept it in Mag cal"
+    assert magnetic_state("kalman9", _at(1.0, False), idle_snap.calibration, None).state == "uncalibrated"

@@ -82,7 +82,7 @@ def readout_values(snap: StudioSnapshot, display_error: str | None = None) -> Re
     return ReadoutValues(o.yaw_deg, o.pitch_deg, o.roll_deg, o.compass_deg, field_ut, accel_g, magnetic_status(snap))
 
 
-MAG_COLOURS = {"calibrated": "#2b8a3e", "uncalibrated": "#868e96", "disturbed": "#c92a2a", "not used": "#868e96"}
+MAG_COLOURS = {"calibrated": "#2b8a3e", "calibrating": "#1971c2", "uncalibrated": "#868e96", "disturbed": "#c92a2a", "not used": "#868e96"}
 """Uncalibrated is grey, not a warning: a board fresh out of the box is not at fault."""
 
 
