@@ -322,7 +322,7 @@ def test_time_order_counts_steps_in_arrival_order():
 
 def _replayed_to_the_end(path: Path):
     """The pipeline's snapshot once it has replayed `path` at full speed (what the page draws from), started
-    as `studio replay` starts it: waiting for a page, which hears of the damage once it connects."""
+    waiting for a page as `studio replay` does (it then waits for Play too), which hears of the damage once it connects."""
     from studio.device import Device
     from studio.pipeline import Pipeline
     from tests.waiting import wait_until

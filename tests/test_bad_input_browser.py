@@ -26,7 +26,7 @@ def test_the_page_of_a_damaged_replay_shows_the_damage(port, tmp_path, page):
         pass
     stretches = report[0].damaged_records
     assert stretches > 0
-    # wait=page, as `studio replay` starts it: the page that connects is the one that must hear of the damage
+    # wait=page, as `studio replay` has it: the page that connects is the one that must hear of the damage
     s = InProcessStudio(port, tmp_path, url=f"replay://{damaged}?speed=0.5&hold=1&wait=page")
     try:
         open_studio(page, s.app.url)

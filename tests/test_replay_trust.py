@@ -47,6 +47,38 @@ def test_a_page_that_connects_before_the_replay_opens_still_starts_it(tmp_path):
         pipe.stop()
 
 
+def test_studio_replay_and_the_replay_tab_both_wait_paused_at_0_until_play(tmp_path, monkeypatch):
+    """Issue 29, item 6: a replay opened from the Replay tab played at once; `studio replay` played as soon as
+    a page connected. Both wait, paused at 0, until Play, a page connecting or not."""
+    import studio.commands.run as run_command
+    from studio.cli import main
+
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    _record(folder / "a.sfr", 2.0)
+    _record(folder / "b.sfr", 2.0)
+    urls: list[str] = []
+    monkeypatch.setattr(run_command, "run_studio", lambda args, url, extra=(): urls.append(url) or 0)
+    assert main(["replay", str(folder / "a.sfr"), "--speed", "max"]) == 0
+    pipe = _pipe(recordings_dir=str(folder))
+    pipe.start(urls[0])  # the URL `studio replay` serves
+    try:
+        for opened in ("a.sfr", "b.sfr"):
+            assert wait_until(lambda: (pipe.snapshot().replay or {}).get("file") == opened, 10)
+            pipe.page_connected()
+            time.sleep(0.6)  # a.sfr at speed=max, b.sfr at 1: either would have moved by now
+            snap = pipe.snapshot()
+            assert snap.replay["paused"] and snap.replay["position_s"] == 0.0, (opened, snap.replay)
+            assert snap.samples_total == 0, opened
+            pipe.post(Command("replay_play"))
+            assert wait_until(lambda: pipe.snapshot().replay["position_s"] > 0.2, 10), opened
+            assert wait_until(lambda: pipe.snapshot().samples_total > 0, 10), opened
+            if opened == "a.sfr":
+                pipe.post(Command("replay_open", {"name": "b.sfr"}))  # from the Replay tab's list
+    finally:
+        pipe.stop()
+
+
 def test_a_page_connecting_to_a_live_board_is_no_error():
     pipe = _pipe()
     pipe.start("sim://?seed=1")
@@ -290,6 +322,7 @@ def test_opening_a_recording_from_the_page_replays_it_and_refuses_anything_else(
         pipe.post(Command("replay_open", {"name": "pick.sfr"}))
         assert wait_until(lambda: (pipe.snapshot().replay or {}).get("file") == "pick.sfr", 10)
         assert [m.text for m in pipe.snapshot().replay["markers"]] == ["here"]
+        pipe.post(Command("replay_play"))  # it waits paused at 0 until Play
         assert wait_until(lambda: pipe.snapshot().samples_total > 0 and pipe.snapshot().replay["position_s"] > 0, 10)
     finally:
         pipe.stop()

@@ -1,6 +1,6 @@
 """`studio replay FILE`: the live studio over a recording (replay://FILE), at its own pace or faster.
 
-The replay waits, paused at 0, until a page connects; at the end it pauses (Play starts over) unless `--loop`.
+The replay waits, paused at 0, until Play is pressed on the page; at the end it pauses (Play starts over) unless `--loop`.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from pathlib import Path
 
 from studio.errors import StudioError
 from studio.commands import run as run_command
+from studio.transports.replay import replay_url
 
 NAME = "replay"
 OUTPUTS = ("rerun",)
@@ -36,7 +37,4 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError
         except ValueError:
             raise StudioError(f"--speed must be a positive number or 'max', not {args.speed!r}")
-    # hold=1: at the end the replay pauses, so the page's timeline can seek back (or Play starts over).
-    # wait=page: it starts when the first page connects, so nobody misses its beginning.
-    url = f"replay://{path.resolve()}?speed={args.speed}&wait=page" + ("&loop=1" if args.loop else "&hold=1")
-    return run_command.run_studio(args, url)
+    return run_command.run_studio(args, replay_url(path, args.speed, args.loop))

@@ -7,6 +7,7 @@ from typing import Any, Callable
 from studio.pipeline.command_table import (Connect, OpenReplay, PageConnected, PauseReplay, PlayReplay, ReplaySpeed,
                                            Seek)
 from studio.session_list import recording_in
+from studio.transports.replay import replay_url
 
 
 def replay_state(transport, fused_to_end: bool) -> dict[str, Any] | None:
@@ -98,5 +99,5 @@ class ReplayControl:
         recording = self._recording_path()
         if recording is not None:
             raise ValueError(f"recording to {recording}; stop the recording first")
-        self._link.connect(Connect(f"replay://{path.resolve()}?speed=1&hold=1"))
+        self._link.connect(Connect(replay_url(path)))  # paused at 0 until Play, as `studio replay`
         self._notify("info", f"Replaying {path.name}")

@@ -4,7 +4,8 @@ URL: replay://PATH?speed=1 (real time; 2 = twice as fast) or speed=max. A relati
 relative to the working directory (replay://session.sfr, replay:///abs/path.sfr). The end of the
 recording closes the transport (TransportClosed), as an unplugged board would; `loop=1` starts
 over instead, and `hold=1` pauses there. `wait=page` starts paused at 0 until the pipeline says a page
-connected (`studio replay`: nothing is played before anyone can see it). A seek plays the SEEK_LEAD_S
+connected (nobody misses the beginning, nor a damaged recording's notice); with `paused=1` too it stays paused
+there until Play (`studio replay` and a recording opened from the Replay tab: `replay_url`). A seek plays the SEEK_LEAD_S
 before its position at once, paused or not, so that fusion has settled on the moment sought at once
 (not "No pose yet" until Play); the chart begins at the position sought (`in_lead_in`). What the recording reader skipped as damage is `read_report`.
 """
@@ -40,8 +41,8 @@ class ReplayTransport:
             raise TransportError(f"replay://: speed must be a number or 'max', not {speed!r}") from None
         if self.speed is not None and self.speed <= 0:
             raise TransportError("replay://: speed must be positive")
-        self.loop = query.get("loop", "0") in ("1", "true", "yes")
-        self.hold = query.get("hold", "0") in ("1", "true", "yes")
+        self.loop = _flag(query, "loop")
+        self.hold = _flag(query, "hold")
         """At the end, pause there (so the page can seek back) instead of ending the stream."""
         try:
             self.header = read_header(self.path)
@@ -66,7 +67,10 @@ class ReplayTransport:
         self._closed = False
         self.waiting_for_page = query.get("wait", "") == "page"
         """Paused at 0 until `page_connected()`; any play, pause or seek ends the wait too."""
-        self.paused = self.waiting_for_page
+        self._until_play = _flag(query, "paused")
+        """`paused=1`: paused at 0 until Play (`pause(False)`), a page connecting or not."""
+        self.paused = self.waiting_for_page or self._until_play
+        """Nothing is played but a seek's lead-in."""
 
     @property
     def duration_s(self) -> float:
@@ -122,9 +126,10 @@ class ReplayTransport:
         return self._index >= len(self._records)
 
     def page_connected(self) -> None:
-        """Starts a replay that waits for a page (`wait=page`); otherwise changes nothing."""
+        """Starts a replay that waits for a page (`wait=page`), unless it waits for Play (`paused=1`): then it
+        only ends the wait for a page (which holds a damaged recording's notice); otherwise changes nothing."""
         if self.waiting_for_page:
-            self.pause(False)
+            self.pause(self._until_play)
 
     def seek(self, fraction: float) -> None:
         """Continues from `fraction` (0..1) of the recording; pacing restarts from there."""
@@ -187,6 +192,17 @@ class ReplayTransport:
 
     def close(self) -> None:
         self._closed = True
+
+
+def replay_url(path: Path, speed: str = "1", loop: bool = False) -> str:
+    """The URL the studio opens a recording with (`studio replay`, the Replay tab): paused at 0 until Play;
+    at the end it pauses there (so the page can seek back, or Play starts over) unless `loop`."""
+    return f"replay://{path.resolve()}?speed={speed}&wait=page&paused=1" + ("&loop=1" if loop else "&hold=1")
+
+
+def _flag(query: dict[str, str], name: str) -> bool:
+    """A yes/no option of the URL's query (absent: no)."""
+    return query.get(name, "0") in ("1", "true", "yes")
 
 
 def recorded_board(header: dict) -> dict[str, str]:
