@@ -3,7 +3,10 @@
 `magnetic_state` words the selected algorithm's view of the magnetometer from a snapshot's parts;
 `MagneticHold` (owned by the pipeline's reader, updated under its lock whenever a snapshot is taken)
 holds "disturbed" against flicker in sample time: it is shown only once the estimator has ignored
-the field for `ENTER_S` and cleared only after `LEAVE_S` of a field it accepts again. The snapshot
+the field for `ENTER_S` and cleared only after `LEAVE_S` of a field it accepts again. Only the sample
+time between two looks less than `GAP_S` apart counts: when samples are shed under load, or a burst of
+them is fused between two snapshots, the hold has not seen that time, so a gap neither shows a
+disturbance nor ends one. The snapshot
 carries the result (`StudioSnapshot.magnetic`), so the readout, the demo and the Mag cal banner say
 the same words with the same dip. Dips are in degrees below the horizon, positive down (the sign
 of VQF's and kalman9's `MagStatus.dip_deg` and of the calibration's inclination).
@@ -22,6 +25,11 @@ ENTER_S = 1.0
 """Sample time the estimator must have ignored the field before "disturbed" is shown, s (default 1)."""
 LEAVE_S = 2.0
 """Sample time of an accepted field again before "disturbed" clears, s (default 2)."""
+GAP_S = 0.4
+"""Sample time between two looks from which on the hold counts none of it, s (default 0.4: the readout
+looks 10 times a second, a loaded page 2-3 times)."""
+_TIME_SLACK_S = 1e-9
+"""Rounding of the summed steps (ten 0.1 s steps are 0.999… s)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,8 +89,8 @@ class MagneticHold:
     def reset(self) -> None:
         self._algorithm: str | None = None
         self._last_t_s = -math.inf
-        self._off_since_s: float | None = None  # sample time the estimator began ignoring the field
-        self._on_since_s: float | None = None  # sample time it accepted the field again
+        self._off_s: float | None = None  # sample time seen since the estimator began ignoring the field
+        self._on_s: float | None = None  # sample time seen since it accepted the field again
         self._shown: MagneticState | None = None  # the disturbed state being shown, None: not disturbed
 
     def update(self, algorithm: str, orientations: Mapping[str, Any], calibration: Any,
@@ -101,21 +109,21 @@ class MagneticHold:
         if algorithm != self._algorithm or t_s < self._last_t_s:
             self.reset()
             self._algorithm = algorithm
+        step_s = t_s - self._last_t_s
+        seen_s = step_s if step_s < GAP_S else 0.0  # a gap: what happened in it is unknown
         self._last_t_s = t_s
         if now.state == "disturbed":
-            self._on_since_s = None
-            if self._off_since_s is None:
-                self._off_since_s = t_s
-            if self._shown is not None or t_s - self._off_since_s >= ENTER_S:
+            self._on_s = None
+            self._off_s = 0.0 if self._off_s is None else self._off_s + seen_s
+            if self._shown is not None or self._off_s >= ENTER_S - _TIME_SLACK_S:
                 self._shown = now
                 return now
             return self._calm(calibration, mag_check, o)
-        self._off_since_s = None
+        self._off_s = None
         if self._shown is None:
             return now
-        if self._on_since_s is None:
-            self._on_since_s = t_s
-        if t_s - self._on_since_s >= LEAVE_S:
+        self._on_s = 0.0 if self._on_s is None else self._on_s + seen_s
+        if self._on_s >= LEAVE_S - _TIME_SLACK_S:
             self._shown = None
             return now
         return replace(self._shown, dip_deg=now.dip_deg, field_ut=now.field_ut)

@@ -86,6 +86,32 @@ def test_the_hold_shows_a_disturbance_only_once_it_lasts_and_clears_only_once_it
     assert _shown(hold, idle_snap, [(1.0, True)]) == [(1.0, "uncalibrated")]
 
 
+@pytest.mark.parametrize("gap_s", [0.5, 1.0, 2.0])
+def test_a_gap_in_the_samples_is_neither_a_disturbance_nor_the_end_of_one(idle_snap, gap_s):
+    """Issue 29, item 3: under load the pipeline sheds samples, or a burst of them is fused between two
+    snapshots, so sample time jumps by 0.5-2 s between two looks. The hold has seen nothing of that time:
+    it must count it neither towards showing "disturbed" nor towards clearing it."""
+    hold, step = MagneticHold(), 0.1
+
+    def run(t0_s, seconds, disturbed):
+        return _shown(hold, idle_snap, [(round(t0_s + i * step, 3), disturbed) for i in range(round(seconds / step))])
+
+    run(0.0, 2.0, False)
+    assert {s for _, s in run(10.0, 0.5, True)} == {"uncalibrated"}  # 0.5 s disturbed, t = 10.0 .. 10.4
+    # the gap: the next look is gap_s later, still disturbed; then 0.3 s more of it (0.4 + 0.3 s seen < ENTER_S)
+    after = 10.4 + gap_s
+    assert {s for _, s in run(after, 0.4, True)} == {"uncalibrated"}, "a gap counted as a disturbance"
+    shown = run(round(after + 0.4, 3), 0.5, True)  # it is shown once it has lasted ENTER_S of samples seen
+    assert shown[-1][1] == "disturbed" and shown[0][1] == "uncalibrated", shown
+
+    # calm again: 1.5 s of it, a gap, then calm: it clears only once LEAVE_S of calm has been seen
+    calm_from = round(after + 0.9, 3)
+    assert {s for _, s in run(calm_from, 1.5, False)} == {"disturbed"}
+    after = calm_from + 1.4 + gap_s
+    assert {s for _, s in run(after, 0.5, False)} == {"disturbed"}, "a gap counted as the end of one"
+    assert run(round(after + 0.5, 3), 0.3, False)[-1][1] == "uncalibrated"
+
+
 def test_the_mag_cal_banner_carries_the_readouts_own_line(idle_snap):
     snap = dataclasses.replace(idle_snap, orientations={"kalman9": _at(5.0, True)}, algorithm="kalman9")
     m = magnetic_status(snap)
