@@ -9,8 +9,9 @@ File layout (all integers little-endian):
 The first record is the header (type H: JSON with device URL, dialect, software versions,
 calibration, notes and, from the studio's pipeline, the board's calibration key `board_key` and
 `board_key_source`; the writer adds the wall-clock start `started_utc` and the `host` name). Then
-data records (type D: raw bytes exactly as read), marks (type M: JSON, e.g. {"gap": "link lost"} or
-a user's marker) and a closing record (type E) on a clean stop.
+data records (type D: raw bytes exactly as read), marks (type M: JSON, e.g. {"gap": "link lost"}, a
+user's marker, or {"board_key", "board_key_source"} from `studio record`, which starts before the board says
+who it is) and a closing record (type E) on a clean stop.
 Each record carries a CRC-32 over everything before it, so damage costs only that record: a
 reader resynchronises on the next b"SR". A file killed mid-write replays up to its last flush.
 """

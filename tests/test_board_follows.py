@@ -123,3 +123,35 @@ def test_a_replayed_board_with_none_stored_is_offered_the_one_that_fits_and_can_
         assert pipe.snapshot().mag_other_fit is None
     finally:
         pipe.stop()
+
+
+def test_studio_record_names_its_board_and_its_replay_loads_that_boards_calibration(tmp_path, capsys):
+    """Issue 29, item 4: `studio record` wrote no board key, the page's recording did. It starts before the
+    board has said who it is, so it names the board in a mark once the pipeline knows it."""
+    from studio.analysis.provenance import read_provenance
+    from studio.recording import DATA, MARK, iter_records
+    from tests.test_faults_cli import run
+
+    out = tmp_path / "cli.sfr"
+    # a replay of a replay: the recorded board's key is not one its sim:// URL could give
+    source = tmp_path / "source.sfr"
+    _record(source, {"device": "serial:///dev/ttyACM0", "dialect": "native", "board_key": "bench-7",
+                     "board_key_source": "board id"}, seconds=2.0)
+    code, _, err = run(capsys, "record", f"replay://{source}?speed=max&hold=1", "-o", out, "--duration", "2")
+    assert code == 0, err
+    records = list(iter_records(out))
+    named = [r.json() for r in records if r.kind == MARK and "board_key" in r.json()]
+    assert named == [{"board_key": "bench-7", "board_key_source": "the recording's board"}], named
+    data = b"".join(r.payload for r in records if r.kind == DATA)
+    assert data == b"".join(r.payload for r in iter_records(source) if r.kind == DATA)  # every byte, from the first
+    assert all("bench-7" not in m.text for m in read_provenance(out).markers)  # it names the board, marks nothing
+
+    store.save_magnetic("bench-7", _truth(), tmp_path / "cal")
+    replay = _pipe(tmp_path / "cal")
+    replay.start(f"replay://{out}?speed=max&hold=1")
+    try:
+        assert wait_until(lambda: replay.snapshot().calibration.magnetic is not None, 30)
+        cal = replay.snapshot().calibration
+        assert cal.board_key == "bench-7" and cal.magnetic.hard_iron_ut == _truth().hard_iron_ut
+    finally:
+        replay.stop()

@@ -151,6 +151,7 @@ def _decoded_board(path: Path, dialect: str | None) -> tuple[Any | None, str | N
 
 def _recording(path: Path) -> Provenance:
     from studio.recording import HEADER, MARK, iter_records
+    from studio.transports.replay import board_mark
 
     header: dict[str, Any] = {}
     markers: list[Marker] = []
@@ -169,7 +170,7 @@ def _recording(path: Path) -> Provenance:
             continue
         if record.kind == HEADER and not header and isinstance(info, dict):
             header = info
-        elif record.kind == MARK:
+        elif record.kind == MARK and not board_mark(record):  # the board's key names it, it marks nothing
             markers.append(marker_of(record.host_t_s, info))
     read = report[0] if report else None
     if not header:

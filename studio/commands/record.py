@@ -62,11 +62,17 @@ def run(args: argparse.Namespace) -> int:
     pipeline.start(args.device, dialect)
     start = time.monotonic()
     last_status = ""
+    named_key = None
     try:
         while (not stop["now"] and recorder.error is None
                and (args.duration is None or time.monotonic() - start < args.duration)):
             time.sleep(0.1)
-            status = pipeline.snapshot().status
+            snap = pipeline.snapshot()
+            key = snap.calibration.board_key
+            if key is not None and key != named_key:  # known after the board's first messages: a mark
+                recorder.name_board(key, snap.calibration.board_key_source)
+                named_key = key
+            status = snap.status
             if status != last_status:
                 print(status, file=sys.stderr, flush=True)
                 last_status = status

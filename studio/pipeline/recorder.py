@@ -123,6 +123,13 @@ class RecordingListener(Listener):
         return RecordingView(str(self.path), self.writer.relative(None), self.writer.bytes_written,
                              self._markers, self._last_marker)
 
+    def name_board(self, key: str, source: str | None) -> None:
+        """The board's calibration key as a mark ({"board_key", "board_key_source"}, the header's fields on a
+        page's recording), for a recording that began before the board said who it is (`studio record`):
+        its replay loads that board's calibrations (`studio.transports.replay.recorded_board`)."""
+        if self._accepting:
+            self._queue.put(("mark", time.monotonic(), {"board_key": key, "board_key_source": source}))
+
     def on_event(self, item) -> None:
         if isinstance(item, Event) and item.kind == "link" and self._accepting:
             self._queue.put(("mark", time.monotonic(), {"link": dict(item.fields)}))

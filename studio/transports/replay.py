@@ -58,7 +58,7 @@ class ReplayTransport:
         self.note = recording_note(self.header)
         self.dialect_hint = self.header.get("dialect") or _dialect_from_marks(records)
         self.info = TransportInfo(url=url, kind="replay", description=f"Replay of {self.path.name}",
-                                  extra=recorded_board(self.header))
+                                  extra=recorded_board(self.header, records))
         self._index = 0
         self._lead_until = 0
         """Records before this index are played at once, paused or not (a seek's lead-in)."""
@@ -205,13 +205,16 @@ def _flag(query: dict[str, str], name: str) -> bool:
     return query.get(name, "0") in ("1", "true", "yes")
 
 
-def recorded_board(header: dict) -> dict[str, str]:
-    """The recorded board's calibration key, for `BoardInfo.identity` (empty when the header cannot say):
-    the header's `board_key` (recordings made by the studio's pipeline), else, for an older recording of the
-    simulator, the key its `sim://` URL gives (profile and seed, as `studio.transports.sim` names it)."""
-    key = header.get("board_key")
-    if isinstance(key, str) and key:
-        return {"recorded_board_key": key, "recorded_board_key_source": str(header.get("board_key_source") or "")}
+def recorded_board(header: dict, records=()) -> dict[str, str]:
+    """The recorded board's calibration key, for `BoardInfo.identity` (empty when the recording cannot say):
+    the header's `board_key` (a recording started from the page), else the first mark that names it (`studio
+    record`, which starts before the board has said who it is: `RecordingListener.name_board`), else, for an
+    older recording of the simulator, the key its `sim://` URL gives (profile and seed, as
+    `studio.transports.sim` names it). records: the recording's records (its marks are looked at)."""
+    for named in (header, *(board_mark(r) for r in records if r.kind == MARK)):
+        key = named.get("board_key")
+        if isinstance(key, str) and key:
+            return {"recorded_board_key": key, "recorded_board_key_source": str(named.get("board_key_source") or "")}
     device = header.get("device")
     if isinstance(device, str) and device.startswith("sim://"):
         from studio.transports.sim import sim_link_extra
@@ -219,6 +222,15 @@ def recorded_board(header: dict) -> dict[str, str]:
         extra = sim_link_extra(device)
         return extra or {}
     return {}
+
+
+def board_mark(record) -> dict:
+    """A mark record's board key fields ({"board_key", "board_key_source"}; empty for any other mark)."""
+    try:
+        info = record.json()
+    except ValueError:  # a damaged mark names nothing
+        return {}
+    return info if isinstance(info, dict) and "board_key" in info else {}
 
 
 def _markers(records, t0_s: float) -> tuple[Marker, ...]:
