@@ -46,13 +46,14 @@ MAX_BOARDS = 8
 
 
 CONTROL_PANEL_WIDTH_PX = 600
-"""Width of the control panel, CSS px: its seven tabs (with their icons, 70-100 px each) in one row, so that
-none moves to a second row under the pointer."""
+"""Width of the control panel, CSS px: its nine tabs (the panel's seven, then Charts and Evaluate; no icons) in
+one row, so that none moves to a second row under the pointer."""
 DEMO_READOUT_WIDTH_PX = 1180
 """Width of the demo's readout along the foot of the page, CSS px: its four large cells (8 ch of 56 px
 each) and their gaps in one row, inside a 1280 px wide window."""
 DEMO_CONTROLS_WIDTH_PX = 480
-"""Width of the demo's control panel (H), CSS px: its seven tabs (no icons, 50-85 px each) in one row."""
+"""Width of the demo's control panel (H), CSS px: its seven tabs (no icons, 50-85 px each; the demo has no
+Charts or Evaluate tab) in one row."""
 DEMO_CONTROLS_HEIGHT_PX = 430
 """Height of the demo's control panel (H), CSS px: it ends above the readout in a 1280×720 window."""
 DEMO_DIAL_WIDTH_PX = 280
@@ -384,7 +385,7 @@ class StudioApp:
             self.viewer_pose.set_model(model)
         self.smoother = PoseSmoother()
         """The board's pose between samples, at the display rate (web.smooth), once for every tab."""
-        if not demo:  # wide enough for the control panel's seven tabs in one row (24 em, "large", holds four)
+        if not demo:  # wide enough for the control panel's nine tabs in one row (24 em, "large", holds four)
             self.server.gui.main_panel.set_width(CONTROL_PANEL_WIDTH_PX)
         if demo:
             self.sphere.root.visible = False
