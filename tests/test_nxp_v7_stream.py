@@ -11,7 +11,7 @@ import pytest
 from studio.calibration.formats import load_calibration_file
 from studio.fusion import LIVE_ALGORITHMS, NXP_ALGORITHMS, canonical_algorithm, make_estimator
 from studio.fusion.nxp_v7 import run_nxp_v7
-from studio.fusion.nxp_v7.stream import RATE_SAMPLES, NxpV7Estimator
+from studio.fusion.nxp_v7.stream import RATE_SAMPLES, NxpV7Estimator, NxpV7Set
 from studio.fusion.nxp_v7.table import sample_rate_hz, stored_calibration
 from studio.samples import Sample
 from tests.test_nxp_v7_fidelity import DATA
@@ -206,3 +206,62 @@ def test_the_shared_set_gives_each_algorithm_what_its_own_estimator_gives(tumble
         shared.estimators["Q9"].update(raw)
     # the six on their own run six data paths and three live calibrations: the shared set far fewer
     assert spent["shared"] < 0.6 * spent["own"], spent
+
+
+def test_nxp_joins_the_live_bank_once_its_kernels_are_compiled_and_the_first_pose_does_not_wait(monkeypatch):
+    """A fresh install compiled NXP's numba kernels on the reader thread at the first fusion step, so the
+    studio's first poses froze for the compile (15 s to minutes). The pipeline compiles them on a thread of
+    its own: until they are ready the other algorithms stream, then NXP's start from power-on."""
+    import threading
+
+    import studio.fusion.nxp_v7.stream as stream
+    from studio.device import Device
+    from studio.pipeline import Pipeline
+    from tests.waiting import wait_until
+
+    compiling, release = threading.Event(), threading.Event()
+    real = stream.compile_kernels
+
+    def slow_compile(frame: str = "NED") -> None:
+        compiling.set()
+        assert threading.current_thread().name != "studio-reader"
+        release.wait(60)
+        real(frame)
+
+    monkeypatch.setattr(stream, "compile_kernels", slow_compile, raising=False)
+    pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
+    pipe.start("sim://?seed=2")
+    try:
+        assert wait_until(compiling.is_set, 30)
+        assert wait_until(lambda: pipe.snapshot().samples_total > 150, 60)  # streaming while it compiles
+        snap = pipe.snapshot()
+        assert "kalman9" in snap.orientations and not set(NXP_ALGORITHMS) & set(snap.orientations)
+        joined_at = snap.samples_total
+        release.set()
+        assert wait_until(lambda: set(NXP_ALGORITHMS) <= set(pipe.snapshot().orientations), 60)
+        assert pipe.snapshot().samples_total > joined_at
+    finally:
+        release.set()
+        pipe.stop()
+
+
+def test_a_bank_whose_nxp_kernels_are_not_ready_runs_the_others_and_nxp_starts_at_power_on_after():
+    from studio.pipeline.estimators import EstimatorBank
+
+    ready = {"now": False}
+    bank = EstimatorBank("NED", lambda: ready["now"])
+    fresh = NxpV7Set("NED")  # the oracle: NXP's set fed only the samples from the join on
+    samples = [Sample(t_s=i * 0.01, accel_g=(0.0, 0.0, 1.0), gyro_dps=(2.0, 0.0, 0.5), mag_ut=(25.0, 5.0, -40.0))
+               for i in range(200)]
+    for s in samples[:80]:
+        out = bank.update(s, s, None, False)
+        assert "kalman9" in out or s.t_s < 0.05
+        assert not set(NXP_ALGORITHMS) & set(out)
+    ready["now"] = True
+    for s in samples[80:]:
+        out = bank.update(s, s, None, False)
+        expected = fresh.update_live(s, s, None)
+        assert set(expected) <= set(out)
+        for code, o in expected.items():
+            assert np.array_equal(out[code].quat_wxyz, o.quat_wxyz), code
+    assert set(NXP_ALGORITHMS) <= set(out)

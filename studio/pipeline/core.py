@@ -62,8 +62,10 @@ class Pipeline:
         self._listeners = ListenerSet(self._lock, self._listener_failed)
         windows = ChartWindows(int(params.chart_window_s * params.max_rate_hz), params.mag_points,
                                max(1, int(params.evaluation_window_s * params.evaluation_rate_hz)))
+        self._kernels_ready = threading.Event()
+        """NXP's numba kernels are compiled (`_compile_kernels`): NXP's algorithms join the estimator bank."""
         self._reader = Reader(params, opener, self._lock, self._stop, self.finished, self._notices.notify,
-                              self._listeners, algorithm, frame, windows)
+                              self._listeners, algorithm, frame, windows, self._kernels_ready.is_set)
         self._recording = Recording(self._lock, self._listeners, self._notices.notify, params.recordings_dir,
                                     self._reader.recording_header, recording_opener)
         self._replay = ReplayControl(self._reader, params.recordings_dir, lambda: self._recording_path(),
@@ -94,6 +96,7 @@ class Pipeline:
         if self._thread is not None:
             raise RuntimeError("pipeline already started")
         self._reader.url, self._reader.dialect_request = url, dialect
+        threading.Thread(target=self._compile_kernels, name="studio-compile", daemon=True).start()
         self._thread = threading.Thread(target=self._run, name="studio-reader", daemon=True)
         self._thread.start()
 
@@ -163,6 +166,19 @@ class Pipeline:
 
     def _reader_running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
+
+    def _compile_kernels(self) -> None:
+        """Compiles NXP's numba kernels, or loads them from numba's on-disk cache, off the reader thread: on
+        a fresh install that takes from 15 s to minutes of a loaded machine, and the first pose must not
+        wait for it (in a process that already has them it takes a few ms)."""
+        try:
+            from studio.fusion.nxp_v7.stream import compile_kernels
+
+            compile_kernels()
+        except Exception:  # noqa: BLE001 - the live steps then meet the same failure and report it
+            log.exception("compiling NXP's kernels failed")
+        finally:
+            self._kernels_ready.set()
 
     def _run(self) -> None:
         try:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 from studio import fusion
 from studio.calibration.live_pass import RELOCK_HARD_IRON_UT, relock_needed  # noqa: F401 (the pipeline's name)
@@ -15,10 +15,17 @@ BOARD_FUSION = "board"
 
 class EstimatorBank:
     """One estimator per algorithm of `fusion.LIVE_ALGORITHMS`, in one frame (used on the reader thread only).
-    NXP's six share one data path and magnetic calibration (`NxpV7Set`): six cost about one."""
+    NXP's six share one data path and magnetic calibration (`NxpV7Set`): six cost about one.
 
-    def __init__(self, frame: str) -> None:
+    nxp_ready(): whether NXP's numba kernels are compiled (the pipeline compiles them off the reader
+    thread: `Pipeline._compile_kernels`); until then NXP's algorithms give nothing and the others run, so
+    the first pose does not wait for a compile; they join from power-on at the first sample after.
+    """
+
+    def __init__(self, frame: str, nxp_ready: Callable[[], bool] = lambda: True) -> None:
         self.estimators: dict[str, Any] = {}
+        self._nxp_ready = nxp_ready
+        self._nxp_joined = False
         self.build(frame)
 
     @property
@@ -55,7 +62,7 @@ class EstimatorBank:
         and the board's own (BOARD_FUSION) when the raw sample carries one. relock: the magnetic
         calibration changed (`magnetic_calibration_moved`); magnetic: the calibration in use (NXP's
         algorithms take it as NXP's stored calibration and read the raw field)."""
-        orientations = self.nxp.update_live(sample, raw, magnetic)  # NXP's take no relock: NXP never re-locks
+        orientations = self._nxp_update(sample, raw, magnetic)  # NXP's take no relock: NXP never re-locks
         for name, estimator in self.estimators.items():
             if relock:
                 estimator.magnetic_calibration_changed()
@@ -65,6 +72,13 @@ class EstimatorBank:
         if raw.quat_wxyz is not None:
             orientations[BOARD_FUSION] = board_orientation(raw, board)
         return orientations
+
+    def _nxp_update(self, sample: Sample, raw: Sample, magnetic: Any) -> dict[str, Orientation]:
+        if not self._nxp_joined:
+            if not self._nxp_ready():
+                return {}
+            self._nxp_joined = True  # fed nothing so far: NXP's algorithms start at power-on with this sample
+        return self.nxp.update_live(sample, raw, magnetic)
 
 
 def board_orientation(sample: Sample, board: BoardInfo | None) -> Orientation:

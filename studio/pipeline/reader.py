@@ -76,7 +76,8 @@ class Reader:
 
     def __init__(self, params: PipelineParams, opener: Callable[[str, str | None], Device], lock: threading.Lock,
                  stop: threading.Event, finished: threading.Event, notify: Callable[[str, str], None],
-                 listeners: ListenerSet, algorithm: str, frame: str, windows: ChartWindows) -> None:
+                 listeners: ListenerSet, algorithm: str, frame: str, windows: ChartWindows,
+                 nxp_ready: Callable[[], bool] = lambda: True) -> None:
         self.params = params
         self.opener = opener
         self._lock = lock
@@ -93,7 +94,7 @@ class Reader:
         self.frame = frame
         self.magnetic_hold = MagneticHold()
         """The magnetic state the snapshots show, held against flicker (updated under the lock)."""
-        self.bank = EstimatorBank(frame)
+        self.bank = EstimatorBank(frame, nxp_ready)
         self.throughput = ThroughputMeter()
         self.device: Device | None = None
         self.url: str | None = None

@@ -295,3 +295,26 @@ class NxpV7Set:
             if o is not None:
                 out[code] = o
         return out
+
+
+WARM_UP_RATE_HZ = 100.0
+"""Rate of the made-up samples `compile_kernels` runs, Hz."""
+
+
+def compile_kernels(frame: str = "NED") -> None:
+    """Runs every NXP algorithm on made-up samples, with NXP's live calibration and then a stored one, so
+    that numba compiles the kernels of both paths (or loads them from its on-disk cache) here, once per
+    process, rather than at a live board's first fusion step (the pipeline calls it off its reader thread)."""
+    from studio.calibration.magnetic import MagCalibration
+
+    engine = NxpV7Set(frame)
+    stored = MagCalibration(model=10, hard_iron_ut=(10.0, -5.0, 20.0), field_ut=50.0)
+    steps = RATE_SAMPLES + 4 * oversample_for(WARM_UP_RATE_HZ, None)
+    for magnetic in (None, stored):
+        engine.reset()
+        for i in range(steps):
+            angle = 0.01 * i
+            mag = (30.0 * math.cos(angle), 30.0 * math.sin(angle), -35.0)
+            sample = Sample(t_s=i / WARM_UP_RATE_HZ, accel_g=(0.0, 0.0, 1.0), gyro_dps=(1.0, -0.5, 0.2), mag_ut=mag)
+            engine.update_live(sample, sample, magnetic)
+
