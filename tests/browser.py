@@ -33,19 +33,27 @@ def open_studio(page, url: str, timeout_ms: int = 30000) -> None:
     page.wait_for_function(PANEL_BUILT_JS, timeout=timeout_ms)
 
 
+NOTICE_CLOSE = ".mantine-Notification-closeButton"
+
+
 def dismiss_notifications(page, wait_ms: int = 5000) -> int:
-    """Closes viser's notices (the software-WebGL one appears a moment after connecting); returns how many."""
+    """Closes viser's notices (the software-WebGL one appears a moment after connecting); returns how many.
+
+    DOM clicks on their close buttons: playwright's click first waits for a still layout, which a page drawn
+    in software WebGL on a loaded machine gives only seconds later (it cost 5-20 s a call). The wait for the
+    first notice polls on a timer, not on animation frames, which such a page delivers one or two a second."""
     try:
-        page.wait_for_selector(".mantine-Notification-closeButton", timeout=wait_ms)
+        page.wait_for_function(f"() => document.querySelector('{NOTICE_CLOSE}') !== null", polling=100,
+                               timeout=wait_ms)
     except Exception:
         return 0
-    closed = 0
-    for button in page.locator(".mantine-Notification-closeButton").all():
-        try:
-            button.click(timeout=1000)
-            closed += 1
-        except Exception:
-            pass
+    closed = page.evaluate(f"() => {{ const b = [...document.querySelectorAll('{NOTICE_CLOSE}')]; "
+                           "b.forEach(e => e.click()); return b.length; }")
+    try:  # gone, not just pressed: a notice sliding out still covers what is under it
+        page.wait_for_function(f"() => document.querySelector('{NOTICE_CLOSE}') === null", polling=100,
+                               timeout=wait_ms)
+    except Exception:
+        pass
     return closed
 
 

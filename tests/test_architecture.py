@@ -65,12 +65,13 @@ def cli_imports(root: Path) -> list[str]:
     """Every import of `studio.commands`, `studio.cli` or argparse from library code (studio/ outside the
     command line, web/, firmware_protocol/), at any depth of the module."""
     bad = []
+    modules = _all_modules(root)  # once, not once a file (a scan of every package per module)
     for package in LAYERS:
         for path in sorted((root / package).rglob("*.py")):
             rel = path.relative_to(root).as_posix()
             if _is_cli(rel):
                 continue
-            for lineno, name in _resolved_imports(root, path):
+            for lineno, name in _resolved_imports(root, path, modules):
                 if any(name == m or name.startswith(m + ".") for m in CLI_MODULES):
                     bad.append(f"{rel}:{lineno} imports {name} (library code must not import the command line)")
     return bad
