@@ -36,21 +36,28 @@ def open_studio(page, url: str, timeout_ms: int = 30000) -> None:
 NOTICE_CLOSE = ".mantine-Notification-closeButton"
 
 
+CLOSE_NOTICES_JS = f"""() => {{ const b = [...document.querySelectorAll('{NOTICE_CLOSE}')];
+  b.forEach(e => e.click()); window.__studioDismissed = b; return b.length; }}"""
+"""Presses the close button of every notice on the page (DOM clicks); how many."""
+
+
 def dismiss_notifications(page, wait_ms: int = 5000) -> int:
     """Closes viser's notices (the software-WebGL one appears a moment after connecting); returns how many.
 
     DOM clicks on their close buttons: playwright's click first waits for a still layout, which a page drawn
-    in software WebGL on a loaded machine gives only seconds later (it cost 5-20 s a call). The wait for the
-    first notice polls on a timer, not on animation frames, which such a page delivers one or two a second."""
-    try:
-        page.wait_for_function(f"() => document.querySelector('{NOTICE_CLOSE}') !== null", polling=100,
-                               timeout=wait_ms)
-    except Exception:
-        return 0
-    closed = page.evaluate(f"() => {{ const b = [...document.querySelectorAll('{NOTICE_CLOSE}')]; "
-                           "b.forEach(e => e.click()); return b.length; }")
-    try:  # gone, not just pressed: a notice sliding out still covers what is under it
-        page.wait_for_function(f"() => document.querySelector('{NOTICE_CLOSE}') === null", polling=100,
+    in software WebGL on a loaded machine gives only seconds later (a call took 5-20 s, and its 1 s click
+    timed out and left the notice up). viser shows its notice as the page starts, so it is usually there by
+    now and closed at once; only a page without one waits (up to `wait_ms`) for one to come."""
+    closed = page.evaluate(CLOSE_NOTICES_JS)
+    if not closed:
+        try:
+            page.wait_for_function(f"() => document.querySelector('{NOTICE_CLOSE}') !== null", polling=100,
+                                   timeout=wait_ms)
+        except Exception:
+            return 0
+        closed = page.evaluate(CLOSE_NOTICES_JS)
+    try:  # gone, not just pressed: a notice sliding out still covers what is under it (a newer one may stay)
+        page.wait_for_function("() => window.__studioDismissed.every(e => !e.isConnected)", polling=100,
                                timeout=wait_ms)
     except Exception:
         pass
