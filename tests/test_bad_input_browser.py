@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from tests.browser import open_studio
+from tests.browser import open_studio, open_tab
 from tests.studio_harness import InProcessStudio
 from tests.test_export_csv import make_recording
 from tests.test_faults_cli import damage
@@ -33,7 +33,7 @@ def test_the_page_of_a_damaged_replay_shows_the_damage(port, tmp_path, page):
         page.wait_for_function("(t) => document.body.innerText.includes(t)",
                                arg=f"This recording is damaged: {stretches} damaged stretches", timeout=30000)
         assert wait_until(lambda: s.pipeline.snapshot().errors_total >= stretches, 10)
-        page.get_by_role("tab", name="Device", exact=True).click(timeout=90000)
+        open_tab(page, "Device")
         page.wait_for_function("() => /errors [1-9]/.test(document.body.innerText)", timeout=30000)
         shown = int(re.search(r"errors (\d+)", page.inner_text("body")).group(1))
         assert shown >= stretches

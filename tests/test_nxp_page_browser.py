@@ -7,7 +7,7 @@ import pytest
 from studio.fusion import NXP_ALGORITHMS
 from studio.fusion.frames import enu_quat_from_frame
 from studio.rotations import quat_angle_between_deg
-from tests.browser import board_quat, dismiss_notifications, open_studio
+from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab
 from tests.studio_harness import InProcessStudio
 from tests.waiting import wait_until
 
@@ -29,7 +29,7 @@ def test_nxp_v7_is_offered_beside_the_studios_and_q9_moves_the_pose(studio, page
     dismiss_notifications(page)
     assert wait_until(lambda: len(studio.app.tabs) == 1, 20)
     panel = studio.app.tabs[0].panel
-    page.get_by_role("tab", name="Fusion").click()
+    open_tab(page, "Fusion")  # a real press, retried: a locator click on a tab is what failed in issue 28
 
     # Compare with: the three groups labelled, NXP's algorithms among the boxes; a ticked one joins the table
     page.get_by_text("Compare with", exact=True).click()
