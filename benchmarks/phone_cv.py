@@ -40,16 +40,19 @@ from benchmarks import broad, broad_cv, tyrex  # noqa: E402
 from studio.fusion import KalmanParams  # noqa: E402
 
 GRIDS: dict[str, list[dict[str, float]]] = {
-    "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "init_offset_dps": (0.5, 0.05)}),
-    "kalman9": [dict(a, **m) for a in broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06),
-                                                           "init_offset_dps": (0.5, 0.05)})
+    "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)}),
+    "kalman9": [dict(a, **m) for a in broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06)})
                 for m in ({"mag_noise_deg": 12.0, "mag_norm_tol": 0.05}, {"mag_noise_deg": 24.0, "mag_norm_tol": 0.1})],
 }
-"""Grid points per filter (KalmanParams overrides; {} values are the shipped defaults). init_offset_dps is
-the prior σ of the gyro offset (°/s): how far the filter believes a board's offset may be from 0 before
-it has seen it; accel_noise_g the tilt rows' noise floor (how fast the tilt follows the accelerometer);
-mag_noise_deg and mag_norm_tol the heading's correction speed and |B| gate, moved together (slow and
-tolerant, or fast and strict). The machine is shared: each point costs ≈ 40 s of CPU over both data sets."""
+"""Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
+studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt follows the accelerometer);
+offset_motion_g (kalman6) the linear-acceleration level at which the tilt rows' correction of the gyro
+offset is halved; mag_noise_deg and mag_norm_tol the heading's correction speed and |B| gate, moved
+together (slow and tolerant, or fast and strict). init_offset_dps (the offset's prior σ) stays at the
+shipped 0.5 °/s: the protocol picked 0.05 in every fold, but a board with an uncompensated 1 °/s offset
+that never rests then learns it too slowly (tests/test_broad_cv.py's end-to-end trial needs ≥ 0.2 °/s),
+so a held-out figure at 0.05 describes a filter the studio does not ship. The machine is shared: each
+point costs ≈ 40 s of CPU over both data sets."""
 VQF_OF = {"kalman9": "vqf9d", "kalman6": "vqf6d"}
 DEFAULT_BROAD = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"
 

@@ -57,6 +57,25 @@ def browser_context():
             shutil.rmtree(profile, ignore_errors=True)
 
 
+@pytest.fixture(scope="session")
+def tyrex_walk(tmp_path_factory):
+    """`tyrex_walk(name)`: (the folder holding it, its arrays) of one tyrex phone walk, unpacked once per session
+    from ../shared/data/tyrex. The data is part of the repository's environment: missing, the test fails."""
+    from benchmarks import tyrex
+
+    archive = tyrex.DEFAULT_DATA / "tyrex_nexus5.tar.xz"
+    folders: dict[str, Path] = {}
+
+    def walk(name: str) -> tuple[Path, dict]:
+        if not archive.exists():
+            pytest.fail(f"{archive} is missing: the tyrex phone walks (../shared/data/tyrex) belong to the environment")
+        if name not in folders:
+            folders[name] = tyrex.extract_sequence(archive, name, tmp_path_factory.mktemp("tyrex"))
+        return folders[name], tyrex.load_sequence(folders[name], name)
+
+    return walk
+
+
 @pytest.fixture
 def page(browser_context):
     page = browser_context.new_page()

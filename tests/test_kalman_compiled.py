@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from benchmarks import tyrex
 from benchmarks.tyrex_livecal import error_from
 from studio.calibration.live_pass import live_calibration_pass
 from studio.cli import main
@@ -16,7 +15,6 @@ from studio.fusion.kalman import Kalman6, Kalman9
 from studio.samples import Sample
 from tests.test_fusion_algorithms import synth
 
-ARCHIVE = tyrex.DEFAULT_DATA / "tyrex_nexus5.tar.xz"
 SEQUENCE = "Jakob_Nexus5_NoDist_BackPocket"  # a walk the live calibration fits early (≈ 7 s)
 CUT_S = 45.0
 
@@ -24,12 +22,9 @@ pytestmark = pytest.mark.skipif(not kalman_compiled.HAS_NUMBA, reason="numba is 
 
 
 @pytest.fixture(scope="module")
-def walk(tmp_path_factory) -> dict:
-    if not ARCHIVE.exists():
-        pytest.skip("shared tyrex data not present")
-    out = tmp_path_factory.mktemp("tyrex")
-    folder = tyrex.extract_sequence(ARCHIVE, SEQUENCE, out)
-    seq = tyrex.load_sequence(folder, SEQUENCE)
+def walk(tyrex_walk, tmp_path_factory) -> dict:
+    folder, seq = tyrex_walk(SEQUENCE)
+    out = tmp_path_factory.mktemp("walk")
     keep = seq["t_s"] < seq["t_s"][0] + CUT_S
     for k in ("t_s", "accel_g", "gyro_dps", "mag_raw_ut", "mag_ut"):
         seq[k] = seq[k][keep]

@@ -1,9 +1,8 @@
-"""kalman6's gyro offset on a real phone walk (tyrex): it stays near the true ≈ 0, the heading holds, the bound is reported."""
+"""kalman6's gyro offset on a real phone walk (tyrex) and under linear acceleration: it stays near the true ≈ 0, the heading holds, the bound is reported."""
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,18 +10,14 @@ import pytest
 from benchmarks import tyrex
 from studio.fusion import KalmanParams, make_estimator
 from studio.samples import Sample
+from tests.test_fusion_algorithms import synth
 
-ARCHIVE = tyrex.DEFAULT_DATA / "tyrex_nexus5.tar.xz"
 SEQUENCE = "Jakob_Nexus5_NoDist_Texting"
 
 
 @pytest.fixture(scope="module")
-def texting(tmp_path_factory) -> dict:
-    if not ARCHIVE.exists():
-        pytest.skip("shared tyrex data not present")
-    out = tmp_path_factory.mktemp("tyrex")
-    folder = tyrex.extract_sequence(ARCHIVE, SEQUENCE, out)
-    return tyrex.load_sequence(folder, SEQUENCE)
+def texting(tyrex_walk) -> dict:
+    return tyrex_walk(SEQUENCE)[1]
 
 
 @pytest.mark.parametrize("params", [KalmanParams(), KalmanParams(init_offset_dps=0.05)], ids=["defaults", "narrow prior"])
@@ -77,3 +72,21 @@ def test_a_mapped_gain_leaves_the_unobservable_part_alone_and_keeps_the_joseph_c
     assert np.allclose(kf.x, K @ z, rtol=1e-12, atol=1e-18)
     assert np.allclose(kf.P, I_KH @ P0 @ I_KH.T + K @ np.diag(r_var) @ K.T, rtol=1e-12, atol=1e-20)
     assert kf.x[2] == 0.0 and abs(kf.x[3:6] @ v) < 1e-18
+
+
+def test_linear_acceleration_does_not_teach_kalman6_an_offset():
+    # a board tumbling with a true offset of 0 and never at rest, carried: a 2 Hz bounce of 0.2 g and slow
+    # 0.1 g sways in the world frame. Linear acceleration reads as a tilt error for seconds; without the
+    # motion share (offset_motion_g 0) the tilt rows drive the offset estimate to ≈ 3.6 °/s, with it the
+    # estimate stays within hundredths of a °/s. The truth (0) is the oracle.
+    d = synth(60.0, seed=3, bias_dps=(0.0, 0.0, 0.0), rest_s=0.0)
+    t = d["t"]
+    push_g = np.column_stack([0.1 * np.sin(2 * np.pi * 0.3 * t), 0.1 * np.cos(2 * np.pi * 0.23 * t),
+                              0.2 * np.sin(2 * np.pi * 2.0 * t)])
+    acc = d["acc"] + np.einsum("nij,nj->ni", d["m"], push_g)
+    worst = {}
+    for motion_g in (KalmanParams().offset_motion_g, 0.0):
+        est = make_estimator("kalman6", "Android", params=KalmanParams(offset_motion_g=motion_g))
+        worst[motion_g] = np.nanmax(np.abs(est.update_batch(t, acc, d["gyr"], d["mag"]).gyro_offset_dps))
+    assert KalmanParams().offset_motion_g > 0.0
+    assert worst[KalmanParams().offset_motion_g] < 0.1 and worst[0.0] > 1.0

@@ -55,7 +55,8 @@ from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
 from studio.fusion.estimator import BatchResult, ClockParams, Estimator
 from studio.fusion.kalman_mag import MagneticGate
-from studio.fusion.kalman_offset import bounded, limit_reason, new_tilt_gain_map, tilt_gain_map
+from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, new_tilt_gain_map, offset_share,
+                                         tilt_gain_map)
 from studio.fusion.kalman_periods import COMPILED_MIN_PERIODS, Block  # noqa: F401 (importable from here)
 from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
@@ -98,6 +99,7 @@ class KalmanCore:
         self.lp_gyr: tuple[float, float, float] | None = None
         self.lp_acc: tuple[float, float, float] | None = None
         self.acc_glob: tuple[float, float, float] | None = None  # the low-pass output, None before its first input
+        self.motion_g2 = math.nan  # the motion measure (`kalman_offset.motion_step`), NaN before a reading
         self.lp_z1 = self.lp_z2 = (0.0, 0.0, 0.0)
         self.lp_coeffs: tuple[float, ...] | None = None
         self.tilt_err_rad = 0.0
@@ -195,10 +197,15 @@ class KalmanCore:
             idx += (3, 4, 5)
             z += (g[0] * _RAD - b[0], g[1] * _RAD - b[1], g[2] * _RAD - b[2])
             rvar += (v, v, v)
+        if acc is not None:
+            self.motion_g2 = motion_step(self.motion_g2, dot3(acc, acc), T, p.accel_lpf_s)
         tilt_rows = self._accel_rows(acc, m, T) if acc is not None else None
         gain_map = None
-        if tilt_rows is not None and not self.use_mag:  # kalman6: tilt leaves what it cannot see alone
-            gain_map = ((len(idx), len(idx) + 1), tilt_gain_map(self._tilt_map, m[2]))
+        if tilt_rows is not None and not self.use_mag:
+            # kalman6: tilt leaves what it cannot see alone, and the offset learns from it only in the
+            # share linear acceleration leaves (`kalman_offset.offset_share`)
+            share = offset_share(self.motion_g2, p.offset_motion_g)
+            gain_map = ((len(idx), len(idx) + 1), tilt_gain_map(self._tilt_map, m[2], share))
         for r in (tilt_rows, self._mag_rows(mag, m, T) if mag is not None else None):
             if r is not None:
                 idx += r[0]

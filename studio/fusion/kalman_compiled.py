@@ -23,6 +23,7 @@ import numpy as np
 
 from studio.fusion.compiled import HAS_NUMBA, jit
 from studio.fusion.kalman_mag import GATE_FIGURES
+from studio.fusion.kalman_offset import motion_step, offset_share
 from studio.rotations import dot3, mat_vec, quat_conj, quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix
 
 _RAD = math.pi / 180.0
@@ -35,6 +36,8 @@ _qrotvec = jit(quat_from_rotvec)
 _qmat = jit(quat_to_matrix)
 _mv = jit(mat_vec)
 _dot = jit(dot3)
+_motion_step = jit(motion_step)
+_offset_share = jit(offset_share)
 
 # ---------------------------------------------------------------- state layout (float64 vector S)
 _Q, _B = 0, 4                      # orientation (4), gyro offset rad/s (3)
@@ -49,17 +52,18 @@ _G_FIELD, _G_DIP, _G_REJ, _G_DIST_S, _G_SINCE_SET, _G_SINCE = 45, 46, 47, 48, 49
 _G_SEEN, _G_REJ_AT, _G_CAND_SET, _G_CAND, _G_CAND_S = 51, 53, 55, 56, 58
 _HELD_XYZ = 59                     # the axes the offset bound held in the last period (3 flags)
 _G_FITTED_S = 62                   # how long the field has fitted the reference since it was learnt
-_N_STATE = 63
+_MOTION = 63                       # the motion measure (`kalman_offset.motion_step`), g², NaN before a reading
+_N_STATE = 64
 
 # ---------------------------------------------------------------- parameter layout (float64 vector)
 _PARAM_NAMES = ("accel_lpf_s", "accel_reject_g", "accel_gate_deg", "accel_recovery_s", "accel_noise_g",
                 "accel_inflation", "mag_noise_deg", "mag_inflation", "mag_coast_inflation",
                 "rest_offset_noise_dps", "rest_gyro_dps", "rest_accel_g", "gyro_offset_max_dps", "rest_time_s",
                 "mag_norm_tol", "mag_dip_tol_deg", "mag_ref_tau_s", "mag_new_field_min_dps", "mag_new_field_s",
-                "mag_max_coast_s", "mag_first_field_s")
+                "mag_max_coast_s", "mag_first_field_s", "offset_motion_g")
 (_LPF, _REJ_G, _GATE_DEG, _RECOV, _ACC_NOISE, _ACC_INFL, _MAG_NOISE, _MAG_INFL, _COAST_INFL, _REST_NOISE,
  _REST_GYR, _REST_ACC, _OFF_MAX, _REST_TIME, _NORM_TOL, _DIP_TOL, _REF_TAU, _NEW_MIN_DPS, _NEW_S,
- _MAX_COAST, _FIRST_S) = range(len(_PARAM_NAMES))
+ _MAX_COAST, _FIRST_S, _OFF_MOTION) = range(len(_PARAM_NAMES))
 # the per-close magnetic status figures (`MagneticGate.figures`' layout)
 (_O_HELD, _O_SINCE, _O_NORM, _O_DIP, _O_FIELD, _O_REF_DIP, _O_CAND_S, _O_TURN) = range(len(GATE_FIGURES))
 
@@ -100,6 +104,7 @@ def pack(core) -> tuple[np.ndarray, np.ndarray]:
         s[_G_CAND_SET], s[_G_CAND:_G_CAND + 2] = 1.0, g.cand
     s[_G_CAND_S], s[_G_FITTED_S] = g.cand_s, g.fitted_s
     s[_HELD_XYZ:_HELD_XYZ + 3] = [a in core.offset_held for a in "xyz"]
+    s[_MOTION] = core.motion_g2
     return s, np.array(core.kf.P, dtype=float)
 
 
@@ -131,6 +136,7 @@ def unpack(core, s: np.ndarray, P: np.ndarray) -> None:
     g.cand = opt(_G_CAND_SET, _G_CAND, 2)
     g.cand_s, g.fitted_s = v[_G_CAND_S], v[_G_FITTED_S]
     core.offset_held = "".join(a for a, h in zip("xyz", v[_HELD_XYZ:_HELD_XYZ + 3]) if h)
+    core.motion_g2 = v[_MOTION]
 
 
 # ---------------------------------------------------------------- the kernel's pieces
@@ -463,6 +469,7 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                 k += 1
         map_row = -1
         if a_in:
+            s[_MOTION] = _motion_step(s[_MOTION], _dot(av, av), T, prm[_LPF])
             ag = _mv(m, av)
             if prm[_LPF] > 0.0:
                 ag = _low_pass(s, prm, ag, T)
@@ -485,11 +492,13 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                     idx[k], z[k], rvar[k] = 0, u[1] * kk, v
                     idx[k + 1], z[k + 1], rvar[k + 1] = 1, -u[0] * kk, v
                     if not use_mag:
-                        # the tilt rows correct neither the heading nor the offset about the vertical
+                        share = _offset_share(s[_MOTION], prm[_OFF_MOTION])
+                        # the tilt rows correct neither the heading nor the offset about the vertical,
+                        # and the rest of the offset in the share the motion leaves
                         map_row = k
                         for r in range(3):
                             for c in range(3):
-                                M[3 + r, 3 + c] = (1.0 if r == c else 0.0) - m[2][r] * m[2][c]
+                                M[3 + r, 3 + c] = share * ((1.0 if r == c else 0.0) - m[2][r] * m[2][c])
                     k += 2
         if m_in:
             norm = math.sqrt(_dot(mv, mv))

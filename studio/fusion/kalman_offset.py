@@ -1,4 +1,4 @@
-"""The Kalman filters' gyro-offset rules: what tilt alone cannot observe (kalman6's tilt gain map) and the offset's bound, with its reason.
+"""The Kalman filters' gyro-offset rules: what tilt alone cannot observe (kalman6's tilt gain map), what motion may not teach it, and the offset's bound, with its reason.
 
 Tilt measures the orientation error about the two horizontal axes only. Without a magnetometer, neither
 the heading nor the gyro offset about the global vertical is observable, yet the tilt rows corrected
@@ -8,19 +8,48 @@ that became an offset about z of up to 2 °/s against a true ≈ 0 (tyrex's Jako
 Android's bias-compensated gyro) and the heading spun (63.5° mean error, VQF 6D 2.8°). The gain map
 K' = M·K leaves both alone; the Joseph-form update keeps P right for any gain, so P still says the
 vertical offset is unknown, and each board axis is still learnt whenever it lies off the vertical.
+
+That left the horizontal axes, learnt from tilt errors that linear acceleration makes for seconds (a
+swinging arm's centripetal pull, a gait's lean); as the phone turns they come round to the vertical and
+the heading drifts: 1–3 °/s within 10 s of a walk, 13.9° mean on tyrex's clean walks against VQF 6D's
+4.5°. So kalman6's tilt rows correct the offset only in the share the motion leaves (`offset_share`),
+measured by the board's own |a| − 1 g (`motion_step`): 4.5° with it (docs/fusion.md).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
-def tilt_gain_map(M: np.ndarray, up_board) -> np.ndarray:
-    """M (6×6, heading row already zero) with its offset block set to I − v·vᵀ, v the global vertical in
-    board axes: the tilt rows then correct no heading and no offset along v. Rewritten in place."""
+def motion_step(mean_sq_g2: float, accel_sq_g2: float, T: float, tau_s: float) -> float:
+    """The motion measure after one period: the mean square of |a| − 1 g (g²), first-order low-passed with
+    time constant tau_s (the tilt low-pass's, accel_lpf_s); NaN before the first reading, which sets it.
+    |a| − 1 g of a period's mean reading is a lower bound of the board's linear acceleration."""
+    d = math.sqrt(accel_sq_g2) - 1.0
+    if math.isnan(mean_sq_g2):
+        return d * d
+    a = 1.0 if tau_s <= 0.0 else min(1.0, max(0.0, T) / tau_s)
+    return mean_sq_g2 + a * (d * d - mean_sq_g2)
+
+
+def offset_share(mean_sq_g2: float, motion_g: float) -> float:
+    """The share of the tilt rows' offset correction kept in motion: 1 / (1 + mean_sq_g2 / motion_g²), 1 when
+    motion_g is 0 or the measure is not yet set."""
+    if motion_g <= 0.0 or math.isnan(mean_sq_g2):
+        return 1.0
+    return 1.0 / (1.0 + mean_sq_g2 / (motion_g * motion_g))
+
+
+def tilt_gain_map(M: np.ndarray, up_board, share: float = 1.0) -> np.ndarray:
+    """M (6×6, heading row already zero) with its offset block set to share·(I − v·vᵀ), v the global vertical
+    in board axes: the tilt rows then correct no heading, no offset along v, and only `share` of the
+    rest (`offset_share`). Rewritten in place."""
     v0, v1, v2 = up_board
-    M[3:6, 3:6] = ((1.0 - v0 * v0, -v0 * v1, -v0 * v2), (-v1 * v0, 1.0 - v1 * v1, -v1 * v2),
-                   (-v2 * v0, -v2 * v1, 1.0 - v2 * v2))
+    c = share
+    M[3:6, 3:6] = ((c * (1.0 - v0 * v0), -c * v0 * v1, -c * v0 * v2), (-c * v1 * v0, c * (1.0 - v1 * v1), -c * v1 * v2),
+                   (-c * v2 * v0, -c * v2 * v1, c * (1.0 - v2 * v2)))
     return M
 
 

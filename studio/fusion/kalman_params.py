@@ -60,10 +60,19 @@ class KalmanParams:
       MPU-6500 family). While it holds the estimate, `KalmanState.offset_limit_reason` says so.
     init_tilt_deg, init_heading_deg, init_offset_dps: initial error σ, defaults 5°, 10°, 0.5 °/s. The
       offset's is the prior of how far a board's offset may be from 0 before the filter has seen it at
-      rest (where it is measured directly). On walks that never rest (tyrex) a wide prior lets motion's
-      tilt and heading errors drive the offset, and benchmarks/phone_cv.py picks 0.05 °/s in every fold;
-      but a board with an uncompensated 1 °/s offset that never rests then needs far longer than 12 s to
-      learn it (tests/test_broad_cv.py's end-to-end trial needs ≥ 0.2 °/s), so 0.5 stays (docs/fusion.md).
+      rest (where it is measured directly). A narrow prior (0.05 °/s) would hold a walking phone's offset
+      too, but a board with an uncompensated 1 °/s offset that never rests then needs far longer than
+      12 s to learn it (tests/test_broad_cv.py's end-to-end trial needs ≥ 0.2 °/s), so 0.5 stays and
+      offset_motion_g does that job (docs/fusion.md).
+    offset_motion_g: kalman6's motion share, default 0.005 g. The tilt rows correct the gyro offset only
+      in the share 1 / (1 + a²/offset_motion_g²), a² the mean square of |a| − 1 g of each period's mean
+      reading (a lower bound of the linear acceleration), low-passed over accel_lpf_s. Linear acceleration
+      reads as a tilt error for seconds (a swinging arm's centripetal pull, a gait's lean) and taught a
+      walking phone's offset 1–3 °/s against a true ≈ 0; at rest or turning without pushes (a ≈ the
+      accelerometer's noise, ≈ 1 mg) the share stays near 1. 0 turns it off. Chosen in the folds of
+      benchmarks/phone_cv.py among 0, 0.005, 0.01 g. kalman9 keeps the full share: there the tilt rows
+      also hold the offset against a disturbed field's heading corrections (scaling them cost tyrex's
+      disturbed walks 4.6° at 0.01 g: 15.0° → 19.6°).
     """
 
     fusion_hz: float = 40.0
@@ -94,3 +103,4 @@ class KalmanParams:
     init_tilt_deg: float = 5.0
     init_heading_deg: float = 10.0
     init_offset_dps: float = 0.5
+    offset_motion_g: float = 0.005
