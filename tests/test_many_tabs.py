@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import time
+from types import SimpleNamespace
 
 import pytest
 
@@ -84,3 +85,30 @@ def test_a_tab_that_fails_to_build_is_told_and_built_again(studio, monkeypatch, 
         else:
             assert "Reload the page" in record.notifications[-1]
             assert s.app.tabs == [] and len(_FailsFirst.built) == failures
+
+
+def _tab(client_id: int, read_only: bool, charts: bool = True) -> SimpleNamespace:
+    return SimpleNamespace(client=SimpleNamespace(client_id=client_id), read_only=read_only,
+                           angles=object() if charts else None)
+
+
+def test_viewers_take_turns_redrawing_their_charts_and_control_tabs_redraw_every_time():
+    control = _tab(0, read_only=False)
+    viewers = [_tab(i, read_only=True) for i in range(1, 5)]
+    demo_viewer = _tab(5, read_only=True, charts=False)  # the demo's readout follows the board at the chart rate
+    app = SimpleNamespace(chart_refreshes=0)
+    drawn = {id(t): 0 for t in [control, *viewers, demo_viewer]}
+    per_refresh = []
+    for _ in range(10):
+        app.chart_refreshes += 1
+        due = {id(t): app_module.StudioApp.parts_due(app, t, {"chart", "panel"}) for t in [control, *viewers,
+                                                                                         demo_viewer]}
+        assert all("panel" in parts for parts in due.values()), "every tab's panel at the panel rate"
+        for key, parts in due.items():
+            drawn[key] += "chart" in parts
+        per_refresh.append(sum("chart" in due[id(v)] for v in viewers))
+        # a panel-only refresh takes nothing from anyone
+        assert all(app_module.StudioApp.parts_due(app, t, {"panel"}) == {"panel"} for t in [control, *viewers])
+    assert drawn[id(control)] == 10 and drawn[id(demo_viewer)] == 10
+    assert [drawn[id(v)] for v in viewers] == [10 // app_module.VIEWER_CHART_EVERY] * 4
+    assert per_refresh == [len(viewers) // app_module.VIEWER_CHART_EVERY] * 10, "half the viewers on each refresh"

@@ -61,6 +61,13 @@ DEMO_SHARE_WIDTH_PX = 300
 """Width of the demo's QR code panel (Q), CSS px: the code (web.share) and its margins."""
 
 
+VIEWER_CHART_EVERY = 2
+"""A viewer's charts are redrawn on every second chart refresh (5 Hz at the default 10), half of the viewers on
+each: one tab's four charts cost ~0.55 ms of the studio's one interpreter per redraw (viser's per-array casts,
+then serialising ~80 kB for its websocket), so fifty viewers at 10 Hz took ~27 % of a core and with it the time
+the control tabs' poses needed. A control tab's charts stay at the full chart rate."""
+
+
 BUILD_ATTEMPTS = 3
 """Times a tab's view is built before the tab is told to reload."""
 BUILD_RETRY_DELAY_S = 0.5
@@ -398,6 +405,8 @@ class StudioApp:
         self._boards_lock = threading.Lock()
         """viser runs each press on a pool thread: two quick presses must not both pass the limit or add one port twice."""
         self.refreshes = 0
+        self.chart_refreshes = 0
+        """Chart refreshes so far: which half of the viewers redraws its charts (VIEWER_CHART_EVERY)."""
         self.build_failures = 0
         """Tab builds that failed so far (each was logged, told in its tab and tried again)."""
         self._queued: dict[int, tuple[TabView, set[str]]] = {}
@@ -519,11 +528,22 @@ class StudioApp:
         slow = parts - {"pose"}
         if slow:
             self._latest = (snap, extra)
+            self.chart_refreshes += "chart" in slow
             for tab in tabs:  # a tab still waiting keeps its turn, with both parts
-                _, waiting = self._queued.get(tab.client.client_id, (tab, set()))
-                self._queued[tab.client.client_id] = (tab, waiting | slow)
+                due = self.parts_due(tab, slow)
+                if due:
+                    _, waiting = self._queued.get(tab.client.client_id, (tab, set()))
+                    self._queued[tab.client.client_id] = (tab, waiting | due)
         self.work_through(deadline_s)
         self.refreshes += 1
+
+    def parts_due(self, tab: TabView, slow: set[str]) -> set[str]:
+        """Which of this refresh's `slow` parts `tab` redraws: all, but a viewer's charts on every
+        VIEWER_CHART_EVERY-th chart refresh only (its turn set by its client id, so that the viewers take turns)."""
+        if "chart" in slow and tab.read_only and tab.angles is not None \
+                and (self.chart_refreshes + tab.client.client_id) % VIEWER_CHART_EVERY:
+            return slow - {"chart"}
+        return slow
 
     def _refresh_tab_pose(self, tab: TabView, snap, extra: list, shown: FramePose) -> None:
         if extra:
@@ -549,13 +569,16 @@ class StudioApp:
 
     @staticmethod
     def _refresh_tab_slow(tab: TabView, snap: StudioSnapshot, extra: list, parts: set[str]) -> None:
-        if extra:
-            tab.refresh_boards(extra, snap, parts)
-        if "chart" in parts:
-            tab.refresh_charts(snap)
-        if "panel" in parts:
-            tab.refresh_panel(snap)
-            tab.refresh_error = None
+        # one message window for all of it: each message pushed outside a batch wakes viser's loop (a
+        # write to its self-pipe, which hands the interpreter over) and may leave in a window of its own
+        with tab.client.atomic():
+            if extra:
+                tab.refresh_boards(extra, snap, parts)
+            if "chart" in parts:
+                tab.refresh_charts(snap)
+            if "panel" in parts:
+                tab.refresh_panel(snap)
+                tab.refresh_error = None
         # charts and panel right behind the pose, not at viser's next send window: the page's
         # worker paces batches to the server's send rhythm, and a stray late batch held the
         # next pose back (sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)

@@ -8,6 +8,7 @@ every string that did not come from this file is escaped.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -160,8 +161,10 @@ FACE_STYLES = {
 }
 
 
+@functools.lru_cache(maxsize=64)
 def pose_picture_svg(pose: GuidedPose, size_px: int = 64) -> str:
     """A small picture of the board in `pose`: table, board (component side green with its chip), X and Y, up."""
+    # cached: the twelve pictures never change, and drawing them took ~0.7 ms of every control tab's panel refresh
     shapes = picture_points(pose)
     body = [_poly(shapes["table"], "fill:#dee2e6;stroke:#adb5bd;stroke-width:0.01")]
     for name in ("bottom", "edge+x", "edge-x", "edge+y", "edge-y", "top"):
