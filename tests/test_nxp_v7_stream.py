@@ -245,18 +245,19 @@ def test_nxp_joins_the_live_bank_once_its_kernels_are_compiled_and_the_first_pos
         pipe.stop()
 
 
-def test_a_bank_whose_nxp_kernels_are_not_ready_runs_the_others_and_nxp_starts_at_power_on_after():
+def test_a_bank_whose_nxp_kernels_are_not_ready_runs_the_others_and_nxp_joins_from_power_on():
     from studio.pipeline.estimators import EstimatorBank
 
     ready = {"now": False}
     bank = EstimatorBank("NED", lambda: ready["now"])
-    fresh = NxpV7Set("NED")  # the oracle: NXP's set fed only the samples from the join on
+    fresh = NxpV7Set("NED")  # the oracle: NXP's set fed every sample from power-on, as NXP's firmware is
     samples = [Sample(t_s=i * 0.01, accel_g=(0.0, 0.0, 1.0), gyro_dps=(2.0, 0.0, 0.5), mag_ut=(25.0, 5.0, -40.0))
                for i in range(200)]
     for s in samples[:80]:
         out = bank.update(s, s, None, False)
         assert "kalman9" in out or s.t_s < 0.05
         assert not set(NXP_ALGORITHMS) & set(out)
+        fresh.update_live(s, s, None)
     ready["now"] = True
     for s in samples[80:]:
         out = bank.update(s, s, None, False)
@@ -265,3 +266,21 @@ def test_a_bank_whose_nxp_kernels_are_not_ready_runs_the_others_and_nxp_starts_a
         for code, o in expected.items():
             assert np.array_equal(out[code].quat_wxyz, o.quat_wxyz), code
     assert set(NXP_ALGORITHMS) <= set(out)
+
+
+def test_an_nxp_board_matches_q9_when_the_kernels_were_ready_only_after_its_first_second(tmp_path, monkeypatch):
+    """Under load the compile thread finished after the first samples, NXP's six joined there, and Q9 was
+    21.9° from the board's own NXP V7 (CI): the samples they missed are fed to them when they join."""
+    import time
+
+    import studio.fusion.nxp_v7.stream as stream
+
+    real = stream.compile_kernels
+
+    def late(frame: str = "NED") -> None:
+        time.sleep(1.0)
+        real(frame)
+
+    monkeypatch.setattr(stream, "compile_kernels", late, raising=False)
+    diff = _board_vs_q9("sim://?dialect=nxp&profile=tumble&seed=3&speed=2&rate=40&fusion=nxp_v7", tmp_path)
+    assert diff["Q9"] < 0.25, diff

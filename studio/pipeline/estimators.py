@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Any, Callable
 
 from studio import fusion
@@ -13,19 +14,26 @@ BOARD_FUSION = "board"
 
 
 
+NXP_BACKLOG_SAMPLES = 120_000
+"""Samples kept for NXP's algorithms while their kernels compile (10 min at 200 Hz): fed to them when they
+join, in a few tens of ms at the kernels' rate; a longer compile starts them at the oldest kept sample."""
+
+
 class EstimatorBank:
     """One estimator per algorithm of `fusion.LIVE_ALGORITHMS`, in one frame (used on the reader thread only).
     NXP's six share one data path and magnetic calibration (`NxpV7Set`): six cost about one.
 
     nxp_ready(): whether NXP's numba kernels are compiled (the pipeline compiles them off the reader
     thread: `Pipeline._compile_kernels`); until then NXP's algorithms give nothing and the others run, so
-    the first pose does not wait for a compile; they join from power-on at the first sample after.
+    the first pose does not wait for a compile. The samples they missed are kept (at most
+    NXP_BACKLOG_SAMPLES) and fed to them when they join, so they run from power-on, as NXP's firmware would.
     """
 
     def __init__(self, frame: str, nxp_ready: Callable[[], bool] = lambda: True) -> None:
         self.estimators: dict[str, Any] = {}
         self._nxp_ready = nxp_ready
         self._nxp_joined = False
+        self._nxp_backlog: deque[tuple[Sample, Sample, Any]] = deque(maxlen=NXP_BACKLOG_SAMPLES)
         self.build(frame)
 
     @property
@@ -45,6 +53,7 @@ class EstimatorBank:
 
     def reset(self) -> None:
         self.nxp.reset()
+        self._nxp_backlog.clear()
         for estimator in self.estimators.values():
             estimator.reset()
         self._fusion_hard_iron_ut = None
@@ -76,8 +85,12 @@ class EstimatorBank:
     def _nxp_update(self, sample: Sample, raw: Sample, magnetic: Any) -> dict[str, Orientation]:
         if not self._nxp_joined:
             if not self._nxp_ready():
+                self._nxp_backlog.append((sample, raw, magnetic))
                 return {}
-            self._nxp_joined = True  # fed nothing so far: NXP's algorithms start at power-on with this sample
+            self._nxp_joined = True
+            for missed in self._nxp_backlog:  # from power-on: what NXP's firmware would have fused
+                self.nxp.update_live(*missed)
+            self._nxp_backlog.clear()
         return self.nxp.update_live(sample, raw, magnetic)
 
 
