@@ -13,6 +13,7 @@ import pytest
 from studio.device import Device
 from studio.pipeline import Pipeline, PipelineParams
 from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab, uplot_lengths, wait_for_label
+from tests.waiting import wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -160,7 +161,8 @@ def test_several_tabs_have_their_own_view_and_a_closing_tab_costs_nothing(studio
         q1 = board_quat(pages[0])
         pages[0].wait_for_timeout(1000)
         assert s.pipeline.snapshot().samples_total > before + 50
-        assert board_quat(pages[0]) != q1
+        # the tab left keeps moving; a page drawn in software beside two suites can take seconds a frame
+        assert wait_until(lambda: board_quat(pages[0]) != q1, 30), "the remaining tab's board stopped"
     finally:
         for p in pages[:2]:
             p.close()
