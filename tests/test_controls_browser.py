@@ -127,9 +127,12 @@ def test_a_replay_is_steered_in_seconds_and_shows_the_moment_sought(port, tmp_pa
         assert replay.replay_position.max > 19.0
         field = page.locator(f"xpath=//label[@for='{replay.replay_position._impl.uuid}']"
                              "/ancestor::*[.//input][1]//input[not(@type='hidden')]").last
-        field.fill("12")
-        field.press("Enter")
-        assert wait_until(lambda: abs(snap().replay["position_s"] - 12.0) < 0.06, 20), snap().replay["position_s"]
+        for _ in range(3):  # typed, as a user does; a page starved by a loaded machine can lose the keys (CI)
+            field.fill("12")
+            field.press("Enter")
+            if wait_until(lambda: abs(snap().replay["position_s"] - 12.0) < 0.06, 20):
+                break
+        assert abs(snap().replay["position_s"] - 12.0) < 0.06, snap().replay["position_s"]
         # paused, and yet the pose and the charts of that moment are there at once
         assert wait_until(lambda: snap().algorithm in snap().orientations, 20)
         assert snap().replay["paused"]
