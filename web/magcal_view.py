@@ -49,6 +49,15 @@ def cue_html(view: CalibrationView, check: MagCheckView | None, magnetic: Magnet
             + ("" if magnetic is None else magnetic_line_html(magnetic, "font-size:13px;padding:2px 2px 0", "magcal")))
 
 
+_FIGURES = (("Fit error", "fit_error_pct", "%", True), ("Gaps", "gaps_pct", "%", True),
+            ("Variance", "variance_pct", "%", True), ("Wobble", "wobble_pct", "%", True),
+            ("Field B", "field_ut", "µT", True), ("Inclination", "inclination_deg", "°", False))
+"""The quality table's rows: name, the attribute (of a `MagCalProgress` and of a `MagCalibration` alike),
+unit, and whether the live fit's figure gets a tick."""
+_LIMITED = ("fit_error_pct", "gaps_pct", "variance_pct", "wobble_pct")
+"""The figures whose ready limit the table names."""
+
+
 def _shows_own_figures(view: CalibrationView) -> bool:
     """True for a calibration in use that no live fit of this session made (stored, the simulator's own)."""
     cal = view.magnetic
@@ -62,36 +71,25 @@ def quality_html(view: CalibrationView) -> str:
     A figure gets ✓ or ✗ only while the calibrator trusts it (`figure_passes`): while B is implausible or
     gaps exceed 50 % no figure gets a tick at all.
     """
-    p = view.progress
-    cal = view.magnetic
-    if _shows_own_figures(view):
-        # a stored (or the simulator's own) calibration: the empty live buffer's 100 % gaps would say nothing
-        # of it; its own figures from when it was fitted do, without ticks (they are not judged again here)
-        rows = [_figure("Fit error", cal.fit_error_pct, "%", None, None),
-                _figure("Gaps", cal.gaps_pct, "%", None, None),
-                _figure("Variance", cal.variance_pct, "%", None, None),
-                _figure("Wobble", cal.wobble_pct, "%", None, None),
-                _figure("Field B", cal.field_ut, "µT", None, None),
-                _figure("Inclination", cal.inclination_deg, "°", None, None)]
-        hard = (f"<div style='font-size:12px'>V = ({', '.join(f'{v:.1f}' for v in cal.hard_iron_ut)}) µT"
-                " · figures from when it was fitted</div>")
-        return (f"<div style='font-size:13px'><b>{esc(state_label(view))}</b> · model {cal.model}-element"
-                f"<table style='width:100%'>{''.join(rows)}</table>{hard}</div>")
-    # An untrusted fit (B implausible, gaps over 50 %) gets no tick either way: its figures mean nothing yet.
-    passes: Mapping[str, bool] = p.figure_passes if p.figures_trusted else {}
-    rows = [
-        _figure("Fit error", p.fit_error_pct, "%", passes.get("fit_error_pct"), READY_LIMITS["fit_error_pct"]),
-        _figure("Gaps", p.gaps_pct, "%", passes.get("gaps_pct"), READY_LIMITS["gaps_pct"]),
-        _figure("Variance", p.variance_pct, "%", passes.get("variance_pct"), READY_LIMITS["variance_pct"]),
-        _figure("Wobble", p.wobble_pct, "%", passes.get("wobble_pct"), READY_LIMITS["wobble_pct"]),
-        _figure("Field B", p.field_ut, "µT", passes.get("field_ut"), None),
-        _figure("Inclination", p.inclination_deg, "°", None, None),
-    ]
-    model = f"{p.model}-element" if p.model else "none yet"
-    missing = p.ready_reasons if view.running else ()
-    reasons = "".join(f"<li>{esc(r)}</li>" for r in (*missing, *(r for r in p.reasons if r not in missing)))
+    p, cal = view.progress, view.magnetic
+    own = _shows_own_figures(view)
+    # a stored (or the simulator's own) calibration: the empty live buffer's 100 % gaps would say nothing of
+    # it; its own figures from when it was fitted do, without ticks (they are not judged again here).
+    # An untrusted live fit (B implausible, gaps over 50 %) gets no tick either way: its figures mean nothing yet.
+    source = cal if own else p
+    passes: Mapping[str, bool] = p.figure_passes if p.figures_trusted and not own else {}
+    rows = [_figure(name, getattr(source, key), unit, passes.get(key) if judged else None,
+                    READY_LIMITS[key] if key in _LIMITED else None)
+            for name, key, unit, judged in _FIGURES]
+    if own:
+        model, reasons, tail = f"{cal.model}-element", "", "figures from when it was fitted"
+    else:
+        model = f"{p.model}-element" if p.model else "none yet"
+        missing = p.ready_reasons if view.running else ()
+        reasons = "".join(f"<li>{esc(r)}</li>" for r in (*missing, *(r for r in p.reasons if r not in missing)))
+        tail = f"{p.points} points"
     hard = "" if cal is None else (f"<div style='font-size:12px'>V = ({', '.join(f'{v:.1f}' for v in cal.hard_iron_ut)}) µT"
-                                   f" · {p.points} points</div>")
+                                   f" · {tail}</div>")
     return (f"<div style='font-size:13px'><b>{esc(state_label(view))}</b> · model {model}"
             f"<table style='width:100%'>{''.join(rows)}</table>{hard}"
             + (f"<ul style='margin:4px 0 0 16px;padding:0;color:#a61e4d'>{reasons}</ul>" if reasons else "")
