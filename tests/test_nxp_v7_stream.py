@@ -284,3 +284,40 @@ def test_an_nxp_board_matches_q9_when_the_kernels_were_ready_only_after_its_firs
     monkeypatch.setattr(stream, "compile_kernels", late, raising=False)
     diff = _board_vs_q9("sim://?dialect=nxp&profile=tumble&seed=3&speed=2&rate=40&fusion=nxp_v7", tmp_path)
     assert diff["Q9"] < 0.25, diff
+
+
+def test_with_q9_selected_the_readout_says_nxps_code_is_compiling_until_it_joins(tmp_path, monkeypatch):
+    """On a fresh install the kernels compile for up to minutes: with Q9 selected the readout said only
+    "No pose yet: streaming"; it says why, the studio's own algorithms meanwhile run, and Q9 follows."""
+    import threading
+
+    import studio.fusion.nxp_v7.stream as stream
+    from studio.device import Device
+    from studio.pipeline import Pipeline, PipelineParams
+    from tests.waiting import wait_until
+    from web.readout import readout_values
+
+    compiled = threading.Event()
+    real = stream.compile_kernels
+
+    def held(frame: str = "NED") -> None:
+        compiled.wait(60)
+        real(frame)
+
+    monkeypatch.setattr(stream, "compile_kernels", held, raising=False)
+    pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), algorithm="Q9",
+                    opener=lambda u, d: Device.open(u, d))
+    pipe.start("sim://?profile=tumble&seed=3&speed=2")
+    try:
+        assert wait_until(lambda: "kalman9" in pipe.snapshot().orientations, 60)
+        snap = pipe.snapshot()
+        assert snap.nxp_compiling and "Q9" not in snap.orientations
+        values = readout_values(snap)
+        assert values.yaw_deg is None and "compiled" in values.waiting and "Q9" in values.waiting, values.waiting
+        compiled.set()
+        assert wait_until(lambda: "Q9" in pipe.snapshot().orientations, 60)
+        snap = pipe.snapshot()
+        assert not snap.nxp_compiling and readout_values(snap).yaw_deg is not None
+    finally:
+        compiled.set()
+        pipe.stop()

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from studio.fusion import NXP_ALGORITHMS
 from studio.magnetic_state import MagneticState, magnetic_state
 from studio.pipeline import CHART_INDEX, StudioSnapshot
 from web.status import status_level
@@ -78,6 +79,9 @@ def readout_values(snap: StudioSnapshot, display_error: str | None = None) -> Re
     field_ut, accel_g = _latest_finite(snap, "mag_norm_ut"), _latest_finite(snap, "accel_norm_g")
     if o is None:
         _, why = status_level(snap, display_error)
+        if snap.nxp_compiling and snap.algorithm in NXP_ALGORITHMS and not display_error:
+            why = (f"NXP's V7 code for {snap.algorithm} is being compiled (once per computer, up to a minute "
+                   "or two); the studio's own algorithms already run")
         return ReadoutValues(None, None, None, None, field_ut, accel_g, magnetic_status(snap), why)
     return ReadoutValues(o.yaw_deg, o.pitch_deg, o.roll_deg, o.compass_deg, field_ut, accel_g, magnetic_status(snap))
 

@@ -37,6 +37,11 @@ class EstimatorBank:
         self.build(frame)
 
     @property
+    def nxp_compiling(self) -> bool:
+        """True while NXP's algorithms wait for their kernels (they give no pose until they join)."""
+        return not self._nxp_joined and not self._nxp_ready()
+
+    @property
     def names(self) -> tuple[str, ...]:
         return (*self.nxp.estimators, *self.estimators)
 

@@ -95,6 +95,9 @@ class StudioSnapshot:
     the selected algorithm has a pose (the page then words it from the calibration alone, unheld)."""
     mag_other_fit: OtherBoardFit | None = None
     """A stored calibration of another board that fits this board, which has none in use (offered by name)."""
+    nxp_compiling: bool = False
+    """NXP's numba kernels are still compiling (a first start on this computer): NXP's algorithms have no
+    pose yet, the studio's own already run."""
 
     @property
     def behind_s(self) -> float:
@@ -152,6 +155,7 @@ def studio_snapshot(r: Reader, recording: Recording, notices: tuple[Notice, ...]
         mag_history=cal.mag_history,
         mag_change=cal.mag_change(),
         mag_other_fit=cal.other_fit,
+        nxp_compiling=r.bank.nxp_compiling,
         notices=notices,
         reader_alive=reader_alive,
         handled_host_t_s=r.handled_host_t_s,

@@ -303,8 +303,9 @@ WARM_UP_RATE_HZ = 100.0
 
 def compile_kernels(frame: str = "NED") -> None:
     """Runs every NXP algorithm on made-up samples, with NXP's live calibration and then a stored one, so
-    that numba compiles the kernels of both paths (or loads them from its on-disk cache) here, once per
-    process, rather than at a live board's first fusion step (the pipeline calls it off its reader thread)."""
+    that numba compiles the kernels of both paths (or loads them from its on-disk cache) here rather
+    than at a live board's first fusion step (the pipeline calls it off its reader thread at each start; once
+    the kernels are in the process it takes a few ms)."""
     from studio.calibration.magnetic import MagCalibration
 
     engine = NxpV7Set(frame)
