@@ -234,6 +234,7 @@ class CalibrationSession:
         self.calibrator = MagCalibrator(self.params)
         self._progress = self.calibrator.progress
         self.running = self.locked = False
+        self.magnetic_origin = None
         self.send = SendStatus("idle", "")
 
     def use_other_board(self, board_key: str) -> None:
