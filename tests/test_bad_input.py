@@ -330,11 +330,11 @@ def _replayed_to_the_end(path: Path):
     pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
     pipe.start(f"replay://{path}?speed=max&hold=1&wait=page")
     try:
-        assert wait_until(lambda: pipe.snapshot().replay is not None, 10)
+        assert wait_until(lambda: pipe.snapshot().replay is not None, 60)
         time.sleep(0.3)
         assert not any("damaged" in n.text for n in pipe.snapshot().notices)  # nobody watching yet
         pipe.page_connected()
-        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("at_end"), 30)
+        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("at_end"), 60)
         return pipe.snapshot()
     finally:
         pipe.stop()

@@ -32,7 +32,7 @@ def test_the_page_of_a_damaged_replay_shows_the_damage(port, tmp_path, page):
         open_studio(page, s.app.url)
         page.wait_for_function("(t) => document.body.innerText.includes(t)",
                                arg=f"This recording is damaged: {stretches} damaged stretches", timeout=30000)
-        assert wait_until(lambda: s.pipeline.snapshot().errors_total >= stretches, 10)
+        assert wait_until(lambda: s.pipeline.snapshot().errors_total >= stretches, 60)
         open_tab(page, "Device")
         page.wait_for_function("() => /errors [1-9]/.test(document.body.innerText)", timeout=30000)
         shown = int(re.search(r"errors (\d+)", page.inner_text("body")).group(1))

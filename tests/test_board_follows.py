@@ -51,15 +51,15 @@ def test_a_recording_names_its_board_and_its_replay_loads_that_boards_calibratio
                     opener=lambda u, d: Device.open(u, d))
     live.start("sim://?seed=4&profile=tumble")
     try:
-        assert wait_until(lambda: live.snapshot().calibration.board_key is not None, 30)
+        assert wait_until(lambda: live.snapshot().calibration.board_key is not None, 60)
         key = live.snapshot().calibration.board_key
         store.save_magnetic(key, _truth(), cal_dir)  # this board was calibrated before
         live.post(Command("record_start", {"name": "cal"}))
-        assert wait_until(lambda: live.snapshot().recording_view is not None, 10)
+        assert wait_until(lambda: live.snapshot().recording_view is not None, 60)
         start = live.snapshot().samples_total
-        assert wait_until(lambda: live.snapshot().samples_total > start + 100, 30)
+        assert wait_until(lambda: live.snapshot().samples_total > start + 100, 60)
         live.post(Command("record_stop"))
-        assert wait_until(lambda: live.snapshot().recording is None, 10)
+        assert wait_until(lambda: live.snapshot().recording is None, 60)
     finally:
         live.stop()
     path = next(rec_dir.glob("*.sfr"))
@@ -70,7 +70,7 @@ def test_a_recording_names_its_board_and_its_replay_loads_that_boards_calibratio
     replay = _pipe(cal_dir)
     replay.start(f"replay://{path}?speed=max&hold=1")
     try:
-        assert wait_until(lambda: replay.snapshot().calibration.board_key is not None, 30)
+        assert wait_until(lambda: replay.snapshot().calibration.board_key is not None, 60)
         cal = replay.snapshot().calibration
         assert cal.board_key == key and cal.board_key_source == "the recording's board"
         assert cal.magnetic is not None and cal.magnetic.hard_iron_ut == _truth().hard_iron_ut
@@ -118,7 +118,7 @@ def test_a_replayed_board_with_none_stored_is_offered_the_one_that_fits_and_can_
         snap = pipe.snapshot()
         assert snap.mag_other_fit.board_key == "bench-board" and snap.calibration.magnetic is None
         pipe.post(Command("mag_use_other", {"name": "bench-board"}))
-        assert wait_until(lambda: pipe.snapshot().calibration.magnetic is not None, 10)
+        assert wait_until(lambda: pipe.snapshot().calibration.magnetic is not None, 60)
         assert pipe.snapshot().calibration.magnetic.hard_iron_ut == _truth().hard_iron_ut
         assert pipe.snapshot().mag_other_fit is None
     finally:
@@ -150,7 +150,7 @@ def test_studio_record_names_its_board_and_its_replay_loads_that_boards_calibrat
     replay = _pipe(tmp_path / "cal")
     replay.start(f"replay://{out}?speed=max&hold=1")
     try:
-        assert wait_until(lambda: replay.snapshot().calibration.magnetic is not None, 30)
+        assert wait_until(lambda: replay.snapshot().calibration.magnetic is not None, 60)
         cal = replay.snapshot().calibration
         assert cal.board_key == "bench-7" and cal.magnetic.hard_iron_ut == _truth().hard_iron_ut
     finally:

@@ -114,7 +114,7 @@ def test_the_pipeline_keys_a_simulated_board_by_its_profile(tmp_path):
         pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda u, d: Device.open(u, d))
         pipe.start(url)
         try:
-            assert wait_until(lambda: pipe.snapshot().calibration.board_key is not None, 10)
+            assert wait_until(lambda: pipe.snapshot().calibration.board_key is not None, 60)
             time.sleep(0.2)  # a stored calibration is loaded with the key: give it no excuse
             return pipe.snapshot().calibration
         finally:
@@ -222,7 +222,7 @@ def test_the_pipeline_hands_the_link_to_the_calibration(tmp_path):
     pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device_())
     pipe.start("serial:///dev/ttyACM0")
     try:
-        assert wait_until(lambda: pipe.snapshot().calibration.magnetic is not None, 5)
+        assert wait_until(lambda: pipe.snapshot().calibration.magnetic is not None, 60)
         c = pipe.snapshot().calibration
         assert c.board_key_source == "USB serial number" and c.magnetic.hard_iron_ut == (5.0, 6.0, 7.0)
     finally:

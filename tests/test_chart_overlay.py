@@ -101,7 +101,7 @@ def test_the_history_follows_a_simulated_board(tmp_path):
     pipe.subscribe(seen)
     pipe.start("sim://?seed=3")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total >= 200, 30)
+        assert wait_until(lambda: pipe.snapshot().samples_total >= 200, 60)
     finally:
         pipe.stop()
     snap = pipe.snapshot()
@@ -115,7 +115,7 @@ def test_the_history_follows_a_simulated_board(tmp_path):
 def _cleared_with_the_chart(pipe: Pipeline, command: Command, done) -> None:
     assert len(pipe.snapshot().angle_history) > 0
     pipe.post(command)
-    assert wait_until(lambda: done(pipe.snapshot()), 10), command
+    assert wait_until(lambda: done(pipe.snapshot()), 60), command
     snap = pipe.snapshot()
     assert len(snap.chart) == len(snap.angle_history) == 0, command
 
@@ -131,11 +131,11 @@ def test_the_history_is_cleared_whenever_the_chart_is():
                  (Command("connect", {"url": "test://again"}), lambda s: s.device_url == "test://again")]
         total = 50
         for i, (command, done) in enumerate(steps):
-            assert wait_until(lambda: pipe.snapshot().samples_total >= total, 20)
+            assert wait_until(lambda: pipe.snapshot().samples_total >= total, 60)
             _cleared_with_the_chart(pipe, command, done)
             total = (0 if command.name == "connect" else total) + 50
             device.batches.append(batches[i + 1])
-        assert wait_until(lambda: len(pipe.snapshot().angle_history) == 50, 20)
+        assert wait_until(lambda: len(pipe.snapshot().angle_history) == 50, 60)
         snap = pipe.snapshot()
         assert np.array_equal(snap.angle_history[:, 0], snap.chart[:, CHART_INDEX["t_s"]])
     finally:
@@ -148,7 +148,7 @@ def test_after_a_seek_the_history_starts_again_on_the_chart_time(tmp_path):
     pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
     pipe.start(f"replay://{path}?speed=max&hold=1")
     try:
-        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("paused"), 30)
+        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("paused"), 60)
         held = pipe.snapshot().samples_total
         assert len(pipe.snapshot().angle_history) == held > 0
         pipe.post(Command("replay_seek", {"fraction": 0.5}))

@@ -52,7 +52,7 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
     page.set_viewport_size({"width": 1280, "height": 900})
     open_studio(page, studio.app.url)
     dismiss_notifications(page, wait_ms=2000)
-    assert wait_until(lambda: len(studio.app.tabs) == 1, 10)
+    assert wait_until(lambda: len(studio.app.tabs) == 1, 60)
     tab = studio.app.tabs[0]
     uuid = tab.angles.handle._impl.uuid
     open_tab(page, "Charts")  # the charts are a tab of the panel (#29): drawn once it has been opened

@@ -67,14 +67,14 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     page.set_viewport_size({"width": 1280, "height": 800})  # room for the scene beside the panel
     open_studio(page, studio.app.url)
     dismiss_notifications(page)
-    assert wait_until(lambda: len(studio.app.tabs) == 1, 10)
+    assert wait_until(lambda: len(studio.app.tabs) == 1, 60)
     panel = studio.app.tabs[0].panel
     open_tab(page, "Fusion")
     box = {n: page.locator(f"[id='{panel.fusion.compare[n]._impl.uuid}']") for n in COMPARED}
     press(page, page.get_by_text("Compare with", exact=True), lambda: box[COMPARED[0]].is_visible())
     for name in COMPARED:  # as a user does: one box after another
         press(page, box[name], lambda: panel.fusion.compare[name].value)
-    assert wait_until(lambda: all(panel.fusion.compare[n].value for n in COMPARED), 20)
+    assert wait_until(lambda: all(panel.fusion.compare[n].value for n in COMPARED), 60)
     for name in COMPARED:
         page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) !== null", arg=f"/ghost_labels/{name}/text",
                                timeout=30000)

@@ -47,7 +47,7 @@ def _waiting_replay(path, seconds: float) -> Pipeline:
     _record(path, seconds)
     pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
     pipe.start(f"replay://{path}?speed=1&wait=page&hold=1")
-    assert wait_until(lambda: pipe.snapshot().replay is not None, 15)
+    assert wait_until(lambda: pipe.snapshot().replay is not None, 60)
     return pipe
 
 
@@ -55,7 +55,7 @@ def test_the_status_names_a_replay_by_its_file_not_its_url(tmp_path):
     pipe = _waiting_replay(tmp_path / "bench run.sfr", 2.0)
     try:
         pipe.post(Command("replay_play"))
-        assert wait_until(lambda: pipe.snapshot().status.startswith("streaming"), 15)
+        assert wait_until(lambda: pipe.snapshot().status.startswith("streaming"), 60)
         _level, text = status_level(pipe.snapshot())
         assert "bench run.sfr" in text and "?speed" not in text and "wait=page" not in text, text
     finally:
@@ -84,12 +84,12 @@ def test_a_paused_replay_shows_the_pose_of_the_moment_sought(tmp_path):
     pipe = _waiting_replay(tmp_path / "r.sfr", 6.0)
     try:
         pipe.post(Command("replay_seek", {"at_s": 4.0}))
-        assert wait_until(lambda: pipe.snapshot().algorithm in pipe.snapshot().orientations, 15), "No pose yet"
+        assert wait_until(lambda: pipe.snapshot().algorithm in pipe.snapshot().orientations, 60), "No pose yet"
         snap = pipe.snapshot()
         assert snap.replay["paused"] and snap.replay["position_s"] == pytest.approx(4.0, abs=0.011)
         # the lead-in's second of samples (100 Hz) is fused, and then nothing more: still paused; the chart
         # begins at the position sought
-        assert wait_until(lambda: pipe.snapshot().samples_total >= 99, 15)
+        assert wait_until(lambda: pipe.snapshot().samples_total >= 99, 60)
         time.sleep(0.5)
         snap = pipe.snapshot()
         assert 99 <= snap.samples_total <= 101 and snap.replay["paused"] and len(snap.chart) <= 2

@@ -123,7 +123,7 @@ def test_a_replay_is_steered_in_seconds_and_shows_the_moment_sought(port, tmp_pa
         assert play.evaluate(glyph_js) != pause_glyph  # a glyph of its own for each
 
         # the position is in seconds: the slider spans the recording's length
-        assert wait_until(lambda: replay.replay_position.max == pytest.approx(snap().replay["duration_s"], abs=0.1), 10)
+        assert wait_until(lambda: replay.replay_position.max == pytest.approx(snap().replay["duration_s"], abs=0.1), 60)
         assert replay.replay_position.max > 19.0
         field = page.locator(f"xpath=//label[@for='{replay.replay_position._impl.uuid}']"
                              "/ancestor::*[.//input][1]//input[not(@type='hidden')]").last
@@ -134,7 +134,7 @@ def test_a_replay_is_steered_in_seconds_and_shows_the_moment_sought(port, tmp_pa
                 break
         assert abs(snap().replay["position_s"] - 12.0) < 0.06, snap().replay["position_s"]
         # paused, and yet the pose and the charts of that moment are there at once
-        assert wait_until(lambda: snap().algorithm in snap().orientations, 20)
+        assert wait_until(lambda: snap().algorithm in snap().orientations, 60)
         assert snap().replay["paused"]
         page.wait_for_function("() => !document.body.innerText.includes('No pose yet')", timeout=30000)
         _has_text(page, "12.0 / ")

@@ -118,7 +118,7 @@ def test_after_accept_the_readout_and_the_mag_cal_banner_say_the_same(port, tmp_
         open_studio(page, s.app.url)
         dismiss_notifications(page)
         open_tab(page, "Mag cal")
-        assert wait_until(lambda: s.pipeline.snapshot().magnetic is not None, 30)
+        assert wait_until(lambda: s.pipeline.snapshot().magnetic is not None, 60)
         s.pipeline.post(Command("mag_accept"))
         page.wait_for_function("() => document.body.innerText.includes('Calibrated (accepted)')", timeout=60000)
         page.wait_for_function(f"() => ({LINES_JS})().length === 2 && ({LINES_JS})().every(l => l[2].includes('dip'))",

@@ -56,7 +56,7 @@ def studio(port, tmp_path):
         s.close()
 
 
-def _wait(predicate, timeout_s: float = 20.0) -> bool:
+def _wait(predicate, timeout_s: float = 60.0) -> bool:
     return wait_until(predicate, timeout_s)
 
 

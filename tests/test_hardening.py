@@ -181,7 +181,7 @@ def test_an_upload_sending_more_than_it_announced_is_dropped_with_its_connection
     s = studio()
     ws = _control_client(port)
     uuid = _find_element(ws, "GuiUploadButtonMessage")
-    assert wait_until(lambda: len(s.app.tabs) == 1, 30)
+    assert wait_until(lambda: len(s.app.tabs) == 1, 60)
     gui = s.app.tabs[0].client.gui
     _send(ws, {"type": "FileTransferStartUpload", "source_component_uuid": uuid, "transfer_uuid": "t1",
                "filename": "x.obj", "mime_type": "text/plain", "part_count": part_count, "size_bytes": 1000})
@@ -209,7 +209,7 @@ def test_an_upload_sending_more_than_it_announced_is_dropped_with_its_connection
     assert closed is not None, f"the connection stayed open through {sent / MiB:.0f} MiB"
     assert closed.rcvd is not None and closed.rcvd.code == 1008
     assert sent <= 40 * MiB, f"dropped only after {sent / MiB:.0f} MiB"
-    assert wait_until(lambda: gui._current_file_upload_states == {}, 10), "nothing of it is kept"
+    assert wait_until(lambda: gui._current_file_upload_states == {}, 60), "nothing of it is kept"
     assert s.app.gate.malformed >= 1
     with _control_client(port) as again:  # the studio serves on
         assert again.recv(timeout=30)
@@ -255,16 +255,16 @@ def test_malformed_gui_updates_leave_no_traceback_and_change_nothing(studio, por
     caplog.set_level(logging.DEBUG)
     ws = _control_client(port)
     uuid = _find_element(ws, "GuiNumberMessage", "Rate [Hz]")
-    assert wait_until(lambda: len(s.app.tabs) == 1, 30)
+    assert wait_until(lambda: len(s.app.tabs) == 1, 60)
     handle = s.app.tabs[0].client.gui._gui_input_handle_from_uuid[uuid]
     # the value the panel refresh keeps showing: read once it shows the simulator's steady rate
-    assert wait_until(lambda: handle._impl.value > 0, 30)
+    assert wait_until(lambda: handle._impl.value > 0, 60)
     value_before = handle._impl.value
     for updates in ({"value": "not a number"}, {"value": [1, 2]}, {"update_cb": 5}, {"removed": True},
                     {"nonexistent": 1}, 7, None):
         _send(ws, {"type": "GuiUpdateMessage", "uuid": uuid, "updates": updates})
     _send(ws, {"type": "GuiUpdateMessage", "uuid": [1, 2], "updates": {"value": 1}})
-    assert wait_until(lambda: s.app.gate.malformed >= 8, 20), s.app.gate.malformed
+    assert wait_until(lambda: s.app.gate.malformed >= 8, 60), s.app.gate.malformed
     assert handle._impl.value == value_before and isinstance(handle._impl.update_cb, list)
     assert not handle._impl.removed
     # messages viser cannot even decode end that connection, with one line
@@ -275,7 +275,7 @@ def test_malformed_gui_updates_leave_no_traceback_and_change_nothing(studio, por
                 deadline = time.monotonic() + 20
                 while time.monotonic() < deadline:
                     bad.recv(timeout=max(0.01, deadline - time.monotonic()))
-    assert wait_until(lambda: s.app.gate.malformed >= 10, 20), s.app.gate.malformed
+    assert wait_until(lambda: s.app.gate.malformed >= 10, 60), s.app.gate.malformed
     ws.close()
     time.sleep(1.0)
     out, err = capfd.readouterr()

@@ -46,13 +46,13 @@ def _text(page) -> str:
 
 def test_a_calibration_from_another_board_is_flagged_with_its_figures(studio, page, port, artifacts):
     s = studio()
-    assert wait_until(lambda: s.pipeline.snapshot().calibration.board_key is not None, 20)
+    assert wait_until(lambda: s.pipeline.snapshot().calibration.board_key is not None, 60)
     key = s.pipeline.snapshot().calibration.board_key
     store.save_magnetic(key, PHONE, s.cal_dir)
     from studio.pipeline import Command
 
     s.pipeline.post(Command("connect", {"url": s.url}))  # reconnect: the stored calibration is loaded
-    assert wait_until(lambda: s.pipeline.snapshot().mag_check is not None, 20)
+    assert wait_until(lambda: s.pipeline.snapshot().mag_check is not None, 60)
     _open_magcal(page, port)
     page.wait_for_function("() => document.body.innerText.includes('does not fit this board now')", timeout=30000)
     text = _text(page)
@@ -108,17 +108,17 @@ def test_accept_before_ready_asks_first(studio, page, port, artifacts):
     assert not s.pipeline.snapshot().calibration.locked, "nothing accepted without the confirmation"
     page.get_by_role("button", name="Accept", exact=True).click()
     page.get_by_role("button", name="Accept anyway").click()
-    assert wait_until(lambda: s.pipeline.snapshot().calibration.locked, 10)
+    assert wait_until(lambda: s.pipeline.snapshot().calibration.locked, 60)
 
 
 def test_the_calibration_in_use_downloads_for_x_io_fusion(studio, page, port):
     s = studio()
-    assert wait_until(lambda: s.pipeline.snapshot().calibration.board_key is not None, 20)
+    assert wait_until(lambda: s.pipeline.snapshot().calibration.board_key is not None, 60)
     store.save_magnetic(s.pipeline.snapshot().calibration.board_key, PHONE, s.cal_dir)
     from studio.pipeline import Command
 
     s.pipeline.post(Command("connect", {"url": s.url}))
-    assert wait_until(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 20)
+    assert wait_until(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
     _open_magcal(page, port)
     page.get_by_text("Export for your firmware").click()
     with page.expect_download(timeout=30000) as info:

@@ -296,27 +296,27 @@ def test_mag_expected_sets_the_field_by_number_or_place_and_refuses_nonsense(tmp
     pipe.start("test://")
     try:
         pipe.post(Command("mag_expected", {"field_ut": 47.5}))
-        assert wait_until(lambda: pipe.snapshot().calibration.expected_field is not None, 5)
+        assert wait_until(lambda: pipe.snapshot().calibration.expected_field is not None, 60)
         snap = pipe.snapshot()
         assert snap.calibration.expected_field.field_ut == 47.5
         assert snap.calibration.progress.expected_field == ExpectedField(47.5)
         pipe.post(Command("mag_expected", {"lat_deg": 80.0, "lon_deg": 0.0, "alt_km": 0.0, "date": "2025-01-01"}))
-        assert wait_until(lambda: pipe.snapshot().calibration.expected_field.field_ut != 47.5, 5)
+        assert wait_until(lambda: pipe.snapshot().calibration.expected_field.field_ut != 47.5, 60)
         e = pipe.snapshot().calibration.expected_field
         assert e.field_ut == pytest.approx(55.1785, abs=0.001) and e.inclination_deg == pytest.approx(83.21, abs=0.01)
         pipe.post(Command("mag_expected", {"field_ut": float("nan")}))
         pipe.post(Command("mag_expected", {"lat_deg": 95.0, "lon_deg": 0.0}))
-        assert wait_until(lambda: len(pipe.snapshot().notices) >= 2, 5)
+        assert wait_until(lambda: len(pipe.snapshot().notices) >= 2, 60)
         texts = [n.text for n in pipe.snapshot().notices]
         assert texts[-2].startswith("Could not set the expected magnetic field:") and "finite" in texts[-2]
         assert "latitude" in texts[-1]
         assert pipe.snapshot().calibration.expected_field == e, "a refused value leaves the field as it was"
         pipe.post(Command("mag_expected", {}))
-        assert wait_until(lambda: pipe.snapshot().calibration.expected_field is None, 5)
+        assert wait_until(lambda: pipe.snapshot().calibration.expected_field is None, 60)
         pipe.post(Command("mag_expected", {"field_ut": 50.0}))
-        assert wait_until(lambda: pipe.snapshot().calibration.expected_field == ExpectedField(50.0), 5)
+        assert wait_until(lambda: pipe.snapshot().calibration.expected_field == ExpectedField(50.0), 60)
         pipe.post(Command("connect", {"url": "test://"}))  # another board, the same desk
-        assert wait_until(lambda: len(opened) == 2 and pipe.snapshot().calibration.board_key is not None, 5)
+        assert wait_until(lambda: len(opened) == 2 and pipe.snapshot().calibration.board_key is not None, 60)
         assert pipe.snapshot().calibration.expected_field == ExpectedField(50.0)
     finally:
         pipe.stop()

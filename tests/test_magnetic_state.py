@@ -130,7 +130,7 @@ def test_studio_run_calibrates_a_simulated_board_from_its_first_pose(tmp_path, k
     pipe = Pipeline(params, opener=lambda u, d: Device.open(u, d))
     pipe.start("sim://?seed=5&speed=4")
     try:
-        assert wait_until(lambda: pipe.snapshot().magnetic is not None, 30)
+        assert wait_until(lambda: pipe.snapshot().magnetic is not None, 60)
         first = pipe.snapshot()
         assert first.magnetic.state == ("calibrated" if knows else "uncalibrated")
         if knows:

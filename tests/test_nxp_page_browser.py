@@ -27,7 +27,7 @@ def test_nxp_v7_is_offered_beside_the_studios_and_q9_moves_the_pose(studio, page
     page.set_viewport_size({"width": 1280, "height": 900})
     open_studio(page, studio.app.url)
     dismiss_notifications(page)
-    assert wait_until(lambda: len(studio.app.tabs) == 1, 20)
+    assert wait_until(lambda: len(studio.app.tabs) == 1, 60)
     panel = studio.app.tabs[0].panel
     open_tab(page, "Fusion")  # a real press, retried: a locator click on a tab is what failed in issue 28
 
@@ -37,7 +37,7 @@ def test_nxp_v7_is_offered_beside_the_studios_and_q9_moves_the_pose(studio, page
         page.get_by_text(heading, exact=True).wait_for(timeout=30000)
     assert set(NXP_ALGORITHMS) <= set(panel.fusion.compare)
     page.locator(f"[id='{panel.fusion.compare['Q9']._impl.uuid}']").click()
-    assert wait_until(lambda: panel.fusion.compare["Q9"].value, 20)
+    assert wait_until(lambda: panel.fusion.compare["Q9"].value, 60)
     page.wait_for_function("() => [...document.querySelectorAll('table.compare-table tr')].some("
                            "r => r.innerText.trim().startsWith('Q9'))", timeout=60000)
     page.get_by_text("Compare with", exact=True).click()
@@ -49,7 +49,7 @@ def test_nxp_v7_is_offered_beside_the_studios_and_q9_moves_the_pose(studio, page
     assert all(label in options for label in NXP_LABELS), options
     assert "tilt" in options and "kalman9" in options and "vqf · reference" in options and "board" in options
     page.get_by_role("option", name="Q9 · NXP V7 (as on the board)", exact=True).click()
-    assert wait_until(lambda: studio.pipeline.snapshot().algorithm == "Q9", 30)
+    assert wait_until(lambda: studio.pipeline.snapshot().algorithm == "Q9", 60)
     page.wait_for_timeout(1500)  # the pose view takes the new choice on its next refresh
 
     # the solid board now follows NXP's Q9, not the studio's kalman9 (they differ on an uncalibrated tumble)

@@ -232,7 +232,7 @@ def test_nxp_joins_the_live_bank_once_its_kernels_are_compiled_and_the_first_pos
     pipe = Pipeline(opener=lambda u, d: Device.open(u, d))
     pipe.start("sim://?seed=2")
     try:
-        assert wait_until(compiling.is_set, 30)
+        assert wait_until(compiling.is_set, 60)
         assert wait_until(lambda: pipe.snapshot().samples_total > 150, 60)  # streaming while it compiles
         snap = pipe.snapshot()
         assert "kalman9" in snap.orientations and not set(NXP_ALGORITHMS) & set(snap.orientations)

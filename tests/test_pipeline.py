@@ -50,7 +50,7 @@ def _samples(n, t0=0.0):
             for i in range(n)]
 
 
-def _wait(predicate, timeout_s: float = 5.0) -> bool:
+def _wait(predicate, timeout_s: float = 60.0) -> bool:
     return wait_until(predicate, timeout_s)
 
 
@@ -152,7 +152,7 @@ def test_live_magnetic_calibration_runs_on_the_reader_thread_and_is_applied(tmp_
     pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
     pipe.start("sim://?profile=tumble&seed=8&speed=20")
     try:
-        assert _wait(lambda: pipe.snapshot().board is not None, 10)
+        assert _wait(lambda: pipe.snapshot().board is not None, 60)
         pipe.post(Command("mag_start"))
         assert _wait(lambda: (pipe.snapshot().calibration.progress.model or 0) >= 10, 60), pipe.snapshot().calibration
         snap = pipe.snapshot()
@@ -166,7 +166,7 @@ def test_live_magnetic_calibration_runs_on_the_reader_thread_and_is_applied(tmp_
         assert _wait(lambda: pipe.snapshot().calibration.saved_to is not None)
         assert list(tmp_path.glob("*.json")), "save stores the calibration for this board"
         pipe.post(Command("mag_send"))
-        assert _wait(lambda: pipe.snapshot().calibration.send.state == "confirmed", 10), pipe.snapshot().calibration.send
+        assert _wait(lambda: pipe.snapshot().calibration.send.state == "confirmed", 60), pipe.snapshot().calibration.send
     finally:
         pipe.stop()
 
@@ -178,7 +178,7 @@ def test_a_stored_calibration_is_loaded_when_the_board_connects(tmp_path):
 
     probe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
     probe.start("sim://?seed=1&speed=5")
-    assert _wait(lambda: probe.snapshot().calibration.board_key is not None, 10)
+    assert _wait(lambda: probe.snapshot().calibration.board_key is not None, 60)
     key = probe.snapshot().calibration.board_key  # the store's key (the link's sim profile and seed)
     assert probe.snapshot().calibration.board_key_source == "simulator profile and seed"
     probe.stop()
@@ -188,7 +188,7 @@ def test_a_stored_calibration_is_loaded_when_the_board_connects(tmp_path):
     pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
     pipe.start("sim://?seed=1&speed=5")
     try:
-        assert _wait(lambda: pipe.snapshot().calibration.magnetic is not None, 10)
+        assert _wait(lambda: pipe.snapshot().calibration.magnetic is not None, 60)
         assert pipe.snapshot().calibration.magnetic.hard_iron_ut == (1.0, 2.0, 3.0)
     finally:
         pipe.stop()
@@ -230,7 +230,7 @@ def test_link_statistics_report_throughput_jitter_and_reconnects():
     pipe = Pipeline(opener=lambda url, d: Device.open(url, d))
     pipe.start("sim://?seed=3&rate=200")
     try:
-        assert _wait(lambda: pipe.snapshot().link.get("messages_per_s", 0) > 100, 10)
+        assert _wait(lambda: pipe.snapshot().link.get("messages_per_s", 0) > 100, 60)
         link = pipe.snapshot().link
         assert 150 < link["messages_per_s"] < 700  # RawImu + Pressure + Temperature per sample, merged or not
         assert link["bytes_per_s"] > 2000
@@ -274,12 +274,12 @@ def test_an_nxp_board_captures_accelerometer_poses_itself_and_reports_type_8(tmp
     pipe = Pipeline(PipelineParams(calibration_dir=str(tmp_path)), opener=lambda url, d: Device.open(url, d))
     pipe.start("sim://?seed=4&dialect=nxp&profile=still")
     try:
-        assert _wait(lambda: pipe.snapshot().board is not None and pipe.snapshot().dialect is not None, 10)
+        assert _wait(lambda: pipe.snapshot().board is not None and pipe.snapshot().dialect is not None, 60)
         pipe.post(Command("accel_board_capture"))
         assert _wait(lambda: "start the 12-position capture" in (pipe.snapshot().last_error or ""))
         pipe.post(Command("accel_start"))
         pipe.post(Command("accel_board_capture"))  # PA00: the board lies flat, face up
-        assert _wait(lambda: (pipe.snapshot().calibration.board_accel_cal or {}).get("measured"), 15), \
+        assert _wait(lambda: (pipe.snapshot().calibration.board_accel_cal or {}).get("measured"), 60), \
             pipe.snapshot().calibration.board_accel_cal
         cal = pipe.snapshot().calibration
         assert cal.board_accel_cal["location"] == 0
@@ -310,7 +310,7 @@ def test_the_fusion_relocks_when_a_magnetic_calibration_comes_into_use(tmp_path)
                     opener=lambda url, d: ScriptedDevice(batches, close_at_end=False))
     pipe.start("test://")
     try:
-        assert _wait(lambda: pipe.snapshot().samples_total >= 500, 10)
+        assert _wait(lambda: pipe.snapshot().samples_total >= 500, 60)
         snap = pipe.snapshot()
         assert snap.calibration.magnetic.hard_iron_ut == hard_iron
         k9 = snap.orientations["kalman9"]

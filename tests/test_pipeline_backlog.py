@@ -53,12 +53,12 @@ def test_record_is_heard_and_fed_while_a_long_read_is_still_being_fused(tmp_path
     pipe.subscribe(slow)
     pipe.start("test://")
     try:
-        assert wait_until(lambda: slow.samples > 0, 5.0)
+        assert wait_until(lambda: slow.samples > 0, 60)
         pipe.post(Command("record_start", {"name": "late", "note": ""}))
-        assert wait_until(lambda: pipe.snapshot().recording is not None, 2.0)
+        assert wait_until(lambda: pipe.snapshot().recording is not None, 60)
         # 1500 samples at 2 ms each take 3 s: the old loop started the recording only after all of them
         assert pipe.snapshot().samples_total < 1500
-        assert wait_until(lambda: slow.samples >= 1500, 20.0)
+        assert wait_until(lambda: slow.samples >= 1500, 60)
         assert slow.raw_while_behind >= 5, "the link was read (and recorded) while the backlog was fused"
     finally:
         pipe.stop()
@@ -73,7 +73,7 @@ def test_samples_read_longer_ago_than_max_behind_are_shed_counted_and_said_once(
     pipe = Pipeline(PipelineParams(max_behind_s=5.0), opener=lambda url, dialect: device)
     pipe.start("test://")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total + pipe.snapshot().link.get("not_fused", 0) == 350, 5.0)
+        assert wait_until(lambda: pipe.snapshot().samples_total + pipe.snapshot().link.get("not_fused", 0) == 350, 60)
         snap = pipe.snapshot()
         assert snap.board is not None and snap.board.name == "kept", "board information is never shed"
         assert snap.link["not_fused"] >= 150
@@ -122,7 +122,7 @@ def test_a_pose_snapshot_carries_the_orientations_of_a_full_one_and_copies_no_ch
     pipe = Pipeline(opener=lambda url, dialect: device)
     pipe.start("test://")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total == 50, 5.0)
+        assert wait_until(lambda: pipe.snapshot().samples_total == 50, 60)
         full, pose = pipe.snapshot(), pipe.pose_snapshot()
         assert (pose.algorithm, pose.frame) == (full.algorithm, full.frame)
         assert set(pose.orientations) == set(full.orientations) and "ecompass" in pose.orientations

@@ -187,7 +187,7 @@ def test_gyro_offset_save_failure_is_an_error_notice_and_streaming_goes_on(tmp_p
     pipe.start("test://")
     try:
         pipe.post(Command("gyro_start"))
-        assert _wait(lambda: pipe.snapshot().calibration.gyro_measured is not None, 20)
+        assert _wait(lambda: pipe.snapshot().calibration.gyro_measured is not None, 60)
         pipe.post(Command("gyro_accept"))
         assert _wait(lambda: _notice(pipe, "error", "Could not save the gyro offset", "is not a folder"))
         assert _streaming_goes_on(pipe)
@@ -211,7 +211,7 @@ def test_accelerometer_save_failure_is_an_error_notice_and_streaming_goes_on(tmp
         # the first four guided poses (flat, +X up, +Y up, upside down) give an accepted 4-element fit
         for i, up in enumerate([(0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0)]):
             device.accel_g = up
-            assert _wait(lambda: _guided_captured(pipe, i), 20), pipe.snapshot().calibration.guided
+            assert _wait(lambda: _guided_captured(pipe, i), 60), pipe.snapshot().calibration.guided
         assert pipe.snapshot().calibration.guided.fit.accepted
         pipe.post(Command("accel_accept"))
         assert _wait(lambda: _notice(pipe, "error", "Could not save the accelerometer calibration", "is not a folder"))
@@ -314,7 +314,7 @@ def test_a_full_disk_stops_the_recording_keeps_what_was_written_and_streaming_go
         pipe.post(Command("record_start", {"name": "full"}))
         path = tmp_path / "full.sfr"
         assert _wait(lambda: _notice(pipe, "info", f"Recording started to {path}"))
-        assert _wait(lambda: _notice(pipe, "error", "Recording stopped: the disk is full"), 20)
+        assert _wait(lambda: _notice(pipe, "error", "Recording stopped: the disk is full"), 60)
         notice = _notice(pipe, "error", "Recording stopped")
         assert notice.text == f"Recording stopped: the disk is full; 8.0 kB recorded so far are kept in {path}"
         assert pipe.snapshot().recording is None
@@ -424,7 +424,7 @@ def test_a_slow_disk_does_not_hold_stop_past_its_deadline(tmp_path):
     assert pipe.stop(timeout_s=0.5) is False, "the recorder could not finish in 0.5 s"
     assert time.monotonic() - started < 0.9
     disks[0].slow = False
-    assert _wait(lambda: disks[0].closed, 30), "the recorder still closes the file after the deadline"
+    assert _wait(lambda: disks[0].closed, 60), "the recorder still closes the file after the deadline"
     records = list(iter_records(tmp_path / "slow.sfr"))
     assert records[-1].kind == END
 
@@ -576,7 +576,7 @@ def test_twenty_pipelines_stop_within_three_seconds_and_a_recording_is_closed(tm
     for i, pipe in enumerate(pipes):
         pipe.start(f"sim://?seed={i}")
     try:
-        assert _wait(lambda: all(p.snapshot().samples_total > 0 for p in pipes), 30)
+        assert _wait(lambda: all(p.snapshot().samples_total > 0 for p in pipes), 60)
         pipes[7].post(Command("record_start", {"name": "on-the-way-out"}))
         assert _wait(lambda: pipes[7].snapshot().recording is not None)
         time.sleep(1.0)

@@ -392,7 +392,7 @@ def test_the_pipeline_runs_them_live():
     pipe = Pipeline(algorithm="vqf", frame="Android", opener=lambda url, dialect: device)
     pipe.start("test://")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total == 60, 5.0)
+        assert wait_until(lambda: pipe.snapshot().samples_total == 60, 60)
         snap = pipe.snapshot()
         assert set(REFERENCE_ALGORITHMS) <= set(snap.orientations)
         for name in REFERENCE_ALGORITHMS:

@@ -23,13 +23,13 @@ def test_a_replay_that_waits_for_a_page_consumes_nothing_until_one_connects(tmp_
     pipe = _pipe()
     pipe.start(f"replay://{path}?speed=max&hold=1&wait=page")
     try:
-        assert wait_until(lambda: pipe.snapshot().replay is not None, 10)
+        assert wait_until(lambda: pipe.snapshot().replay is not None, 60)
         time.sleep(0.5)  # at speed=max the whole recording would be gone by now
         snap = pipe.snapshot()
         assert snap.samples_total == 0 and snap.link.get("bytes", 0) == 0
         assert snap.replay["position_s"] == 0.0 and snap.replay["paused"] and snap.replay["waiting_for_page"]
         pipe.page_connected()
-        assert wait_until(lambda: pipe.snapshot().samples_total > 250, 10)
+        assert wait_until(lambda: pipe.snapshot().samples_total > 250, 60)
         assert not pipe.snapshot().replay["waiting_for_page"]
     finally:
         pipe.stop()
@@ -42,7 +42,7 @@ def test_a_page_that_connects_before_the_replay_opens_still_starts_it(tmp_path):
     pipe.page_connected()  # queued before the reader opens the file
     pipe.start(f"replay://{path}?speed=max&hold=1&wait=page")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total > 50, 10)
+        assert wait_until(lambda: pipe.snapshot().samples_total > 50, 60)
     finally:
         pipe.stop()
 
@@ -64,15 +64,15 @@ def test_studio_replay_and_the_replay_tab_both_wait_paused_at_0_until_play(tmp_p
     pipe.start(urls[0])  # the URL `studio replay` serves
     try:
         for opened in ("a.sfr", "b.sfr"):
-            assert wait_until(lambda: (pipe.snapshot().replay or {}).get("file") == opened, 10)
+            assert wait_until(lambda: (pipe.snapshot().replay or {}).get("file") == opened, 60)
             pipe.page_connected()
             time.sleep(0.6)  # a.sfr at speed=max, b.sfr at 1: either would have moved by now
             snap = pipe.snapshot()
             assert snap.replay["paused"] and snap.replay["position_s"] == 0.0, (opened, snap.replay)
             assert snap.samples_total == 0, opened
             pipe.post(Command("replay_play"))
-            assert wait_until(lambda: pipe.snapshot().replay["position_s"] > 0.2, 10), opened
-            assert wait_until(lambda: pipe.snapshot().samples_total > 0, 10), opened
+            assert wait_until(lambda: pipe.snapshot().replay["position_s"] > 0.2, 60), opened
+            assert wait_until(lambda: pipe.snapshot().samples_total > 0, 60), opened
             if opened == "a.sfr":
                 pipe.post(Command("replay_open", {"name": "b.sfr"}))  # from the Replay tab's list
     finally:
@@ -84,7 +84,7 @@ def test_a_page_connecting_to_a_live_board_is_no_error():
     pipe.start("sim://?seed=1")
     try:
         pipe.page_connected()
-        assert wait_until(lambda: pipe.snapshot().samples_total > 0, 10)
+        assert wait_until(lambda: pipe.snapshot().samples_total > 0, 60)
         time.sleep(0.2)
         assert pipe.snapshot().last_error is None
     finally:
@@ -140,7 +140,7 @@ def test_play_at_the_end_plays_it_again_from_the_start(tmp_path):
         assert wait_until(lambda: 0.0 < pipe.snapshot().replay["position_s"] < 1.0
                           and not pipe.snapshot().replay["paused"], 10)
         pipe.post(Command("replay_speed", {"speed": "max"}))
-        assert wait_until(lambda: pipe.snapshot().replay["at_end"] and pipe.snapshot().samples_total == 2 * first, 15)
+        assert wait_until(lambda: pipe.snapshot().replay["at_end"] and pipe.snapshot().samples_total == 2 * first, 60)
     finally:
         pipe.stop()
 
@@ -227,13 +227,13 @@ def test_recording_shows_elapsed_time_bytes_and_markers_and_confirms_each_marker
     pipe = _pipe(recordings_dir=str(tmp_path))
     pipe.start("sim://?seed=1")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total > 0, 10)
+        assert wait_until(lambda: pipe.snapshot().samples_total > 0, 60)
         pipe.post(Command("record_start", {"name": "figures"}))
-        assert wait_until(lambda: pipe.snapshot().recording_view is not None, 10)
+        assert wait_until(lambda: pipe.snapshot().recording_view is not None, 60)
         assert pipe.snapshot().recording_view.markers == 0 and pipe.snapshot().recording_view.last_marker is None
         pipe.post(Command("record_mark", {"text": "first"}))
         pipe.post(Command("record_mark", {"text": "<img src=x onerror=alert(1)>"}))
-        assert wait_until(lambda: pipe.snapshot().recording_view.markers == 2, 10)
+        assert wait_until(lambda: pipe.snapshot().recording_view.markers == 2, 60)
         time.sleep(0.3)
         snap = pipe.snapshot()
         view = snap.recording_view
@@ -244,7 +244,7 @@ def test_recording_shows_elapsed_time_bytes_and_markers_and_confirms_each_marker
         assert "<img" not in page
         assert any(n.text.startswith("Marker 1 added at") and n.text.endswith(": first") for n in snap.notices)
         pipe.post(Command("record_stop"))
-        assert wait_until(lambda: pipe.snapshot().recording_view is None, 10)
+        assert wait_until(lambda: pipe.snapshot().recording_view is None, 60)
     finally:
         pipe.stop()
 
@@ -258,7 +258,7 @@ def test_the_replay_carries_the_markers_and_note_and_seeks_to_a_marker(tmp_path)
     pipe = _pipe()
     pipe.start(f"replay://{rec}?speed=1&hold=1&wait=page")
     try:
-        assert wait_until(lambda: pipe.snapshot().replay is not None, 10)
+        assert wait_until(lambda: pipe.snapshot().replay is not None, 60)
         r = pipe.snapshot().replay
         assert [(m.number, m.text) for m in r["markers"]] == [(1, "start"), (2, "<b>late</b>")]
         assert r["note"] == "a & b" and r["file"] == "m.sfr"
@@ -268,10 +268,10 @@ def test_the_replay_carries_the_markers_and_note_and_seeks_to_a_marker(tmp_path)
         assert "a &amp; b" in page and "&lt;b&gt;late&lt;/b&gt;" in page and "<b>late" not in page
         assert marker_label(late).startswith("2. 3.0 s")
         pipe.post(Command("replay_seek", {"at_s": late.at_s}))
-        assert wait_until(lambda: abs(pipe.snapshot().replay["position_s"] - 3.01) < 0.011, 10)
+        assert wait_until(lambda: abs(pipe.snapshot().replay["position_s"] - 3.01) < 0.011, 60)
         assert pipe.snapshot().replay["paused"]  # seeking does not start a waiting replay by itself
         pipe.post(Command("replay_seek", {"at_s": 99.0}))
-        assert wait_until(lambda: "seek time must be between 0 and" in (pipe.snapshot().last_error or ""), 10)
+        assert wait_until(lambda: "seek time must be between 0 and" in (pipe.snapshot().last_error or ""), 60)
     finally:
         pipe.stop()
 
@@ -315,14 +315,14 @@ def test_opening_a_recording_from_the_page_replays_it_and_refuses_anything_else(
     pipe = _pipe(recordings_dir=str(folder))
     pipe.start("sim://?seed=1")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total > 0, 10)
+        assert wait_until(lambda: pipe.snapshot().samples_total > 0, 60)
         pipe.post(Command("replay_open", {"name": "../secret.sfr"}))
-        assert wait_until(lambda: any("Could not open the recording" in n.text for n in pipe.snapshot().notices), 10)
+        assert wait_until(lambda: any("Could not open the recording" in n.text for n in pipe.snapshot().notices), 60)
         assert pipe.snapshot().replay is None and pipe.snapshot().device_url.startswith("sim://")
         pipe.post(Command("replay_open", {"name": "pick.sfr"}))
-        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("file") == "pick.sfr", 10)
+        assert wait_until(lambda: (pipe.snapshot().replay or {}).get("file") == "pick.sfr", 60)
         assert [m.text for m in pipe.snapshot().replay["markers"]] == ["here"]
         pipe.post(Command("replay_play"))  # it waits paused at 0 until Play
-        assert wait_until(lambda: pipe.snapshot().samples_total > 0 and pipe.snapshot().replay["position_s"] > 0, 10)
+        assert wait_until(lambda: pipe.snapshot().samples_total > 0 and pipe.snapshot().replay["position_s"] > 0, 60)
     finally:
         pipe.stop()

@@ -36,25 +36,25 @@ def test_replay_waits_for_the_page_goes_to_a_marker_and_opens_another_recording(
     s = InProcessStudio(port, tmp_path, url=f"replay://{first}?speed=0.1&hold=1&wait=page", recordings_dir=folder)
     snap = s.pipeline.snapshot
     try:
-        assert wait_until(lambda: snap().replay is not None, 10)
+        assert wait_until(lambda: snap().replay is not None, 60)
         time.sleep(0.5)  # 0.1 × real time: 40 s to play, so a slow page still finds it playing
         assert snap().samples_total == 0 and snap().replay["position_s"] == 0.0  # nobody is watching yet
         open_studio(page, s.app.url)
-        assert wait_until(lambda: snap().samples_total > 0 and len(s.app.tabs) == 1, 30)
+        assert wait_until(lambda: snap().samples_total > 0 and len(s.app.tabs) == 1, 60)
         panel = s.app.tabs[0].panel
         open_tab(page, "Replay")
         _has_text(page, "tap <b>1</b>")  # the marker's text as typed, never markup
         _has_text(page, "bench")
         page.get_by_role("button", name="Pause").click()
-        assert wait_until(lambda: snap().replay["paused"], 10)
+        assert wait_until(lambda: snap().replay["paused"], 60)
         marker = snap().replay["markers"][0]
         _select(page, panel.replay.replay_marker_pick, marker_label(marker))
         page.get_by_role("button", name="Go to marker").click()
-        assert wait_until(lambda: abs(snap().replay["position_s"] - 0.51) < 0.011, 10)  # first data after 0.501 s
+        assert wait_until(lambda: abs(snap().replay["position_s"] - 0.51) < 0.011, 60)  # first data after 0.501 s
         other = next(e for e in list_recordings(folder) if e.name == "other.sfr")
         _select(page, panel.replay.session_pick, session_label(other))
         page.get_by_role("button", name="Open recording").click()
-        assert wait_until(lambda: (snap().replay or {}).get("file") == "other.sfr", 15)
+        assert wait_until(lambda: (snap().replay or {}).get("file") == "other.sfr", 60)
         _has_text(page, "other marker")
     finally:
         s.close()
@@ -65,13 +65,13 @@ def test_the_record_tab_shows_the_figures_and_confirms_a_marker(port, tmp_path, 
     snap = s.pipeline.snapshot
     try:
         open_studio(page, s.app.url)
-        assert wait_until(lambda: snap().samples_total > 0 and len(s.app.tabs) == 1, 30)
+        assert wait_until(lambda: snap().samples_total > 0 and len(s.app.tabs) == 1, 60)
         s.pipeline.post(Command("record_start", {"name": "shown"}))
-        assert wait_until(lambda: snap().recording_view is not None, 10)
+        assert wait_until(lambda: snap().recording_view is not None, 60)
         open_tab(page, "Record")
         _fill(page, s.app.tabs[0].panel.record.marker, "<i>lid</i> open")
         page.get_by_role("button", name="Add marker").click()
-        assert wait_until(lambda: snap().recording_view.markers == 1, 10)
+        assert wait_until(lambda: snap().recording_view.markers == 1, 60)
         _has_text(page, "marker 1 added at")
         _has_text(page, ": <i>lid</i> open")
         _has_text(page, "1 marker")

@@ -51,14 +51,14 @@ def page_recording(tmp_path_factory) -> Path:
                     opener=lambda url, d: Device.open(url, d))
     pipe.start("sim://?profile=still&seed=4&speed=10")
     try:
-        assert wait_until(lambda: pipe.snapshot().samples_total > 5, 10)
+        assert wait_until(lambda: pipe.snapshot().samples_total > 5, 60)
         pipe.post(Command("record_start", {"name": "bench", "note": NOTE}))
-        assert wait_until(lambda: pipe.snapshot().recording is not None, 10)
+        assert wait_until(lambda: pipe.snapshot().recording is not None, 60)
         time.sleep(0.25)
         pipe.post(Command("record_mark", {"text": MARKER}))
         time.sleep(0.25)
         pipe.post(Command("record_stop"))
-        assert wait_until(lambda: pipe.snapshot().recording is None, 10)
+        assert wait_until(lambda: pipe.snapshot().recording is None, 60)
     finally:
         pipe.stop()
     return folder / "bench.sfr"

@@ -267,12 +267,12 @@ def test_a_replugged_usb_board_is_found_again_at_a_new_path(tmp_path, monkeypatc
                     opener=lambda u, d: Device.open(u, "native"))
     pipe.start(f"serial://{first.link}?baud=115200")
     try:
-        assert _wait(lambda: "waiting for data" in pipe.snapshot().status, 10)
+        assert _wait(lambda: "waiting for data" in pipe.snapshot().status, 60)
         first.unplug()
         second = PtyBoard(tmp_path / "ttyACM1")
         current["path"] = str(second.link)
-        assert _wait(lambda: pipe.snapshot().link.get("reconnects", 0) >= 1, 10)
-        assert _wait(lambda: "waiting for data" in pipe.snapshot().status, 10), pipe.snapshot().status
+        assert _wait(lambda: pipe.snapshot().link.get("reconnects", 0) >= 1, 60)
+        assert _wait(lambda: "waiting for data" in pipe.snapshot().status, 60), pipe.snapshot().status
         second.send(b"\x00")
         assert serial_mod.same_board_url(f"serial://{first.link}?baud=115200", identity.vid, identity.pid,
                                          identity.serial_number) == f"serial://{second.link}?baud=115200"

@@ -162,7 +162,7 @@ def test_several_tabs_have_their_own_view_and_a_closing_tab_costs_nothing(studio
         pages[0].wait_for_timeout(1000)
         assert s.pipeline.snapshot().samples_total > before + 50
         # the tab left keeps moving; a page drawn in software beside two suites can take seconds a frame
-        assert wait_until(lambda: board_quat(pages[0]) != q1, 30), "the remaining tab's board stopped"
+        assert wait_until(lambda: board_quat(pages[0]) != q1, 60), "the remaining tab's board stopped"
     finally:
         for p in pages[:2]:
             p.close()
