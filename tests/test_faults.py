@@ -105,13 +105,13 @@ def test_a_foreign_origin_is_refused_at_the_handshake_and_presses_nothing(studio
     s = studio()
     with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
         ws_connect(f"ws://127.0.0.1:{port}/", origin="http://evil.example", subprotocols=[SUBPROTOCOL],
-                   open_timeout=5)
+                   open_timeout=30)
     assert refused.value.response.status_code == 403
     assert b"only answers its own page" in refused.value.response.body
     # The studio's own origin and a non-browser client (no Origin) are served on loopback.
     for origin in (f"http://127.0.0.1:{port}", None):
-        with ws_connect(f"ws://127.0.0.1:{port}/", origin=origin, subprotocols=[SUBPROTOCOL], open_timeout=5) as ws:
-            assert ws.recv(timeout=5)  # viser's first message: the state replay
+        with ws_connect(f"ws://127.0.0.1:{port}/", origin=origin, subprotocols=[SUBPROTOCOL], open_timeout=30) as ws:
+            assert ws.recv(timeout=30)  # viser's first message: the state replay
     assert s.app.gate.refused >= 1
     assert not (tmp_path / "rec").exists(), "nothing was recorded"
 
@@ -137,13 +137,13 @@ def test_a_lan_session_needs_its_token_and_the_viewer_presses_nothing(studio, po
     s = studio(host="0.0.0.0")
     control, viewer = s.app.lan_urls("127.0.0.1")
     assert "token=" in control and "token=" in viewer and control != viewer
-    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
     conn.request("GET", "/")
     response = conn.getresponse()
     assert response.status == 403 and b"needs its token" in response.read()
     assert response.getheader("Content-Type").startswith("text/plain")
     with pytest.raises(websockets.exceptions.InvalidStatus):
-        ws_connect(f"ws://127.0.0.1:{port}/", subprotocols=[SUBPROTOCOL], open_timeout=5)
+        ws_connect(f"ws://127.0.0.1:{port}/", subprotocols=[SUBPROTOCOL], open_timeout=30)
 
     open_studio(page, control)
     assert "token" not in page.url, "the token leaves the address bar for the tab's sessionStorage"

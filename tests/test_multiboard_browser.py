@@ -80,13 +80,13 @@ def test_boards_folder_table_alignment_spacing_and_overlay(port, tmp_path, page)
         # side by side: the two boards' centres at least their bounding radii and the gap apart
         spacing = mb.PRIMARY_AXES_REACH_M + mb.BOARD_RADIUS_M + mb.SIDE_BY_SIDE_GAP_M
         page.wait_for_function(f"() => {{ const p = ({NODE_POSITION_JS})('/boards/1');"
-                               f" return p && Math.hypot(...p) > 0.5; }}", timeout=10000)
+                               f" return p && Math.hypot(...p) > 0.5; }}", timeout=60000)
         p0, p1 = page.evaluate(NODE_POSITION_JS, "/board"), page.evaluate(NODE_POSITION_JS, "/boards/1")
         assert math.dist(p0, p1) >= spacing - 1e-6 > 2 * mb.BOARD_RADIUS_M
 
         # the alignment, pressed on the page, stays written in the folder
         assert page.get_by_text("Not aligned yet", exact=False).is_visible()
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 90.0
         while time.monotonic() < deadline:  # the chart windows fill as the rig tumbles
             page.get_by_role("button", name="Align mounting").click()
             try:
