@@ -416,9 +416,10 @@ def test_a_second_interrupt_exits_at_once(monkeypatch):
     exits: list[int] = []
     monkeypatch.setattr(run_command.os, "_exit", exits.append)
     stop = threading.Event()
-    handle = run_command._stop_handler(stop)
+    signalled_at: list[float] = []
+    handle = run_command._stop_handler(stop, signalled_at)
     handle(signal.SIGINT, None)
-    assert stop.is_set() and exits == []
+    assert stop.is_set() and exits == [] and len(signalled_at) == 1, "the shutdown's bounds count from here"
     handle(signal.SIGINT, None)
     assert exits == [128 + signal.SIGINT]
 

@@ -69,7 +69,10 @@ def test_a_calibration_from_another_board_is_flagged_with_its_figures(studio, pa
 
 
 def test_ready_is_one_obvious_cue_and_accept_then_needs_no_confirmation(studio, page, port, artifacts):
-    s = studio("sim://?seed=11&speed=4")  # seed 11 is ready after 65 s of tumbling: 16 s at four times real time
+    # seed 11 is ready after 60-100 s of tumbling (by when the press starts it): 8-13 s at eight times real
+    # time. At 25 Hz that is 200 samples/s, which the reader keeps up with beside a browser; 100 Hz at four
+    # times (400/s, 17 algorithms each) fell 5 s behind on a loaded machine and shed samples: 26-45 s to ready
+    s = studio("sim://?seed=11&rate=25&speed=8")
     _open_magcal(page, port)
     page.get_by_role("button", name="Start / restart").click()
     page.wait_for_function("() => document.body.innerText.includes('Calibrating: keep turning')", timeout=30000)

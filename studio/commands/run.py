@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import atexit
+import logging
 import os
 import signal
 import socket
 import sys
 import threading
+import time
 import webbrowser
 
 from studio.commands._values import positive_number
@@ -22,6 +25,8 @@ SHUTDOWN_S = 2.5
 """How long a Ctrl-C or SIGTERM may take to stop every board, recording and listener, s."""
 FORCED_EXIT_S = 3.0
 """After this long (s) from the first signal the process exits regardless: shutdown is bounded."""
+CLOSE_AT_LEAST_S = 0.5
+"""The least time the boards are given to stop, s, however late the display loop saw the signal."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -95,9 +100,10 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
         except (OSError, ModelError, UnicodeDecodeError) as exc:
             raise StudioError(f"cannot use the model {args.model}: {exc}")
     stop = threading.Event()
+    signalled_at: list[float] = []  # the time of the first Ctrl-C or SIGTERM: the bounds count from it
     # Installed before anything starts, so a Ctrl-C or SIGTERM at any moment ends the studio cleanly.
-    signal.signal(signal.SIGTERM, _stop_handler(stop))
-    signal.signal(signal.SIGINT, _stop_handler(stop))
+    signal.signal(signal.SIGTERM, _stop_handler(stop, signalled_at))
+    signal.signal(signal.SIGINT, _stop_handler(stop, signalled_at))
     # a simulated board is calibrated from its first sample: it knows its own iron
     params = PipelineParams(simulator_knows_its_iron=True)
     pipeline = Pipeline(params, algorithm=algorithm, frame=args.frame)
@@ -135,20 +141,44 @@ def run_studio(args: argparse.Namespace, url: str, extra_urls: tuple[str, ...] =
     try:
         app.serve(args.duration, stop=stop)
     finally:
-        done = _exit_if_stuck(FORCED_EXIT_S)
-        if not app.close(SHUTDOWN_S):
+        # from the signal, not from when the display loop saw it (a refresh of eight boards can take a while)
+        elapsed_s = time.monotonic() - signalled_at[0] if signalled_at else 0.0
+        done = _exit_if_stuck(FORCED_EXIT_S - elapsed_s)
+        if not app.close(max(CLOSE_AT_LEAST_S, SHUTDOWN_S - elapsed_s)):
             print("studio: warning: some boards did not stop in time", file=sys.stderr, flush=True)
-        done.set()
+        if not signalled_at:
+            done.set()
+    if signalled_at:
+        _exit_now(0)
     return 0
 
 
-def _stop_handler(stop: threading.Event):
-    """The first Ctrl-C or SIGTERM stops the studio cleanly; a second one exits at once."""
+def _stop_handler(stop: threading.Event, signalled_at: list[float]):
+    """The first Ctrl-C or SIGTERM stops the studio cleanly (its time goes to `signalled_at`); a second
+    one exits at once."""
     def handle(signum, _frame) -> None:
         if stop.is_set():
             os._exit(128 + signum)
+        signalled_at.append(time.monotonic())
         stop.set()
     return handle
+
+
+def _exit_now(code: int) -> None:
+    """Ends the process once everything is closed, without the interpreter's teardown.
+
+    The boards, recordings and listeners are closed by now; what is left is freeing every object of eight
+    boards' pipelines (their sample backlogs, numba's and rerun's state), which took 1.3-2.9 s at a load of
+    15 on two cores and pushed a SIGTERM past its 3 s. The atexit functions and the logs still run first;
+    the watchdog still bounds them."""
+    atexit._run_exitfuncs()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass  # a closed or broken stream: nothing more can be said on it
+    os._exit(code)
 
 
 def _exit_if_stuck(after_s: float) -> threading.Event:
