@@ -261,8 +261,9 @@ def quat_from_nxp_matrix(r) -> Quat:
 
 def nxp_matrix_from_quat(q: Quat) -> tuple[Vec3, Vec3, Vec3]:
     """NXP's R (global → sensor) of the quaternion q (sensor → global): the transpose of quat_to_matrix."""
-    m = quat_to_matrix(q)
-    return tuple(tuple(m[j][i] for j in range(3)) for i in range(3))  # type: ignore[return-value]
+    (a, b, c), (d, e, f), (g, h, i) = quat_to_matrix(q)
+    # written out: a nested generator cost 6 % of the reader's time per sample (12 estimators' angles each)
+    return (a, d, g), (b, e, h), (c, f, i)
 
 
 # ---------------------------------------------------------------- numpy (batch) versions

@@ -136,7 +136,11 @@ def test_another_site_cannot_frame_the_studio(studio, port, page, lan):
     page.on("console", lambda m: blocked.append(m.text) if "frame" in m.text.lower() else None)
     try:
         page.goto(f"http://localhost:{server.server_port}/", timeout=60000)  # another origin, as an attacker's
-        page.wait_for_timeout(8000)
+        for _ in range(300):  # Chromium says it refused the frame (up to 30 s; the page's events come on its waits)
+            if any("frame-ancestors" in text or "X-Frame-Options" in text for text in blocked):
+                break
+            page.wait_for_timeout(100)
+        page.wait_for_timeout(500)  # a frame that was drawn after all would have its page by now
         frame = page.frame_locator("#f")
         assert frame.locator("#root").count() == 0, "the studio's page was drawn inside another site"
         assert len(s.app.tabs) == 0, "no tab connected from inside the frame"
