@@ -34,6 +34,8 @@ def open_studio(page, url: str, timeout_ms: int = 30000) -> None:
 
 
 NOTICE_CLOSE = ".mantine-Notification-closeButton"
+NOTICE_GONE_MS = 5000
+"""How long a closed notice may take to slide out, ms."""
 
 
 CLOSE_NOTICES_JS = f"""() => {{ const b = [...document.querySelectorAll('{NOTICE_CLOSE}')];
@@ -47,9 +49,12 @@ def dismiss_notifications(page, wait_ms: int = 5000) -> int:
     DOM clicks on their close buttons: playwright's click first waits for a still layout, which a page drawn
     in software WebGL on a loaded machine gives only seconds later (a call took 5-20 s, and its 1 s click
     timed out and left the notice up). viser shows its notice as the page starts, so it is usually there by
-    now and closed at once; only a page without one waits (up to `wait_ms`) for one to come."""
+    now and closed at once; only a page without one waits (up to `wait_ms`) for one to come. A later call,
+    once viser's notice came and went, passes wait_ms=0: it closes what is up and waits for none."""
     closed = page.evaluate(CLOSE_NOTICES_JS)
     if not closed:
+        if wait_ms <= 0:  # (a playwright timeout of 0 would wait without end)
+            return 0
         try:
             page.wait_for_function(f"() => document.querySelector('{NOTICE_CLOSE}') !== null", polling=100,
                                    timeout=wait_ms)
@@ -58,7 +63,7 @@ def dismiss_notifications(page, wait_ms: int = 5000) -> int:
         closed = page.evaluate(CLOSE_NOTICES_JS)
     try:  # gone, not just pressed: a notice sliding out still covers what is under it (a newer one may stay)
         page.wait_for_function("() => window.__studioDismissed.every(e => !e.isConnected)", polling=100,
-                               timeout=wait_ms)
+                               timeout=NOTICE_GONE_MS)
     except Exception:
         pass
     return closed

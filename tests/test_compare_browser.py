@@ -114,7 +114,7 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     assert "°/s in frame axes (NED x, y, z = board y, x, −z)" in body
     # folded again: the table and the notes in view
     press(page, page.get_by_text("Compare with", exact=True), lambda: not box[COMPARED[0]].is_visible())
-    dismiss_notifications(page)
+    dismiss_notifications(page, wait_ms=0)  # viser's own was closed above: waiting for one to come cost 5 s
     page.wait_for_timeout(500)
     page.screenshot(path=str(artifacts / "compare_ghosts.png"))
     assert panel.accelgyro.gyro_text.content.startswith("Gyro offset, board axes (x, y, z): ")  # the Accel/gyro tab's
