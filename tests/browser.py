@@ -25,7 +25,9 @@ PANEL_BUILT_JS = ("() => document.body.textContent.includes('Status:') || "
 """True once the tab's own panel is on the page (web.panel's status line, or the demo's readout), shown or not."""
 
 
-def open_studio(page, url: str, timeout_ms: int = 30000) -> None:
+def open_studio(page, url: str, timeout_ms: int = 120000) -> None:
+    """Opens the studio's page at `url` and waits for the shared board and the tab's own panel (a page
+    drawn in software WebGL on a loaded machine took 23-51 s for that)."""
     page.goto(url)
     page.wait_for_function("() => !document.body.innerText.includes('Connecting...')", timeout=timeout_ms)
     page.wait_for_function(f"() => ({BOARD_QUAT_JS})('/board') !== null", timeout=timeout_ms)

@@ -37,6 +37,10 @@ def artifacts() -> Path:
     return ARTIFACTS
 
 
+BROWSER_WAIT_MS = 90_000
+"""How long a browser test's click or wait may take when it names no time of its own, ms."""
+
+
 @pytest.fixture(scope="session")
 def browser_context():
     """One headless Chromium for the session; tests open their own pages."""
@@ -50,6 +54,9 @@ def browser_context():
             profile, executable_path=CHROMIUM, headless=True, args=CHROMIUM_FLAGS,
             viewport={"width": 800, "height": 500},
         )
+        # a page drawn in software WebGL beside other work takes 20-50 s to open at load 13-20: playwright's
+        # own 30 s default for a click or a wait is a tight timeout there, so every one gets 90 s
+        ctx.set_default_timeout(BROWSER_WAIT_MS)
         try:
             yield ctx
         finally:

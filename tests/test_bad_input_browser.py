@@ -31,10 +31,10 @@ def test_the_page_of_a_damaged_replay_shows_the_damage(port, tmp_path, page):
     try:
         open_studio(page, s.app.url)
         page.wait_for_function("(t) => document.body.innerText.includes(t)",
-                               arg=f"This recording is damaged: {stretches} damaged stretches", timeout=30000)
+                               arg=f"This recording is damaged: {stretches} damaged stretches", timeout=90000)
         assert wait_until(lambda: s.pipeline.snapshot().errors_total >= stretches, 60)
         open_tab(page, "Device")
-        page.wait_for_function("() => /errors [1-9]/.test(document.body.innerText)", timeout=30000)
+        page.wait_for_function("() => /errors [1-9]/.test(document.body.innerText)", timeout=90000)
         shown = int(re.search(r"errors (\d+)", page.inner_text("body")).group(1))
         assert shown >= stretches
     finally:

@@ -83,7 +83,7 @@ def _wait_grid(page, done: int, current: int, timeout_ms: int = 60000) -> dict:
 def _assert_nothing_cut(page, width: int, height: int) -> None:
     page.set_viewport_size({"width": width, "height": height})
     try:  # the panel lays out again at the new size: a loaded machine's page takes its time
-        page.wait_for_function(f"() => ({CUT_JS})().length === 0", timeout=30000)
+        page.wait_for_function(f"() => ({CUT_JS})().length === 0", timeout=90000)
     except Exception:
         pass  # the assertion below says what is cut
     assert page.evaluate(CUT_JS) == [], f"at {width}×{height}"

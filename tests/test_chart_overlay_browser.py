@@ -57,7 +57,7 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
     uuid = tab.angles.handle._impl.uuid
     open_tab(page, "Charts")  # the charts are a tab of the panel (#29): drawn once it has been opened
     page.wait_for_function(f"(u) => {{ const c = ({ANGLES_UPLOT_JS})(u); return c && c.rows > 10; }}", arg=uuid,
-                           timeout=30000)
+                           timeout=90000)
     before = _chart(page, uuid)
     assert before["labels"] == ["t [s]", "yaw", "pitch", "roll"]
 
@@ -68,10 +68,10 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
         press(page, box[name], lambda: tab.panel.fusion.compare[name].value)
     open_tab(page, "Charts")  # where the overlay is seen (#29: the charts are a tab of their own)
     page.wait_for_function(f"(u) => {{ const c = ({ANGLES_UPLOT_JS})(u); return c && c.labels.length === 10; }}",
-                           arg=uuid, timeout=30000)
+                           arg=uuid, timeout=90000)
     in_folder_order = sorted(OVERLAID, key=COMPARABLE.index)
     overlaid = [f"{angle} · {name}" for name in in_folder_order for angle in ("yaw", "pitch", "roll")]
-    page.wait_for_function(f"(u) => ({ANGLES_UPLOT_JS})(u).finite", arg=uuid, timeout=30000)
+    page.wait_for_function(f"(u) => ({ANGLES_UPLOT_JS})(u).finite", arg=uuid, timeout=90000)
     shown = _chart(page, uuid)
     assert shown["labels"] == ["t [s]", "yaw", "pitch", "roll", *overlaid]
     assert shown["arrays"] == 1 + 3 + 3 * len(OVERLAID) and shown["rows"] > 10 and shown["finite"]
@@ -83,8 +83,8 @@ def test_ticked_algorithms_are_overlaid_on_the_angles_chart_and_leave_it_when_un
     for name in OVERLAID:
         press(page, box[name], lambda: not tab.panel.fusion.compare[name].value)
     page.wait_for_function(f"(u) => {{ const c = ({ANGLES_UPLOT_JS})(u); return c && c.labels.length === 4; }}",
-                           arg=uuid, timeout=30000)
+                           arg=uuid, timeout=90000)
     after = _chart(page, uuid)
     assert after["labels"] == ["t [s]", "yaw", "pitch", "roll"] and after["arrays"] == 4
-    page.wait_for_function(f"(u) => ({ANGLES_UPLOT_JS})(u).finite", arg=uuid, timeout=30000)
+    page.wait_for_function(f"(u) => ({ANGLES_UPLOT_JS})(u).finite", arg=uuid, timeout=90000)
     assert errors == []

@@ -77,7 +77,7 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     assert wait_until(lambda: all(panel.fusion.compare[n].value for n in COMPARED), 60)
     for name in COMPARED:
         page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) !== null", arg=f"/ghost_labels/{name}/text",
-                               timeout=30000)
+                               timeout=90000)
 
     # labels: pairwise apart in the scene the browser draws
     places = {n: page.evaluate(WORLD_POSITION_JS, f"/ghost_labels/{n}/text") for n in COMPARED}
@@ -98,14 +98,14 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     # the table: one row per shown algorithm, the selected one first, refreshing
     selected = studio.pipeline.snapshot().algorithm
     table = page.locator("table.compare-table")
-    table.wait_for(timeout=30000)
+    table.wait_for(timeout=90000)
     page.wait_for_function("(n) => document.querySelectorAll('table.compare-table tr').length === n",
-                           arg=len(set(COMPARED) | {selected}) + 1, timeout=30000)
+                           arg=len(set(COMPARED) | {selected}) + 1, timeout=90000)
     first = table.locator("tr").nth(1).inner_text()
     assert first.split()[0] == selected and "selected" in first
     before = table.inner_text()
     page.wait_for_function("(t) => document.querySelector('table.compare-table').innerText !== t", arg=before,
-                           timeout=30000)
+                           timeout=90000)
 
     # the frame notes and the axes of the gyro offset
     body = page.inner_text("body")
@@ -124,5 +124,5 @@ def test_compared_ghosts_have_own_colours_apart_labels_and_a_table(studio, page,
     # unticking removes the ghost and its label
     press(page, box["gyro"], lambda: not panel.fusion.compare["gyro"].value)
     page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) === null", arg="/ghost_labels/gyro/text",
-                           timeout=30000)
-    page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) === null", arg="/ghosts/gyro", timeout=30000)
+                           timeout=90000)
+    page.wait_for_function(f"(n) => ({WORLD_POSITION_JS})(n) === null", arg="/ghosts/gyro", timeout=90000)

@@ -73,7 +73,7 @@ def test_controls_that_cannot_act_are_disabled_connect_asks_and_the_panel_reads(
         height = page.evaluate(STATUS_HEIGHT_JS)
         s.app.display_error = "the studio's display loop stopped: " + "a very long reason, " * 30
         page.wait_for_function("() => document.querySelector('[data-studio-status]').dataset.studioStatus "
-                               "=== 'error'", timeout=30000)
+                               "=== 'error'", timeout=90000)
         assert page.evaluate(STATUS_HEIGHT_JS) == pytest.approx(height, abs=0.5)
         s.app.display_error = None
 
@@ -110,7 +110,7 @@ def test_a_replay_is_steered_in_seconds_and_shows_the_moment_sought(port, tmp_pa
         replay = s.app.tabs[0].panel.replay
         status = page.locator("[data-studio-status]")
         page.wait_for_function("() => document.querySelector('[data-studio-status]').innerText"
-                               ".includes('bench.sfr')", timeout=30000)
+                               ".includes('bench.sfr')", timeout=90000)
         assert "?speed" not in status.inner_text() and "wait=page" not in status.inner_text()
 
         open_tab(page, "Replay")
@@ -119,7 +119,7 @@ def test_a_replay_is_steered_in_seconds_and_shows_the_moment_sought(port, tmp_pa
         pause_glyph = pause.evaluate(glyph_js)
         press(page, pause, lambda: snap().replay["paused"])
         play = page.get_by_role("button", name="Play", exact=True)
-        play.wait_for(timeout=30000)
+        play.wait_for(timeout=90000)
         assert play.evaluate(glyph_js) != pause_glyph  # a glyph of its own for each
 
         # the position is in seconds: the slider spans the recording's length
@@ -136,7 +136,7 @@ def test_a_replay_is_steered_in_seconds_and_shows_the_moment_sought(port, tmp_pa
         # paused, and yet the pose and the charts of that moment are there at once
         assert wait_until(lambda: snap().algorithm in snap().orientations, 60)
         assert snap().replay["paused"]
-        page.wait_for_function("() => !document.body.innerText.includes('No pose yet')", timeout=30000)
+        page.wait_for_function("() => !document.body.innerText.includes('No pose yet')", timeout=90000)
         _has_text(page, "12.0 / ")
     finally:
         s.close()

@@ -72,19 +72,19 @@ def test_the_demo_has_its_pcb_at_once_and_keys_bring_controls_dial_and_qr_code(d
     assert not _shown(page, "Refresh ports") and not _shown(page, "Heading")  # hidden until asked for
 
     _press(page, "h")
-    page.wait_for_function(PANEL_SHOWN_JS, arg="Refresh ports", timeout=30000)
+    page.wait_for_function(PANEL_SHOWN_JS, arg="Refresh ports", timeout=90000)
     _press(page, "h")
-    page.wait_for_function(f"() => !({PANEL_SHOWN_JS})('Refresh ports')", timeout=30000)
+    page.wait_for_function(f"() => !({PANEL_SHOWN_JS})('Refresh ports')", timeout=90000)
 
     _press(page, "d")
-    page.wait_for_selector("[data-dial] [data-needle]", timeout=30000)
+    page.wait_for_selector("[data-dial] [data-needle]", timeout=90000)
     needle_deg = float(page.get_attribute("[data-dial] [data-needle]", "data-needle"))
     compass_deg = app.pipeline.snapshot().orientations[app.pipeline.snapshot().algorithm].compass_deg
     # the page is a refresh or two behind the pipeline: the simulator turns at most ~90 °/s
     assert abs((needle_deg - compass_deg + 180) % 360 - 180) < 45
 
     _press(page, "q")
-    page.wait_for_selector("[data-qr] svg", state="visible", timeout=30000)
+    page.wait_for_selector("[data-qr] svg", state="visible", timeout=90000)
     png = page.locator("[data-qr]").screenshot()
     import io
     from PIL import Image
@@ -99,7 +99,7 @@ def test_without_a_lan_address_the_qr_panel_says_why_there_is_no_code(demo, page
     app = demo("sim://?seed=3")
     open_studio(page, app.url)
     _press(page, "q")
-    page.wait_for_selector("[data-share='none']", state="visible", timeout=30000)
+    page.wait_for_selector("[data-share='none']", state="visible", timeout=90000)
     assert "--host 0.0.0.0" in page.inner_text("[data-share='none']")
     assert page.locator("[data-qr]").count() == 0
 

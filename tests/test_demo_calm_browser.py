@@ -97,7 +97,7 @@ def test_the_demo_opens_calm_framed_and_with_one_readout(demo, page):
     page.mouse.click(640, 200)  # the 3D view has the focus, not a field that would take the key
     page.keyboard.press("h")
     page.wait_for_function("() => [...document.querySelectorAll('*')].some(e => e.textContent.trim() === "
-                           "'Refresh ports' && e.checkVisibility())", timeout=30000)
+                           "'Refresh ports' && e.checkVisibility())", timeout=90000)
     shown = page.evaluate("() => [...document.querySelectorAll('[data-readout]')].filter(e => e.checkVisibility()).length")
     assert shown == 1  # the controls carry no readout of their own
 
@@ -122,7 +122,7 @@ def test_after_accept_the_readout_and_the_mag_cal_banner_say_the_same(port, tmp_
         s.pipeline.post(Command("mag_accept"))
         page.wait_for_function("() => document.body.innerText.includes('Calibrated (accepted)')", timeout=60000)
         page.wait_for_function(f"() => ({LINES_JS})().length === 2 && ({LINES_JS})().every(l => l[2].includes('dip'))",
-                               timeout=30000)
+                               timeout=90000)
         lines = page.evaluate(LINES_JS)
         (_, state_a, text_a), (_, state_b, text_b) = sorted(lines)
         assert state_a == state_b == "calibrated" and text_a == text_b, lines  # one truth, in the same words

@@ -126,7 +126,7 @@ def test_a_foreign_web_page_in_chromium_gets_nothing(studio, port, page, tmp_pat
         f"</script>evil", other)
     try:
         page.goto(f"http://127.0.0.1:{other}/")
-        page.wait_for_function("() => window.wsClosed !== null", timeout=30000)
+        page.wait_for_function("() => window.wsClosed !== null", timeout=90000)
         assert page.evaluate("() => window.got") == 0, "no GUI state reached the foreign page"
         assert page.evaluate("() => window.wsClosed") == 1006  # the handshake failed (HTTP 403)
     finally:
@@ -152,7 +152,7 @@ def test_a_lan_session_needs_its_token_and_the_viewer_presses_nothing(studio, po
 
     open_studio(page, viewer)
     assert _pose_moves(page)
-    page.wait_for_function("() => document.body.innerText.includes('Read-only view')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('Read-only view')", timeout=90000)
     assert page.get_by_role("button", name="Connect", exact=True).count() == 0
     assert page.get_by_text("Start recording").count() == 0
     # exactly one read-only tab, the viewer's (the control tab this page showed before may linger until
@@ -172,10 +172,10 @@ def test_markup_typed_in_every_text_field_is_shown_as_text(studio, page, port, t
     _fill(page, panel.record.record_name, MARKUP)
     _fill(page, panel.record.record_note, MARKUP)
     page.get_by_role("button", name="Start recording").click()
-    page.wait_for_function("() => document.body.innerText.includes('recording name')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('recording name')", timeout=90000)
     _fill(page, panel.record.marker, MARKUP)
     # not recording (the name was refused): Add marker cannot act, so it is not pressable (#29)
-    page.wait_for_function("() => document.body.innerText.includes('not recording')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('not recording')", timeout=90000)
     assert page.get_by_role("button", name="Add marker").is_disabled()
     text = page.evaluate("() => document.body.innerText")
     assert "<b id=\"pwn-b\">" in text or "**bold**" in text, "the typed text is shown literally"
@@ -241,7 +241,7 @@ def test_a_failing_recording_start_is_shown_and_the_pose_keeps_moving(studio, pa
     open_tab(page, "Record")
     page.get_by_role("button", name="Start recording").click()
     page.wait_for_function("() => document.body.innerText.toLowerCase().includes('could not start the recording')",
-                           timeout=30000)
+                           timeout=90000)
     assert _pose_moves(page)
     assert blocker.read_text() == "a regular file"
 
@@ -290,7 +290,7 @@ def test_a_full_disk_stops_the_recording_with_a_message_and_keeps_what_was_recor
     open_tab(page, "Record")
     _fill(page, _panel(s).record.record_name, "full-disk")
     page.get_by_role("button", name="Start recording").click()
-    page.wait_for_function("() => document.body.innerText.toLowerCase().includes('disk is full')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.toLowerCase().includes('disk is full')", timeout=90000)
     assert _pose_moves(page)
     assert s.pipeline.snapshot().recording is None
     path = tmp_path / "rec" / "full-disk.sfr"
@@ -453,7 +453,7 @@ def test_a_refresh_loop_that_dies_turns_every_tab_red(studio, page, port, monkey
         raise RuntimeError("a bug in the display")
 
     monkeypatch.setattr(s.app, "refresh", broken)
-    page.wait_for_function("() => document.body.innerText.includes('display loop stopped')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('display loop stopped')", timeout=90000)
     assert "a bug in the display" in _status_text(page)
     assert page.evaluate("() => document.querySelector('[data-studio-status]').dataset.studioStatus") == "error"
 
@@ -472,7 +472,7 @@ def test_an_oversized_model_upload_is_refused_before_it_is_buffered(studio, page
     model_before = s.app.tabs[0].pose
     page.locator("input[type=file]").set_input_files(
         files=[{"name": "huge.obj", "mimeType": "text/plain", "buffer": b"v 0 0 0\n" * (2**20 // 8 + 1000)}])
-    page.wait_for_function("() => document.body.innerText.includes('the limit is 1 MB')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('the limit is 1 MB')", timeout=90000)
     page.wait_for_timeout(1000)  # the page goes on sending its parts: none of them may be kept
     assert gui._current_file_upload_states == {}, "viser holds no part of the refused file"
     assert s.app.tabs[0].pose is model_before

@@ -54,7 +54,7 @@ def test_a_calibration_from_another_board_is_flagged_with_its_figures(studio, pa
     s.pipeline.post(Command("connect", {"url": s.url}))  # reconnect: the stored calibration is loaded
     assert wait_until(lambda: s.pipeline.snapshot().mag_check is not None, 60)
     _open_magcal(page, port)
-    page.wait_for_function("() => document.body.innerText.includes('does not fit this board now')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('does not fit this board now')", timeout=90000)
     text = _text(page)
     assert "calibrated in 48.0 µT" in text and "|B| now" in text
     assert "another board or another place" in text or "belongs to" in text
@@ -63,7 +63,7 @@ def test_a_calibration_from_another_board_is_flagged_with_its_figures(studio, pa
     check = s.pipeline.snapshot().mag_check
     assert not check.check.fits and check.check.field_error_pct > 100
     page.get_by_role("button", name="Use it anyway").click()
-    page.wait_for_function("() => document.body.innerText.includes('you chose to use it anyway')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('you chose to use it anyway')", timeout=90000)
     assert s.pipeline.snapshot().mag_check.ignored
     assert page.get_by_role("button", name="Use it anyway").count() == 0, "the choice is made: the buttons go"
 
@@ -75,7 +75,7 @@ def test_ready_is_one_obvious_cue_and_accept_then_needs_no_confirmation(studio, 
     s = studio("sim://?seed=11&rate=25&speed=8")
     _open_magcal(page, port)
     page.get_by_role("button", name="Start / restart").click()
-    page.wait_for_function("() => document.body.innerText.includes('Calibrating: keep turning')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('Calibrating: keep turning')", timeout=90000)
     page.screenshot(path=str(artifacts / "magcal_calibrating.png"))
     at_ready = []  # the progress at the moment it said ready: the board keeps turning, and so do its figures
 
@@ -86,7 +86,7 @@ def test_ready_is_one_obvious_cue_and_accept_then_needs_no_confirmation(studio, 
         return p.ready
 
     assert wait_until(ready, 120), s.pipeline.snapshot().calibration.progress.ready_reasons
-    page.wait_for_function("() => document.body.innerText.includes('Ready: accept it')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('Ready: accept it')", timeout=90000)
     page.screenshot(path=str(artifacts / "magcal_ready.png"))
     progress = at_ready[0]
     assert 15.0 <= progress.field_ut <= 80.0 and all(progress.figure_passes.values())
@@ -104,7 +104,7 @@ def test_accept_before_ready_asks_first(studio, page, port, artifacts):
     assert wait_until(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
     assert not s.pipeline.snapshot().calibration.progress.ready
     page.get_by_role("button", name="Accept", exact=True).click()
-    page.wait_for_function("() => document.body.innerText.includes('Accept before it is ready?')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('Accept before it is ready?')", timeout=90000)
     page.screenshot(path=str(artifacts / "magcal_confirm.png"))
     page.get_by_role("button", name="Keep calibrating").click()
     page.wait_for_timeout(500)
@@ -124,7 +124,7 @@ def test_the_calibration_in_use_downloads_for_x_io_fusion(studio, page, port):
     assert wait_until(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
     _open_magcal(page, port)
     page.get_by_text("Export for your firmware").click()
-    with page.expect_download(timeout=30000) as info:
+    with page.expect_download(timeout=90000) as info:
         page.get_by_role("button", name="Download").click()
     download = info.value
     assert download.suggested_filename == "mag_calibration_fusion.h"

@@ -34,7 +34,7 @@ def test_nxp_v7_is_offered_beside_the_studios_and_q9_moves_the_pose(studio, page
     # Compare with: the three groups labelled, NXP's algorithms among the boxes; a ticked one joins the table
     page.get_by_text("Compare with", exact=True).click()
     for heading in ("NXP V7 (as on the board)", "the studio's", "references", "the board's own"):
-        page.get_by_text(heading, exact=True).wait_for(timeout=30000)
+        page.get_by_text(heading, exact=True).wait_for(timeout=90000)
     assert set(NXP_ALGORITHMS) <= set(panel.fusion.compare)
     page.locator(f"[id='{panel.fusion.compare['Q9']._impl.uuid}']").click()
     assert wait_until(lambda: panel.fusion.compare["Q9"].value, 60)
@@ -44,7 +44,7 @@ def test_nxp_v7_is_offered_beside_the_studios_and_q9_moves_the_pose(studio, page
 
     # the algorithm choice: NXP's six, labelled, beside the studio's and the references
     page.locator(f"[id='{panel.fusion.algorithm._impl.uuid}']").click()
-    page.get_by_role("option", name=NXP_LABELS[-1], exact=True).wait_for(timeout=30000)
+    page.get_by_role("option", name=NXP_LABELS[-1], exact=True).wait_for(timeout=90000)
     options = page.get_by_role("option").all_inner_texts()
     assert all(label in options for label in NXP_LABELS), options
     assert "tilt" in options and "kalman9" in options and "vqf · reference" in options and "board" in options
@@ -65,5 +65,5 @@ def test_nxp_v7_is_offered_beside_the_studios_and_q9_moves_the_pose(studio, page
         page.wait_for_timeout(400)
     assert nearer_q9 >= 6, (nearer_q9, seen)
     assert len(set(seen)) > 1  # and it moves
-    page.wait_for_function("() => document.body.innerText.includes('roll ')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('roll ')", timeout=90000)
     page.screenshot(path=str(artifacts / "nxp_v7_q9.png"))

@@ -122,14 +122,14 @@ def test_the_tabs_stay_put_when_the_status_line_grows_to_three_lines(studio, pag
     page.set_viewport_size({"width": 1280, "height": 800})
     open_studio(page, s.app.url)
     page.wait_for_function("() => document.querySelector('[data-studio-status]')?.dataset.studioStatus === 'ok'",
-                           timeout=30000)
+                           timeout=90000)
     one_line = page.evaluate("() => document.querySelector('[data-studio-status]').getBoundingClientRect().height")
     top = _settled_top(page, "Fusion")
     # the longest usual status, as the app words it when its refresh loop fails
     s.app.display_error = ("the studio's display loop stopped: deque mutated during iteration (RuntimeError); "
                            "restart the studio")
     page.wait_for_function("() => document.querySelector('[data-studio-status]').dataset.studioStatus === 'error'",
-                           timeout=30000)
+                           timeout=90000)
     three_lines = page.evaluate("() => document.querySelector('[data-studio-status]').getBoundingClientRect().height")
     assert three_lines >= 3 * 13 * 1.35 - 0.5  # it does fill three lines
     assert page.evaluate(TAB_TOP_JS, "Fusion") == pytest.approx(top, abs=0.5) and three_lines == one_line

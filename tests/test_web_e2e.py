@@ -58,10 +58,10 @@ def test_studio_run_serves_a_moving_board_and_a_live_chart(page, port, artifacts
         assert angle_deg(tuple(first), tuple(second)) > 1.0, "the board must move"
         open_tab(page, "Charts")  # the charts are a tab of the panel (#29)
         page.wait_for_function("() => window.__viserTestpoints && Object.keys(window.__viserTestpoints.uplots||{}).length > 0",
-                               timeout=30000)
+                               timeout=90000)
         page.wait_for_function(
             "() => Object.values(window.__viserTestpoints.uplots).some(u => u.chart && u.chart.data[0].length > 50)",
-            timeout=30000)
+            timeout=90000)
         assert max(uplot_lengths(page)) > 50
         dismiss_notifications(page)
         page.screenshot(path=str(artifacts / "studio_run.png"))

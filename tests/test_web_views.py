@@ -100,18 +100,18 @@ def test_selecting_frame_and_algorithm_in_the_panel_changes_the_page(studio, pag
     _select(page, tab.panel.fusion.algorithm, "tilt")
     assert s.wait(lambda: s.pipeline.snapshot().algorithm == "tilt")
     # tilt has no heading: the page's readout and the board's heading go to zero yaw
-    page.wait_for_function("() => document.body.innerText.includes('yaw 0.0°')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('yaw 0.0°')", timeout=90000)
 
 
 def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, page, artifacts):
     s = studio("sim://?seed=12&speed=4")
     open_studio(page, s.app.url)
-    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/raw') > 1", timeout=30000)  # before any calibration
+    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/raw') > 1", timeout=90000)  # before any calibration
     open_tab(page, "Mag cal")
     page.get_by_role("button", name="Start / restart").click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.running, 10)
     page.wait_for_function(f"() => {{ const n = ({NODE_COUNT_JS})('/mag/raw'); return n > 1 && n < 400; }}",
-                           timeout=30000)  # the collected cloud starts small...
+                           timeout=90000)  # the collected cloud starts small...
     early = page.evaluate(NODE_COUNT_JS, "/mag/raw")
     page.wait_for_function(f"(n) => ({NODE_COUNT_JS})('/mag/raw') > n + 100", arg=early, timeout=40000)  # ...and grows
     assert s.wait(lambda: s.pipeline.snapshot().calibration.magnetic is not None, 60)
@@ -122,8 +122,8 @@ def test_calibration_grows_the_raw_cloud_and_an_accepted_fit_appears(studio, pag
     assert s.wait(lambda: s.pipeline.snapshot().calibration.locked, 20)
     page.get_by_role("button", name="Save for this board").click()
     assert s.wait(lambda: s.pipeline.snapshot().calibration.saved_to is not None, 20)
-    page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/mag/fit']", timeout=30000)
-    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/calibrated') > 50", timeout=30000)
+    page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/mag/fit']", timeout=90000)
+    page.wait_for_function(f"() => ({NODE_COUNT_JS})('/mag/calibrated') > 50", timeout=90000)
     assert "Fit error" in page.inner_text("body")
     dismiss_notifications(page)
     page.screenshot(path=str(artifacts / "magcal.png"))
@@ -135,7 +135,7 @@ def test_charts_hold_data_and_a_screenshot_is_saved(studio, page, artifacts):
     open_tab(page, "Charts")  # the charts are a tab of the panel (#29), not a folder under every tab
     page.wait_for_function(
         "() => window.__viserTestpoints && Object.values(window.__viserTestpoints.uplots || {}).filter("
-        "u => u.chart && u.chart.data[0].length > 50).length >= 4", timeout=30000)
+        "u => u.chart && u.chart.data[0].length > 50).length >= 4", timeout=90000)
     assert sorted(uplot_lengths(page))[-1] > 50
     assert dismiss_notifications(page) >= 0
     page.wait_for_timeout(300)
@@ -153,7 +153,7 @@ def test_several_tabs_have_their_own_view_and_a_closing_tab_costs_nothing(studio
         assert s.wait(lambda: len(s.app.tabs) == 3)
         tabs = list(s.app.tabs)
         tabs[0].set_ghosts(["gyro"])  # one tab compares algorithms, the others do not
-        pages[0].wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/ghosts/gyro']", timeout=30000)
+        pages[0].wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/ghosts/gyro']", timeout=90000)
         assert pages[1].evaluate("() => !!window.__viserMutable.nodeRefFromName['/ghosts/gyro']") is False
         pages[2].close()
         assert s.wait(lambda: len(s.app.tabs) == 2, 20)
@@ -194,7 +194,7 @@ def test_the_evaluate_folder_analyses_a_still_board_and_shows_timing(studio, pag
     assert s.wait(lambda: s.pipeline.snapshot().samples_total > 6000 and len(s.app.tabs) == 1, 60)
     open_tab(page, "Evaluate")  # a tab of the panel (#29), no longer a folder
     page.get_by_role("button", name="Analyse noise (keep the board still)").click()
-    page.wait_for_function("() => document.body.innerText.includes('gyro ARW')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('gyro ARW')", timeout=90000)
     body = page.inner_text("body")
     assert "µg/√Hz" in body and "jitter" in body and "gaps" in body
     tab = s.app.tabs[0]
@@ -218,7 +218,7 @@ def test_replay_tab_pauses_and_changes_speed(studio, page, tmp_path):
     open_tab(page, "Replay")
     page.get_by_role("button", name="Pause").click()
     assert s.wait(lambda: s.pipeline.snapshot().replay["paused"], 10)
-    page.wait_for_function("() => document.body.innerText.includes('paused')", timeout=30000)
+    page.wait_for_function("() => document.body.innerText.includes('paused')", timeout=90000)
     _select(page, tab.panel.replay.replay_speed, "max")
     page.get_by_role("button", name="Play").click()
     assert s.wait(lambda: s.pipeline.snapshot().replay["speed"] is None, 10)
