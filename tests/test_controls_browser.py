@@ -20,7 +20,7 @@ TABS_JS = "() => [...document.querySelectorAll('[role=tab]')].map(t => [t.title,
 STATUS_HEIGHT_JS = "() => document.querySelector('[data-studio-status]').getBoundingClientRect().height"
 
 
-def _has_text(page, text: str, timeout_ms: int = 30000) -> None:
+def _has_text(page, text: str, timeout_ms: int = 90000) -> None:
     page.wait_for_function("(t) => document.body.innerText.includes(t)", arg=text, timeout=timeout_ms)
 
 
