@@ -107,7 +107,7 @@ def fuse_input(options: FuseOptions) -> FusedTable:
     if options.mag_calibration is not None:
         from studio.calibration.live_pass import live_calibration_pass
 
-        live = live_calibration_pass(t, acc, mag)
+        live = live_calibration_pass(t, acc, mag, gyro_dps=gyr)
         mag, relock, notes = live.mag_ut, live.relock_rows, (live.summary(),)
     est = make_estimator(algorithm, frame)
     res = est.update_batch(t, acc, gyr, mag, pres, temp, relock_rows=relock)
