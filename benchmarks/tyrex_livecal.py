@@ -8,7 +8,8 @@ path (`studio.fusion.offline.fuse_input`, i.e. `studio fuse imu.csv --algorithm 
 --mag-calibration live`) on imu.csv's raw magnetometer (hard iron ≈ 420 µT), beside VQF 9D and kalman9
 on the magnetometer minus Android's hard-iron estimate (the input VQF gets in the issue's table). The last
 two columns score only the samples from the first live calibration in use on (the filter once
-calibrated, without the warm-up on the raw field), for kalman9 live and VQF on the same samples.
+calibrated, without the warm-up on the raw field), for kalman9 live and VQF on the same samples; then
+when that was (s from the start) and how far the hard iron in use at the end is from Android's (µT).
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ from benchmarks import tyrex  # noqa: E402
 from studio.fusion.offline import FuseOptions, fuse_input  # noqa: E402
 from studio.rotations import quat_mul_np  # noqa: E402
 
-COLUMNS = ("kalman9 live", "kalman9 Android", "vqf Android", "live, calibrated", "vqf, same samples")
+COLUMNS = ("kalman9 live", "kalman9 Android", "vqf Android", "live, calibrated", "vqf, same samples", "first use s",
+           "V off Android µT")
 
 
 def error_from(q_est: np.ndarray, seq: dict, from_s: float) -> float:
@@ -48,10 +50,14 @@ def run(folder: Path, name: str, cache: Path) -> dict:
     start = live.live_calibration.first_in_use_s
     start = math.inf if start is None else start
     q_vqf = tyrex.run_vqf(seq, cache)["vqf9d"]
+    cal = live.live_calibration.calibration
+    android = seq["mag_raw_ut"][-1] - seq["mag_ut"][-1]  # Android's hard-iron estimate at the end
+    off = math.dist(cal.hard_iron_ut, android) if cal is not None and cal.is_calibrated else math.nan
     return {"kalman9 live": tyrex.score(q_live, seq, False)["error"],
             "kalman9 Android": tyrex.evaluate("kalman9", seq)["error"],
             "vqf Android": tyrex.score(q_vqf, seq, False)["error"],
             "live, calibrated": error_from(q_live, seq, start), "vqf, same samples": error_from(q_vqf, seq, start),
+            "first use s": start - seq["t_s"][0], "V off Android µT": off,
             "note": " ".join(live.notes), "area": seq["area"]}
 
 

@@ -156,10 +156,16 @@ def track_hard_iron(t_s: np.ndarray, gyro_dps: np.ndarray, mag_ut: np.ndarray,
             if v is not None:
                 ms += (r2 - ms) / min(kept, params.residual_pairs)
             vals, vecs = np.linalg.eigh(s_aa)
-            if vals[-1] > 0.0 and vals[0] > 1e-9 * vals[-1]:
-                v = vecs @ ((vecs.T @ s_ab) / vals)
+            if vals[-1] > 0.0:
+                # solved along the directions the turns determine; along the others (the axis of a turn
+                # about one axis only) V keeps what it had, 0 at first, and its error is infinite
+                seen_dir = vals > 1e-9 * vals[-1]
+                e = vecs[:, seen_dir]
+                prev = np.zeros(3) if v is None else v - e @ (e.T @ v)
+                v = prev + e @ ((e.T @ s_ab) / vals[seen_dir])
                 if kept >= params.warmup_pairs and ms > 0.0:
-                    sigma[k] = np.sqrt(ms / vals)[::-1]
+                    with np.errstate(divide="ignore"):
+                        sigma[k] = np.sqrt(ms / np.where(seen_dir, vals, 0.0))[::-1]
         if v is not None:
             hard[k] = v
     # between solved readings (unpaired, left out) the last estimate holds
