@@ -120,7 +120,8 @@ def track_hard_iron(t_s: np.ndarray, gyro_dps: np.ndarray, mag_ut: np.ndarray,
     t = t_s[rows]
     m = mag_ut[rows]
     j = np.searchsorted(t, t - params.lag_s, side="right") - 1
-    paired = (j >= 0) & (t - t[np.clip(j, 0, None)] > 0.5 * params.lag_s) & (t - t[np.clip(j, 0, None)] < 1.5 * params.lag_s)
+    gap_s = t - t[np.clip(j, 0, None)]
+    paired = (j >= 0) & (gap_s > 0.5 * params.lag_s) & (gap_s < 1.5 * params.lag_s)
     j = np.clip(j, 0, None)
     c = np.einsum("nji,njk->nik", turns, turns[j])  # board at j → board at k: M_kᵀ·M_j
     a = np.eye(3) - c
@@ -143,7 +144,8 @@ def track_hard_iron(t_s: np.ndarray, gyro_dps: np.ndarray, mag_ut: np.ndarray,
             seen += 1  # a plain mean at first, then an exponential one
             field += max(1.0 / seen, 1.0 - math.exp(-(tk - t_field) / params.field_memory_s)) * (norm_k - field)
             t_field = tk
-            steady = kept < params.field_after_pairs or max(abs(norm_k - field), abs(norm_j - field)) <= params.field_tol * field
+            off = max(abs(norm_k - field), abs(norm_j - field))
+            steady = kept < params.field_after_pairs or off <= params.field_tol * field
             keep = warm or (math.sqrt(r2) <= max(params.outlier_k * math.sqrt(ms), params.outlier_floor_ut) and steady)
         # the memory runs on the time of kept pairs: the sums do not forget a good estimate while a
         # disturbance has the pairs left out
