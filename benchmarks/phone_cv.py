@@ -41,15 +41,17 @@ from studio.fusion import KalmanParams  # noqa: E402
 
 GRIDS: dict[str, list[dict[str, float]]] = {
     "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)}),
-    "kalman9": [dict(a, **m) for a in broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06)})
-                for m in ({"mag_noise_deg": 12.0, "mag_norm_tol": 0.05}, {"mag_noise_deg": 24.0, "mag_norm_tol": 0.1})],
+    "kalman9": [dict(a, **m) for a in broad_cv.expand_grid({"accel_noise_g": (0.0075,)})
+                for m in ({"mag_noise_deg": 12.0, "mag_norm_tol": 0.05, "mag_dip_tol_deg": 8.0},
+                          {"mag_noise_deg": 24.0, "mag_norm_tol": 0.1, "mag_dip_tol_deg": 10.0},
+                          {"mag_noise_deg": 36.0, "mag_norm_tol": 0.1, "mag_dip_tol_deg": 10.0})],
 }
 """Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
 studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt follows the accelerometer);
 offset_motion_g (kalman6) the linear-acceleration level at which the tilt rows' correction of the gyro
-offset is halved; mag_noise_deg and mag_norm_tol the heading's correction speed and |B| gate, moved
-together (slow and tolerant, or fast and strict). init_offset_dps (the offset's prior σ) stays at the
-shipped 0.5 °/s: the protocol picked 0.05 in every fold, but a board with an uncompensated 1 °/s offset
+offset is halved; mag_noise_deg is the heading's correction speed, mag_norm_tol and mag_dip_tol_deg the
+field gate (|B| and dip): strict (5 %, 8°, the former defaults) or VQF's (10 %, 10°); the slow heading
+is tried with VQF's gate only. init_offset_dps (the offset's prior σ) stays at the shipped 0.5 °/s: the protocol picked 0.05 in every fold, but a board with an uncompensated 1 °/s offset
 that never rests then learns it too slowly (tests/test_broad_cv.py's end-to-end trial needs ≥ 0.2 °/s),
 so a held-out figure at 0.05 describes a filter the studio does not ship. The machine is shared: each
 point costs ≈ 40 s of CPU over both data sets."""

@@ -30,12 +30,19 @@ class KalmanParams:
     accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
     accel_gate_deg: reject when the tilt innovation exceeds this, default 10°.
     accel_recovery_s: continuous rejection after which the accelerometer is used again, default 2 s.
-    mag_noise_deg: heading noise floor (°), 12. Raising it slows the heading correction.
+    mag_noise_deg: heading noise floor (°), 24 (formerly 12). Raising it slows the heading correction:
+      a phone's field swings with its calibration residual and the disturbed fields that pass the gate
+      move the heading less. Chosen with the field gate below.
     mag_inflation: V7-style inflation, variance (rad²) += k·((|B| − B_ref)/B_ref)², default 20.
     mag_norm_tol: relative deviation of |B| from the reference beyond which the field is disturbed,
-      0.05 (VQF: 0.1). A calibration residual shows first as a |B| that varies with the attitude, so
-      the tighter gate also keeps the heading off the worst-calibrated attitudes.
-    mag_dip_tol_deg: deviation of the dip angle beyond which the field is disturbed, default 8°.
+      0.1 (VQF's; formerly 0.05). A calibration residual shows as a |B| that varies with the attitude:
+      on a phone (tyrex's Nexus 5 with Android's hard-iron estimate) |B| swings by 5–10 % in a clean
+      area, and 0.05 held the heading on the gyro for half of a walk or more while the offset drifted.
+      (mag_noise_deg, mag_norm_tol, mag_dip_tol_deg) = (24°, 0.1, 10°) was picked in all 13 folds of
+      benchmarks/phone_cv.py against the former (12°, 0.05, 8°): tyrex clean 6.04° → 5.79°, disturbed
+      14.98° → 10.95°, BROAD 1.90° → 2.19° (VQF 9D 4.18°, 9.59°, 2.86°; docs/fusion.md).
+    mag_dip_tol_deg: deviation of the dip angle beyond which the field is disturbed, default 10° (VQF's;
+      chosen with mag_norm_tol, formerly 8°).
     mag_ref_tau_s: time constant of the reference (field, inclination) tracking, default 20 s.
     mag_new_field_s: steady time after which a new field becomes the reference, default 20 s.
     mag_new_field_min_dps: that time counts only while the board turns at least this fast
@@ -84,10 +91,10 @@ class KalmanParams:
     accel_reject_g: float = 0.15
     accel_gate_deg: float = 10.0
     accel_recovery_s: float = 2.0
-    mag_noise_deg: float = 12.0
+    mag_noise_deg: float = 24.0
     mag_inflation: float = 20.0
-    mag_norm_tol: float = 0.05
-    mag_dip_tol_deg: float = 8.0
+    mag_norm_tol: float = 0.1
+    mag_dip_tol_deg: float = 10.0
     mag_ref_tau_s: float = 20.0
     mag_new_field_s: float = 20.0
     mag_first_field_s: float = 5.0
