@@ -171,14 +171,16 @@ def track_hard_iron(t_s: np.ndarray, gyro_dps: np.ndarray, mag_ut: np.ndarray,
         if v is not None:
             hard[k] = v
     # between solved readings (unpaired, left out) the last estimate holds
-    filled = np.isfinite(hard[:, 0])
-    last = np.maximum.accumulate(np.where(filled, np.arange(n), -1))
-    held = last >= 0
-    hard[held] = hard[last[held]]
-    has_sigma = np.isfinite(sigma[:, 0])
-    last_s = np.maximum.accumulate(np.where(has_sigma, np.arange(n), -1))
-    sigma[last_s >= 0] = sigma[last_s[last_s >= 0]]
+    _hold_last(hard)
+    _hold_last(sigma)
     return HardIronTrack(rows, hard, sigma, np.linalg.norm(m - hard, axis=1))
+
+
+def _hold_last(rows: np.ndarray) -> None:
+    """Fills each row whose first column is NaN with the newest row before it that has one (in place)."""
+    last = np.maximum.accumulate(np.where(np.isfinite(rows[:, 0]), np.arange(len(rows)), -1))
+    held = last >= 0
+    rows[held] = rows[last[held]]
 
 
 __all__ = ["GyroHardIronParams", "HardIronTrack", "board_turns", "new_readings", "track_hard_iron"]

@@ -205,16 +205,18 @@ def _gyro_hand_over(t_s, mag_ut, page: _PagePass, track: HardIronTrack, params: 
     stop = n if page.accepted_i is None else page.accepted_i + 1
     out[stop:] = page.mag_ut[stop:]
     relock = np.asarray([int(track.rows[first])] if track.rows[first] < stop else [], int)
-    cal = page.calibration if page.accepted_i is not None else _as_calibration(track, in_use[-1], mag_ut, params)
+    cal = page.calibration if page.accepted_i is not None else _as_calibration(track, in_use[-1], t_s, mag_ut, params)
     return out, relock, float(t_s[track.rows[first]]), cal, handovers + (page.accepted_i is not None)
 
 
-def _as_calibration(track: HardIronTrack, k: int, mag_ut: np.ndarray, params: GyroHardIronParams) -> MagCalibration:
+def _as_calibration(track: HardIronTrack, k: int, t_s: np.ndarray, mag_ut: np.ndarray,
+                    params: GyroHardIronParams) -> MagCalibration:
     """The gyro's estimate after reading k as a 4-element calibration, its figures from the readings of
     the last `memory_s` before it."""
-    t_rows = track.rows
+    t_read = t_s[track.rows]
+    first = int(np.searchsorted(t_read, t_read[k] - params.memory_s, side="left"))
     v = track.hard_iron_ut[k]
-    pts = mag_ut[t_rows[max(0, k - int(params.memory_s * 50)):k + 1]] - v
+    pts = mag_ut[track.rows[first:k + 1]] - v
     r = np.linalg.norm(pts, axis=1)
     b = float(r.mean())
     q = quality_of(pts)
