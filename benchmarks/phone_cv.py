@@ -51,9 +51,9 @@ studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt 
 offset_motion_g (kalman6) the linear-acceleration level at which the tilt rows' correction of the gyro
 offset is halved; mag_noise_deg is the heading's correction speed, mag_norm_tol and mag_dip_tol_deg the
 field gate (|B| and dip): strict (5 %, 8°, the former defaults) or VQF's (10 %, 10°); the slow heading
-is tried with VQF's gate only. init_offset_dps (the offset's prior σ) stays at the shipped 0.5 °/s: the protocol picked 0.05 in every fold, but a board with an uncompensated 1 °/s offset
-that never rests then learns it too slowly (tests/test_broad_cv.py's end-to-end trial needs ≥ 0.2 °/s),
-so a held-out figure at 0.05 describes a filter the studio does not ship. The machine is shared: each
+is tried with VQF's gate only. init_offset_dps (the offset's prior σ) stays at the shipped 0.5 °/s: the
+protocol picked 0.05 in every fold, but a board with an uncompensated 1 °/s offset that never rests
+then learns it too slowly (tests/test_broad_cv.py's end-to-end trial needs ≥ 0.2 °/s), so a held-out figure at 0.05 describes a filter the studio does not ship. The machine is shared: each
 point costs ≈ 40 s of CPU over both data sets."""
 VQF_OF = {"kalman9": "vqf9d", "kalman6": "vqf6d"}
 DEFAULT_BROAD = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"
