@@ -1,4 +1,4 @@
-"""The gyro's hard-iron estimate finds a known offset on a synthetic tumble and a phone walk, and `fuse --mag-calibration live` hands it over without re-locking."""
+"""The gyro's hard-iron estimate finds a known offset on a synthetic tumble and a phone walk, and `fuse --mag-calibration live` hands it over without re-locking, except once when it settled far from the V first locked."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from benchmarks.tyrex_livecal import error_from
 from studio.calibration.gyro_hard_iron import GyroHardIronParams, track_hard_iron
-from studio.calibration.live_pass import live_calibration_pass
+from studio.calibration.live_pass import SettledRelock, live_calibration_pass, page_pass
 from studio.fusion.frames import enu_quat_from_frame_np
 from studio.fusion.kalman import Kalman9
 
@@ -18,9 +18,11 @@ HARD_IRON_UT = np.array([60.0, -70.0, 410.0])  # the tyrex phone's order of magn
 EARTH_ENU_UT = np.array([0.0, 23.0, -41.0])  # 47 µT dipping 60° (Grenoble)
 
 
-def _tumble(axes_weights, seconds=30.0, gyro_hz=200.0, mag_every=4, seed=3):
+def _tumble(axes_weights, seconds=30.0, gyro_hz=200.0, mag_every=4, seed=3, field_ramp=None):
     """A board turned by smooth rates (rad/s per axis scaled by axes_weights): its gyro (°/s), and a
-    magnetometer read every mag_every gyro samples and held in between, from scipy's own rotations."""
+    magnetometer read every mag_every gyro samples and held in between, from scipy's own rotations.
+    field_ramp (ENU µT, s): the world field changes linearly by that much over the first that many seconds
+    (a walk out of a disturbed spot), then stays."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, seconds, 1.0 / gyro_hz)
     phase = rng.uniform(0, 2 * np.pi, (3, 2))
@@ -30,7 +32,10 @@ def _tumble(axes_weights, seconds=30.0, gyro_hz=200.0, mag_every=4, seed=3):
     att = [Rotation.identity()]
     for s in steps:
         att.append(att[-1] * s)  # body → world, the rate held from each sample to the next
-    body_field = Rotation.concatenate(att).inv().apply(EARTH_ENU_UT)
+    world = np.tile(EARTH_ENU_UT, (len(t), 1))
+    if field_ramp is not None:
+        world += np.outer(np.clip(t / field_ramp[1], 0.0, 1.0), field_ramp[0])
+    body_field = Rotation.concatenate(att).inv().apply(world)
     mag = body_field + HARD_IRON_UT + rng.normal(0.0, 0.3, body_field.shape)
     held = (np.arange(len(t)) // mag_every) * mag_every
     return t, np.degrees(w), mag[held]
@@ -56,6 +61,23 @@ def test_a_turn_about_one_axis_leaves_that_axis_unknown_and_says_so():
     assert track.usable(GyroHardIronParams()).any()  # the best two directions are known: usable
 
 
+def test_an_estimate_that_settles_far_from_the_first_lock_is_locked_once_more():
+    # the field changes along the first 4 s: pairs 0.5 s apart see it as turning, so the early V is off
+    ramp = (np.array([0.0, 0.0, 60.0]), 4.0)
+    t, gyro, mag = _tumble((1.0, 1.0, 1.0), seconds=12.0, field_ramp=ramp)
+    accel = np.tile([0.0, 0.0, 1.0], (len(t), 1))  # the page's pass only: the estimate needs no tilt
+    live = live_calibration_pass(t, accel, mag, gyro_dps=gyro)
+    track = live.gyro_track
+    at = np.searchsorted(track.rows, live.relock_rows)
+    off = np.linalg.norm(track.hard_iron_ut[at] - HARD_IRON_UT, axis=1)
+    assert len(live.relock_rows) == 2 and off[0] > SettledRelock().moved_ut  # the first lock's V is far off
+    assert t[live.relock_rows[1]] > ramp[1] and off[1] < 3.0  # the second comes once the field stopped changing
+    assert len(live_calibration_pass(t, accel, mag, gyro_dps=gyro, settled=None).relock_rows) == 1
+    # without the ramp the first V is right and stays: no second lock
+    t, gyro, mag = _tumble((1.0, 1.0, 1.0), seconds=12.0)
+    assert len(live_calibration_pass(t, accel, mag, gyro_dps=gyro).relock_rows) == 1
+
+
 SEQUENCE = "Jakob_Nexus5_NoDist_BackPocket"
 CUT_S = 45.0
 
@@ -67,17 +89,28 @@ def walk(tyrex_walk) -> dict:
     return {k: (v[keep] if isinstance(v, np.ndarray) and len(v) == len(keep) else v) for k, v in seq.items()}
 
 
-def test_the_live_pass_on_a_phone_walk_is_calibrated_early_and_relocks_once(walk):
-    live = live_calibration_pass(walk["t_s"], walk["accel_g"], walk["mag_raw_ut"], gyro_dps=walk["gyro_dps"])
+def test_the_live_pass_on_a_phone_walk_is_calibrated_early_and_relocks_once_more_when_settled(walk):
+    page = page_pass(walk["t_s"], walk["accel_g"], walk["mag_raw_ut"])
+    live = live_calibration_pass(walk["t_s"], walk["accel_g"], walk["mag_raw_ut"], gyro_dps=walk["gyro_dps"], page=page)
     android = walk["mag_raw_ut"][-1] - walk["mag_ut"][-1]  # the oracle: Android's own hard-iron estimate
     assert live.first_in_use_s < walk["t_s"][0] + 5.0
     assert math.dist(live.calibration.hard_iron_ut, android) < 6.0
-    # later estimates are handed over without re-locking the heading (the page's fits re-lock at each)
-    assert live.handovers > 5 and len(live.relock_rows) == 1
+    # later estimates are handed over without re-locking the heading (the page's fits re-lock at each),
+    # but for one: on this walk the estimate settles more than 4 µT from the V first locked
+    assert live.handovers > 5 and len(live.relock_rows) == 2
+    assert walk["t_s"][live.relock_rows[0]] == live.first_in_use_s
+    assert walk["t_s"][live.relock_rows[1]] - live.first_in_use_s < SettledRelock().within_s
+    track = live.gyro_track
+    v_first, v_second = track.hard_iron_ut[np.searchsorted(track.rows, live.relock_rows)]
+    assert math.dist(v_first, v_second) > SettledRelock().moved_ut
+    # without the second lock: once
+    once = live_calibration_pass(walk["t_s"], walk["accel_g"], walk["mag_raw_ut"], gyro_dps=walk["gyro_dps"],
+                                 settled=None, page=page)
+    assert len(once.relock_rows) == 1
     est = Kalman9("Android")
     q = est.update_batch(walk["t_s"], walk["accel_g"], walk["gyro_dps"], live.mag_ut,
                          relock_rows=live.relock_rows).quat_wxyz
-    assert est.core.locks == 1
+    assert est.core.locks == 2
     android_cal = Kalman9("Android").update_batch(walk["t_s"], walk["accel_g"], walk["gyro_dps"], walk["mag_ut"])
     start = live.first_in_use_s + 5.0
     mine = error_from(enu_quat_from_frame_np("Android", q), walk, start)

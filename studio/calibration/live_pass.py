@@ -18,7 +18,9 @@ Until the acceptance, what the fusion gets depends on whether there is a gyro:
   (the field jumps from the raw ≈ 420 µT to the earth's); later estimates are handed over without a
   re-lock (a re-lock takes the heading from one period's eCompass, a jump of several degrees while
   walking, and the filter's field reference follows a change of a few µT by itself), and so is the
-  page's calibration once accepted.
+  page's calibration once accepted. One exception: a second re-lock when the estimate, within 30 s of the
+  first, has settled more than 4 µT from the V first locked (`SettledRelock`: the field strength the
+  filter learned at the first lock would be off).
 Every row's field uses only readings up to it (causal, as a live tool would run).
 """
 
@@ -41,6 +43,27 @@ RELOCK_HARD_IRON_UT = 0.8
 
 HANDOVER_UT = 0.8
 """A change of the gyro's estimate (µT) beyond which it is handed to the fusion."""
+
+
+@dataclass(frozen=True, slots=True)
+class SettledRelock:
+    """When the fusion re-locks a second time, to the gyro's estimate once it has settled (units in the names).
+
+    Why. The first lock comes as soon as the estimate is usable (1.5 s into most walks), when V can still
+    be 2–14 µT off where it settles: kalman9 learns the field's strength and dip at a lock, and a strength
+    learned with that early V can be more than its tolerance off the true one, so the filter then coasts
+    on the gyro, often for a minute (Guillaume's disturbed texting walk: 35.5 µT learned, 43 µT true, 71°
+    off after 40 s). Locking later instead costs the seconds on the raw field (about 150° off each). So:
+    one more lock, once V has settled far from the V first locked.
+    """
+
+    moved_ut: float = 4.0
+    """The settled V must be more than this far from the V of the first lock."""
+    settled_ut: float = 1.0
+    """V counts as settled when it moved less than this over the last `settled_s`."""
+    settled_s: float = 1.0
+    within_s: float = 30.0
+    """Only this long after the first lock (the start's convergence, not a later change of place)."""
 
 
 def relock_needed(mag: MagCalibration | None, last_hard_iron_ut) -> tuple[bool, tuple[float, float, float] | None]:
@@ -96,16 +119,19 @@ class LivePass:
 
 def live_calibration_pass(t_s: np.ndarray, accel_g: np.ndarray, mag_ut: np.ndarray,
                           check: LiveCheckParams = LiveCheckParams(), gyro_dps: np.ndarray | None = None,
-                          gyro: GyroHardIronParams = GyroHardIronParams()) -> LivePass:
+                          gyro: GyroHardIronParams = GyroHardIronParams(),
+                          settled: SettledRelock | None = SettledRelock(), page: PagePass | None = None) -> LivePass:
     """Runs the page's live magnetic calibration over rows (t_s (N,), accel_g and raw mag_ut (N, 3), NaN
     rows = no reading), as the module docstring describes; with gyro_dps (N, 3) (°/s, bias-compensated),
-    the gyro's hard-iron estimate is what the fusion gets until the page's calibration is accepted."""
+    the gyro's hard-iron estimate is what the fusion gets until the page's calibration is accepted
+    (`settled`: its second re-lock, None: none). `page`: the page's pass over the same rows when already
+    run (`page_pass`: it does not depend on the gyro's settings)."""
     n = len(t_s)
-    page = _page_pass(t_s, accel_g, mag_ut)
+    page = page_pass(t_s, accel_g, mag_ut) if page is None else page
     track = None
     if gyro_dps is not None and np.isfinite(gyro_dps).all(axis=1).any():
         track = track_hard_iron(t_s, gyro_dps, mag_ut, gyro)
-    handed = None if track is None else _gyro_hand_over(t_s, mag_ut, page, track, gyro)
+    handed = None if track is None else _gyro_hand_over(t_s, mag_ut, page, track, gyro, settled)
     if handed is None:
         out, relock, first_in_use, cal = page.mag_ut, page.relock_rows, page.first_in_use_s, page.calibration
         handovers = len(relock)
@@ -129,7 +155,7 @@ def live_calibration_pass(t_s: np.ndarray, accel_g: np.ndarray, mag_ut: np.ndarr
 
 
 @dataclass(frozen=True, slots=True)
-class _PagePass:
+class PagePass:
     """The page's calibration over the rows, alone: the field as the page calibrates it, where the
     fusion re-locks by the pipeline's rule, and the row of the acceptance."""
 
@@ -140,7 +166,9 @@ class _PagePass:
     calibration: MagCalibration | None
 
 
-def _page_pass(t_s: np.ndarray, accel_g: np.ndarray, mag_ut: np.ndarray) -> _PagePass:
+def page_pass(t_s: np.ndarray, accel_g: np.ndarray, mag_ut: np.ndarray) -> PagePass:
+    """The page's calibration alone over rows (t_s (N,), accel_g and raw mag_ut (N, 3)), until it is ready
+    and accepted (`PagePass`)."""
     n = len(t_s)
     session = CalibrationSession(None)
     session.start()
@@ -174,25 +202,32 @@ def _page_pass(t_s: np.ndarray, accel_g: np.ndarray, mag_ut: np.ndarray) -> _Pag
         # the calibration stays: the rest is calibrated at once
         rest = np.arange(accepted + 1, n)[has_mag[accepted + 1:]]
         out[rest] = cal.apply_array(mag_ut[rest])
-    return _PagePass(out, np.asarray(relock, int), first_in_use, accepted, cal)
+    return PagePass(out, np.asarray(relock, int), first_in_use, accepted, cal)
 
 
-def _gyro_hand_over(t_s, mag_ut, page: _PagePass, track: HardIronTrack, params: GyroHardIronParams):
+def _gyro_hand_over(t_s, mag_ut, page: PagePass, track: HardIronTrack, params: GyroHardIronParams,
+                    settled: SettledRelock | None):
     """The field the fusion gets with the gyro's estimate: raw until the estimate is first usable (the
-    one re-lock), then raw − V, V handed over whenever it moved by more than `HANDOVER_UT` (no re-lock),
-    and the page's calibration from its acceptance on (no re-lock). Returns (field, re-lock rows, first
-    time in use, calibration at the end, handovers), or None when the estimate is never usable."""
+    first re-lock), then raw − V, V handed over whenever it moved by more than `HANDOVER_UT` (no re-lock;
+    `settled`: the one exception), and the page's calibration from its acceptance on (no re-lock). Returns
+    (field, re-lock rows, first time in use, calibration at the end, handovers), or None when the estimate
+    is never usable."""
     n = len(t_s)
     usable = track.usable(params)
     if not usable.any():
         return None
     first = int(np.flatnonzero(usable)[0])
+    v = track.hard_iron_ut
+    t_read = t_s[track.rows]
     # the reading whose estimate is in use, after each reading: handed over when it moved enough
     in_use = np.full(len(track.rows), -1)
+    locks = [first]
     cur = first
-    v = track.hard_iron_ut
     for k in range(first, len(track.rows)):
-        if usable[k] and math.dist(v[k], v[cur]) > HANDOVER_UT:
+        if usable[k] and len(locks) == 1 and _settled_far(settled, v, t_read, first, k):
+            cur = k
+            locks.append(k)
+        elif usable[k] and math.dist(v[k], v[cur]) > HANDOVER_UT:
             cur = k
         in_use[k] = cur
     handovers = len(np.unique(in_use[in_use >= 0]))
@@ -204,9 +239,17 @@ def _gyro_hand_over(t_s, mag_ut, page: _PagePass, track: HardIronTrack, params: 
     out[calibrated] -= v[idx[calibrated]]
     stop = n if page.accepted_i is None else page.accepted_i + 1
     out[stop:] = page.mag_ut[stop:]
-    relock = np.asarray([int(track.rows[first])] if track.rows[first] < stop else [], int)
+    relock = np.asarray([r for r in track.rows[locks] if r < stop], int)
     cal = page.calibration if page.accepted_i is not None else _as_calibration(track, in_use[-1], t_s, mag_ut, params)
     return out, relock, float(t_s[track.rows[first]]), cal, handovers + (page.accepted_i is not None)
+
+
+def _settled_far(settled: SettledRelock | None, v: np.ndarray, t_read: np.ndarray, first: int, k: int) -> bool:
+    """Whether the estimate after reading k calls for `SettledRelock`'s re-lock (first: the first lock's reading)."""
+    if settled is None or t_read[k] - t_read[first] > settled.within_s or math.dist(v[k], v[first]) <= settled.moved_ut:
+        return False
+    j = int(np.searchsorted(t_read, t_read[k] - settled.settled_s, side="left"))
+    return float(np.max(np.linalg.norm(v[j:k + 1] - v[k], axis=1))) < settled.settled_ut
 
 
 def _as_calibration(track: HardIronTrack, k: int, t_s: np.ndarray, mag_ut: np.ndarray,
@@ -225,4 +268,5 @@ def _as_calibration(track: HardIronTrack, k: int, t_s: np.ndarray, mag_ut: np.nd
                           variance_pct=q.variance_pct, wobble_pct=q.wobble_pct, points_used=len(pts))
 
 
-__all__ = ["HANDOVER_UT", "LivePass", "RELOCK_HARD_IRON_UT", "live_calibration_pass", "relock_needed"]
+__all__ = ["HANDOVER_UT", "LivePass", "RELOCK_HARD_IRON_UT", "PagePass", "SettledRelock",
+           "live_calibration_pass", "page_pass", "relock_needed"]
