@@ -14,7 +14,7 @@ Until the acceptance, what the fusion gets depends on whether there is a gyro:
 - with one (`gyro_dps`), with the gyro's hard-iron estimate (`gyro_hard_iron`): a phone carried while
   walking never covers the sphere the page's fits and its ready rules need (tyrex's clean walks: the
   first fit at 7–115 s, 10–30 µT off Android's hard iron, never ready), while the gyro's estimate is
-  usable within seconds and 1.5–6 µT off. The fusion re-locks once, when the estimate is first usable
+  usable within seconds and 1.5–6 µT off. The fusion re-locks when the estimate is first usable
   (the field jumps from the raw ≈ 420 µT to the earth's); later estimates are handed over without a
   re-lock (a re-lock takes the heading from one period's eCompass, a jump of several degrees while
   walking, and the filter's field reference follows a change of a few µT by itself), and so is the
