@@ -1,4 +1,4 @@
-"""The gyro's hard-iron estimate finds a known offset on a synthetic tumble and a phone walk, and `fuse --mag-calibration live` hands it over without re-locking, except once when it settled far from the V first locked."""
+"""The gyro's hard-iron estimate finds a known offset (tumble, phone walk); `fuse --mag-calibration live` re-locks at its first use and once it settled far off."""
 
 from __future__ import annotations
 
