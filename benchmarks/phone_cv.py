@@ -41,10 +41,9 @@ from studio.fusion import KalmanParams  # noqa: E402
 
 GRIDS: dict[str, list[dict[str, float]]] = {
     "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)}),
-    "kalman9": [dict(a, **m) for a in broad_cv.expand_grid({"accel_noise_g": (0.0075,)})
-                for m in ({"mag_noise_deg": 12.0, "mag_norm_tol": 0.05, "mag_dip_tol_deg": 8.0},
-                          {"mag_noise_deg": 24.0, "mag_norm_tol": 0.1, "mag_dip_tol_deg": 10.0},
-                          {"mag_noise_deg": 36.0, "mag_norm_tol": 0.1, "mag_dip_tol_deg": 10.0})],
+    "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_first_field_s": 5.0, "mag_innovation_sigmas": 0.0}]
+    + broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03, 0.06), "mag_first_field_s": (2.0, 5.0),
+                            "mag_innovation_sigmas": (3.0,)}),
 }
 """Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
 studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt follows the accelerometer);

@@ -54,7 +54,7 @@ from studio.fusion import frames, kalman_batch, kalman_periods
 from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
 from studio.fusion.estimator import BatchResult, ClockParams, Estimator
-from studio.fusion.kalman_mag import MagneticGate
+from studio.fusion.kalman_mag import MagneticGate, heading_agrees, predicted_heading_var
 from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, new_tilt_gain_map, offset_share,
                                          tilt_gain_map)
 from studio.fusion.kalman_periods import COMPILED_MIN_PERIODS, Block  # noqa: F401 (importable from here)
@@ -83,6 +83,7 @@ class KalmanCore:
         sb = (params.gyro_offset_rw_dps_rts * _RAD) ** 2
         self._q_rate = np.diag([sq, sq, sq, sb, sb, sb])  # Q = q_rate·T: the zeros stay exact zeros
         self._tilt_map = new_tilt_gain_map()
+        self._accel_noise_g = params.accel_noise_9d_g if use_mag else params.accel_noise_g
         self.reset()
 
     def reset(self) -> None:
@@ -245,7 +246,7 @@ class KalmanCore:
         self.accel_rejected = False
         self.accel_rejected_s = 0.0
         k = ang / s if s > 1e-12 else 1.0
-        v = p.accel_noise_g ** 2 + p.accel_inflation * dev * dev
+        v = self._accel_noise_g ** 2 + p.accel_inflation * dev * dev
         return ((0, 1), (u[1] * k, -u[0] * k), (v, v))
 
     def _low_pass(self, x, T):
@@ -290,13 +291,17 @@ class KalmanCore:
             return None
         h = mat_vec(m, mag)
         gate = self.mag
-        forced = gate.judge(norm, -math.asin(max(-1.0, min(1.0, h[2] / norm))), T, self.t_s, self.turn_rate_dps)
+        hh = math.hypot(h[0], h[1])
+        z = math.atan2(h[0], h[1])
+        # a field back after a disturbance whose heading is far from what the filter expects is not the learned one
+        agrees = (p.mag_innovation_sigmas <= 0.0 or not gate.rejected or hh < 0.05 * norm or heading_agrees(
+            z, predicted_heading_var(self.kf.P, m[2], T, self._q_rate[2, 2]), p.mag_noise_deg, p.mag_innovation_sigmas))
+        forced = gate.judge(norm, -math.asin(max(-1.0, min(1.0, h[2] / norm))), T, self.t_s, self.turn_rate_dps,
+                            agrees)
         if forced is None:
             return None
-        hh = math.hypot(h[0], h[1])
         if hh < 0.05 * norm:
             return None
-        z = math.atan2(h[0], h[1])
         self.heading_err_rad = z
         rel = (norm - gate.field_ut) / gate.field_ut
         v = (p.mag_noise_deg * _RAD) ** 2 + p.mag_inflation * rel * rel

@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from studio.fusion.compiled import HAS_NUMBA, jit
-from studio.fusion.kalman_mag import GATE_FIGURES
+from studio.fusion.kalman_mag import GATE_FIGURES, heading_agrees, predicted_heading_var
 from studio.fusion.kalman_offset import motion_step, offset_share
 from studio.rotations import dot3, mat_vec, quat_conj, quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix
 
@@ -38,6 +38,8 @@ _mv = jit(mat_vec)
 _dot = jit(dot3)
 _motion_step = jit(motion_step)
 _offset_share = jit(offset_share)
+_heading_var = jit(predicted_heading_var)
+_heading_agrees = jit(heading_agrees)
 
 # ---------------------------------------------------------------- state layout (float64 vector S)
 _Q, _B = 0, 4                      # orientation (4), gyro offset rad/s (3)
@@ -60,10 +62,10 @@ _PARAM_NAMES = ("accel_lpf_s", "accel_reject_g", "accel_gate_deg", "accel_recove
                 "accel_inflation", "mag_noise_deg", "mag_inflation", "mag_coast_inflation",
                 "rest_offset_noise_dps", "rest_gyro_dps", "rest_accel_g", "gyro_offset_max_dps", "rest_time_s",
                 "mag_norm_tol", "mag_dip_tol_deg", "mag_ref_tau_s", "mag_new_field_min_dps", "mag_new_field_s",
-                "mag_max_coast_s", "mag_first_field_s", "offset_motion_g")
+                "mag_max_coast_s", "mag_first_field_s", "offset_motion_g", "mag_innovation_sigmas")
 (_LPF, _REJ_G, _GATE_DEG, _RECOV, _ACC_NOISE, _ACC_INFL, _MAG_NOISE, _MAG_INFL, _COAST_INFL, _REST_NOISE,
  _REST_GYR, _REST_ACC, _OFF_MAX, _REST_TIME, _NORM_TOL, _DIP_TOL, _REF_TAU, _NEW_MIN_DPS, _NEW_S,
- _MAX_COAST, _FIRST_S, _OFF_MOTION) = range(len(_PARAM_NAMES))
+ _MAX_COAST, _FIRST_S, _OFF_MOTION, _INNOV_SIGMAS) = range(len(_PARAM_NAMES))
 # the per-close magnetic status figures (`MagneticGate.figures`' layout)
 (_O_HELD, _O_SINCE, _O_NORM, _O_DIP, _O_FIELD, _O_REF_DIP, _O_CAND_S, _O_TURN) = range(len(GATE_FIGURES))
 
@@ -72,8 +74,10 @@ def params_vector(params, use_mag: bool) -> tuple[np.ndarray, np.ndarray]:
     """(the kernel's parameter vector, the process-noise rates diag(Q)/T) of a `KalmanParams`."""
     sq = (params.gyro_noise_dps_rthz * _RAD) ** 2
     sb = (params.gyro_offset_rw_dps_rts * _RAD) ** 2
-    return (np.array([float(getattr(params, n)) for n in _PARAM_NAMES]),
-            np.array([sq, sq, sq, sb, sb, sb]))
+    prm = np.array([float(getattr(params, n)) for n in _PARAM_NAMES])
+    if use_mag:
+        prm[_ACC_NOISE] = params.accel_noise_9d_g  # kalman9's own floor (`KalmanCore._accel_noise_g`)
+    return prm, np.array([sq, sq, sq, sb, sb, sb])
 
 
 def _opt3(v) -> tuple[float, float, float, float]:
@@ -218,12 +222,12 @@ def _low_pass(s, prm, x, T):
 
 
 @jit
-def _judge(s, prm, norm, dip, T, t_s):
+def _judge(s, prm, norm, dip, T, t_s, agrees):
     """`MagneticGate.judge`: -1 disturbed (no heading update), 0 a correction, 1 a forced one."""
     s[_G_SEEN] = norm
     s[_G_SEEN + 1] = dip
     tol, dtol = prm[_NORM_TOL], prm[_DIP_TOL] * _RAD
-    ok = abs(norm - s[_G_FIELD]) < tol * s[_G_FIELD] and abs(dip - s[_G_DIP]) < dtol
+    ok = abs(norm - s[_G_FIELD]) < tol * s[_G_FIELD] and abs(dip - s[_G_DIP]) < dtol and agrees
     forced = False
     if ok:
         s[_G_FITTED_S] += T
@@ -504,9 +508,12 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
             norm = math.sqrt(_dot(mv, mv))
             if norm >= 1e-6:
                 h = _mv(m, mv)
-                forced = _judge(s, prm, norm, -math.asin(max(-1.0, min(1.0, h[2] / norm))), T, t[j])
-                if forced >= 0 and math.hypot(h[0], h[1]) >= 0.05 * norm:
-                    zh = math.atan2(h[0], h[1])
+                hh = math.hypot(h[0], h[1])
+                zh = math.atan2(h[0], h[1])
+                agrees = (prm[_INNOV_SIGMAS] <= 0.0 or s[_G_REJ] == 0.0 or hh < 0.05 * norm or _heading_agrees(
+                    zh, _heading_var(P, m[2], T, Qrate[2]), prm[_MAG_NOISE], prm[_INNOV_SIGMAS]))
+                forced = _judge(s, prm, norm, -math.asin(max(-1.0, min(1.0, h[2] / norm))), T, t[j], agrees)
+                if forced >= 0 and hh >= 0.05 * norm:
                     s[_HEAD] = zh
                     rel = (norm - s[_G_FIELD]) / s[_G_FIELD]
                     v = (prm[_MAG_NOISE] * _RAD) ** 2 + prm[_MAG_INFL] * rel * rel

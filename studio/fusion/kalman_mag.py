@@ -49,13 +49,16 @@ class MagneticGate:
         self.fitted_s = 0.0
         self.rejected, self.since_s = False, None
 
-    def judge(self, norm: float, dip: float, T: float, t_s: float, turn_rate_dps: Callable[[], float]) -> bool | None:
+    def judge(self, norm: float, dip: float, T: float, t_s: float, turn_rate_dps: Callable[[], float],
+              agrees: bool = True) -> bool | None:
         """Judges this period's field (|B| µT, dip rad) over a period of T s closing at t_s: None when the
-        heading must not be corrected (disturbed), else whether the correction is forced (long coast)."""
+        heading must not be corrected (disturbed), else whether the correction is forced (long coast).
+        agrees: whether its heading agrees with the filter's (`heading_agrees`); a field that does not
+        is off the reference whatever its |B| and dip."""
         p = self.p
         self.seen = (norm, dip)
         ok = (abs(norm - self.field_ut) < p.mag_norm_tol * self.field_ut
-              and abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD)
+              and abs(dip - self.dip_rad) < p.mag_dip_tol_deg * _RAD and agrees)
         forced = False
         if ok:
             self.fitted_s += T
@@ -120,6 +123,26 @@ class MagneticGate:
                          reason=self.reason(turn_rate_dps) if self.rejected else "", disturbed_s=self.disturbed_s)
 
 
+def predicted_heading_var(P, up_row, T: float, q_rate: float) -> float:
+    """The heading's variance (rad²) after this period's predict, (F·P·Fᵀ + Q)[2, 2] with F's heading row
+    [0 0 1 −T·up_row], from the covariance P before it; up_row: the attitude matrix's third row (the
+    vertical in board axes), q_rate: the heading's process noise per second (rad²/s)."""
+    u0, u1, u2 = up_row
+    cross = u0 * P[2, 3] + u1 * P[2, 4] + u2 * P[2, 5]
+    bb = (u0 * (u0 * P[3, 3] + u1 * P[3, 4] + u2 * P[3, 5]) + u1 * (u0 * P[4, 3] + u1 * P[4, 4] + u2 * P[4, 5])
+          + u2 * (u0 * P[5, 3] + u1 * P[5, 4] + u2 * P[5, 5]))
+    return P[2, 2] - 2.0 * T * cross + T * T * bb + q_rate * T
+
+
+def heading_agrees(z_rad: float, prior_rad2: float, noise_deg: float, sigmas: float) -> bool:
+    """Whether the heading innovation z is within `sigmas` σ, σ² = noise_deg² + prior (the heading's
+    variance after the predict); always when sigmas is 0 (`KalmanParams.mag_innovation_sigmas`)."""
+    if sigmas <= 0.0:
+        return True
+    n = noise_deg * _RAD
+    return z_rad * z_rad <= sigmas * sigmas * (n * n + prior_rad2)
+
+
 def disturbance_reason(p: KalmanParams, norm_ut: float, dip_rad: float, field_ut: float, ref_dip_rad: float,
                        candidate_s: float | None, turn_rate_dps: float) -> str:
     """`MagneticGate.reason` from its figures: the rejected field (|B| µT, dip rad), the learned one, the
@@ -131,7 +154,9 @@ def disturbance_reason(p: KalmanParams, norm_ut: float, dip_rad: float, field_ut
     if not abs(dip_rad - ref_dip_rad) < p.mag_dip_tol_deg * _RAD:
         parts.append(f"the field dips {dip_rad * _DEG:.1f}° where the field learned dips {ref_dip_rad * _DEG:.1f}° "
                      f"(more than {p.mag_dip_tol_deg:g}° off)")
-    text = " and ".join(parts) or "the field changed"
+    # both fit: the heading it gives is off (`heading_agrees`)
+    text = " and ".join(parts) or (f"the field has the learned strength and dip but points more than "
+                                   f"{p.mag_innovation_sigmas:g} σ away from the heading the gyro holds")
     if turn_rate_dps >= p.fast_rotation_dps:
         text += f", while the board turns fast ({turn_rate_dps:.0f} °/s)"
     # what brings the heading back: the old field returning, or this one holding while the board turns

@@ -21,8 +21,15 @@ class KalmanParams:
       second-order Butterworth, cut-off √2/(2π·τ)), default 1.5 s; 0 uses each period's reading
       directly. Raising it rejects long accelerations better but lets gyro drift build up for longer
       before the tilt sees it.
-    accel_noise_g: accelerometer (tilt) noise floor in g (≈ rad), 0.0075. Raising it slows the tilt
-      correction (less sensitive to linear acceleration, more gyro drift).
+    accel_noise_g: kalman6's accelerometer (tilt) noise floor in g (≈ rad), 0.0075. Raising it slows the
+      tilt correction (less sensitive to linear acceleration, more gyro drift).
+    accel_noise_9d_g: the same floor for kalman9, default 0.03 (formerly accel_noise_g's 0.0075). A field
+      of its own because the two filters want different ones on a walking phone: a slower tilt
+      correction teaches kalman9's gyro offset less from a walk's accelerations (its heading row holds
+      the offset about the vertical, which kalman6 cannot), while kalman6 picks 0.0075. Chosen in the
+      folds of benchmarks/phone_cv.py among 0.0075, 0.03, 0.06 with mag_first_field_s and
+      mag_innovation_sigmas: tyrex clean 5.79° → 5.00°, disturbed 10.95° → 9.48°, BROAD 2.19° → 2.31°
+      (VQF 9D 4.18°, 9.59°, 2.86°; docs/fusion.md).
     accel_inflation: V7's linear-acceleration inflation, variance += k·(|a| − 1 g)² of the low-passed
       vector, default 3 (V7's). The low-pass averages shaking out; only the inflation sees a long push
       in one direction: 0.6 g for 1.5 s leans the estimate 3.3° with it, 9.9° without it, and 6.1° for
@@ -52,6 +59,14 @@ class KalmanParams:
       one reading, at the start or a lock), a steady new field replaces it after this long of turning
       instead of mag_new_field_s, default 5 s (VQF's magNewFirstTime): the first reading may itself be
       disturbed (tyrex's Guillaume_Nexus5_Dist_Phoning starts so: the heading coasted for 88 s).
+    mag_innovation_sigmas: a field that keeps the learned |B| and dip but whose heading innovation
+      exceeds this many σ of it, σ² = mag_noise_deg² + the heading's own variance, counts as disturbed;
+      checked only while the heading is held (a field coming back), default 3. A disturbed field
+      sweeping between two others passes the |B| and dip gate for a period or two: on tyrex's Guillaume_Nexus5_Dist_Phoning at 25 s it did, 18 s into a coast (heading
+      σ 4.6°), with innovations of −150°, and turned the heading 15° the wrong way for the next 20 s. A
+      field that holds while the board turns still becomes the reference after mag_new_field_s (or
+      mag_first_field_s) and the forced corrections after mag_max_coast_s still come, so a heading that
+      is really wrong is corrected that way.
     mag_max_coast_s: longest heading coast before correcting with inflated noise, default 60 s.
     mag_coast_inflation: noise factor (on σ) for those forced corrections, default 3.
     fast_rotation_dps: turn rate (0.5 s low-passed, offset removed) from which the state reports fast
@@ -87,6 +102,7 @@ class KalmanParams:
     gyro_offset_rw_dps_rts: float = 0.001
     accel_lpf_s: float = 1.5
     accel_noise_g: float = 0.0075
+    accel_noise_9d_g: float = 0.03
     accel_inflation: float = 3.0
     accel_reject_g: float = 0.15
     accel_gate_deg: float = 10.0
@@ -99,6 +115,7 @@ class KalmanParams:
     mag_new_field_s: float = 20.0
     mag_first_field_s: float = 5.0
     mag_new_field_min_dps: float = 20.0
+    mag_innovation_sigmas: float = 3.0
     mag_max_coast_s: float = 60.0
     mag_coast_inflation: float = 3.0
     fast_rotation_dps: float = 180.0

@@ -1,0 +1,67 @@
+"""kalman9's own parameters: its accelerometer floor leaves kalman6 alone (and the reverse), in Python and compiled; the phone grid offers only points the studio ships."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields, replace
+
+import numpy as np
+import pytest
+
+from benchmarks import phone_cv
+from studio.fusion import KalmanParams
+from studio.fusion.kalman import Kalman6, Kalman9
+from studio.fusion.kalman_mag import heading_agrees, predicted_heading_var
+from tests.test_fusion_algorithms import synth
+
+
+@pytest.fixture(scope="module")
+def tumbling() -> dict:
+    return synth(25.0, seed=5, rest_s=2.0)
+
+
+def _run(cls, d, params, compiled):
+    return cls("Android", params=params, compiled=compiled).update_batch(d["t"], d["acc"], d["gyr"], d["mag"]).quat_wxyz
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_each_filter_reads_its_own_accelerometer_floor(tumbling, compiled):
+    base = KalmanParams()
+    nine, six = replace(base, accel_noise_9d_g=0.1), replace(base, accel_noise_g=0.1)
+    # the other filter's field changes nothing
+    np.testing.assert_array_equal(_run(Kalman6, tumbling, nine, compiled), _run(Kalman6, tumbling, base, compiled))
+    np.testing.assert_array_equal(_run(Kalman9, tumbling, six, compiled), _run(Kalman9, tumbling, base, compiled))
+    # its own does: a slower tilt correction moves the estimate
+    assert np.nanmax(np.abs(_run(Kalman9, tumbling, nine, compiled) - _run(Kalman9, tumbling, base, compiled))) > 1e-4
+    assert np.nanmax(np.abs(_run(Kalman6, tumbling, six, compiled) - _run(Kalman6, tumbling, base, compiled))) > 1e-4
+
+
+def test_the_predicted_heading_variance_is_the_predict_step():
+    # oracle: the predict written as matrices, F = [[I, −M·T], [0, I]], P' = F·P·Fᵀ + Q
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=(6, 6))
+    P = a @ a.T
+    M = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    T, q = 0.025, 3e-6
+    F = np.eye(6)
+    F[0:3, 3:6] = -M * T
+    want = (F @ P @ F.T)[2, 2] + q * T
+    assert predicted_heading_var(P, tuple(M[2]), T, q) == pytest.approx(want, rel=1e-12)
+    # and the check against it: 3 σ of σ² = noise² + prior
+    s = math.sqrt(math.radians(24.0) ** 2 + want)
+    assert heading_agrees(2.99 * s, want, 24.0, 3.0) and not heading_agrees(3.01 * s, want, 24.0, 3.0)
+    assert heading_agrees(-math.pi, want, 24.0, 0.0)  # 0: off
+
+
+def test_the_phone_grid_offers_only_points_the_studio_ships():
+    names = {f.name for f in fields(KalmanParams)}
+    base = KalmanParams()
+    for alg, grid in phone_cv.GRIDS.items():
+        assert all(set(point) <= names for point in grid)
+        pts = [replace(base, **point) for point in grid]
+        assert base in pts  # the shipped defaults are a point: the folds can pick what ships
+        assert len(set(pts)) == len(pts)
+    # kalman9's points vary only what kalman9 alone reads (or kalman6 would ship another value)
+    assert all("accel_noise_g" not in point and "offset_motion_g" not in point for point in phone_cv.GRIDS["kalman9"])
+    assert all(p.mag_innovation_sigmas >= 0.0 and p.accel_noise_9d_g > 0.0 for p in
+               (replace(base, **point) for point in phone_cv.GRIDS["kalman9"]))
