@@ -15,7 +15,8 @@ Protocol (each step is one function below):
     with the pick. Each trial is held out exactly once, so the held-out figures cover all trials.
   * metric: broad.py's (BROAD's total/heading/inclination RMSE, one heading offset removed for 6-D).
   * grids (`GRIDS`): the parameters the KalmanParams docstring names as the main trade-offs, each
-    at the shipped value and one or two others: accel_noise_g (tilt correction speed), mag_noise_deg
+    at the shipped value and one or two others: accel_noise_g (tilt correction speed; kalman9's is
+    accel_noise_9d_g), mag_noise_deg
     (heading correction speed, 9-D only), accel_lpf_s (global-frame low-pass: linear acceleration
     rejection against drift), mag_norm_tol (the |B| disturbance gate, 9-D only) and
     gyro_offset_rw_dps_rts (how fast the offset may drift; for kalman6 the only other lever on its
@@ -56,7 +57,7 @@ from benchmarks.broad import REFERENCES, SIX_D, errors, load_trial, run_referenc
 from studio.fusion import KalmanParams  # noqa: E402
 
 GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
-    "kalman9": {"accel_noise_g": (0.0075, 0.015), "mag_noise_deg": (6.0, 12.0), "accel_lpf_s": (1.5, 2.0, 3.0),
+    "kalman9": {"accel_noise_9d_g": (0.015, 0.03), "mag_noise_deg": (6.0, 12.0), "accel_lpf_s": (1.5, 2.0, 3.0),
                 "mag_norm_tol": (0.05, 0.1), "gyro_offset_rw_dps_rts": (0.001, 0.002)},
     "kalman6": {"accel_noise_g": (0.0075, 0.015, 0.03), "accel_lpf_s": (1.5, 2.0, 3.0),
                 "gyro_offset_rw_dps_rts": (0.001, 0.002)},

@@ -92,6 +92,12 @@ def load_sequence(folder: Path, name: str) -> dict:
             "mag_raw_ut": imu[:, 7:10], "mag_ut": imu[:, 7:10] - held, "reference": _csv(d / "reference.csv")}
 
 
+def first_seconds(seq: dict, duration_s: float) -> dict:
+    """The sequence cut to its first duration_s of samples (the reference is kept whole; tests: a short walk)."""
+    keep = seq["t_s"] < seq["t_s"][0] + duration_s
+    return {k: (v[keep] if k in ("t_s", "accel_g", "gyro_dps", "mag_raw_ut", "mag_ut") else v) for k, v in seq.items()}
+
+
 def _slerp(qa: np.ndarray, qb: np.ndarray, u: np.ndarray) -> np.ndarray:
     c = np.sum(qa * qb, axis=1)
     qb = np.where(c[:, None] < 0.0, -qb, qb)

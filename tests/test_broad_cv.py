@@ -162,9 +162,11 @@ def test_the_command_runs_the_protocol_end_to_end(tmp_path, capsys, monkeypatch)
     seen = []
     real_tune = broad_cv.tune
     monkeypatch.setattr(broad_cv, "tune", lambda train: seen.append(sorted(train)) or real_tune(train))
-    grid = f"accel_noise_g={KalmanParams().accel_noise_g:g},1000"  # 1000 g: the accelerometer is all but ignored
+    # 1000 g: the accelerometer is all but ignored (kalman9 reads its own floor, accel_noise_9d_g)
+    grid = f"accel_noise_g={KalmanParams().accel_noise_g:g},1000"
+    grid9 = f"accel_noise_9d_g={KalmanParams().accel_noise_9d_g:g},1000"
     assert broad.main(["--data", str(tmp_path), "--cv", "--json", "--no-reference", "--workers", "1",
-                       "--quiet", "--grid9", grid, "--grid6", grid]) == 0
+                       "--quiet", "--grid9", grid9, "--grid6", grid]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["n_trials"] == 3 and rep["folds"] == [list(trials)[:2], list(trials)[2:]]
     # per fold, then once on all trials for the training figure, per filter

@@ -22,10 +22,7 @@ CUT_S = 50.0
 @pytest.fixture(scope="module")
 def phoning(tyrex_walk) -> dict:
     seq = tyrex_walk(SEQUENCE)[1]
-    keep = seq["t_s"] < seq["t_s"][0] + CUT_S
-    for k in ("t_s", "accel_g", "gyro_dps", "mag_raw_ut", "mag_ut"):
-        seq[k] = seq[k][keep]
-    return seq
+    return tyrex.first_seconds(seq, CUT_S)
 
 
 def _errors(seq: dict, params: KalmanParams, compiled: bool):

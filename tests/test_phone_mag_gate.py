@@ -16,10 +16,7 @@ CUT_S = 40.0  # the first 40 s (≈ 8 k samples): the gate's behaviour shows fro
 @pytest.fixture(scope="module")
 def texting(tyrex_walk) -> dict:
     seq = tyrex_walk(SEQUENCE)[1]
-    keep = seq["t_s"] < seq["t_s"][0] + CUT_S
-    for k in ("t_s", "accel_g", "gyro_dps", "mag_raw_ut", "mag_ut"):
-        seq[k] = seq[k][keep]
-    return seq
+    return tyrex.first_seconds(seq, CUT_S)
 
 
 def test_a_clean_field_is_used_for_the_heading_on_a_walk(texting):
