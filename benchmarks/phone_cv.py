@@ -39,12 +39,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks import broad, broad_cv, tyrex  # noqa: E402
 from studio.fusion import KalmanParams  # noqa: E402
 
+LAG_S = (1.5, 2.0, 3.0)
+"""The tilt lag model's time constants tried (kalman6_lag_lpf_s, kalman9_lag_lpf_s; 0 = off, the former filter)."""
 GRIDS: dict[str, list[dict[str, float]]] = {
-    "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)}),
-    "kalman9": [dict(a, **m) for a in broad_cv.expand_grid({"accel_noise_g": (0.0075,)})
+    "kalman6": [dict(p, kalman6_lag_lpf_s=0.0) for p in broad_cv.expand_grid(
+        {"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)})]
+    + broad_cv.expand_grid({"accel_noise_g": (0.0075,), "offset_motion_g": (0.005, 0.01), "kalman6_lag_lpf_s": LAG_S}),
+    "kalman9": [dict(a, **m, kalman9_lag_lpf_s=lag) for a in broad_cv.expand_grid({"accel_noise_g": (0.0075,)})
                 for m in ({"mag_noise_deg": 12.0, "mag_norm_tol": 0.05, "mag_dip_tol_deg": 8.0},
                           {"mag_noise_deg": 24.0, "mag_norm_tol": 0.1, "mag_dip_tol_deg": 10.0},
-                          {"mag_noise_deg": 36.0, "mag_norm_tol": 0.1, "mag_dip_tol_deg": 10.0})],
+                          {"mag_noise_deg": 36.0, "mag_norm_tol": 0.1, "mag_dip_tol_deg": 10.0})
+                for lag in (0.0,) + LAG_S],
 }
 """Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
 studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt follows the accelerometer);

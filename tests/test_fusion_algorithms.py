@@ -388,11 +388,11 @@ def test_kalman_reused_step_matrices_are_right_every_period():
         assert np.array_equal(Q, np.diag(np.diag(Q))) and np.all(np.diag(Q) > 0.0)
         predict(F, Q)
 
-    def rec_update(idx, z, r_var):
+    def rec_update(idx, z, r_var, gain_map=None, coupling=None):
         assert len(set(idx)) == len(idx) and set(idx) <= set(range(6))
         assert len(z) == len(r_var) == len(idx) and all(v > 0.0 for v in r_var)
         seen.append(idx)
-        update(idx, z, r_var)
+        update(idx, z, r_var, gain_map, coupling)
 
     kf.predict, kf.update = rec_predict, rec_update
     out = np.full((len(d["t"]), 4), np.nan)

@@ -11,7 +11,7 @@ from benchmarks.tyrex_livecal import error_from
 from studio.calibration.live_pass import live_calibration_pass
 from studio.cli import main
 from studio.fusion import kalman_compiled
-from studio.fusion.kalman import Kalman6, Kalman9
+from studio.fusion.kalman import Kalman6, Kalman9, KalmanParams
 from studio.samples import Sample
 from tests.test_fusion_algorithms import synth
 
@@ -41,10 +41,13 @@ def _same_state(a, b) -> None:
     np.testing.assert_allclose(pa, pb, rtol=1e-9, atol=1e-18)
 
 
-@pytest.mark.parametrize("cls", [Kalman9, Kalman6])
-def test_compiled_periods_equal_close_block_on_a_phone_walk(walk, cls):
+@pytest.mark.parametrize("cls, params", [(Kalman9, None), (Kalman6, None),
+                                         (Kalman9, KalmanParams(kalman9_lag_lpf_s=3.0)),
+                                         (Kalman6, KalmanParams(kalman6_lag_lpf_s=3.0))])
+def test_compiled_periods_equal_close_block_on_a_phone_walk(walk, cls, params):
+    # the defaults, and each filter with the tilt lag model at a τ other than the defaults' (`kalman_lag`)
     args = (walk["t_s"], walk["accel_g"], walk["gyro_dps"], walk["mag_ut"])
-    fast, slow = cls("Android", compiled=True), cls("Android", compiled=False)
+    fast, slow = cls("Android", params, compiled=True), cls("Android", params, compiled=False)
     rf, rs = fast.update_batch(*args), slow.update_batch(*args)
     assert np.isfinite(rf.quat_wxyz).all(axis=1).mean() > 0.99
     np.testing.assert_allclose(rf.quat_wxyz, rs.quat_wxyz, rtol=0, atol=1e-9)

@@ -54,7 +54,8 @@ def filterpy_filter(x, P):
 
 def test_every_step_of_a_real_run_equals_filterpys_kalman_filter():
     """Each predict and update of a run, from the very x and P it started with, against filterpy's own
-    KalmanFilter.predict(F=F, Q=Q) and update(z, R=diag(r), H=I[idx])."""
+    KalmanFilter.predict(F=F, Q=Q) and update(z, R=diag(r), H=I[idx]), H's tilt rows with their lag
+    coupling when the filter passes one (`kalman_lag`)."""
     d = varied_run()
     est = make_estimator("kalman9", "NED")
     kf = est.core.kf
@@ -66,9 +67,12 @@ def test_every_step_of_a_real_run_equals_filterpys_kalman_filter():
         predict(F, Q)
         steps.append(("predict", before, (kf.x.copy(), kf.P.copy())))
 
-    def rec_update(idx, z, r_var):
-        before = (kf.x.copy(), kf.P.copy(), idx, list(z), list(r_var))
-        update(idx, z, r_var)
+    def rec_update(idx, z, r_var, gain_map=None, coupling=None):
+        H = np.eye(6)[list(idx)]
+        if coupling is not None:
+            H[list(coupling[0])] += coupling[1]
+        before = (kf.x.copy(), kf.P.copy(), idx, list(z), list(r_var), H)
+        update(idx, z, r_var, gain_map, coupling)
         steps.append(("update", before, (kf.x.copy(), kf.P.copy())))
 
     kf.predict, kf.update = rec_predict, rec_update
@@ -82,9 +86,9 @@ def test_every_step_of_a_real_run_equals_filterpys_kalman_filter():
             ref = filterpy_filter(x0, P0)
             ref.predict(F=F, Q=Q)
         else:
-            x0, P0, idx, z, r_var = before
+            x0, P0, idx, z, r_var, H = before
             ref = filterpy_filter(x0, P0)
-            ref.update(np.array(z).reshape(-1, 1), R=np.diag(r_var), H=np.eye(6)[list(idx)])
+            ref.update(np.array(z).reshape(-1, 1), R=np.diag(r_var), H=H)
         close(x, ref.x.ravel())
         close(P, ref.P)
     assert est.core.kf.singular_updates == 0
@@ -404,7 +408,7 @@ def test_the_accelerometer_low_pass_is_scipys_butterworth():
     from studio.fusion.kalman import KalmanCore
 
     tau_s, T = 2.0, 0.025
-    core = KalmanCore(True, KalmanParams(accel_lpf_s=tau_s))
+    core = KalmanCore(True, KalmanParams(accel_lpf_s=tau_s, kalman9_lag_lpf_s=0.0))
     rng = np.random.default_rng(3)
     x = np.array([0.05, -0.02, 1.0]) + rng.normal(0, 0.3, (400, 3))
     x[150:] += [0.4, 0.0, 0.0]  # a step in the middle
@@ -414,7 +418,7 @@ def test_the_accelerometer_low_pass_is_scipys_butterworth():
     assert np.abs(ours - ref).max() < 1e-12
     # a second-order roll-off: 3 Hz shaking of 1 g comes through at about (f_c / 3 Hz)² of its size
     t = np.arange(4000) * T
-    core2 = KalmanCore(True, KalmanParams(accel_lpf_s=tau_s))
+    core2 = KalmanCore(True, KalmanParams(accel_lpf_s=tau_s, kalman9_lag_lpf_s=0.0))
     shake = np.column_stack([np.sin(2 * math.pi * 3.0 * t), np.zeros_like(t), np.ones_like(t)])
     out = np.array([core2._low_pass(tuple(v), T) for v in shake])
     fc = math.sqrt(2.0) / (2.0 * math.pi * tau_s)
@@ -424,13 +428,13 @@ def test_the_accelerometer_low_pass_is_scipys_butterworth():
 def test_the_low_pass_holds_at_a_zero_period_and_passes_through_past_nyquist():
     from studio.fusion.kalman import KalmanCore
 
-    core = KalmanCore(True, KalmanParams(accel_lpf_s=1.5))
+    core = KalmanCore(True, KalmanParams(accel_lpf_s=1.5, kalman9_lag_lpf_s=0.0))
     for v in ((0.0, 0.0, 1.0), (0.3, 0.0, 1.0), (0.3, 0.0, 1.0)):
         y = core._low_pass(v, 0.025)
     # periods of no time (the clock went backwards) change nothing, however many there are
     assert all(core._low_pass((0.9, 0.9, 0.0), 0.0) == y for _ in range(50))
     # a cut-off past the period's Nyquist rate (τ = 1 ms at 40 Hz) would be unstable: the reading passes
-    tiny = KalmanCore(True, KalmanParams(accel_lpf_s=0.001))
+    tiny = KalmanCore(True, KalmanParams(accel_lpf_s=0.001, kalman9_lag_lpf_s=0.0))
     outs = [tiny._low_pass((0.1 * k, 0.0, 1.0), 0.025) for k in range(200)]
     assert outs[-1] == (0.1 * 199, 0.0, 1.0) and all(math.isfinite(c) for o in outs for c in o)
     # and a long period (5 s, past Nyquist for τ = 1.5 s) too; the next normal period restarts the filter
@@ -438,6 +442,7 @@ def test_the_low_pass_holds_at_a_zero_period_and_passes_through_past_nyquist():
     assert core._low_pass((0.0, 0.5, 1.0), 0.025) == pytest.approx((0.0, 0.5, 1.0), abs=1e-12)
     # a whole filter run with a tiny τ stays finite (a user's setting, not a tuned one)
     d = synth(20.0, seed=1)
-    res = make_estimator("kalman9", "Android", params=KalmanParams(accel_lpf_s=0.001)).update_batch(
+    tiny_p = KalmanParams(accel_lpf_s=0.001, kalman9_lag_lpf_s=0.0)
+    res = make_estimator("kalman9", "Android", params=tiny_p).update_batch(
         d["t"], d["acc"], d["gyr"], d["mag"])
     assert np.isfinite(res.quat_wxyz[200:]).all()

@@ -1,4 +1,4 @@
-"""The Kalman filters' error-state arithmetic: filterpy's predict and Joseph-form update for unit-row measurements, refusing singular steps.
+"""The Kalman filters' error-state arithmetic: filterpy's predict and Joseph-form update for unit-row measurements (some with an added coupling), refusing singular steps.
 
 One implementation for the live `update()` and the batch `update_batch()` (`studio fuse`). The equations
 are those of filterpy's `KalmanFilter.predict` and `update`, operation for operation:
@@ -65,8 +65,9 @@ class ErrorStateFilter:
         self.singular_updates = 0
 
     def step(self, F: np.ndarray, Q: np.ndarray, idx: tuple[int, ...], z: list[float], r_var: list[float],
-             gain_map: tuple[tuple[int, ...], np.ndarray] | None = None) -> bool:
-        """One fusion period: `predict(F, Q)`, then `update(idx, z, r_var, gain_map)` when idx is not empty.
+             gain_map: tuple[tuple[int, ...], np.ndarray] | None = None,
+             coupling: tuple[tuple[int, ...], np.ndarray] | None = None) -> bool:
+        """One fusion period: `predict(F, Q)`, then `update(idx, z, r_var, gain_map, coupling)` when idx is not empty.
 
         False when the period is refused (counted in `singular_updates`): S not positive definite, or a
         non-finite result. The predicted state is then kept if it is finite, else the state before.
@@ -85,10 +86,10 @@ class ErrorStateFilter:
         try:
             if not math.isfinite(sum(z)):  # (a non-finite variance fails S's positivity test)
                 raise LinAlgError("measurement not finite")
-            if gain_map is None:
+            if gain_map is None and coupling is None:
                 self.update(idx, z, r_var)
             else:
-                self.update(idx, z, r_var, gain_map)
+                self.update(idx, z, r_var, gain_map, coupling)
             if _finite(self.P):
                 return True
         except LinAlgError:
@@ -104,19 +105,26 @@ class ErrorStateFilter:
         self.P = F.dot(self.P).dot(F.T) + Q
 
     def update(self, idx: tuple[int, ...], z: list[float], r_var: list[float],
-               gain_map: tuple[tuple[int, ...], np.ndarray] | None = None) -> None:
+               gain_map: tuple[tuple[int, ...], np.ndarray] | None = None,
+               coupling: tuple[tuple[int, ...], np.ndarray] | None = None) -> None:
         """Rows reading state components `idx` (H = I[idx]), values z, variances r_var (R diagonal).
 
         filterpy's `update(z, R, H)`; LinAlgError when S = H·P·Hᵀ + R is not positive definite.
         gain_map = (rows, M): the gain columns of those measurement rows (positions in idx) are replaced
         by M·K, so that those rows do not correct what M removes (e.g. a state they cannot observe). The
         Joseph form keeps P right for any gain, so P then says what the state still does not know.
+        coupling = (rows, C): those rows (positions in idx) read C's rows (len(rows) × dim) besides their
+        state component, H = I[idx] + C there (the tilt rows' lag, `kalman_lag`).
         """
         rows = self._rows.get(idx)
         if rows is None:
             H = self._eye[list(idx)]
             rows = self._rows[idx] = (H, H.T.copy(), np.zeros((len(idx), len(idx))))
         H, HT, R = rows
+        if coupling is not None:
+            H = H.copy()
+            H[list(coupling[0])] += coupling[1]
+            HT = H.T.copy()
         k = len(idx)
         P = self.P
         PHT = P.dot(HT)

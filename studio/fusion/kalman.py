@@ -22,7 +22,10 @@ so (`KalmanState.offset_limit_reason`).
 Measurements (each used only when accepted):
   * tilt (2 rows, H = [I₂ 0]): the rotation taking the measured up direction R·a/|a| to +z. In the
     6-DOF filter these rows correct neither the heading nor the offset about the vertical, which tilt
-    cannot observe (`kalman_offset.tilt_gain_map`);
+    cannot observe (`kalman_offset.tilt_gain_map`). With a filter's lag model on (kalman6_lag_lpf_s,
+    kalman9_lag_lpf_s > 0) the rows also read the offset, H = [I₂ L], L = (A − LP[A]) the low-pass's lag
+    on the attitude integrated over the periods (≈ τ·R): the low-passed vector shows an offset error
+    late, and without L that late error is taken for a tilt error (`kalman_lag`);
   * heading (1 row, 9-DOF only, H = [0 0 1 0]): the angle of the horizontal part of R·m from north.
     The magnetometer corrects heading only, so a magnetic disturbance never tilts the estimate;
   * gyro offset at rest (3 rows, H = [0 I]): the mean gyro reading when the board is still.
@@ -54,6 +57,7 @@ from studio.fusion import frames, kalman_batch, kalman_periods
 from studio.fusion.constructions import tilt_matrix
 from studio.fusion.error_state import ErrorStateFilter
 from studio.fusion.estimator import BatchResult, ClockParams, Estimator
+from studio.fusion.kalman_lag import LAG_STATES, lag_rotate, lag_step, time_constants
 from studio.fusion.kalman_mag import MagneticGate
 from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, new_tilt_gain_map, offset_share,
                                          tilt_gain_map)
@@ -83,6 +87,9 @@ class KalmanCore:
         sb = (params.gyro_offset_rw_dps_rts * _RAD) ** 2
         self._q_rate = np.diag([sq, sq, sq, sb, sb, sb])  # Q = q_rate·T: the zeros stay exact zeros
         self._tilt_map = new_tilt_gain_map()
+        # the tilt lag model (`kalman_lag`): this filter's τ, the low-pass's τ, the tilt rows' offset block
+        self.lag_s, self.lpf_s = time_constants(params, use_mag)
+        self._lag_block = np.zeros((2, 6))
         self.reset()
 
     def reset(self) -> None:
@@ -102,6 +109,8 @@ class KalmanCore:
         self.motion_g2 = math.nan  # the motion measure (`kalman_offset.motion_step`), NaN before a reading
         self.lp_z1 = self.lp_z2 = (0.0, 0.0, 0.0)
         self.lp_coeffs: tuple[float, ...] | None = None
+        self.lag_z = [0.0] * LAG_STATES
+        self.lag_h = [0.0] * 9  # the low-passed tilt's lag matrix (global axis × board axis, s)
         self.tilt_err_rad = 0.0
         self.heading_err_rad = math.nan if not self.use_mag else 0.0
         self.last_error: tuple[float, ...] = (0.0,) * 6
@@ -200,12 +209,16 @@ class KalmanCore:
         if acc is not None:
             self.motion_g2 = motion_step(self.motion_g2, dot3(acc, acc), T, p.accel_lpf_s)
         tilt_rows = self._accel_rows(acc, m, T) if acc is not None else None
-        gain_map = None
+        gain_map = coupling = None
         if tilt_rows is not None and not self.use_mag:
             # kalman6: tilt leaves what it cannot see alone, and the offset learns from it only in the
             # share linear acceleration leaves (`kalman_offset.offset_share`)
             share = offset_share(self.motion_g2, p.offset_motion_g)
             gain_map = ((len(idx), len(idx) + 1), tilt_gain_map(self._tilt_map, m[2], share))
+        if tilt_rows is not None and self.lag_s > 0.0:
+            h = self.lag_h
+            self._lag_block[:, 3:] = (h[0:3], h[3:6])
+            coupling = ((len(idx), len(idx) + 1), self._lag_block)
         for r in (tilt_rows, self._mag_rows(mag, m, T) if mag is not None else None):
             if r is not None:
                 idx += r[0]
@@ -218,15 +231,18 @@ class KalmanCore:
         F[0:3, 3:6] = ((nt * m0[0], nt * m0[1], nt * m0[2]), (nt * m1[0], nt * m1[1], nt * m1[2]),
                        (nt * m2[0], nt * m2[1], nt * m2[2]))
         # a refused (singular) period is counted by the filter, which keeps its last finite state
-        if self.kf.step(F, self._q_rate * T, tuple(idx), z, rvar, gain_map) and idx:
+        if self.kf.step(F, self._q_rate * T, tuple(idx), z, rvar, gain_map, coupling) and idx:
             self.updates += 1
         self._feedback()
 
     def _accel_rows(self, acc, m, T):
         p = self.p
         ag = mat_vec(m, acc)
-        if p.accel_lpf_s > 0.0:
+        if self.lpf_s > 0.0:
+            first = self.acc_glob is None
             ag = self._low_pass(ag, T)
+            if self.lag_s > 0.0:
+                self._lag(m, T, first)
         n = math.sqrt(dot3(ag, ag))
         if n < 1e-6:
             return None
@@ -250,7 +266,8 @@ class KalmanCore:
 
     def _low_pass(self, x, T):
         """One step of VQF's low-pass of the global-frame specific force: second-order Butterworth, cut-off
-        √2/(2π·accel_lpf_s), direct form II transposed; it starts in the steady state of its first input.
+        √2/(2π·τ), τ = accel_lpf_s or the filter's lag model τ (`lpf_s`), direct form II transposed; it
+        starts in the steady state of its first input.
 
         Second order, not first: a first-order low-pass lets shaking through at 1/(2π·f·τ), a second-order
         one at its square, and shaking that gets through is a tilt error (BROAD's fast translation:
@@ -259,7 +276,7 @@ class KalmanCore:
         if T <= 0.0:
             # a period without time (the clock went backwards): nothing to filter over, the output stays
             return x if self.acc_glob is None else self.acc_glob
-        fc_t = T * math.sqrt(2.0) / (2.0 * math.pi * self.p.accel_lpf_s)  # cut-off × period
+        fc_t = T * math.sqrt(2.0) / (2.0 * math.pi * self.lpf_s)  # cut-off × period
         if not fc_t < 0.45:
             # the cut-off is at or past the period's Nyquist rate (a tiny τ or a long period): the filter
             # would be unstable there, and it could not remove anything anyway. Pass the reading through;
@@ -282,6 +299,15 @@ class KalmanCore:
         self.lp_z2 = (b0 * x[0] - a2 * y[0], b0 * x[1] - a2 * y[1], b0 * x[2] - a2 * y[2])
         self.acc_glob = y
         return y
+
+    def _lag(self, m, T, first) -> None:
+        """The tilt rows' lag after this period's low-pass step (`kalman_lag.lag_step`): none while the
+        low-pass passes the reading through; unchanged when it did not step (a period without time)."""
+        if self.acc_glob is None:
+            self.lag_h = [0.0] * 9
+        elif T > 0.0:
+            _, b0, _, a1, a2 = self.lp_coeffs
+            lag_step(self.lag_z, m, T, b0, a1, a2, first, self.lag_h)
 
     def _mag_rows(self, mag, m, T):
         p = self.p
@@ -347,6 +373,8 @@ class KalmanCore:
             r = quat_to_matrix(dq)
             self.acc_glob = mat_vec(r, self.acc_glob)
             self.lp_z1, self.lp_z2 = mat_vec(r, self.lp_z1), mat_vec(r, self.lp_z2)
+            if self.lag_s > 0.0:
+                lag_rotate(self.lag_z, r)
         lim = self.p.gyro_offset_max_dps * _RAD
         b = self.b
         self.b, self.offset_held = bounded((b[0] + e[3], b[1] + e[4], b[2] + e[5]), lim)

@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from studio.fusion.compiled import HAS_NUMBA, jit
+from studio.fusion.kalman_lag import LAG_STATES, lag_rotate, lag_step, time_constants
 from studio.fusion.kalman_mag import GATE_FIGURES
 from studio.fusion.kalman_offset import motion_step, offset_share
 from studio.rotations import dot3, mat_vec, quat_conj, quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix
@@ -38,6 +39,8 @@ _mv = jit(mat_vec)
 _dot = jit(dot3)
 _motion_step = jit(motion_step)
 _offset_share = jit(offset_share)
+_lag_step = jit(lag_step)
+_lag_rotate = jit(lag_rotate)
 
 # ---------------------------------------------------------------- state layout (float64 vector S)
 _Q, _B = 0, 4                      # orientation (4), gyro offset rad/s (3)
@@ -53,7 +56,8 @@ _G_SEEN, _G_REJ_AT, _G_CAND_SET, _G_CAND, _G_CAND_S = 51, 53, 55, 56, 58
 _HELD_XYZ = 59                     # the axes the offset bound held in the last period (3 flags)
 _G_FITTED_S = 62                   # how long the field has fitted the reference since it was learnt
 _MOTION = 63                       # the motion measure (`kalman_offset.motion_step`), g², NaN before a reading
-_N_STATE = 64
+_LAG_Z, _LAG_H = 64, 64 + LAG_STATES  # the tilt lag model's low-pass states and lag matrix (`kalman_lag`)
+_N_STATE = _LAG_H + 9
 
 # ---------------------------------------------------------------- parameter layout (float64 vector)
 _PARAM_NAMES = ("accel_lpf_s", "accel_reject_g", "accel_gate_deg", "accel_recovery_s", "accel_noise_g",
@@ -64,6 +68,7 @@ _PARAM_NAMES = ("accel_lpf_s", "accel_reject_g", "accel_gate_deg", "accel_recove
 (_LPF, _REJ_G, _GATE_DEG, _RECOV, _ACC_NOISE, _ACC_INFL, _MAG_NOISE, _MAG_INFL, _COAST_INFL, _REST_NOISE,
  _REST_GYR, _REST_ACC, _OFF_MAX, _REST_TIME, _NORM_TOL, _DIP_TOL, _REF_TAU, _NEW_MIN_DPS, _NEW_S,
  _MAX_COAST, _FIRST_S, _OFF_MOTION) = range(len(_PARAM_NAMES))
+_LAG_S, _TILT_LPF = len(_PARAM_NAMES), len(_PARAM_NAMES) + 1  # `kalman_lag.time_constants`, per filter
 # the per-close magnetic status figures (`MagneticGate.figures`' layout)
 (_O_HELD, _O_SINCE, _O_NORM, _O_DIP, _O_FIELD, _O_REF_DIP, _O_CAND_S, _O_TURN) = range(len(GATE_FIGURES))
 
@@ -72,7 +77,7 @@ def params_vector(params, use_mag: bool) -> tuple[np.ndarray, np.ndarray]:
     """(the kernel's parameter vector, the process-noise rates diag(Q)/T) of a `KalmanParams`."""
     sq = (params.gyro_noise_dps_rthz * _RAD) ** 2
     sb = (params.gyro_offset_rw_dps_rts * _RAD) ** 2
-    return (np.array([float(getattr(params, n)) for n in _PARAM_NAMES]),
+    return (np.array([float(getattr(params, n)) for n in _PARAM_NAMES] + list(time_constants(params, use_mag))),
             np.array([sq, sq, sq, sb, sb, sb]))
 
 
@@ -105,6 +110,7 @@ def pack(core) -> tuple[np.ndarray, np.ndarray]:
     s[_G_CAND_S], s[_G_FITTED_S] = g.cand_s, g.fitted_s
     s[_HELD_XYZ:_HELD_XYZ + 3] = [a in core.offset_held for a in "xyz"]
     s[_MOTION] = core.motion_g2
+    s[_LAG_Z:_LAG_Z + LAG_STATES], s[_LAG_H:_LAG_H + 9] = core.lag_z, core.lag_h
     return s, np.array(core.kf.P, dtype=float)
 
 
@@ -137,6 +143,7 @@ def unpack(core, s: np.ndarray, P: np.ndarray) -> None:
     g.cand_s, g.fitted_s = v[_G_CAND_S], v[_G_FITTED_S]
     core.offset_held = "".join(a for a, h in zip("xyz", v[_HELD_XYZ:_HELD_XYZ + 3]) if h)
     core.motion_g2 = v[_MOTION]
+    core.lag_z, core.lag_h = v[_LAG_Z:_LAG_Z + LAG_STATES], v[_LAG_H:_LAG_H + 9]
 
 
 # ---------------------------------------------------------------- the kernel's pieces
@@ -186,7 +193,7 @@ def _low_pass(s, prm, x, T):
         if s[_AG_SET] == 0.0:
             return x
         return (s[_AG], s[_AG + 1], s[_AG + 2])
-    fc_t = T * math.sqrt(2.0) / (2.0 * math.pi * prm[_LPF])
+    fc_t = T * math.sqrt(2.0) / (2.0 * math.pi * prm[_TILT_LPF])
     if not fc_t < 0.45:
         s[_AG_SET] = 0.0
         return x
@@ -353,11 +360,13 @@ def _mm(A, B, out, n, m, k):
 
 
 @jit
-def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w, map_row, M):
+def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w, map_row, M, c_row, C):
     """`ErrorStateFilter.step` from a zero error state: P in place, x the error (zero when refused);
-    False for a refused period (counted in S). w: (10, 6, 6) work matrices; map_row ≥ 0: the gain
-    columns map_row and map_row + 1 become M·K (`ErrorStateFilter.update`'s gain_map)."""
+    False for a refused period (counted in S). w: (11, 6, 6) work matrices; map_row ≥ 0: the gain
+    columns map_row and map_row + 1 become M·K (`ErrorStateFilter.update`'s gain_map); c_row ≥ 0: rows
+    c_row and c_row + 1 also read the offset states through C (2 × 3 as 6 flat: its coupling)."""
     P0, FP, P1, Sm, SI, K, IKH, T1, P2, KM = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9]
+    PHT = w[10]
     P0[:, :] = P
     # predict: P = F·P·Fᵀ + Q
     _mm(F, P, FP, 6, 6, 6)
@@ -375,17 +384,29 @@ def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w, map_row, M):
     for i in range(k):
         zsum += z[i]
     if math.isfinite(zsum):
+        # P·Hᵀ: P's columns idx, plus the coupled rows' offset columns
+        for i in range(6):
+            for j in range(k):
+                v = P1[i, idx[j]]
+                if c_row >= 0 and (j == c_row or j == c_row + 1):
+                    o = 3 * (j - c_row)
+                    v += P1[i, 3] * C[o] + P1[i, 4] * C[o + 1] + P1[i, 5] * C[o + 2]
+                PHT[i, j] = v
         for i in range(k):
             for j in range(k):
-                Sm[i, j] = P1[idx[i], idx[j]]
+                v = PHT[idx[i], j]
+                if c_row >= 0 and (i == c_row or i == c_row + 1):
+                    o = 3 * (i - c_row)
+                    v += C[o] * PHT[3, j] + C[o + 1] * PHT[4, j] + C[o + 2] * PHT[5, j]
+                Sm[i, j] = v
             Sm[i, i] += rvar[i]
         if _spd_inverse(Sm, k, SI, T1, P2):
-            # K = P·Hᵀ·S⁻¹, P·Hᵀ being P's columns idx
+            # K = P·Hᵀ·S⁻¹
             for i in range(6):
                 for j in range(k):
                     v = 0.0
                     for r in range(k):
-                        v += P1[i, idx[r]] * SI[r, j]
+                        v += PHT[i, r] * SI[r, j]
                     K[i, j] = v
             if map_row >= 0:
                 for c in (map_row, map_row + 1):
@@ -406,6 +427,10 @@ def _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, w, map_row, M):
                     IKH[i, j] = 1.0 if i == j else 0.0
                 for j in range(k):
                     IKH[i, idx[j]] -= K[i, j]
+                    if c_row >= 0 and (j == c_row or j == c_row + 1):
+                        o = 3 * (j - c_row)
+                        for c in range(3):
+                            IKH[i, 3 + c] -= K[i, j] * C[o + c]
             _mm(IKH, P1, T1, 6, 6, 6)
             _mm(T1, IKH.T, P2, 6, 6, 6)
             for i in range(6):
@@ -438,7 +463,7 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
     z = np.empty(6)
     rvar = np.empty(6)
     x = np.zeros(6)
-    work = np.zeros((10, 6, 6))
+    work = np.zeros((11, 6, 6))
     M = np.eye(6)  # kalman6's tilt-gain map (`kalman_offset.tilt_gain_map`): heading row zero
     M[2, 2] = 0.0
     lim = prm[_OFF_MAX] * _RAD
@@ -468,11 +493,21 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                 rvar[k] = v
                 k += 1
         map_row = -1
+        c_row = -1
         if a_in:
             s[_MOTION] = _motion_step(s[_MOTION], _dot(av, av), T, prm[_LPF])
             ag = _mv(m, av)
-            if prm[_LPF] > 0.0:
+            if prm[_TILT_LPF] > 0.0:
+                first = s[_AG_SET] == 0.0
                 ag = _low_pass(s, prm, ag, T)
+                if prm[_LAG_S] > 0.0:
+                    # `KalmanCore._lag`
+                    if s[_AG_SET] == 0.0:
+                        for i in range(9):
+                            s[_LAG_H + i] = 0.0
+                    elif T > 0.0:
+                        _lag_step(s[_LAG_Z:_LAG_Z + LAG_STATES], m, T, s[_LPC + 1], s[_LPC + 3], s[_LPC + 4],
+                                  first, s[_LAG_H:_LAG_H + 9])
             n = math.sqrt(_dot(ag, ag))
             if n >= 1e-6:
                 u = (ag[0] / n, ag[1] / n, ag[2] / n)
@@ -499,6 +534,8 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                         for r in range(3):
                             for c in range(3):
                                 M[3 + r, 3 + c] = share * ((1.0 if r == c else 0.0) - m[2][r] * m[2][c])
+                    if prm[_LAG_S] > 0.0:
+                        c_row = k
                     k += 2
         if m_in:
             norm = math.sqrt(_dot(mv, mv))
@@ -520,7 +557,8 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                 F[r, 3 + c] = nt * m[r][c]
         for i in range(6):
             Qd[i] = Qrate[i] * T
-        if _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, work, map_row, M) and k > 0:
+        lag = s[_LAG_H:_LAG_H + 6]  # the tilt rows' coupling: rows x and y of the lag matrix
+        if _kalman_step(P, F, Qd, idx, z, rvar, k, x, s, work, map_row, M, c_row, lag) and k > 0:
             s[_UPDATES] += 1.0
         # feedback
         e = (x[0], x[1], x[2])
@@ -531,6 +569,8 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
             for base in (_AG, _Z1, _Z2):
                 w = _mv(r3, (s[base], s[base + 1], s[base + 2]))
                 s[base], s[base + 1], s[base + 2] = w[0], w[1], w[2]
+            if prm[_LAG_S] > 0.0:
+                _lag_rotate(s[_LAG_Z:_LAG_Z + LAG_STATES], r3)
         for i in range(4):
             s[_Q + i] = q[i]
         for i in range(3):

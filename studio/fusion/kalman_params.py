@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -80,6 +81,15 @@ class KalmanParams:
       benchmarks/phone_cv.py among 0, 0.005, 0.01 g. kalman9 keeps the full share: there the tilt rows
       also hold the offset against a disturbed field's heading corrections (scaling them cost tyrex's
       disturbed walks 4.6° at 0.01 g: 15.0° → 19.6°).
+    kalman6_lag_lpf_s, kalman9_lag_lpf_s: each filter's tilt lag model (s), default 0 (off). 0: the tilt
+      rows read the accel_lpf_s low-pass as if it measured the current tilt, H = [I₂ 0]. τ > 0: that
+      filter's global-frame low-pass has time constant τ instead, and its tilt rows model the low-pass's
+      lag: an offset error δb shows in the low-passed vector as (A − LP[A])·δb, ≈ τ·R·δb for a board
+      that does not turn, which H's offset block then reads (`kalman_lag`). The measurement noise is
+      accel_noise_g² + accel_inflation·(|a_lp| − 1 g)² per period as before, from the low-passed vector
+      |a_lp|: the lag, not the noise, is what the low-pass changes in the model (its error is correlated
+      over τ, which the per-period noise floor does not model either way). Chosen in the folds of
+      benchmarks/phone_cv.py among 0, 1.5, 2, 3 s (docs/fusion.md).
     """
 
     fusion_hz: float = 40.0
@@ -111,3 +121,11 @@ class KalmanParams:
     init_heading_deg: float = 10.0
     init_offset_dps: float = 0.5
     offset_motion_g: float = 0.005
+    kalman6_lag_lpf_s: float = 0.0
+    kalman9_lag_lpf_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("kalman6_lag_lpf_s", "kalman9_lag_lpf_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a time constant in seconds, ≥ 0 (0: off), not {v!r}")
