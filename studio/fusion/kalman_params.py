@@ -89,7 +89,9 @@ class KalmanParams:
       accel_noise_g² + accel_inflation·(|a_lp| − 1 g)² per period as before, from the low-passed vector
       |a_lp|: the lag, not the noise, is what the low-pass changes in the model (its error is correlated
       over τ, which the per-period noise floor does not model either way). Chosen in the folds of
-      benchmarks/phone_cv.py among 0, 1.5, 2, 3 s (docs/fusion.md).
+      benchmarks/phone_cv.py among 0, 1.5, 2, 3 s: kalman9 2 s in all 13 folds (tyrex clean 5.79° →
+      4.76°, disturbed 10.95° → 10.42° held out, BROAD 2.19° → 2.20°); kalman6 stays 0 (its folds' picks
+      held out 4.85° / 5.73° / 2.88° against 4.78° / 5.73° / 2.90° without the lag; docs/fusion.md).
     """
 
     fusion_hz: float = 40.0
