@@ -12,6 +12,7 @@ from studio.fusion import KalmanParams, make_estimator
 from studio.fusion.frames import enu_quat_from_frame_np
 from studio.fusion.kalman_lag import LAG_STATES, lag_rotate, lag_step
 from studio.rotations import quat_from_rotvec, quat_to_matrix
+from tests.test_kalman_compiled import walk as back_pocket  # noqa: F401 (a fixture: Jakob's back-pocket walk, 45 s)
 
 T = 0.025
 
@@ -86,19 +87,6 @@ def test_a_tiny_lag_time_constant_passes_the_reading_through_and_stays_finite():
         res = est.update_batch(d["t"], d["acc"], d["gyr"], d["mag"])
         assert np.isfinite(res.quat_wxyz[200:]).all()
         assert est.core.lag_h == [0.0] * 9
-
-
-SEQUENCE = "Jakob_Nexus5_NoDist_BackPocket"  # the walk tests/test_kalman_compiled.py unpacks already
-CUT_S = 45.0
-
-
-@pytest.fixture(scope="module")
-def back_pocket(tyrex_walk) -> dict:
-    seq = tyrex_walk(SEQUENCE)[1]
-    keep = seq["t_s"] < seq["t_s"][0] + CUT_S
-    for k in ("t_s", "accel_g", "gyro_dps", "mag_raw_ut", "mag_ut"):
-        seq[k] = seq[k][keep]
-    return seq
 
 
 def _tilt_deg(seq: dict, params: KalmanParams) -> float:
