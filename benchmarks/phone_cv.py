@@ -39,10 +39,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks import broad, broad_cv, tyrex  # noqa: E402
 from studio.fusion import KalmanParams  # noqa: E402
 
+LAG_S = (1.5, 2.0, 3.0)
+"""The tilt lag model's time constants tried (kalman6_lag_lpf_s, kalman9_lag_lpf_s; 0 = off, the former filter)."""
 GRIDS: dict[str, list[dict[str, float]]] = {
     "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)}),
-    "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_first_field_s": 5.0, "mag_innovation_sigmas": 0.0}]
-    + broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03, 0.06), "mag_first_field_s": (2.0, 5.0),
+    "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_innovation_sigmas": 0.0, "kalman9_lag_lpf_s": 0.0}]
+    + broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03, 0.06), "kalman9_lag_lpf_s": (0.0,) + LAG_S,
                             "mag_innovation_sigmas": (3.0,)}),
 }
 """Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
