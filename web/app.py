@@ -22,13 +22,14 @@ from studio.pipeline import Pipeline, PoseSnapshot, StudioSnapshot
 from studio.wording import reason
 from web.access import VIEWER, AccessPolicy
 from web.charts import AnglesChart, RateChart, SensorChart
-from web.evaluate import EvaluateTab
+from web.evaluate import EvaluateTab, LiveTiming
 from web.gate import Gate
 from web.magsphere import MagSphereView
 from web.models import MeshPart, ModelError, load_user_model
 from web.multiboard import BoardsModel, BoardsTab
 from web.panel import Panel, ViewerPanel
 from web.tabs.state import TabState
+from web import viser_casts
 from web.pose import PoseView, board_to_enu
 from web.target_pose import TargetPoseView
 from web.smooth import PoseSmoother
@@ -67,6 +68,12 @@ VIEWER_CHART_EVERY = 2
 each: one tab's four charts cost ~0.55 ms of the studio's one interpreter per redraw (viser's per-array casts,
 then serialising ~80 kB for its websocket), so fifty viewers at 10 Hz took ~27 % of a core and with it the time
 the control tabs' poses needed. A control tab's charts stay at the full chart rate."""
+
+VIEWER_POSE_EVERY = (1, 1, 0)
+"""Which pose refreshes, in turn, also draw the broadcast scene's pose that every viewer watches (40 Hz at the
+default 60): each costs a websocket frame to every tab, control tabs included (viser sends the broadcast scene to
+all), ~0.1 ms of the studio's one interpreter each; sixty tabs at 60 Hz took ~35 % of a core. A viewer needs 30
+a second; a control tab's own pose stays at the full pose rate."""
 
 
 BUILD_ATTEMPTS = 3
@@ -156,7 +163,7 @@ class TabView(TabState):
                 self.rate_chart = RateChart(client.gui)
             if not read_only:
                 with self.panel.tab("Evaluate"):
-                    self.evaluate = EvaluateTab(client.gui, pipeline)
+                    self.evaluate = EvaluateTab(client.gui, pipeline, app.live_timing)
         # Set in the tab's first message batch, so the first frame is framed: the cameras are chosen so
         # that the board's bounding sphere stays clear of the demo's readout and of the compass letters
         # (tests/test_demo_calm_browser.py measures both through the page's own camera).
@@ -289,7 +296,9 @@ class TabView(TabState):
             shared[("status", error)] = status_html(snap, error)
         status = shared[("status", error)]
         if self.panel is not None:
-            self.panel.update(snap, status)
+            if "panel readout" not in shared:  # the same for every control tab
+                shared["panel readout"] = self.panel.readout_html(snap)
+            self.panel.update(snap, status, shared["panel readout"])
         if self.evaluate is not None:
             self.evaluate.refresh()
         if self.viewer_panel is not None:
@@ -369,6 +378,7 @@ class StudioApp:
             self.boards.add(extra)
         self.demo = demo
         self.list_ports = list_ports
+        viser_casts.install()  # sixty tabs' assignments would spend a tenth of a core on typing (web.viser_casts)
         self.server = viser.ViserServer(host=host, port=port, label="Sensor Fusion Studio", verbose=False)
         actual = self.server.get_port()
         if port != 0 and actual != port:
@@ -391,6 +401,8 @@ class StudioApp:
         if model is not None:
             self.viewer_pose.set_model(model)
         self.smoother = PoseSmoother()
+        self.live_timing = LiveTiming(pipeline)
+        """The Evaluate tab's timing figures, computed once for every control tab."""
         """The board's pose between samples, at the display rate (web.smooth), once for every tab."""
         if not demo:  # wide enough for the control panel's nine tabs in one row (24 em, "large", holds four)
             self.server.gui.main_panel.set_width(CONTROL_PANEL_WIDTH_PX)
@@ -407,6 +419,8 @@ class StudioApp:
         """viser runs each press on a pool thread: two quick presses must not both pass the limit or add one port twice."""
         self.refreshes = 0
         self.chart_refreshes = 0
+        self.pose_refreshes = 0
+        """Pose refreshes so far: which of them draw the viewers' pose (VIEWER_POSE_EVERY)."""
         """Chart refreshes so far: which half of the viewers redraws its charts (VIEWER_CHART_EVERY)."""
         self.build_failures = 0
         """Tab builds that failed so far (each was logged, told in its tab and tried again)."""
@@ -522,8 +536,10 @@ class StudioApp:
         tabs = [tab for tab in self.tabs if tab.client.client_id in connected]  # the others closed since
         if "pose" in parts:
             shown = self.frame_pose(snap, tabs)
-            show_frame_pose(self.viewer_pose, shown, [])
-            self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
+            if self.viewers_pose_due():
+                show_frame_pose(self.viewer_pose, shown, [])
+                self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
+            self.pose_refreshes += 1
             for tab in tabs:
                 self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
         slow = parts - {"pose"}
@@ -537,6 +553,10 @@ class StudioApp:
                     self._queued[tab.client.client_id] = (tab, waiting | due)
         self.work_through(deadline_s)
         self.refreshes += 1
+
+    def viewers_pose_due(self) -> bool:
+        """Whether this pose refresh draws the broadcast scene's pose too (VIEWER_POSE_EVERY)."""
+        return bool(VIEWER_POSE_EVERY[self.pose_refreshes % len(VIEWER_POSE_EVERY)])
 
     def parts_due(self, tab: TabView, slow: set[str]) -> set[str]:
         """Which of this refresh's `slow` parts `tab` redraws: all, but a viewer's charts on every

@@ -80,8 +80,10 @@ def _band_series(colours: tuple[str, ...]) -> tuple:
 class EvaluateTab:
     """The Evaluate tab of one browser tab's control panel (built inside it: web.panel.Panel.tab)."""
 
-    def __init__(self, gui, pipeline: Pipeline) -> None:
+    def __init__(self, gui, pipeline: Pipeline, live_timing: "LiveTiming | None" = None) -> None:
         self.pipeline = pipeline
+        self.live_timing = live_timing or LiveTiming(pipeline)
+        """Where the timing figures come from (the app lends every tab one, so they are computed once)."""
         run = gui.add_button("Analyse noise (keep the board still)")
         self.figures = gui.add_html("<i>Collects up to 5 minutes of raw data; press to analyse it.</i>")
         self.allan = gui.add_uplot(
@@ -122,15 +124,41 @@ class EvaluateTab:
         if now - self._last_refresh_s < TIMING_REFRESH_S:
             return
         self._last_refresh_s = now
+        shown = self.live_timing.latest(now)
+        if shown is None:
+            return
+        self.timing.content, histogram = shown
+        if histogram is not None:
+            self.histogram.data = histogram
+
+
+class LiveTiming:
+    """The live timing figures (text, histogram) of one pipeline, computed once per TIMING_REFRESH_S for every
+    tab: each costs ~7 ms (a copy of the last TIMING_SAMPLES samples, then the timing analysis), and ten
+    control tabs each computing their own took ~7 % of a core."""
+
+    def __init__(self, pipeline: Pipeline) -> None:
+        self.pipeline = pipeline
+        self._computed_s = -float("inf")
+        self._shown: tuple[str, tuple | None] | None = None
+
+    def latest(self, now_s: float) -> tuple[str, tuple | None] | None:
+        """The timing line (markdown) and the histogram's data (None: too few periods), at most TIMING_REFRESH_S
+        old at `now_s` (time.monotonic()); None while fewer than ten samples have a time."""
+        if now_s - self._computed_s >= TIMING_REFRESH_S:
+            self._computed_s = now_s
+            self._shown = self._compute()
+        return self._shown
+
+    def _compute(self) -> tuple[str, tuple | None] | None:
         arrays = self.pipeline.history(last=TIMING_SAMPLES)
         if np.isfinite(arrays.t_s).sum() < 10:
-            return
+            return None
         th = timing_health(arrays.t_s, arrays.seq, arrays.host_t_s)
         std = th.period_std_s * 1e3 if th.period_std_s is not None else float("nan")
         drift = "–" if th.drift_ppm is None else f"{th.drift_ppm:+.0f} ppm"
-        self.timing.content = (f"rate **{(th.rate_hz or 0):.2f} Hz** · jitter {std:.3f} ms · max "
-                               f"{(th.period_max_s or 0) * 1e3:.1f} ms · gaps {th.gaps} · dropped "
-                               f"{th.dropped_seq if th.dropped_seq is not None else '–'} · clock drift {drift}")
+        text = (f"rate **{(th.rate_hz or 0):.2f} Hz** · jitter {std:.3f} ms · max "
+                f"{(th.period_max_s or 0) * 1e3:.1f} ms · gaps {th.gaps} · dropped "
+                f"{th.dropped_seq if th.dropped_seq is not None else '–'} · clock drift {drift}")
         edges, counts = np.asarray(th.histogram.edges_s), np.asarray(th.histogram.counts, dtype=float)
-        if len(counts) >= 2:
-            self.histogram.data = ((edges[:-1] + edges[1:]) / 2 * 1e3, counts)
+        return text, ((edges[:-1] + edges[1:]) / 2 * 1e3, counts) if len(counts) >= 2 else None

@@ -54,11 +54,16 @@ class Panel:
         """One more tab after the panel's own, for the app's parts (Charts, Evaluate); enter it to fill it."""
         return self._tab_group.add_tab(label)
 
-    def update(self, snap: StudioSnapshot, status_html: str) -> None:
-        """Shows `snap`; `status_html` is the tab's status line (web.status), already escaped."""
+    def readout_html(self, snap: StudioSnapshot) -> str | None:
+        """What this panel's readout shows of `snap` (None: it has none), for `update`."""
+        return None if self.readout is None else readout_html(snap, PANEL)
+
+    def update(self, snap: StudioSnapshot, status_html: str, readout: str | None = None) -> None:
+        """Shows `snap`; `status_html` is the tab's status line (web.status), already escaped; `readout` is
+        `readout_html(snap)` when the caller has it (one for every tab), else it is made here."""
         self.status.content = status_html
         if self.readout is not None:
-            self.readout.content = readout_html(snap, PANEL)
+            self.readout.content = readout if readout is not None else self.readout_html(snap)
         for tab in self.tabs:
             tab.update(snap)
 

@@ -1,0 +1,116 @@
+"""What many tabs share and skip so that sixty of them stream at full rate (issue 29, item 1): viser's casts made cheap
+but unchanged, the viewers' pose on two refreshes of three, the timing figures and the readout computed once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import get_type_hints
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+from viser import _messages as viser_messages
+
+import web.app as app_module
+from tests.test_still_span import FakeGui, board, session
+from web import viser_casts
+from web.evaluate import TIMING_REFRESH_S, EvaluateTab, LiveTiming
+
+F64 = npt.NDArray[np.float64]
+
+
+class _ViserOwn:
+    _cast_value_recursive = viser_casts.ORIGINAL_CAST  # it recurses through self
+
+
+@pytest.mark.parametrize("hint, value, prop", [
+    (F64, [1, 2, 3], "points"),
+    (npt.NDArray[np.float32], np.arange(4, dtype=np.float64), "points"),
+    (npt.NDArray[np.float16], (0.5, 1.5), "points"),
+    (npt.NDArray[np.uint8], np.array([[0.0, 0.5, 1.0]]), "colors"),
+    (npt.NDArray[np.uint8], np.array([[0, 300, 20]]), "colors"),
+    (npt.NDArray[np.uint8], np.array([1, 2], dtype=np.int64), "faces"),  # not a colour: as it is
+    (tuple[F64, ...], (np.arange(3, dtype=np.int32), [0.5, 1.5, 2.5]), "data"),  # a chart's data
+    (tuple[float, ...], (1.0, 2.0), "wxyz"),
+    (str, "<b>status</b>", "content"),
+    (tuple[int, int], (1, 2), "position"),
+])
+def test_the_cheap_cast_gives_what_viser_s_own_gives(hint, value, prop):
+    ours = viser_casts.cast_value(None, hint, value, prop)
+    theirs = _ViserOwn()._cast_value_recursive(hint, value, prop)
+    assert type(ours) is type(theirs)
+    if isinstance(theirs, tuple):
+        assert len(ours) == len(theirs)
+        for a, b in zip(ours, theirs):
+            assert type(a) is type(b) and getattr(a, "dtype", None) == getattr(b, "dtype", None)
+            np.testing.assert_array_equal(a, b)
+    elif isinstance(theirs, np.ndarray):
+        assert ours.dtype == theirs.dtype
+        np.testing.assert_array_equal(ours, theirs)
+    else:
+        assert ours == theirs
+
+
+def test_each_props_class_s_hints_are_read_once_and_are_typing_s():
+    viser_casts.props_hints.cache_clear()
+    for props in (viser_messages.GuiHtmlProps, viser_messages.GuiUplotProps):
+        assert viser_casts.props_hints(props) == get_type_hints(props)
+        assert viser_casts.props_hints(props) is viser_casts.props_hints(props)
+    assert viser_casts.props_hints.cache_info().misses == 2
+
+
+def test_the_viewers_pose_is_drawn_on_two_pose_refreshes_of_three():
+    app = SimpleNamespace(pose_refreshes=0)
+    due = []
+    for _ in range(60):  # one second at the default 60 Hz
+        due.append(app_module.StudioApp.viewers_pose_due(app))
+        app.pose_refreshes += 1
+    assert sum(due) == 40, "40 a second for the viewers, above their 30"
+    assert "000" not in "".join(str(int(d)) for d in due) and "00" not in "".join(str(int(d)) for d in due), \
+        "never two refreshes in a row without the viewers' pose"
+
+
+@dataclass
+class _CountingPipeline:
+    arrays: object
+    calls: int = 0
+
+    def history(self, last=None):
+        self.calls += 1
+        return self.arrays
+
+
+def test_ten_tabs_timing_figures_are_computed_once_a_refresh_period(monkeypatch):
+    t, accel, gyro = board(20.0, ())
+    pipeline = _CountingPipeline(session(t, accel, gyro))
+    now = [100.0]
+    monkeypatch.setattr("web.evaluate.time.monotonic", lambda: now[0])
+    timing = LiveTiming(pipeline)
+    tabs = [EvaluateTab(FakeGui(), pipeline, timing) for _ in range(10)]
+    for tab in tabs:
+        tab.refresh()
+    assert pipeline.calls == 1
+    assert all("rate **" in tab.timing.content and tab.timing.content == tabs[0].timing.content for tab in tabs)
+    assert all(len(tab.histogram.data[0]) > 2 for tab in tabs)
+    now[0] += TIMING_REFRESH_S / 2
+    for tab in tabs:
+        tab.refresh()
+    assert pipeline.calls == 1, "nothing recomputed within the period"
+    now[0] += TIMING_REFRESH_S
+    for tab in tabs:
+        tab.refresh()
+    assert pipeline.calls == 2
+    alone = EvaluateTab(FakeGui(), pipeline)  # a tab lent none computes its own, as before
+    alone.refresh()
+    assert pipeline.calls == 3 and alone.timing.content == tabs[0].timing.content
+
+
+def test_install_puts_both_in_viser_s_handle_base_and_can_be_repeated():
+    from viser._assignable_props_api import AssignablePropsBase
+
+    viser_casts.install()
+    viser_casts.install()
+    assert AssignablePropsBase._cast_value_recursive is viser_casts.cast_value
+    handle = SimpleNamespace(_impl=SimpleNamespace(props=viser_messages.GuiHtmlProps.__new__(viser_messages.GuiHtmlProps)))
+    assert AssignablePropsBase._prop_hints.fget(handle) == get_type_hints(viser_messages.GuiHtmlProps)
