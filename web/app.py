@@ -416,6 +416,8 @@ class StudioApp:
         self._tabs: dict[int, TabView] = {}
         self._tabs_lock = threading.Lock()
         self._boards_lock = threading.Lock()
+        self._build_lock = threading.Lock()
+        """viser builds each new tab on a pool thread: one at a time (_build_tab)."""
         """viser runs each press on a pool thread: two quick presses must not both pass the limit or add one port twice."""
         self.refreshes = 0
         self.chart_refreshes = 0
@@ -459,7 +461,10 @@ class StudioApp:
             try:
                 # Built as one message batch: on a loaded machine building takes seconds, and a button the
                 # page shows before its callback is attached would swallow the press without a word.
-                with client.atomic():
+                # One build at a time: sixty tabs opening at once otherwise all missed viser's icon cache
+                # together (each miss reads its 5,000-entry zip again: 143 reads, seconds of the interpreter)
+                # and every panel came late rather than each in turn.
+                with self._build_lock, client.atomic():
                     return TabView(client, self.pipeline, self, read_only=role == VIEWER)
             except Exception as exc:
                 if client.client_id not in self.server.get_clients():
@@ -536,12 +541,14 @@ class StudioApp:
         tabs = [tab for tab in self.tabs if tab.client.client_id in connected]  # the others closed since
         if "pose" in parts:
             shown = self.frame_pose(snap, tabs)
+            # the control tabs' own poses first: viser's loop sends in the order it was woken, and on a
+            # busy loop the last to be sent are the ones a newer pose replaces before they leave
+            for tab in tabs:
+                self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
             if self.viewers_pose_due():
                 show_frame_pose(self.viewer_pose, shown, [])
                 self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
             self.pose_refreshes += 1
-            for tab in tabs:
-                self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
         slow = parts - {"pose"}
         if slow:
             self._latest = (snap, extra)
