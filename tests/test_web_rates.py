@@ -114,3 +114,30 @@ def test_install_puts_both_in_viser_s_handle_base_and_can_be_repeated():
     assert AssignablePropsBase._cast_value_recursive is viser_casts.cast_value
     handle = SimpleNamespace(_impl=SimpleNamespace(props=viser_messages.GuiHtmlProps.__new__(viser_messages.GuiHtmlProps)))
     assert AssignablePropsBase._prop_hints.fget(handle) == get_type_hints(viser_messages.GuiHtmlProps)
+
+
+def test_the_broadcast_pose_is_drawn_only_while_a_viewer_watches(port, tmp_path):
+    from tests.headless_clients import HeadlessTabs
+    from tests.studio_harness import InProcessStudio
+    from tests.waiting import wait_until
+
+    lan = "127.0.0.2"  # loopback, but not a loopback name: the LAN policy, with its viewer link
+    studio = InProcessStudio(port, tmp_path, host=lan)
+    try:
+        drawn = []
+        view = studio.app.viewer_pose
+        original = view.show
+        view.show = lambda q: (drawn.append(q), original(q))
+        control, viewer = studio.app.lan_urls(lan)
+        with HeadlessTabs(control, 1) as alone:
+            assert wait_until(alone.all_ready, timeout_s=120, poll_s=0.1), alone.records
+            poses = len(alone.records[0].poses_s)
+            assert wait_until(lambda: len(alone.records[0].poses_s) >= poses + 20, timeout_s=60, poll_s=0.1)
+            assert drawn == [], "a control tab alone: its own pose only"
+            with HeadlessTabs(control, 0, viewer, 1) as watching:
+                assert wait_until(watching.all_ready, timeout_s=120, poll_s=0.1), watching.records
+                since = len(watching.records[0].poses_s)
+                assert wait_until(lambda: len(watching.records[0].poses_s) >= since + 10, timeout_s=60, poll_s=0.1)
+            assert len(drawn) >= 10
+    finally:
+        studio.close()

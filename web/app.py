@@ -73,7 +73,8 @@ VIEWER_POSE_EVERY = (1, 1, 0)
 """Which pose refreshes, in turn, also draw the broadcast scene's pose that every viewer watches (40 Hz at the
 default 60): each costs a websocket frame to every tab, control tabs included (viser sends the broadcast scene to
 all), ~0.1 ms of the studio's one interpreter each; sixty tabs at 60 Hz took ~35 % of a core. A viewer needs 30
-a second; a control tab's own pose stays at the full pose rate."""
+a second; a control tab's own pose stays at the full pose rate. With no viewer open it is not drawn at all (a
+viewer that opens is sent the last one, then the next)."""
 
 
 BUILD_ATTEMPTS = 3
@@ -545,7 +546,7 @@ class StudioApp:
             # busy loop the last to be sent are the ones a newer pose replaces before they leave
             for tab in tabs:
                 self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
-            if self.viewers_pose_due():
+            if self.viewers_pose_due() and any(tab.read_only for tab in tabs):  # none: nobody watches it
                 show_frame_pose(self.viewer_pose, shown, [])
                 self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
             self.pose_refreshes += 1
