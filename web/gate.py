@@ -1,8 +1,9 @@
 """Applies the access policy to viser's server: foreign pages are refused at the handshake, each tab gets a role.
 
 viser 1.1.1 (pinned in pyproject.toml) has no hook for the handshake, so this module is the one place
-the studio reaches inside viser, and only at two named attributes, `ViserServer._websock_server` and
-its `_live_connections`. Two layers, so that neither alone must be perfect:
+the studio reaches inside viser's server, and only at two named attributes, `ViserServer._websock_server` and
+its `_live_connections` (web.viser_casts is the one place inside its handles). Two layers, so that neither
+alone must be perfect:
 
 1. **At the handshake.** Right after the server starts, a probe connection of our own (marked with a
    per-launch secret header) finds the `websockets` server behind viser and wraps its public
