@@ -3,6 +3,7 @@ but unchanged, the viewers' pose on two refreshes of three, the timing figures a
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import get_type_hints
@@ -141,3 +142,21 @@ def test_the_broadcast_pose_is_drawn_only_while_a_viewer_watches(port, tmp_path)
             assert len(drawn) >= 10
     finally:
         studio.close()
+
+
+def test_charts_and_panels_take_at_most_their_share_of_each_pose_period(port):
+    from studio.pipeline import Pipeline
+
+    app = app_module.StudioApp(Pipeline(), port=port)
+    calls = []
+    try:
+        app.refresh = lambda parts, deadline_s=None: calls.append((set(parts), deadline_s - time.monotonic()))
+        app.work_through = lambda deadline_s=None: calls.append((set(), deadline_s - time.monotonic()))
+        app.serve(duration_s=0.5)
+    finally:
+        app.close()
+    period_s = app.periods_s["pose"]
+    poses = [left for parts, left in calls if "pose" in parts]
+    assert len(poses) >= 10
+    assert all(left <= app_module.SLOW_WORK_SHARE * period_s + 1e-3 for _parts, left in calls), calls
+    assert max(poses) > 0.5 * app_module.SLOW_WORK_SHARE * period_s, "a share to work in after each pose"

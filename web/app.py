@@ -76,6 +76,11 @@ all), ~0.1 ms of the studio's one interpreter each; sixty tabs at 60 Hz took ~35
 a second; a control tab's own pose stays at the full pose rate. With no viewer open it is not drawn at all (a
 viewer that opens is sent the last one, then the next)."""
 
+SLOW_WORK_SHARE = 0.5
+"""Share of each pose period the refresh loop spends on the queued charts and panels at most; the rest leaves the
+interpreter to viser's loop, to send the poses just pushed (working up to the next pose, the loop got it only at
+the interpreter's 5 ms switches, and control tabs' poses were merged before they left)."""
+
 
 BUILD_ATTEMPTS = 3
 """Times a tab's view is built before the tab is told to reload."""
@@ -649,6 +654,8 @@ class StudioApp:
         """Refreshes until `stop()` or the `stop` event (or for `duration_s`)."""
         start = time.monotonic()
         due = {name: start for name in self.periods_s}
+        slow_until = start
+        """Charts and panels are worked through until then (SLOW_WORK_SHARE of the pose period after a pose)."""
         try:
             while not self._stop.is_set() and not (stop is not None and stop.is_set()):
                 now = time.monotonic()
@@ -657,10 +664,12 @@ class StudioApp:
                 parts = {name for name, t in due.items() if now >= t}
                 for name in parts:
                     due[name] = now + self.periods_s[name]
+                if "pose" in parts:
+                    slow_until = min(due["pose"], now + SLOW_WORK_SHARE * self.periods_s["pose"])
                 if parts:
-                    self.refresh(parts, deadline_s=due["pose"])
-                else:
-                    self.work_through(deadline_s=due["pose"])
+                    self.refresh(parts, deadline_s=slow_until)
+                elif now < slow_until:
+                    self.work_through(deadline_s=slow_until)
                 (stop or self._stop).wait(max(0.0, min(due.values()) - time.monotonic()))
         except Exception as exc:
             # The page must not keep saying "streaming" over a pose nobody updates any more.
