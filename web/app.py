@@ -22,13 +22,14 @@ from studio.pipeline import Pipeline, PoseSnapshot, StudioSnapshot
 from studio.wording import reason
 from web.access import VIEWER, AccessPolicy
 from web.charts import AnglesChart, RateChart, SensorChart
-from web.evaluate import EvaluateTab
+from web.evaluate import EvaluateTab, LiveTiming
 from web.gate import Gate
 from web.magsphere import MagSphereView
 from web.models import MeshPart, ModelError, load_user_model
 from web.multiboard import BoardsModel, BoardsTab
 from web.panel import Panel, ViewerPanel
 from web.tabs.state import TabState
+from web import viser_casts
 from web.pose import PoseView, board_to_enu
 from web.target_pose import TargetPoseView
 from web.smooth import PoseSmoother
@@ -67,6 +68,18 @@ VIEWER_CHART_EVERY = 2
 each: one tab's four charts cost ~0.55 ms of the studio's one interpreter per redraw (viser's per-array casts,
 then serialising ~80 kB for its websocket), so fifty viewers at 10 Hz took ~27 % of a core and with it the time
 the control tabs' poses needed. A control tab's charts stay at the full chart rate."""
+
+VIEWER_POSE_EVERY = (1, 1, 0)
+"""Which pose refreshes, in turn, also draw the broadcast scene's pose that every viewer watches (40 Hz at the
+default 60): each costs a websocket frame to every tab, control tabs included (viser sends the broadcast scene to
+all), ~0.1 ms of the studio's one interpreter each; sixty tabs at 60 Hz took ~35 % of a core. A viewer needs 30
+a second; a control tab's own pose stays at the full pose rate. With no viewer open it is not drawn at all (a
+viewer that opens is sent the last one, then the next)."""
+
+SLOW_WORK_SHARE = 0.5
+"""Share of each pose period the refresh loop spends on the queued charts and panels at most; the rest leaves the
+interpreter to viser's loop, to send the poses just pushed (working up to the next pose, the loop got it only at
+the interpreter's 5 ms switches, and control tabs' poses were merged before they left)."""
 
 
 BUILD_ATTEMPTS = 3
@@ -156,7 +169,7 @@ class TabView(TabState):
                 self.rate_chart = RateChart(client.gui)
             if not read_only:
                 with self.panel.tab("Evaluate"):
-                    self.evaluate = EvaluateTab(client.gui, pipeline)
+                    self.evaluate = EvaluateTab(client.gui, pipeline, app.live_timing)
         # Set in the tab's first message batch, so the first frame is framed: the cameras are chosen so
         # that the board's bounding sphere stays clear of the demo's readout and of the compass letters
         # (tests/test_demo_calm_browser.py measures both through the page's own camera).
@@ -289,7 +302,9 @@ class TabView(TabState):
             shared[("status", error)] = status_html(snap, error)
         status = shared[("status", error)]
         if self.panel is not None:
-            self.panel.update(snap, status)
+            if "panel readout" not in shared:  # the same for every control tab
+                shared["panel readout"] = self.panel.readout_html(snap)
+            self.panel.update(snap, status, shared["panel readout"])
         if self.evaluate is not None:
             self.evaluate.refresh()
         if self.viewer_panel is not None:
@@ -369,6 +384,7 @@ class StudioApp:
             self.boards.add(extra)
         self.demo = demo
         self.list_ports = list_ports
+        viser_casts.install()  # sixty tabs' assignments would spend a tenth of a core on typing (web.viser_casts)
         self.server = viser.ViserServer(host=host, port=port, label="Sensor Fusion Studio", verbose=False)
         actual = self.server.get_port()
         if port != 0 and actual != port:
@@ -391,6 +407,8 @@ class StudioApp:
         if model is not None:
             self.viewer_pose.set_model(model)
         self.smoother = PoseSmoother()
+        self.live_timing = LiveTiming(pipeline)
+        """The Evaluate tab's timing figures, computed once for every control tab."""
         """The board's pose between samples, at the display rate (web.smooth), once for every tab."""
         if not demo:  # wide enough for the control panel's nine tabs in one row (24 em, "large", holds four)
             self.server.gui.main_panel.set_width(CONTROL_PANEL_WIDTH_PX)
@@ -404,9 +422,13 @@ class StudioApp:
         self._tabs: dict[int, TabView] = {}
         self._tabs_lock = threading.Lock()
         self._boards_lock = threading.Lock()
+        self._build_lock = threading.Lock()
+        """viser builds each new tab on a pool thread: one at a time (_build_tab)."""
         """viser runs each press on a pool thread: two quick presses must not both pass the limit or add one port twice."""
         self.refreshes = 0
         self.chart_refreshes = 0
+        self.pose_refreshes = 0
+        """Pose refreshes so far: which of them draw the viewers' pose (VIEWER_POSE_EVERY)."""
         """Chart refreshes so far: which half of the viewers redraws its charts (VIEWER_CHART_EVERY)."""
         self.build_failures = 0
         """Tab builds that failed so far (each was logged, told in its tab and tried again)."""
@@ -445,7 +467,10 @@ class StudioApp:
             try:
                 # Built as one message batch: on a loaded machine building takes seconds, and a button the
                 # page shows before its callback is attached would swallow the press without a word.
-                with client.atomic():
+                # One build at a time: sixty tabs opening at once otherwise all missed viser's icon cache
+                # together (each miss reads its 5,000-entry zip again: 143 reads, seconds of the interpreter)
+                # and every panel came late rather than each in turn.
+                with self._build_lock, client.atomic():
                     return TabView(client, self.pipeline, self, read_only=role == VIEWER)
             except Exception as exc:
                 if client.client_id not in self.server.get_clients():
@@ -522,10 +547,14 @@ class StudioApp:
         tabs = [tab for tab in self.tabs if tab.client.client_id in connected]  # the others closed since
         if "pose" in parts:
             shown = self.frame_pose(snap, tabs)
-            show_frame_pose(self.viewer_pose, shown, [])
-            self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
+            # the control tabs' own poses first: viser's loop sends in the order it was woken, and on a
+            # busy loop the last to be sent are the ones a newer pose replaces before they leave
             for tab in tabs:
                 self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
+            if self.viewers_pose_due() and any(tab.read_only for tab in tabs):  # none: nobody watches it
+                show_frame_pose(self.viewer_pose, shown, [])
+                self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
+            self.pose_refreshes += 1
         slow = parts - {"pose"}
         if slow:
             self._latest = (snap, extra)
@@ -537,6 +566,10 @@ class StudioApp:
                     self._queued[tab.client.client_id] = (tab, waiting | due)
         self.work_through(deadline_s)
         self.refreshes += 1
+
+    def viewers_pose_due(self) -> bool:
+        """Whether this pose refresh draws the broadcast scene's pose too (VIEWER_POSE_EVERY)."""
+        return bool(VIEWER_POSE_EVERY[self.pose_refreshes % len(VIEWER_POSE_EVERY)])
 
     def parts_due(self, tab: TabView, slow: set[str]) -> set[str]:
         """Which of this refresh's `slow` parts `tab` redraws: all, but a viewer's charts on every
@@ -621,6 +654,8 @@ class StudioApp:
         """Refreshes until `stop()` or the `stop` event (or for `duration_s`)."""
         start = time.monotonic()
         due = {name: start for name in self.periods_s}
+        slow_until = start
+        """Charts and panels are worked through until then (SLOW_WORK_SHARE of the pose period after a pose)."""
         try:
             while not self._stop.is_set() and not (stop is not None and stop.is_set()):
                 now = time.monotonic()
@@ -629,10 +664,12 @@ class StudioApp:
                 parts = {name for name, t in due.items() if now >= t}
                 for name in parts:
                     due[name] = now + self.periods_s[name]
+                if "pose" in parts:
+                    slow_until = min(due["pose"], now + SLOW_WORK_SHARE * self.periods_s["pose"])
                 if parts:
-                    self.refresh(parts, deadline_s=due["pose"])
-                else:
-                    self.work_through(deadline_s=due["pose"])
+                    self.refresh(parts, deadline_s=slow_until)
+                elif now < slow_until:
+                    self.work_through(deadline_s=slow_until)
                 (stop or self._stop).wait(max(0.0, min(due.values()) - time.monotonic()))
         except Exception as exc:
             # The page must not keep saying "streaming" over a pose nobody updates any more.
