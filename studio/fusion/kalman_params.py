@@ -24,13 +24,13 @@ class KalmanParams:
       before the tilt sees it.
     accel_noise_g: kalman6's accelerometer (tilt) noise floor in g (≈ rad), 0.0075. Raising it slows the
       tilt correction (less sensitive to linear acceleration, more gyro drift).
-    accel_noise_9d_g: the same floor for kalman9, default 0.03 (formerly accel_noise_g's 0.0075). A field
-      of its own because the two filters want different ones on a walking phone: a slower tilt
-      correction teaches kalman9's gyro offset less from a walk's accelerations (its heading row holds
-      the offset about the vertical, which kalman6 cannot), while kalman6 picks 0.0075. Chosen in the
-      folds of benchmarks/phone_cv.py among 0.0075, 0.03, 0.06 with mag_first_field_s and
-      mag_innovation_sigmas: tyrex clean 5.79° → 5.00°, disturbed 10.95° → 9.48°, BROAD 2.19° → 2.31°
-      (VQF 9D 4.18°, 9.59°, 2.86°; docs/fusion.md).
+    accel_noise_9d_g: the same floor for kalman9, default 0.0075 (accel_noise_g's). A field of its own
+      because the two filters may want different ones on a walking phone; chosen in the folds of
+      benchmarks/phone_cv.py among 0.0075, 0.03, 0.06 together with kalman9_lag_lpf_s and
+      mag_innovation_sigmas. Without the tilt lag model the folds picked 0.03 (a slower tilt correction
+      taught the gyro offset less from a walk's accelerations); with the lag model every fold picks
+      0.0075: tyrex clean 4.76°, disturbed 9.62°, BROAD 2.20° held out (VQF 9D 4.18°, 9.59°, 2.86°;
+      docs/fusion.md).
     accel_inflation: V7's linear-acceleration inflation, variance += k·(|a| − 1 g)² of the low-passed
       vector, default 3 (V7's). The low-pass averages shaking out; only the inflation sees a long push
       in one direction: 0.6 g for 1.5 s leans the estimate 3.3° with it, 9.9° without it, and 6.1° for
@@ -63,8 +63,9 @@ class KalmanParams:
     mag_innovation_sigmas: a field that keeps the learned |B| and dip but whose heading innovation
       exceeds this many σ of it, σ² = mag_noise_deg² + the heading's own variance, counts as disturbed;
       checked only while the heading is held (a field coming back), default 3. A disturbed field
-      sweeping between two others passes the |B| and dip gate for a period or two: on tyrex's Guillaume_Nexus5_Dist_Phoning at 25 s it did, 18 s into a coast (heading
-      σ 4.6°), with innovations of −150°, and turned the heading 15° the wrong way for the next 20 s. A
+      sweeping between two others passes the |B| and dip gate for a period or two: on tyrex's
+      Guillaume_Nexus5_Dist_Phoning at 25 s it did, 18 s into a coast (heading σ 4.6°), with
+      innovations of −150°, and turned the heading 15° the wrong way for the next 20 s. A
       field that holds while the board turns still becomes the reference after mag_new_field_s (or
       mag_first_field_s) and the forced corrections after mag_max_coast_s still come, so a heading that
       is really wrong is corrected that way.
@@ -96,7 +97,8 @@ class KalmanParams:
       benchmarks/phone_cv.py among 0, 0.005, 0.01 g. kalman9 keeps the full share: there the tilt rows
       also hold the offset against a disturbed field's heading corrections (scaling them cost tyrex's
       disturbed walks 4.6° at 0.01 g: 15.0° → 19.6°).
-    kalman6_lag_lpf_s, kalman9_lag_lpf_s: each filter's tilt lag model (s), default 0 (off). 0: the tilt
+    kalman6_lag_lpf_s, kalman9_lag_lpf_s: each filter's tilt lag model (s); kalman6 0 (off), kalman9
+      2 s. 0: the tilt
       rows read the accel_lpf_s low-pass as if it measured the current tilt, H = [I₂ 0]. τ > 0: that
       filter's global-frame low-pass has time constant τ instead, and its tilt rows model the low-pass's
       lag: an offset error δb shows in the low-passed vector as (A − LP[A])·δb, ≈ τ·R·δb for a board
@@ -104,8 +106,9 @@ class KalmanParams:
       accel_noise_g² + accel_inflation·(|a_lp| − 1 g)² per period as before, from the low-passed vector
       |a_lp|: the lag, not the noise, is what the low-pass changes in the model (its error is correlated
       over τ, which the per-period noise floor does not model either way). Chosen in the folds of
-      benchmarks/phone_cv.py among 0, 1.5, 2, 3 s: kalman9 2 s in all 13 folds (tyrex clean 5.79° →
-      4.76°, disturbed 10.95° → 10.42° held out, BROAD 2.19° → 2.20°); kalman6 stays 0 (its folds' picks
+      benchmarks/phone_cv.py among 0, 1.5, 2, 3 s: kalman9 2 s in all 13 folds (with accel_noise_9d_g and
+      mag_innovation_sigmas in the grid: tyrex clean 5.79° → 4.76°, disturbed 10.95° → 9.62° held out,
+      BROAD 2.19° → 2.20°); kalman6 stays 0 (its folds' picks
       held out 4.85° / 5.73° / 2.88° against 4.78° / 5.73° / 2.90° without the lag; docs/fusion.md).
     """
 
@@ -114,7 +117,7 @@ class KalmanParams:
     gyro_offset_rw_dps_rts: float = 0.001
     accel_lpf_s: float = 1.5
     accel_noise_g: float = 0.0075
-    accel_noise_9d_g: float = 0.03
+    accel_noise_9d_g: float = 0.0075
     accel_inflation: float = 3.0
     accel_reject_g: float = 0.15
     accel_gate_deg: float = 10.0
