@@ -48,6 +48,18 @@ def dot3(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+def sq_dist3(a, b) -> float:
+    """|a − b|² of two 3-vectors."""
+    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return d0 * d0 + d1 * d1 + d2 * d2
+
+
+def unit3(a) -> Vec3:
+    """a / |a| of a non-zero 3-vector."""
+    n = math.sqrt(dot3(a, a))
+    return (a[0] / n, a[1] / n, a[2] / n)
+
+
 # ---------------------------------------------------------------- quaternions (plain floats)
 
 def quat_mul(a: Quat, b: Quat) -> Quat:

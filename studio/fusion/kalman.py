@@ -64,7 +64,7 @@ from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, new
 from studio.fusion.kalman_periods import COMPILED_MIN_PERIODS, Block  # noqa: F401 (importable from here)
 from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
-                               quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix)
+                               quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix, sq_dist3, unit3)
 from studio.samples import Orientation, Sample
 
 _RAD = math.pi / 180.0
@@ -127,7 +127,7 @@ class KalmanCore:
             r = tilt_matrix("Android", acc)  # board axes = Android device axes; yaw 0 (NXP Q6AG start)
             self.q = quat_from_nxp_matrix(r)
         else:
-            up = _unit(acc)
+            up = unit3(acc)
             east = cross3(mag, up)
             ne = math.sqrt(dot3(east, east))
             if ne < 1e-9:
@@ -361,8 +361,8 @@ class KalmanCore:
         self.lp_acc = la = (la[0] + a * (acc[0] - la[0]), la[1] + a * (acc[1] - la[1]),
                              la[2] + a * (acc[2] - la[2]))
         # products, not ** 2: a finite but absurd reading (1e200) then gives inf, where float ** raises
-        dg = _sq_dist(g, lg)
-        da = _sq_dist(acc, la)
+        dg = sq_dist3(g, lg)
+        da = sq_dist3(acc, la)
         still = (dg < p.rest_gyro_dps ** 2 and da < p.rest_accel_g ** 2
                  and dot3(g, g) < p.gyro_offset_max_dps ** 2)
         self.rest_s = self.rest_s + T if still else 0.0
@@ -589,16 +589,6 @@ class Kalman9(KalmanEstimator):
 
 def _mean(s, n):
     return (s[0] / n, s[1] / n, s[2] / n) if n else None
-
-
-def _sq_dist(a, b) -> float:
-    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
-    return d0 * d0 + d1 * d1 + d2 * d2
-
-
-def _unit(a):
-    n = math.sqrt(dot3(a, a))
-    return (a[0] / n, a[1] / n, a[2] / n)
 
 
 __all__ = ["Block", "Kalman6", "Kalman9", "KalmanCore", "KalmanEstimator", "KalmanParams", "MagneticGate"]
