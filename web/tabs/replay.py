@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import math
+import threading
+import time
+from typing import Callable
+
 import viser
 
 from studio.pipeline import Command, Pipeline, StudioSnapshot
@@ -14,13 +19,17 @@ NO_MARKERS = "(no markers)"
 NO_RECORDINGS = "(no recordings)"
 POSITION_STEP_S = 0.1
 """The position slider's step, s."""
+USER_HOLD_S = 1.5
+"""After the user sets the position, the refresh leaves the field alone this long, s: the page sends each key
+typed ("1", then "12"), and a refresh between two keys would replace what is being typed."""
 
 
 class ReplayTab:
     """The replay's controls, its note and markers on the timeline, and the recordings folder's list."""
 
-    def __init__(self, gui, pipeline: Pipeline) -> None:
+    def __init__(self, gui, pipeline: Pipeline, clock: Callable[[], float] = time.monotonic) -> None:
         self.pipeline = pipeline
+        self._clock = clock
         post = pipeline.post
         self.replay_info = gui.add_html("not replaying a recording (see <code>studio replay FILE</code>)")
         self.replay_toggle = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE, disabled=True)
@@ -36,7 +45,14 @@ class ReplayTab:
         session_open = gui.add_button("Open recording", icon=viser.Icon.FOLDER_OPEN)
         session_refresh = gui.add_button("Refresh list", icon=viser.Icon.REFRESH)
         self._shown_position = 0.0
-        """The position last shown on the slider, s."""
+        """The position last shown on the slider or last sought from it, s: the slider holding another is the user's."""
+        self._duration_s = 0.0
+        """The recording's length, s (the slider's end is rounded up to its step)."""
+        self._user_until_s = -math.inf
+        """The refresh leaves the position alone until then (`clock()`)."""
+        self._position_lock = threading.RLock()
+        """The slider's callback (viser's thread pool) and the refresh (its own thread) compare and write the
+        position under it; re-entrant, as a write by the refresh runs the callback at once, in its thread."""
         self._paused = False
         self._markers_shown: tuple | None = None
         self._marker_times: dict[str, float] = {}
@@ -54,12 +70,7 @@ class ReplayTab:
             if self.replay_speed.value in REPLAY_SPEEDS:
                 post(Command("replay_speed", {"speed": self.replay_speed.value}))
 
-        @self.replay_position.on_update
-        def _(_e) -> None:
-            # Our own refreshes also land here: only a move by the user (away from what we showed) seeks.
-            at_s = float(self.replay_position.value)
-            if abs(at_s - self._shown_position) > POSITION_STEP_S / 2:
-                post(Command("replay_seek", {"at_s": min(max(at_s, 0.0), float(self.replay_position.max))}))
+        self.replay_position.on_update(lambda _e: self._seek_to_users_position())
 
         @self.replay_go.on_click
         def _(_e) -> None:
@@ -88,17 +99,34 @@ class ReplayTab:
         self.replay_toggle.label = "Play" if r["paused"] else "Pause"
         self.replay_toggle.icon = viser.Icon.PLAYER_PLAY if r["paused"] else viser.Icon.PLAYER_PAUSE
         self.replay_info.content = replay_info_html(r)
-        duration_s = max(round(float(r["duration_s"]), 1), POSITION_STEP_S)
+        self._duration_s = float(r["duration_s"])
+        duration_s = max(round(self._duration_s, 1), POSITION_STEP_S)
         if self.replay_position.max != duration_s:
             self.replay_position.max = duration_s
-        self._shown_position = min(round(float(r["position_s"]), 1), duration_s)
-        self.replay_position.value = self._shown_position
+        with self._position_lock:
+            # viser stores the user's value before its thread pool runs the callback: this refresh may come
+            # in between, and writing the replay's position over it would lose the seek
+            self._seek_to_users_position()
+            if self._clock() >= self._user_until_s:
+                self._shown_position = min(round(float(r["position_s"]), 1), duration_s)
+                self.replay_position.value = self._shown_position
         shown = (r["file"], r["note"], markers)
         if shown != self._markers_shown:  # once per recording, not at every refresh
             self._markers_shown = shown
             self.replay_markers.content = markers_html(markers, r["note"], r["duration_s"])
             self._marker_times = {marker_label(m): m.at_s for m in markers}
             self.replay_marker_pick.options = tuple(self._marker_times) or (NO_MARKERS,)
+
+    def _seek_to_users_position(self) -> None:
+        """Seeks to the position the slider holds when the user set it (it is not the one shown), once: within
+        the recording; a value that is not a number is dropped, and the next refresh shows the position again."""
+        with self._position_lock:
+            at_s = float(self.replay_position.value)
+            if abs(at_s - self._shown_position) <= POSITION_STEP_S / 2 or not math.isfinite(at_s):
+                return  # our own refresh (its write lands here too), a value already sought, or no number
+            self._shown_position = at_s
+            self._user_until_s = self._clock() + USER_HOLD_S
+            self.pipeline.post(Command("replay_seek", {"at_s": min(max(at_s, 0.0), self._duration_s)}))
 
     def refresh_sessions(self) -> None:
         """Lists the recordings folder again (on the page's request: never per refresh)."""
