@@ -407,9 +407,9 @@ class StudioApp:
         if model is not None:
             self.viewer_pose.set_model(model)
         self.smoother = PoseSmoother()
+        """The board's pose between samples, at the display rate (web.smooth), once for every tab."""
         self.live_timing = LiveTiming(pipeline)
         """The Evaluate tab's timing figures, computed once for every control tab."""
-        """The board's pose between samples, at the display rate (web.smooth), once for every tab."""
         if not demo:  # wide enough for the control panel's nine tabs in one row (24 em, "large", holds four)
             self.server.gui.main_panel.set_width(CONTROL_PANEL_WIDTH_PX)
         if demo:
@@ -422,14 +422,14 @@ class StudioApp:
         self._tabs: dict[int, TabView] = {}
         self._tabs_lock = threading.Lock()
         self._boards_lock = threading.Lock()
+        """viser runs each press on a pool thread: two quick presses must not both pass the limit or add one port twice."""
         self._build_lock = threading.Lock()
         """viser builds each new tab on a pool thread: one at a time (_build_tab)."""
-        """viser runs each press on a pool thread: two quick presses must not both pass the limit or add one port twice."""
         self.refreshes = 0
         self.chart_refreshes = 0
+        """Chart refreshes so far: which half of the viewers redraws its charts (VIEWER_CHART_EVERY)."""
         self.pose_refreshes = 0
         """Pose refreshes so far: which of them draw the viewers' pose (VIEWER_POSE_EVERY)."""
-        """Chart refreshes so far: which half of the viewers redraws its charts (VIEWER_CHART_EVERY)."""
         self.build_failures = 0
         """Tab builds that failed so far (each was logged, told in its tab and tried again)."""
         self._queued: dict[int, tuple[TabView, set[str]]] = {}

@@ -11,7 +11,7 @@ and sixty tabs opened at once ~7 s of the interpreter.
 
 `install()` replaces the two with equivalents: the same comparisons against aliases built once,
 and the hints of each props class read once for all its handles (the dict viser only reads). The
-casts' results are viser's own (tests/test_viser_casts.py checks them against the original).
+casts' results are viser's own (tests/test_web_rates.py checks them against the original).
 """
 
 from __future__ import annotations
