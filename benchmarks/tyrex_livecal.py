@@ -138,17 +138,22 @@ def main(argv=None) -> int:
     for area in ("clean", "disturbed"):
         sel = [r for r in rows if r["area"] == area]
         if sel:
-            m = {c: statistics.mean(r[c] for r in sel) for c in COLUMNS}
-            print(f"{'mean ' + area + f' ({len(sel)})':<34}" + "".join(f"{m[c]:18.2f}" for c in COLUMNS)
-                  + f"   live / VQF: {m['kalman9 live'] / m['vqf Android']:.2f}x, once calibrated: "
-                  f"{m['live, calibrated'] / m['vqf, same samples']:.2f}x")
+            print(mean_line(f"mean {area}", sel, calibrated=True))
         for subject in SUBJECTS:
             sub = [r for r in sel if r["subject"] == subject]
             if sub:
-                m = {c: statistics.mean(r[c] for r in sub) for c in COLUMNS}
-                print(f"{'  ' + subject + f' ({len(sub)})':<34}" + "".join(f"{m[c]:18.2f}" for c in COLUMNS)
-                      + f"   live / VQF: {m['kalman9 live'] / m['vqf Android']:.2f}x")
+                print(mean_line(f"  {subject}", sub))
     return 0
+
+
+def mean_line(label: str, rows: list[dict], calibrated: bool = False) -> str:
+    """One line of `COLUMNS`' means over rows, with live / VQF (and, calibrated: the same once calibrated)."""
+    m = {c: statistics.mean(r[c] for r in rows) for c in COLUMNS}
+    line = (f"{label + f' ({len(rows)})':<34}" + "".join(f"{m[c]:18.2f}" for c in COLUMNS)
+            + f"   live / VQF: {m['kalman9 live'] / m['vqf Android']:.2f}x")
+    if calibrated:
+        line += f", once calibrated: {m['live, calibrated'] / m['vqf, same samples']:.2f}x"
+    return line
 
 
 if __name__ == "__main__":

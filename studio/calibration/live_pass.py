@@ -248,8 +248,13 @@ def _settled_far(settled: SettledRelock | None, v: np.ndarray, t_read: np.ndarra
     """Whether the estimate after reading k calls for `SettledRelock`'s re-lock (first: the first lock's reading)."""
     if settled is None or t_read[k] - t_read[first] > settled.within_s or math.dist(v[k], v[first]) <= settled.moved_ut:
         return False
-    j = int(np.searchsorted(t_read, t_read[k] - settled.settled_s, side="left"))
+    j = _first_within(t_read, k, settled.settled_s)
     return float(np.max(np.linalg.norm(v[j:k + 1] - v[k], axis=1))) < settled.settled_ut
+
+
+def _first_within(t_read: np.ndarray, k: int, span_s: float) -> int:
+    """The first reading at most span_s before reading k (t_read: the readings' times, s, ascending)."""
+    return int(np.searchsorted(t_read, t_read[k] - span_s, side="left"))
 
 
 def _as_calibration(track: HardIronTrack, k: int, t_s: np.ndarray, mag_ut: np.ndarray,
@@ -257,7 +262,7 @@ def _as_calibration(track: HardIronTrack, k: int, t_s: np.ndarray, mag_ut: np.nd
     """The gyro's estimate after reading k as a 4-element calibration, its figures from the readings of
     the last `memory_s` before it."""
     t_read = t_s[track.rows]
-    first = int(np.searchsorted(t_read, t_read[k] - params.memory_s, side="left"))
+    first = _first_within(t_read, k, params.memory_s)
     v = track.hard_iron_ut[k]
     pts = mag_ut[track.rows[first:k + 1]] - v
     r = np.linalg.norm(pts, axis=1)

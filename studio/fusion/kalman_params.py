@@ -98,8 +98,7 @@ class KalmanParams:
       also hold the offset against a disturbed field's heading corrections (scaling them cost tyrex's
       disturbed walks 4.6° at 0.01 g: 15.0° → 19.6°).
     kalman6_lag_lpf_s, kalman9_lag_lpf_s: each filter's tilt lag model (s); kalman6 0 (off), kalman9
-      2 s. 0: the tilt
-      rows read the accel_lpf_s low-pass as if it measured the current tilt, H = [I₂ 0]. τ > 0: that
+      2 s. 0: the tilt rows read the accel_lpf_s low-pass as if it measured the current tilt, H = [I₂ 0]. τ > 0: that
       filter's global-frame low-pass has time constant τ instead, and its tilt rows model the low-pass's
       lag: an offset error δb shows in the low-passed vector as (A − LP[A])·δb, ≈ τ·R·δb for a board
       that does not turn, which H's offset block then reads (`kalman_lag`). The measurement noise is
@@ -108,8 +107,8 @@ class KalmanParams:
       over τ, which the per-period noise floor does not model either way). Chosen in the folds of
       benchmarks/phone_cv.py among 0, 1.5, 2, 3 s: kalman9 2 s in all 13 folds (with accel_noise_9d_g and
       mag_innovation_sigmas in the grid: tyrex clean 5.79° → 4.76°, disturbed 10.95° → 9.62° held out,
-      BROAD 2.19° → 2.20°); kalman6 stays 0 (its folds' picks
-      held out 4.85° / 5.73° / 2.88° against 4.78° / 5.73° / 2.90° without the lag; docs/fusion.md).
+      BROAD 2.19° → 2.20°); kalman6 stays 0 (its folds' picks held out 4.85° / 5.73° / 2.88° against
+      4.78° / 5.73° / 2.90° without the lag; docs/fusion.md).
     """
 
     fusion_hz: float = 40.0
