@@ -42,7 +42,10 @@ from studio.fusion import KalmanParams  # noqa: E402
 LAG_S = (1.5, 2.0, 3.0)
 """The tilt lag model's time constants tried (kalman6_lag_lpf_s, kalman9_lag_lpf_s; 0 = off, the former filter)."""
 GRIDS: dict[str, list[dict[str, float]]] = {
-    "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)}),
+    "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0,),
+                                     "offset_motion_min_share": (0.0,)})
+    + broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.005, 0.01),
+                            "offset_motion_min_share": (0.0, 0.003, 0.005)}),
     "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_innovation_sigmas": 0.0, "kalman9_lag_lpf_s": 0.0}]
     + broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03, 0.06), "kalman9_lag_lpf_s": (0.0,) + LAG_S,
                             "mag_innovation_sigmas": (3.0,)}),
@@ -50,7 +53,9 @@ GRIDS: dict[str, list[dict[str, float]]] = {
 """Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
 studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt follows the accelerometer);
 offset_motion_g (kalman6) the linear-acceleration level at which the tilt rows' correction of the gyro
-offset is halved; mag_noise_deg is the heading's correction speed, mag_norm_tol and mag_dip_tol_deg the
+offset is halved, offset_motion_min_share the least share it leaves (without offset_motion_g there is no
+share, so the floor is tried with it only; 0.01, better on the walks, cannot ship: tests/test_phone_offset.py's
+bounce then teaches a true-zero offset 0.17 °/s, beyond the 0.1 it allows); mag_noise_deg is the heading's correction speed, mag_norm_tol and mag_dip_tol_deg the
 field gate (|B| and dip): strict (5 %, 8°, the former defaults) or VQF's (10 %, 10°); the slow heading
 is tried with VQF's gate only. init_offset_dps (the offset's prior σ) stays at the shipped 0.5 °/s: the
 protocol picked 0.05 in every fold, but a board with an uncompensated 1 °/s offset that never rests

@@ -90,3 +90,30 @@ def test_linear_acceleration_does_not_teach_kalman6_an_offset():
         worst[motion_g] = np.nanmax(np.abs(est.update_batch(t, acc, d["gyr"], d["mag"]).gyro_offset_dps))
     assert KalmanParams().offset_motion_g > 0.0
     assert worst[KalmanParams().offset_motion_g] < 0.1 and worst[0.0] > 1.0
+
+
+def test_an_offset_that_is_there_is_still_learnt_in_motion():
+    # the same carried bounce and sways, never at rest, over a gyro that really reads 1 °/s about board x.
+    # The motion share alone leaves a walk ≈ 1/800 of the tilt rows' offset correction, so the estimate
+    # barely moves in 3 minutes (error 0.94 °/s of the 1 °/s at the end); offset_motion_min_share keeps
+    # learning it, slowly (0.85 °/s). The truth (the synthetic offset) is the oracle
+    bias = np.array([1.0, 0.0, 0.0])
+    d = synth(180.0, seed=3, bias_dps=tuple(bias), rest_s=0.0)
+    t = d["t"]
+    push_g = np.column_stack([0.1 * np.sin(2 * np.pi * 0.3 * t), 0.1 * np.cos(2 * np.pi * 0.23 * t),
+                              0.2 * np.sin(2 * np.pi * 2.0 * t)])
+    acc = d["acc"] + np.einsum("nij,nj->ni", d["m"], push_g)
+    last_20_s = t > t[-1] - 20.0
+    err = {}
+    for floor in (KalmanParams().offset_motion_min_share, 0.0):
+        est = make_estimator("kalman6", "Android", params=KalmanParams(offset_motion_min_share=floor))
+        b = est.update_batch(t, acc, d["gyr"], d["mag"]).gyro_offset_dps
+        err[floor] = float(np.mean(np.linalg.norm(b[last_20_s] - bias, axis=1)))
+    assert KalmanParams().offset_motion_min_share > 0.0
+    assert err[0.0] > 0.93 and err[KalmanParams().offset_motion_min_share] < 0.9
+
+
+def test_the_motion_floor_is_a_share():
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="offset_motion_min_share"):
+            KalmanParams(offset_motion_min_share=bad)

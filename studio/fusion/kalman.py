@@ -214,7 +214,7 @@ class KalmanCore:
         if tilt_rows is not None and not self.use_mag:
             # kalman6: tilt leaves what it cannot see alone, and the offset learns from it only in the
             # share linear acceleration leaves (`kalman_offset.offset_share`)
-            share = offset_share(self.motion_g2, p.offset_motion_g)
+            share = offset_share(self.motion_g2, p.offset_motion_g, p.offset_motion_min_share)
             gain_map = ((len(idx), len(idx) + 1), tilt_gain_map(self._tilt_map, m[2], share))
         if tilt_rows is not None and self.lag_s > 0.0:
             h = self.lag_h

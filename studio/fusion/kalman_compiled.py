@@ -67,10 +67,11 @@ _PARAM_NAMES = ("accel_lpf_s", "accel_reject_g", "accel_gate_deg", "accel_recove
                 "accel_inflation", "mag_noise_deg", "mag_inflation", "mag_coast_inflation",
                 "rest_offset_noise_dps", "rest_gyro_dps", "rest_accel_g", "gyro_offset_max_dps", "rest_time_s",
                 "mag_norm_tol", "mag_dip_tol_deg", "mag_ref_tau_s", "mag_new_field_min_dps", "mag_new_field_s",
-                "mag_max_coast_s", "mag_first_field_s", "offset_motion_g", "mag_innovation_sigmas")
+                "mag_max_coast_s", "mag_first_field_s", "offset_motion_g", "mag_innovation_sigmas",
+                "offset_motion_min_share")
 (_LPF, _REJ_G, _GATE_DEG, _RECOV, _ACC_NOISE, _ACC_INFL, _MAG_NOISE, _MAG_INFL, _COAST_INFL, _REST_NOISE,
  _REST_GYR, _REST_ACC, _OFF_MAX, _REST_TIME, _NORM_TOL, _DIP_TOL, _REF_TAU, _NEW_MIN_DPS, _NEW_S,
- _MAX_COAST, _FIRST_S, _OFF_MOTION, _INNOV_SIGMAS) = range(len(_PARAM_NAMES))
+ _MAX_COAST, _FIRST_S, _OFF_MOTION, _INNOV_SIGMAS, _OFF_MIN_SHARE) = range(len(_PARAM_NAMES))
 _LAG_S, _TILT_LPF = len(_PARAM_NAMES), len(_PARAM_NAMES) + 1  # `kalman_lag.time_constants`, per filter
 # the per-close magnetic status figures (`MagneticGate.figures`' layout)
 (_O_HELD, _O_SINCE, _O_NORM, _O_DIP, _O_FIELD, _O_REF_DIP, _O_CAND_S, _O_TURN) = range(len(GATE_FIGURES))
@@ -449,7 +450,7 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                     idx[k], z[k], rvar[k] = 0, u[1] * kk, v
                     idx[k + 1], z[k + 1], rvar[k + 1] = 1, -u[0] * kk, v
                     if not use_mag:
-                        share = _offset_share(s[_MOTION], prm[_OFF_MOTION])
+                        share = _offset_share(s[_MOTION], prm[_OFF_MOTION], prm[_OFF_MIN_SHARE])
                         # the tilt rows correct neither the heading nor the offset about the vertical,
                         # and the rest of the offset in the share the motion leaves
                         map_row = k

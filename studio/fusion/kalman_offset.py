@@ -13,7 +13,8 @@ That left the horizontal axes, learnt from tilt errors that linear acceleration 
 swinging arm's centripetal pull, a gait's lean); as the phone turns they come round to the vertical and
 the heading drifts: 1–3 °/s within 10 s of a walk, 13.9° mean on tyrex's clean walks against VQF 6D's
 4.5°. So kalman6's tilt rows correct the offset only in the share the motion leaves (`offset_share`),
-measured by the board's own |a| − 1 g (`motion_step`): 4.5° with it (docs/fusion.md).
+measured by the board's own |a| − 1 g (`motion_step`): 4.5° with it (docs/fusion.md), but never less than
+a floor (offset_motion_min_share), so that an offset that is really there is still learnt in motion, slowly.
 """
 
 from __future__ import annotations
@@ -34,12 +35,18 @@ def motion_step(mean_sq_g2: float, accel_sq_g2: float, T: float, tau_s: float) -
     return mean_sq_g2 + a * (d * d - mean_sq_g2)
 
 
-def offset_share(mean_sq_g2: float, motion_g: float) -> float:
-    """The share of the tilt rows' offset correction kept in motion: 1 / (1 + mean_sq_g2 / motion_g²), 1 when
-    motion_g is 0 or the measure is not yet set."""
+def offset_share(mean_sq_g2: float, motion_g: float, min_share: float) -> float:
+    """The share of the tilt rows' offset correction kept in motion: 1 / (1 + mean_sq_g2 / motion_g²), never
+    below min_share (offset_motion_min_share); 1 when motion_g is 0 or the measure is not yet set.
+
+    Why the floor: without it a walk's 0.1–0.3 g leave 1/400–1/3600 of the correction, so the offset learns
+    only at rest, and how little it learns in motion depends on the square of how hard the person walks
+    (tyrex's two subjects wanted offset_motion_g 0.005 and 0.01). A gyro's offset that is really there
+    (VQF 6D learns 0.2–1 °/s in motion on those walks; it keeps learning in motion, slowly, with a bounded
+    uncertainty) is then learnt min_share times as fast as by the full correction, whatever the motion."""
     if motion_g <= 0.0 or math.isnan(mean_sq_g2):
         return 1.0
-    return 1.0 / (1.0 + mean_sq_g2 / (motion_g * motion_g))
+    return max(min_share, 1.0 / (1.0 + mean_sq_g2 / (motion_g * motion_g)))
 
 
 def tilt_gain_map(M: np.ndarray, up_board, share: float = 1.0) -> np.ndarray:
