@@ -74,6 +74,15 @@ def test_a_mapped_gain_leaves_the_unobservable_part_alone_and_keeps_the_joseph_c
     assert kf.x[2] == 0.0 and abs(kf.x[3:6] @ v) < 1e-18
 
 
+def carried(d: dict) -> np.ndarray:
+    """The synthetic board's accelerometer readings (g) as if carried: a 2 Hz bounce of 0.2 g and slow 0.1 g
+    sways in the world frame."""
+    t = d["t"]
+    push_g = np.column_stack([0.1 * np.sin(2 * np.pi * 0.3 * t), 0.1 * np.cos(2 * np.pi * 0.23 * t),
+                              0.2 * np.sin(2 * np.pi * 2.0 * t)])
+    return d["acc"] + np.einsum("nij,nj->ni", d["m"], push_g)
+
+
 def test_linear_acceleration_does_not_teach_kalman6_an_offset():
     # a board tumbling with a true offset of 0 and never at rest, carried: a 2 Hz bounce of 0.2 g and slow
     # 0.1 g sways in the world frame. Linear acceleration reads as a tilt error for seconds; without the
@@ -81,9 +90,7 @@ def test_linear_acceleration_does_not_teach_kalman6_an_offset():
     # estimate stays within hundredths of a °/s. The truth (0) is the oracle.
     d = synth(60.0, seed=3, bias_dps=(0.0, 0.0, 0.0), rest_s=0.0)
     t = d["t"]
-    push_g = np.column_stack([0.1 * np.sin(2 * np.pi * 0.3 * t), 0.1 * np.cos(2 * np.pi * 0.23 * t),
-                              0.2 * np.sin(2 * np.pi * 2.0 * t)])
-    acc = d["acc"] + np.einsum("nij,nj->ni", d["m"], push_g)
+    acc = carried(d)
     worst = {}
     for motion_g in (KalmanParams().offset_motion_g, 0.0):
         est = make_estimator("kalman6", "Android", params=KalmanParams(offset_motion_g=motion_g))
@@ -100,9 +107,7 @@ def test_an_offset_that_is_there_is_still_learnt_in_motion():
     bias = np.array([1.0, 0.0, 0.0])
     d = synth(180.0, seed=3, bias_dps=tuple(bias), rest_s=0.0)
     t = d["t"]
-    push_g = np.column_stack([0.1 * np.sin(2 * np.pi * 0.3 * t), 0.1 * np.cos(2 * np.pi * 0.23 * t),
-                              0.2 * np.sin(2 * np.pi * 2.0 * t)])
-    acc = d["acc"] + np.einsum("nij,nj->ni", d["m"], push_g)
+    acc = carried(d)
     last_20_s = t > t[-1] - 20.0
     err = {}
     for floor in (KalmanParams().offset_motion_min_share, 0.0):
