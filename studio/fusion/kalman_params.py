@@ -98,13 +98,14 @@ class KalmanParams:
       also hold the offset against a disturbed field's heading corrections (scaling them cost tyrex's
       disturbed walks 4.6° at 0.01 g: 15.0° → 19.6°).
     offset_motion_min_share: the least share offset_motion_g leaves (kalman6; dimensionless, 0–1), default
-      0.01. A walk's 0.1–0.3 g left 1/400–1/3600 of the correction, so a walking phone's offset was learnt
+      0.005. A walk's 0.1–0.3 g left 1/400–1/3600 of the correction, so a walking phone's offset was learnt
       at rest only, and how little in motion went with the square of how hard its carrier walked: tyrex's
       Guillaume wanted offset_motion_g 0.01, Jakob 0.005, and the folds split. With the floor the offset
       keeps learning in motion, 1/min_share times more slowly than with the full correction (VQF 6D too keeps
-      learning it in motion with a bounded uncertainty, biasSigmaMotion): at 0.01 both subjects gain on
-      every area. 0 turns it off (the former filter). Chosen in the folds of benchmarks/phone_cv.py among
-      0, 0.01, 0.02 (docs/fusion.md).
+      learning it in motion with a bounded uncertainty, biasSigmaMotion): both subjects gain on every area.
+      0 turns it off (the former filter). Chosen in the folds of benchmarks/phone_cv.py among 0, 0.003,
+      0.005 (12 of 13 folds: 0.005); 0.01 is better on the walks but lets tests/test_phone_offset.py's
+      carried bounce teach a true-zero offset 0.17 °/s (docs/fusion.md).
     kalman6_lag_lpf_s, kalman9_lag_lpf_s: each filter's tilt lag model (s); kalman6 0 (off), kalman9
       2 s. 0: the tilt rows read the accel_lpf_s low-pass as if it measured the current tilt, H = [I₂ 0]. τ > 0: that
       filter's global-frame low-pass has time constant τ instead, and its tilt rows model the low-pass's
