@@ -30,6 +30,8 @@ from web.multiboard import BoardsModel, BoardsTab
 from web.panel import Panel, ViewerPanel
 from web.tabs.state import TabState
 from web import viser_casts
+from web.broadcast_wire import BroadcastWire
+from web.wakes import Wakes, broadcast_buffer, client_buffer
 from web.pose import PoseView, board_to_enu
 from web.target_pose import TargetPoseView
 from web.smooth import PoseSmoother
@@ -126,6 +128,8 @@ class TabView(TabState):
     def __init__(self, client: viser.ClientHandle, pipeline: Pipeline, app: "StudioApp",
                  read_only: bool = False) -> None:
         self.client = client
+        self.buffer = client_buffer(client)
+        """viser's message buffer of this tab (web.wakes holds it while this tab's messages are pushed)."""
         self.app = app
         self.read_only = read_only
         """A viewer's tab (the LAN viewer link): everything is shown, nothing can be pressed."""
@@ -397,6 +401,12 @@ class StudioApp:
         except Exception:
             self.server.stop()
             raise
+        self.wire = BroadcastWire(shadowed_nodes=frozenset({"/board"}))
+        """The broadcast scene's frames, encoded once for every tab; control tabs are not sent the viewers' pose."""
+        self.wire.install(self.server)
+        self._broadcast = broadcast_buffer(self.server)
+        self.wakes = Wakes()
+        """viser's loop woken once per pose refresh for every tab's pose (web.wakes)."""
         self.server.gui.configure_theme(control_width="large", show_share_button=False,
                                         dark_mode=demo)
         self.server.scene.set_up_direction("+z")
@@ -452,12 +462,15 @@ class StudioApp:
                 return  # gone meanwhile, or every attempt failed (the tab was told)
             with self._tabs_lock:
                 self._tabs[client.client_id] = tab
+            if not tab.read_only:  # its own /board hides the viewers': it is not sent their pose (web.broadcast_wire)
+                self.wire.shadowing.add(client.client_id)
             pipeline.page_connected()  # a replay waiting for its page (studio replay) starts now
 
         @self.server.on_client_disconnect
         def _(client: viser.ClientHandle) -> None:
             with self._tabs_lock:
                 self._tabs.pop(client.client_id, None)
+            self.wire.shadowing.discard(client.client_id)
 
     def _build_tab(self, client: viser.ClientHandle, role: str) -> TabView | None:
         """The tab's view, built on the thread viser runs sync connect callbacks on (its pushes are made safe by
@@ -549,11 +562,15 @@ class StudioApp:
             shown = self.frame_pose(snap, tabs)
             # the control tabs' own poses first: viser's loop sends in the order it was woken, and on a
             # busy loop the last to be sent are the ones a newer pose replaces before they leave
-            for tab in tabs:
-                self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
-            if self.viewers_pose_due() and any(tab.read_only for tab in tabs):  # none: nobody watches it
-                show_frame_pose(self.viewer_pose, shown, [])
-                self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
+            viewers = self.viewers_pose_due() and any(tab.read_only for tab in tabs)  # none: nobody watches it
+            held = [tab.buffer for tab in tabs if not tab.read_only] + ([self._broadcast] if viewers else [])
+            # every pose set before viser's loop is woken, once, to send them all (web.wakes): now, rather
+            # than at viser's next 1/60 s window, and not one tab at a time
+            with self.wakes.held(held):
+                for tab in tabs:
+                    self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
+                if viewers:
+                    show_frame_pose(self.viewer_pose, shown, [])
             self.pose_refreshes += 1
         slow = parts - {"pose"}
         if slow:
@@ -583,8 +600,6 @@ class StudioApp:
         if extra:
             tab.refresh_boards(extra, snap, {"pose"})
         tab.refresh_pose(snap, shown)
-        if not tab.read_only:
-            tab.client.flush()  # its own pose now, as the viewers' above
 
     def work_through(self, deadline_s: float | None = None) -> None:
         """The queued tabs' charts and panels from the newest full snapshot, oldest first, until `deadline_s`
@@ -593,19 +608,22 @@ class StudioApp:
             return
         snap, extra = self._latest
         connected = set(self.server.get_clients())
-        while self._queued:
-            client_id = next(iter(self._queued))
-            tab, parts = self._queued.pop(client_id)
-            if client_id in connected:
-                self._guarded(tab, lambda: self._refresh_tab_slow(tab, snap, extra, parts))
-            if deadline_s is not None and time.monotonic() >= deadline_s:
-                break
+        with self.wakes.together():  # one wake of viser's loop for all the tabs of this call (web.wakes)
+            while self._queued:
+                client_id = next(iter(self._queued))
+                tab, parts = self._queued.pop(client_id)
+                if client_id in connected:
+                    self._guarded(tab, lambda: self._refresh_tab_slow(tab, snap, extra, parts))
+                if deadline_s is not None and time.monotonic() >= deadline_s:
+                    break
 
-    @staticmethod
-    def _refresh_tab_slow(tab: TabView, snap: StudioSnapshot, extra: list, parts: set[str]) -> None:
-        # one message window for all of it: each message pushed outside a batch wakes viser's loop (a
-        # write to its self-pipe, which hands the interpreter over) and may leave in a window of its own
-        with tab.client.atomic():
+    def _refresh_tab_slow(self, tab: TabView, snap: StudioSnapshot, extra: list, parts: set[str]) -> None:
+        # one message window for all of it, woken with the other tabs of this call (web.wakes): each message
+        # pushed outside a batch wakes viser's loop (a write to its self-pipe, which hands the interpreter over)
+        # and may leave in a window of its own. The wake flushes too: charts and panel right behind the pose, not
+        # at viser's next send window (the page's worker paces batches to the server's send rhythm, and a
+        # stray late batch held the next pose back: sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
+        with self.wakes.held([tab.buffer]):
             if extra:
                 tab.refresh_boards(extra, snap, parts)
             if "chart" in parts:
@@ -613,10 +631,6 @@ class StudioApp:
             if "panel" in parts:
                 tab.refresh_panel(snap)
                 tab.refresh_error = None
-        # charts and panel right behind the pose, not at viser's next send window: the page's
-        # worker paces batches to the server's send rhythm, and a stray late batch held the
-        # next pose back (sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
-        tab.client.flush()
 
     def _guarded(self, tab: TabView, refresh: Callable[[], None]) -> None:
         """Runs one tab's refresh; its failure is said in its status line and must not stop the others."""
