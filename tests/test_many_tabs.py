@@ -45,6 +45,10 @@ def test_every_control_tab_and_every_viewer_gets_poses(studio):
         since_s = time.monotonic()
         assert wait_until(lambda: min(_poses_after(tabs, since_s)) >= 10, timeout_s=120, poll_s=0.2), \
             _poses_after(tabs, since_s)
+        # the broadcast scene's windows were encoded once for many tabs, and the control tabs were spared the
+        # viewers' pose their own board hides (web.broadcast_wire)
+        assert s.app.wire.shadowing == {t.client.client_id for t in s.app.tabs if not t.read_only}
+        assert s.app.wire.spared > 0 and s.app.wire.served > 2 * s.app.wire.encoded
     assert s.app.build_failures == 0
 
 
