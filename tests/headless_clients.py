@@ -51,11 +51,21 @@ class TabRecord:
     """time.monotonic() of each pose of the `/board` this tab shows."""
     notifications: list[str] = field(default_factory=list)
     """Titles and bodies of the notifications it was sent."""
+    folders: dict[str, tuple[str, bool]] = field(default_factory=dict)
+    """uuid -> (label, shown) of each GUI folder it was sent, `shown` as its latest `visible` says."""
+    gui_created: set[str] = field(default_factory=set)
+    """uuids of the GUI components it was sent."""
+    stray_updates: int = 0
+    """GUI updates it was sent for a component not sent yet (viser's page drops them)."""
     error: str | None = None
 
     @property
     def panel_delay_s(self) -> float | None:
         return None if self.panel_s is None or self.opened_s is None else self.panel_s - self.opened_s
+
+    def shown_folders(self) -> list[str]:
+        """Labels of the GUI folders this tab shows."""
+        return sorted(label for label, shown in self.folders.values() if shown)
 
     def rate_hz(self, from_s: float, to_s: float) -> float:
         return sum(from_s <= t < to_s for t in self.poses_s) / (to_s - from_s)
@@ -63,6 +73,10 @@ class TabRecord:
     def see(self, messages: list[dict], now_s: float) -> None:
         for m in messages:
             kind, name, owner = m.get("type"), m.get("name"), m.get("owner") or ""
+            if kind and kind.startswith("Gui") and "uuid" in m and "props" in m:
+                self.gui_created.add(m["uuid"])
+                if kind == "GuiFolderMessage":
+                    self.folders[m["uuid"]] = (m["props"].get("label"), bool(m["props"].get("visible", True)))
             if name == "/board":
                 if owner and kind != "SetOrientationMessage":
                     self.own_board = True
@@ -71,6 +85,11 @@ class TabRecord:
             elif kind == "GuiHtmlMessage" and self.panel_s is None \
                     and STATUS_MARK in str(m.get("props", {}).get("content", "")):
                 self.panel_s = now_s
+            elif kind == "GuiUpdateMessage":
+                uuid = m.get("uuid")
+                self.stray_updates += uuid not in self.gui_created
+                if uuid in self.folders and "visible" in m.get("updates", {}):
+                    self.folders[uuid] = (self.folders[uuid][0], bool(m["updates"]["visible"]))
             elif kind == "NotificationShowMessage":
                 props = m.get("props", {})
                 self.notifications.append(f"{props.get('title', '')}: {props.get('body', '')}")

@@ -49,6 +49,10 @@ def test_every_control_tab_and_every_viewer_gets_poses(studio):
         # viewers' pose their own board hides (web.broadcast_wire)
         assert s.app.wire.shadowing == {t.client.client_id for t in s.app.tabs if not t.read_only}
         assert s.app.wire.spared > 0 and s.app.wire.served > 2 * s.app.wire.encoded
+        # the viewers' one set of charts (web.viewer_charts) shows in every viewer's tab and in no control tab,
+        # and no tab was sent an update of a GUI component before the component itself
+        assert ["Charts" in r.shown_folders() for r in tabs.records] == [False] * 3 + [True] * 12
+        assert [r.stray_updates for r in tabs.records] == [0] * 15
     assert s.app.build_failures == 0
 
 

@@ -31,6 +31,7 @@ from web.panel import Panel, ViewerPanel
 from web.tabs.state import TabState
 from web import viser_casts
 from web.broadcast_wire import BroadcastWire
+from web.viewer_charts import ViewerCharts
 from web.wakes import Wakes, broadcast_buffer, client_buffer
 from web.pose import PoseView, board_to_enu
 from web.target_pose import TargetPoseView
@@ -66,10 +67,11 @@ DEMO_SHARE_WIDTH_PX = 300
 
 
 VIEWER_CHART_EVERY = 2
-"""A viewer's charts are redrawn on every second chart refresh (5 Hz at the default 10), half of the viewers on
-each: one tab's four charts cost ~0.55 ms of the studio's one interpreter per redraw (viser's per-array casts,
-then serialising ~80 kB for its websocket), so fifty viewers at 10 Hz took ~27 % of a core and with it the time
-the control tabs' poses needed. A control tab's charts stay at the full chart rate."""
+"""The viewers' charts are redrawn on every second chart refresh (5 Hz at the default 10): they are drawn once for
+all viewers (web.viewer_charts), but each redraw still sends every viewer ~80 kB. Where each viewer draws its own
+(another viser than web.broadcast_wire knows), half of the viewers redraw on each: one tab's four charts cost
+~0.55 ms of the studio's one interpreter per redraw, so fifty viewers at 10 Hz took ~27 % of a core and with it the
+time the control tabs' poses needed. A control tab's charts stay at the full chart rate."""
 
 VIEWER_POSE_EVERY = (1, 1, 0)
 """Which pose refreshes, in turn, also draw the broadcast scene's pose that every viewer watches (40 Hz at the
@@ -165,12 +167,14 @@ class TabView(TabState):
             else:
                 self.panel = Panel(client.gui, pipeline, self, app.list_ports)
             # a control tab's charts and evaluation are tabs of its panel (not under every tab); a viewer's
-            # read-only panel has no tabs
-            charts = self.panel.tab("Charts") if self.panel else client.gui.add_folder("Charts", expand_by_default=True)
-            with charts:
-                self.angles = AnglesChart(client.gui)
-                self.sensors = [SensorChart(client.gui, s) for s in ("accel", "gyro", "mag")]
-                self.rate_chart = RateChart(client.gui)
+            # read-only panel has no tabs, and its charts are the ones every viewer watches (web.viewer_charts)
+            if not read_only or app.viewer_charts is None:
+                charts = self.panel.tab("Charts") if self.panel else client.gui.add_folder("Charts",
+                                                                                           expand_by_default=True)
+                with charts:
+                    self.angles = AnglesChart(client.gui)
+                    self.sensors = [SensorChart(client.gui, s) for s in ("accel", "gyro", "mag")]
+                    self.rate_chart = RateChart(client.gui)
             if not read_only:
                 with self.panel.tab("Evaluate"):
                     self.evaluate = EvaluateTab(client.gui, pipeline, app.live_timing)
@@ -403,7 +407,10 @@ class StudioApp:
             raise
         self.wire = BroadcastWire(shadowed_nodes=frozenset({"/board"}))
         """The broadcast scene's frames, encoded once for every tab; control tabs are not sent the viewers' pose."""
-        self.wire.install(self.server)
+        wired = self.wire.install(self.server)
+        self.viewer_charts = ViewerCharts(self.server) if wired and not demo else None
+        """The charts every viewer watches, drawn once for all (None: each viewer draws its own)."""
+        self.wire.on_backlog = self._backlog_sent
         self._broadcast = broadcast_buffer(self.server)
         self.wakes = Wakes()
         """viser's loop woken once per pose refresh for every tab's pose (web.wakes)."""
@@ -471,6 +478,13 @@ class StudioApp:
             with self._tabs_lock:
                 self._tabs.pop(client.client_id, None)
             self.wire.shadowing.discard(client.client_id)
+            if self.viewer_charts is not None:
+                self.viewer_charts.shown_to.discard(client.client_id)
+
+    def _backlog_sent(self, client_id: int) -> None:
+        """On viser's loop: a tab has been sent the broadcast scene and GUI; a viewer is shown the viewers' charts."""
+        if self.viewer_charts is not None and self.gate.role(client_id) == VIEWER:
+            self.viewer_charts.show_to(client_id)
 
     def _build_tab(self, client: viser.ClientHandle, role: str) -> TabView | None:
         """The tab's view, built on the thread viser runs sync connect callbacks on (its pushes are made safe by
@@ -576,6 +590,8 @@ class StudioApp:
         if slow:
             self._latest = (snap, extra)
             self.chart_refreshes += "chart" in slow
+            if self.viewer_charts is not None and any(tab.read_only for tab in tabs):  # none: nobody watches them
+                self._refresh_viewer_charts(snap, slow)
             for tab in tabs:  # a tab still waiting keeps its turn, with both parts
                 due = self.parts_due(tab, slow)
                 if due:
@@ -583,6 +599,18 @@ class StudioApp:
                     self._queued[tab.client.client_id] = (tab, waiting | due)
         self.work_through(deadline_s)
         self.refreshes += 1
+
+    def _refresh_viewer_charts(self, snap: StudioSnapshot, slow: set[str]) -> None:
+        """The viewers' charts, once for all of them: on every VIEWER_CHART_EVERY-th chart refresh, the link chart
+        at the panel rate."""
+        try:
+            with self.wakes.held([self._broadcast]):
+                if "chart" in slow and self.chart_refreshes % VIEWER_CHART_EVERY == 0:
+                    self.viewer_charts.update_charts(snap, self.shared_for(snap))
+                if "panel" in slow:
+                    self.viewer_charts.update_rate(snap)
+        except Exception as exc:  # the charts stand still; the poses and panels go on
+            self._log_once(f"the viewers' charts failed: {reason(exc, expected=())}")
 
     def viewers_pose_due(self) -> bool:
         """Whether this pose refresh draws the broadcast scene's pose too (VIEWER_POSE_EVERY)."""

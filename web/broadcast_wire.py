@@ -28,6 +28,7 @@ import inspect
 import logging
 import time
 from collections import OrderedDict
+from typing import Callable
 
 import msgspec
 import viser
@@ -65,6 +66,9 @@ class BroadcastWire:
         """Frames handed out so far (each one tab's window): `served - encoded` encodings were saved."""
         self.spared = 0
         """Windows not sent at all so far (a shadowing tab's, of shadowed poses only)."""
+        self.on_backlog: Callable[[int], None] | None = None
+        """Called on viser's loop with a tab's client id once the broadcast backlog (everything the broadcast
+        buffer held when the tab connected) has been written to its websocket."""
 
     def frame(self, window: list, client_id: int) -> bytes | None:
         """The websocket frame carrying `window` (viser Message objects, in order) to `client_id`; None when
@@ -148,6 +152,9 @@ def _wire_producer(original):
                 data = wire.frame(window, client_id)
                 if data is not None:
                     await websocket.send(data)
+                if backlog_done_message is not None and wire.on_backlog is not None \
+                        and any(m is backlog_done_message for m in window):
+                    wire.on_backlog(client_id)
         finally:
             await windows.aclose()  # as viser's: its cursor and flush waiter go now, not at a later collection
 
