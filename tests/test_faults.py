@@ -23,7 +23,7 @@ from websockets.sync.client import connect as ws_connect
 
 from studio.pipeline import Pipeline
 from studio.recording import DATA, END, iter_records
-from tests.browser import board_quat, dismiss_notifications, open_studio, open_tab, press
+from tests.browser import UPLOT_LENGTHS_JS, board_quat, dismiss_notifications, open_studio, open_tab, press
 from tests.studio_harness import InProcessStudio, sigterm_seconds
 from tests.conftest import free_port
 from tests.other_site import other_site
@@ -153,6 +153,8 @@ def test_a_lan_session_needs_its_token_and_the_viewer_presses_nothing(studio, po
     open_studio(page, viewer)
     assert _pose_moves(page)
     page.wait_for_function("() => document.body.innerText.includes('Read-only view')", timeout=90000)
+    # the viewers' charts (one set for all of them, web.viewer_charts) are shown in the viewer's tab, and drawn
+    page.wait_for_function(f"() => ({UPLOT_LENGTHS_JS})().filter(n => n > 2).length >= 5", timeout=90000)
     assert page.get_by_role("button", name="Connect", exact=True).count() == 0
     assert page.get_by_text("Start recording").count() == 0
     # exactly one read-only tab, the viewer's (the control tab this page showed before may linger until
