@@ -161,14 +161,3 @@ def test_charts_and_panels_take_at_most_their_share_of_each_pose_period(port):
     assert all(left <= app_module.SLOW_WORK_SHARE * period_s + 1e-3 for _parts, left in calls), calls
     assert max(poses) > 0.5 * app_module.SLOW_WORK_SHARE * period_s, "a share to work in after each pose"
 
-
-def test_a_late_refresh_does_not_make_the_next_ones_late():
-    period_s = 1 / 60
-    due_s, runs = 0.0, []
-    for _ in range(600):  # every refresh runs 3 ms after it was due (a busy machine)
-        now_s = due_s + 0.003
-        runs.append(now_s)
-        due_s = app_module.next_due_s(due_s, period_s, now_s)
-    assert (len(runs) - 1) / (runs[-1] - runs[0]) == pytest.approx(60.0, rel=1e-6)
-    # after a stall of several periods: one period from now, no burst of the missed ones
-    assert app_module.next_due_s(1.0, period_s, 1.2) == pytest.approx(1.2 + period_s)

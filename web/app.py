@@ -344,15 +344,6 @@ class TabView(TabState):
                                          auto_close_seconds=None if notice.level == "error" else 8.0)
 
 
-def next_due_s(due_s: float, period_s: float, now_s: float) -> float:
-    """When a refresh that was due at `due_s` and ran at `now_s` is due next: one period after it was due, so that
-    a refresh that runs late does not make every later one late too (counted from when it ran, a busy machine's
-    3 ms of lateness a pose turned 60 poses a second into 50); one period from now after a stall longer than a
-    period (the missed ones are not caught up in a burst)."""
-    following_s = due_s + period_s
-    return following_s if following_s > now_s else now_s + period_s
-
-
 def show_frame_pose(view: PoseView, shown: FramePose, ghost_names: list[str]) -> None:
     """Draws `shown` in `view`: the device axes, the board and the ghosts named."""
     view.show_axes(shown.frame)
@@ -714,7 +705,7 @@ class StudioApp:
                     break
                 parts = {name for name, t in due.items() if now >= t}
                 for name in parts:
-                    due[name] = next_due_s(due[name], self.periods_s[name], now)
+                    due[name] = now + self.periods_s[name]
                 if "pose" in parts:
                     slow_until = min(due["pose"], now + SLOW_WORK_SHARE * self.periods_s["pose"])
                 if parts:
