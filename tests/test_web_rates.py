@@ -160,3 +160,4 @@ def test_charts_and_panels_take_at_most_their_share_of_each_pose_period(port):
     assert len(poses) >= 10
     assert all(left <= app_module.SLOW_WORK_SHARE * period_s + 1e-3 for _parts, left in calls), calls
     assert max(poses) > 0.5 * app_module.SLOW_WORK_SHARE * period_s, "a share to work in after each pose"
+

@@ -3,7 +3,7 @@
 Each control tab (browser client) gets its own view state: its own `/board` pose node (with its heading
 offset and ghosts), panel and charts. Read-only viewers (the LAN viewer link) all watch one broadcast
 scene (`server.scene`), whose `/board` a control tab's own shadows; each viewer has its own read-only
-panel and charts. The magnetometer sphere is shared. `StudioApp.serve()` runs the refresh loop in the
+panel, and all of them one set of charts (web.viewer_charts). The magnetometer sphere is shared. `StudioApp.serve()` runs the refresh loop in the
 calling thread: pose at ~60 Hz (computed once per frame for every tab), charts at ~10 Hz, panel and
 sphere at ~4 Hz. It never calls the device: it reads `pipeline.snapshot()` and posts commands.
 """
@@ -30,6 +30,9 @@ from web.multiboard import BoardsModel, BoardsTab
 from web.panel import Panel, ViewerPanel
 from web.tabs.state import TabState
 from web import viser_casts
+from web.broadcast_wire import BroadcastWire
+from web.viewer_charts import ViewerCharts
+from web.wakes import Wakes, broadcast_buffer, client_buffer
 from web.pose import PoseView, board_to_enu
 from web.target_pose import TargetPoseView
 from web.smooth import PoseSmoother
@@ -64,10 +67,11 @@ DEMO_SHARE_WIDTH_PX = 300
 
 
 VIEWER_CHART_EVERY = 2
-"""A viewer's charts are redrawn on every second chart refresh (5 Hz at the default 10), half of the viewers on
-each: one tab's four charts cost ~0.55 ms of the studio's one interpreter per redraw (viser's per-array casts,
-then serialising ~80 kB for its websocket), so fifty viewers at 10 Hz took ~27 % of a core and with it the time
-the control tabs' poses needed. A control tab's charts stay at the full chart rate."""
+"""The viewers' charts are redrawn on every second chart refresh (5 Hz at the default 10): they are drawn once for
+all viewers (web.viewer_charts), but each redraw still sends every viewer ~80 kB. Where each viewer draws its own
+(another viser than web.broadcast_wire knows), half of the viewers redraw on each: one tab's four charts cost
+~0.55 ms of the studio's one interpreter per redraw, so fifty viewers at 10 Hz took ~27 % of a core and with it the
+time the control tabs' poses needed. A control tab's charts stay at the full chart rate."""
 
 VIEWER_POSE_EVERY = (1, 1, 0)
 """Which pose refreshes, in turn, also draw the broadcast scene's pose that every viewer watches (40 Hz at the
@@ -126,6 +130,8 @@ class TabView(TabState):
     def __init__(self, client: viser.ClientHandle, pipeline: Pipeline, app: "StudioApp",
                  read_only: bool = False) -> None:
         self.client = client
+        self.buffer = client_buffer(client)
+        """viser's message buffer of this tab (web.wakes holds it while this tab's messages are pushed)."""
         self.app = app
         self.read_only = read_only
         """A viewer's tab (the LAN viewer link): everything is shown, nothing can be pressed."""
@@ -161,12 +167,14 @@ class TabView(TabState):
             else:
                 self.panel = Panel(client.gui, pipeline, self, app.list_ports)
             # a control tab's charts and evaluation are tabs of its panel (not under every tab); a viewer's
-            # read-only panel has no tabs
-            charts = self.panel.tab("Charts") if self.panel else client.gui.add_folder("Charts", expand_by_default=True)
-            with charts:
-                self.angles = AnglesChart(client.gui)
-                self.sensors = [SensorChart(client.gui, s) for s in ("accel", "gyro", "mag")]
-                self.rate_chart = RateChart(client.gui)
+            # read-only panel has no tabs, and its charts are the ones every viewer watches (web.viewer_charts)
+            if not read_only or app.viewer_charts is None:
+                charts = self.panel.tab("Charts") if self.panel else client.gui.add_folder("Charts",
+                                                                                           expand_by_default=True)
+                with charts:
+                    self.angles = AnglesChart(client.gui)
+                    self.sensors = [SensorChart(client.gui, s) for s in ("accel", "gyro", "mag")]
+                    self.rate_chart = RateChart(client.gui)
             if not read_only:
                 with self.panel.tab("Evaluate"):
                     self.evaluate = EvaluateTab(client.gui, pipeline, app.live_timing)
@@ -397,6 +405,15 @@ class StudioApp:
         except Exception:
             self.server.stop()
             raise
+        self.wire = BroadcastWire(shadowed_nodes=frozenset({"/board"}))
+        """The broadcast scene's frames, encoded once for every tab; control tabs are not sent the viewers' pose."""
+        wired = self.wire.install(self.server)
+        self.viewer_charts = ViewerCharts(self.server) if wired and not demo else None
+        """The charts every viewer watches, drawn once for all (None: each viewer draws its own)."""
+        self.wire.on_backlog = self._backlog_sent
+        self._broadcast = broadcast_buffer(self.server)
+        self.wakes = Wakes()
+        """viser's loop woken once per pose refresh for every tab's pose (web.wakes)."""
         self.server.gui.configure_theme(control_width="large", show_share_button=False,
                                         dark_mode=demo)
         self.server.scene.set_up_direction("+z")
@@ -452,12 +469,22 @@ class StudioApp:
                 return  # gone meanwhile, or every attempt failed (the tab was told)
             with self._tabs_lock:
                 self._tabs[client.client_id] = tab
+            if not tab.read_only:  # its own /board hides the viewers': it is not sent their pose (web.broadcast_wire)
+                self.wire.shadowing.add(client.client_id)
             pipeline.page_connected()  # a replay waiting for its page (studio replay) starts now
 
         @self.server.on_client_disconnect
         def _(client: viser.ClientHandle) -> None:
             with self._tabs_lock:
                 self._tabs.pop(client.client_id, None)
+            self.wire.shadowing.discard(client.client_id)
+            if self.viewer_charts is not None:
+                self.viewer_charts.shown_to.discard(client.client_id)
+
+    def _backlog_sent(self, client_id: int) -> None:
+        """On viser's loop: a tab has been sent the broadcast scene and GUI; a viewer is shown the viewers' charts."""
+        if self.viewer_charts is not None and self.gate.role(client_id) == VIEWER:
+            self.viewer_charts.show_to(client_id)
 
     def _build_tab(self, client: viser.ClientHandle, role: str) -> TabView | None:
         """The tab's view, built on the thread viser runs sync connect callbacks on (its pushes are made safe by
@@ -549,16 +576,22 @@ class StudioApp:
             shown = self.frame_pose(snap, tabs)
             # the control tabs' own poses first: viser's loop sends in the order it was woken, and on a
             # busy loop the last to be sent are the ones a newer pose replaces before they leave
-            for tab in tabs:
-                self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
-            if self.viewers_pose_due() and any(tab.read_only for tab in tabs):  # none: nobody watches it
-                show_frame_pose(self.viewer_pose, shown, [])
-                self.server.flush()  # every viewer's pose now rather than at viser's next 1/60 s window
+            viewers = self.viewers_pose_due() and any(tab.read_only for tab in tabs)  # none: nobody watches it
+            held = [tab.buffer for tab in tabs if not tab.read_only] + ([self._broadcast] if viewers else [])
+            # every pose set before viser's loop is woken, once, to send them all (web.wakes): now, rather
+            # than at viser's next 1/60 s window, and not one tab at a time
+            with self.wakes.held(held):
+                for tab in tabs:
+                    self._guarded(tab, lambda tab=tab: self._refresh_tab_pose(tab, snap, extra, shown))
+                if viewers:
+                    show_frame_pose(self.viewer_pose, shown, [])
             self.pose_refreshes += 1
         slow = parts - {"pose"}
         if slow:
             self._latest = (snap, extra)
             self.chart_refreshes += "chart" in slow
+            if self.viewer_charts is not None and any(tab.read_only for tab in tabs):  # none: nobody watches them
+                self._refresh_viewer_charts(snap, slow)
             for tab in tabs:  # a tab still waiting keeps its turn, with both parts
                 due = self.parts_due(tab, slow)
                 if due:
@@ -566,6 +599,18 @@ class StudioApp:
                     self._queued[tab.client.client_id] = (tab, waiting | due)
         self.work_through(deadline_s)
         self.refreshes += 1
+
+    def _refresh_viewer_charts(self, snap: StudioSnapshot, slow: set[str]) -> None:
+        """The viewers' charts, once for all of them: on every VIEWER_CHART_EVERY-th chart refresh, the link chart
+        at the panel rate."""
+        try:
+            with self.wakes.held([self._broadcast]):
+                if "chart" in slow and self.chart_refreshes % VIEWER_CHART_EVERY == 0:
+                    self.viewer_charts.update_charts(snap, self.shared_for(snap))
+                if "panel" in slow:
+                    self.viewer_charts.update_rate(snap)
+        except Exception as exc:  # the charts stand still; the poses and panels go on
+            self._log_once(f"the viewers' charts failed: {reason(exc, expected=())}")
 
     def viewers_pose_due(self) -> bool:
         """Whether this pose refresh draws the broadcast scene's pose too (VIEWER_POSE_EVERY)."""
@@ -583,8 +628,6 @@ class StudioApp:
         if extra:
             tab.refresh_boards(extra, snap, {"pose"})
         tab.refresh_pose(snap, shown)
-        if not tab.read_only:
-            tab.client.flush()  # its own pose now, as the viewers' above
 
     def work_through(self, deadline_s: float | None = None) -> None:
         """The queued tabs' charts and panels from the newest full snapshot, oldest first, until `deadline_s`
@@ -593,19 +636,22 @@ class StudioApp:
             return
         snap, extra = self._latest
         connected = set(self.server.get_clients())
-        while self._queued:
-            client_id = next(iter(self._queued))
-            tab, parts = self._queued.pop(client_id)
-            if client_id in connected:
-                self._guarded(tab, lambda: self._refresh_tab_slow(tab, snap, extra, parts))
-            if deadline_s is not None and time.monotonic() >= deadline_s:
-                break
+        with self.wakes.together():  # one wake of viser's loop for all the tabs of this call (web.wakes)
+            while self._queued:
+                client_id = next(iter(self._queued))
+                tab, parts = self._queued.pop(client_id)
+                if client_id in connected:
+                    self._guarded(tab, lambda: self._refresh_tab_slow(tab, snap, extra, parts))
+                if deadline_s is not None and time.monotonic() >= deadline_s:
+                    break
 
-    @staticmethod
-    def _refresh_tab_slow(tab: TabView, snap: StudioSnapshot, extra: list, parts: set[str]) -> None:
-        # one message window for all of it: each message pushed outside a batch wakes viser's loop (a
-        # write to its self-pipe, which hands the interpreter over) and may leave in a window of its own
-        with tab.client.atomic():
+    def _refresh_tab_slow(self, tab: TabView, snap: StudioSnapshot, extra: list, parts: set[str]) -> None:
+        # one message window for all of it, woken with the other tabs of this call (web.wakes): each message
+        # pushed outside a batch wakes viser's loop (a write to its self-pipe, which hands the interpreter over)
+        # and may leave in a window of its own. The wake flushes too: charts and panel right behind the pose, not
+        # at viser's next send window (the page's worker paces batches to the server's send rhythm, and a
+        # stray late batch held the next pose back: sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
+        with self.wakes.held([tab.buffer]):
             if extra:
                 tab.refresh_boards(extra, snap, parts)
             if "chart" in parts:
@@ -613,10 +659,6 @@ class StudioApp:
             if "panel" in parts:
                 tab.refresh_panel(snap)
                 tab.refresh_error = None
-        # charts and panel right behind the pose, not at viser's next send window: the page's
-        # worker paces batches to the server's send rhythm, and a stray late batch held the
-        # next pose back (sample-to-pixel p95 53.6 -> 48.9 ms, medians of 4 runs each)
-        tab.client.flush()
 
     def _guarded(self, tab: TabView, refresh: Callable[[], None]) -> None:
         """Runs one tab's refresh; its failure is said in its status line and must not stop the others."""
