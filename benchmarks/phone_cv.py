@@ -41,11 +41,17 @@ from studio.fusion import KalmanParams  # noqa: E402
 
 LAG_S = (1.5, 2.0, 3.0)
 """The tilt lag model's time constants tried (kalman6_lag_lpf_s, kalman9_lag_lpf_s; 0 = off, the former filter)."""
+K9_FORMER = {"accel_inflation_9d": 3.0, "mag_noise_deg": 24.0, "mag_ref_tau_s": 20.0}
+"""kalman9's tilt inflation, heading noise and field-reference time constant before this grid tried them
+(each point spells them, so that its scores do not depend on the shipped defaults)."""
 GRIDS: dict[str, list[dict[str, float]]] = {
     "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)}),
-    "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_innovation_sigmas": 0.0, "kalman9_lag_lpf_s": 0.0}]
-    + broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03, 0.06), "kalman9_lag_lpf_s": (0.0,) + LAG_S,
-                            "mag_innovation_sigmas": (3.0,)}),
+    "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_innovation_sigmas": 0.0, "kalman9_lag_lpf_s": 0.0} | K9_FORMER]
+    + [p | K9_FORMER for p in broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03), "kalman9_lag_lpf_s": (0.0, 2.0, 3.0),
+                                                    "mag_innovation_sigmas": (3.0,)})]
+    + broad_cv.expand_grid({"accel_noise_9d_g": (0.0075,), "kalman9_lag_lpf_s": (2.0,), "mag_innovation_sigmas": (3.0,),
+                            "accel_inflation_9d": (20.0, 40.0), "mag_noise_deg": (24.0, 28.0, 32.0),
+                            "mag_ref_tau_s": (9.0, 20.0)}),
 }
 """Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
 studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt follows the accelerometer);

@@ -1,4 +1,4 @@
-"""kalman9's own parameters: its accelerometer floor leaves kalman6 alone (and the reverse), in Python and compiled; the phone grid offers only points the studio ships."""
+"""kalman9's own parameters: its accelerometer floor and inflation leave kalman6 alone (and the reverse), in Python and compiled; its inflation holds a walking phone's tilt and offset; the phone grid offers only points the studio ships."""
 
 from __future__ import annotations
 
@@ -25,15 +25,37 @@ def _run(cls, d, params, compiled):
 
 
 @pytest.mark.parametrize("compiled", [False, True])
-def test_each_filter_reads_its_own_accelerometer_floor(tumbling, compiled):
+@pytest.mark.parametrize("field9, field6, value", [("accel_noise_9d_g", "accel_noise_g", 0.1),
+                                                   ("accel_inflation_9d", "accel_inflation", 400.0)])
+def test_each_filter_reads_its_own_accelerometer_floor_and_inflation(tumbling, compiled, field9, field6, value):
     base = KalmanParams()
-    nine, six = replace(base, accel_noise_9d_g=0.1), replace(base, accel_noise_g=0.1)
+    nine, six = replace(base, **{field9: value}), replace(base, **{field6: value})
     # the other filter's field changes nothing
     np.testing.assert_array_equal(_run(Kalman6, tumbling, nine, compiled), _run(Kalman6, tumbling, base, compiled))
     np.testing.assert_array_equal(_run(Kalman9, tumbling, six, compiled), _run(Kalman9, tumbling, base, compiled))
     # its own does: a slower tilt correction moves the estimate
     assert np.nanmax(np.abs(_run(Kalman9, tumbling, nine, compiled) - _run(Kalman9, tumbling, base, compiled))) > 1e-4
     assert np.nanmax(np.abs(_run(Kalman6, tumbling, six, compiled) - _run(Kalman6, tumbling, base, compiled))) > 1e-4
+
+
+def test_kalman9s_inflation_holds_a_walking_phones_tilt_and_offset(tyrex_walk):
+    # a phone in a back pocket, walking: the low-passed |a| strays from 1 g by a few mg for seconds, and
+    # the tilt rows read that as a tilt error and as a gyro offset (the input is Android's bias-compensated
+    # gyro: the true offset is about 0). With V7's inflation (3) the offset walked to 1.3 °/s and kalman9
+    # scored 6.3° (tilt 2.35°) against VQF 9D's 4.0° (1.97°); kalman9's own inflation (20) down-weights
+    # those periods: 4.4° (1.91°), the offset within 0.9 °/s
+    from benchmarks import tyrex
+
+    walk = tyrex_walk("Jakob_Nexus5_NoDist_BackPocket")[1]
+    vqf = tyrex.score(tyrex.run_vqf(walk, None)["vqf9d"], walk, six_d=False)  # the independent oracle
+    q, offset_dps = tyrex.run_studio("kalman9", walk)
+    mine = tyrex.score(q, walk, six_d=False)
+    assert mine["error"] < 1.15 * vqf["error"] and mine["tilt"] <= vqf["tilt"]
+    assert np.nanmax(np.abs(offset_dps)) < 1.0
+    q, offset_dps = tyrex.run_studio("kalman9", walk, replace(KalmanParams(), accel_inflation_9d=3.0))
+    former = tyrex.score(q, walk, six_d=False)
+    assert former["error"] > 1.3 * vqf["error"] and former["tilt"] > vqf["tilt"]
+    assert np.nanmax(np.abs(offset_dps)) > 1.2
 
 
 def test_the_predicted_heading_variance_is_the_predict_step():

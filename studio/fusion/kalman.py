@@ -88,6 +88,7 @@ class KalmanCore:
         self._q_rate = np.diag([sq, sq, sq, sb, sb, sb])  # Q = q_rate·T: the zeros stay exact zeros
         self._tilt_map = new_tilt_gain_map()
         self._accel_noise_g = params.accel_noise_9d_g if use_mag else params.accel_noise_g
+        self._accel_inflation = params.accel_inflation_9d if use_mag else params.accel_inflation
         # the tilt lag model (`kalman_lag`): this filter's τ, the low-pass's τ, the tilt rows' offset block
         self.lag_s, self.lpf_s = time_constants(params, use_mag)
         self._lag_block = np.zeros((2, 6))
@@ -158,7 +159,10 @@ class KalmanCore:
 
     def _lock(self, acc, mag) -> None:
         b, P_offset = self.b, self.kf.P[3:, 3:].copy()
-        if not self._init(acc, mag):
+        # the new calibration changes the heading only: the eCompass takes the filter's own up direction, not
+        # the period's reading, which on a walking phone is several degrees off (tyrex's
+        # Jakob_Nexus5_NoDist_BackPocket with the live calibration: 13.8° after the lock, Android's input 7.0°)
+        if not self._init(quat_to_matrix(self.q)[2], mag):
             return
         self.kf.P[3:, 3:] = P_offset
         self.b = b
@@ -262,7 +266,7 @@ class KalmanCore:
         self.accel_rejected = False
         self.accel_rejected_s = 0.0
         k = ang / s if s > 1e-12 else 1.0
-        v = self._accel_noise_g ** 2 + p.accel_inflation * dev * dev
+        v = self._accel_noise_g ** 2 + self._accel_inflation * dev * dev
         return ((0, 1), (u[1] * k, -u[0] * k), (v, v))
 
     def _low_pass(self, x, T):

@@ -83,6 +83,7 @@ def params_vector(params, use_mag: bool) -> tuple[np.ndarray, np.ndarray]:
     prm = np.array([float(getattr(params, n)) for n in _PARAM_NAMES] + list(time_constants(params, use_mag)))
     if use_mag:
         prm[_ACC_NOISE] = params.accel_noise_9d_g  # kalman9's own floor (`KalmanCore._accel_noise_g`)
+        prm[_ACC_INFL] = params.accel_inflation_9d  # and its own inflation (`KalmanCore._accel_inflation`)
     return prm, np.array([sq, sq, sq, sb, sb, sb])
 
 
