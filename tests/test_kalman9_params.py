@@ -1,4 +1,4 @@
-"""kalman9's own parameters: its accelerometer floor and inflation leave kalman6 alone (and the reverse), in Python and compiled; its inflation holds a walking phone's tilt and offset; the phone grid offers only points the studio ships."""
+"""kalman9's own parameters: its accelerometer floor and inflation leave kalman6 alone (and the reverse), in Python and compiled; its inflation holds a walking phone's tilt and offset, and a lock keeps its tilt; the phone grid offers only points the studio ships."""
 
 from __future__ import annotations
 
@@ -56,6 +56,28 @@ def test_kalman9s_inflation_holds_a_walking_phones_tilt_and_offset(tyrex_walk):
     former = tyrex.score(q, walk, six_d=False)
     assert former["error"] > 1.3 * vqf["error"] and former["tilt"] > vqf["tilt"]
     assert np.nanmax(np.abs(offset_dps)) > 1.2
+
+
+def test_a_lock_keeps_kalman9s_tilt_on_a_walking_phone(tyrex_walk):
+    # a new magnetic calibration re-locks the heading to the eCompass; the tilt it had from one period's
+    # reading of a walking phone was 4–7° off for the next 10 s (against ≈ 1.2° without the lock), which the
+    # inflated tilt rows then took long to undo
+    from benchmarks import tyrex
+    from studio.fusion.frames import enu_quat_from_frame_np
+
+    walk = tyrex_walk("Jakob_Nexus5_NoDist_BackPocket")[1]
+    t = walk["t_s"]
+    q_ref, ok, _ = tyrex.reference_at(walk)  # the motion capture
+    tilt = {True: [], False: []}
+    for lock_s in (20.0, 30.0, 40.0):
+        row = int(np.searchsorted(t, t[0] + lock_s))
+        after = ok & (t >= t[row]) & (t < t[row] + 10.0)
+        for locked in tilt:
+            res = Kalman9("Android").update_batch(t, walk["accel_g"], walk["gyro_dps"], walk["mag_ut"],
+                                                  relock_rows=[row] if locked else None)
+            q = enu_quat_from_frame_np("Android", res.quat_wxyz)
+            tilt[locked].append(tyrex.tilt_deg(q[after], q_ref[after]).mean())
+    assert np.mean(tilt[True]) < np.mean(tilt[False]) + 1.0
 
 
 def test_the_predicted_heading_variance_is_the_predict_step():
