@@ -39,7 +39,7 @@ class KalmanParams:
       its low-passed |a| a few mg off 1 g for seconds, and its tilt rows took that for a tilt error and a
       gyro offset (tyrex's Jakob_Nexus5_NoDist_BackPocket: the offset walked to 1.3 °/s against a true
       ≈ 0, 6.3° against VQF 9D's 4.0°; 4.4° at 20). Chosen in the folds of benchmarks/phone_cv.py among 3,
-      20, 40 with mag_noise_deg 24, 28, 32° and mag_ref_tau_s 9, 20 s: (20, 28°, 9 s) in 8 of 13 folds;
+      20, 40 with mag_noise_deg 24, 28, 32° and mag_ref_tau_s 9, 20 s: (20, 28°, 9 s) in 7 of 13 folds;
       held out tyrex clean 4.76° → 4.17°, disturbed 9.62° → 10.06°, BROAD 2.20° → 2.34° (VQF 9D 4.18°,
       9.59°, 2.86°; docs/fusion.md). kalman6 keeps accel_inflation.
     accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
