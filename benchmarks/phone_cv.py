@@ -41,22 +41,24 @@ from studio.fusion import KalmanParams  # noqa: E402
 
 LAG_S = (1.5, 2.0, 3.0)
 """The tilt lag model's time constants tried (kalman6_lag_lpf_s, kalman9_lag_lpf_s; 0 = off, the former filter)."""
-K9_FORMER = {"accel_inflation_9d": 3.0, "mag_noise_deg": 24.0, "mag_ref_tau_s": 20.0}
-"""kalman9's tilt inflation, heading noise and field-reference time constant before this grid tried them
+K9_FORMER = {"accel_motion_inflation_9d": 0.0, "mag_noise_deg": 24.0, "mag_ref_tau_s": 20.0}
+"""kalman9's tilt variance for motion, heading noise and field-reference time constant before this grid tried them
 (each point spells them, so that its scores do not depend on the shipped defaults)."""
 GRIDS: dict[str, list[dict[str, float]]] = {
     "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0, 0.005, 0.01)}),
     "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_innovation_sigmas": 0.0, "kalman9_lag_lpf_s": 0.0} | K9_FORMER]
-    + [p | K9_FORMER for p in broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03), "kalman9_lag_lpf_s": (0.0, 2.0, 3.0),
+    + [p | K9_FORMER for p in broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03),
+                                                    "kalman9_lag_lpf_s": (0.0, 2.0, 3.0),
                                                     "mag_innovation_sigmas": (3.0,)})]
     + broad_cv.expand_grid({"accel_noise_9d_g": (0.0075,), "kalman9_lag_lpf_s": (2.0,), "mag_innovation_sigmas": (3.0,),
-                            "accel_inflation_9d": (20.0, 40.0), "mag_noise_deg": (24.0, 28.0, 32.0),
+                            "accel_motion_inflation_9d": (0.3, 1.0, 3.0), "mag_noise_deg": (24.0, 28.0),
                             "mag_ref_tau_s": (9.0, 20.0)}),
 }
 """Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
 studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt follows the accelerometer);
 offset_motion_g (kalman6) the linear-acceleration level at which the tilt rows' correction of the gyro
-offset is halved; mag_noise_deg is the heading's correction speed, mag_norm_tol and mag_dip_tol_deg the
+offset is halved; kalman9's accel_motion_inflation_9d its tilt variance for motion (0 before),
+mag_ref_tau_s its field reference's time constant; mag_noise_deg is the heading's correction speed, mag_norm_tol and mag_dip_tol_deg the
 field gate (|B| and dip): strict (5 %, 8°, the former defaults) or VQF's (10 %, 10°); the slow heading
 is tried with VQF's gate only. init_offset_dps (the offset's prior σ) stays at the shipped 0.5 °/s: the
 protocol picked 0.05 in every fold, but a board with an uncompensated 1 °/s offset that never rests

@@ -12,12 +12,14 @@ from benchmarks import phone_cv
 from studio.fusion import KalmanParams
 from studio.fusion.kalman import Kalman6, Kalman9
 from studio.fusion.kalman_mag import heading_agrees, predicted_heading_var
-from tests.test_fusion_algorithms import synth
+from tests.test_fusion_algorithms import _linear_burst, synth
 
 
 @pytest.fixture(scope="module")
 def tumbling() -> dict:
-    return synth(25.0, seed=5, rest_s=2.0)
+    d = synth(25.0, seed=5, rest_s=2.0)
+    _linear_burst(d, 12.0, 1.5, 0.1)  # a push, so that the motion measure is not 0 (accel_motion_inflation_9d)
+    return d
 
 
 def _run(cls, d, params, compiled):
@@ -26,7 +28,7 @@ def _run(cls, d, params, compiled):
 
 @pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("field9, field6, value", [("accel_noise_9d_g", "accel_noise_g", 0.1),
-                                                   ("accel_inflation_9d", "accel_inflation", 400.0)])
+                                                   ("accel_motion_inflation_9d", "offset_motion_g", 100.0)])
 def test_each_filter_reads_its_own_accelerometer_floor_and_inflation(tumbling, compiled, field9, field6, value):
     base = KalmanParams()
     nine, six = replace(base, **{field9: value}), replace(base, **{field6: value})
@@ -52,7 +54,7 @@ def test_kalman9s_inflation_holds_a_walking_phones_tilt_and_offset(tyrex_walk):
     mine = tyrex.score(q, walk, six_d=False)
     assert mine["error"] < 1.15 * vqf["error"] and mine["tilt"] <= vqf["tilt"]
     assert np.nanmax(np.abs(offset_dps)) < 1.0
-    q, offset_dps = tyrex.run_studio("kalman9", walk, replace(KalmanParams(), accel_inflation_9d=3.0))
+    q, offset_dps = tyrex.run_studio("kalman9", walk, replace(KalmanParams(), accel_motion_inflation_9d=0.0))
     former = tyrex.score(q, walk, six_d=False)
     assert former["error"] > 1.3 * vqf["error"] and former["tilt"] > vqf["tilt"]
     assert np.nanmax(np.abs(offset_dps)) > 1.2

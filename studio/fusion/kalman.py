@@ -59,8 +59,8 @@ from studio.fusion.error_state import ErrorStateFilter
 from studio.fusion.estimator import BatchResult, ClockParams, Estimator
 from studio.fusion.kalman_lag import LAG_STATES, lag_rotate, lag_step, time_constants
 from studio.fusion.kalman_mag import MagneticGate, heading_agrees, predicted_heading_var
-from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, new_tilt_gain_map, offset_share,
-                                         tilt_gain_map)
+from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, motion_variance, new_tilt_gain_map,
+                                         offset_share, tilt_gain_map)
 from studio.fusion.kalman_periods import COMPILED_MIN_PERIODS, Block  # noqa: F401 (importable from here)
 from studio.fusion.kalman_params import KalmanParams
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
@@ -69,7 +69,6 @@ from studio.samples import Orientation, Sample
 
 _RAD = math.pi / 180.0
 _DEG = 180.0 / math.pi
-
 
 
 class KalmanCore:
@@ -88,7 +87,7 @@ class KalmanCore:
         self._q_rate = np.diag([sq, sq, sq, sb, sb, sb])  # Q = q_rate·T: the zeros stay exact zeros
         self._tilt_map = new_tilt_gain_map()
         self._accel_noise_g = params.accel_noise_9d_g if use_mag else params.accel_noise_g
-        self._accel_inflation = params.accel_inflation_9d if use_mag else params.accel_inflation
+        self._motion_inflation = params.accel_motion_inflation_9d if use_mag else 0.0  # kalman9's alone
         # the tilt lag model (`kalman_lag`): this filter's τ, the low-pass's τ, the tilt rows' offset block
         self.lag_s, self.lpf_s = time_constants(params, use_mag)
         self._lag_block = np.zeros((2, 6))
@@ -158,15 +157,16 @@ class KalmanCore:
             self.lock_pending = True
 
     def _lock(self, acc, mag) -> None:
-        b, P_offset = self.b, self.kf.P[3:, 3:].copy()
-        # the new calibration changes the heading only: the eCompass takes the filter's own up direction, not
-        # the period's reading, which on a walking phone is several degrees off (tyrex's
-        # Jakob_Nexus5_NoDist_BackPocket with the live calibration: 13.8° after the lock, Android's input 7.0°)
-        if not self._init(quat_to_matrix(self.q)[2], mag):
+        # a calibration changes the heading only: the eCompass takes the filter's own up, not the period's reading
+        # (degrees off on a walking phone: 13.8° after the lock on tyrex's Jakob_Nexus5_NoDist_BackPocket, 7.0°
+        # on Android's input); the tilt's covariance, the offset and the low-pass (turned) are kept
+        q0, b, P0 = self.q, self.b, self.kf.P.copy()
+        if not self._init(quat_to_matrix(q0)[2], mag):
             return
-        self.kf.P[3:, 3:] = P_offset
+        P0[2, :], P0[:, 2], P0[2, 2] = 0.0, 0.0, self.kf.P[2, 2]
+        self.kf.P = P0
         self.b = b
-        self.acc_glob = None
+        self._turn_low_pass(quat_to_matrix(quat_mul(self.q, quat_conj(q0))))
         self.accel_rejected, self.accel_rejected_s = False, 0.0
         self.lock_pending = False
         self.locks += 1
@@ -266,7 +266,7 @@ class KalmanCore:
         self.accel_rejected = False
         self.accel_rejected_s = 0.0
         k = ang / s if s > 1e-12 else 1.0
-        v = self._accel_noise_g ** 2 + self._accel_inflation * dev * dev
+        v = self._accel_noise_g ** 2 + p.accel_inflation * dev * dev + motion_variance(self.motion_g2, self._motion_inflation)
         return ((0, 1), (u[1] * k, -u[0] * k), (v, v))
 
     def _low_pass(self, x, T):
@@ -376,18 +376,20 @@ class KalmanCore:
         e = self.kf.take_error()  # and the error state is zero again
         dq = quat_from_rotvec(e[0], e[1], e[2])
         self.q = quat_normalise(quat_mul(dq, self.q))
-        if self.acc_glob is not None:
-            # the low-passed global vector was expressed with the old estimate: move it with the correction
-            # the filter's state vectors too: they are sums of past inputs and outputs, all in that frame
-            r = quat_to_matrix(dq)
-            self.acc_glob = mat_vec(r, self.acc_glob)
-            self.lp_z1, self.lp_z2 = mat_vec(r, self.lp_z1), mat_vec(r, self.lp_z2)
-            if self.lag_s > 0.0:
-                lag_rotate(self.lag_z, r)
+        self._turn_low_pass(quat_to_matrix(dq))
         lim = self.p.gyro_offset_max_dps * _RAD
         b = self.b
         self.b, self.offset_held = bounded((b[0] + e[3], b[1] + e[4], b[2] + e[5]), lim)
         self.last_error = tuple(e)
+
+    def _turn_low_pass(self, r) -> None:
+        """Moves the low-passed global vector and the filter's states (sums of past inputs and outputs, all in
+        the old estimate's frame) with the correction r (3×3)."""
+        if self.acc_glob is not None:
+            self.acc_glob = mat_vec(r, self.acc_glob)
+            self.lp_z1, self.lp_z2 = mat_vec(r, self.lp_z1), mat_vec(r, self.lp_z2)
+            if self.lag_s > 0.0:
+                lag_rotate(self.lag_z, r)
 
     def mag_status(self) -> MagStatus | None:
         """The magnetometer's use for the heading after the last period (None for the 6-DOF filter)."""

@@ -25,7 +25,7 @@ from studio.fusion.compiled import HAS_NUMBA, jit
 from studio.fusion.kalman_lag import LAG_STATES, lag_rotate, lag_step, time_constants
 from studio.fusion.kalman_mag import GATE_FIGURES, heading_agrees, predicted_heading_var
 from studio.fusion.kernel_linalg import finite_sum as _finite_sum, mm as _mm, spd_inverse as _spd_inverse
-from studio.fusion.kalman_offset import motion_step, offset_share
+from studio.fusion.kalman_offset import motion_step, motion_variance, offset_share
 from studio.rotations import dot3, mat_vec, quat_conj, quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix
 
 _RAD = math.pi / 180.0
@@ -40,6 +40,7 @@ _mv = jit(mat_vec)
 _dot = jit(dot3)
 _motion_step = jit(motion_step)
 _offset_share = jit(offset_share)
+_motion_variance = jit(motion_variance)
 _heading_var = jit(predicted_heading_var)
 _heading_agrees = jit(heading_agrees)
 _lag_step = jit(lag_step)
@@ -67,10 +68,11 @@ _PARAM_NAMES = ("accel_lpf_s", "accel_reject_g", "accel_gate_deg", "accel_recove
                 "accel_inflation", "mag_noise_deg", "mag_inflation", "mag_coast_inflation",
                 "rest_offset_noise_dps", "rest_gyro_dps", "rest_accel_g", "gyro_offset_max_dps", "rest_time_s",
                 "mag_norm_tol", "mag_dip_tol_deg", "mag_ref_tau_s", "mag_new_field_min_dps", "mag_new_field_s",
-                "mag_max_coast_s", "mag_first_field_s", "offset_motion_g", "mag_innovation_sigmas")
+                "mag_max_coast_s", "mag_first_field_s", "offset_motion_g", "mag_innovation_sigmas",
+                "accel_motion_inflation_9d")
 (_LPF, _REJ_G, _GATE_DEG, _RECOV, _ACC_NOISE, _ACC_INFL, _MAG_NOISE, _MAG_INFL, _COAST_INFL, _REST_NOISE,
  _REST_GYR, _REST_ACC, _OFF_MAX, _REST_TIME, _NORM_TOL, _DIP_TOL, _REF_TAU, _NEW_MIN_DPS, _NEW_S,
- _MAX_COAST, _FIRST_S, _OFF_MOTION, _INNOV_SIGMAS) = range(len(_PARAM_NAMES))
+ _MAX_COAST, _FIRST_S, _OFF_MOTION, _INNOV_SIGMAS, _MOTION_INFL) = range(len(_PARAM_NAMES))
 _LAG_S, _TILT_LPF = len(_PARAM_NAMES), len(_PARAM_NAMES) + 1  # `kalman_lag.time_constants`, per filter
 # the per-close magnetic status figures (`MagneticGate.figures`' layout)
 (_O_HELD, _O_SINCE, _O_NORM, _O_DIP, _O_FIELD, _O_REF_DIP, _O_CAND_S, _O_TURN) = range(len(GATE_FIGURES))
@@ -83,7 +85,8 @@ def params_vector(params, use_mag: bool) -> tuple[np.ndarray, np.ndarray]:
     prm = np.array([float(getattr(params, n)) for n in _PARAM_NAMES] + list(time_constants(params, use_mag)))
     if use_mag:
         prm[_ACC_NOISE] = params.accel_noise_9d_g  # kalman9's own floor (`KalmanCore._accel_noise_g`)
-        prm[_ACC_INFL] = params.accel_inflation_9d  # and its own inflation (`KalmanCore._accel_inflation`)
+    else:
+        prm[_MOTION_INFL] = 0.0  # kalman9's alone (`KalmanCore._motion_inflation`)
     return prm, np.array([sq, sq, sq, sb, sb, sb])
 
 
@@ -446,7 +449,7 @@ def run_periods(j0, j1, t, tau, acc, mag, gyr, D, use_mag, prm, Qrate, s, P, out
                     s[_ACC_REJ] = 0.0
                     s[_ACC_REJ_S] = 0.0
                     kk = ang / sh if sh > 1e-12 else 1.0
-                    v = prm[_ACC_NOISE] ** 2 + prm[_ACC_INFL] * dev * dev
+                    v = prm[_ACC_NOISE] ** 2 + prm[_ACC_INFL] * dev * dev + _motion_variance(s[_MOTION], prm[_MOTION_INFL])
                     idx[k], z[k], rvar[k] = 0, u[1] * kk, v
                     idx[k + 1], z[k + 1], rvar[k + 1] = 1, -u[0] * kk, v
                     if not use_mag:

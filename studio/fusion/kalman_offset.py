@@ -42,6 +42,15 @@ def offset_share(mean_sq_g2: float, motion_g: float) -> float:
     return 1.0 / (1.0 + mean_sq_g2 / (motion_g * motion_g))
 
 
+def motion_variance(mean_sq_g2: float, inflation: float) -> float:
+    """kalman9's tilt variance added for motion (g² ≈ rad²): inflation · the motion measure (`motion_step`),
+    0 before the measure is set. Unlike V7's inflation, which reads the low-passed vector's |a_lp| − 1 g, it
+    reads the readings' own |a| − 1 g, which no attitude or offset error changes."""
+    if inflation <= 0.0 or math.isnan(mean_sq_g2):
+        return 0.0
+    return inflation * mean_sq_g2
+
+
 def tilt_gain_map(M: np.ndarray, up_board, share: float = 1.0) -> np.ndarray:
     """M (6×6, heading row already zero) with its offset block set to share·(I − v·vᵀ), v the global vertical
     in board axes: the tilt rows then correct no heading, no offset along v, and only `share` of the
