@@ -1,4 +1,4 @@
-"""kalman9's own parameters: its accelerometer floor and inflation leave kalman6 alone (and the reverse), in Python and compiled; its inflation holds a walking phone's tilt and offset, and a lock keeps its tilt; the phone grid offers only points the studio ships."""
+"""kalman9's own parameters: its accelerometer floor and motion variance leave kalman6 alone (and the reverse), in Python and compiled; its motion variance holds a walking phone's tilt and offset, and a lock keeps its tilt; the phone grid offers only points the studio ships."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def _run(cls, d, params, compiled):
 @pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("field9, field6, value", [("accel_noise_9d_g", "accel_noise_g", 0.1),
                                                    ("accel_motion_inflation_9d", "offset_motion_g", 100.0)])
-def test_each_filter_reads_its_own_accelerometer_floor_and_inflation(tumbling, compiled, field9, field6, value):
+def test_each_filter_reads_its_own_accelerometer_floor_and_motion_variance(tumbling, compiled, field9, field6, value):
     base = KalmanParams()
     nine, six = replace(base, **{field9: value}), replace(base, **{field6: value})
     # the other filter's field changes nothing
@@ -40,20 +40,20 @@ def test_each_filter_reads_its_own_accelerometer_floor_and_inflation(tumbling, c
     assert np.nanmax(np.abs(_run(Kalman6, tumbling, six, compiled) - _run(Kalman6, tumbling, base, compiled))) > 1e-4
 
 
-def test_kalman9s_inflation_holds_a_walking_phones_tilt_and_offset(tyrex_walk):
-    # a phone in a back pocket, walking: the low-passed |a| strays from 1 g by a few mg for seconds, and
-    # the tilt rows read that as a tilt error and as a gyro offset (the input is Android's bias-compensated
-    # gyro: the true offset is about 0). With V7's inflation (3) the offset walked to 1.3 °/s and kalman9
-    # scored 6.3° (tilt 2.35°) against VQF 9D's 4.0° (1.97°); kalman9's own inflation (20) down-weights
-    # those periods: 4.4° (1.91°), the offset within 0.9 °/s
+def test_kalman9s_motion_variance_holds_a_walking_phones_tilt_and_offset(tyrex_walk):
+    # a phone in a back pocket, walking: its tilt reads a degree or two off for seconds, and the tilt rows
+    # took that for a tilt error and a gyro offset (the input is Android's bias-compensated gyro: the true
+    # offset is about 0). Without the motion variance the offset walked to 1.3 °/s and kalman9 scored 6.3°
+    # (tilt 2.35°) against VQF 9D's 4.0° (1.97°); with it (accel_motion_inflation_9d 1) 3.5° (1.68°), the
+    # offset within 0.75 °/s
     from benchmarks import tyrex
 
     walk = tyrex_walk("Jakob_Nexus5_NoDist_BackPocket")[1]
     vqf = tyrex.score(tyrex.run_vqf(walk, None)["vqf9d"], walk, six_d=False)  # the independent oracle
     q, offset_dps = tyrex.run_studio("kalman9", walk)
     mine = tyrex.score(q, walk, six_d=False)
-    assert mine["error"] < 1.15 * vqf["error"] and mine["tilt"] <= vqf["tilt"]
-    assert np.nanmax(np.abs(offset_dps)) < 1.0
+    assert mine["error"] < vqf["error"] and mine["tilt"] < vqf["tilt"]
+    assert np.nanmax(np.abs(offset_dps)) < 0.9
     q, offset_dps = tyrex.run_studio("kalman9", walk, replace(KalmanParams(), accel_motion_inflation_9d=0.0))
     former = tyrex.score(q, walk, six_d=False)
     assert former["error"] > 1.3 * vqf["error"] and former["tilt"] > vqf["tilt"]
@@ -63,7 +63,7 @@ def test_kalman9s_inflation_holds_a_walking_phones_tilt_and_offset(tyrex_walk):
 def test_a_lock_keeps_kalman9s_tilt_on_a_walking_phone(tyrex_walk):
     # a new magnetic calibration re-locks the heading to the eCompass; the tilt it had from one period's
     # reading of a walking phone was 4–7° off for the next 10 s (against ≈ 1.2° without the lock), which the
-    # inflated tilt rows then took long to undo
+    # tilt rows, weighed down by the motion variance, then took long to undo
     from benchmarks import tyrex
     from studio.fusion.frames import enu_quat_from_frame_np
 
