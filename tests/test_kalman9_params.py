@@ -1,4 +1,4 @@
-"""kalman9's own parameters: its accelerometer floor and motion variance leave kalman6 alone (and the reverse), in Python and compiled; its motion variance holds a walking phone's tilt and offset, and a lock keeps its tilt; the phone grid offers only points the studio ships."""
+"""kalman9's own parameters: its accelerometer floor and motion variance leave kalman6 alone (and the reverse), in Python and compiled; its motion variance (off by default) holds a walking phone's tilt and offset, and a lock keeps its tilt; the phone grid offers only points the studio ships."""
 
 from __future__ import annotations
 
@@ -43,18 +43,19 @@ def test_each_filter_reads_its_own_accelerometer_floor_and_motion_variance(tumbl
 def test_kalman9s_motion_variance_holds_a_walking_phones_tilt_and_offset(tyrex_walk):
     # a phone in a back pocket, walking: its tilt reads a degree or two off for seconds, and the tilt rows
     # took that for a tilt error and a gyro offset (the input is Android's bias-compensated gyro: the true
-    # offset is about 0). Without the motion variance the offset walked to 1.3 °/s and kalman9 scored 6.3°
-    # (tilt 2.35°) against VQF 9D's 4.0° (1.97°); with it (accel_motion_inflation_9d 1) 3.5° (1.68°), the
-    # offset within 0.75 °/s
+    # offset is about 0). Without the motion variance (the default: BROAD's hand-moved trials lose more
+    # than the walks gain, docs/fusion.md) the offset walks to 1.3 °/s and kalman9 scores 6.3° (tilt 2.35°)
+    # against VQF 9D's 4.0° (1.97°); with accel_motion_inflation_9d 1, 3.5° (1.68°), the offset within 0.75 °/s
     from benchmarks import tyrex
 
     walk = tyrex_walk("Jakob_Nexus5_NoDist_BackPocket")[1]
     vqf = tyrex.score(tyrex.run_vqf(walk, None)["vqf9d"], walk, six_d=False)  # the independent oracle
-    q, offset_dps = tyrex.run_studio("kalman9", walk)
+    params = replace(KalmanParams(), accel_motion_inflation_9d=1.0, mag_noise_deg=28.0, mag_ref_tau_s=9.0)
+    q, offset_dps = tyrex.run_studio("kalman9", walk, params)
     mine = tyrex.score(q, walk, six_d=False)
     assert mine["error"] < vqf["error"] and mine["tilt"] < vqf["tilt"]
     assert np.nanmax(np.abs(offset_dps)) < 0.9
-    q, offset_dps = tyrex.run_studio("kalman9", walk, replace(KalmanParams(), accel_motion_inflation_9d=0.0))
+    q, offset_dps = tyrex.run_studio("kalman9", walk)
     former = tyrex.score(q, walk, six_d=False)
     assert former["error"] > 1.3 * vqf["error"] and former["tilt"] > vqf["tilt"]
     assert np.nanmax(np.abs(offset_dps)) > 1.2
@@ -62,8 +63,7 @@ def test_kalman9s_motion_variance_holds_a_walking_phones_tilt_and_offset(tyrex_w
 
 def test_a_lock_keeps_kalman9s_tilt_on_a_walking_phone(tyrex_walk):
     # a new magnetic calibration re-locks the heading to the eCompass; the tilt it had from one period's
-    # reading of a walking phone was 4–7° off for the next 10 s (against ≈ 1.2° without the lock), which the
-    # tilt rows, weighed down by the motion variance, then took long to undo
+    # reading of a walking phone was 4–7° off for the next 10 s (against ≈ 1.9° without the lock)
     from benchmarks import tyrex
     from studio.fusion.frames import enu_quat_from_frame_np
 

@@ -37,18 +37,17 @@ class KalmanParams:
       VQF on the same samples (tests/test_fusion_algorithms.py). On BROAD it costs 0.01° total RMSE.
     accel_motion_inflation_9d: kalman9's tilt variance for motion, variance += k·a² (g² ≈ rad²), a² the
       motion measure of offset_motion_g (the low-passed mean square of |a| − 1 g of each period's reading),
-      default 1; 0 off. A phone walking reads its tilt a degree or two off for seconds, and the tilt rows
-      took that for a tilt error and a gyro offset (tyrex's Jakob_Nexus5_NoDist_BackPocket: the offset
-      walked to 1.3 °/s against a true ≈ 0, 6.3° against VQF 9D's 4.0°). V7's inflation cannot do this job:
-      it reads the low-passed |a_lp| − 1 g, which an attitude or offset error also moves (raising it to 20
-      slowed tests/test_broad_cv.py's 1 °/s board past its bound); a² is the readings' own. Chosen in the
-      folds of benchmarks/phone_cv.py (docs/fusion.md).
+      default 0 (off). On a walking phone it keeps the tilt rows from taking the walk's accelerations for a
+      tilt error and a gyro offset (tyrex clean 4.76° → 3.90° at k = 1, VQF 9D 4.18°), but BROAD's
+      hand-moved trials lose the tilt correction in motion (2.20° → 4.76°), so the folds of
+      benchmarks/phone_cv.py (k = 0.3, 1, 3 with mag_noise_deg 24, 28° and mag_ref_tau_s 9, 20 s) pick 0 in
+      all 13 (docs/fusion.md).
     accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
     accel_gate_deg: reject when the tilt innovation exceeds this, default 10°.
     accel_recovery_s: continuous rejection after which the accelerometer is used again, default 2 s.
-    mag_noise_deg: heading noise floor (°), 28 (formerly 12, then 24). Raising it slows the heading
-      correction: a phone's field swings with its calibration residual and the disturbed fields that pass
-      the gate move the heading less. Chosen with the field gate below, then with accel_motion_inflation_9d.
+    mag_noise_deg: heading noise floor (°), 24 (formerly 12). Raising it slows the heading correction:
+      a phone's field swings with its calibration residual and the disturbed fields that pass the gate
+      move the heading less. Chosen with the field gate below.
     mag_inflation: V7-style inflation, variance (rad²) += k·((|B| − B_ref)/B_ref)², default 20.
     mag_norm_tol: relative deviation of |B| from the reference beyond which the field is disturbed,
       0.1 (VQF's; formerly 0.05). A calibration residual shows as a |B| that varies with the attitude:
@@ -59,9 +58,7 @@ class KalmanParams:
       14.98° → 10.95°, BROAD 1.90° → 2.19° (VQF 9D 4.18°, 9.59°, 2.86°; docs/fusion.md).
     mag_dip_tol_deg: deviation of the dip angle beyond which the field is disturbed, default 10° (VQF's;
       chosen with mag_norm_tol, formerly 8°).
-    mag_ref_tau_s: time constant of the reference (field, inclination) tracking, default 9 s (formerly
-      20 s; chosen with accel_motion_inflation_9d): a walk's field drifts with the calibration residual and the
-      building, and a reference that follows it faster calls less of it disturbed.
+    mag_ref_tau_s: time constant of the reference (field, inclination) tracking, default 20 s.
     mag_new_field_s: steady time after which a new field becomes the reference, default 20 s.
     mag_new_field_min_dps: that time counts only while the board turns at least this fast
       (`turn_rate_dps`), default 20 °/s (VQF's magNewMinGyr): a field that keeps its |B| and dip
@@ -128,15 +125,15 @@ class KalmanParams:
     accel_noise_g: float = 0.0075
     accel_noise_9d_g: float = 0.0075
     accel_inflation: float = 3.0
-    accel_motion_inflation_9d: float = 1.0
+    accel_motion_inflation_9d: float = 0.0
     accel_reject_g: float = 0.15
     accel_gate_deg: float = 10.0
     accel_recovery_s: float = 2.0
-    mag_noise_deg: float = 28.0
+    mag_noise_deg: float = 24.0
     mag_inflation: float = 20.0
     mag_norm_tol: float = 0.1
     mag_dip_tol_deg: float = 10.0
-    mag_ref_tau_s: float = 9.0
+    mag_ref_tau_s: float = 20.0
     mag_new_field_s: float = 20.0
     mag_first_field_s: float = 5.0
     mag_new_field_min_dps: float = 20.0
