@@ -35,6 +35,13 @@ class KalmanParams:
       vector, default 3 (V7's). The low-pass averages shaking out; only the inflation sees a long push
       in one direction: 0.6 g for 1.5 s leans the estimate 3.3° with it, 9.9° without it, and 6.1° for
       VQF on the same samples (tests/test_fusion_algorithms.py). On BROAD it costs 0.01° total RMSE.
+    accel_motion_inflation_9d: kalman9's tilt variance for motion, variance += k·a² (g² ≈ rad²), a² the
+      motion measure of offset_motion_g (the low-passed mean square of |a| − 1 g of each period's reading),
+      default 0 (off). On a walking phone it keeps the tilt rows from taking the walk's accelerations for a
+      tilt error and a gyro offset (tyrex clean 4.76° → 3.90° at k = 1, VQF 9D 4.18°), but BROAD's
+      hand-moved trials lose the tilt correction in motion (2.20° → 4.76°), so the folds of
+      benchmarks/phone_cv.py (k = 0.3, 1, 3 with mag_noise_deg 24, 28° and mag_ref_tau_s 9, 20 s) pick 0 in
+      all 13 (docs/fusion.md).
     accel_reject_g: reject the accelerometer when ||a| − 1 g| exceeds this, default 0.15 g.
     accel_gate_deg: reject when the tilt innovation exceeds this, default 10°.
     accel_recovery_s: continuous rejection after which the accelerometer is used again, default 2 s.
@@ -127,6 +134,7 @@ class KalmanParams:
     accel_noise_g: float = 0.0075
     accel_noise_9d_g: float = 0.0075
     accel_inflation: float = 3.0
+    accel_motion_inflation_9d: float = 0.0
     accel_reject_g: float = 0.15
     accel_gate_deg: float = 10.0
     accel_recovery_s: float = 2.0
