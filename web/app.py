@@ -3,9 +3,10 @@
 Each control tab (browser client) gets its own view state: its own `/board` pose node (with its heading
 offset and ghosts), panel and charts. Read-only viewers (the LAN viewer link) all watch one broadcast
 scene (`server.scene`), whose `/board` a control tab's own shadows; each viewer has its own read-only
-panel, and all of them one set of charts (web.viewer_charts). The magnetometer sphere is shared. `StudioApp.serve()` runs the refresh loop in the
-calling thread: pose at ~60 Hz (computed once per frame for every tab), charts at ~10 Hz, panel and
-sphere at ~4 Hz. It never calls the device: it reads `pipeline.snapshot()` and posts commands.
+panel, and all of them one set of charts (web.viewer_charts). The magnetometer sphere is shared.
+`StudioApp.serve()` runs the refresh loop in the calling thread: pose at ~60 Hz (computed once per frame
+for every tab), charts at ~10 Hz, panel and sphere at ~4 Hz. It never calls the device: it reads
+`pipeline.snapshot()` and posts commands.
 """
 
 from __future__ import annotations
