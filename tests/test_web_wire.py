@@ -4,6 +4,7 @@ bytes, made once for every tab, and none is sent of the poses a tab hides; many 
 from __future__ import annotations
 
 import asyncio
+from concurrent.futures import ThreadPoolExecutor
 import struct
 
 import numpy as np
@@ -49,7 +50,10 @@ def _send_through(producer, messages: list, client_id: int = 0, wire: BroadcastW
         await asyncio.wait_for(task, 5)
         return socket.sent
 
-    return asyncio.run(run())
+    # on a loop of its own thread: a browser test before this one (playwright's sync API) may have left this
+    # thread's event loop running, and asyncio.run refuses to start inside it
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(asyncio.run, run()).result(60)
 
 
 def _arrays(frame: bytes, lengths: list[int]) -> list[bytes]:
