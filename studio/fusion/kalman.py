@@ -63,6 +63,7 @@ from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, mot
                                          offset_share, tilt_gain_map)
 from studio.fusion.kalman_periods import COMPILED_MIN_PERIODS, Block  # noqa: F401 (importable from here)
 from studio.fusion.kalman_params import KalmanParams
+from studio.fusion.lowpass import butterworth2_coeffs, butterworth2_steady, butterworth2_step
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix, sq_dist3, unit3)
 from studio.samples import Orientation, Sample
@@ -266,7 +267,8 @@ class KalmanCore:
         self.accel_rejected = False
         self.accel_rejected_s = 0.0
         k = ang / s if s > 1e-12 else 1.0
-        v = self._accel_noise_g ** 2 + p.accel_inflation * dev * dev + motion_variance(self.motion_g2, self._motion_inflation)
+        v = (self._accel_noise_g ** 2 + p.accel_inflation * dev * dev
+             + motion_variance(self.motion_g2, self._motion_inflation))
         return ((0, 1), (u[1] * k, -u[0] * k), (v, v))
 
     def _low_pass(self, x, T):
@@ -290,18 +292,10 @@ class KalmanCore:
             return x
         c = self.lp_coeffs
         if c is None or c[0] != T:
-            C = math.tan(math.pi * fc_t)
-            D = C * C + math.sqrt(2.0) * C + 1.0
-            b0 = C * C / D
-            c = self.lp_coeffs = (T, b0, 2.0 * b0, 2.0 * (C * C - 1.0) / D, (1.0 - math.sqrt(2.0) * C + C * C) / D)
-        _, b0, b1, a1, a2 = c  # b2 = b0
+            c = self.lp_coeffs = butterworth2_coeffs(T, fc_t)
         if self.acc_glob is None:
-            self.lp_z1 = (x[0] * (1.0 - b0), x[1] * (1.0 - b0), x[2] * (1.0 - b0))
-            self.lp_z2 = (x[0] * (b0 - a2), x[1] * (b0 - a2), x[2] * (b0 - a2))
-        z1, z2 = self.lp_z1, self.lp_z2
-        y = (b0 * x[0] + z1[0], b0 * x[1] + z1[1], b0 * x[2] + z1[2])
-        self.lp_z1 = (b1 * x[0] - a1 * y[0] + z2[0], b1 * x[1] - a1 * y[1] + z2[1], b1 * x[2] - a1 * y[2] + z2[2])
-        self.lp_z2 = (b0 * x[0] - a2 * y[0], b0 * x[1] - a2 * y[1], b0 * x[2] - a2 * y[2])
+            self.lp_z1, self.lp_z2 = butterworth2_steady(x, c)
+        y, self.lp_z1, self.lp_z2 = butterworth2_step(c, x, self.lp_z1, self.lp_z2)
         self.acc_glob = y
         return y
 

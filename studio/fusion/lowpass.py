@@ -102,3 +102,30 @@ class LowPassedEstimator:
             return None
         t, dt = step
         return t, self.lpf.update(quat_from_nxp_matrix(self.matrix(self.device_vector(v))), dt)
+
+
+def butterworth2_coeffs(period_s: float, cutoff_x_period: float) -> tuple[float, float, float, float, float]:
+    """A second-order Butterworth low-pass by the bilinear transform: (period_s, b0, b1, a1, a2), b2 = b0.
+
+    `cutoff_x_period` is the cut-off frequency (Hz) times the period (s), below 0.5 (Nyquist).
+    """
+    C = math.tan(math.pi * cutoff_x_period)
+    D = C * C + math.sqrt(2.0) * C + 1.0
+    b0 = C * C / D
+    return (period_s, b0, 2.0 * b0, 2.0 * (C * C - 1.0) / D, (1.0 - math.sqrt(2.0) * C + C * C) / D)
+
+
+def butterworth2_steady(x, c) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """The states (z1, z2) of `butterworth2_step` in the steady state of a constant 3-vector input x."""
+    _, b0, _, _, a2 = c
+    return ((x[0] * (1.0 - b0), x[1] * (1.0 - b0), x[2] * (1.0 - b0)),
+            (x[0] * (b0 - a2), x[1] * (b0 - a2), x[2] * (b0 - a2)))
+
+
+def butterworth2_step(c, x, z1, z2):
+    """One step of the filter `c` (`butterworth2_coeffs`) on a 3-vector, direct form II transposed:
+    returns (y, z1, z2), written out per axis because generator expressions cost more than the arithmetic."""
+    _, b0, b1, a1, a2 = c
+    y = (b0 * x[0] + z1[0], b0 * x[1] + z1[1], b0 * x[2] + z1[2])
+    return (y, (b1 * x[0] - a1 * y[0] + z2[0], b1 * x[1] - a1 * y[1] + z2[1], b1 * x[2] - a1 * y[2] + z2[2]),
+            (b0 * x[0] - a2 * y[0], b0 * x[1] - a2 * y[1], b0 * x[2] - a2 * y[2]))
