@@ -44,11 +44,17 @@ LAG_S = (1.5, 2.0, 3.0)
 K9_FORMER = {"accel_motion_inflation_9d": 0.0, "mag_noise_deg": 24.0, "mag_ref_tau_s": 20.0}
 """kalman9's tilt variance for motion, heading noise and field-reference time constant before this grid tried them
 (each point spells them, so that its scores do not depend on the shipped defaults)."""
+K6_SLOW_TILT = ((0.015, 0.005), (0.015, 0.0075), (0.03, 0.01), (0.03, 0.015), (0.06, 0.03))
+"""kalman6's (accel_noise_g, offset_motion_min_share) pairs with a slower tilt and a larger floor in proportion:
+the offset learns from the tilt rows in proportion to their gain, so tests/test_phone_offset.py's carried bounce
+still teaches a true-zero offset less than 0.1 °/s (0.086, 0.091, 0.072 °/s at 0.015/0.0075, 0.03/0.015,
+0.06/0.03). 12 of 13 folds pick 0.015/0.0075, the shipped defaults since (docs/fusion.md)."""
 GRIDS: dict[str, list[dict[str, float]]] = {
     "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0,),
                                      "offset_motion_min_share": (0.0,)})
     + broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.005, 0.01),
-                            "offset_motion_min_share": (0.0, 0.003, 0.005)}),
+                            "offset_motion_min_share": (0.0, 0.003, 0.005)})
+    + [{"accel_noise_g": a, "offset_motion_g": 0.005, "offset_motion_min_share": f} for a, f in K6_SLOW_TILT],
     "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_innovation_sigmas": 0.0, "kalman9_lag_lpf_s": 0.0} | K9_FORMER]
     + [p | K9_FORMER for p in broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03),
                                                     "kalman9_lag_lpf_s": (0.0, 2.0, 3.0),

@@ -122,3 +122,16 @@ def test_the_motion_floor_is_a_share():
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(ValueError, match="offset_motion_min_share"):
             KalmanParams(offset_motion_min_share=bad)
+
+
+def test_kalman6s_slower_tilt_with_a_larger_floor_beats_vqf_on_a_walk_where_the_former_pair_trailed(tyrex_walk):
+    # accel_noise_g 0.015 with offset_motion_min_share 0.0075 (phone_cv's pick in 12 of 13 folds) against the
+    # former 0.0075 / 0.005: on Jakob_Nexus5_NoDist_AR (held in front, 128 s) the slower tilt follows the walk's
+    # accelerations less and the larger floor still learns the offset: 2.92° against 3.15° before, VQF 6D 3.02°.
+    # VQF 6D on the same samples and the motion-capture truth are the oracles
+    seq = tyrex_walk("Jakob_Nexus5_NoDist_AR")[1]
+    vqf = tyrex.score(tyrex.run_vqf(seq, None)["vqf6d"], seq, six_d=True)["error"]
+    former = KalmanParams(accel_noise_g=0.0075, offset_motion_min_share=0.005)
+    err = {p: tyrex.score(tyrex.run_studio("kalman6", seq, p)[0], seq, six_d=True)["error"]
+           for p in (KalmanParams(), former)}
+    assert err[KalmanParams()] <= vqf < err[former]

@@ -22,10 +22,13 @@ class KalmanParams:
       second-order Butterworth, cut-off √2/(2π·τ)), default 1.5 s; 0 uses each period's reading
       directly. Raising it rejects long accelerations better but lets gyro drift build up for longer
       before the tilt sees it.
-    accel_noise_g: kalman6's accelerometer (tilt) noise floor in g (≈ rad), 0.0075. Raising it slows the
-      tilt correction (less sensitive to linear acceleration, more gyro drift).
-    accel_noise_9d_g: the same floor for kalman9, default 0.0075 (accel_noise_g's). A field of its own
-      because the two filters may want different ones on a walking phone; chosen in the folds of
+    accel_noise_g: kalman6's accelerometer (tilt) noise floor in g (≈ rad), 0.015 (formerly 0.0075). Raising it
+      slows the tilt correction (less sensitive to linear acceleration, more gyro drift). Chosen with
+      offset_motion_min_share in the folds of benchmarks/phone_cv.py (12 of 13 pick 0.015 with the floor
+      0.0075): the tilt follows a walk's or a hand's pushes less (BROAD's translation trials 1.17° → 1.13°)
+      and the larger floor still learns the offset in motion (docs/fusion.md).
+    accel_noise_9d_g: the same floor for kalman9, default 0.0075 (accel_noise_g's until kalman6 took 0.015).
+      A field of its own because the two filters want different ones on a walking phone; chosen in the folds of
       benchmarks/phone_cv.py among 0.0075, 0.03, 0.06 together with kalman9_lag_lpf_s and
       mag_innovation_sigmas. Without the tilt lag model the folds picked 0.03 (a slower tilt correction
       taught the gyro offset less from a walk's accelerations); with the lag model every fold picks
@@ -105,14 +108,16 @@ class KalmanParams:
       also hold the offset against a disturbed field's heading corrections (scaling them cost tyrex's
       disturbed walks 4.6° at 0.01 g: 15.0° → 19.6°).
     offset_motion_min_share: the least share offset_motion_g leaves (kalman6; dimensionless, 0–1), default
-      0.005. A walk's 0.1–0.3 g left 1/400–1/3600 of the correction, so a walking phone's offset was learnt
+      0.0075 (formerly 0.005, chosen with accel_noise_g 0.015 in 12 of 13 folds). A walk's 0.1–0.3 g left 1/400–1/3600 of the correction, so a walking phone's offset was learnt
       at rest only, and how little in motion went with the square of how hard its carrier walked: tyrex's
       Guillaume wanted offset_motion_g 0.01, Jakob 0.005, and the folds split. With the floor the offset
       keeps learning in motion, 1/min_share times more slowly than with the full correction (VQF 6D too keeps
       learning it in motion with a bounded uncertainty, biasSigmaMotion): both subjects gain on every area.
       0 turns it off (the former filter). Chosen in the folds of benchmarks/phone_cv.py among 0, 0.003,
-      0.005 (12 of 13 folds: 0.005); 0.01 is better on the walks but lets tests/test_phone_offset.py's
-      carried bounce teach a true-zero offset 0.17 °/s (docs/fusion.md).
+      0.005 and, with a slower tilt (accel_noise_g 0.015–0.06), 0.0075–0.03; 0.01 at accel_noise_g 0.0075
+      is better on the walks but lets tests/test_phone_offset.py's carried bounce teach a true-zero offset
+      0.17 °/s (0.086 °/s at 0.0075 with 0.015: what the offset learns from the tilt rows goes with their
+      gain, and the slower tilt halves it; docs/fusion.md).
     kalman6_lag_lpf_s, kalman9_lag_lpf_s: each filter's tilt lag model (s); kalman6 0 (off), kalman9
       2 s. 0: the tilt rows read the accel_lpf_s low-pass as if it measured the current tilt, H = [I₂ 0]. τ > 0: that
       filter's global-frame low-pass has time constant τ instead, and its tilt rows model the low-pass's
@@ -131,7 +136,7 @@ class KalmanParams:
     gyro_noise_dps_rthz: float = 0.12
     gyro_offset_rw_dps_rts: float = 0.001
     accel_lpf_s: float = 1.5
-    accel_noise_g: float = 0.0075
+    accel_noise_g: float = 0.015
     accel_noise_9d_g: float = 0.0075
     accel_inflation: float = 3.0
     accel_motion_inflation_9d: float = 0.0
@@ -159,7 +164,7 @@ class KalmanParams:
     init_heading_deg: float = 10.0
     init_offset_dps: float = 0.5
     offset_motion_g: float = 0.005
-    offset_motion_min_share: float = 0.005
+    offset_motion_min_share: float = 0.0075
     kalman6_lag_lpf_s: float = 0.0
     kalman9_lag_lpf_s: float = 2.0
 
