@@ -123,6 +123,54 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def parent_pid(pid: int) -> int | None:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def browser_in_our_group() -> str:
+    """Gives the browser this process's scheduling share, and says what was done.
+
+    Linux's autogroup scheduler shares the CPU between sessions before it looks at any nice value, and playwright
+    starts the browser in a session of its own: with the benchmark's session favoured (`echo -10 >
+    /proc/self/autogroup`, docs/figures.md), the studio had its share but the page that draws its poses got only an
+    ordinary session's, beside every other session's work (sample to pixel p50 55-179 ms against 39-44 ms given the
+    same share). Each of this process's descendants in another autogroup has that group's nice set to ours (one
+    write per group: the browser's later renderers join its group)."""
+    try:
+        with open("/proc/self/autogroup") as f:
+            ours = f.read().split()
+    except OSError:
+        return "no autogroup scheduler: nothing to do"
+    nice = ours[-1]
+    groups = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        pid, ancestor = int(entry), int(entry)
+        while ancestor is not None and ancestor > 1 and ancestor != os.getpid():
+            ancestor = parent_pid(ancestor)
+        if ancestor != os.getpid():
+            continue
+        try:
+            with open(f"/proc/{pid}/autogroup") as f:
+                group = f.read().split()[0]
+        except OSError:
+            continue
+        if group != ours[0]:
+            groups.setdefault(group, pid)
+    for pid in groups.values():
+        try:
+            with open(f"/proc/{pid}/autogroup", "w") as f:
+                f.write(nice)
+        except OSError as exc:
+            return f"the browser's session could not be given nice {nice}: {exc}"
+    return f"the browser's {len(groups)} session(s) at this one's autogroup nice ({nice})"
+
+
 def page_clock_offset_s(page) -> float:
     """offset, s: time.monotonic() = performance.now() / 1000 − offset for `page`.
 
@@ -213,6 +261,7 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
             ctx = p.chromium.launch_persistent_context(tempfile.mkdtemp(), executable_path=CHROMIUM, headless=True,
                                                        args=CHROMIUM_FLAGS, viewport={"width": 640, "height": 400})
             ctx.add_init_script(PAGE_HOOKS_JS)
+            scheduling = browser_in_our_group()
             pages = []
             for i in range(clients):
                 page = ctx.new_page()
@@ -319,6 +368,7 @@ def run(seconds: float, rate_hz: float, clients: int) -> dict:
         "send_to_page_ms": percentiles_ms(send_to_page),
         "page_to_pixel_ms": percentiles_ms(page_to_pixel),
         "clock_check_ms": max(clock_checks_ms),
+        "scheduling": scheduling,
     }
 
 
@@ -365,12 +415,14 @@ def run_headless(seconds: float, rate_hz: float, clients: int, viewers: int) -> 
         if line.strip() != "start":
             raise RuntimeError(f"the headless clients did not start: {line!r}")
         cpu0, wall0, threads0 = time.process_time(), time.perf_counter(), thread_cpu_s()
+        poses0 = app.pose_refreshes
         load0 = os.getloadavg()[0]
         while time.perf_counter() < wall0 + seconds:
             time.sleep(0.5)
             rates_in.append(pipeline.snapshot().rate_hz)
         wall_s = time.perf_counter() - wall0
         cpu = (time.process_time() - cpu0) / wall_s * 100
+        pose_refresh_hz = (app.pose_refreshes - poses0) / wall_s
         by_thread = {name: (t - threads0.get(name, 0.0)) / wall_s * 100 for name, t in thread_cpu_s().items()}
         result = json.loads(proc.stdout.readline())
         proc.wait(60)
@@ -391,7 +443,7 @@ def run_headless(seconds: float, rate_hz: float, clients: int, viewers: int) -> 
             "panel_max_s": max(delays) if len(delays) == len(tabs) else float("inf"),
             "new_tab_panel_s": result["new_tab_panel_delay_s"], "server_cpu_pct": cpu,
             "client_cpu_pct": result["client_cpu_pct"], "cpu_by_thread_pct": by_thread,
-            "input_rate_hz": float(np.median(rates_in)), "errors": [t["error"] for t in tabs if t["error"]],
+            "input_rate_hz": float(np.median(rates_in)), "pose_refresh_hz": pose_refresh_hz, "errors": [t["error"] for t in tabs if t["error"]],
             "load_average": (load0, os.getloadavg()[0])}
 
 
@@ -410,7 +462,8 @@ def main_headless(args) -> int:
               f"{r['load_average'][0]:>4.1f}/{r['load_average'][1]:<4.1f} {r['client_cpu_pct']:>13.1f}", flush=True)
         if args.breakdown:
             busy = sorted(r["cpu_by_thread_pct"].items(), key=lambda kv: -kv[1])[:6]
-            print("  CPU % by thread: " + ", ".join(f"{name} {pct:.1f}" for name, pct in busy))
+            print("  CPU % by thread: " + ", ".join(f"{name} {pct:.1f}" for name, pct in busy)
+                  + f"; pose refreshes {r['pose_refresh_hz']:.1f}/s")
         for error in r["errors"]:
             print(f"  a tab failed: {error}")
     return 0
@@ -448,6 +501,7 @@ def main() -> int:
               f"{r['latency_p50_ms']:>7.1f} {r['latency_p95_ms']:>7.1f} "
               f"{r['sample_to_pixel_p50_ms']:>7.1f} {r['sample_to_pixel_p95_ms']:>7.1f} {r['server_cpu_pct']:>6.1f} "
               f"{r['input_rate_hz']:>9.1f}", flush=True)
+        print(f"  ({r['scheduling']}; load average {os.getloadavg()[0]:.1f})", flush=True)
     if args.breakdown:
         print("\nsample→pixel, p50 / p95 ms of each leg: sample arrival → Python assignment (refresh wait,"
               " smoothing), assignment → page main thread (viser, websocket, worker decode and pacing), main"

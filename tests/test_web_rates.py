@@ -15,7 +15,7 @@ from viser import _messages as viser_messages
 
 import web.app as app_module
 from tests.test_still_span import FakeGui, board, session
-from web import viser_casts
+from web import refresh_clock, viser_casts
 from web.evaluate import TIMING_REFRESH_S, EvaluateTab, LiveTiming
 
 F64 = npt.NDArray[np.float64]
@@ -161,3 +161,46 @@ def test_charts_and_panels_take_at_most_their_share_of_each_pose_period(port):
     assert all(left <= app_module.SLOW_WORK_SHARE * period_s + 1e-3 for _parts, left in calls), calls
     assert max(poses) > 0.5 * app_module.SLOW_WORK_SHARE * period_s, "a share to work in after each pose"
 
+
+
+@pytest.mark.parametrize("due_s, now_s, expected_s", [
+    (1.0, 1.003, 1.1),  # 3 ms late: the next at its own time, not 3 ms later
+    (1.0, 1.0, 1.1),
+    (1.0, 1.1, 1.2),  # exactly at the next one's time: that one is taken now, the one after is next
+    (1.0, 1.25, 1.3),  # a stall of two periods: the missed ones are skipped, the grid kept
+])
+def test_a_late_refresh_is_followed_by_the_next_at_its_time_on_the_grid(due_s, now_s, expected_s):
+    assert refresh_clock.next_due_s(due_s, 0.1, now_s) == pytest.approx(expected_s)
+
+
+def test_the_refresh_clock_takes_each_part_when_due_and_skips_what_it_missed():
+    clock = refresh_clock.RefreshClock({"pose": 0.1, "panel": 0.25}, start_s=0.0)
+    assert clock.take_due(0.0) == {"pose", "panel"}
+    assert clock.take_due(0.05) == set()
+    assert clock.take_due(0.104) == {"pose"} and clock.next_s() == pytest.approx(0.2)
+    assert clock.take_due(0.52) == {"pose", "panel"}  # pose 0.2-0.5 and panel 0.25-0.5 came late
+    assert clock.due_s == pytest.approx({"pose": 0.6, "panel": 0.75})
+
+
+def test_poses_keep_their_rate_when_each_refresh_runs_late(port):
+    """Every second pose refresh here runs 25 ms (a busy machine's late one): counted from when each ran, the one
+    after it came a whole period later, 60 a second became 2 / (25 + 16.7 ms) = 48; on the grid the one after a late
+    refresh runs at once and the next at its own time, 60 a second."""
+    from studio.pipeline import Pipeline
+
+    app = app_module.StudioApp(Pipeline(), port=port)
+    poses = []
+
+    def refresh(parts, deadline_s=None):
+        if "pose" in parts:
+            poses.append(time.monotonic())
+            if len(poses) % 2:
+                time.sleep(0.025)
+    try:
+        app.refresh = refresh
+        app.work_through = lambda deadline_s=None: None
+        app.serve(duration_s=2.0)
+    finally:
+        app.close()
+    rate_hz = (len(poses) - 1) / (poses[-1] - poses[0])
+    assert rate_hz > 54, rate_hz

@@ -40,6 +40,7 @@ from web.smooth import PoseSmoother
 from web.dial import heading_dial_svg
 from studio.samples import Quat
 from web.readout import DEMO, readout_html
+from web.refresh_clock import RefreshClock
 from web.share import share_html
 from web.status import notice_colour, status_html, status_level
 
@@ -696,7 +697,7 @@ class StudioApp:
     def serve(self, duration_s: float | None = None, stop: threading.Event | None = None) -> None:
         """Refreshes until `stop()` or the `stop` event (or for `duration_s`)."""
         start = time.monotonic()
-        due = {name: start for name in self.periods_s}
+        clock = RefreshClock(self.periods_s, start)
         slow_until = start
         """Charts and panels are worked through until then (SLOW_WORK_SHARE of the pose period after a pose)."""
         try:
@@ -704,16 +705,14 @@ class StudioApp:
                 now = time.monotonic()
                 if duration_s is not None and now - start >= duration_s:
                     break
-                parts = {name for name, t in due.items() if now >= t}
-                for name in parts:
-                    due[name] = now + self.periods_s[name]
+                parts = clock.take_due(now)
                 if "pose" in parts:
-                    slow_until = min(due["pose"], now + SLOW_WORK_SHARE * self.periods_s["pose"])
+                    slow_until = min(clock.due_s["pose"], now + SLOW_WORK_SHARE * self.periods_s["pose"])
                 if parts:
                     self.refresh(parts, deadline_s=slow_until)
                 elif now < slow_until:
                     self.work_through(deadline_s=slow_until)
-                (stop or self._stop).wait(max(0.0, min(due.values()) - time.monotonic()))
+                (stop or self._stop).wait(max(0.0, clock.next_s() - time.monotonic()))
         except Exception as exc:
             # The page must not keep saying "streaming" over a pose nobody updates any more.
             self.display_error = f"the studio's display loop stopped: {reason(exc, expected=())}; restart the studio"
