@@ -1,6 +1,7 @@
 """A reader that cannot keep up: commands are still taken, the recording still gets every byte, old samples are shed."""
 
 import math
+import threading
 import time
 from dataclasses import replace
 
@@ -129,5 +130,21 @@ def test_a_pose_snapshot_carries_the_orientations_of_a_full_one_and_copies_no_ch
         for name, o in full.orientations.items():  # the same objects: nothing recomputed (NaN extras defeat ==)
             assert pose.orientations[name] is o
         assert not hasattr(pose, "chart")
+    finally:
+        pipe.stop()
+
+
+def test_a_display_waiting_for_the_next_sample_is_woken_when_it_is_fused_and_not_kept_waiting_without_one():
+    device = ScriptedDevice([_samples(50)], close_at_end=False)
+    pipe = Pipeline(opener=lambda url, dialect: device)
+    assert pipe.wait_for_next_sample(60.0) is False, "no reader: at once"
+    pipe.start("test://")
+    try:
+        assert wait_until(lambda: pipe.snapshot().samples_total == 50, 60)
+        assert pipe.wait_for_next_sample(0.05) is False, "the script is spent: no sample comes"
+        # the next one is fused while the display waits: it is woken, with that sample in the snapshot
+        threading.Timer(0.2, lambda: device.batches.append(_samples(1, t0=1.0))).start()
+        assert pipe.wait_for_next_sample(60.0) is True
+        assert pipe.pose_snapshot().samples_total == 51
     finally:
         pipe.stop()

@@ -204,3 +204,23 @@ def test_poses_keep_their_rate_when_each_refresh_runs_late(port):
         app.close()
     rate_hz = (len(poses) - 1) / (poses[-1] - poses[0])
     assert rate_hz > 54, rate_hz
+
+
+def test_a_due_pose_refresh_first_waits_a_short_while_for_the_next_sample(port):
+    from studio.pipeline import Pipeline
+
+    app = app_module.StudioApp(Pipeline(), port=port)
+    calls = []
+    try:
+        app.pipeline.wait_for_next_sample = lambda timeout_s: calls.append(("wait", timeout_s))
+        app.refresh = lambda parts, deadline_s=None: calls.append(("refresh", "pose" in parts))
+        app.work_through = lambda deadline_s=None: None
+        app.serve(duration_s=0.3)
+    finally:
+        app.close()
+    poses = [i for i, call in enumerate(calls) if call == ("refresh", True)]
+    assert len(poses) >= 5
+    wait_s = refresh_clock.SAMPLE_WAIT_SHARE * app.periods_s["pose"]
+    assert all(calls[i - 1] == ("wait", wait_s) for i in poses), calls
+    assert wait_s <= 0.3 * app.periods_s["pose"], "the wait stays a small share of the pose period"
+    assert all(kind == "refresh" or calls[i + 1] == ("refresh", True) for i, (kind, _) in enumerate(calls[:-1]))

@@ -40,7 +40,7 @@ from web.smooth import PoseSmoother
 from web.dial import heading_dial_svg
 from studio.samples import Quat
 from web.readout import DEMO, readout_html
-from web.refresh_clock import RefreshClock
+from web.refresh_clock import SAMPLE_WAIT_SHARE, RefreshClock
 from web.share import share_html
 from web.status import notice_colour, status_html, status_level
 
@@ -706,8 +706,9 @@ class StudioApp:
                 if duration_s is not None and now - start >= duration_s:
                     break
                 parts = clock.take_due(now)
-                if "pose" in parts:
-                    slow_until = min(clock.due_s["pose"], now + SLOW_WORK_SHARE * self.periods_s["pose"])
+                if "pose" in parts:  # drawn as the next sample is fused, if one comes soon (web.refresh_clock)
+                    self.pipeline.wait_for_next_sample(SAMPLE_WAIT_SHARE * self.periods_s["pose"])
+                    slow_until = min(clock.due_s["pose"], time.monotonic() + SLOW_WORK_SHARE * self.periods_s["pose"])
                 if parts:
                     self.refresh(parts, deadline_s=slow_until)
                 elif now < slow_until:

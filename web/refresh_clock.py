@@ -5,11 +5,20 @@ loaded machine: other threads held the interpreter, or the OS scheduled it late)
 by as much: 60 poses a second became 49–54, and ten control tabs got 46 of them. On the grid a late refresh is
 followed by the next one at its own time, so the rate stays the period's; after a stall longer than a period the
 missed refreshes are skipped, not caught up in a burst (the page would draw poses nobody sees).
+
+A pose refresh that is due waits for the next sample to be fused (at most SAMPLE_WAIT_SHARE of the pose period),
+then draws it at once: due at a time of its own, it drew a sample that had waited 0–5 ms at 200 Hz (2.8 ms
+median, 6.3 ms p95 of one tab's sample to pixel). The grid stays the grid: the wait only moves each refresh
+within its own period.
 """
 
 from __future__ import annotations
 
 import math
+
+SAMPLE_WAIT_SHARE = 0.3
+"""Share of the pose period a due pose refresh waits for the next sample at most (5 ms at 60 Hz: one sample
+period at 200 Hz; a slower board's refresh goes on without one, interpolated by web.smooth as before)."""
 
 
 def next_due_s(due_s: float, period_s: float, now_s: float) -> float:

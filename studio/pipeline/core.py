@@ -72,6 +72,9 @@ class Pipeline:
                                      self._notices.notify)
         self._reader.drain_commands = self._drain_commands
         self._reader.opened = self._replay.opened
+        self._fused = threading.Condition()
+        """Notified after each fused sample: a display can draw it the moment it is there (wait_for_next_sample)."""
+        self._reader.fused = self._sample_fused
         self._handlers = self._command_handlers()
 
     def _command_handlers(self) -> dict[type[TypedCommand], Callable[[Any], None]]:
@@ -151,6 +154,19 @@ class Pipeline:
         """The raw evaluation history (the newest `last` samples, or all) as `SessionArrays` (a copy)."""
         with self._lock:
             return self._reader.windows.history_arrays(last)
+
+    def wait_for_next_sample(self, timeout_s: float) -> bool:
+        """Waits at most `timeout_s` for the next sample to be fused; True when one was (at once False while no
+        reader runs). A display that draws right after it shows that sample fresh, not up to one sample period old."""
+        if not self._reader_running():
+            return False
+        with self._fused:
+            seen = self._reader.samples_total
+            return self._fused.wait_for(lambda: self._reader.samples_total != seen, timeout_s)
+
+    def _sample_fused(self) -> None:
+        with self._fused:
+            self._fused.notify_all()
 
     def pose_snapshot(self) -> PoseSnapshot:
         """The current orientations only: what a pose refresh needs, at a fraction of `snapshot()`'s cost."""

@@ -88,6 +88,8 @@ class Reader:
         self.windows = windows
         self.drain_commands: Callable[[], None] = lambda: None
         self.opened: Callable[[Device], None] = lambda device: None
+        self.fused: Callable[[], None] = lambda: None
+        """Called on the reader thread after each sample is in the snapshot state (`Pipeline.wait_for_next_sample`)."""
         self.calibration = CalibrationControl(lock, params.calibration_dir, params.live_check, notify,
                                               lambda: self.device)
         self.algorithm = fusion.canonical_algorithm(algorithm)
@@ -328,6 +330,7 @@ class Reader:
             self.orientations.update(orientations)
             transport = getattr(self.device, "transport", None)
             self.windows.append(rows, sample, raw, time.monotonic(), not getattr(transport, "in_lead_in", False))
+        self.fused()
         cal.check_due(sample.host_t_s if sample.host_t_s is not None else time.monotonic(), self.windows.history)
         self._listeners.deliver("on_sample", sample, orientations)
 
