@@ -12,7 +12,8 @@ status line) of the tabs and of one more tab opened while the others stream, and
 studio serves on 127.0.0.2, a loopback address that is not a loopback name, so it runs the LAN policy.
 
 Runs the studio in this process on the simulated board at `--rate` Hz and opens headless Chromium
-tabs (Debian's /usr/bin/chromium through playwright). It decodes the websocket frames each tab
+tabs (Debian's /usr/bin/chromium through playwright), whose session is given this one's autogroup nice
+(`browser_in_our_group`: a session favoured with `echo -10 > /proc/self/autogroup` favours its page too). It decodes the websocket frames each tab
 receives (zstd + msgpack, viser's wire format) and counts the `/board` orientation messages. The
 latency is from the Python assignment of that exact quaternion (`board.wxyz = q`; with several tabs,
 the latest assignment of it before the frame left) to the moment viser put the frame carrying it on
