@@ -222,5 +222,6 @@ def test_a_due_pose_refresh_first_waits_a_short_while_for_the_next_sample(port):
     assert len(poses) >= 5
     wait_s = refresh_clock.SAMPLE_WAIT_SHARE * app.periods_s["pose"]
     assert all(calls[i - 1] == ("wait", wait_s) for i in poses), calls
-    assert wait_s <= 0.3 * app.periods_s["pose"], "the wait stays a small share of the pose period"
+    assert wait_s + app_module.SLOW_WORK_SHARE * app.periods_s["pose"] < app.periods_s["pose"], \
+        "the wait and the charts' and panels' share fit in one pose period, with room left for viser's loop"
     assert all(kind == "refresh" or calls[i + 1] == ("refresh", True) for i, (kind, _) in enumerate(calls[:-1]))
