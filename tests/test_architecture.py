@@ -2,6 +2,7 @@
 no modules import each other round in a cycle (AST scans of every module, function-level imports included)."""
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -77,6 +78,18 @@ def cli_imports(root: Path) -> list[str]:
     return bad
 
 
+@functools.lru_cache(maxsize=None)
+def _parsed_text(text: str, filename: str) -> ast.Module:
+    """The syntax tree of one module's source, parsed once per session: the scans below read it, none changes it,
+    and four of them (five parses) walk every module of the three packages."""
+    return ast.parse(text, filename=filename)
+
+
+def _parse(path: Path) -> ast.Module:
+    """`path`'s syntax tree, from its text as it is now (a planted or edited file is parsed afresh)."""
+    return _parsed_text(path.read_text(encoding="utf-8"), str(path))
+
+
 def _module_name(root: Path, path: Path) -> str:
     parts = list(path.relative_to(root).with_suffix("").parts)
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
@@ -94,7 +107,7 @@ def _resolved_imports(root: Path, path: Path, modules: dict[str, Path] | None = 
     modules = _all_modules(root) if modules is None else modules
     here = _module_name(root, path).split(".")
     package = here if path.name == "__init__.py" else here[:-1]
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    tree = _parse(path)
     found = []
     for node in ast.iter_child_nodes(tree) if top_level_only else ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -254,7 +267,7 @@ def test_every_module_states_its_job_in_its_first_docstring_line(package):
     for path in sorted((ROOT / package).rglob("*.py")):
         if path.name == "__main__.py":
             continue
-        doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8")))
+        doc = ast.get_docstring(_parse(path))
         if not doc or not doc.strip().splitlines()[0].strip():
             missing.append(str(path.relative_to(ROOT)))
     assert missing == []
