@@ -177,14 +177,23 @@ def _unplayable(tmp_path: Path) -> dict[str, tuple[Path, str]]:
             "NaN readings": (nan_readings, "decodes to no samples")}
 
 
-def test_replay_refuses_what_it_cannot_show_before_serving(tmp_path):
-    for kind, (path, says) in _unplayable(tmp_path).items():
-        # --duration 30: were a server started, the command would run for 30 s and exit 0
-        result, took_s = _studio("replay", path, "--no-browser", "--port", "0", "--duration", "30")
-        assert result.returncode == 2, (kind, result.stdout, result.stderr)
-        line = one_error_line(result.stderr)
+def test_replay_refuses_what_it_cannot_show_before_serving(tmp_path, capsys):
+    for i, (kind, (path, says)) in enumerate(_unplayable(tmp_path).items()):
+        # --duration 30: were a server started, the command would run for 30 s and exit 0. The first kind as
+        # a user runs it (its own interpreter); the others through the same `main` in this process, which
+        # checks the same refusal without an interpreter start each (0.8 s quiet, seconds on a busy machine)
+        argv = ("replay", path, "--no-browser", "--port", "0", "--duration", "30")
+        if i == 0:
+            result, took_s = _studio(*argv)
+            code, out, err = result.returncode, result.stdout, result.stderr
+        else:
+            start = time.monotonic()
+            code, out, err = run(capsys, *argv)
+            took_s = time.monotonic() - start
+        assert code == 2, (kind, out, err)
+        line = one_error_line(err)
         assert says in line and str(path) in line, (kind, line)
-        assert "Studio running" not in result.stdout and took_s < 20, kind
+        assert "Studio running" not in out and took_s < 20, kind
 
 
 def test_a_replay_of_only_non_finite_readings_is_refused(tmp_path, monkeypatch):
@@ -217,11 +226,18 @@ def test_replay_of_a_good_recording_still_serves(clean_recording):
     ("192.0.2.1", "not an address of this machine"),
     ("", "--host is empty"),
 ])
-def test_run_refuses_a_host_it_cannot_serve_on_within_5_s(host, says):
-    result, took_s = _studio("run", "--host", host, "--no-browser", "--port", "0", "--duration", "30")
-    assert result.returncode == 2, (result.stdout, result.stderr)
-    assert says in one_error_line(result.stderr) and took_s < 5.0 + 3.0  # 3 s: the interpreter start on a busy machine
-    assert "Studio running" not in result.stdout
+def test_run_refuses_a_host_it_cannot_serve_on_within_5_s(host, says, capsys):
+    argv = ("run", "--host", host, "--no-browser", "--port", "0", "--duration", "30")
+    if host == "999.1.1.1":  # one as a user runs it (its own interpreter), the others through the same `main` here
+        result, took_s = _studio(*argv)
+        code, out, err = result.returncode, result.stdout, result.stderr
+    else:
+        start = time.monotonic()
+        code, out, err = run(capsys, *argv)
+        took_s = time.monotonic() - start
+    assert code == 2, (out, err)
+    assert says in one_error_line(err) and took_s < 5.0 + 3.0  # 3 s: the interpreter start on a busy machine
+    assert "Studio running" not in out
 
 
 def test_a_host_that_does_not_resolve_is_refused(capsys, monkeypatch):
