@@ -151,6 +151,17 @@ def _studio(*argv, timeout_s: float = 60.0) -> tuple[subprocess.CompletedProcess
     return result, time.monotonic() - start
 
 
+def _command(capsys, own_interpreter: bool, *argv) -> tuple[int, str, str, float]:
+    """(exit code, stdout, stderr, seconds taken) of the command `argv`: in its own interpreter as a user runs
+    it, or through the same `main` in this process (no interpreter start: 0.8 s quiet, seconds when busy)."""
+    if own_interpreter:
+        result, took_s = _studio(*argv)
+        return result.returncode, result.stdout, result.stderr, took_s
+    start = time.monotonic()
+    code, out, err = run(capsys, *argv)
+    return code, out, err, time.monotonic() - start
+
+
 def _unplayable(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     """(file, what the refusal says) of every kind of file a replay cannot show."""
     folder = tmp_path / "folder.sfr"
@@ -180,16 +191,9 @@ def _unplayable(tmp_path: Path) -> dict[str, tuple[Path, str]]:
 def test_replay_refuses_what_it_cannot_show_before_serving(tmp_path, capsys):
     for i, (kind, (path, says)) in enumerate(_unplayable(tmp_path).items()):
         # --duration 30: were a server started, the command would run for 30 s and exit 0. The first kind as
-        # a user runs it (its own interpreter); the others through the same `main` in this process, which
-        # checks the same refusal without an interpreter start each (0.8 s quiet, seconds on a busy machine)
-        argv = ("replay", path, "--no-browser", "--port", "0", "--duration", "30")
-        if i == 0:
-            result, took_s = _studio(*argv)
-            code, out, err = result.returncode, result.stdout, result.stderr
-        else:
-            start = time.monotonic()
-            code, out, err = run(capsys, *argv)
-            took_s = time.monotonic() - start
+        # a user runs it (its own interpreter); the others through the same `main` in this process
+        code, out, err, took_s = _command(capsys, i == 0, "replay", path, "--no-browser", "--port", "0",
+                                          "--duration", "30")
         assert code == 2, (kind, out, err)
         line = one_error_line(err)
         assert says in line and str(path) in line, (kind, line)
@@ -227,14 +231,9 @@ def test_replay_of_a_good_recording_still_serves(clean_recording):
     ("", "--host is empty"),
 ])
 def test_run_refuses_a_host_it_cannot_serve_on_within_5_s(host, says, capsys):
-    argv = ("run", "--host", host, "--no-browser", "--port", "0", "--duration", "30")
-    if host == "999.1.1.1":  # one as a user runs it (its own interpreter), the others through the same `main` here
-        result, took_s = _studio(*argv)
-        code, out, err = result.returncode, result.stdout, result.stderr
-    else:
-        start = time.monotonic()
-        code, out, err = run(capsys, *argv)
-        took_s = time.monotonic() - start
+    # one as a user runs it (its own interpreter), the others through the same `main` here
+    code, out, err, took_s = _command(capsys, host == "999.1.1.1", "run", "--host", host, "--no-browser",
+                                      "--port", "0", "--duration", "30")
     assert code == 2, (out, err)
     assert says in one_error_line(err) and took_s < 5.0 + 3.0  # 3 s: the interpreter start on a busy machine
     assert "Studio running" not in out
