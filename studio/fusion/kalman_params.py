@@ -108,7 +108,8 @@ class KalmanParams:
       also hold the offset against a disturbed field's heading corrections (scaling them cost tyrex's
       disturbed walks 4.6° at 0.01 g: 15.0° → 19.6°).
     offset_motion_min_share: the least share offset_motion_g leaves (kalman6; dimensionless, 0–1), default
-      0.0075 (formerly 0.005, chosen with accel_noise_g 0.015 in 12 of 13 folds). A walk's 0.1–0.3 g left 1/400–1/3600 of the correction, so a walking phone's offset was learnt
+      0.0075 (formerly 0.005, chosen with accel_noise_g 0.015 in 12 of 13 folds). A walk's 0.1–0.3 g left
+      1/400–1/3600 of the correction, so a walking phone's offset was learnt
       at rest only, and how little in motion went with the square of how hard its carrier walked: tyrex's
       Guillaume wanted offset_motion_g 0.01, Jakob 0.005, and the folds split. With the floor the offset
       keeps learning in motion, 1/min_share times more slowly than with the full correction (VQF 6D too keeps
