@@ -26,6 +26,7 @@ from studio.fusion.kalman_lag import LAG_STATES, lag_rotate, lag_step, time_cons
 from studio.fusion.kalman_mag import GATE_FIGURES, heading_agrees, predicted_heading_var
 from studio.fusion.kernel_linalg import finite_sum as _finite_sum, mm as _mm, spd_inverse as _spd_inverse
 from studio.fusion.kalman_offset import motion_step, motion_variance, offset_share
+from studio.fusion.lowpass import butterworth2_coeffs, butterworth2_steady, butterworth2_step
 from studio.rotations import dot3, mat_vec, quat_conj, quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix
 
 _RAD = math.pi / 180.0
@@ -45,6 +46,9 @@ _heading_var = jit(predicted_heading_var)
 _heading_agrees = jit(heading_agrees)
 _lag_step = jit(lag_step)
 _lag_rotate = jit(lag_rotate)
+_bw_coeffs = jit(butterworth2_coeffs)
+_bw_steady = jit(butterworth2_steady)
+_bw_step = jit(butterworth2_step)
 
 # ---------------------------------------------------------------- state layout (float64 vector S)
 _Q, _B = 0, 4                      # orientation (4), gyro offset rad/s (3)
@@ -207,28 +211,18 @@ def _low_pass(s, prm, x, T):
         s[_AG_SET] = 0.0
         return x
     if s[_LPC_SET] == 0.0 or s[_LPC] != T:
-        C = math.tan(math.pi * fc_t)
-        D = C * C + math.sqrt(2.0) * C + 1.0
-        b0 = C * C / D
+        c = _bw_coeffs(T, fc_t)
         s[_LPC_SET] = 1.0
-        s[_LPC] = T
-        s[_LPC + 1] = b0
-        s[_LPC + 2] = 2.0 * b0
-        s[_LPC + 3] = 2.0 * (C * C - 1.0) / D
-        s[_LPC + 4] = (1.0 - math.sqrt(2.0) * C + C * C) / D
-    b0, b1, a1, a2 = s[_LPC + 1], s[_LPC + 2], s[_LPC + 3], s[_LPC + 4]
+        for i in range(5):
+            s[_LPC + i] = c[i]
+    c = (s[_LPC], s[_LPC + 1], s[_LPC + 2], s[_LPC + 3], s[_LPC + 4])
     if s[_AG_SET] == 0.0:
-        for i in range(3):
-            s[_Z1 + i] = x[i] * (1.0 - b0)
-            s[_Z2 + i] = x[i] * (b0 - a2)
-    y0 = b0 * x[0] + s[_Z1]
-    y1 = b0 * x[1] + s[_Z1 + 1]
-    y2 = b0 * x[2] + s[_Z1 + 2]
-    y = (y0, y1, y2)
+        z1, z2 = _bw_steady(x, c)
+    else:
+        z1, z2 = (s[_Z1], s[_Z1 + 1], s[_Z1 + 2]), (s[_Z2], s[_Z2 + 1], s[_Z2 + 2])
+    y, z1, z2 = _bw_step(c, x, z1, z2)
     for i in range(3):
-        s[_Z1 + i] = b1 * x[i] - a1 * y[i] + s[_Z2 + i]
-        s[_Z2 + i] = b0 * x[i] - a2 * y[i]
-        s[_AG + i] = y[i]
+        s[_Z1 + i], s[_Z2 + i], s[_AG + i] = z1[i], z2[i], y[i]
     s[_AG_SET] = 1.0
     return y
 
