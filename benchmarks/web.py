@@ -13,8 +13,8 @@ studio serves on 127.0.0.2, a loopback address that is not a loopback name, so i
 
 Runs the studio in this process on the simulated board at `--rate` Hz and opens headless Chromium
 tabs (Debian's /usr/bin/chromium through playwright), whose session is given this one's autogroup nice
-(`browser_in_our_group`: a session favoured with `echo -10 > /proc/self/autogroup` favours its page too). It decodes the websocket frames each tab
-receives (zstd + msgpack, viser's wire format) and counts the `/board` orientation messages. The
+(`browser_in_our_group`: a session favoured with `echo -10 > /proc/self/autogroup` favours its page too).
+It decodes the websocket frames each tab receives (zstd + msgpack, viser's wire format) and counts the `/board` orientation messages. The
 latency is from the Python assignment of that exact quaternion (`board.wxyz = q`; with several tabs,
 the latest assignment of it before the frame left) to the moment viser put the frame carrying it on
 the websocket (the frame's `timestampSec`, which is this process's `time.perf_counter()`). Server CPU
@@ -444,7 +444,8 @@ def run_headless(seconds: float, rate_hz: float, clients: int, viewers: int) -> 
             "panel_max_s": max(delays) if len(delays) == len(tabs) else float("inf"),
             "new_tab_panel_s": result["new_tab_panel_delay_s"], "server_cpu_pct": cpu,
             "client_cpu_pct": result["client_cpu_pct"], "cpu_by_thread_pct": by_thread,
-            "input_rate_hz": float(np.median(rates_in)), "pose_refresh_hz": pose_refresh_hz, "errors": [t["error"] for t in tabs if t["error"]],
+            "input_rate_hz": float(np.median(rates_in)), "pose_refresh_hz": pose_refresh_hz,
+            "errors": [t["error"] for t in tabs if t["error"]],
             "load_average": (load0, os.getloadavg()[0])}
 
 
