@@ -60,7 +60,7 @@ from studio.fusion.estimator import BatchResult, ClockParams, Estimator
 from studio.fusion.kalman_lag import LAG_STATES, lag_rotate, lag_step, time_constants
 from studio.fusion.kalman_mag import MagneticGate, heading_agrees, predicted_heading_var
 from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, motion_variance, new_tilt_gain_map,
-                                         offset_share, tilt_gain_map, turn_floor, turn_step)
+                                         offset_share, tilt_gain_map)
 from studio.fusion.kalman_periods import COMPILED_MIN_PERIODS, Block  # noqa: F401 (importable from here)
 from studio.fusion.kalman_params import KalmanParams
 from studio.fusion.lowpass import butterworth2_coeffs, butterworth2_steady, butterworth2_step
@@ -109,7 +109,6 @@ class KalmanCore:
         self.lp_acc: tuple[float, float, float] | None = None
         self.acc_glob: tuple[float, float, float] | None = None  # the low-pass output, None before its first input
         self.motion_g2 = math.nan  # the motion measure (`kalman_offset.motion_step`), NaN before a reading
-        self.turn_dps = math.nan  # the low-passed turn rate about the vertical (`kalman_offset.turn_step`)
         self.lp_z1 = self.lp_z2 = (0.0, 0.0, 0.0)
         self.lp_coeffs: tuple[float, ...] | None = None
         self.lag_z = [0.0] * LAG_STATES
@@ -215,15 +214,12 @@ class KalmanCore:
             rvar += (v, v, v)
         if acc is not None:
             self.motion_g2 = motion_step(self.motion_g2, dot3(acc, acc), T, p.accel_lpf_s)
-            if g is not None:
-                self.turn_dps = turn_step(self.turn_dps, g, self.b, m[2], T, p.accel_lpf_s)
         tilt_rows = self._accel_rows(acc, m, T) if acc is not None else None
         gain_map = coupling = None
         if tilt_rows is not None and not self.use_mag:
             # kalman6: tilt leaves what it cannot see alone, and the offset learns from it only in the
             # share linear acceleration leaves (`kalman_offset.offset_share`)
-            floor = turn_floor(p.offset_motion_min_share, self.turn_dps, p.offset_turn_dps)
-            share = offset_share(self.motion_g2, p.offset_motion_g, floor)
+            share = offset_share(self.motion_g2, p.offset_motion_g, p.offset_motion_min_share)
             gain_map = ((len(idx), len(idx) + 1), tilt_gain_map(self._tilt_map, m[2], share))
         if tilt_rows is not None and self.lag_s > 0.0:
             h = self.lag_h

@@ -23,8 +23,6 @@ import math
 
 import numpy as np
 
-_DEG = 180.0 / math.pi
-
 
 def motion_step(mean_sq_g2: float, accel_sq_g2: float, T: float, tau_s: float) -> float:
     """The motion measure after one period: the mean square of |a| − 1 g (g²), first-order low-passed with
@@ -49,34 +47,6 @@ def offset_share(mean_sq_g2: float, motion_g: float, min_share: float) -> float:
     if motion_g <= 0.0 or math.isnan(mean_sq_g2):
         return 1.0
     return max(min_share, 1.0 / (1.0 + mean_sq_g2 / (motion_g * motion_g)))
-
-
-def turn_step(turn_dps: float, gyro_dps, offset_rad_s, up_board, T: float, tau_s: float) -> float:
-    """The board's turn rate about the global vertical after one period (°/s, offset removed), first-order
-    low-passed with time constant tau_s (the tilt low-pass's, accel_lpf_s); NaN before the first reading."""
-    w = 0.0
-    for i in range(3):
-        w += (gyro_dps[i] - offset_rad_s[i] * _DEG) * up_board[i]
-    if math.isnan(turn_dps):
-        return w
-    a = 1.0 if tau_s <= 0.0 else min(1.0, max(0.0, T) / tau_s)
-    return turn_dps + a * (w - turn_dps)
-
-
-def turn_floor(min_share: float, turn_dps: float, turn_ref_dps: float) -> float:
-    """offset_motion_min_share scaled down while the board keeps turning about the vertical:
-    min_share / (1 + (turn_dps / turn_ref_dps)²); min_share itself when turn_ref_dps is 0 or the rate is not set.
-
-    Why: walking a curve at turn rate ω and speed v, the centripetal acceleration ω·v reads as a tilt of
-    ω·v/g towards the curve's centre for as long as the turn lasts, and that tilt turns with the heading at
-    ω: exactly what a gyro offset of ω²·v/g along the walking direction would make (0.4–2 °/s for the tyrex
-    walks' 13–32 °/s of low-passed turn rate at 1.3 m/s). A real offset is there whether the board turns or not."""
-    if turn_ref_dps == 0.0 or math.isnan(turn_dps):
-        return min_share
-    r = turn_dps / turn_ref_dps
-    if turn_ref_dps < 0.0:  # PROTOTYPE ONLY: the inverse gate (learn in turns only), for the comparison
-        return min_share * r * r / (1.0 + r * r)
-    return min_share / (1.0 + r * r)
 
 
 def motion_variance(mean_sq_g2: float, inflation: float) -> float:

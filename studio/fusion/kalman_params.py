@@ -166,7 +166,6 @@ class KalmanParams:
     init_offset_dps: float = 0.5
     offset_motion_g: float = 0.005
     offset_motion_min_share: float = 0.0075
-    offset_turn_dps: float = 0.0
     kalman6_lag_lpf_s: float = 0.0
     kalman9_lag_lpf_s: float = 2.0
 
