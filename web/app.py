@@ -28,6 +28,7 @@ from web.gate import Gate
 from web.magsphere import MagSphereView
 from web.models import MeshPart, ModelError, load_user_model
 from web.multiboard import BoardsModel, BoardsTab
+from web.near_clip import near_plane_m
 from web.panel import Panel, ViewerPanel
 from web.tabs.state import TabState
 from web import viser_casts
@@ -92,6 +93,8 @@ BUILD_ATTEMPTS = 3
 """Times a tab's view is built before the tab is told to reload."""
 BUILD_RETRY_DELAY_S = 0.5
 """Wait before the second build of a tab, s; the third waits twice as long."""
+STUDIO_CAMERA_M, STUDIO_LOOK_AT_M = (0.3, -3.3, 2.2), (1.1, 0.2, 0.0)
+"""The studio's camera and where it looks, m: the board and the magnetometer sphere beside it, left of the panel."""
 DEMO_CAMERA_M = (0.0, -1.09, 1.30)
 """The demo camera, m: 1.7 m from the board, 50° above its horizon, on the south side."""
 DEMO_LOOK_AT_M = (0.0, 0.0, -0.85)
@@ -184,11 +187,24 @@ class TabView(TabState):
         # that the board's bounding sphere stays clear of the demo's readout and of the compass letters
         # (tests/test_demo_calm_browser.py measures both through the page's own camera).
         if app.demo:  # the board in the upper half, above the readout; north points away from the viewer
-            client.camera.position = DEMO_CAMERA_M
-            client.camera.look_at = DEMO_LOOK_AT_M
+            camera_m, look_at_m = DEMO_CAMERA_M, DEMO_LOOK_AT_M
         else:  # the board and the magnetometer sphere beside it, left of the (wide) control panel
-            client.camera.position = (0.3, -3.3, 2.2)
-            client.camera.look_at = (1.1, 0.2, 0.0)
+            camera_m, look_at_m = STUDIO_CAMERA_M, STUDIO_LOOK_AT_M
+        client.camera.position = camera_m
+        client.camera.look_at = look_at_m
+        client.camera.near = near_plane_m(camera_m, self.drawn_volumes())
+        client.camera.on_update(self._camera_moved)
+
+    def drawn_volumes(self) -> list:
+        """Where this tab's scene draws something (web.near_clip): its world and board, the sphere, further boards."""
+        volumes = self.pose.volumes() + [self.app.sphere.volume()]
+        if self.boards_tab is not None:
+            volumes += self.boards_tab.volumes()
+        return volumes
+
+    async def _camera_moved(self, camera) -> None:
+        # on viser's event loop, where it takes scene and camera messages
+        camera.near = near_plane_m(camera.position, self.drawn_volumes())
 
     def _build_demo(self, client: viser.ClientHandle, pipeline: Pipeline, read_only: bool) -> None:
         """The demo: the 3D view fills the page, the large readout (the main panel) runs along its foot,

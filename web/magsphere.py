@@ -17,17 +17,23 @@ from studio.rotations import quat_from_matrix
 from studio.calibration.magnetic import MagCalibration
 from studio.calibration.quality import REGION_CENTRES
 from studio.pipeline import StudioSnapshot
+from web.near_clip import Ball
 
 RADIUS = 0.55
 """Drawn radius of the calibrated sphere, scene units."""
 ORIGIN = (-1.5, 0.3, 0.15)
 """Where the sphere sits in the scene: beside the board."""
 MAX_RAW_POINTS = 1500
+"""Most raw points drawn: the recent stream (2,000 readings) is thinned evenly to at most this, every second one,
+plenty to show its shape (MotionCal shows 650); in software WebGL each point drawn costs ~3 us of every frame
+(docs/figures.md). The calibrator's points (at most 800) are all drawn."""
 FILLED, EMPTY = np.array([40, 180, 80], dtype=np.uint8), np.array([230, 50, 50], dtype=np.uint8)
 RAW_COLOUR = (140, 140, 150)
 """Raw readings are grey, calibrated ones blue, filled regions green, empty regions red: four distinct colours."""
 CALIBRATED_COLOUR = (40, 110, 230)
 NEXT_COLOUR = (250, 170, 20)
+GUIDE_REACH = RADIUS * 1.35 + 0.05
+"""How far from ORIGIN the coverage, the arrow to the next region and the title reach, scene units."""
 
 
 def legend_html() -> str:
@@ -76,6 +82,8 @@ class MagSphereView:
         self._fit_key = None
         self.raw_count = 0
         self.calibrated_count = 0
+        self.reach = GUIDE_REACH
+        """How far from ORIGIN something of the sphere is drawn now, scene units (raw points can stand far out)."""
 
     def _centre_and_scale(self, snap: StudioSnapshot) -> tuple[np.ndarray, float]:
         cal = snap.calibration.magnetic
@@ -95,9 +103,11 @@ class MagSphereView:
         collecting = snap.calibration.running and len(snap.mag_points_ut) > 0
         raw = snap.mag_points_ut if collecting else snap.mag_raw_ut
         if len(raw):
-            step = max(1, len(raw) // MAX_RAW_POINTS)
-            self.raw.points = ((raw[::step] - centre) * k).astype(np.float32)
-            self.raw_count = len(raw[::step])
+            step = -(-len(raw) // MAX_RAW_POINTS)  # ceiling: never more than MAX_RAW_POINTS
+            drawn = ((raw[::step] - centre) * k).astype(np.float32)
+            self.raw.points = drawn
+            self.raw_count = len(drawn)
+            self.reach = max(GUIDE_REACH, float(np.max(np.linalg.norm(drawn, axis=1))))
         cal = snap.calibration.magnetic
         points = snap.mag_points_ut
         if cal is not None and cal.is_calibrated and len(points):
@@ -120,6 +130,10 @@ class MagSphereView:
             if progress.suggested_direction is not None:
                 tip = np.array(progress.suggested_direction) * RADIUS * 1.35
                 self.next_arrow.points = np.array([[tip * 0.55, tip]], dtype=np.float32)
+
+    def volume(self) -> Ball:
+        """Where the sphere is drawn (web.near_clip)."""
+        return Ball(ORIGIN, self.reach)
 
     def _update_fit(self, cal: MagCalibration, centre: np.ndarray, k: float) -> None:
         key = (cal.hard_iron_ut, cal.soft_iron_inv, cal.field_ut, tuple(centre), k)

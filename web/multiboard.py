@@ -35,6 +35,7 @@ from studio.rotations import quat_conj, quat_mul, quat_normalise, quat_to_matrix
 from web.charts import _series
 from web.markup import esc
 from web.models import BOARD_EXTENT, MeshPart, board_parts
+from web.near_clip import Ball
 from web.pose import GHOST_COLOURS, add_parts, board_to_enu
 
 SIDE_BY_SIDE_DIRECTION = (0.0, -1.0, 0.0)
@@ -355,6 +356,10 @@ class BoardsTab:
             self.client.scene.add_label(f"/boards/{index}/label", text=f"board {index + 1}", position=(0, 0.45, 0.05))
             self.frames[index] = frame
         return self.frames[index]
+
+    def volumes(self) -> list[Ball]:
+        """Where the further boards are drawn (web.near_clip), each with its label (inside its bounding sphere)."""
+        return [Ball(tuple(float(c) for c in frame.position), BOARD_RADIUS_M) for frame in list(self.frames.values())]
 
     def primary_radius_m(self) -> float:
         """How far the primary board reaches: its model (measured once per model) or its axis arrows."""

@@ -17,6 +17,7 @@ from studio.fusion.frames import enu_quat_from_frame
 from studio.samples import Orientation, Quat
 from web.compare import ghost_colour, ghost_slot, label_position_m
 from web.models import MeshPart, board_parts
+from web.near_clip import Ball, Box
 
 DEVICE_AXES: dict[str, dict[str, tuple[float, float, float]]] = {
     "NED": {"x": (0.0, 1.0, 0.0), "y": (1.0, 0.0, 0.0), "z": (0.0, 0.0, -1.0)},
@@ -28,6 +29,13 @@ DEVICE_AXES: dict[str, dict[str, tuple[float, float, float]]] = {
 COMPASS_LABEL_M = 2.2
 """How far out N, E, S and W stand on the grid, m: far enough that from either tab camera (web.app) no
 letter falls on the board (its bounding sphere is 0.47 m), whichever way it turns."""
+
+GRID_HEIGHT_M = -0.5
+"""Where the grid and its compass letters lie, m (below the board, which turns about the origin)."""
+BOARD_ZONE = Ball((0.0, 0.0, 0.0), 1.4)
+"""Where a tab draws round its board, m: the board (a user's model is scaled to 0.8 m, 0.7 m from its centre at
+most), its axis labels, the compared algorithms' ghosts and their labels (web.compare, 1.3 m out at the twelfth),
+a guided capture's target pose."""
 
 GHOST_COLOURS = [(230, 120, 40), (150, 80, 220), (40, 170, 200), (200, 60, 110), (120, 160, 40), (90, 90, 90)]
 """The further boards' colours (web.multiboard); algorithm ghosts take web.compare.GHOST_PALETTE's."""
@@ -56,8 +64,11 @@ class PoseView:
     def __init__(self, scene) -> None:
         self.scene = scene
         r = COMPASS_LABEL_M
-        scene.add_grid("/world/grid", width=2 * r + 0.1, height=2 * r + 0.1, cell_size=0.25, position=(0.0, 0.0, -0.5))
-        for text, pos in (("N", (0, r, -0.5)), ("E", (r, 0, -0.5)), ("S", (0, -r, -0.5)), ("W", (-r, 0, -0.5))):
+        z = GRID_HEIGHT_M
+        # no shadow term: the default lights cast none (web.app), and it was a per-pixel cost of the grid's shader
+        scene.add_grid("/world/grid", width=2 * r + 0.1, height=2 * r + 0.1, cell_size=0.25, position=(0.0, 0.0, z),
+                       shadow_opacity=0.0)
+        for text, pos in (("N", (0, r, z)), ("E", (r, 0, z)), ("S", (0, -r, z)), ("W", (-r, 0, z))):
             scene.add_label(f"/world/compass/{text}", text=text, position=pos, anchor="center-center",
                             font_screen_scale=1.6)
         self.board = scene.add_frame("/board", axes_length=0.0001, axes_radius=0.0001, show_axes=False)
@@ -71,6 +82,13 @@ class PoseView:
         self.ghosts: dict[str, viser.FrameHandle] = {}
         self._ghost_labels: dict[str, list] = {}
         self.show_axes("NED")
+
+    @staticmethod
+    def volumes() -> list[Ball | Box]:
+        """Where this view draws (web.near_clip): the grid with its letters, and round the board."""
+        reach_m = COMPASS_LABEL_M + 0.1
+        grid = Box((-reach_m, -reach_m, GRID_HEIGHT_M - 0.05), (reach_m, reach_m, GRID_HEIGHT_M + 0.05))
+        return [grid, BOARD_ZONE]
 
     def show_axes(self, frame: str) -> None:
         """Arrows and labels for the device axes of `frame` (x red, y green, z blue)."""
