@@ -9,7 +9,8 @@ import pytest
 
 from web.app import DEMO_CAMERA_M, STUDIO_CAMERA_M
 from web.magsphere import ORIGIN
-from web.near_clip import BACKGROUND_PLANE_M, CLEARANCE_M, CLIPPED_NEAR_M, VISER_NEAR_M, Ball, Box, distance_m, near_plane_m
+from web.near_clip import (BACKGROUND_PLANE_M, CLEARANCE_M, CLIPPED_NEAR_M, VISER_NEAR_M, Ball, Box, distance_m,
+                            near_plane_m)
 from web.pose import PoseView
 
 

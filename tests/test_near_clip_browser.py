@@ -39,7 +39,8 @@ CLEARANCES_JS = """() => {
 }"""
 
 RAW_POINTS_JS = """() => { let n = null;
-  window.__viserMutable.nodeRefFromName['/mag/raw'].traverse(o => { if (o.isPoints) n = o.geometry.attributes.position.count; });
+  window.__viserMutable.nodeRefFromName['/mag/raw'].traverse(o => {
+    if (o.isPoints) n = o.geometry.attributes.position.count; });
   return n; }"""
 
 CLOSE_CAMERAS_M = [

@@ -28,7 +28,7 @@ from web.gate import Gate
 from web.magsphere import MagSphereView
 from web.models import MeshPart, ModelError, load_user_model
 from web.multiboard import BoardsModel, BoardsTab
-from web.near_clip import near_plane_m
+from web.near_clip import Ball, Box, near_plane_m
 from web.panel import Panel, ViewerPanel
 from web.tabs.state import TabState
 from web import viser_casts
@@ -195,7 +195,7 @@ class TabView(TabState):
         client.camera.near = near_plane_m(camera_m, self.drawn_volumes())
         client.camera.on_update(self._camera_moved)
 
-    def drawn_volumes(self) -> list:
+    def drawn_volumes(self) -> list[Ball | Box]:
         """Where this tab's scene draws something (web.near_clip): its world and board, the sphere, further boards."""
         volumes = self.pose.volumes() + [self.app.sphere.volume()]
         if self.boards_tab is not None:
