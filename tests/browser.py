@@ -81,10 +81,39 @@ PRESS_POINT_JS = """(el) => {
   const key = [r.left, r.top, r.width, r.height].join(','), settled = el.__studioPressRect === key;
   el.__studioPressRect = key;
   const hit = document.elementFromPoint(x, y);
-  return settled && r.width > 0 && r.height > 0 && hit !== null && el.contains(hit) ? [x, y] : null;
+  if (!(settled && r.width > 0 && r.height > 0 && hit !== null && el.contains(hit))) return null;
+  // about to be pressed: note where the press's events go (capturing, so that no handler can hide them)
+  // (added again each time, a no-op for the same listener: a document rewritten in place drops them)
+  const w = window;
+  w.__studioNote = w.__studioNote || (e => { w.__studioPressed[e.type] = e.target; });
+  w.__studioPressed = {pointerdown: null, click: null};
+  for (const type of ['pointerdown', 'click']) w.addEventListener(type, w.__studioNote, true);
+  return [x, y];
 }"""
 PRESS_POLL_MS = 250
 """Between the polls of PRESS_POINT_JS, ms: an element pressed has stood still for at least this long."""
+
+PRESS_LANDED_JS = """(el) => {
+  // Whether the press went to `el`: null until its pointerdown is in, then 'on', 'unknown' or what it hit.
+  const seen = window.__studioPressed;
+  if (!seen || !seen.pointerdown) return null;
+  if (!el.isConnected) return 'unknown';  // re-drawn: the press may have gone to its successor
+  // inside it, around it (a handler there may act for it) or a label of it: the press may have been taken
+  const near = t => t !== null && (el.contains(t) || t.contains(el)
+    || (t.closest('label') !== null && t.closest('label').control != null && el.contains(t.closest('label').control)));
+  if (near(seen.pointerdown) || near(seen.click)) return 'on';
+  const t = seen.pointerdown;
+  return t.tagName.toLowerCase() + (t.id ? '#' + t.id : '') + ' "' + (t.textContent || '').trim().slice(0, 30) + '"';
+}"""
+"""Where the last press went, seen by the page: a press whose events all went to an unrelated element was
+not taken by the target (safe to press again at once); any other is, or may be."""
+
+PRESS_SEEN_MS = 10000
+"""How long the page may take to report the events of a press it was sent (a press is acknowledged when the
+page has handled it, so this is only a bound), ms."""
+
+MISSES = 10
+"""How many presses that went elsewhere `press` repeats at once (each after the target stood still again)."""
 
 TAB_SELECTED_JS = """(name) => [...document.querySelectorAll('[role=tab]')].some(t => t.title === name
   && t.getAttribute('aria-selected') === 'true')"""
@@ -97,21 +126,42 @@ def press(page, target, done: Callable[[], object], timeout_ms: int = 60000, tri
     loaded machine delivers one or two a second, and its wait for the page to take the press outlasts a
     30 s timeout when the press opens a tab viser builds on its first visit. viser's tabs answer pointer
     events only (no click handler), so the press is a real one, at the element's centre once nothing
-    covers it; on such a machine a press can also come to nothing, hence `done` and the retry."""
+    covers it; on such a machine a press can also come to nothing, hence `done` and the retry.
+
+    The page reports where each press went: one that went to an unrelated element (the layout moved
+    between the last look and the press) is repeated at once, without waiting for `done`; one that went to
+    the target (or may have) is given up to 30 s for `done` before it is repeated, so that a slow answer
+    is not toggled back."""
     deadline = time.monotonic() + timeout_ms / 1000
+    landed: list[str] = []
 
     def left_ms() -> float:
         return max(1000.0, (deadline - time.monotonic()) * 1000)
 
-    for _ in range(tries):
+    taken = misses = 0
+    while taken < tries:
         element = target.element_handle(timeout=left_ms())
         x, y = page.wait_for_function(f"(el) => ({PRESS_POINT_JS})(el)", arg=element, polling=PRESS_POLL_MS,
                                       timeout=left_ms()).json_value()
         page.mouse.click(x, y)
+        if done():  # taken at once (most presses): no need to ask where it went
+            return
+        try:
+            went = page.wait_for_function(f"(el) => ({PRESS_LANDED_JS})(el)", arg=element, polling=50,
+                                          timeout=min(PRESS_SEEN_MS, left_ms())).json_value()
+        except Exception:  # the page did not say (busy, or navigating): as if taken
+            went = "unknown"
+        landed.append(went)
+        if went not in ("on", "unknown"):
+            misses += 1
+            if misses > MISSES or time.monotonic() > deadline:
+                break
+            continue  # nothing of the target's got the press: press again
+        taken += 1
         # a tab viser builds on its first visit can take tens of seconds to show on a loaded machine
         if wait_until(done, min(30.0, left_ms() / 1000), poll_s=0.05):
             return
-    raise AssertionError(f"pressing {target} {tries} times did nothing")
+    raise AssertionError(f"pressing {target} did nothing; the presses went to: {landed}")
 
 
 def open_tab(page, name: str, timeout_ms: int = 120000) -> None:

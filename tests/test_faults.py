@@ -363,6 +363,15 @@ def test_presses_handled_at_once_add_each_port_once_and_never_a_ninth_board(stud
 
 # --------------------------------------------------------------------------- bounded shutdown of the real command
 
+def recorded_data_bytes(folder: Path) -> int:
+    """The data bytes that the one recording in `folder` holds so far (up to its last flush); 0 before it has any."""
+    try:
+        [recording] = folder.glob("session-*.sfr")
+        return sum(len(r.payload) for r in iter_records(recording) if r.kind == DATA)
+    except ValueError:  # no file yet, or no header flushed yet
+        return 0
+
+
 def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(tmp_path, port, page):
     devices = [f"sim://?seed={i}" for i in range(8)]
     rrd = tmp_path / "live.rrd"
@@ -397,7 +406,9 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
             proc.wait(timeout=10)
             raise AssertionError(f"no recording after 60 s; the page said:\n{text[:2000]}\n"
                                  f"stderr:\n{err_path.read_text()[-3000:]}") from exc
-        page.wait_for_timeout(1500)
+        # some data on disk (the recorder flushes every 0.5 s): the stop must keep it and close the file
+        assert wait_until(lambda: recorded_data_bytes(tmp_path / "recordings") > 2000, 60, poll_s=0.1), \
+            "nothing recorded"
         took = sigterm_seconds(proc, 10.0)
     finally:
         if proc.poll() is None:
@@ -407,7 +418,7 @@ def test_sigterm_stops_eight_boards_a_recording_and_a_rerun_listener_within_3_s(
     [recording] = (tmp_path / "recordings").glob("session-*.sfr")  # the name the studio gives an unnamed one
     report: list = []
     records = list(iter_records(recording, report))
-    # 1.5 s of one board at 100 Hz is some kilobytes, however the reads were chunked under load
+    # at least what was on disk before the signal, however the reads were chunked under load
     assert sum(len(r.payload) for r in records if r.kind == DATA) > 2000
     assert report[0].damaged_bytes == 0 and report[0].clean_end and records[-1].kind == END, "closed cleanly"
 
