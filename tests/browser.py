@@ -112,6 +112,10 @@ PRESS_SEEN_MS = 10000
 """How long the page may take to report the events of a press it was sent (a press is acknowledged when the
 page has handled it, so this is only a bound), ms."""
 
+PRESS_GRACE_S = 2.0
+"""How long `done` may take before `press` asks the page where the press went, s (most presses are taken
+within it, and asking costs a round trip to a page that may be slow to answer)."""
+
 MISSES = 10
 """How many presses that went elsewhere `press` repeats at once (each after the target stood still again)."""
 
@@ -128,10 +132,10 @@ def press(page, target, done: Callable[[], object], timeout_ms: int = 60000, tri
     events only (no click handler), so the press is a real one, at the element's centre once nothing
     covers it; on such a machine a press can also come to nothing, hence `done` and the retry.
 
-    The page reports where each press went: one that went to an unrelated element (the layout moved
-    between the last look and the press) is repeated at once, without waiting for `done`; one that went to
-    the target (or may have) is given up to 30 s for `done` before it is repeated, so that a slow answer
-    is not toggled back."""
+    The page reports where each press went: one not taken within PRESS_GRACE_S whose events all went to
+    an unrelated element (the layout moved between the last look and the press) is repeated at once; one
+    that went to the target (or may have) is given up to 30 s for `done` before it is repeated, so that a
+    slow answer is not toggled back."""
     deadline = time.monotonic() + timeout_ms / 1000
     landed: list[str] = []
 
@@ -144,7 +148,7 @@ def press(page, target, done: Callable[[], object], timeout_ms: int = 60000, tri
         x, y = page.wait_for_function(f"(el) => ({PRESS_POINT_JS})(el)", arg=element, polling=PRESS_POLL_MS,
                                       timeout=left_ms()).json_value()
         page.mouse.click(x, y)
-        if done():  # taken at once (most presses): no need to ask where it went
+        if wait_until(done, PRESS_GRACE_S, poll_s=0.05):  # most presses: no need to ask where it went
             return
         try:
             went = page.wait_for_function(f"(el) => ({PRESS_LANDED_JS})(el)", arg=element, polling=50,

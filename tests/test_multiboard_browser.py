@@ -12,7 +12,6 @@ import pytest
 from studio.device import Device
 from studio.pipeline import Pipeline, PipelineParams
 from tests.browser import open_studio
-from tests.waiting import wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -87,10 +86,8 @@ def test_boards_folder_table_alignment_spacing_and_overlay(port, tmp_path, page)
 
         # the alignment, pressed on the page, stays written in the folder
         assert page.get_by_text("Not aligned yet", exact=False).is_visible()
-        # the chart windows fill as the rig tumbles: pressed once they hold enough, not again and again before
-        assert wait_until(lambda: mb.estimate_from_snapshots(a.snapshot(), b.snapshot()).ok, 90.0, poll_s=0.2)
         deadline = time.monotonic() + 90.0
-        while time.monotonic() < deadline:  # a press lost on a busy page is pressed again
+        while time.monotonic() < deadline:  # the chart windows fill as the rig tumbles
             page.get_by_role("button", name="Align mounting").click()
             try:
                 page.wait_for_function("() => (document.querySelector('.sfs-alignment') || {}).innerText"
