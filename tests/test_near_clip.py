@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from web.app import DEMO_CAMERA_M, STUDIO_CAMERA_M
+from web.compare import GHOST_PALETTE, ghost_slot, label_position_m
 from web.magsphere import ORIGIN
 from web.near_clip import (BACKGROUND_PLANE_M, CLEARANCE_M, CLIPPED_NEAR_M, VISER_NEAR_M, Ball, Box, distance_m,
                             near_plane_m)
@@ -39,3 +40,12 @@ def test_the_studio_camera_clips_the_background_plane_and_a_close_camera_does_no
     assert near_plane_m((3.0, 0.0, -0.5), volumes) == VISER_NEAR_M  # just off the grid's east edge, by the "E"
     assert near_plane_m((0.0, 0.0, 5.0), volumes) == CLIPPED_NEAR_M  # high above everything
     assert near_plane_m((0.0, 0.0, 5.0), volumes + [Ball((0.0, 0.0, 4.5), 0.47)]) == VISER_NEAR_M  # a board there
+
+
+def test_every_ghost_label_the_page_can_show_lies_inside_the_board_zone():
+    # NXP's algorithms (Q3 … Q9) take the palette's last slots, the highest of the labels' helix
+    zone = PoseView.volumes()[1]
+    for name in GHOST_PALETTE:
+        label_m = label_position_m(ghost_slot(name))
+        assert distance_m(label_m, zone) == 0.0, name
+        assert math.dist(label_m, zone.centre_m) <= zone.radius_m - 0.05, name  # room for the text

@@ -61,6 +61,12 @@ def ghost_slot(name: str) -> int:
     return names.index(name) if name in names else zlib.crc32(name.encode()) % _SLOTS
 
 
+def label_reach_m() -> float:
+    """How far from the board's centre any ghost's label stands, m: every palette slot and every hashed one."""
+    slots = set(range(_SLOTS)) | {ghost_slot(name) for name in GHOST_PALETTE}
+    return max(math.dist(label_position_m(slot), (0.0, 0.0, 0.0)) for slot in slots)
+
+
 def label_position_m(slot: int) -> tuple[float, float, float]:
     """Where a ghost's label sits in the scene (ENU, metres): on a helix round the board, one direction and one
     height per slot.

@@ -15,7 +15,7 @@ import viser
 from studio.rotations import IDENTITY, quat_conj, quat_from_axis_angle, quat_mul, quat_normalise, quat_to_matrix
 from studio.fusion.frames import enu_quat_from_frame
 from studio.samples import Orientation, Quat
-from web.compare import ghost_colour, ghost_slot, label_position_m
+from web.compare import ghost_colour, ghost_slot, label_position_m, label_reach_m
 from web.models import MeshPart, board_parts
 from web.near_clip import Ball, Box
 
@@ -32,10 +32,14 @@ letter falls on the board (its bounding sphere is 0.47 m), whichever way it turn
 
 GRID_HEIGHT_M = -0.5
 """Where the grid and its compass letters lie, m (below the board, which turns about the origin)."""
-BOARD_ZONE = Ball((0.0, 0.0, 0.0), 1.4)
-"""Where a tab draws round its board, m: the board (a user's model is scaled to 0.8 m, 0.7 m from its centre at
-most), its axis labels, the compared algorithms' ghosts and their labels (web.compare, 1.3 m out at the twelfth),
-a guided capture's target pose."""
+BOARD_REACH_M = 0.7
+"""How far the board itself reaches from its centre, m (a user's model is scaled to 0.8 m), with its axis labels and a
+guided capture's target pose."""
+LABEL_TEXT_M = 0.1
+"""Room for a label's text beside its anchor, m."""
+BOARD_ZONE = Ball((0.0, 0.0, 0.0), max(BOARD_REACH_M, label_reach_m()) + LABEL_TEXT_M)
+"""Where a tab draws round its board, m: the board and the compared algorithms' ghosts with their labels, whose helix
+(web.compare) reaches 1.66 m at the NXP algorithms' slots."""
 
 GHOST_COLOURS = [(230, 120, 40), (150, 80, 220), (40, 170, 200), (200, 60, 110), (120, 160, 40), (90, 90, 90)]
 """The further boards' colours (web.multiboard); algorithm ghosts take web.compare.GHOST_PALETTE's."""
