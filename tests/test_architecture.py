@@ -277,7 +277,7 @@ MAX_MODULE_LINES = 600
 """A module past this many lines holds more than one job (issue 25): split it by job."""
 
 
-def test_no_studio_module_is_over_600_lines():
-    long = {p.relative_to(ROOT).as_posix(): n for p in sorted((ROOT / "studio").rglob("*.py"))
+def test_no_studio_or_web_module_is_over_600_lines():
+    long = {p.relative_to(ROOT).as_posix(): n for layer in ("studio", "web") for p in sorted((ROOT / layer).rglob("*.py"))
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
     assert long == {}

@@ -73,7 +73,7 @@ def test_the_share_panel_escapes_the_link_and_says_why_when_there_is_none():
 
 
 def test_the_demo_readout_names_its_keys():
-    from web.app import demo_key_hint
+    from web.tab_view import demo_key_hint
 
     hint = demo_key_hint(("H", "D", "Q"))
     assert "H: controls" in hint and "D: heading dial" in hint and "Q: viewer link QR code" in hint

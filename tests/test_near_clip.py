@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from web.app import DEMO_CAMERA_M, STUDIO_CAMERA_M
+from web.tab_view import DEMO_CAMERA_M, STUDIO_CAMERA_M
 from web.compare import GHOST_PALETTE, ghost_slot, label_position_m
 from web.magsphere import ORIGIN
 from web.near_clip import (BACKGROUND_PLANE_M, CLEARANCE_M, CLIPPED_NEAR_M, VISER_NEAR_M, Ball, Box, distance_m,

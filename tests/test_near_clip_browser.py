@@ -11,7 +11,7 @@ import pytest
 from tests.browser import open_studio
 from tests.studio_harness import InProcessStudio
 from tests.waiting import wait_until
-from web.app import STUDIO_CAMERA_M, STUDIO_LOOK_AT_M
+from web.tab_view import STUDIO_CAMERA_M, STUDIO_LOOK_AT_M
 from web.magsphere import ORIGIN
 from web.near_clip import BACKGROUND_PLANE_M, CLIPPED_NEAR_M, VISER_NEAR_M
 

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from studio.fusion import FRAMES, make_estimator
 from studio.pipeline import CHART_COLUMNS, CHART_INDEX, Pipeline, PipelineParams
 from studio.samples import MagStatus
-from web.app import demo_readout
+from web.tab_view import demo_readout
 from web.readout import DEMO, PANEL, magnetic_status, readout_html
 
 CELL_RE = re.compile(r"data-readout-cell='(\w+)' style='width:([\d.]+)ch;[^']*'>.*?"

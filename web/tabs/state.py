@@ -1,4 +1,4 @@
-"""The view state a control-panel tab may change for its own browser tab (implemented by web.app.TabView)."""
+"""The view state a control-panel tab may change for its own browser tab (implemented by web.tab_view.TabView)."""
 
 from __future__ import annotations
 
