@@ -58,7 +58,8 @@ SENT_COLOUR_JS = """(name) => { const n = window.__viserSceneTree.getState()[nam
 
 @pytest.fixture
 def studio(port, tmp_path):
-    s = InProcessStudio(port, tmp_path)
+    # calibrated from its own iron, as `studio run` does, so the screenshot shows a calm board (docs/web.md)
+    s = InProcessStudio(port, tmp_path, knows_iron=True)
     yield s
     s.close()
 
