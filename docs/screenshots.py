@@ -5,8 +5,9 @@
 Runs the studio in this process on the simulated board (as benchmarks/web.py does) and photographs
 it in headless Chromium (Debian's /usr/bin/chromium through playwright): docs/img/tab_device.png,
 tab_fusion.png, tab_magcal.png, tab_accelgyro.png, tab_record.png, tab_replay.png, tab_view.png,
-tab_charts.png, tab_evaluate.png, demo_1280x720.png, demo_panels_1280x720.png (with the dial and the QR code) and demo_1920x1080.png
-(overwritten). Calibrations and recordings go to a
+tab_charts.png, tab_evaluate.png, two_boards.png (a second simulated board on the same rig, mounted at 40°, 0°,
+10°, with the Boards folder), demo_1280x720.png, demo_panels_1280x720.png (with the dial and the QR code) and
+demo_1920x1080.png (overwritten). Calibrations and recordings go to a
 throwaway folder, so the pictures show a fresh install and nothing of this machine's saved state.
 """
 
@@ -27,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from studio.device import Device  # noqa: E402
 from studio.pipeline import Pipeline, PipelineParams  # noqa: E402
-from tests.browser import dismiss_notifications, open_studio, open_tab  # noqa: E402
+from tests.browser import dismiss_notifications, open_studio, open_tab, press  # noqa: E402
 from tests.conftest import CHROMIUM, CHROMIUM_FLAGS  # noqa: E402
 
 TABS = [("Device", "tab_device.png"), ("Fusion", "tab_fusion.png"), ("Mag cal", "tab_magcal.png"),
@@ -55,15 +56,15 @@ def free_port() -> int:
 class Studio:
     """The studio on the simulator; its refresh loop can be paused so a screenshot sees a still page."""
 
-    def __init__(self, demo: bool, state_dir: Path) -> None:
+    def __init__(self, demo: bool, state_dir: Path, url: str = SIM_URL) -> None:
         from web.app import StudioApp
 
         params = PipelineParams(calibration_dir=str(state_dir / "calibrations"),
                                 recordings_dir=str(state_dir / "recordings"),
                                 simulator_knows_its_iron=True)  # as `studio run` does: what a new user sees
         self.pipeline = Pipeline(params, opener=lambda u, d: Device.open(u, d))
-        self.app = StudioApp(self.pipeline, port=free_port(), demo=demo, list_ports=lambda: ["sim://", SIM_URL])
-        self.pipeline.start(SIM_URL)
+        self.app = StudioApp(self.pipeline, port=free_port(), demo=demo, list_ports=lambda: ["sim://", url])
+        self.pipeline.start(url)
         self._pause = threading.Event()
         self._thread: threading.Thread | None = None
         self.resume()
@@ -123,6 +124,27 @@ def shoot_tabs(ctx, out: Path, state_dir: Path, fill_s: float) -> None:
         studio.close()
 
 
+def shoot_two_boards(ctx, out: Path, state_dir: Path, fill_s: float) -> None:
+    """Two simulated boards of one rig (they share the motion's clock), the second mounted at (40°, 0°, 10°)."""
+    start = time.monotonic() + 0.5
+    studio = Studio(demo=False, state_dir=state_dir, url=f"sim://?profile=clean&seed=5&start={start}")
+    studio.app.add_board(f"sim://?profile=clean&seed=5&mount=40,0,10&noise_seed=9&start={start}")
+    page = ctx.new_page()
+    try:
+        page.set_viewport_size(TAB_VIEWPORT)
+        open_studio(page, studio.app.url)
+        page.wait_for_function("() => !!window.__viserMutable.nodeRefFromName['/boards/1']", timeout=120000)
+        dismiss_notifications(page)
+        page.wait_for_timeout(max(fill_s, 12.0) * 1000)  # the mounting fit needs turns of both boards
+        press(page, page.get_by_role("button", name="Align mounting"),
+              lambda: studio.app.boards.alignments)  # as a user does: the table's mount column fills
+        page.wait_for_timeout(SETTLE_MS)
+        still_screenshot(page, studio, out / "two_boards.png")
+    finally:
+        page.close()
+        studio.close()
+
+
 def shoot_demo(ctx, out: Path, state_dir: Path, fill_s: float) -> None:
     studio = Studio(demo=True, state_dir=state_dir)
     studio.app.share_on(EXAMPLE_LAN_ADDRESS)  # so that Q shows a QR code (of a link nobody can reach)
@@ -167,6 +189,7 @@ def main() -> int:
                                                        headless=True, args=CHROMIUM_FLAGS)
             try:
                 shoot_tabs(ctx, args.out, state_dir, args.fill_s)
+                shoot_two_boards(ctx, args.out, state_dir, args.fill_s)
                 shoot_demo(ctx, args.out, state_dir, args.fill_s)
             finally:
                 ctx.close()
