@@ -15,8 +15,11 @@ six, the live pipeline's way now), Q9 alone, and the whole estimator bank with a
 from __future__ import annotations
 
 import argparse
+import atexit
 import gzip
 import math
+import os
+import shutil
 import sys
 import tempfile
 import time
@@ -53,16 +56,15 @@ def _best(fn, repeat: int = 3) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=300_000)
-    ap.add_argument("--cold", action="store_true", help="drop numba's on-disk cache first (measures the JIT)")
+    ap.add_argument("--cold", action="store_true", help="start from an empty numba cache (measures the JIT)")
     ap.add_argument("--live-only", action="store_true", help="only the live per-sample figures")
     ap.add_argument("--live-samples", type=int, default=6000)
     args = ap.parse_args()
     if args.live_only:
         return _live(args.live_samples)
-    if args.cold:
-        for d in (Path(__file__).resolve().parents[1] / "studio" / "fusion" / "nxp_v7").glob("__pycache__"):
-            for f in list(d.glob("*.nbi")) + list(d.glob("*.nbc")):
-                f.unlink()
+    if args.cold:  # an empty cache directory of its own (studio/fusion/compiled.py reads it at import)
+        os.environ["NUMBA_CACHE_DIR"] = cold = tempfile.mkdtemp(prefix="nxp_v7_cold_")
+        atexit.register(shutil.rmtree, cold, True)
     t0 = time.perf_counter()
     from studio.fusion.nxp_v7 import StoredCalibration, run_nxp_v7
     from studio.fusion.nxp_v7.f32 import HAS_NUMBA
@@ -92,7 +94,6 @@ def main() -> int:
             el = _best(lambda: studio_main(["fuse", str(src), "--algorithm", alg, "--frame", "android",
                                             "-o", str(out)]), repeat=2)
             print(f"studio fuse --algorithm {alg:8s} (CSV in and out, in process) {n / el:12,.0f} samples/s")
-        import os
         import subprocess
 
         env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))

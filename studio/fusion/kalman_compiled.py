@@ -11,8 +11,11 @@ and the locks to the eCompass; `pack`/`unpack` move its state in and out of the 
 tests/test_kalman_compiled.py checks that both give the same outputs and state on recordings.
 
 Start-up: numba compiles `run_periods` on its first call after an install or a change (≈ 15 s of CPU)
-and caches the machine code on disk (`cache=True`, in `__pycache__`); a later process loads it in
-≈ 0.7 s of CPU, most of it numba's own start-up (docs/fusion.md).
+and caches the machine code on disk (`cache=True`); a later process loads it in ≈ 0.7 s of CPU, most of
+it numba's own start-up (docs/fusion.md). The cache lives in ~/.cache/sensor-fusion-studio/numba-<digest>,
+the digest covering every file under studio/fusion and studio/rotations.py (`compiled`), because this
+kernel carries the machine code of the helpers it imports: an edit to any of them compiles afresh, with
+no `__pycache__` to delete by hand.
 """
 
 from __future__ import annotations
