@@ -92,13 +92,13 @@ def main() -> int:
         np.savetxt(src, a, delimiter=",", header=header, comments="", fmt="%.10g")
         for alg in ("Q9", "kalman9"):
             el = _best(lambda: studio_main(["fuse", str(src), "--algorithm", alg, "--frame", "android",
-                                            "-o", str(out)]), repeat=2)
+                                            "-o", str(out), "--force"]), repeat=2)
             print(f"studio fuse --algorithm {alg:8s} (CSV in and out, in process) {n / el:12,.0f} samples/s")
         import subprocess
 
         env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
         cmd = [sys.executable, "-m", "studio", "fuse", str(src), "--algorithm", "Q9", "--frame", "android",
-               "-o", str(out)]
+               "-o", str(out), "--force"]
         el = _best(lambda: subprocess.run(cmd, check=True, env=env), repeat=2)
         print(f"python -m studio fuse --algorithm Q9 (a command, start-up included) {n / el:12,.0f} samples/s")
     try:
