@@ -11,11 +11,17 @@ Trust ("gate"):
     a field off by more than `norm_tol` (fraction) or `dip_tol_deg` is distrusted; a field steady within
     the same tolerances of itself for `new_field_s` while the board turns faster than 20 °/s becomes the
     reference; after `max_coast_s` distrusted, the heading is corrected anyway, `coast_slow` times slower.
+  * `both`: `own` and `k9` must both trust it;
   * `none`: always trusted.
+Coast: on kalman6's own gyro heading (δ holds), or (`coast_k9` 1) on kalman9's heading increments, the change
+of the angle about the vertical between kalman9's and kalman6's pose: kalman9's offset about the vertical is
+the one its magnetometer taught. `rate_tau_s` > 0 adds a heading-drift rate learnt while trusted and carried
+while coasting. The results (all data and held out) are in docs/fusion.md ("sixth round").
 
 Usage: python benchmarks/k9head_proto.py base      (runs kalman6 / kalman9 / VQF once, caches in /tmp/k9head)
        python benchmarks/k9head_proto.py sweep     (the heading filter over τ_mag and the gate, all data)
-       python benchmarks/k9head_proto.py cv        (phone_cv's folds over the sweep's points, held out)
+       python benchmarks/k9head_proto.py cv        (phone_cv's folds over the sweep's points, held out;
+                                                    sweeps first when /tmp/k9head/scores.json is absent)
 """
 
 from __future__ import annotations
@@ -93,8 +99,9 @@ def _wrap(a):
 
 @njit(cache=True)
 def heading_offset(t, q6, mag, gyr_dps, d9, yaw96, tau_s, gate, norm_tol, dip_tol_deg, ref_tau_s, new_field_s,
-                   max_coast_s, coast_slow, first_s, cur_tau_s, rate_tau_s, rate_max_dps, coast_decay, coast_k9):
-    """δ (rad) per sample: gate 0 none, 1 kalman9's decision, 2 our own norm/dip gate.
+                   max_coast_s, coast_slow, first_s, cur_tau_s, rate_tau_s, rate_max_dps, coast_decay, coast_k9,
+                   coast_k9_after_s, coast_k9_only_k9_dist):
+    """δ (rad) per sample: gate 0 none, 1 kalman9's decision, 2 our own norm/dip gate, 3 both.
 
     cur_tau_s: the |B| and dip judged are low-passed over this (0 = the sample's own);
     rate_tau_s: > 0 adds a heading-drift rate r (rad/s, |r| ≤ rate_max_dps) learnt while trusted
@@ -157,7 +164,7 @@ def heading_offset(t, q6, mag, gyr_dps, d9, yaw96, tau_s, gate, norm_tol, dip_to
         trusted = True
         if gate == 1:
             trusted = d9[i] == 0.0
-        elif gate == 2:
+        elif gate == 2 or gate == 3:
             trusted = abs(b - ref_b) <= norm_tol * ref_b and abs(dip - ref_dip) <= dip_tol
             if trusted:
                 a = 1.0 - math.exp(-dt / ref_tau_s)
@@ -185,6 +192,8 @@ def heading_offset(t, q6, mag, gyr_dps, d9, yaw96, tau_s, gate, norm_tol, dip_to
                     ref_dip = cand_dip
                     cand_s = 0.0
                     trusted = True
+            if gate == 3:
+                trusted = trusted and d9[i] == 0.0  # both gates must trust the field
         tau = tau_s
         if trusted:
             # coast_decay 0: any trusted sample ends the coast; > 0: the coast's clock runs down that
@@ -203,9 +212,11 @@ def heading_offset(t, q6, mag, gyr_dps, d9, yaw96, tau_s, gate, norm_tol, dip_to
                 r = min(max(r + e * dt / (rate_tau_s * rate_tau_s), -rmax), rmax)
         elif dt > 0.0:
             delta = _wrap(delta + r * dt)
-            if coast_k9 > 0.0 and i > 0 and np.isfinite(yaw96[i]) and np.isfinite(yaw96[i - 1]):
-                # coast on kalman9's heading increments (its gyro offset, which its magnetometer taught)
-                delta = _wrap(delta + _wrap(yaw96[i] - yaw96[i - 1]))
+            if (coast_k9 > 0.0 and coast_s > coast_k9_after_s and i > 0 and np.isfinite(yaw96[i])
+                    and np.isfinite(yaw96[i - 1]) and (coast_k9_only_k9_dist <= 0.0 or d9[i] != 0.0)):
+                # coast (a share coast_k9 of the way) on kalman9's heading increments: its gyro offset,
+                # which its magnetometer taught, where kalman6's only the tilt rows and the rests did
+                delta = _wrap(delta + coast_k9 * _wrap(yaw96[i] - yaw96[i - 1]))
         out[i] = delta
     return out
 
@@ -219,13 +230,15 @@ def apply_delta(q6, delta):
                             w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
-GATE = {"none": 0, "k9": 1, "own": 2}
+GATE = {"none": 0, "k9": 1, "own": 2, "both": 3}
 POINT_KEYS = ("tau_s", "gate", "norm_tol", "dip_tol_deg", "ref_tau_s", "new_field_s", "max_coast_s", "coast_slow",
-              "first_s", "cur_tau_s", "rate_tau_s", "rate_max_dps", "coast_decay", "coast_k9")
+              "first_s", "cur_tau_s", "rate_tau_s", "rate_max_dps", "coast_decay", "coast_k9", "coast_k9_after_s",
+              "coast_k9_only_k9_dist")
 DEFAULT_POINT = {"tau_s": 9.0, "gate": "own", "norm_tol": 0.1, "dip_tol_deg": 10.0, "ref_tau_s": 20.0,
                  "new_field_s": 20.0, "max_coast_s": 60.0, "coast_slow": 2.0, "first_s": 5.0, "cur_tau_s": 0.5,
                  "rate_tau_s": 0.0, "rate_max_dps": 0.5, "coast_decay": 0.0,
-                 "coast_k9": 0.0}
+                 "coast_k9": 0.0, "coast_k9_after_s": 0.0,
+                 "coast_k9_only_k9_dist": 0.0}
 
 
 def yaw_between(qa, qb) -> np.ndarray:
@@ -235,14 +248,21 @@ def yaw_between(qa, qb) -> np.ndarray:
     return 2.0 * np.arctan2(z, w)
 
 
-def run_point(z, p: dict) -> np.ndarray:
-    d = heading_offset(z["t"], np.ascontiguousarray(z["q6"]), np.ascontiguousarray(z["mag"]),
-                       np.ascontiguousarray(z["gyr"]), np.nan_to_num(z["d9"], nan=1.0), yaw_between(z["q9"], z["q6"]), float(p["tau_s"]),
-                       GATE[p["gate"]], float(p["norm_tol"]), float(p["dip_tol_deg"]), float(p["ref_tau_s"]),
-                       float(p["new_field_s"]), float(p["max_coast_s"]), float(p["coast_slow"]), float(p["first_s"]),
-                       float(p["cur_tau_s"]), float(p["rate_tau_s"]), float(p["rate_max_dps"]),
-                       float(p["coast_decay"]), float(p["coast_k9"]))
-    return apply_delta(z["q6"], np.nan_to_num(d))
+def offsets(z: dict, p: dict) -> np.ndarray:
+    """δ (rad) per sample of the heading filter at point p on one recording's arrays z (t, q6, mag, gyr, d9, q9)."""
+    return heading_offset(z["t"], np.ascontiguousarray(z["q6"]), np.ascontiguousarray(z["mag"]),
+                          np.ascontiguousarray(z["gyr"]), np.nan_to_num(z["d9"], nan=1.0),
+                          yaw_between(z["q9"], z["q6"]), float(p["tau_s"]), GATE[p["gate"]], float(p["norm_tol"]),
+                          float(p["dip_tol_deg"]), float(p["ref_tau_s"]), float(p["new_field_s"]),
+                          float(p["max_coast_s"]), float(p["coast_slow"]),
+                          float(p["first_s"]), float(p["cur_tau_s"]), float(p["rate_tau_s"]), float(p["rate_max_dps"]),
+                          float(p["coast_decay"]), float(p["coast_k9"]), float(p["coast_k9_after_s"]),
+                          float(p["coast_k9_only_k9_dist"]))
+
+
+def run_point(z: dict, p: dict) -> np.ndarray:
+    """The output q = Rz(δ)·q6 (board → ENU) at point p."""
+    return apply_delta(z["q6"], np.nan_to_num(offsets(z, p)))
 
 
 def load_all():
@@ -263,12 +283,14 @@ def score_q(kind, name, q, seqs, trials) -> float:
 
 def grid() -> list[dict]:
     """τ_mag × the gate (kalman9's decision; our own at VQF's tolerances or tighter) × the coast (kalman6's own
-    gyro heading, or kalman9's heading increments), and the ungated filter as the floor."""
+    gyro heading, or kalman9's heading increments) × the drift rate (off, or learnt over 45 s), and the ungated
+    filter as the floor."""
     pts = [DEFAULT_POINT | {"tau_s": tau, "gate": "none"} for tau in (9.0, 25.0)]
-    for tau, coast in itertools.product((6.0, 9.0, 15.0, 25.0), (0.0, 1.0)):
-        pts.append(DEFAULT_POINT | {"tau_s": tau, "gate": "k9", "coast_k9": coast})
+    for tau, coast, rate in itertools.product((6.0, 9.0, 12.0, 15.0, 20.0), (0.0, 1.0), (0.0, 45.0)):
+        pts.append(DEFAULT_POINT | {"tau_s": tau, "gate": "k9", "coast_k9": coast, "rate_tau_s": rate})
         for nt, dip in ((0.1, 10.0), (0.07, 8.0)):
-            pts.append(DEFAULT_POINT | {"tau_s": tau, "norm_tol": nt, "dip_tol_deg": dip, "coast_k9": coast})
+            pts.append(DEFAULT_POINT | {"tau_s": tau, "norm_tol": nt, "dip_tol_deg": dip, "coast_k9": coast,
+                                        "rate_tau_s": rate})
     return pts
 
 
@@ -294,7 +316,7 @@ def summary(scores: dict, i: int, alg: str = "k6head") -> tuple[float, float, fl
 
 def cv(scores: dict) -> dict:
     """phone_cv's folds (one tyrex subject, one BROAD family held out), objective relative to VQF 9D."""
-    phone_cv.VQF_OF["k6head"] = "vqf9d"
+    phone_cv.VQF_OF["k6head"] = "vqf9d"  # phone_cv.objective reads the reference of a filter there (this process only)
     held: dict = {"tyrex": {}, "broad": {}}
     picks = []
     seqs = sorted(scores["tyrex"]["k6head"])
