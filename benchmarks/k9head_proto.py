@@ -100,7 +100,7 @@ def _wrap(a):
 @njit(cache=True)
 def heading_offset(t, q6, mag, gyr_dps, d9, yaw96, tau_s, gate, norm_tol, dip_tol_deg, ref_tau_s, new_field_s,
                    max_coast_s, coast_slow, first_s, cur_tau_s, rate_tau_s, rate_max_dps, coast_decay, coast_k9,
-                   coast_k9_after_s, coast_k9_only_k9_dist):
+                   coast_k9_after_s, coast_k9_only_k9_dist, init_mean):
     """δ (rad) per sample: gate 0 none, 1 kalman9's decision, 2 our own norm/dip gate, 3 both.
 
     cur_tau_s: the |B| and dip judged are low-passed over this (0 = the sample's own);
@@ -123,6 +123,7 @@ def heading_offset(t, q6, mag, gyr_dps, d9, yaw96, tau_s, gate, norm_tol, dip_to
     rmax = math.radians(rate_max_dps)
     cur_b = 0.0
     cur_dip = 0.0
+    n_fit = 1.0
     dip_tol = math.radians(dip_tol_deg)
     for i in range(n):
         dt = t[i] - t[i - 1] if i > 0 else 0.0
@@ -207,6 +208,11 @@ def heading_offset(t, q6, mag, gyr_dps, d9, yaw96, tau_s, gate, norm_tol, dip_to
         if trusted and dt > 0.0:
             e = _wrap(meas - delta)
             k = 1.0 - math.exp(-dt / tau)
+            if init_mean > 0.0:
+                # the first readings are averaged (gain 1/n) until that gain falls to the time constant's,
+                # so the start is not one walking sample's heading
+                n_fit += 1.0
+                k = max(k, 1.0 / n_fit)
             delta = _wrap(delta + k * e + r * dt)
             if rate_tau_s > 0.0:
                 r = min(max(r + e * dt / (rate_tau_s * rate_tau_s), -rmax), rmax)
@@ -233,12 +239,12 @@ def apply_delta(q6, delta):
 GATE = {"none": 0, "k9": 1, "own": 2, "both": 3}
 POINT_KEYS = ("tau_s", "gate", "norm_tol", "dip_tol_deg", "ref_tau_s", "new_field_s", "max_coast_s", "coast_slow",
               "first_s", "cur_tau_s", "rate_tau_s", "rate_max_dps", "coast_decay", "coast_k9", "coast_k9_after_s",
-              "coast_k9_only_k9_dist")
+              "coast_k9_only_k9_dist", "init_mean")
 DEFAULT_POINT = {"tau_s": 9.0, "gate": "own", "norm_tol": 0.1, "dip_tol_deg": 10.0, "ref_tau_s": 20.0,
                  "new_field_s": 20.0, "max_coast_s": 60.0, "coast_slow": 2.0, "first_s": 5.0, "cur_tau_s": 0.5,
                  "rate_tau_s": 0.0, "rate_max_dps": 0.5, "coast_decay": 0.0,
                  "coast_k9": 0.0, "coast_k9_after_s": 0.0,
-                 "coast_k9_only_k9_dist": 0.0}
+                 "coast_k9_only_k9_dist": 0.0, "init_mean": 0.0}
 
 
 def yaw_between(qa, qb) -> np.ndarray:
@@ -257,7 +263,7 @@ def offsets(z: dict, p: dict) -> np.ndarray:
                           float(p["max_coast_s"]), float(p["coast_slow"]),
                           float(p["first_s"]), float(p["cur_tau_s"]), float(p["rate_tau_s"]), float(p["rate_max_dps"]),
                           float(p["coast_decay"]), float(p["coast_k9"]), float(p["coast_k9_after_s"]),
-                          float(p["coast_k9_only_k9_dist"]))
+                          float(p["coast_k9_only_k9_dist"]), float(p["init_mean"]))
 
 
 def run_point(z: dict, p: dict) -> np.ndarray:
@@ -283,14 +289,14 @@ def score_q(kind, name, q, seqs, trials) -> float:
 
 def grid() -> list[dict]:
     """τ_mag × the gate (kalman9's decision; our own at VQF's tolerances or tighter) × the coast (kalman6's own
-    gyro heading, or kalman9's heading increments) × the drift rate (off, or learnt over 45 s), and the ungated
-    filter as the floor."""
+    gyro heading, or kalman9's heading increments) × the drift rate (off, or learnt over 45 / 60 s) × the start
+    (the first reading, or the first readings averaged), and the ungated filter as the floor."""
     pts = [DEFAULT_POINT | {"tau_s": tau, "gate": "none"} for tau in (9.0, 25.0)]
-    for tau, coast, rate in itertools.product((6.0, 9.0, 12.0, 15.0, 20.0), (0.0, 1.0), (0.0, 45.0)):
-        pts.append(DEFAULT_POINT | {"tau_s": tau, "gate": "k9", "coast_k9": coast, "rate_tau_s": rate})
+    for init, tau, coast, rate in itertools.product((0.0, 1.0), (9.0, 12.0, 15.0, 20.0), (0.0, 1.0), (0.0, 45.0, 60.0)):
+        common = {"tau_s": tau, "coast_k9": coast, "rate_tau_s": rate, "init_mean": init}
+        pts.append(DEFAULT_POINT | common | {"gate": "k9"})
         for nt, dip in ((0.1, 10.0), (0.07, 8.0)):
-            pts.append(DEFAULT_POINT | {"tau_s": tau, "norm_tol": nt, "dip_tol_deg": dip, "coast_k9": coast,
-                                        "rate_tau_s": rate})
+            pts.append(DEFAULT_POINT | common | {"norm_tol": nt, "dip_tol_deg": dip})
     return pts
 
 

@@ -80,3 +80,14 @@ def test_the_coast_follows_kalman9s_heading_increments():
     assert abs(moved - 0.5 * (t[t > 45].mean() - 20.0)) < 0.15
     still = np.degrees(proto.offsets(z, p | {"coast_k9": 0.0}))  # kalman6's own coast: δ holds
     assert abs(still[t > 45].mean() - still[(t > 19.5) & (t < 20.0)].mean()) < 0.05
+
+
+def test_the_averaged_start_does_not_take_one_readings_heading():
+    wobble = lambda t: 15.0 * np.cos(2.0 * math.pi * 3.0 * t)  # the field's heading swings ±15° at 3 Hz
+    t, z, truth = _walk(4.0, lambda t: np.zeros_like(t), field_turn_deg=wobble)
+    p = proto.DEFAULT_POINT | {"tau_s": 9.0}
+    window = (t > 2.0) & (t < 3.0)
+    first = _heading_error_deg(z, proto.offsets(z, p), truth)
+    mean = _heading_error_deg(z, proto.offsets(z, p | {"init_mean": 1.0}), truth)
+    assert abs(np.mean(first[window])) > 8.0  # 15° from the first reading, decaying over τ: 15·e^(−2.5/9) ≈ 11°
+    assert abs(np.mean(mean[window])) < 1.0
