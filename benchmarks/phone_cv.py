@@ -49,12 +49,19 @@ K6_SLOW_TILT = ((0.015, 0.005), (0.015, 0.0075), (0.03, 0.01), (0.03, 0.015), (0
 the offset learns from the tilt rows in proportion to their gain, so tests/test_phone_offset.py's carried bounce
 still teaches a true-zero offset less than 0.1 °/s (0.086, 0.091, 0.072 °/s at 0.015/0.0075, 0.03/0.015,
 0.06/0.03). 12 of 13 folds pick 0.015/0.0075, the shipped defaults since (docs/fusion.md)."""
+K6_TILT_LPF = ({"accel_lpf_s": 2.0}, {"accel_lpf_s": 3.0}, {"accel_lpf_s": 3.0, "offset_motion_g": 0.01},
+               {"accel_lpf_s": 3.0, "offset_motion_min_share": 0.0125})
+"""kalman6 with a longer tilt low-pass (accel_lpf_s, VQF's is 3 s; shipped 1.5 s), else the shipped defaults: the
+swinging and pocket walks' tilt error is linear acceleration let through (issue #26 goal 3, branch k6tilt; on the
+24 walks tilt 2.19° → 2.08° clean at 3 s, disturbed 2.08° → 2.09°, error 5.42° → 5.71° disturbed). No fold picks
+one (2026-12-25), so held out is the shipped 1.5 s's (docs/fusion.md, "Why kalman6's tilt trails VQF 6D's")."""
 GRIDS: dict[str, list[dict[str, float]]] = {
     "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0,),
                                      "offset_motion_min_share": (0.0,)})
     + broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.005, 0.01),
                             "offset_motion_min_share": (0.0, 0.003, 0.005)})
-    + [{"accel_noise_g": a, "offset_motion_g": 0.005, "offset_motion_min_share": f} for a, f in K6_SLOW_TILT],
+    + [{"accel_noise_g": a, "offset_motion_g": 0.005, "offset_motion_min_share": f} for a, f in K6_SLOW_TILT]
+    + [dict(p) for p in K6_TILT_LPF],
     "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_innovation_sigmas": 0.0, "kalman9_lag_lpf_s": 0.0} | K9_FORMER]
     + [p | K9_FORMER for p in broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03),
                                                     "kalman9_lag_lpf_s": (0.0, 2.0, 3.0),
