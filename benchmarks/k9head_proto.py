@@ -33,11 +33,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks import broad, broad_cv, phone_cv, tyrex  # noqa: E402
+from benchmarks import broad, phone_cv, tyrex  # noqa: E402
+from studio.fusion.compiled import jit  # noqa: E402
 from studio.fusion import make_estimator  # noqa: E402
 from studio.fusion.frames import enu_quat_from_frame_np  # noqa: E402
 
@@ -81,7 +81,7 @@ def base() -> None:
         print("broad", f.stem, flush=True)
 
 
-@njit(cache=True)
+@jit
 def _rotate(q, v):
     w, x, y, z = q
     vx, vy, vz = v
@@ -92,12 +92,12 @@ def _rotate(q, v):
     return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
 
-@njit(cache=True)
+@jit
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True)
+@jit
 def heading_offset(t, q6, mag, gyr_dps, d9, yaw96, tau_s, gate, norm_tol, dip_tol_deg, ref_tau_s, new_field_s,
                    max_coast_s, coast_slow, first_s, cur_tau_s, rate_tau_s, rate_max_dps, coast_decay, coast_k9,
                    coast_k9_after_s, coast_k9_only_k9_dist, init_mean):
@@ -320,16 +320,19 @@ def summary(scores: dict, i: int, alg: str = "k6head") -> tuple[float, float, fl
     return float(clean), float(dist), float(br)
 
 
-def cv(scores: dict) -> dict:
-    """phone_cv's folds (one tyrex subject, one BROAD family held out), objective relative to VQF 9D."""
+def cv(scores: dict, objective=None) -> dict:
+    """phone_cv's folds (one tyrex subject, one BROAD family held out); each fold picks the grid point that
+    minimises `objective(training tyrex names, training BROAD names)`, by default phone_cv's (relative to VQF 9D)."""
     phone_cv.VQF_OF["k6head"] = "vqf9d"  # phone_cv.objective reads the reference of a filter there (this process only)
+    if objective is None:
+        def objective(ty, br):
+            return phone_cv.objective(scores, "k6head", ty, br)
     held: dict = {"tyrex": {}, "broad": {}}
     picks = []
     seqs = sorted(scores["tyrex"]["k6head"])
     trials = sorted(scores["broad"]["k6head"])
     for fold, ty, br in phone_cv.folds(scores, phone_cv.DEFAULT_BROAD):
-        obj = phone_cv.objective(scores, "k6head", [n for n in seqs if n not in ty], [n for n in trials if n not in br])
-        pick = int(np.argmin(obj))
+        pick = int(np.argmin(objective([n for n in seqs if n not in ty], [n for n in trials if n not in br])))
         picks.append({"fold": fold, "pick": scores["grids"]["k6head"][pick]})
         for kind, names in (("tyrex", ty), ("broad", br)):
             for n in names:

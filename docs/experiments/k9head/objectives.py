@@ -12,7 +12,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, ".")
-from benchmarks import phone_cv  # noqa: E402
+from benchmarks import k9head_proto  # noqa: E402
 
 ALG, REF = "k6head", "vqf9d"
 
@@ -32,21 +32,17 @@ def ratios(scores: dict, tyrex_names: list[str], broad_names: list[str]) -> np.n
 
 
 def held_out(scores: dict, objective) -> tuple[float, float, float]:
-    seqs, trials = sorted(scores["tyrex"][ALG]), sorted(scores["broad"][ALG])
-    held = {"tyrex": {}, "broad": {}}
-    for _fold, ty, br in phone_cv.folds(scores, phone_cv.DEFAULT_BROAD):
-        pick = int(np.argmin(objective([n for n in seqs if n not in ty], [n for n in trials if n not in br])))
-        held["tyrex"].update({n: scores["tyrex"][ALG][n][pick] for n in ty})
-        held["broad"].update({n: scores["broad"][ALG][n][pick] for n in br})
-    ty = held["tyrex"]
+    """Held-out clean and disturbed tyrex means and BROAD mean under `objective` (k9head_proto.cv's folds)."""
+    held = k9head_proto.cv(scores, objective)["held_out"]
+    ty = {n: v[ALG] for n, v in held["tyrex"].items()}
     return (float(np.mean([v for n, v in ty.items() if "NoDist" in n])),
-            float(np.mean([v for n, v in ty.items() if "_Dist_" in n])), float(np.mean(list(held["broad"].values()))))
+            float(np.mean([v for n, v in ty.items() if "_Dist_" in n])),
+            float(np.mean([v[ALG] for v in held["broad"].values()])))
 
 
 def main(path: str) -> None:
     scores = json.loads(open(path).read())
-    phone_cv.VQF_OF[ALG] = REF  # phone_cv.objective reads a filter's reference there (this process only)
-    for name, objective in (("phone_cv's", lambda ty, br: phone_cv.objective(scores, ALG, ty, br)),
+    for name, objective in (("phone_cv's", None),
                             ("mean of the ratios", lambda ty, br: ratios(scores, ty, br).mean(0)),
                             ("worst of the ratios", lambda ty, br: ratios(scores, ty, br).max(0))):
         print("%-20s held out: clean %.2f, disturbed %.2f, BROAD %.2f" % ((name,) + held_out(scores, objective)))
