@@ -1,0 +1,99 @@
+"""The output tilt stage prototype (benchmarks/k6out_proto.py) on synthetic motion: scipy's rotations as the truth."""
+
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from benchmarks import k6out_proto as proto
+
+RATE_HZ = 100.0
+BODY_RATE_DPS = np.array([20.0, -15.0, 30.0])
+
+
+def _wxyz(r: Rotation) -> np.ndarray:
+    return np.roll(r.as_quat(), 1, axis=-1)
+
+
+def _rot(q_wxyz: np.ndarray) -> Rotation:
+    return Rotation.from_quat(np.roll(q_wxyz, -1, axis=-1))
+
+
+def _turning(duration_s: float):
+    """A board turning at a constant body rate from a tilted start: exact truth, true gyro, clean accelerometer."""
+    t = np.arange(0.0, duration_s, 1.0 / RATE_HZ)
+    start = Rotation.from_euler("xyz", [25.0, -10.0, 70.0], degrees=True)
+    truth = start * Rotation.from_rotvec(np.radians(BODY_RATE_DPS)[None, :] * t[:, None])
+    acc = truth.inv().apply([0.0, 0.0, 1.0])  # at rest in the world: 1 g up, seen in the board's axes
+    gyr = np.tile(BODY_RATE_DPS, (len(t), 1))
+    return t, truth, acc, gyr
+
+
+def _tilt_deg(q_wxyz: np.ndarray, truth: Rotation) -> np.ndarray:
+    """Angle between the world vertical seen in the board by the estimate and by the truth."""
+    a = _rot(q_wxyz).inv().apply([0.0, 0.0, 1.0])
+    b = truth.inv().apply([0.0, 0.0, 1.0])
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.sum(a * b, axis=1)))
+
+
+def test_the_tilt_relaxes_to_the_truth_with_the_stated_time_constant():
+    t, truth, acc, gyr = _turning(12.0)
+    tau_s = 2.0
+    start = Rotation.from_rotvec([math.radians(10.0), 0.0, 0.0]) * truth[0]  # 10° off about a world-horizontal axis
+    q = proto.tilt_stage(t, acc, gyr, np.zeros_like(gyr), _wxyz(start), tau_s, 3.0)
+    err = _tilt_deg(q, truth)
+    assert abs(err[0] - 10.0) < 1e-6
+    for s in (1.0, 2.0, 4.0, 8.0):  # first order: 10°·exp(−t/τ), whatever the low-pass (gravity stands still in its frame)
+        i = int(round(s * RATE_HZ))
+        assert abs(err[i] - 10.0 * math.exp(-t[i] / tau_s)) < 0.01, (s, err[i])
+
+
+def test_the_filters_offset_estimate_is_taken_off_the_gyro():
+    t, truth, acc, gyr = _turning(6.0)
+    off = np.tile([1.5, -0.8, 2.0], (len(t), 1))
+    clean = proto.tilt_stage(t, acc, gyr, np.zeros_like(gyr), _wxyz(truth[0]), 3.0, 3.0)
+    offset = proto.tilt_stage(t, acc, gyr + off, off, _wxyz(truth[0]), 3.0, 3.0)
+    np.testing.assert_allclose(offset, clean, atol=1e-9)
+    assert np.max(_tilt_deg(clean, truth)) < 1e-6
+    # not told about the offset, the strapdown frame turns away and the tilt is pulled off the truth
+    blind = proto.tilt_stage(t, acc, gyr + off, np.zeros_like(gyr), _wxyz(truth[0]), 3.0, 3.0)
+    assert np.max(_tilt_deg(blind, truth)) > 0.5
+
+
+def test_a_shaking_board_is_low_passed_and_a_short_time_constant_lets_it_through():
+    t, truth, acc, gyr = _turning(30.0)
+    shake_g = 0.3 * np.column_stack([np.sin(2 * np.pi * 1.0 * t), np.zeros_like(t), np.zeros_like(t)])  # 1 Hz, world x
+    acc = acc + truth.inv().apply(shake_g)
+    late = t > 20.0
+    slow = _tilt_deg(proto.tilt_stage(t, acc, gyr, np.zeros_like(gyr), _wxyz(truth[0]), 3.0, 3.0), truth)
+    fast = _tilt_deg(proto.tilt_stage(t, acc, gyr, np.zeros_like(gyr), _wxyz(truth[0]), 0.1, 0.1), truth)
+    # two first-order lags at 1 Hz: 0.3 g / |1 + jωτ|² ≈ 0.048° at τ = 3 s; ≈ 12° at τ = 0.1 s
+    assert np.max(slow[late]) < 0.1
+    assert np.max(fast[late]) > 5.0
+
+
+def test_the_output_keeps_the_filters_heading_and_takes_the_stages_tilt():
+    t, truth, acc, gyr = _turning(20.0)
+    heading = Rotation.from_rotvec(np.column_stack([np.zeros_like(t), np.zeros_like(t), np.radians(40.0 + 2.0 * t)]))
+    tilt_off = Rotation.from_rotvec([math.radians(4.0), math.radians(-3.0), 0.0])
+    q_filter = _wxyz(heading * tilt_off * truth)  # a filter with a heading error and a tilt error
+    out = proto.stage_output(t, acc, gyr, np.zeros_like(gyr), q_filter, 1.5, 1.5, q_init=_wxyz(truth[0]))
+    q_t = proto.tilt_stage(t, acc, gyr, np.zeros_like(gyr), _wxyz(truth[0]), 1.5, 1.5)
+    # out and the filter differ by a rotation about a horizontal axis only: no heading between them
+    d = (_rot(out) * _rot(q_filter).inv()).as_rotvec()
+    assert np.max(np.abs(d[:, 2])) < 1e-9
+    # out's vertical (its tilt) is the stage's
+    assert np.max(_tilt_deg(out, _rot(q_t))) < 1e-6
+    # the stage's tilt is the truth's here, so the output is the truth turned by the filter's heading error alone
+    e = (_rot(out) * (heading * truth).inv()).magnitude()
+    assert np.degrees(np.max(e)) < 1e-5
+
+
+def test_the_stage_is_causal():
+    t, truth, acc, gyr = _turning(5.0)
+    rng = np.random.default_rng(3)
+    acc = acc + 0.05 * rng.standard_normal(acc.shape)
+    q_filter = _wxyz(truth)
+    full = proto.stage_output(t, acc, gyr, np.zeros_like(gyr), q_filter, 3.0, 3.0)
+    part = proto.stage_output(t[:200], acc[:200], gyr[:200], np.zeros((200, 3)), q_filter[:200], 3.0, 3.0)
+    np.testing.assert_array_equal(full[:200], part)
