@@ -49,6 +49,12 @@ LPF_S = (1.5, 3.0)
 """The accelerometer low-pass time constants tried (s, in the quasi-inertial frame); VQF's is 3 s."""
 GRID: list[dict[str, float]] = [{}] + [{"tau_acc_s": a, "lpf_s": f} for a in TAU_ACC_S for f in LPF_S]
 """Candidates per filter: {} is the shipped filter without the stage; the others the stage at (τ, low-pass)."""
+EXPLORE: list[dict[str, float]] = [{}] + [
+    {"tau_acc_s": a, "lpf_s": f, "lpf_sections": 2} for a in (1.5, 2.0, 3.0, 4.0) for f in (1.5, 3.0)] + [
+    {"tau_acc_s": a, "lpf_s": f} for a, f in ((1.0, 1.0), (1.5, 1.0), (1.0, 1.5))] + [
+    {"tau_acc_s": a, "lpf_s": 1.5, "int_tau_s": ti, "int_max_dps": 1.0} for a in (1.5, 2.0) for ti in (5.0, 10.0, 20.0)]
+"""Beyond the task's grid (`explore`, not held out unless `explore-cv`): shorter time constants, and the stage
+learning an offset of its own across the vertical (int_tau_s), and the two-section low-pass."""
 FILTERS = {"kalman6": ("q6", "b6", "vqf6d"), "kalman9": ("q9", "b9", "vqf9d")}
 """Filter → (its pose, its offset estimate in the cache, the VQF it is scored against)."""
 
@@ -94,17 +100,25 @@ def _put(out, i, q):
 
 
 @jit
-def tilt_stage(t_s, acc_g, gyr_dps, offset_dps, q_init, tau_acc_s, lpf_s):
+def tilt_stage(t_s, acc_g, gyr_dps, offset_dps, q_init, tau_acc_s, lpf_s, int_tau_s=0.0, int_max_dps=1.0,
+               lpf_sections=1):
     """q_t (n, 4), board → world (z up): the stage's pose, its inclination relaxed toward the low-passed
     accelerometer with time constant tau_acc_s (s); lpf_s (s) the low-pass in the quasi-inertial frame.
-    q_init (4,): the starting pose (its heading is irrelevant). A sample with a non-finite offset uses 0."""
+    q_init (4,): the starting pose (its heading is irrelevant). A sample with a non-finite offset uses 0.
+    int_tau_s > 0 (exploration, not in GRID): the stage also learns a gyro offset of its own across the
+    vertical, the integral of its inclination error (rate error / int_tau_s², a second-order loop),
+    |offset| ≤ int_max_dps; it only turns the stage's own frame (never the filter's).
+    lpf_sections 2 (exploration): the low-pass is two first-order sections of lpf_s / 2 each (the same
+    delay at low frequency, a steeper roll-off: a 1 Hz arm swing attenuated 23× instead of 9.5× at 1.5 s)."""
     n = len(t_s)
     out = np.empty((n, 4))
     qg = _qnorm((q_init[0], q_init[1], q_init[2], q_init[3]))
     qc = (1.0, 0.0, 0.0, 0.0)
     lp = _qrot(qg, (acc_g[0, 0], acc_g[0, 1], acc_g[0, 2]))
+    lp1 = lp
     _put(out, 0, qg)
     d2r = math.pi / 180.0
+    e0 = e1 = e2 = 0.0  # the stage's own offset (rad/s, board axes)
     for i in range(1, n):
         dt = t_s[i] - t_s[i - 1]
         if dt <= 0.0 or not np.isfinite(dt):
@@ -113,20 +127,36 @@ def tilt_stage(t_s, acc_g, gyr_dps, offset_dps, q_init, tau_acc_s, lpf_s):
         b0, b1, b2 = offset_dps[i, 0], offset_dps[i, 1], offset_dps[i, 2]
         if not (np.isfinite(b0) and np.isfinite(b1) and np.isfinite(b2)):
             b0 = b1 = b2 = 0.0
-        w0 = (gyr_dps[i, 0] - b0) * d2r * dt
-        w1 = (gyr_dps[i, 1] - b1) * d2r * dt
-        w2 = (gyr_dps[i, 2] - b2) * d2r * dt
+        w0 = ((gyr_dps[i, 0] - b0) * d2r - e0) * dt
+        w1 = ((gyr_dps[i, 1] - b1) * d2r - e1) * dt
+        w2 = ((gyr_dps[i, 2] - b2) * d2r - e2) * dt
         qg = _qnorm(_qmul(qg, _qexp(w0, w1, w2)))
         a = _qrot(qg, (acc_g[i, 0], acc_g[i, 1], acc_g[i, 2]))
-        k = 1.0 - math.exp(-dt / lpf_s)
+        if lpf_sections == 2:
+            k = 1.0 - math.exp(-2.0 * dt / lpf_s)
+            lp1 = (lp1[0] + k * (a[0] - lp1[0]), lp1[1] + k * (a[1] - lp1[1]), lp1[2] + k * (a[2] - lp1[2]))
+            a = lp1
+        else:
+            k = 1.0 - math.exp(-dt / lpf_s)
         lp = (lp[0] + k * (a[0] - lp[0]), lp[1] + k * (a[1] - lp[1]), lp[2] + k * (a[2] - lp[2]))
         v = _qrot(qc, lp)
         # axis v × z (horizontal), angle between v and the vertical
         cx, cy = v[1], -v[0]
         s = math.sqrt(cx * cx + cy * cy)
         if s > 1e-12:
-            ang = math.atan2(s, v[2]) * (1.0 - math.exp(-dt / tau_acc_s))
+            full = math.atan2(s, v[2])
+            ang = full * (1.0 - math.exp(-dt / tau_acc_s))
             qc = _qnorm(_qmul(_qexp(cx / s * ang, cy / s * ang, 0.0), qc))
+            if int_tau_s > 0.0:
+                # the correction turns the world by +c; an offset left in the gyro turns it the other way
+                qt = _qmul(qc, qg)
+                c = _qrot((qt[0], -qt[1], -qt[2], -qt[3]), (cx / s * full, cy / s * full, 0.0))
+                g = dt / (int_tau_s * int_tau_s)
+                e0, e1, e2 = e0 - g * c[0], e1 - g * c[1], e2 - g * c[2]
+                m = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+                lim = int_max_dps * d2r
+                if m > lim:
+                    e0, e1, e2 = e0 * lim / m, e1 * lim / m, e2 * lim / m
         _put(out, i, _qnorm(_qmul(qc, qg)))
     return out
 
@@ -151,12 +181,13 @@ def heading_onto(q_head: np.ndarray, q_tilt: np.ndarray) -> np.ndarray:
 
 
 def stage_output(t_s, acc_g, gyr_dps, offset_dps, q_filter, tau_acc_s: float, lpf_s: float,
-                 q_init: np.ndarray | None = None) -> np.ndarray:
+                 q_init: np.ndarray | None = None, int_tau_s: float = 0.0, int_max_dps: float = 1.0,
+                 lpf_sections: int = 1) -> np.ndarray:
     """The output pose q_out (n, 4) of the stage behind a filter whose poses are q_filter (board → world)."""
     q0 = initial_pose(acc_g) if q_init is None else np.asarray(q_init, dtype=float)
     q_t = tilt_stage(np.ascontiguousarray(t_s, dtype=float), np.ascontiguousarray(acc_g, dtype=float),
                      np.ascontiguousarray(gyr_dps, dtype=float), np.ascontiguousarray(offset_dps, dtype=float),
-                     q0, float(tau_acc_s), float(lpf_s))
+                     q0, float(tau_acc_s), float(lpf_s), float(int_tau_s), float(int_max_dps), int(lpf_sections))
     q = heading_onto(np.nan_to_num(q_filter), q_t)
     bad = ~np.isfinite(q_filter).all(axis=1)
     q[bad] = np.nan
@@ -229,11 +260,13 @@ def _point_q(z, filt: str, p: dict) -> np.ndarray:
     qk, bk, _ = FILTERS[filt]
     if not p:
         return z[qk]
-    return stage_output(z["t"], z["acc"], z["gyr"], z[bk], z[qk], p["tau_acc_s"], p["lpf_s"])
+    return stage_output(z["t"], z["acc"], z["gyr"], z[bk], z[qk], p["tau_acc_s"], p["lpf_s"],
+                        int_tau_s=p.get("int_tau_s", 0.0), int_max_dps=p.get("int_max_dps", 1.0),
+                        lpf_sections=int(p.get("lpf_sections", 1)))
 
 
 def _sweep_one(job):
-    kind, name = job
+    kind, name, grid = job
     z = dict(np.load(OUT / f"{kind}_{name}.npz"))
     if kind == "tyrex":
         ctx = {name: tyrex.load_sequence(tyrex.unpack(tyrex.DEFAULT_DATA, TYREX_CACHE), name)}
@@ -243,16 +276,16 @@ def _sweep_one(job):
     res = {}
     for filt, (_, _, ref) in FILTERS.items():
         six = filt == "kalman6"
-        res[filt] = [_score(kind, name, _point_q(z, filt, p), six, ctx) for p in GRID]
+        res[filt] = [_score(kind, name, _point_q(z, filt, p), six, ctx) for p in grid]
         res[ref] = [_score(kind, name, z["v6" if six else "v9"], six, ctx)]
     return kind, name, res
 
 
-def sweep(workers: int = 2) -> dict:
+def sweep(grid: list[dict], workers: int = 2) -> dict:
     """Every grid point's scores (error, tilt, heading) on every walk and trial, both filters, VQF beside."""
     folder = tyrex.unpack(tyrex.DEFAULT_DATA, TYREX_CACHE)
-    jobs = [("tyrex", n) for n in tyrex.sequence_names(folder)]
-    jobs += [("broad", f.stem) for f in sorted(phone_cv.DEFAULT_BROAD.glob("*.mat"))]
+    jobs = [("tyrex", n, grid) for n in tyrex.sequence_names(folder)]
+    jobs += [("broad", f.stem, grid) for f in sorted(phone_cv.DEFAULT_BROAD.glob("*.mat"))]
     algs = list(FILTERS) + [r for _, _, r in FILTERS.values()]
     detail: dict = {k: {a: {} for a in algs} for k in ("tyrex", "broad")}
     with ProcessPoolExecutor(workers) as ex:
@@ -263,23 +296,27 @@ def sweep(workers: int = 2) -> dict:
     return detail
 
 
-def as_scores(detail: dict) -> dict:
+def as_scores(detail: dict, grid: list[dict]) -> dict:
     """phone_cv's layout ({set: {alg: {name: [error per point]}}, grids}) of the sweep's details."""
     out = {k: {a: {n: [s["error"] for s in v] for n, v in d.items()} for a, d in detail[k].items()}
            for k in ("tyrex", "broad")}
-    out["grids"] = {f: GRID for f in FILTERS}
+    out["grids"] = {f: grid for f in FILTERS}
     return out
 
 
 def fmt(p: dict) -> str:
-    return f"stage τ {p['tau_acc_s']:g} s, low-pass {p['lpf_s']:g} s" if p else "shipped (no stage)"
+    if not p:
+        return "shipped (no stage)"
+    own = f", own offset τ_i {p['int_tau_s']:g} s" if p.get("int_tau_s") else ""
+    own += ", 2 sections" if p.get("lpf_sections", 1) == 2 else ""
+    return f"stage τ {p['tau_acc_s']:g} s, low-pass {p['lpf_s']:g} s{own}"
 
 
 def _means(detail: dict, alg: str, i: int, key: str, kind: str, sel) -> float:
     return float(np.mean([v[i][key] for n, v in detail[kind][alg].items() if sel(n)]))
 
 
-def report_all(detail: dict) -> str:
+def report_all(detail: dict, grid: list[dict]) -> str:
     """Markdown: all data, each candidate's clean / disturbed (error / tilt / heading) and BROAD, VQF beside."""
     clean = lambda n: "_NoDist_" in n  # noqa: E731
     dist = lambda n: "_Dist_" in n  # noqa: E731
@@ -289,7 +326,7 @@ def report_all(detail: dict) -> str:
         keys = ("error", "tilt", "heading") if six else ("error", "tilt")
         lines += [f"\n{filt} (all data; tyrex {' / '.join(keys)}, BROAD total RMSE), °",
                   "| candidate | clean | disturbed | BROAD |", "|---|---|---|---|"]
-        rows = [(fmt(p), filt, i) for i, p in enumerate(GRID)] + [(ref, ref, 0)]
+        rows = [(fmt(p), filt, i) for i, p in enumerate(grid)] + [(ref, ref, 0)]
         for label, a, i in rows:
             cells = [" / ".join(f"{_means(detail, a, i, k, 'tyrex', sel):.2f}" for k in keys) for sel in (clean, dist)]
             cells.append(f"{_means(detail, a, i, 'error', 'broad', lambda n: True):.3f}")
@@ -297,9 +334,9 @@ def report_all(detail: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def per_walk(detail: dict, i: int) -> str:
+def per_walk(detail: dict, grid: list[dict], i: int) -> str:
     """Markdown: kalman6 shipped, kalman6 with the stage at grid point i, VQF 6D per walk (error / tilt / heading)."""
-    lines = [f"| walk | kalman6 shipped | kalman6 + {fmt(GRID[i])} | VQF 6D |", "|---|---:|---:|---:|"]
+    lines = [f"| walk | kalman6 shipped | kalman6 + {fmt(grid[i])} | VQF 6D |", "|---|---:|---:|---:|"]
     for n in sorted(detail["tyrex"]["kalman6"]):
         cells = [detail["tyrex"]["kalman6"][n][0], detail["tyrex"]["kalman6"][n][i], detail["tyrex"]["vqf6d"][n][0]]
         lines.append(f"| {n} | " + " | ".join(" / ".join(f"{c[k]:.2f}" for k in ("error", "tilt", "heading"))
@@ -333,16 +370,23 @@ def main(argv: list[str]) -> int:
         base()
         if cmd == "base":
             return 0
-    path = OUT / "detail.json"
-    if cmd == "sweep" or not path.exists():
-        path.write_text(json.dumps(sweep()))
-    detail = json.loads(path.read_text())
-    print(report_all(detail))
-    best = 1 + int(np.argmin([np.mean([v[i]["error"] for v in detail["tyrex"]["kalman6"].values()])
-                              for i in range(1, len(GRID))]))
-    print(per_walk(detail, best))
-    if cmd == "cv":
-        print(held_out(as_scores(detail)))
+    explore = cmd.startswith("explore")
+    grid = EXPLORE if explore else GRID
+    path = OUT / ("detail_explore.json" if explore else "detail.json")
+    detail = json.loads(path.read_text()) if path.exists() else {}
+    if cmd in ("sweep", "explore") or detail.get("grid") != grid:  # a saved sweep of another grid is redone
+        detail = sweep(grid) | {"grid": grid}
+        path.write_text(json.dumps(detail))
+    print(report_all(detail, grid))
+    if cmd in ("cv", "explore-cv"):
+        scores = as_scores(detail, grid)
+        print(held_out(scores))
+        picks = [grid.index(p["pick"]) for p in phone_cv.cross_validate(scores, phone_cv.DEFAULT_BROAD, "kalman6")["picks"]]
+        shown = max(set(picks), key=picks.count)  # kalman6's most frequent pick
+    else:
+        shown = 1 + int(np.argmin([np.mean([v[i]["error"] for v in detail["tyrex"]["kalman6"].values()])
+                                   for i in range(1, len(grid))]))
+    print(per_walk(detail, grid, shown))
     return 0
 
 

@@ -97,3 +97,24 @@ def test_the_stage_is_causal():
     full = proto.stage_output(t, acc, gyr, np.zeros_like(gyr), q_filter, 3.0, 3.0)
     part = proto.stage_output(t[:200], acc[:200], gyr[:200], np.zeros((200, 3)), q_filter[:200], 3.0, 3.0)
     np.testing.assert_array_equal(full[:200], part)
+
+
+def test_the_stages_own_offset_learns_what_the_filter_left_in_the_gyro():
+    t, truth, acc, gyr = _turning(200.0)
+    left = np.tile([0.6, -0.4, 0.3], (len(t), 1))  # an offset the filter did not learn
+    none = np.zeros_like(gyr)
+    without = _tilt_deg(proto.tilt_stage(t, acc, gyr + left, none, _wxyz(truth[0]), 2.0, 1.5, 0.0, 1.0, 1), truth)
+    with_own = _tilt_deg(proto.tilt_stage(t, acc, gyr + left, none, _wxyz(truth[0]), 2.0, 1.5, 5.0, 1.0, 1), truth)
+    late = t > 150.0
+    assert np.mean(with_own[late]) < 0.5 * np.mean(without[late])
+
+
+def test_two_low_pass_sections_attenuate_a_swing_more_than_one():
+    t, truth, acc, gyr = _turning(30.0)
+    shake_g = 0.3 * np.column_stack([np.sin(2 * np.pi * 1.0 * t), np.zeros_like(t), np.zeros_like(t)])
+    acc = acc + truth.inv().apply(shake_g)
+    late = t > 20.0
+    one, two = (_tilt_deg(proto.tilt_stage(t, acc, gyr, np.zeros_like(gyr), _wxyz(truth[0]), 0.3, 1.0, 0.0, 1.0, k),
+                          truth)[late].max() for k in (1, 2))
+    # at 1 Hz: 1/|1 + jω·1 s| ≈ 0.16 against 1/|1 + jω·0.5 s|² ≈ 0.092
+    assert two < 0.7 * one
