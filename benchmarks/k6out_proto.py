@@ -1,4 +1,4 @@
-"""Prototype (issue #26 goal 3): a separate fixed-time-constant tilt stage at the output of kalman6 / kalman9, heading kept.
+"""Prototype (issue #26 goal 3): a fixed-time-constant tilt stage at the output of kalman6 / kalman9, heading kept.
 
 Not shipped. The filter runs exactly as shipped (its state, its offset learning, its heading); the stage
 only reads its outputs, sample by sample, and feeds nothing back:
@@ -15,11 +15,12 @@ only reads its outputs, sample by sample, and feeds nothing back:
     inclination.
 The idea (a fixed τ ≈ 3 s and a ≈ 3 s low-pass in a quasi-inertial frame) is VQF's (D. Laidig, T. Seel,
 "VQF: Highly accurate IMU orientation estimation with bias estimation and magnetic disturbance
-rejection", Information Fusion 91, 2023); the code is ours. Results: docs/fusion.md ("k6out").
+rejection", Information Fusion 91, 2023); the code is ours. Results: docs/fusion.md ("An output tilt stage").
 
 Usage: python benchmarks/k6out_proto.py base   (kalman6 / kalman9 / VQF once per recording, cached in /tmp/k6out)
-       python benchmarks/k6out_proto.py sweep  (the stage over the grid, all data; base first if needed)
-       python benchmarks/k6out_proto.py cv     (phone_cv's folds and objective over the grid, held out)
+       python benchmarks/k6out_proto.py sweep  (the stage over GRID, all data; base first if needed)
+       python benchmarks/k6out_proto.py cv     (phone_cv's folds and objective over GRID, held out)
+       python benchmarks/k6out_proto.py explore | explore-cv   (the same over EXPLORE, the points beyond GRID)
 """
 
 from __future__ import annotations
@@ -235,7 +236,7 @@ def base(workers: int = 2) -> None:
 
 
 def heading_deg(q_est: np.ndarray, seq: dict) -> float:
-    """The heading part (°) of a 6-D pose's tyrex error after its fitted offset: mean 2·atan|z/w| of q ⊗ q_ref⁻¹."""
+    """The heading part (°) of a 6-D pose's tyrex error after its fitted offset: mean 2·atan|z/w| of q·q_ref⁻¹."""
     q_ref, ok, _ = tyrex.reference_at(seq)
     qe, qr = np.nan_to_num(q_est[ok]), q_ref[ok]
     d = tyrex.fitted_heading_rad(qe, qr)
@@ -381,7 +382,8 @@ def main(argv: list[str]) -> int:
     if cmd in ("cv", "explore-cv"):
         scores = as_scores(detail, grid)
         print(held_out(scores))
-        picks = [grid.index(p["pick"]) for p in phone_cv.cross_validate(scores, phone_cv.DEFAULT_BROAD, "kalman6")["picks"]]
+        rep = phone_cv.cross_validate(scores, phone_cv.DEFAULT_BROAD, "kalman6")
+        picks = [grid.index(p["pick"]) for p in rep["picks"]]
         shown = max(set(picks), key=picks.count)  # kalman6's most frequent pick
     else:
         shown = 1 + int(np.argmin([np.mean([v[i]["error"] for v in detail["tyrex"]["kalman6"].values()])

@@ -43,7 +43,8 @@ def test_the_tilt_relaxes_to_the_truth_with_the_stated_time_constant():
     q = proto.tilt_stage(t, acc, gyr, np.zeros_like(gyr), _wxyz(start), tau_s, 3.0)
     err = _tilt_deg(q, truth)
     assert abs(err[0] - 10.0) < 1e-6
-    for s in (1.0, 2.0, 4.0, 8.0):  # first order: 10°·exp(−t/τ), whatever the low-pass (gravity stands still in its frame)
+    # first order: 10°·exp(−t/τ), whatever the low-pass (gravity stands still in the low-pass's frame)
+    for s in (1.0, 2.0, 4.0, 8.0):
         i = int(round(s * RATE_HZ))
         assert abs(err[i] - 10.0 * math.exp(-t[i] / tau_s)) < 0.01, (s, err[i])
 

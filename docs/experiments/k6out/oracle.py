@@ -4,7 +4,6 @@ instead of kalman6's, beside the stage with kalman6's; is the offset what is lef
 Needs /tmp/k6out (python benchmarks/k6out_proto.py base). Run from the repository root with PYTHONPATH=$PWD.
 """
 import sys
-from pathlib import Path
 
 import numpy as np
 
