@@ -21,6 +21,7 @@ Usage: python benchmarks/k6out_proto.py base   (kalman6 / kalman9 / VQF once per
        python benchmarks/k6out_proto.py sweep  (the stage over GRID, all data; base first if needed)
        python benchmarks/k6out_proto.py cv     (phone_cv's folds and objective over GRID, held out)
        python benchmarks/k6out_proto.py explore | explore-cv   (the same over EXPLORE, the points beyond GRID)
+The cache is not keyed by the code (unlike phone_cv's): remove /tmp/k6out after a change under studio/fusion.
 """
 
 from __future__ import annotations
