@@ -1,0 +1,204 @@
+"""Prototype (issue #26 goal 3): kalman9 on Android's calibrated field refined by the studio's live calibration.
+
+Not shipped. The lead tested: kalman9 loses the clean walks to false magnetic-disturbance alarms, and a
+swinging phone's |B| and dip move with the residual Android's hard-iron estimate leaves (a body-fixed
+offset makes |B| depend on the orientation). The studio's live pass (`studio.calibration.live_pass`, the
+gyro's hard-iron estimate until the page's fit is ready) estimates that residual V from the readings as
+they arrive; here it runs on the protocol's input (raw magnetometer minus Android's estimate), so V is a
+correction of Android's estimate, and kalman9 gets mag − V.
+
+Grid (`grid()`), every point a setting the studio could ship:
+  * `refine`: "android" (no refinement: shipped kalman9), or the live pass with the gyro estimator's memory
+    `memory_s` 30 / 60 / 120 s;
+  * `relock`: where kalman9 re-locks to the field: "pass" (the live pass's own re-locks: when the estimate is
+    first usable, and `SettledRelock`'s), "settled" (only the second: the input is already calibrated, so
+    the first lock's jump is small), "none";
+  * kalman9's field gate: the shipped (10 %, 10°) or tight (7 %, 8°), both at the shipped defaults otherwise.
+Step 2 (`head` points): benchmarks/k9head_proto.py's heading filter (kalman6's attitude + a heading offset)
+on the refined field (live pass at its defaults, its re-locks, kalman9's decisions and coast from the run
+on the same field), its 146-point grid.
+
+Usage: python benchmarks/k9cal_proto.py base   (live passes and kalman9 runs, cached in /tmp/k9cal; needs
+                                                 `python benchmarks/k9head_proto.py base` for kalman6's poses)
+       python benchmarks/k9cal_proto.py cv     (all-data means, then phone_cv's folds, held out, by subject)
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import broad, k9head_proto, phone_cv, tyrex  # noqa: E402
+from studio.calibration.gyro_hard_iron import GyroHardIronParams  # noqa: E402
+from studio.calibration.live_pass import live_calibration_pass, page_pass  # noqa: E402
+from studio.fusion import KalmanParams, make_estimator  # noqa: E402
+from studio.fusion.frames import enu_quat_from_frame_np  # noqa: E402
+
+OUT = Path("/tmp/k9cal")
+G = 9.80665
+MEMORY_S = (30.0, 60.0, 120.0)
+"""The gyro hard-iron estimator's memory (s) tried; 60 s is the shipped `GyroHardIronParams.memory_s`."""
+GATES = {"shipped": {}, "tight": {"mag_norm_tol": 0.07, "mag_dip_tol_deg": 8.0}}
+"""kalman9's field gate (KalmanParams overrides): the shipped (10 %, 10°) and the tight one k9head found best
+on the disturbed walks (7 %, 8°), which the residual is thought to trip on clean walks."""
+
+
+def grid() -> list[dict]:
+    """The refinement × re-lock × gate points, and the unrefined filter with each gate."""
+    pts = [{"refine": "android", "memory_s": 0.0, "relock": "none", "gate": g} for g in GATES]
+    for m in MEMORY_S:
+        for r in ("pass", "settled", "none"):
+            for g in GATES:
+                pts.append({"refine": "live", "memory_s": m, "relock": r, "gate": g})
+    return pts
+
+
+def refined_field(t_s, accel_g, gyro_dps, mag_ut, memory_s: float, page=None):
+    """(field the fusion gets (N, 3), the live pass's re-lock rows, the pass): mag_ut minus the gyro's
+    hard-iron estimate of its residual (the studio's live pass at the estimator's memory memory_s)."""
+    live = live_calibration_pass(t_s, accel_g, mag_ut, gyro_dps=gyro_dps,
+                                 gyro=replace(GyroHardIronParams(), memory_s=memory_s), page=page)
+    return live.mag_ut, live.relock_rows, live
+
+
+def relocks(rows: np.ndarray, mode: str) -> np.ndarray:
+    """The re-lock rows kalman9 gets: all of the pass's, all but the first, or none."""
+    rows = np.asarray(rows, int)
+    return {"pass": rows, "settled": rows[1:], "none": rows[:0]}[mode]
+
+
+def run_kalman9(t, acc_g, gyr_dps, mag_ut, gate: str, relock_rows=None):
+    """(board → ENU quaternions, kalman9's per-row disturbed decision) at a `GATES` gate."""
+    est = make_estimator("kalman9", "Android", params=replace(KalmanParams(), **GATES[gate]))
+    res = est.update_batch(t, acc_g, gyr_dps, mag_ut, relock_rows=relock_rows)
+    dist = res.mag_status.disturbed if res.mag_status is not None else np.zeros(len(t))
+    return enu_quat_from_frame_np("Android", res.quat_wxyz), np.asarray(dist, float)
+
+
+def _recordings():
+    folder = tyrex.unpack(tyrex.DEFAULT_DATA, Path("/tmp/tyrex_cache"))
+    for n in tyrex.sequence_names(folder):
+        s = tyrex.load_sequence(folder, n)
+        yield "tyrex", n, s["t_s"], s["accel_g"], s["gyro_dps"], s["mag_ut"]
+    for f in sorted(phone_cv.DEFAULT_BROAD.glob("*.mat")):
+        tr = broad.load_trial(f)
+        yield "broad", f.stem, np.arange(len(tr["acc"])) / tr["fs"], tr["acc"] / G, np.degrees(tr["gyr"]), tr["mag"]
+
+
+def base() -> None:
+    """Per recording: the live passes (each memory), kalman9 at every grid point, cached as npz."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    for kind, name, t, acc, gyr, mag in _recordings():
+        path = OUT / f"{kind}_{name}.npz"
+        if path.exists():
+            continue
+        page = page_pass(t, acc, mag)
+        out, info = {}, {}
+        fields = {0.0: (mag, np.zeros(0, int), None)}
+        for m in MEMORY_S:
+            fields[m] = refined_field(t, acc, gyr, mag, m, page)
+            live = fields[m][2]
+            v = live.calibration.hard_iron_ut if live.calibration is not None else (np.nan,) * 3
+            info[f"{m:g}"] = {"first_in_use_s": live.first_in_use_s, "relocks": [int(r) for r in live.relock_rows],
+                              "v_end_ut": [float(x) for x in v], "handovers": live.handovers}
+            out[f"mag_{m:g}"] = fields[m][0]
+        for i, p in enumerate(grid()):
+            f, rows, _ = fields[p["memory_s"]]
+            q, d = run_kalman9(t, acc, gyr, f, p["gate"], relocks(rows, p["relock"]))
+            out[f"q_{i}"], out[f"d_{i}"] = q, d
+        np.savez_compressed(path, t=t, gyr=gyr, info=json.dumps(info), **out)
+        print(kind, name, json.dumps(info["60"]), flush=True)
+
+
+HEAD_FIELD = {"refine": "live", "memory_s": 60.0, "relock": "pass", "gate": "shipped"}
+"""The refinement under k9head's heading filter: the live pass as it ships (not tuned here)."""
+
+
+def sweep() -> dict:
+    """Scores in phone_cv's layout: k9cal (the grid), k9headcal (k9head's grid on the refined field), VQF 9D."""
+    seqs, trials, zs = k9head_proto.load_all()
+    pts = grid()
+    head_i = pts.index(HEAD_FIELD)
+    head_pts = k9head_proto.grid()
+    algs = ("k9cal", "k9headcal", "kalman9", "vqf9d")
+    scores = {"tyrex": {a: {} for a in algs}, "broad": {a: {} for a in algs},
+              "grids": {"k9cal": pts, "k9headcal": head_pts}, "info": {}}
+    for (kind, name), z in zs.items():
+        c = dict(np.load(OUT / f"{kind}_{name}.npz"))
+        scores["info"][name] = json.loads(str(c["info"]))
+        score = lambda q: k9head_proto.score_q(kind, name, q, seqs, trials)  # noqa: E731
+        scores[kind]["vqf9d"][name] = [score(z["v9"])]
+        scores[kind]["kalman9"][name] = [score(z["q9"])]
+        scores[kind]["k9cal"][name] = [score(c[f"q_{i}"]) for i in range(len(pts))]
+        scores["info"][name]["disturbed_share"] = [float(np.nanmean(c[f"d_{i}"])) for i in range(len(pts))]
+        zc = z | {"mag": c["mag_60"], "q9": c[f"q_{head_i}"], "d9": c[f"d_{head_i}"]}
+        scores[kind]["k9headcal"][name] = [score(k9head_proto.run_point(zc, p)) for p in head_pts]
+        print(kind, name, file=sys.stderr, flush=True)
+    return scores
+
+
+def means(by_name: dict, i: int, subject: str = "") -> tuple[float, float, float]:
+    """(clean, disturbed, BROAD) means of point i over {kind: {name: [scores]}} (subject: tyrex only)."""
+    ty = {n: v for n, v in by_name["tyrex"].items() if n.startswith(subject)}
+    clean = np.mean([v[i] for n, v in ty.items() if "NoDist" in n])
+    dist = np.mean([v[i] for n, v in ty.items() if "_Dist_" in n])
+    return float(clean), float(dist), float(np.mean([v[i] for v in by_name["broad"].values()]))
+
+
+def label(p: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in p.items())
+
+
+def report(scores: dict) -> list[str]:
+    """All-data means per point, then held out (phone_cv.cross_validate) for k9cal and k9headcal."""
+    lines = ["all data: clean / disturbed / BROAD (°)"]
+    per = lambda a, i=0: {k: scores[k][a] for k in ("tyrex", "broad")}  # noqa: E731
+    lines.append("VQF 9D   %.2f / %.2f / %.2f" % means(per("vqf9d"), 0))
+    lines.append("kalman9  %.2f / %.2f / %.2f" % means(per("kalman9"), 0))
+    for i, p in enumerate(scores["grids"]["k9cal"]):
+        share = np.mean([scores["info"][n]["disturbed_share"][i] for n in scores["tyrex"]["k9cal"] if "NoDist" in n])
+        lines.append("%.2f / %.2f / %.2f  clean walks' disturbed share %.3f  %s"
+                     % (means(per("k9cal"), i) + (share, label(p))))
+    head = [(means(per("k9headcal"), i), k9head_proto.fmt(p)) for i, p in enumerate(scores["grids"]["k9headcal"])]
+    lines.append("k9head on the refined field, the 10 best clean among those ≤ VQF 9D disturbed, then the 10 best"
+                 " disturbed:")
+    vq = means(per("vqf9d"), 0)
+    ok = sorted((h for h in head if h[0][1] <= vq[1]), key=lambda h: h[0][0])[:10]
+    for m, f in ok + sorted(head, key=lambda h: h[0][1])[:10]:
+        lines.append("   %.2f / %.2f / %.2f  %s" % (m + (f,)))
+    for alg in ("k9cal", "k9headcal"):
+        phone_cv.VQF_OF[alg] = "vqf9d"  # phone_cv reads a filter's reference there (this process only)
+        rep = phone_cv.cross_validate(scores, phone_cv.DEFAULT_BROAD, alg)
+        held = {k: {n: [v[alg]] for n, v in rep["held_out"][k].items()} for k in ("tyrex", "broad")}
+        lines.append(f"held out {alg}: clean / disturbed / BROAD %.2f / %.2f / %.2f" % means(held, 0))
+        for s in ("Guillaume", "Jakob"):
+            lines.append(f"   {s}: clean / disturbed %.2f / %.2f" % means(held, 0, s)[:2])
+        for p in rep["picks"]:
+            fmt = label if alg == "k9cal" else k9head_proto.fmt
+            lines.append(f"   {p['fold']}: {fmt(p['pick'])}")
+    for alg in ("vqf9d", "kalman9"):
+        for s in ("", "Guillaume", "Jakob"):
+            lines.append(f"{alg} {s or 'all'}: clean / disturbed / BROAD %.2f / %.2f / %.2f" % means(per(alg), 0, s))
+    return lines
+
+
+def main(argv: list[str]) -> int:
+    cmd = argv[0] if argv else "cv"
+    if cmd == "base":
+        base()
+        return 0
+    path = OUT / "scores.json"
+    if cmd == "sweep" or not path.exists():
+        path.write_text(json.dumps(sweep()))
+    print("\n".join(report(json.loads(path.read_text()))))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
