@@ -12,7 +12,10 @@ Grid (`grid()`), every point a setting the studio could ship:
     `memory_s` 30 / 60 / 120 s;
   * `relock`: where kalman9 re-locks to the field: "pass" (the live pass's own re-locks: when the estimate is
     first usable, and `SettledRelock`'s), "settled" (only the second: the input is already calibrated, so
-    the first lock's jump is small), "none";
+    the first lock's jump is small), "none", and "early30" / "early15" / "settled30" (those of "pass" /
+    "settled" within the first 30 / 15 s of the recording);
+  * `refine` "guard-W-M": the live pass's field only where `guarded_field`'s sphere test passes (window W s,
+    margin M), Android's elsewhere, and no re-lock where it is not in use;
   * kalman9's field gate: the shipped (10 %, 10°) or tight (7 %, 8°), both at the shipped defaults otherwise.
 Step 2 (`head` points): benchmarks/k9head_proto.py's heading filter (kalman6's attitude + a heading offset)
 on the refined field (live pass at its defaults, its re-locks, kalman9's decisions and coast from the run
@@ -50,13 +53,70 @@ on the disturbed walks (7 %, 8°), which the residual is thought to trip on clea
 
 
 def grid() -> list[dict]:
-    """The refinement × re-lock × gate points, and the unrefined filter with each gate."""
+    """The refinement × re-lock × gate points; the unrefined filter with each gate; and, as the control that
+    tells the calibration's gain from the re-locks', the unrefined field with the live pass's early re-locks."""
     pts = [{"refine": "android", "memory_s": 0.0, "relock": "none", "gate": g} for g in GATES]
     for m in MEMORY_S:
         for r in ("pass", "settled", "none"):
             for g in GATES:
                 pts.append({"refine": "live", "memory_s": m, "relock": r, "gate": g})
+    for r in EARLY:
+        pts.append({"refine": "live", "memory_s": 60.0, "relock": r, "gate": "shipped"})
+        pts.append({"refine": "android", "memory_s": 60.0, "relock": r, "gate": "shipped"})
+    pts.append({"refine": "live", "memory_s": 60.0, "relock": "settled30", "gate": "shipped"})
+    for w, margin in GUARDS:
+        for r in ("none", "early30", "settled30"):
+            pts.append({"refine": f"guard-{w:g}-{margin:g}", "memory_s": 60.0, "relock": r, "gate": "shipped"})
     return pts
+
+
+GUARDS = ((10.0, 0.0), (10.0, 0.2), (30.0, 0.0), (30.0, 0.2))
+"""(window_s, margin) of `guarded_field` tried: the sphere test's window and how much rounder the field must get."""
+
+
+def guarded_field(t_s: np.ndarray, mag_ut: np.ndarray, refined_ut: np.ndarray, window_s: float, margin: float,
+                  step_s: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """(field, whether the refinement is in use per row): the refined field where the sphere test passes,
+    the input elsewhere. The test, every step_s (s) on the readings of the last window_s (causal): the
+    relative spread (std / mean) of |m − V|, V the refinement in use now, must be below (1 − margin) times
+    that of |m|. A body-fixed residual V makes |m| vary with the attitude and |m − V| not; a field that
+    changes with the place (a building) or a wrong V leaves |m − V| no rounder, and then Android's field is
+    kept (BROAD's attached magnet: a V 40 µT off for 30 s after the magnet moved)."""
+    v = mag_ut - refined_ut
+    have = np.isfinite(v).all(axis=1) & np.isfinite(mag_ut).all(axis=1)
+    use = np.zeros(len(t_s), bool)
+    rows = np.flatnonzero(have)
+    if len(rows) == 0:
+        return mag_ut.copy(), use
+    state, next_t = False, t_s[rows[0]]
+    lo = 0
+    for k, i in enumerate(rows):
+        if t_s[i] >= next_t:
+            next_t = t_s[i] + step_s
+            while t_s[rows[lo]] < t_s[i] - window_s:
+                lo += 1
+            w = mag_ut[rows[lo:k + 1]]
+            if k + 1 - lo >= 10 and np.linalg.norm(v[i]) > 0.0:
+                a, b = np.linalg.norm(w, axis=1), np.linalg.norm(w - v[i], axis=1)
+                state = bool(b.std() / b.mean() < (1.0 - margin) * a.std() / a.mean())
+            else:
+                state = False
+        use[i] = state
+    # rows without a reading keep the decision of the last reading
+    last = np.maximum.accumulate(np.where(have, np.arange(len(t_s)), -1))
+    use = np.where(last >= 0, use[np.clip(last, 0, None)], False)
+    return np.where(use[:, None], refined_ut, mag_ut), use
+
+
+EARLY = ("early15", "early30")
+"""Re-lock modes that keep only the live pass's re-locks within 15 / 30 s of the recording's start (the start's
+convergence; "settled30": the same without the first, which on a calibrated input is a small jump): later, kalman9's own field reference follows a change of a few µT, and a re-lock takes the
+heading from one period's eCompass (BROAD's re-locks come 37–137 s in, during the rig's motion)."""
+
+
+def key(p: dict) -> str:
+    """A grid point's name in the cache."""
+    return f"{p['refine']}-{p['memory_s']:g}-{p['relock']}-{p['gate']}"
 
 
 def refined_field(t_s, accel_g, gyro_dps, mag_ut, memory_s: float, page=None):
@@ -67,9 +127,15 @@ def refined_field(t_s, accel_g, gyro_dps, mag_ut, memory_s: float, page=None):
     return live.mag_ut, live.relock_rows, live
 
 
-def relocks(rows: np.ndarray, mode: str) -> np.ndarray:
-    """The re-lock rows kalman9 gets: all of the pass's, all but the first, or none."""
+def relocks(rows: np.ndarray, mode: str, t_s: np.ndarray | None = None) -> np.ndarray:
+    """The re-lock rows kalman9 gets: all of the pass's, all but the first, none, or ("earlyN") those within
+    N s of the first row's time t_s[0]."""
     rows = np.asarray(rows, int)
+    if mode.startswith("early"):
+        return rows[t_s[rows] - t_s[0] <= float(mode[5:])]
+    if mode.startswith("settled") and mode != "settled":  # "settledN": all but the first, within N s
+        rows = rows[1:]
+        return rows[t_s[rows] - t_s[0] <= float(mode[7:])]
     return {"pass": rows, "settled": rows[1:], "none": rows[:0]}[mode]
 
 
@@ -92,40 +158,61 @@ def _recordings():
 
 
 def base() -> None:
-    """Per recording: the live passes (each memory), kalman9 at every grid point, cached as npz."""
+    """Per recording: the live passes (each memory), kalman9 at every grid point not yet cached (npz)."""
     OUT.mkdir(parents=True, exist_ok=True)
     for kind, name, t, acc, gyr, mag in _recordings():
         path = OUT / f"{kind}_{name}.npz"
-        if path.exists():
+        out = dict(np.load(path)) if path.exists() else {}
+        todo = [p for p in grid() if f"q_{key(p)}" not in out]
+        if not todo:
             continue
-        page = page_pass(t, acc, mag)
-        out, info = {}, {}
-        fields = {0.0: (mag, np.zeros(0, int), None)}
-        for m in MEMORY_S:
-            fields[m] = refined_field(t, acc, gyr, mag, m, page)
-            live = fields[m][2]
-            v = live.calibration.hard_iron_ut if live.calibration is not None else (np.nan,) * 3
-            info[f"{m:g}"] = {"first_in_use_s": live.first_in_use_s, "relocks": [int(r) for r in live.relock_rows],
-                              "v_end_ut": [float(x) for x in v], "handovers": live.handovers}
-            out[f"mag_{m:g}"] = fields[m][0]
-        for i, p in enumerate(grid()):
-            f, rows, _ = fields[p["memory_s"]]
-            q, d = run_kalman9(t, acc, gyr, f, p["gate"], relocks(rows, p["relock"]))
-            out[f"q_{i}"], out[f"d_{i}"] = q, d
-        np.savez_compressed(path, t=t, gyr=gyr, info=json.dumps(info), **out)
+        if "info" in out:
+            info = json.loads(str(out["info"]))
+        else:
+            page = page_pass(t, acc, mag)
+            info = {}
+            for m in MEMORY_S:
+                field, _, live = refined_field(t, acc, gyr, mag, m, page)
+                v = live.calibration.hard_iron_ut if live.calibration is not None else (np.nan,) * 3
+                info[f"{m:g}"] = {"first_in_use_s": live.first_in_use_s, "relocks": [int(r) for r in live.relock_rows],
+                                  "v_end_ut": [float(x) for x in v], "handovers": live.handovers}
+                out[f"mag_{m:g}"] = field
+        for p in todo:
+            field = mag if p["refine"] == "android" else out[f"mag_{p['memory_s']:g}"]
+            rows = np.asarray(info[f"{p['memory_s']:g}"]["relocks"] if p["memory_s"] else [], int)
+            rows = relocks(rows, p["relock"], t)
+            if p["refine"].startswith("guard"):
+                _, w, margin = p["refine"].split("-")
+                field, use = guarded_field(t, mag, field, float(w), float(margin))
+                rows = rows[use[rows]]  # no re-lock where the refinement is not in use
+                out[f"use_{key(p)}"] = use
+            q, d = run_kalman9(t, acc, gyr, field, p["gate"], rows)
+            out[f"q_{key(p)}"], out[f"d_{key(p)}"] = q, d
+        out |= {"t": t, "gyr": gyr, "info": json.dumps(info)}
+        np.savez_compressed(path, **out)
         print(kind, name, json.dumps(info["60"]), flush=True)
 
 
 HEAD_FIELD = {"refine": "live", "memory_s": 60.0, "relock": "pass", "gate": "shipped"}
-"""The refinement under k9head's heading filter: the live pass as it ships (not tuned here)."""
+"""The refinement under k9head's heading filter in the first run: the live pass as it ships (not tuned here)."""
+HEAD_FIELDS = tuple({"refine": f"guard-{w:g}-{m:g}", "memory_s": 60.0, "relock": "early30", "gate": "shipped"}
+                    for w, m in GUARDS)
+"""The refined fields under k9head's heading filter in the second run (a grid dimension): each guard, the
+early re-locks (kalman9's decisions and heading increments come from its run on the same field)."""
+
+
+def head_points() -> list[dict]:
+    """k9head's grid with the averaged start (better at every point of the sixth round) and the ungated points,
+    on each `HEAD_FIELDS` field."""
+    pts = [p for p in k9head_proto.grid() if p["init_mean"] == 1.0 or p["gate"] == "none"]
+    return [p | {"field": key(f)} for f in HEAD_FIELDS for p in pts]
 
 
 def sweep() -> dict:
     """Scores in phone_cv's layout: k9cal (the grid), k9headcal (k9head's grid on the refined field), VQF 9D."""
     seqs, trials, zs = k9head_proto.load_all()
     pts = grid()
-    head_i = pts.index(HEAD_FIELD)
-    head_pts = k9head_proto.grid()
+    head_pts = head_points()
     algs = ("k9cal", "k9headcal", "kalman9", "vqf9d")
     scores = {"tyrex": {a: {} for a in algs}, "broad": {a: {} for a in algs},
               "grids": {"k9cal": pts, "k9headcal": head_pts}, "info": {}}
@@ -135,10 +222,14 @@ def sweep() -> dict:
         score = lambda q: k9head_proto.score_q(kind, name, q, seqs, trials)  # noqa: E731
         scores[kind]["vqf9d"][name] = [score(z["v9"])]
         scores[kind]["kalman9"][name] = [score(z["q9"])]
-        scores[kind]["k9cal"][name] = [score(c[f"q_{i}"]) for i in range(len(pts))]
-        scores["info"][name]["disturbed_share"] = [float(np.nanmean(c[f"d_{i}"])) for i in range(len(pts))]
-        zc = z | {"mag": c["mag_60"], "q9": c[f"q_{head_i}"], "d9": c[f"d_{head_i}"]}
-        scores[kind]["k9headcal"][name] = [score(k9head_proto.run_point(zc, p)) for p in head_pts]
+        scores[kind]["k9cal"][name] = [score(c[f"q_{key(p)}"]) for p in pts]
+        scores["info"][name]["disturbed_share"] = [float(np.nanmean(c[f"d_{key(p)}"])) for p in pts]
+        zf = {}
+        for f in HEAD_FIELDS:
+            _, w, m = f["refine"].split("-")
+            field, _ = guarded_field(c["t"], z["mag"], c["mag_60"], float(w), float(m))
+            zf[key(f)] = z | {"mag": field, "q9": c[f"q_{key(f)}"], "d9": c[f"d_{key(f)}"]}
+        scores[kind]["k9headcal"][name] = [score(k9head_proto.run_point(zf[p["field"]], p)) for p in head_pts]
         print(kind, name, file=sys.stderr, flush=True)
     return scores
 
@@ -149,6 +240,10 @@ def means(by_name: dict, i: int, subject: str = "") -> tuple[float, float, float
     clean = np.mean([v[i] for n, v in ty.items() if "NoDist" in n])
     dist = np.mean([v[i] for n, v in ty.items() if "_Dist_" in n])
     return float(clean), float(dist), float(np.mean([v[i] for v in by_name["broad"].values()]))
+
+
+def hfmt(p: dict) -> str:
+    return f"{k9head_proto.fmt(p)}, field={p.get('field', key(HEAD_FIELD))}"
 
 
 def label(p: dict) -> str:
@@ -165,7 +260,7 @@ def report(scores: dict) -> list[str]:
         share = np.mean([scores["info"][n]["disturbed_share"][i] for n in scores["tyrex"]["k9cal"] if "NoDist" in n])
         lines.append("%.2f / %.2f / %.2f  clean walks' disturbed share %.3f  %s"
                      % (means(per("k9cal"), i) + (share, label(p))))
-    head = [(means(per("k9headcal"), i), k9head_proto.fmt(p)) for i, p in enumerate(scores["grids"]["k9headcal"])]
+    head = [(means(per("k9headcal"), i), hfmt(p)) for i, p in enumerate(scores["grids"]["k9headcal"])]
     lines.append("k9head on the refined field, the 10 best clean among those ≤ VQF 9D disturbed, then the 10 best"
                  " disturbed:")
     vq = means(per("vqf9d"), 0)
@@ -180,7 +275,7 @@ def report(scores: dict) -> list[str]:
         for s in ("Guillaume", "Jakob"):
             lines.append(f"   {s}: clean / disturbed %.2f / %.2f" % means(held, 0, s)[:2])
         for p in rep["picks"]:
-            fmt = label if alg == "k9cal" else k9head_proto.fmt
+            fmt = label if alg == "k9cal" else hfmt
             lines.append(f"   {p['fold']}: {fmt(p['pick'])}")
     for alg in ("vqf9d", "kalman9"):
         for s in ("", "Guillaume", "Jakob"):

@@ -60,11 +60,34 @@ def test_kalman9_on_the_refined_field_follows_the_truth_better_than_on_the_resid
     assert refined < residual
 
 
+def test_the_sphere_test_keeps_a_true_residual_and_refuses_a_wrong_one():
+    t, _, _, earth, _ = _board(40.0)
+    # a true body-fixed residual: removing it makes |m| constant, so the refinement is kept (after the first window)
+    field, use = proto.guarded_field(t, earth + RESIDUAL_UT, earth, 10.0, 0.2)
+    assert use[t > 5.0].all()
+    np.testing.assert_allclose(field[t > 5.0], earth[t > 5.0])
+    # Android's field is already right and the estimate is wrong by the same vector: |m − V| varies, so it is refused
+    field, use = proto.guarded_field(t, earth, earth - RESIDUAL_UT, 10.0, 0.0)
+    assert not use.any()
+    np.testing.assert_allclose(field, earth)
+    # a field whose strength changes with the place (±10 % along the way): the true residual still makes it
+    # rounder and is kept, a wrong one (twice the residual) does not and is refused
+    place = earth * (1.0 + 0.1 * np.sin(0.2 * t))[:, None]
+    _, use = proto.guarded_field(t, place + RESIDUAL_UT, place, 10.0, 0.0)
+    assert use[t > 5.0].mean() > 0.9
+    _, use = proto.guarded_field(t, place, place - RESIDUAL_UT, 10.0, 0.0)
+    assert use.mean() < 0.1
+
+
 def test_relock_modes():
     rows = np.array([5, 40, 90])
+    t = np.arange(100) * 0.5  # rows 5, 40, 90 at 2.5, 20, 45 s
     assert proto.relocks(rows, "pass").tolist() == [5, 40, 90]
     assert proto.relocks(rows, "settled").tolist() == [40, 90]
     assert proto.relocks(rows, "none").tolist() == []
+    assert proto.relocks(rows, "early30", t).tolist() == [5, 40]
+    assert proto.relocks(rows, "early15", t).tolist() == [5]
+    assert proto.relocks(rows, "settled30", t).tolist() == [40]
     pts = proto.grid()
-    assert len(pts) == len({tuple(p.items()) for p in pts}) == 2 + 3 * 3 * 2
-    assert proto.HEAD_FIELD in pts
+    assert len(pts) == len({proto.key(p) for p in pts})
+    assert proto.HEAD_FIELD in pts and all(f in pts for f in proto.HEAD_FIELDS)
