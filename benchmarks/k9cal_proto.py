@@ -277,10 +277,35 @@ def report(scores: dict) -> list[str]:
         for p in rep["picks"]:
             fmt = label if alg == "k9cal" else hfmt
             lines.append(f"   {p['fold']}: {fmt(p['pick'])}")
+    objectives = _objectives_module()
+    for alg in ("k9cal", "k9headcal"):
+        # the same folds under the sixth round's other objectives (the mean and the worst of the three ratios)
+        as_k6 = {k: {"k6head": scores[k][alg], "vqf9d": scores[k]["vqf9d"], "kalman9": scores[k]["kalman9"]}
+                 for k in ("tyrex", "broad")} | {"grids": {"k6head": scores["grids"][alg]}}
+        for name, agg in (("mean of the ratios", np.mean), ("worst of the ratios", np.max)):
+            obj = lambda ty, br, agg=agg: agg(objectives.ratios(as_k6, ty, br), axis=0)  # noqa: E731
+            rep = k9head_proto.cv(as_k6, obj)
+            held = {k: {n: [v["k6head"]] for n, v in rep["held_out"][k].items()} for k in ("tyrex", "broad")}
+            lines.append(f"held out {alg}, {name}: clean / disturbed / BROAD %.2f / %.2f / %.2f" % means(held, 0))
+            for s in ("Guillaume", "Jakob"):
+                lines.append(f"   {s}: clean / disturbed %.2f / %.2f" % means(held, 0, s)[:2])
+            fmt = label if alg == "k9cal" else hfmt
+            lines += [f"   {p['fold']}: {fmt(p['pick'])}" for p in rep["picks"]]
     for alg in ("vqf9d", "kalman9"):
         for s in ("", "Guillaume", "Jakob"):
             lines.append(f"{alg} {s or 'all'}: clean / disturbed / BROAD %.2f / %.2f / %.2f" % means(per(alg), 0, s))
     return lines
+
+
+def _objectives_module():
+    """docs/experiments/k9head/objectives.py (the sixth round's objective comparison), imported by path."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "experiments" / "k9head" / "objectives.py"
+    spec = importlib.util.spec_from_file_location("k9head_objectives", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def main(argv: list[str]) -> int:
