@@ -17,13 +17,18 @@ Grid (`grid()`), every point a setting the studio could ship:
   * `refine` "guard-W-M": the live pass's field only where `guarded_field`'s sphere test passes (window W s,
     margin M), Android's elsewhere, and no re-lock where it is not in use;
   * kalman9's field gate: the shipped (10 %, 10°) or tight (7 %, 8°), both at the shipped defaults otherwise.
-Step 2 (`head` points): benchmarks/k9head_proto.py's heading filter (kalman6's attitude + a heading offset)
-on the refined field (live pass at its defaults, its re-locks, kalman9's decisions and coast from the run
-on the same field), its 146-point grid.
+Step 2 (`head_points()`, "k9headcal"): benchmarks/k9head_proto.py's heading filter (kalman6's attitude + a
+heading offset), its grid with the averaged start, on each guarded field (`HEAD_FIELDS`; kalman9's decisions
+and heading increments from its run on the same field).
+Held out: phone_cv.cross_validate's folds and objective, then the same folds under the sixth round's other
+objectives (docs/experiments/k9head/objectives.py: the mean and the worst of the three training ratios).
+The results are in docs/fusion.md ("seventh round").
 
 Usage: python benchmarks/k9cal_proto.py base   (live passes and kalman9 runs, cached in /tmp/k9cal; needs
                                                  `python benchmarks/k9head_proto.py base` for kalman6's poses)
-       python benchmarks/k9cal_proto.py cv     (all-data means, then phone_cv's folds, held out, by subject)
+       python benchmarks/k9cal_proto.py sweep  (scores every point, /tmp/k9cal/scores.json, then the report)
+       python benchmarks/k9cal_proto.py cv     (the report from the saved scores: all-data means, held out,
+                                                 by subject, the picks)
 """
 
 from __future__ import annotations
@@ -110,8 +115,9 @@ def guarded_field(t_s: np.ndarray, mag_ut: np.ndarray, refined_ut: np.ndarray, w
 
 EARLY = ("early15", "early30")
 """Re-lock modes that keep only the live pass's re-locks within 15 / 30 s of the recording's start (the start's
-convergence; "settled30": the same without the first, which on a calibrated input is a small jump): later, kalman9's own field reference follows a change of a few µT, and a re-lock takes the
-heading from one period's eCompass (BROAD's re-locks come 37–137 s in, during the rig's motion)."""
+convergence; "settled30": the same without the first, which on a calibrated input is a small jump): later,
+kalman9's own field reference follows a change of a few µT, and a re-lock takes the heading from one
+period's eCompass (BROAD's re-locks come 37–137 s in, during the rig's motion)."""
 
 
 def key(p: dict) -> str:
