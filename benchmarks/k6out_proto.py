@@ -236,6 +236,13 @@ def base(workers: int = 2) -> None:
             print("base", p, file=sys.stderr, flush=True)
 
 
+def cached_walks():
+    """(name, sequence, base's cached arrays) for every tyrex walk, in order; `base` must have run."""
+    folder = tyrex.unpack(tyrex.DEFAULT_DATA, TYREX_CACHE)
+    for name in tyrex.sequence_names(folder):
+        yield name, tyrex.load_sequence(folder, name), dict(np.load(OUT / f"tyrex_{name}.npz"))
+
+
 def heading_deg(q_est: np.ndarray, seq: dict) -> float:
     """The heading part (°) of a 6-D pose's tyrex error after its fitted offset: mean 2·atan|z/w| of q·q_ref⁻¹."""
     q_ref, ok, _ = tyrex.reference_at(seq)

@@ -10,11 +10,8 @@ import numpy as np
 sys.path.insert(0, ".")
 from benchmarks import k6out_proto as P, tyrex  # noqa: E402
 
-folder = tyrex.unpack(tyrex.DEFAULT_DATA, P.TYREX_CACHE)
 rows = {}
-for n in tyrex.sequence_names(folder):
-    s = tyrex.load_sequence(folder, n)
-    z = dict(np.load(P.OUT / f"tyrex_{n}.npz"))
+for n, s, z in P.cached_walks():
     q_ref, ok, _ = tyrex.reference_at(s)
     r = {}
     for name, key, six in (("kalman6", "q6", True), ("kalman9", "q9", False), ("vqf6d", "v6", True),

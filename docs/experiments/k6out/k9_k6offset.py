@@ -10,11 +10,8 @@ import numpy as np
 sys.path.insert(0, ".")
 from benchmarks import k6out_proto as P, tyrex  # noqa: E402
 
-folder = tyrex.unpack(tyrex.DEFAULT_DATA, P.TYREX_CACHE)
 rows = {}
-for n in tyrex.sequence_names(folder):
-    s = tyrex.load_sequence(folder, n)
-    z = dict(np.load(P.OUT / f"tyrex_{n}.npz"))
+for n, s, z in P.cached_walks():
     rows[n] = [tyrex.score(P.stage_output(z["t"], z["acc"], z["gyr"], z[b], z["q9"], 1.5, 1.5), s, False)
                for b in ("b9", "b6")]
 for area in ("_NoDist_", "_Dist_"):

@@ -12,11 +12,8 @@ from benchmarks import k6out_proto as P, tyrex  # noqa: E402
 from vqf import VQF  # noqa: E402
 
 POINTS = ((2.0, 1.5, 1), (3.0, 3.0, 1), (2.0, 1.5, 2), (3.0, 3.0, 2))
-folder = tyrex.unpack(tyrex.DEFAULT_DATA, P.TYREX_CACHE)
 rows = {}
-for n in tyrex.sequence_names(folder):
-    s = tyrex.load_sequence(folder, n)
-    z = dict(np.load(P.OUT / f"tyrex_{n}.npz"))
+for n, s, z in P.cached_walks():
     out = VQF(float(np.median(np.diff(s["t_s"])))).updateBatch(
         np.ascontiguousarray(np.radians(s["gyro_dps"])), np.ascontiguousarray(s["accel_g"] * P.G),
         np.ascontiguousarray(s["mag_ut"]))
