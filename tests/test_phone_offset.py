@@ -129,9 +129,12 @@ def test_kalman6s_slower_tilt_with_a_larger_floor_beats_vqf_on_a_walk_where_the_
     # former 0.0075 / 0.005: on Jakob_Nexus5_NoDist_AR (held in front, 128 s) the slower tilt follows the walk's
     # accelerations less and the larger floor still learns the offset: 2.92° against 3.15° before, VQF 6D 3.02°.
     # VQF 6D on the same samples and the motion-capture truth are the oracles
+    # The filter's own pose: the output tilt stage (tilt_stage_6d_s) is off in both, as it was when this was chosen
+    # (with it the shipped pose scores 3.017° here: the stage costs the hand-held modes a little; docs/fusion.md)
     seq = tyrex_walk("Jakob_Nexus5_NoDist_AR")[1]
     vqf = tyrex.score(tyrex.run_vqf(seq, None)["vqf6d"], seq, six_d=True)["error"]
-    former = KalmanParams(accel_noise_g=0.0075, offset_motion_min_share=0.005)
+    shipped = KalmanParams(tilt_stage_6d_s=0.0)
+    former = KalmanParams(accel_noise_g=0.0075, offset_motion_min_share=0.005, tilt_stage_6d_s=0.0)
     err = {p: tyrex.score(tyrex.run_studio("kalman6", seq, p)[0], seq, six_d=True)["error"]
-           for p in (KalmanParams(), former)}
-    assert err[KalmanParams()] <= vqf < err[former]
+           for p in (shipped, former)}
+    assert err[shipped] <= vqf < err[former]

@@ -64,6 +64,7 @@ from studio.fusion.kalman_offset import (bounded, limit_reason, motion_step, mot
 from studio.fusion.kalman_periods import COMPILED_MIN_PERIODS, Block  # noqa: F401 (importable from here)
 from studio.fusion.kalman_params import KalmanParams
 from studio.fusion.lowpass import butterworth2_coeffs, butterworth2_steady, butterworth2_step
+from studio.fusion.tilt_stage import TiltStage
 from studio.rotations import (IDENTITY, Quat, cross3, dot3, mat_vec, quat_conj, quat_from_nxp_matrix,
                                quat_from_rotvec, quat_mul, quat_normalise, quat_to_matrix, sq_dist3, unit3)
 from studio.samples import Orientation, Sample
@@ -436,6 +437,7 @@ class KalmanEstimator(Estimator):
         self._gyro_seen = False
         self._new_block()
         self._state: dict[str, Any] = {}  # the Orientation's typed fields after the last close
+        self._stage = TiltStage.of_filter(self.params, self.use_mag)
 
     def _new_block(self) -> None:
         self._D: Quat = IDENTITY
@@ -515,6 +517,7 @@ class KalmanEstimator(Estimator):
             return None
         if not core.initialised:
             return None
+        q = self._stage.follow(dt, acc, self._rate, core.b, q)
         return self._orientation(t, frames.frame_quat_from_enu(self.frame, q), **self._state)
 
     def update_batch(self, t_s, accel_g=None, gyro_dps=None, mag_ut=None, pressure_pa=None,
@@ -545,9 +548,11 @@ class KalmanEstimator(Estimator):
             values, ok = self._screened_arrays(a, key, n_all)
             readings[key] = (values[rows], ok[rows])
         relock, late = kalman_batch.timed_rows(rows, relock_rows)
-        per = kalman_batch.fusion_periods(t, self._batch_steps(t), readings, self.params.fusion_hz, relock)
+        dt = self._batch_steps(t)
+        per = kalman_batch.fusion_periods(t, dt, readings, self.params.fusion_hz, relock)
         q_close, b_close, gate_out = kalman_periods.close_periods(self.core, per, self.compiled)
-        q, ang, off = kalman_batch.row_outputs(per, q_close, b_close, self.frame)
+        stage = self._stage.over(dt, readings["accel"], readings["gyro"])
+        q, ang, off = kalman_batch.row_outputs(per, q_close, b_close, self.frame, stage)
         quat_out[rows], ang_out[rows], off_out[rows] = q, ang, off
         status = kalman_periods.status_columns(per, gate_out, self.params, rows, n_all) if self.use_mag else None
         columns = {"mag_disturbed": status.disturbed} if status is not None else {}

@@ -202,12 +202,13 @@ def row_states(per: Periods, after_close: list, before=math.nan) -> np.ndarray:
     return out
 
 
-def row_outputs(per: Periods, q_close: list, b_close: list, frame: str):
+def row_outputs(per: Periods, q_close: list, b_close: list, frame: str, stage=None):
     """(quat_wxyz (n, 4), angles_deg (n, 4), gyro_offset_dps (n, 3)) of every row, in `frame`.
 
     q_close, b_close: (k, 4) and (k, 3) arrays, the core's orientation (board → ENU) and gyro offset
     (rad/s, board axes) after each close, NaN rows where the filter had not started; rows before the
-    first start are NaN.
+    first start are NaN. stage: None, or stage(q (n, 4) board → ENU, offset (n, 3) rad/s) → the output
+    poses (the filters' output tilt stage, `tilt_stage.TiltStage.rows`).
     """
     n, close_idx = per.n_rows, per.close_idx
     nseg = len(per.seg_start)
@@ -227,10 +228,12 @@ def row_outputs(per: Periods, q_close: list, b_close: list, frame: str):
         q[sl] = quat_normalise_np(quat_mul_np(quat_mul_np(qs[sl], D[sl]), corr))
     q[np.isnan(qs[:, 0])] = np.nan
     q[close_idx] = q_at_close
-    off = np.where(np.isnan(q[:, :1]), np.nan, bs * _DEG)
-    off[close_idx] = b_start[np.minimum(np.arange(len(close_idx)) + 1, nseg - 1)] * _DEG
+    off = np.where(np.isnan(q[:, :1]), np.nan, bs)
+    off[close_idx] = b_start[np.minimum(np.arange(len(close_idx)) + 1, nseg - 1)]
     off[close_idx[np.isnan(q_at_close[:, 0])]] = np.nan
-    q, off = frames.frame_quat_from_enu_np(frame, q), frames.device_vec_np(frame, off)
+    if stage is not None:
+        q = stage(q, off)
+    q, off = frames.frame_quat_from_enu_np(frame, q), frames.device_vec_np(frame, off * _DEG)
     ang = np.full((n, 4), np.nan)
     for sl in _chunks(n):
         good = ~np.isnan(q[sl, 0])

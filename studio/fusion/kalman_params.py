@@ -131,6 +131,21 @@ class KalmanParams:
       mag_innovation_sigmas in the grid: tyrex clean 5.79° → 4.76°, disturbed 10.95° → 9.62° held out,
       BROAD 2.19° → 2.20°); kalman6 stays 0 (its folds' picks held out 4.85° / 5.73° / 2.88° against
       4.78° / 5.73° / 2.90° without the lag; docs/fusion.md).
+    tilt_stage_6d_s, tilt_stage_9d_s: the time constant τ (s) of each filter's output tilt stage
+      (`tilt_stage`): the reported pose keeps the filter's heading and takes the inclination of a separate
+      pose that integrates the gyro minus the filter's offset and relaxes toward the accelerometer with τ;
+      the filter's own state is untouched. kalman6 2 s, kalman9 1.5 s; 0: off, the filter's pose as it is.
+      Raising τ slows the tilt's answer to a real tilt change and lets less of a walker's acceleration in.
+    tilt_stage_lpf_s: the stage's first-order low-pass of the accelerometer in its strapdown frame (s), 1.5.
+      Both chosen in phone_cv's folds among τ 1.5 / 2 / 3 / 4 s × low-pass 1.5 / 3 s and off (all 13 folds
+      pick these): held out kalman6 tyrex clean 4.08°, disturbed 5.29°, BROAD 2.871°, kalman9 4.70°, 9.56°,
+      2.197° (docs/fusion.md, "An output tilt stage").
+    tilt_stage_push_g: while the stage's low-passed specific force, seen through its inclination, is more than
+      this (g) from 1 g straight up (a push its low-pass cannot average out), the stage takes the filter's
+      inclination, whose accel_inflation holds such a push off; default 0.15 g, 0: never. Set by
+      tests/test_fusion_algorithms.py's shove (0.6 g for 1.5 s: kalman9 leans 3.65° at 0.05–0.15 g, the
+      filter's own lean, 8.86° without), not tuned on the walks: above a walk's low-passed residual, it costs
+      them ≤ 0.01° (kalman6 4.09° / 5.30° against 4.08° / 5.29° without, all data).
     """
 
     fusion_hz: float = 40.0
@@ -168,12 +183,22 @@ class KalmanParams:
     offset_motion_min_share: float = 0.0075
     kalman6_lag_lpf_s: float = 0.0
     kalman9_lag_lpf_s: float = 2.0
+    tilt_stage_6d_s: float = 2.0
+    tilt_stage_9d_s: float = 1.5
+    tilt_stage_lpf_s: float = 1.5
+    tilt_stage_push_g: float = 0.15
 
     def __post_init__(self) -> None:
         v = self.offset_motion_min_share
         if not (math.isfinite(v) and 0.0 <= v <= 1.0):
             raise ValueError(f"offset_motion_min_share must be a share between 0 and 1 (0: off), not {v!r}")
-        for name in ("kalman6_lag_lpf_s", "kalman9_lag_lpf_s"):
+        for name in ("kalman6_lag_lpf_s", "kalman9_lag_lpf_s", "tilt_stage_6d_s", "tilt_stage_9d_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a time constant in seconds, ≥ 0 (0: off), not {v!r}")
+        v = self.tilt_stage_lpf_s
+        if not (math.isfinite(v) and v > 0.0):
+            raise ValueError(f"tilt_stage_lpf_s must be a time constant in seconds, > 0, not {v!r}")
+        v = self.tilt_stage_push_g
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"tilt_stage_push_g must be in g, ≥ 0 (0: off), not {v!r}")
