@@ -55,20 +55,27 @@ K6_TILT_LPF = ({"accel_lpf_s": 2.0}, {"accel_lpf_s": 3.0}, {"accel_lpf_s": 3.0, 
 swinging and pocket walks' tilt error is linear acceleration let through (issue #26 goal 3, branch k6tilt; on the
 24 walks tilt 2.19° → 2.08° clean at 3 s, disturbed 2.08° → 2.09°, error 5.42° → 5.71° disturbed). No fold picks
 one (2026-12-25), so held out is the shipped 1.5 s's (docs/fusion.md, "Why kalman6's tilt trails VQF 6D's")."""
+STAGE = {"kalman6": ({"tilt_stage_6d_s": 0.0}, {"tilt_stage_6d_s": 1.5}, {"tilt_stage_6d_s": 3.0},
+                     {"tilt_stage_lpf_s": 3.0}),
+         "kalman9": ({"tilt_stage_9d_s": 0.0}, {"tilt_stage_9d_s": 2.0}, {"tilt_stage_9d_s": 3.0},
+                     {"tilt_stage_lpf_s": 3.0})}
+"""The output tilt stage beside its defaults (kalman6 τ 2 s, kalman9 1.5 s, low-pass 1.5 s; studio/fusion/tilt_stage.py):
+off (0, the filter's own pose), other time constants, the longer low-pass; every other point runs the default stage."""
 GRIDS: dict[str, list[dict[str, float]]] = {
     "kalman6": broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.0,),
                                      "offset_motion_min_share": (0.0,)})
     + broad_cv.expand_grid({"accel_noise_g": (0.0075, 0.06), "offset_motion_g": (0.005, 0.01),
                             "offset_motion_min_share": (0.0, 0.003, 0.005)})
     + [{"accel_noise_g": a, "offset_motion_g": 0.005, "offset_motion_min_share": f} for a, f in K6_SLOW_TILT]
-    + [dict(p) for p in K6_TILT_LPF],
+    + [dict(p) for p in K6_TILT_LPF] + [dict(p) for p in STAGE["kalman6"]],
     "kalman9": [{"accel_noise_9d_g": 0.0075, "mag_innovation_sigmas": 0.0, "kalman9_lag_lpf_s": 0.0} | K9_FORMER]
     + [p | K9_FORMER for p in broad_cv.expand_grid({"accel_noise_9d_g": (0.0075, 0.03),
                                                     "kalman9_lag_lpf_s": (0.0, 2.0, 3.0),
                                                     "mag_innovation_sigmas": (3.0,)})]
     + broad_cv.expand_grid({"accel_noise_9d_g": (0.0075,), "kalman9_lag_lpf_s": (2.0,), "mag_innovation_sigmas": (3.0,),
                             "accel_motion_inflation_9d": (0.3, 1.0, 3.0), "mag_noise_deg": (24.0, 28.0),
-                            "mag_ref_tau_s": (9.0, 20.0)}),
+                            "mag_ref_tau_s": (9.0, 20.0)})
+    + [dict(p) for p in STAGE["kalman9"]],
 }
 """Grid points per filter (KalmanParams overrides; {} values are the shipped defaults): only points the
 studio can ship. accel_noise_g is the tilt rows' noise floor (how fast the tilt follows the accelerometer);

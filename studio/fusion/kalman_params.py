@@ -137,9 +137,10 @@ class KalmanParams:
       the filter's own state is untouched. kalman6 2 s, kalman9 1.5 s; 0: off, the filter's pose as it is.
       Raising τ slows the tilt's answer to a real tilt change and lets less of a walker's acceleration in.
     tilt_stage_lpf_s: the stage's first-order low-pass of the accelerometer in its strapdown frame (s), 1.5.
-      Both chosen in phone_cv's folds among τ 1.5 / 2 / 3 / 4 s × low-pass 1.5 / 3 s and off (all 13 folds
-      pick these): held out kalman6 tyrex clean 4.08°, disturbed 5.29°, BROAD 2.871°, kalman9 4.70°, 9.56°,
-      2.197° (docs/fusion.md, "An output tilt stage").
+      Both chosen in phone_cv's folds behind the shipped filters (benchmarks/k6out_proto.py: among τ 1.5 / 2 /
+      3 / 4 s × low-pass 1.5 / 3 s and off, all 13 folds pick these); in phone_cv's own grids (phone_cv.STAGE)
+      kalman9's 13 folds and 11 of kalman6's keep them: held out kalman6 tyrex clean 4.44°, disturbed 5.56°,
+      BROAD 2.882°, kalman9 4.69°, 9.56°, 2.20° (docs/fusion.md, "An output tilt stage").
     tilt_stage_push_g: while the stage's low-passed specific force, seen through its inclination, is more than
       this (g) from 1 g straight up (a push its low-pass cannot average out), the stage takes the filter's
       inclination, whose accel_inflation holds such a push off; default 0.15 g, 0: never. Set by

@@ -16,7 +16,7 @@ leaves the filter exactly as it is and only reads it: nothing is fed back.
 
 The idea of a fixed τ on an accelerometer low-passed in a quasi-inertial frame is VQF's (D. Laidig, T. Seel,
 "VQF: Highly accurate IMU orientation estimation with bias estimation and magnetic disturbance rejection",
-Information Fusion 91, 2023); the code is ours. Chosen in phone_cv's folds (benchmarks/k6out_proto.py; all 13
+Information Fusion 91, 2023); the code is ours. Chosen in phone_cv's folds (benchmarks/k6out_proto.py: all 13
 folds pick kalman6 τ 2 s, kalman9 τ 1.5 s, low-pass 1.5 s; docs/fusion.md, "An output tilt stage").
 
 `stage_step` and `stage_output` use only `math` and the state's indexing, so the live path runs them as Python
