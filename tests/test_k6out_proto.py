@@ -6,34 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from benchmarks import k6out_proto as proto
-
-RATE_HZ = 100.0
-BODY_RATE_DPS = np.array([20.0, -15.0, 30.0])
-
-
-def _wxyz(r: Rotation) -> np.ndarray:
-    return np.roll(r.as_quat(), 1, axis=-1)
-
-
-def _rot(q_wxyz: np.ndarray) -> Rotation:
-    return Rotation.from_quat(np.roll(q_wxyz, -1, axis=-1))
-
-
-def _turning(duration_s: float):
-    """A board turning at a constant body rate from a tilted start: exact truth, true gyro, clean accelerometer."""
-    t = np.arange(0.0, duration_s, 1.0 / RATE_HZ)
-    start = Rotation.from_euler("xyz", [25.0, -10.0, 70.0], degrees=True)
-    truth = start * Rotation.from_rotvec(np.radians(BODY_RATE_DPS)[None, :] * t[:, None])
-    acc = truth.inv().apply([0.0, 0.0, 1.0])  # at rest in the world: 1 g up, seen in the board's axes
-    gyr = np.tile(BODY_RATE_DPS, (len(t), 1))
-    return t, truth, acc, gyr
-
-
-def _tilt_deg(q_wxyz: np.ndarray, truth: Rotation) -> np.ndarray:
-    """Angle between the world vertical seen in the board by the estimate and by the truth."""
-    a = _rot(q_wxyz).inv().apply([0.0, 0.0, 1.0])
-    b = truth.inv().apply([0.0, 0.0, 1.0])
-    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.sum(a * b, axis=1)))
+from tests.test_tilt_stage import RATE_HZ, _rot, _tilt_deg, _turning, _wxyz
 
 
 def test_the_tilt_relaxes_to_the_truth_with_the_stated_time_constant():
