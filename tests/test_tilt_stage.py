@@ -112,7 +112,8 @@ def test_a_push_the_low_pass_cannot_average_out_hands_the_tilt_to_the_filter():
     assert np.max(held[t < 8.0]) < 1e-6
 
 
-def test_live_follow_equals_the_batch_rows_with_readings_missing():
+@pytest.mark.parametrize("compiled", [True, False])
+def test_live_follow_equals_the_batch_rows_with_readings_missing(compiled):
     t, truth, acc, gyr = _turning(8.0)
     rng = np.random.default_rng(5)
     acc = acc + 0.05 * rng.standard_normal(acc.shape)
@@ -123,7 +124,7 @@ def test_live_follow_equals_the_batch_rows_with_readings_missing():
     dt = np.diff(t, prepend=t[0])
     batch = TiltStage(2.0, 1.5, 0.15)
     out = batch.rows(dt, (np.where(acc_ok[:, None], acc, np.nan), acc_ok), (np.where(gyr_ok[:, None], gyr, np.nan), gyr_ok),
-                     np.radians(off_dps), q_filter)
+                     np.radians(off_dps), q_filter, compiled)
     live = TiltStage(2.0, 1.5, 0.15)
     rate = None
     for i in range(len(t)):

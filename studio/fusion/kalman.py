@@ -551,7 +551,7 @@ class KalmanEstimator(Estimator):
         dt = self._batch_steps(t)
         per = kalman_batch.fusion_periods(t, dt, readings, self.params.fusion_hz, relock)
         q_close, b_close, gate_out = kalman_periods.close_periods(self.core, per, self.compiled)
-        stage = self._stage.over(dt, readings["accel"], readings["gyro"])
+        stage = self._stage.over(dt, readings["accel"], readings["gyro"], self.compiled)
         q, ang, off = kalman_batch.row_outputs(per, q_close, b_close, self.frame, stage)
         quat_out[rows], ang_out[rows], off_out[rows] = q, ang, off
         status = kalman_periods.status_columns(per, gate_out, self.params, rows, n_all) if self.use_mag else None

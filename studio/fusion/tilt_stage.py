@@ -29,12 +29,15 @@ import math
 
 import numpy as np
 
-from studio.fusion.compiled import jit
+from studio.fusion.compiled import HAS_NUMBA, jit
 
 MAX_ACCEL_G = 32.0
 """A specific force beyond this (g) is no reading for the stage: past any MEMS accelerometer's range."""
 MAX_RATE_RAD_S = 100.0
 """A rate beyond this (rad/s, 5730 °/s) turns nothing: past any MEMS gyro's range."""
+COMPILED_MIN_ROWS = 50_000
+"""Rows from which a batch runs the compiled `stage_rows`: loading its cached kernel (≈ 0.7 s) costs about as much
+as `follow` on this many rows in Python (7–12 µs each)."""
 STATE_LEN = 12
 """q_g (w, x, y, z), q_c (w, x, y, z), the low-passed specific force in q_g's frame (g), the phase: 0 not started,
 1 started without a low-passed reading yet, 2 running."""
@@ -206,14 +209,19 @@ class TiltStage:
                    self.push_g, *q_enu)
         return stage_output(s, *q_enu)
 
-    def over(self, dt_s, accel, gyro):
+    def over(self, dt_s, accel, gyro, compiled: bool | None = None):
         """`rows` with a batch's inputs bound: the (q_enu, offset_rad_s) → poses callable `row_outputs` takes."""
-        return lambda q_enu, offset_rad_s: self.rows(dt_s, accel, gyro, offset_rad_s, q_enu)
+        return lambda q_enu, offset_rad_s: self.rows(dt_s, accel, gyro, offset_rad_s, q_enu, compiled)
 
-    def rows(self, dt_s, accel, gyro, offset_rad_s: np.ndarray, q_enu: np.ndarray) -> np.ndarray:
-        """`follow` over a batch's rows (accel, gyro: (values, usable) pairs in g and °/s); the state carries on."""
+    def rows(self, dt_s, accel, gyro, offset_rad_s: np.ndarray, q_enu: np.ndarray,
+             compiled: bool | None = None) -> np.ndarray:
+        """`follow` over a batch's rows (accel, gyro: (values, usable) pairs in g and °/s); the state carries on.
+        compiled: True the compiled `stage_rows`, False `follow` row by row, None compiled from
+        `COMPILED_MIN_ROWS` rows on (the filters' `compiled` flag)."""
         if not self.on:
             return q_enu
+        if not (compiled or (compiled is None and HAS_NUMBA and len(q_enu) >= COMPILED_MIN_ROWS)):
+            return self._rows_python(dt_s, accel, gyro, offset_rad_s, q_enu)
         out = np.empty_like(q_enu)
         s = np.asarray(self.state, dtype=float)
         stage_rows(s, np.ascontiguousarray(dt_s, dtype=float), np.ascontiguousarray(np.nan_to_num(accel[0])),
@@ -221,6 +229,20 @@ class TiltStage:
                    np.ascontiguousarray(gyro[1]), np.ascontiguousarray(np.nan_to_num(offset_rad_s)),
                    np.ascontiguousarray(q_enu, dtype=float), self.tau_s, self.lpf_s, self.push_g, out)
         self.state = s.tolist()
+        return out
+
+    def _rows_python(self, dt_s, accel, gyro, offset_rad_s, q_enu) -> np.ndarray:
+        """`stage_rows`'s loop through `follow`: no kernel to load for a short batch."""
+        out = np.full_like(q_enu, np.nan)
+        rate = None
+        for i, (q, a_ok, g_ok) in enumerate(zip(q_enu.tolist(), accel[1].tolist(), gyro[1].tolist())):
+            if g_ok:
+                rate = tuple((gyro[0][i] * _RAD).tolist())
+            if q[0] != q[0]:
+                self.state[11] = 0.0
+                continue
+            out[i] = self.follow(float(dt_s[i]), tuple(accel[0][i].tolist()) if a_ok else None, rate,
+                                 tuple(offset_rad_s[i].tolist()), tuple(q))
         return out
 
 
